@@ -1,0 +1,187 @@
+"""One result type for every solver: a lap (or sprint) on a discretised track.
+
+Node arrays run from s = 0 to s = length (N + 1 nodes; on a closed lap the last node is the
+first again). Segment quantities (longitudinal acceleration, drive and brake force, which are
+constant over a segment in olap's discretisation) are stored at the segment's start node; the
+last node repeats the first (closed) or the previous (open) value.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._io import write_text_atomic
+
+
+@dataclass(frozen=True, eq=False)
+class Lap:
+    """A lap; see the module docstring. SI units: s [m], v [m/s], t [s], ax, ay [m/s^2],
+    n [m], Fz, drive, brake [N], power [W], rpm [1/min]."""
+
+    s: np.ndarray
+    v: np.ndarray
+    t: np.ndarray
+    ax: np.ndarray
+    ay: np.ndarray
+    n: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    gear: np.ndarray
+    rpm: np.ndarray
+    fz: np.ndarray
+    drive: np.ndarray
+    brake: np.ndarray
+    power: np.ndarray
+    grade: np.ndarray
+    kappa: np.ndarray
+    closed: bool
+    method: str
+    success: bool
+    status: str
+    message: str = ""
+    iterations: int = 0
+    solve_time: float = 0.0
+    track: object = None
+    vehicle: object = None
+    channels: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ summaries
+    @property
+    def time(self) -> float:
+        """Lap (or sprint) time [s]."""
+        return float(self.t[-1])
+
+    @property
+    def length(self) -> float:
+        return float(self.s[-1])
+
+    @property
+    def distance(self) -> float:
+        """Distance driven along the lap's own line [m] (= track length on the centre line)."""
+        return float(self.info.get("path_length", self.length))
+
+    @property
+    def avg_speed(self) -> float:
+        return self.distance / self.time if self.time > 0 else 0.0
+
+    @property
+    def top_speed(self) -> float:
+        return float(np.max(self.v))
+
+    @property
+    def min_speed(self) -> float:
+        return float(np.min(self.v))
+
+    def time_at(self, s):
+        """Elapsed time at arc length(s) s [s], linear in between nodes."""
+        return np.interp(s, self.s, self.t)
+
+    def sector_times(self, boundaries=None):
+        """Times of the sectors between ``boundaries`` (arc lengths, m); default 3 equal ones."""
+        if boundaries is None:
+            boundaries = [self.length / 3, 2 * self.length / 3]
+        edges = np.concatenate([[0.0], np.asarray(boundaries, float), [self.length]])
+        return np.diff(self.time_at(edges))
+
+    def __repr__(self):
+        state = "success" if self.success else f"FAILED ({self.status})"
+        return (f"Lap({self.method}, {format_time(self.time)}, top {self.top_speed * 3.6:.1f} "
+                f"km/h, {state})")
+
+    # ------------------------------------------------------------------ output
+    COLUMNS = (("s_m", "s"), ("t_s", "t"), ("v_mps", "v"), ("v_kmh", None), ("ax_mps2", "ax"),
+               ("ay_mps2", "ay"), ("n_m", "n"), ("x_m", "x"), ("y_m", "y"), ("gear", "gear"),
+               ("rpm", "rpm"), ("fz_N", "fz"), ("drive_N", "drive"), ("brake_N", "brake"),
+               ("power_W", "power"), ("kappa_1pm", "kappa"), ("grade_rad", "grade"))
+
+    def to_csv(self, path) -> None:
+        """Write every channel as CSV (atomically: a temporary file renamed into place)."""
+        cols, names = [], []
+        for name, attr in self.COLUMNS:
+            cols.append(self.v * 3.6 if attr is None else getattr(self, attr))
+            names.append(name)
+        for name, arr in self.channels.items():
+            cols.append(np.asarray(arr))
+            names.append(name)
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(names)
+        data = np.column_stack([np.asarray(c, dtype=float) for c in cols])
+        for row in data:
+            w.writerow([_fmt(x) for x in row])
+        write_text_atomic(path, buf.getvalue())
+
+
+def _fmt(x: float) -> str:
+    if not math.isfinite(x):
+        return ""
+    return f"{x:.6g}" if abs(x) < 1e6 else f"{x:.8g}"
+
+
+def format_time(t: float) -> str:
+    """Seconds as m:ss.sss."""
+    if not math.isfinite(t):
+        return "--:--.---"
+    m, s = divmod(t, 60.0)
+    return f"{int(m)}:{s:06.3f}"
+
+
+def segment_grade(track) -> np.ndarray:
+    """Grade of each segment [rad]: the mean of its two nodes (used alike by QSS, OCP, energy)."""
+    return 0.5 * (track.grade[:-1] + track.grade[1:])
+
+
+def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", success=True,
+             status="ok", message="", iterations=0, solve_time=0.0, channels=None,
+             info=None) -> Lap:
+    """Post-process a speed profile on ``track`` into a Lap.
+
+    v: node speeds [m/s] (N + 1). For a free racing line, n (lateral offset [m]), xi (heading
+    error [rad]) and ay (lateral acceleration [m/s^2]) at the nodes; the segment path length is
+    ds * mean((1 - n kappa) / cos xi). v^2 is linear in distance over a segment (constant
+    acceleration), so the segment time is 2 L / (v_i + v_i+1) and the wheel force
+    F = (m + m_f) a + kd mean(v^2) + c(grade) of eq. 1 is exact for the profile.
+    """
+    v = np.asarray(v, dtype=float)
+    ds = np.diff(track.s)
+    if n is None:
+        n = np.zeros_like(v)
+        sigma = np.ones_like(v)
+    else:
+        n = np.asarray(n, float)
+        sigma = (1.0 - n * track.kappa) / np.cos(np.asarray(xi, float))
+    seg_len = ds * 0.5 * (sigma[:-1] + sigma[1:])
+    v2 = v * v
+    with np.errstate(divide="ignore"):
+        dt = 2.0 * seg_len / (v[:-1] + v[1:])
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+    a = (v2[1:] - v2[:-1]) / (2.0 * seg_len)
+    kd, c = vehicle.resistance_coeffs(segment_grade(track))
+    force = vehicle.mass_long * a + kd * 0.5 * (v2[:-1] + v2[1:]) + c
+
+    def nodes(seg):
+        return np.concatenate([seg, seg[:1] if track.closed else seg[-1:]])
+
+    drive = nodes(np.maximum(force, 0.0))
+    brake = nodes(np.maximum(-force, 0.0))
+    if ay is None:
+        ay = v2 * track.kappa
+    x = track.x - n * np.sin(track.heading)
+    y = track.y + n * np.cos(track.heading)
+    info = dict(info or {})
+    info["path_length"] = float(seg_len.sum())
+    ok = bool(success and np.all(np.isfinite(t)))
+    if success and not ok:
+        status, message = "stalled", "the car comes to a stop on the track (infinite time)"
+    return Lap(s=track.s.copy(), v=v, t=t, ax=nodes(a), ay=np.asarray(ay, float), n=n, x=x, y=y,
+               gear=vehicle.powertrain.gear(v), rpm=vehicle.powertrain.engine_rpm(v),
+               fz=vehicle.normal_load(v), drive=drive, brake=brake, power=drive * v,
+               grade=track.grade.copy(), kappa=track.kappa.copy(), closed=track.closed,
+               method=method, success=ok, status=status, message=message,
+               iterations=iterations, solve_time=solve_time, track=track, vehicle=vehicle,
+               channels=dict(channels or {}), info=info)

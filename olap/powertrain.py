@@ -1,0 +1,240 @@
+"""Powertrains: the drive-force envelope at the wheels, seed paper eq. 5 and 8b.
+
+Three kinds, all frozen dataclasses with the same interface:
+
+* ``drive_force(v)``: largest tractive force at the wheels at full throttle [N], numpy.
+* ``drive_constraints(v, f)``: expressions that are <= 0 when a wheel force ``f`` [N] is within
+  the envelope at speed ``v`` [m/s]; smooth, for the optimal-control problem (CasADi or numpy).
+* ``gear(v)``, ``engine_rpm(v)``: the operating point (recovered after a solve for ICE).
+* ``max_speed``: the speed beyond which no drive force exists (rev limiter in top gear) [m/s].
+* efficiencies for the energy post-processing (``olap.energy``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ._num import is_number
+from .errors import VehicleError
+
+RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
+
+
+def _positive(obj, key, where="vehicle.powertrain", allow_zero=False):
+    val = getattr(obj, key)
+    if is_number(val) and not (math.isfinite(val) and (val >= 0 if allow_zero else val > 0)):
+        raise VehicleError(f"{where}.{key} = {val!r}: must be a finite number "
+                           f"{'>= 0' if allow_zero else '> 0'}")
+
+
+def _fraction(obj, key, where="vehicle.powertrain"):
+    val = getattr(obj, key)
+    if is_number(val) and not (0 < val <= 1):
+        raise VehicleError(f"{where}.{key} = {val!r}: must be an efficiency in (0, 1]")
+
+
+@dataclass(frozen=True)
+class PowerLimited:
+    """Constant power at the wheels, F = P / v (eq. 8b). ``drive_efficiency`` maps wheel energy
+    to store energy (1.0: report wheel energy)."""
+
+    max_power: float = 310000.0
+    drive_efficiency: float = 1.0
+    kind = "power"
+
+    def __post_init__(self):
+        _positive(self, "max_power")
+        _fraction(self, "drive_efficiency")
+
+    @property
+    def max_speed(self) -> float:
+        return math.inf
+
+    def drive_force(self, v):
+        v = np.asarray(v, dtype=float)
+        return self.max_power / np.maximum(v, 1e-3)
+
+    def drive_constraints(self, v, f):
+        """f v <= P, written as (f v - P)/P <= 0."""
+        return [(f * v - self.max_power) / self.max_power]
+
+    def gear(self, v):
+        return np.zeros(np.shape(v), dtype=int)
+
+    def engine_rpm(self, v):
+        return np.full(np.shape(v), np.nan)
+
+    @property
+    def tank_to_wheel(self):
+        return self.drive_efficiency
+
+
+@dataclass(frozen=True)
+class Electric:
+    """Electric motor with one fixed reduction: F = min(T_max G / r_w, P_max / v), no drive
+    force above ``max_rpm`` (if given). Regeneration recovers up to ``regen_power`` at the wheels
+    with ``regen_efficiency``; ``drive_efficiency`` is battery-to-wheel."""
+
+    max_power: float = 250000.0
+    max_torque: float = 400.0
+    gear_ratio: float = 9.0
+    wheel_radius: float = 0.33
+    drive_efficiency: float = 0.9
+    regen_power: float = 250000.0
+    regen_efficiency: float = 0.8
+    max_rpm: float = math.inf
+    kind = "electric"
+
+    def __post_init__(self):
+        for key in ("max_power", "max_torque", "gear_ratio", "wheel_radius"):
+            _positive(self, key)
+        _positive(self, "regen_power", allow_zero=True)
+        _fraction(self, "drive_efficiency")
+        _fraction(self, "regen_efficiency")
+        if is_number(self.max_rpm) and not self.max_rpm > 0:
+            raise VehicleError(f"vehicle.powertrain.max_rpm = {self.max_rpm!r}: must be > 0")
+
+    @property
+    def max_force(self):
+        return self.max_torque * self.gear_ratio / self.wheel_radius
+
+    @property
+    def max_speed(self) -> float:
+        return self.max_rpm * RPM * self.wheel_radius / self.gear_ratio
+
+    def drive_force(self, v):
+        v = np.asarray(v, dtype=float)
+        f = np.minimum(self.max_force, self.max_power / np.maximum(v, 1e-3))
+        return np.where(v <= self.max_speed, f, 0.0)
+
+    def drive_constraints(self, v, f):
+        return [(f - self.max_force) / self.max_force,
+                (f * v - self.max_power) / self.max_power]
+
+    def gear(self, v):
+        return np.ones(np.shape(v), dtype=int)
+
+    def engine_rpm(self, v):
+        return np.asarray(v) * self.gear_ratio / self.wheel_radius / RPM
+
+    @property
+    def tank_to_wheel(self):
+        return self.drive_efficiency
+
+
+@dataclass(frozen=True)
+class ICE:
+    """Combustion engine with a torque curve, gearbox and final drive (eq. 5).
+
+    Engine speed in gear j: omega_j = gr_j * final_drive * v / r_w (5a); wheel force
+    F_j = torque_factor * T(omega_j) * gr_j * final_drive * driveline_efficiency / r_w, i.e.
+    P_j / v (5c-5d); the engaged gear is the one giving the most power at road speed v. Below the
+    first rpm of the table the torque is held (clutch slip at launch); above ``rpm_limit`` a gear
+    is not available. Fuel energy = wheel energy / (driveline_efficiency * engine_efficiency)
+    (paper eq. 14-15); litres = kWh / fuel_energy_density.
+    """
+
+    rpm: tuple = ()
+    torque: tuple = ()
+    gear_ratios: tuple = ()
+    final_drive: float = 3.0
+    wheel_radius: float = 0.33
+    rpm_limit: float = 8000.0
+    driveline_efficiency: float = 0.9604
+    engine_efficiency: float = 0.3
+    fuel_energy_density: float = 9.6111  # kWh per litre (paper ref. [9])
+    torque_factor: float = 1.0
+    kind = "ice"
+
+    def __post_init__(self):
+        w = "vehicle.powertrain"
+        object.__setattr__(self, "rpm", tuple(float(x) for x in self.rpm))
+        object.__setattr__(self, "torque", tuple(float(x) for x in self.torque))
+        object.__setattr__(self, "gear_ratios", tuple(float(x) for x in self.gear_ratios))
+        if len(self.rpm) < 2:
+            raise VehicleError(f"{w}.rpm: need at least 2 points of the torque curve")
+        if len(self.rpm) != len(self.torque):
+            raise VehicleError(f"{w}.torque: {len(self.torque)} values for {len(self.rpm)} "
+                               f"rpm points; the two arrays must have the same length")
+        if any(not math.isfinite(x) for x in self.rpm + self.torque):
+            raise VehicleError(f"{w}.rpm/torque: values must be finite numbers")
+        if any(b <= a for a, b in zip(self.rpm, self.rpm[1:])):
+            raise VehicleError(f"{w}.rpm: must be strictly increasing, got {list(self.rpm)}")
+        if any(t < 0 for t in self.torque) or max(self.torque) <= 0:
+            raise VehicleError(f"{w}.torque: must be >= 0 with a positive maximum")
+        if not self.gear_ratios:
+            raise VehicleError(f"{w}.gear_ratios: need at least one gear")
+        if any(not (math.isfinite(g) and g > 0) for g in self.gear_ratios):
+            raise VehicleError(f"{w}.gear_ratios: must be positive numbers")
+        if any(b >= a for a, b in zip(self.gear_ratios, self.gear_ratios[1:])):
+            raise VehicleError(f"{w}.gear_ratios: must be strictly descending (1st gear first), "
+                               f"got {list(self.gear_ratios)}")
+        for key in ("final_drive", "wheel_radius", "rpm_limit", "fuel_energy_density",
+                    "torque_factor"):
+            _positive(self, key)
+        _fraction(self, "driveline_efficiency")
+        _fraction(self, "engine_efficiency")
+        if is_number(self.rpm_limit) and self.rpm_limit <= self.rpm[0]:
+            raise VehicleError(f"{w}.rpm_limit = {self.rpm_limit}: must exceed the first rpm "
+                               f"of the torque curve ({self.rpm[0]})")
+
+    @property
+    def max_speed(self) -> float:
+        return self.rpm_limit * RPM * self.wheel_radius / (self.gear_ratios[-1] * self.final_drive)
+
+    def _gear_forces(self, v):
+        """Wheel force in every gear, shape (n_gears, *v.shape); 0 where over the rev limit."""
+        v = np.asarray(v, dtype=float)
+        gr = np.asarray(self.gear_ratios).reshape((-1,) + (1,) * v.ndim)
+        rpm = gr * self.final_drive * v / self.wheel_radius / RPM
+        tq = np.interp(rpm, self.rpm, self.torque)  # held flat below the first point
+        f = (self.torque_factor * tq * gr * self.final_drive * self.driveline_efficiency
+             / self.wheel_radius)
+        return np.where(rpm <= self.rpm_limit, f, 0.0), rpm
+
+    def drive_force(self, v):
+        """max_j P_j / v: the force of the gear with the most power at speed v (eq. 5d)."""
+        return self._gear_forces(v)[0].max(axis=0)
+
+    def gear(self, v):
+        """Engaged gear (1-based) at speed v: the one with the most power (eq. 5)."""
+        return self._gear_forces(v)[0].argmax(axis=0) + 1
+
+    def engine_rpm(self, v):
+        f, rpm = self._gear_forces(v)
+        return np.take_along_axis(rpm, f.argmax(axis=0)[None], axis=0)[0]
+
+    def _envelope_spline(self):
+        """Cubic B-spline through the nominal (torque_factor = 1) envelope, for CasADi."""
+        return _ice_envelope_spline(self.rpm, self.torque, self.gear_ratios, self.final_drive,
+                                    self.wheel_radius, self.rpm_limit, self.driveline_efficiency)
+
+    def drive_constraints(self, v, f):
+        """f <= torque_factor * envelope(v); the envelope is a smooth cubic B-spline through the
+        max-over-gears force (the gear is recovered after the solve)."""
+        spline, scale = self._envelope_spline()
+        return [f / scale - self.torque_factor * spline(v)]
+
+    @property
+    def tank_to_wheel(self):
+        return self.driveline_efficiency * self.engine_efficiency
+
+
+@lru_cache(maxsize=32)
+def _ice_envelope_spline(rpm, torque, gear_ratios, final_drive, wheel_radius, rpm_limit, eff):
+    """(spline, scale): a CasADi cubic B-spline of the max-over-gears wheel force at
+    torque_factor = 1, normalised by its maximum ``scale`` [N]. Cached per powertrain shape."""
+    import casadi
+
+    nominal_ice = ICE(rpm=rpm, torque=torque, gear_ratios=gear_ratios, final_drive=final_drive,
+                      wheel_radius=wheel_radius, rpm_limit=rpm_limit, driveline_efficiency=eff)
+    grid = np.linspace(0.0, nominal_ice.max_speed * 1.2, 481)
+    nominal = nominal_ice.drive_force(grid)
+    scale = float(nominal.max())
+    return casadi.interpolant("ice_envelope", "bspline", [grid], nominal / scale), scale
+
+
+POWERTRAINS = {"power": PowerLimited, "ice": ICE, "electric": Electric}

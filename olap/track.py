@@ -1,0 +1,536 @@
+"""Tracks: a centre line resampled to a uniform step, with heading, curvature, grade and widths.
+
+Three sources:
+
+* ``Track.from_csv``: the racetrack-database format ``# x_m,y_m,w_tr_right_m,w_tr_left_m`` with an
+  optional ``z_m`` column (closed loop, the last point does not repeat the first);
+* ``Track.from_geojson``: a GeoJSON LineString of lon/lat points, projected to local metres;
+* ``Track.from_segments`` / ``Track.from_toml``: a table of straights and constant-radius arcs,
+  for tracks the project authors (exact geometry, no smoothing needed).
+
+Point data are fitted with a smoothing periodic cubic spline (scipy ``splprep``). The smoothing
+level ``smoothing`` is the RMS distance [m] the spline may keep from the given points (the
+``s = m * smoothing**2`` condition of ``splprep``): 0 interpolates, larger values remove GPS noise
+and curvature spikes but also cut corners. The default, ``DEFAULT_SMOOTHING`` = 0.5 m, removes the
+noise of the racetrack-database centre lines (already smoothed once) without flattening corners;
+it matters (on Spa, 0.25 vs 0.5 m moves a fixed-line QSS lap by about 2 %), so every summary states
+the level used.
+
+Sign conventions: arc length s along the driving direction, heading psi counter-clockwise from +x,
+curvature kappa = dpsi/ds > 0 in a left turn, lateral offset n > 0 to the left; ``w_left`` and
+``w_right`` are the distances from the centre line to the left and right edges [m]; grade zeta
+[rad] > 0 uphill.
+
+Arrays hold N + 1 nodes from s = 0 to s = length; on a closed track node N is node 0 again.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import _io
+from .errors import TrackError, check_keys
+
+DEFAULT_SMOOTHING = 0.5  # m RMS, see the module docstring
+DEFAULT_DS = 2.0  # m
+EARTH_RADIUS = 6371008.8  # m, mean radius (IUGG)
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """A discretised track; see the module docstring for conventions. SI units."""
+
+    name: str
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    kappa: np.ndarray
+    z: np.ndarray
+    grade: np.ndarray
+    w_left: np.ndarray
+    w_right: np.ndarray
+    closed: bool = True
+    start_speed: float | None = None
+    smoothing: float | str = DEFAULT_SMOOTHING
+    source: str = ""
+    closure_gap: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ basic properties
+    @property
+    def length(self) -> float:
+        return float(self.s[-1])
+
+    @property
+    def ds(self) -> float:
+        return float(self.s[1] - self.s[0])
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.s) - 1
+
+    def __repr__(self):
+        kind = "closed" if self.closed else f"sprint from {self.start_speed:g} m/s"
+        return (f"Track({self.name!r}, {self.length:.1f} m, {self.n_segments} segments of "
+                f"{self.ds:.3f} m, {kind}, smoothing={self.smoothing})")
+
+    def with_start_speed(self, v0: float) -> "Track":
+        """An open-sprint copy starting at speed v0 [m/s]."""
+        from dataclasses import replace
+
+        return replace(self, closed=False, start_speed=float(v0))
+
+    def corners(self, kappa_min: float = 1.0 / 300.0, min_length: float = 15.0):
+        """Corners as (number, s_start, s_apex, s_end, direction), from the curvature: runs with
+        |kappa| > kappa_min (radius < 300 m) longer than min_length, merged across gaps shorter
+        than 30 m when turning the same way. Numbered from 1 along the lap."""
+        k = self.kappa[:-1] if self.closed else self.kappa
+        s = self.s[: len(k)]
+        on = np.abs(k) > kappa_min
+        runs = []
+        i = 0
+        n = len(k)
+        while i < n:
+            if on[i]:
+                j = i
+                while j + 1 < n and on[j + 1] and np.sign(k[j + 1]) == np.sign(k[i]):
+                    j += 1
+                runs.append([i, j])
+                i = j + 1
+            else:
+                i += 1
+        merged = []
+        for r in runs:
+            if merged and s[r[0]] - s[merged[-1][1]] < 30.0 and \
+                    np.sign(k[r[0]]) == np.sign(k[merged[-1][0]]):
+                merged[-1][1] = r[1]
+            else:
+                merged.append(r)
+        out = []
+        for a, b in merged:
+            if s[b] - s[a] + self.ds < min_length:
+                continue
+            apex = a + int(np.argmax(np.abs(k[a:b + 1])))
+            out.append((len(out) + 1, float(s[a]), float(s[apex]), float(s[b]),
+                        "left" if k[apex] > 0 else "right"))
+        return out
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_file(cls, path, ds: float = DEFAULT_DS, **kw) -> "Track":
+        """Dispatch on the extension: .csv, .geojson/.json, .toml (segment table)."""
+        path = Path(path)
+        ext = path.suffix.lower()
+        if ext == ".csv":
+            return cls.from_csv(path, ds=ds, **kw)
+        if ext in (".geojson", ".json"):
+            return cls.from_geojson(path, ds=ds, **kw)
+        if ext == ".toml":
+            return cls.from_toml(path, ds=ds, **kw)
+        raise TrackError(f"{path}: unknown track file type '{ext}'; allowed: .csv "
+                         f"(racetrack-database), .geojson, .toml (segment table)")
+
+    @classmethod
+    def from_csv(cls, path, ds: float = DEFAULT_DS, smoothing: float = DEFAULT_SMOOTHING,
+                 closed: bool = True, start_speed: float | None = None,
+                 name: str | None = None) -> "Track":
+        """Racetrack-database CSV: columns x_m, y_m, w_tr_right_m, w_tr_left_m [, z_m]."""
+        path = Path(path)
+        cols = _read_csv(path)
+        return cls.from_points(cols["x_m"], cols["y_m"], cols["w_tr_left_m"],
+                               cols["w_tr_right_m"], cols.get("z_m"), ds=ds, smoothing=smoothing,
+                               closed=closed, start_speed=start_speed,
+                               name=name or path.stem, source=str(path))
+
+    @classmethod
+    def from_geojson(cls, path, width: float = 12.0, ds: float = DEFAULT_DS,
+                     smoothing: float = DEFAULT_SMOOTHING, closed: bool | None = None,
+                     start_speed: float | None = None, name: str | None = None) -> "Track":
+        """GeoJSON LineString (or the first LineString feature) of WGS84 lon/lat points,
+        projected equirectangularly about its centroid to local metres; constant ``width`` [m].
+        Closed when the first and last points coincide (within 20 m), unless ``closed`` says."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise TrackError(f"{path}: file not found") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise TrackError(f"{path}: not valid JSON ({exc})") from None
+        coords, props = _geojson_line(data, path)
+        lon, lat = coords[:, 0], coords[:, 1]
+        if np.any(np.abs(lat) > 90) or np.any(np.abs(lon) > 180):
+            raise TrackError(f"{path}: coordinates must be lon/lat in degrees")
+        lat0, lon0 = np.radians(lat.mean()), np.radians(lon.mean())
+        x = EARTH_RADIUS * math.cos(lat0) * (np.radians(lon) - lon0)
+        y = EARTH_RADIUS * (np.radians(lat) - lat0)
+        if closed is None:
+            closed = bool(math.hypot(x[-1] - x[0], y[-1] - y[0]) < 20.0)
+        if not (isinstance(width, (int, float)) and width > 0):
+            raise TrackError(f"{path}: width = {width!r}: must be > 0 m")
+        half = np.full(len(x), width / 2.0)
+        return cls.from_points(x, y, half, half, None, ds=ds, smoothing=smoothing, closed=closed,
+                               start_speed=start_speed,
+                               name=name or props.get("Name") or path.stem, source=str(path))
+
+    @classmethod
+    def from_points(cls, x, y, w_left, w_right, z=None, ds: float = DEFAULT_DS,
+                    smoothing: float = DEFAULT_SMOOTHING, closed: bool = True,
+                    start_speed: float | None = None, name: str = "track",
+                    source: str = "") -> "Track":
+        """Fit a smoothing cubic spline (periodic when closed) through centre-line points and
+        resample it, with widths and elevation, to a uniform step close to ``ds``."""
+        from scipy.interpolate import splev, splprep, splrep
+
+        where = source or name
+        _check_ds(ds, where)
+        if not (isinstance(smoothing, (int, float)) and math.isfinite(smoothing)
+                and smoothing >= 0):
+            raise TrackError(f"{where}: smoothing = {smoothing!r}: must be >= 0 (m RMS)")
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        wl, wr = np.asarray(w_left, float), np.asarray(w_right, float)
+        z = np.zeros_like(x) if z is None else np.asarray(z, float)
+        # recentre: a huge coordinate offset (UTM) must not cost precision
+        x0, y0 = float(np.mean(x)), float(np.mean(y))
+        x, y = x - x0, y - y0
+        pts = np.column_stack([x, y, wl, wr, z])
+        step = np.hypot(np.diff(x), np.diff(y))
+        keep = np.concatenate([[True], step > 1e-6])  # drop repeated consecutive points
+        pts = pts[keep]
+        if closed and len(pts) > 1 and math.hypot(*(pts[-1, :2] - pts[0, :2])) < 1e-6:
+            pts = pts[:-1]
+        if len(pts) < 4:
+            raise TrackError(f"{where}: only {len(pts)} distinct points; need at least 4")
+        if np.any(pts[:, 2:4] <= 0):
+            row = int(np.nonzero(np.any(pts[:, 2:4] <= 0, axis=1))[0][0])
+            raise TrackError(f"{where}: track width <= 0 at point {row + 1}; widths must be > 0")
+        loop = np.vstack([pts, pts[:1]]) if closed else pts
+        seg = np.hypot(np.diff(loop[:, 0]), np.diff(loop[:, 1]))
+        u = np.concatenate([[0.0], np.cumsum(seg)])
+        m = len(loop)
+        try:
+            tck, _ = splprep([loop[:, 0], loop[:, 1]], u=u, s=m * smoothing**2, k=3,
+                             per=1 if closed else 0, quiet=2)
+        except Exception as exc:  # scipy raises ValueError / TypeError on degenerate input
+            raise TrackError(f"{where}: cannot fit a spline through the centre line ({exc})") \
+                from None
+        # arc length of the spline by dense Gauss-Legendre-free trapezoid on a fine grid
+        fine = np.linspace(u[0], u[-1], max(20 * m, int(u[-1] / 0.25)) + 1)
+        dx, dy = splev(fine, tck, der=1)
+        speed = np.hypot(dx, dy)
+        arc = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(fine))])
+        length = float(arc[-1])
+        n = max(int(round(length / ds)), 4 if closed else 1)
+        s = np.linspace(0.0, length, n + 1)
+        un = np.interp(s, arc, fine)
+        px, py = splev(un, tck)
+        d1x, d1y = splev(un, tck, der=1)
+        d2x, d2y = splev(un, tck, der=2)
+        sp = np.hypot(d1x, d1y)
+        kappa = (d1x * d2y - d1y * d2x) / sp**3
+        heading = np.unwrap(np.arctan2(d1y, d1x))
+        per = closed
+        wl_n = _interp(un, u, loop[:, 2], per)
+        wr_n = _interp(un, u, loop[:, 3], per)
+        zl = loop[:, 4]
+        if np.ptp(zl) > 0:
+            ztck = splrep(u, zl, k=3, s=m * 0.05**2, per=1 if closed else 0)
+            zn = splev(un, ztck)
+            grade = np.arctan(splev(un, ztck, der=1) / sp)
+        else:
+            zn = np.zeros_like(s)
+            grade = np.zeros_like(s)
+        if closed:  # exact periodicity of the node arrays
+            for arr in (kappa, wl_n, wr_n, zn, grade):
+                arr[-1] = arr[0]
+        return cls(name=name, s=s, x=px + x0, y=py + y0, heading=heading, kappa=kappa, z=zn,
+                   grade=grade, w_left=wl_n, w_right=wr_n, closed=closed,
+                   start_speed=_start_speed(start_speed, closed, where), smoothing=smoothing,
+                   source=source)
+
+    @classmethod
+    def from_toml(cls, path, ds: float = DEFAULT_DS, **kw) -> "Track":
+        """A segment-table file (see ``from_segments``) with top-level keys ``segment``
+        (array of tables), ``closed``, ``width``, ``name``, ``start_speed``, ``start_x``,
+        ``start_y``, ``start_heading``."""
+        path = Path(path)
+        data = _io.read_toml(path, TrackError)
+        allowed = {"name", "closed", "width", "start_x", "start_y", "start_heading",
+                   "start_speed", "segment"}
+        check_keys(data, allowed, str(path), TrackError)
+        if "segment" not in data:
+            raise TrackError(f"{path}: no [[segment]] tables")
+        opts = {k: data[k] for k in allowed - {"segment"} if k in data}
+        opts.update(kw)
+        opts.setdefault("name", path.stem)
+        try:
+            return cls.from_segments(data["segment"], ds=ds, source=str(path), **opts)
+        except TrackError as exc:
+            msg = str(exc)
+            raise TrackError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+
+    @classmethod
+    def from_segments(cls, segments, ds: float = DEFAULT_DS, closed: bool = True,
+                      width: float = 12.0, start_speed: float | None = None,
+                      start_x: float = 0.0, start_y: float = 0.0, start_heading: float = 0.0,
+                      name: str = "segments", source: str = "") -> "Track":
+        """Exact geometry from straights and constant-radius arcs.
+
+        Each segment: ``type`` = "straight" (``length``) or "arc" (``length``, ``radius``,
+        ``direction`` = "left" | "right"); optional ``dz`` (elevation change [m], spread
+        linearly) and ``width`` [m]. Node curvature is the cell average of the exact piecewise
+        constant curvature, so the heading is integrated exactly. A closed table must turn by
+        +-2 pi and return to its start height; the position gap at the end (``closure_gap``) is
+        reported and spread linearly over x, y (plotting only: kappa is exact).
+        """
+        where = source or name
+        _check_ds(ds, where)
+        if not isinstance(segments, list) or not segments:
+            raise TrackError(f"{where}: 'segment' must be a non-empty array of tables")
+        kap, lens, dzs, wid = [], [], [], []
+        for i, sg in enumerate(segments, 1):
+            at = f"segment {i}"
+            if not isinstance(sg, dict):
+                raise TrackError(f"{at}: must be a table")
+            typ = sg.get("type")
+            if typ == "straight":
+                check_keys(sg, {"type", "length", "dz", "width", "name"}, at, TrackError)
+                k = 0.0
+            elif typ == "arc":
+                check_keys(sg, {"type", "length", "radius", "direction", "dz", "width", "name"},
+                           at, TrackError)
+                r = _seg_number(sg, "radius", at)
+                if r <= 0:
+                    raise TrackError(f"{at}: radius = {r}: must be > 0 m")
+                d = sg.get("direction")
+                if d not in ("left", "right"):
+                    raise TrackError(f"{at}: direction = {d!r}: allowed: 'left', 'right'")
+                k = 1.0 / r if d == "left" else -1.0 / r
+            else:
+                raise TrackError(f"{at}: type = {typ!r}: allowed: 'straight', 'arc'")
+            length = _seg_number(sg, "length", at)
+            if length <= 0:
+                raise TrackError(f"{at}: length = {length}: must be > 0 m")
+            kap.append(k)
+            lens.append(length)
+            dzs.append(_seg_number(sg, "dz", at, 0.0))
+            wid.append(_seg_number(sg, "width", at, width))
+            if wid[-1] <= 0:
+                raise TrackError(f"{at}: width = {wid[-1]}: must be > 0 m")
+        kap, lens, dzs, wid = map(np.asarray, (kap, lens, dzs, wid))
+        edges = np.concatenate([[0.0], np.cumsum(lens)])
+        total = float(edges[-1])
+        psi_edges = start_heading + np.concatenate([[0.0], np.cumsum(kap * lens)])
+        z_edges = np.concatenate([[0.0], np.cumsum(dzs)])
+        turn = psi_edges[-1] - psi_edges[0]
+        if closed:
+            if abs(abs(turn) - 2 * math.pi) > 1e-3:
+                raise TrackError(f"{where}: a closed track must turn by +-360 deg in total; "
+                                 f"these segments turn by {math.degrees(turn):.2f} deg")
+            if abs(z_edges[-1]) > 1e-6:
+                raise TrackError(f"{where}: a closed track must return to its start height; "
+                                 f"the dz values sum to {z_edges[-1]:.3f} m")
+        n = max(int(round(total / ds)), 4 if closed else 1)
+        s = np.linspace(0.0, total, n + 1)
+        h = total / n
+
+        def psi_at(q):
+            if closed:
+                wraps = np.floor(q / total)
+                qq = q - wraps * total
+                return np.interp(qq, edges, psi_edges) + wraps * turn
+            return np.interp(q, edges, psi_edges, left=np.nan, right=np.nan)
+
+        def z_at(q):
+            if closed:
+                return np.interp(np.mod(q, total), edges, z_edges)
+            return np.interp(q, edges, z_edges)
+
+        if closed:
+            kappa = (psi_at(s + h / 2) - psi_at(s - h / 2)) / h
+            grade = np.arctan((z_at(s + h / 2) - z_at(s - h / 2)) / h)
+        else:
+            lo, hi = np.maximum(s - h / 2, 0.0), np.minimum(s + h / 2, total)
+            kappa = (psi_at(hi) - psi_at(lo)) / (hi - lo)
+            grade = np.arctan((z_at(hi) - z_at(lo)) / (hi - lo))
+        heading = psi_at(s) if closed else np.interp(s, edges, psi_edges)
+        # exact positions: integrate each segment in closed form
+        seg = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(lens) - 1)
+        xe, ye = [start_x], [start_y]
+        for j in range(len(lens)):
+            xj, yj = _advance(xe[-1], ye[-1], psi_edges[j], kap[j], lens[j])
+            xe.append(xj)
+            ye.append(yj)
+        xe, ye = np.asarray(xe), np.asarray(ye)
+        x, y = _advance(xe[seg], ye[seg], psi_edges[seg], kap[seg], s - edges[seg])
+        gap = float(math.hypot(xe[-1] - xe[0], ye[-1] - ye[0])) if closed else 0.0
+        if closed:
+            x = x - (xe[-1] - xe[0]) * s / total
+            y = y - (ye[-1] - ye[0]) * s / total
+            x[-1], y[-1] = x[0], y[0]
+        z = z_at(s)
+        w = wid[seg] / 2.0
+        return cls(name=name, s=s, x=x, y=y, heading=heading, kappa=kappa, z=z, grade=grade,
+                   w_left=w.copy(), w_right=w.copy(), closed=closed,
+                   start_speed=_start_speed(start_speed, closed, where), smoothing="exact",
+                   source=source, closure_gap=gap)
+
+    @classmethod
+    def circle(cls, radius: float, ds: float = 1.0, width: float = 10.0,
+               direction: str = "left") -> "Track":
+        """A closed constant-radius circle (skidpad)."""
+        return cls.from_segments([{"type": "arc", "length": 2 * math.pi * radius,
+                                   "radius": radius, "direction": direction}],
+                                 ds=ds, width=width, name=f"circle R={radius:g} m")
+
+    @classmethod
+    def straight(cls, length: float, ds: float = 1.0, start_speed: float = 0.0,
+                 width: float = 10.0, grade: float = 0.0) -> "Track":
+        """An open straight sprint of ``length`` [m] from ``start_speed`` [m/s], constant
+        ``grade`` [rad]."""
+        return cls.from_segments([{"type": "straight", "length": length,
+                                   "dz": length * math.tan(grade)}], ds=ds, closed=False,
+                                 width=width, start_speed=start_speed, name=f"straight {length:g} m")
+
+
+# ---------------------------------------------------------------------- helpers
+def _advance(x, y, psi, k, L):
+    """Position after running a length L along a constant-curvature path from (x, y, psi)."""
+    x, y, psi, k, L = map(np.asarray, (x, y, psi, k, L))
+    small = np.abs(k * L) < 1e-9
+    ks = np.where(small, 1.0, k)
+    xa = x + (np.sin(psi + k * L) - np.sin(psi)) / ks
+    ya = y - (np.cos(psi + k * L) - np.cos(psi)) / ks
+    xs = x + L * np.cos(psi)
+    ys = y + L * np.sin(psi)
+    return np.where(small, xs, xa), np.where(small, ys, ya)
+
+
+def _interp(un, u, vals, periodic):
+    if periodic:
+        return np.interp(un, u, vals, period=u[-1])
+    return np.interp(un, u, vals)
+
+
+def _check_ds(ds, where):
+    if not (isinstance(ds, (int, float)) and math.isfinite(ds) and 0.05 <= ds <= 50):
+        raise TrackError(f"{where}: ds = {ds!r}: must be a step in [0.05, 50] m")
+
+
+def _start_speed(v0, closed, where):
+    if closed:
+        return None
+    v0 = 0.0 if v0 is None else v0
+    if not (isinstance(v0, (int, float)) and math.isfinite(v0) and v0 >= 0):
+        raise TrackError(f"{where}: start_speed = {v0!r}: must be >= 0 m/s")
+    return float(v0)
+
+
+def _seg_number(sg, key, at, default=None):
+    if key not in sg:
+        if default is None:
+            raise TrackError(f"{at}: missing key '{key}'")
+        return float(default)
+    val = sg[key]
+    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+        raise TrackError(f"{at}: {key} = {val!r}: must be a finite number")
+    return float(val)
+
+
+CSV_COLUMNS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
+
+
+def _read_csv(path: Path) -> dict:
+    """Columns of a racetrack-database CSV by name; errors name the file and row."""
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise TrackError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TrackError(f"{path}: cannot read ({exc})") from None
+    header = None
+    rows = []
+    for lineno, line in enumerate(lines, 1):
+        text = line.strip()
+        if not text:
+            continue
+        if text.startswith("#"):
+            if header is None and not rows:
+                header = [c.strip() for c in text.lstrip("#").split(",")]
+            continue
+        parts = [p.strip() for p in text.split(",")]
+        if header is None and not rows and not _is_float(parts[0]):
+            header = parts  # a header without '#'
+            continue
+        rows.append((lineno, parts))
+    if header is None:
+        header = list(CSV_COLUMNS) + (["z_m"] if rows and len(rows[0][1]) == 5 else [])
+    missing = [c for c in CSV_COLUMNS if c not in header]
+    if missing:
+        raise TrackError(f"{path}: missing column(s) {', '.join(missing)}; expected header "
+                         f"'# x_m,y_m,w_tr_right_m,w_tr_left_m' (optional z_m)")
+    unknown = [c for c in header if c not in CSV_COLUMNS + ("z_m",)]
+    if unknown:
+        raise TrackError(f"{path}: unknown column(s) {', '.join(unknown)}; allowed: "
+                         f"{', '.join(CSV_COLUMNS + ('z_m',))}")
+    data = np.empty((len(rows), len(header)))
+    for r, (lineno, parts) in enumerate(rows):
+        if len(parts) != len(header):
+            raise TrackError(f"{path}: line {lineno}: {len(parts)} values, expected "
+                             f"{len(header)} ({','.join(header)})")
+        for c, p in enumerate(parts):
+            try:
+                val = float(p)
+            except ValueError:
+                raise TrackError(f"{path}: line {lineno}, column {header[c]}: '{p}' is not a "
+                                 f"number") from None
+            if not math.isfinite(val):
+                raise TrackError(f"{path}: line {lineno}, column {header[c]}: {p} is not "
+                                 f"finite")
+            data[r, c] = val
+    if len(rows) < 4:
+        raise TrackError(f"{path}: {len(rows)} data rows; a track needs at least 4 points")
+    return {name: data[:, c] for c, name in enumerate(header)}
+
+
+def _is_float(text):
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+def _geojson_line(data, path):
+    def lines(obj):
+        t = obj.get("type") if isinstance(obj, dict) else None
+        if t == "FeatureCollection":
+            for f in obj.get("features", []):
+                yield from lines(f)
+        elif t == "Feature":
+            for c, _ in lines(obj.get("geometry") or {}):
+                yield c, obj.get("properties") or {}
+        elif t == "LineString":
+            yield obj.get("coordinates"), {}
+        elif t == "MultiLineString":
+            for c in obj.get("coordinates", []):
+                yield c, {}
+        elif t == "Polygon":
+            yield (obj.get("coordinates") or [None])[0], {}
+
+    for coords, props in lines(data):
+        try:
+            arr = np.asarray(coords, dtype=float)
+        except (TypeError, ValueError):
+            raise TrackError(f"{path}: LineString coordinates are not numbers") from None
+        if arr.ndim != 2 or arr.shape[1] < 2:
+            raise TrackError(f"{path}: LineString coordinates must be [lon, lat] pairs")
+        if not np.all(np.isfinite(arr)):
+            raise TrackError(f"{path}: LineString has non-finite coordinates")
+        return arr[:, :2], props
+    raise TrackError(f"{path}: no LineString found (need a Feature/FeatureCollection with a "
+                     f"LineString geometry)")

@@ -1,0 +1,295 @@
+"""The point-mass vehicle and the limits the solvers ask it for.
+
+The solvers (``olap.qss``, ``olap.ocp``) never use the point-mass formulas directly; they ask a
+vehicle for:
+
+* ``tyre_limits(v)`` -> (Fx_max, Fy_max): pure longitudinal and pure lateral tyre force at speed
+  v [N] (eq. 3, 4 with the load Fz = m g + F_L of eq. 8a, 10b);
+* ``friction_usage(v, fx, fy)``: the friction ellipse (Fx/Fx_max)^2 + (Fy/Fy_max)^2, <= 1 inside
+  (eq. 13);
+* ``drive_force(v)`` and ``drive_constraints(v, f)``: the powertrain envelope (eq. 5, 8b);
+* ``resistance(v, grade)`` = kd v^2 + c(grade): drag, rolling resistance frr Fz, grade (eq. 1, 6,
+  8c);
+* ``apex_speed(kappa)``: the pure-lateral speed limit (eq. 9-10, solved in closed form).
+
+Every formula uses arithmetic operators only, so it evaluates on floats, numpy arrays and CasADi
+expressions; ``with_params`` swaps numbers for CasADi symbols so the OCP can re-solve (and
+differentiate) without rebuilding. A two-track model implements the same methods.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import _io
+from ._num import is_number, sqrt
+from .errors import VehicleError, check_keys
+from .powertrain import ICE, POWERTRAINS, Electric, PowerLimited
+from .tyre import Tyre
+
+G = 9.81  # m/s^2, as in the seed paper (fz0 = 1000 kg * 9.81 / 4 = 2452.5 N)
+
+
+@dataclass(frozen=True)
+class Aero:
+    """Constant aerodynamic coefficients (eq. 6): F_D = 1/2 rho cda v^2, F_L = 1/2 rho cla v^2.
+
+    cda: drag area SCx [m^2]; cla: downforce area SCz [m^2], positive = downforce; rho [kg/m^3].
+    """
+
+    cda: float = 0.8
+    cla: float = 2.4
+    rho: float = 1.2
+
+    def __post_init__(self):
+        for key, rule, ok in (("cda", ">= 0", lambda x: x >= 0), ("cla", "finite", lambda x: True),
+                              ("rho", "> 0", lambda x: x > 0)):
+            val = getattr(self, key)
+            if is_number(val) and not (math.isfinite(val) and ok(val)):
+                raise VehicleError(f"vehicle.aero.{key} = {val!r}: must be {rule}")
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """Point-mass race car (seed paper section 2.1). SI units throughout.
+
+    mass: total mass incl. driver [kg]; rotating_mass: fictive mass m_f of the rotating parts
+    (eq. 1), added to the longitudinal inertia only [kg]; width: overall width [m], its half is
+    the margin to the track edges on a free racing line.
+    """
+
+    name: str = "car"
+    mass: float = 1000.0
+    rotating_mass: float = 0.0
+    width: float = 2.0
+    aero: Aero = field(default_factory=Aero)
+    tyre: Tyre = field(default_factory=Tyre)
+    powertrain: object = field(default_factory=PowerLimited)
+    model = "point_mass"
+
+    def __post_init__(self):
+        for key, rule, ok in (("mass", "> 0", lambda x: x > 0),
+                              ("rotating_mass", ">= 0", lambda x: x >= 0),
+                              ("width", ">= 0", lambda x: x >= 0)):
+            val = getattr(self, key)
+            if is_number(val) and not (math.isfinite(val) and ok(val)):
+                raise VehicleError(f"vehicle.{key} = {val!r}: must be a finite number {rule}")
+        if is_number(self.mass):
+            fy0 = self.tyre_limits(0.0)[1]
+            fx0 = self.tyre_limits(0.0)[0]
+            if is_number(fy0) and (fy0 <= 0 or fx0 <= 0):
+                raise VehicleError(
+                    "vehicle.tyre: the friction coefficients are <= 0 at the static load "
+                    f"(mu_x = {fx0 / (self.mass * G):.3g}, mu_y = {fy0 / (self.mass * G):.3g}); "
+                    "check pdx1/pdx2/pdy1/pdy2 and fz0")
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_toml(cls, path) -> "Vehicle":
+        """Read a vehicle file with a ``[vehicle]`` table (see the README for the schema)."""
+        data = _io.read_toml(path, VehicleError)
+        if "vehicle" not in data:
+            raise VehicleError(f"{path}: no [vehicle] table")
+        try:
+            return cls.from_dict(data["vehicle"])
+        except VehicleError as exc:
+            raise VehicleError(f"{path}: {exc}") from None
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Vehicle":
+        """Build a vehicle from the ``[vehicle]`` table of a TOML file (nested dicts)."""
+        if not isinstance(d, dict):
+            raise VehicleError("[vehicle] must be a table")
+        top = {"name", "mass", "rotating_mass", "width", "model", "aero", "tyre", "powertrain"}
+        check_keys(d, top, "[vehicle]", VehicleError)
+        if d.get("model", "point_mass") != "point_mass":
+            raise VehicleError(f"vehicle.model = {d['model']!r}: allowed: 'point_mass'")
+        for key in ("mass",):
+            if key not in d:
+                raise VehicleError(f"[vehicle]: missing key '{key}' (total mass in kg)")
+        scalars = {k: _number(d[k], f"vehicle.{k}") for k in ("mass", "rotating_mass", "width")
+                   if k in d}
+        aero = _sub(d, "aero", Aero)
+        tyre = _sub(d, "tyre", Tyre)
+        pt = dict(d.get("powertrain", {}))
+        if not isinstance(pt, dict):
+            raise VehicleError("vehicle.powertrain must be a table")
+        kind = pt.pop("type", "power")
+        if kind not in POWERTRAINS:
+            raise VehicleError(f"vehicle.powertrain.type = {kind!r}: allowed: "
+                               f"{', '.join(repr(k) for k in POWERTRAINS)}")
+        pt_cls = POWERTRAINS[kind]
+        allowed = [f.name for f in fields(pt_cls)]
+        check_keys(pt, allowed + ["type"], f"[vehicle.powertrain] (type = '{kind}')", VehicleError)
+        vals = {}
+        for k, val in pt.items():
+            if k in ("rpm", "torque", "gear_ratios"):
+                if not isinstance(val, list):
+                    raise VehicleError(f"vehicle.powertrain.{k}: must be an array of numbers")
+                vals[k] = tuple(_number(x, f"vehicle.powertrain.{k}[{i}]")
+                                for i, x in enumerate(val))
+            else:
+                vals[k] = _number(val, f"vehicle.powertrain.{k}")
+        if kind == "ice":
+            for k in ("rpm", "torque", "gear_ratios"):
+                if k not in vals:
+                    raise VehicleError(f"[vehicle.powertrain] (type = 'ice'): missing key '{k}'")
+        name = d.get("name", "car")
+        if not isinstance(name, str):
+            raise VehicleError("vehicle.name: must be a string")
+        return cls(name=name, aero=aero, tyre=tyre, powertrain=pt_cls(**vals), **scalars)
+
+    # ------------------------------------------------------------------ parameters
+    def get(self, name: str):
+        """Value of a dotted parameter, e.g. ``'mass'``, ``'aero.cda'``, ``'tyre.pdy1'``."""
+        obj = self
+        for part in name.split("."):
+            if not hasattr(obj, part) or part.startswith("_"):
+                raise VehicleError(f"unknown vehicle parameter '{name}'")
+            obj = getattr(obj, part)
+        return obj
+
+    def with_params(self, values: dict) -> "Vehicle":
+        """A copy with dotted parameters replaced (numbers, or CasADi symbols for the OCP)."""
+        groups: dict = {}
+        top = {}
+        for name, val in values.items():
+            name = name.removeprefix("vehicle.")
+            self.get(name)  # validates the name
+            head, _, rest = name.partition(".")
+            if rest:
+                groups.setdefault(head, {})[rest] = val
+            else:
+                top[name] = val
+        for head, sub in groups.items():
+            top[head] = replace(getattr(self, head), **sub)
+        return replace(self, **top)
+
+    # ------------------------------------------------------------------ limits
+    @property
+    def mass_long(self):
+        """Longitudinal inertia m + m_f [kg] (eq. 1)."""
+        return self.mass + self.rotating_mass
+
+    def downforce(self, v):
+        """F_L = 1/2 rho cla v^2 [N] (eq. 6b)."""
+        return 0.5 * self.aero.rho * self.aero.cla * v * v
+
+    def normal_load(self, v):
+        """Fz = m g + F_L [N] (eq. 8a, 10b)."""
+        return self.mass * G + self.downforce(v)
+
+    def tyre_limits(self, v):
+        """(Fx_max, Fy_max) = (mu_x Fz, mu_y Fz) [N] at speed v [m/s] (eq. 3, 4)."""
+        fz = self.normal_load(v)
+        return self.tyre.mu_x(fz) * fz, self.tyre.mu_y(fz) * fz
+
+    def friction_usage(self, v, fx, fy):
+        """(fx/Fx_max)^2 + (fy/Fy_max)^2: the friction ellipse of eq. 13, <= 1 is feasible."""
+        fxm, fym = self.tyre_limits(v)
+        return (fx / fxm) ** 2 + (fy / fym) ** 2
+
+    def longitudinal_limit(self, v, fy):
+        """Tyre force left for driving or braking with a lateral force fy [N] (eq. 13), numpy."""
+        fxm, fym = self.tyre_limits(v)
+        r = np.minimum(np.abs(fy) / fym, 1.0)
+        return fxm * np.sqrt(1.0 - r * r)
+
+    def resistance_coeffs(self, grade=0.0):
+        """(kd, c) with resistance = kd v^2 + c: kd = 1/2 rho (cda + frr cla) (drag plus the
+        rolling resistance of the downforce), c = m g (frr cos(zeta) + sin(zeta)) (eq. 1, 8c)."""
+        kd = 0.5 * self.aero.rho * (self.aero.cda + self.tyre.frr * self.aero.cla)
+        if is_number(grade) or isinstance(grade, np.ndarray):
+            cos, sin = np.cos(grade), np.sin(grade)
+        else:
+            import casadi
+
+            cos, sin = casadi.cos(grade), casadi.sin(grade)
+        return kd, self.mass * G * (self.tyre.frr * cos + sin)
+
+    def resistance(self, v, grade=0.0):
+        """Drag + rolling resistance + grade force [N] opposing motion at speed v (eq. 1)."""
+        kd, c = self.resistance_coeffs(grade)
+        return kd * v * v + c
+
+    def drive_force(self, v):
+        """Powertrain envelope at the wheels [N] (eq. 5, 8b), numpy."""
+        return self.powertrain.drive_force(v)
+
+    def drive_constraints(self, v, f):
+        """Expressions <= 0 when the wheel force f [N] is within the powertrain envelope."""
+        return self.powertrain.drive_constraints(v, f)
+
+    @property
+    def top_speed(self) -> float:
+        """Flat-road top speed [m/s]: drive force = resistance, or the rev limit."""
+        vmax = min(self.powertrain.max_speed, 200.0)
+        grid = np.linspace(1.0, vmax, 4000)
+        excess = self.drive_force(grid) - self.resistance(grid)
+        neg = np.nonzero(excess <= 0)[0]
+        if len(neg) == 0:
+            return float(vmax)
+        k = neg[0]
+        if k == 0:
+            raise VehicleError("vehicle.powertrain: the drive force cannot overcome the rolling "
+                               "resistance even at 1 m/s; check max_power / torque")
+        # linear interpolation of the crossing
+        a, b = excess[k - 1], excess[k]
+        return float(grid[k - 1] + (grid[k] - grid[k - 1]) * a / (a - b))
+
+    @property
+    def speed_cap(self) -> float:
+        """Upper bound on any speed [m/s]: 1.25 x the flat top speed (for downhill runs), and the
+        apex speed where downforce grows grip faster than the cornering demand."""
+        return 1.25 * self.top_speed
+
+    def apex_speed(self, kappa):
+        """Pure-lateral speed limit at curvature kappa [1/m] (eq. 9-10), in closed form.
+
+        m v^2 |kappa| = Fy_max(Fz), Fz = m g + k v^2, Fy_max = c0 Fz + c1 Fz^2, a quadratic in
+        u = v^2: c1 k^2 u^2 + (2 c1 k W + c0 k - m|kappa|) u + (c0 W + c1 W^2) = 0, W = m g.
+        The smallest positive root; where there is none (downforce outgrows the demand) or it
+        exceeds ``speed_cap``, the cap.
+        """
+        kappa = np.abs(np.asarray(kappa, dtype=float))
+        c0, c1 = self.tyre.lateral_coeffs()
+        k = 0.5 * self.aero.rho * self.aero.cla
+        W = self.mass * G
+        A = c1 * k * k
+        B = 2.0 * c1 * k * W + c0 * k - self.mass * kappa
+        C = c0 * W + c1 * W * W
+        cap = self.speed_cap
+        disc = B * B - 4.0 * A * C
+        with np.errstate(divide="ignore", invalid="ignore"):
+            den = -B + np.sqrt(np.maximum(disc, 0.0))
+            u = np.where((disc >= 0) & (den > 0), 2.0 * C / den, np.inf)
+        return np.minimum(np.sqrt(u), cap)
+
+    def ay_max(self, v):
+        """Pure lateral acceleration limit at speed v [m/s^2]."""
+        return self.tyre_limits(v)[1] / self.mass
+
+
+def _number(val, where):
+    if isinstance(val, bool) or not isinstance(val, (int, float)):
+        raise VehicleError(f"{where} = {val!r}: must be a number")
+    val = float(val)
+    if not math.isfinite(val):
+        raise VehicleError(f"{where} = {val!r}: must be finite")
+    return val
+
+
+def _sub(d, key, cls):
+    sub = d.get(key, {})
+    if not isinstance(sub, dict):
+        raise VehicleError(f"vehicle.{key} must be a table")
+    check_keys(sub, [f.name for f in fields(cls)], f"[vehicle.{key}]", VehicleError)
+    return cls(**{k: _number(v, f"vehicle.{key}.{k}") for k, v in sub.items()})
+
+
+def load_vehicle(path) -> Vehicle:
+    """Vehicle from a TOML file path (convenience alias of ``Vehicle.from_toml``)."""
+    return Vehicle.from_toml(Path(path))
