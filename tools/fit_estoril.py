@@ -39,6 +39,8 @@ DEFAULT_WIDTH = 12.0         # m
 MIN_RADIUS = 15.0            # m, lower bound on every arc radius
 W_CLOSURE = 20.0             # weight of the closure-gap residual
 W_REVERSE = 0.5              # weight of fitted-curve -> outline distances
+MAIN_STRAIGHT = 986.0        # m, quoted main-straight length (soft target)
+W_MAIN = 0.5                 # weight of (main straight - MAIN_STRAIGHT)
 W_START = 5.0                # weight of start point -> first outline vertex
 W_BOUND = 50.0               # weight of soft bounds on the derived segments
 SAMPLE_STEP = 4.0            # m, nominal sampling of the fitted geometry
@@ -54,41 +56,40 @@ DENSIFY_STEP = 20.0          # m
 #   straight: (name, "S", L0, Lmin, Lmax, z_end, width)
 #   arc:      (name, "L"/"R", theta0_deg, thmin_deg, thmax_deg, R0, Rmin, Rmax, z_end, width)
 # z_end is the authored elevation (m, relative to the start line) at the end
-# of the segment; dz = z_end - z_start.  L0 = None for the derived straight,
+# of the segment (None: linear in distance between the neighbouring anchors);
+# dz = z_end - z_start.  L0 = None for the derived straight,
 # theta0 = None for the derived arc.
 # --------------------------------------------------------------------------
 S, L, R = "S", "L", "R"
 TEMPLATE = [
     ("Main straight, start line -> braking for Curva 1 (downhill)", S, 400.0, 300.0, 480.0, -6.0, 14.0),
-    ("T1 Curva 1 (right, downhill)", R, 118.0, 90.0, 150.0, 32.0, 20.0, 60.0, -9.0, None),
-    ("short straight", S, 30.0, 0.0, 120.0, -11.0, None),
-    ("left kink after Curva 1 (not numbered)", L, 18.0, 5.0, 35.0, 150.0, 60.0, 400.0, -13.0, None),
-    ("short straight", S, 30.0, 0.0, 100.0, -14.0, None),
+    ("T1 Curva 1 (right, downhill)", R, 118.0, 90.0, 150.0, 32.0, 20.0, 60.0, -8.0, None),
+    ("short straight", S, 30.0, 0.0, 120.0, None, None),
+    ("left kink after Curva 1 (not numbered; R > 300 m)", L, 18.0, 5.0, 35.0, 400.0, 320.0, 1500.0, None, None),
+    ("short straight", S, 30.0, 0.0, 100.0, None, None),
     ("T2 Curva 2 (right, downhill)", R, 68.0, 45.0, 90.0, 40.0, 20.0, 90.0, -18.0, None),
-    ("straight towards Curva 3 (uphill)", S, 170.0, 100.0, 240.0, -15.0, None),
-    ("T3 Curva 3 (right hairpin, uphill)", R, 174.0, 150.0, 200.0, 30.0, 18.0, 50.0, -13.0, None),
+    ("straight towards Curva 3 (uphill)", S, 170.0, 100.0, 240.0, None, None),
+    ("T3 Curva 3 (right hairpin, uphill)", R, 174.0, 150.0, 200.0, 30.0, 18.0, 50.0, -12.0, None),
     ("straight down to Curva VIP", S, 100.0, 50.0, 160.0, -15.0, None),
-    ("T4 Curva VIP (blind left hairpin)", L, 182.0, 160.0, 200.0, 38.0, 20.0, 60.0, -18.0, None),
+    ("T4 Curva VIP (blind left hairpin)", L, 182.0, 160.0, 200.0, 38.0, 20.0, 60.0, -17.0, None),
     ("back straight, part 1 (gentle climb)", S, 225.0, 150.0, 300.0, -14.0, None),
-    ("T5 (fast right)", R, 27.0, 10.0, 45.0, 60.0, 25.0, 300.0, -13.0, None),
+    ("T5 (fast right)", R, 27.0, 10.0, 45.0, 60.0, 25.0, 300.0, None, None),
     ("back straight, part 2 (climbing)", S, 450.0, 380.0, 520.0, -4.0, None),
-    ("T6 Parabolica Interior (left hairpin, heavy braking), tight entry", L, 60.0, 20.0, 120.0, 35.0, 20.0, 80.0, -3.5, None),
-    ("T6 Parabolica Interior, wider exit", L, 120.0, 60.0, 160.0, 60.0, 25.0, 120.0, -3.0, None),
+    ("T6 Parabolica Interior (left hairpin, heavy braking), tight entry", L, 60.0, 20.0, 120.0, 35.0, 20.0, 80.0, None, None),
+    ("T6 Parabolica Interior, wider exit", L, 120.0, 60.0, 160.0, 60.0, 25.0, 120.0, -2.0, None),
     ("straight back to the south-west", S, 330.0, 260.0, 400.0, -1.0, None),
-    ("T7 Gancho (right)", R, 67.0, 30.0, 110.0, 40.0, 20.0, 90.0, 0.0, None),
-    ("short straight", S, 5.0, 0.0, 40.0, 1.0, None),
-    ("T8 Orelha (right)", R, 67.0, 30.0, 110.0, 40.0, 20.0, 90.0, 3.0, None),
-    ("climb towards the chicane", S, 110.0, 40.0, 200.0, 8.0, None),
-    ("T9 Esses / chicane, left (tight, uphill)", L, 40.0, 35.0, 70.0, 18.0, 15.0, 30.0, 9.0, None),
-    ("chicane, short link", S, 5.0, 0.0, 15.0, 9.5, None),
-    ("T10 Esses / chicane, right (tight, uphill)", R, 40.0, 35.0, 70.0, 18.0, 15.0, 30.0, 10.5, None),
-    ("climb out of the chicane", S, 60.0, 0.0, 160.0, 13.0, None),
-    ("T11 long right, first part", R, 80.0, 50.0, 110.0, 60.0, 25.0, 150.0, 16.0, None),
-    ("short straight", S, 40.0, 0.0, 120.0, 17.0, None),
-    ("T11 long right, second part", R, 32.0, 10.0, 60.0, 120.0, 40.0, 400.0, 18.0, None),
-    ("short straight", S, 10.0, 0.0, 60.0, 18.0, None),
+    ("T7 Gancho (right hook)", R, 134.0, 110.0, 160.0, 40.0, 20.0, 90.0, None, None),
+    ("uphill straight to Orelha", S, 200.0, 150.0, 260.0, None, None),
+    ("T8 Orelha (right)", R, 78.0, 50.0, 110.0, 60.0, 25.0, 150.0, 8.0, None),
+    ("short straight, climbing", S, 30.0, 5.0, 80.0, None, None),
+    ("T9 Esses / chicane, left (tight, uphill)", L, 55.0, 52.0, 80.0, 19.0, 18.0, 30.0, None, None),
+    ("chicane, short link", S, 5.0, 2.0, 15.0, None, None),
+    ("T10 Esses / chicane, right (tight, uphill)", R, 55.0, 52.0, 80.0, 19.0, 18.0, 30.0, None, None),
+    ("short straight, climbing", S, 30.0, 5.0, 80.0, 13.0, None),
+    ("T11 long right", R, 35.0, 10.0, 60.0, 120.0, 40.0, 400.0, 17.0, None),
+    ("short straight", S, 20.0, 0.0, 60.0, None, None),
     ("T12 fast left (crest)", L, 87.0, 60.0, 110.0, 50.0, 25.0, 200.0, 20.0, None),
-    ("straight into the Parabolica", S, 40.0, 0.0, 100.0, 21.0, None),
+    ("straight into the Parabolica", S, 40.0, 0.0, 100.0, None, None),
     ("T13 Parabolica Ayrton Senna, entry", R, 90.0, 50.0, 140.0, 100.0, 50.0, 200.0, 22.0, 13.0),
     ("T13 Parabolica Ayrton Senna, exit (opens onto the straight)", R, None, 50.0, 140.0, 110.0, 50.0, 250.0, 14.0, 13.0),
     ("Main straight, Parabolica exit -> start line (downhill)", S, None, 450.0, 700.0, 0.0, 14.0),
@@ -238,6 +239,18 @@ class Model:
         return segs, np.array(viol), vals
 
 
+def elevation_nodes(lengths, z_end):
+    """z at the start and at every segment end; None entries interpolated in s."""
+    s_nodes = np.concatenate([[0.0], np.cumsum(lengths)])
+    known = [(0, 0.0)] + [(i + 1, z) for i, z in enumerate(z_end) if z is not None]
+    if known[-1][0] != len(lengths):
+        raise ValueError("the last segment needs an explicit z_end")
+    z = np.interp(s_nodes, [s_nodes[i] for i, _ in known], [v for _, v in known])
+    for i, v in known:          # keep anchors exact
+        z[i] = v
+    return list(z)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--geojson", default=GEOJSON)
@@ -268,7 +281,8 @@ def main(argv=None):
         r_rev = W_REVERSE * point_to_polyline(pts[::3], closed)
         r_cl = W_CLOSURE * np.array([xe - p[-3], ye - p[-2]])
         r_st = W_START * (p[-3:-1] - outline[0])
-        return np.concatenate([r_fwd, r_rev, r_cl, r_st, W_BOUND * viol])
+        r_ms = W_MAIN * np.array([segs[0][1] + segs[-1][1] - MAIN_STRAIGHT])
+        return np.concatenate([r_fwd, r_rev, r_cl, r_st, r_ms, W_BOUND * viol])
 
     p = p0
     for _ in range(3):   # re-sample between rounds so sampling follows the lengths
@@ -291,13 +305,13 @@ def main(argv=None):
     heading = sum(l * c for _, l, c in segs)
 
     # elevation
-    z_end = [row[-2] for row in TEMPLATE]
-    z_nodes = [0.0] + z_end
+    z_nodes = elevation_nodes([l for _, l, _ in segs], [row[-2] for row in TEMPLATE])
     dzs = np.diff(z_nodes)
     dz_sum = float(np.sum(dzs))
     widths = [row[-1] for row in TEMPLATE]
 
     n_arcs = sum(1 for k, _, _ in segs if k == "arc")
+    n_written = sum(1 for k, l, _ in segs if k == "arc" or l >= 0.01)
     print(f"outline: {len(outline)} vertices, perimeter {perim:.1f} m; "
           f"{len(targets)} fit targets")
     print(f"RMS deviation (outline vertices -> fit): {np.sqrt(np.mean(d_vert**2)):.2f} m, "
@@ -311,7 +325,7 @@ def main(argv=None):
           f"max {d_rev.max():.2f} m")
     print(f"total length {total_len:.3f} m, closure gap {gap:.3f} m, "
           f"heading total {heading:.9f} rad ({math.degrees(heading):.6f} deg)")
-    print(f"segments {len(segs)} ({n_arcs} arcs), sum dz {dz_sum:.2e} m, "
+    print(f"segments {n_written} written ({n_arcs} arcs), sum dz {dz_sum:.2e} m, "
           f"elevation range {max(z_nodes) - min(z_nodes):.1f} m")
     main_straight = segs[0][1] + segs[-1][1]
     print(f"main straight (last + first segment) {main_straight:.1f} m")
@@ -359,36 +373,44 @@ def write_toml(path, segs, dzs, widths, x0, y0, psi0, lon0, lat0,
         f"# GeoJSON outline pt-1972.geojson ({len(d_vert)} vertices, perimeter {perim:.0f} m), projected",
         f"# equirectangularly about its centroid (lon {lon0:.6f}, lat {lat0:.6f}, R = {EARTH_R} m);",
         "# x east, y north, metres.  The start line is the outline's first vertex (on the main straight),",
-        "# so the ~986 m main straight is split into the first and the last segment.",
+        f"# so the main straight ({segs[0][1] + segs[-1][1]:.0f} m here; ~986 m quoted) is split into the",
+        "# first and the last segment.",
         f"# Fit: RMS {np.sqrt(np.mean(d_vert**2)):.2f} m / max {d_vert.max():.2f} m (outline vertices), "
         f"RMS {np.sqrt(np.mean(d_dens**2)):.2f} m / max {d_dens.max():.2f} m (densified);",
         f"# total length {total_len:.1f} m, heading change {heading:.6f} rad (-2 pi), closure gap {gap:.2f} m.",
-        "# The outline is too coarse to show the tight uphill chicane (T9/T10); it is authored here.",
+        "# Corners: 13 (4 left, 9 right) + an unnumbered left kink (R > 300 m) after Curva 1; the names",
+        "# and the numbering of the back part (T7-T12) are approximate.  The outline is too coarse to",
+        "# show the tight uphill chicane (T9/T10): its shape and position are authored, not fitted.",
         "# Elevation: AUTHORED / PLAUSIBLE, NOT SURVEYED.  ~40 m total range as commonly quoted:",
         "# the main straight runs downhill to Curva 1, Curvas 1-2 descend, Curva 3 climbs, the back",
-        "# part (Gancho/Orelha, the Esses chicane, T11-T12) climbs to the top at the Parabolica",
+        "# part (Gancho, Orelha, the Esses chicane, T11-T12) climbs to the top at the Parabolica",
         "# Ayrton Senna, which then drops onto the main straight.",
         f"# Elevation range: {max(z_nodes) - min(z_nodes):.1f} m (z from {min(z_nodes):.1f} to "
         f"{max(z_nodes):.1f} m relative to the start line).",
         "# Widths: 14 m main straight, 13 m Parabolica, 12 m elsewhere (approximate).",
         "",
     ]
-    carry = 0.0
+    rows, carry = [], 0.0
     for row, (kind, length, kappa), dz, w in zip(TEMPLATE, segs, dzs, widths):
         dz = dz + carry
         carry = 0.0
         if kind == "straight" and length < 0.01:
             carry = dz   # degenerate link: dropped, its dz goes to the next segment
+            print(f"WARNING: dropped degenerate straight ({length:.4f} m): {row[0]}", file=sys.stderr)
             continue
-        lines.append(f"# {row[0]}")
+        rows.append([row[0], kind, length, kappa, round(float(dz), 6), w])
+    # make the written (rounded) dz values sum to exactly zero
+    rows[-1][4] = round(-sum(r[4] for r in rows[:-1]), 6)
+    for name, kind, length, kappa, dz, w in rows:
+        lines.append(f"# {name}")
         lines.append("[[segment]]")
         lines.append(f'type = "{kind}"')
-        lines.append(f"length = {length:.3f}")
+        lines.append(f"length = {length:.9f}")
         if kind == "arc":
-            lines.append(f"radius = {1.0 / abs(kappa):.3f}")
+            lines.append(f"radius = {1.0 / abs(kappa):.9f}")
             lines.append(f'direction = "{"left" if kappa > 0 else "right"}"')
-        if abs(dz) > 0:
-            lines.append(f"dz = {dz:.3f}")
+        if dz != 0.0:
+            lines.append(f"dz = {dz:.6f}")
         if w is not None:
             lines.append(f"width = {w:.1f}")
         lines.append("")
@@ -399,6 +421,7 @@ def write_toml(path, segs, dzs, widths, x0, y0, psi0, lon0, lat0,
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -1,0 +1,222 @@
+"""Command-line interface: ``olap solve [PROBLEM.toml]`` and friends.
+
+Errors an input can cause (``OlapError``) print one line on stderr and exit with code 2;
+``--debug`` shows the traceback instead.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from ._io import write_text_atomic
+from .energy import energy
+from .errors import OlapError, SolverError
+from .lap import format_time
+from .problem import Problem, default_problem_path
+
+EXIT_INPUT = 2
+
+
+def main(argv=None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        parser.print_help()
+        return EXIT_INPUT
+    try:
+        return args.func(args)
+    except OlapError as exc:
+        if args.debug:
+            raise
+        print(f"olap: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("olap: interrupted", file=sys.stderr)
+        return 130
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="olap", description="Minimum-lap-time simulation and "
+                                "energy planning for race cars.")
+    p.add_argument("--version", action="version", version=f"olap {__version__}")
+    p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    sub = p.add_subparsers(dest="command")
+    s = sub.add_parser("solve", help="simulate a lap (QSS, OCP or both) and write lap.csv, "
+                       "summary.json")
+    s.add_argument("problem", nargs="?", help="problem TOML file (default: the bundled LMP3 "
+                   "at Estoril)")
+    s.add_argument("--method", choices=("qss", "ocp", "both"), default=None,
+                   help="solver (default: [solver] method, else qss)")
+    s.add_argument("--line", choices=("fixed", "free"), default=None,
+                   help="OCP line: fixed centre line or free racing line")
+    s.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    s.add_argument("--out", default="olap_out", help="output folder (default: olap_out)")
+    s.add_argument("--plot", action="store_true", help="also write PNG figures")
+    s.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+    s.set_defaults(func=cmd_solve)
+    return p
+
+
+def _load(args) -> Problem:
+    path = args.problem or default_problem_path()
+    return Problem.from_toml(path, ds=args.ds)
+
+
+def lap_summary(lap, problem, vehicle=None) -> dict:
+    """The summary.json record of one lap."""
+    e = energy(lap, vehicle or problem.vehicle)
+    tr = problem.track
+    rec = {
+        "problem": problem.name,
+        "track": tr.name,
+        "vehicle": problem.vehicle.name,
+        "method": lap.method,
+        "line": lap.info.get("line", "fixed"),
+        "success": bool(lap.success),
+        "status": lap.status,
+        "message": lap.message,
+        "iterations": int(lap.iterations),
+        "solve_time_s": float(lap.solve_time),
+        "lap_time_s": lap.time,
+        "lap_time": format_time(lap.time),
+        "length_m": tr.length,
+        "distance_m": lap.distance,
+        "avg_speed_kmh": lap.avg_speed * 3.6,
+        "top_speed_kmh": lap.top_speed * 3.6,
+        "min_speed_kmh": lap.min_speed * 3.6,
+        "sector_times_s": [float(x) for x in lap.sector_times()],
+        "wheel_energy_kWh": e.traction_kwh,
+        "net_wheel_energy_kWh": e.net_kwh,
+        "braking_energy_kWh": e.braking / 3.6e6,
+        "regen_energy_kWh": e.regen_kwh,
+        "store_energy_kWh": e.store_kwh,
+        "store": e.store_kind,
+        "fuel_litres": e.fuel_litres,
+        "energy_split": e.fractions("traction"),
+        "energy_split_net_kWh": {k: v / 3.6e6 for k, v in e.net_split.items()},
+        "ds_m": tr.ds,
+        "smoothing": tr.smoothing,
+        "closed": tr.closed,
+    }
+    if not tr.closed:
+        rec["start_speed_kmh"] = (tr.start_speed or 0.0) * 3.6
+    return rec
+
+
+def _table(recs: list) -> str:
+    """Paper Table-2-like text table, one column per lap."""
+    rows = [
+        ("Lap time (m:ss.sss)", lambda r: r["lap_time"]),
+        ("Avg speed (km/h)", lambda r: f"{r['avg_speed_kmh']:.1f}"),
+        ("Top speed (km/h)", lambda r: f"{r['top_speed_kmh']:.1f}"),
+        ("Min speed (km/h)", lambda r: f"{r['min_speed_kmh']:.1f}"),
+        ("Wheel energy, traction (kWh)", lambda r: f"{r['wheel_energy_kWh']:.3f}"),
+        ("  inertia / aero / rolling / grade (%)", lambda r: " / ".join(
+            f"{100 * r['energy_split'][k]:.1f}" for k in ("inertia", "aero", "rolling",
+                                                          "grade"))),
+        ("Wheel energy, net (kWh)", lambda r: f"{r['net_wheel_energy_kWh']:.3f}"),
+        (lambda r: f"{'Fuel' if r['store'] == 'fuel' else 'Battery' if r['store'] == 'battery' else 'Store'} energy (kWh)",
+         lambda r: f"{r['store_energy_kWh']:.2f}" + (f" ({r['fuel_litres']:.2f} L)"
+                                                      if r.get("fuel_litres") else "")),
+        ("Status", lambda r: r["status"] + (f" ({r['iterations']} it)" if r["iterations"]
+                                            else "")),
+    ]
+    head = ["", *[r["method"].upper() + (f" {r['line']}" if r["method"] == "ocp" else "")
+                  for r in recs]]
+    lines = []
+    for label, fn in rows:
+        name = label(recs[0]) if callable(label) else label
+        lines.append([name, *[fn(r) for r in recs]])
+    widths = [max(len(str(row[c])) for row in [head] + lines) for c in range(len(head))]
+    out = ["  ".join(str(x).ljust(w) if c == 0 else str(x).rjust(w)
+                     for c, (x, w) in enumerate(zip(row, widths))) for row in [head] + lines]
+    out.insert(1, "-" * len(out[0]))
+    return "\n".join(out)
+
+
+def cmd_solve(args) -> int:
+    problem = _load(args)
+    method = args.method or problem.solver.get("method", "qss")
+    line = args.line or problem.solver.get("line", "fixed")
+    out = Path(args.out)
+    from .qss import solve_qss
+
+    laps = []
+    qss = solve_qss(problem.track, problem.vehicle)
+    if method in ("qss", "both"):
+        laps.append(qss)
+    if method in ("ocp", "both"):
+        from .ocp import solve_ocp
+
+        opts = {k: v for k, v in problem.solver.items() if k not in ("method", "line")}
+        laps.append(solve_ocp(problem.track, problem.vehicle, line=line, warm_start=qss,
+                              **opts))
+    tr = problem.track
+    print(f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m, smoothing = "
+          f"{tr.smoothing}{'' if tr.closed else f', sprint from {tr.start_speed:g} m/s'}; "
+          f"{problem.vehicle.name}")
+    recs = [lap_summary(lap, problem) for lap in laps]
+    print(_table(recs))
+    if len(laps) == 2:
+        print()
+        print(_comparison(laps[0], laps[1], tr))
+    for lap in laps:
+        name = "lap.csv" if len(laps) == 1 else f"lap_{lap.method}.csv"
+        if lap.success:
+            lap.to_csv(out / name)
+    summary = dict(recs[-1])
+    if len(recs) > 1:
+        summary["laps"] = {r["method"]: r for r in recs}
+    write_text_atomic(out / "summary.json", json.dumps(_clean(summary), indent=2) + "\n")
+    if args.plot:
+        from .plots import write_figures
+
+        write_figures(laps, problem, out)
+    print(f"wrote {out}/")
+    failed = [lap for lap in laps if not lap.success]
+    if failed:
+        raise SolverError(f"{failed[0].method} {failed[0].status}: {failed[0].message}")
+    return 0
+
+
+def _comparison(a, b, track) -> str:
+    """Where along the lap lap b gains on lap a: per corner (entry to next entry) deltas."""
+    corners = track.corners()
+    lines = [f"{b.method.upper()} vs {a.method.upper()}: {b.time - a.time:+.3f} s "
+             f"({100 * (b.time / a.time - 1):+.2f} %)"]
+    if not corners:
+        return lines[0]
+    edges = [c[1] for c in corners] + [track.length]
+    edges = [0.0] + edges if edges[0] > 0 else edges
+    lines.append(f"{'section':<22}{'from (m)':>9}{'to (m)':>9}{a.method:>9}{b.method:>9}"
+                 f"{'delta (s)':>11}")
+    ta, tb = a.time_at(np.asarray(edges)), b.time_at(np.asarray(edges))
+    names = {c[1]: f"T{c[0]} ({c[4]})" for c in corners}
+    for k in range(len(edges) - 1):
+        name = names.get(edges[k], "start")
+        da, db = ta[k + 1] - ta[k], tb[k + 1] - tb[k]
+        lines.append(f"{name:<22}{edges[k]:>9.0f}{edges[k + 1]:>9.0f}{da:>9.3f}{db:>9.3f}"
+                     f"{db - da:>+11.3f}")
+    return "\n".join(lines)
+
+
+def _clean(obj):
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
