@@ -214,9 +214,10 @@ class ICE:
 
     def drive_constraints(self, v, f):
         """f <= torque_factor * envelope(v); the envelope is a smooth cubic B-spline through the
-        max-over-gears force (the gear is recovered after the solve)."""
-        spline, scale = self._envelope_spline()
-        return [f / scale - self.torque_factor * spline(v)]
+        max-over-gears force, lifted to bound it from above (by < 0.1 % of the peak force on the
+        bundled engine); the gear is recovered after the solve."""
+        spline, scale, lift = self._envelope_spline()
+        return [f / scale - self.torque_factor * (spline(v) + lift)]
 
     @property
     def tank_to_wheel(self):
@@ -225,16 +226,25 @@ class ICE:
 
 @lru_cache(maxsize=32)
 def _ice_envelope_spline(rpm, torque, gear_ratios, final_drive, wheel_radius, rpm_limit, eff):
-    """(spline, scale): a CasADi cubic B-spline of the max-over-gears wheel force at
-    torque_factor = 1, normalised by its maximum ``scale`` [N]. Cached per powertrain shape."""
+    """(spline, scale, lift): a CasADi cubic B-spline through the max-over-gears wheel force at
+    torque_factor = 1, normalised by its maximum ``scale`` [N]; spline + lift >= the exact
+    envelope. Cached per powertrain shape."""
     import casadi
 
     nominal_ice = ICE(rpm=rpm, torque=torque, gear_ratios=gear_ratios, final_drive=final_drive,
                       wheel_radius=wheel_radius, rpm_limit=rpm_limit, driveline_efficiency=eff)
-    grid = np.linspace(0.0, nominal_ice.max_speed * 1.2, 481)
-    nominal = nominal_ice.drive_force(grid)
+    vmax = nominal_ice.max_speed
+    grid = np.linspace(0.0, vmax * 1.2, 601)
+    # held beyond the rev limit (the OCP bounds the speed by it): no step for the spline to ring at
+    nominal = nominal_ice.drive_force(np.minimum(grid, vmax))
     scale = float(nominal.max())
-    return casadi.interpolant("ice_envelope", "bspline", [grid], nominal / scale), scale
+    spline = casadi.interpolant("ice_envelope", "bspline", [grid], nominal / scale)
+    # lift the spline by its largest shortfall below the exact envelope (it rings slightly at
+    # the gear-change kinks), so that it bounds the exact envelope from above: a QSS lap, which
+    # uses the exact envelope, is then feasible for the OCP
+    dense = np.linspace(0.0, vmax, 8001)
+    short = nominal_ice.drive_force(dense) / scale - np.asarray(spline(dense)).ravel()
+    return spline, scale, float(max(short.max(), 0.0))
 
 
 POWERTRAINS = {"power": PowerLimited, "ice": ICE, "electric": Electric}

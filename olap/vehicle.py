@@ -242,9 +242,10 @@ class Vehicle:
 
     @property
     def speed_cap(self) -> float:
-        """Upper bound on any speed [m/s]: 1.25 x the flat top speed (for downhill runs), and the
-        apex speed where downforce grows grip faster than the cornering demand."""
-        return 1.25 * self.top_speed
+        """Upper bound on any speed [m/s]: 1.25 x the flat top speed (room for downhill runs), but
+        never beyond the powertrain's own limit (rev limiter in top gear); also the apex speed
+        where downforce grows grip faster than the cornering demand."""
+        return min(1.25 * self.top_speed, self.powertrain.max_speed)
 
     def apex_speed(self, kappa):
         """Pure-lateral speed limit at curvature kappa [1/m] (eq. 9-10), in closed form.
