@@ -51,7 +51,10 @@ POWERTRAIN_PARAMS = {"power": ("powertrain.max_power",),
 DEFAULT_IPOPT = {
     "linear_solver": "mumps",
     "hessian_approximation": "exact",
-    "mu_strategy": "adaptive",
+    # from a (near-)feasible QSS warm start a monotone barrier from mu = 0.01 takes the fewest
+    # iterations (Spa, ds = 5 m, free line: 36 vs 51 adaptive); the retry uses adaptive
+    "mu_strategy": "monotone",
+    "mu_init": 1e-2,
     "max_iter": 500,
     "tol": 1e-6,
     "acceptable_tol": 1e-4,
@@ -123,6 +126,7 @@ class LapOCP:
         t0 = _time.perf_counter()
         if warm_start is None:
             warm_start = solve_qss(track, vehicle)
+        self._warm_status, self._warm_message = warm_start.status, warm_start.message
         x0 = self._initial_guess(vehicle, warm_start)
         lbx, ubx = self._bounds(vehicle)
         x0 = np.clip(x0, lbx, ubx)
@@ -130,8 +134,7 @@ class LapOCP:
         opts = dict(ipopt or {})
         attempts = [opts]
         if retry:
-            attempts.append(dict(opts, mu_strategy="monotone", mu_init=1e-1,
-                                 bound_push=1e-2, bound_frac=1e-2))
+            attempts.append(dict(opts, mu_strategy="adaptive", mu_init=1e-1))
         messages = []
         for k, extra in enumerate(attempts):
             sol, stats = _call(nlp, x0, p, lbx, ubx, extra)
@@ -222,6 +225,8 @@ class LapOCP:
         msg = f"IPOPT: {status}"
         if len(messages) > 1:
             msg += " (" + "; ".join(messages) + ")"
+        if not ok and self._warm_status == "infeasible":
+            msg = f"{self._warm_message}; {msg}"
         lap = make_lap(track, vehicle, v, method="ocp", success=ok, status=status,
                        message=msg, iterations=int(stats.get("iter_count", 0)),
                        solve_time=wall, channels=channels,
