@@ -15,6 +15,17 @@ from .problem import Problem
 
 __version__ = "0.1.0"
 
-__all__ = ["Track", "Vehicle", "Lap", "Energy", "Problem", "solve_qss", "energy", "format_time",
+
+def __getattr__(name):
+    # the OCP pulls in CasADi: imported on first use, so that QSS-only work starts fast
+    if name in ("solve_ocp", "LapOCP"):
+        from . import ocp
+
+        return getattr(ocp, name)
+    raise AttributeError(f"module 'olap' has no attribute '{name}'")
+
+
+__all__ = ["Track", "Vehicle", "Lap", "Energy", "Problem", "solve_qss", "solve_ocp", "LapOCP",
+           "energy", "format_time",
            "OlapError", "TrackError", "VehicleError", "ProblemError", "SolverError",
            "InfeasibleError", "__version__"]

@@ -102,3 +102,37 @@ def test_spa_fixed_line_matches_qss():
     lap = solve_ocp(tr, car, warm_start=qss)
     assert lap.success, lap.message
     assert qss.time * (1 - 0.005) <= lap.time <= qss.time * (1 + 1e-6)
+
+
+def test_free_line_is_consistent_with_qss_on_its_own_path(laps5, estoril5):
+    """Re-simulating the racing line (its own curvature ay/v^2 on its own path length) with the
+    QSS gives the OCP's lap time: the curvilinear transcription does not cheat."""
+    from dataclasses import replace
+
+    _, _, free = laps5
+    tr = estoril5.track
+    kp = free.ay / free.v**2
+    sp = np.concatenate([[0.0], np.cumsum(np.diff(free.t) * 0.5 * (free.v[:-1] + free.v[1:]))])
+    n = int(round(sp[-1] / 2.0))
+    su = np.linspace(0.0, sp[-1], n + 1)
+    line = replace(tr, s=su, x=np.interp(su, sp, free.x), y=np.interp(su, sp, free.y),
+                   heading=np.interp(su, sp, tr.heading), kappa=np.interp(su, sp, kp),
+                   z=np.interp(su, sp, tr.z), grade=np.interp(su, sp, tr.grade),
+                   w_left=np.ones(n + 1), w_right=np.ones(n + 1))
+    again = olap.solve_qss(line, estoril5.vehicle)
+    # same dynamics on a resampled grid (5 m -> 2 m, linear interpolation of kappa): 0.3 %
+    assert again.time == pytest.approx(free.time, rel=3e-3)
+
+
+def test_free_line_on_a_circle_takes_the_inside():
+    """On a constant-radius circle lap time ~ sqrt(R): the optimum hugs the inner edge and its
+    speed is the skidpad speed of that radius."""
+    car = _pure_grip_car()
+    car = Vehicle(mass=car.mass, width=2.0, aero=car.aero, tyre=car.tyre,
+                  powertrain=car.powertrain)
+    R, w = 50.0, 10.0
+    lap = solve_ocp(olap.Track.circle(R, ds=1.0, width=w), car, line="free")
+    assert lap.success, lap.message
+    inner = R - (w / 2 - car.width / 2)
+    assert np.allclose(lap.n, w / 2 - car.width / 2, atol=1e-4)
+    assert np.allclose(lap.v, np.sqrt(1.5 * G * inner), rtol=1e-3)

@@ -1,0 +1,95 @@
+"""Shared fixtures and helpers of the olap test suite.
+
+The real circuits live in ``../shared`` (beside the repository, where CI puts a copy too); tests
+that use them are marked ``requires_shared`` and skip cleanly when that folder is absent.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+import olap
+from olap.vehicle import G
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def shared_dir() -> Path:
+    """The read-only ``shared/`` folder beside the repository (may be absent)."""
+    return Path(__file__).resolve().parents[1].parent / "shared"
+
+
+def shared_file(rel: str) -> Path:
+    """A file under ``shared/``; skips the calling test when it is missing."""
+    path = shared_dir() / rel
+    if not path.is_file():
+        pytest.skip(f"{path} not present")
+    return path
+
+
+requires_shared = pytest.mark.skipif(not (shared_dir() / "tracks").is_dir(),
+                                     reason="../shared/tracks not present")
+
+
+@pytest.fixture(scope="session", name="shared_dir")
+def shared_dir_fixture() -> Path:
+    """Fixture form of ``shared_dir()``; skips when the folder is absent."""
+    path = shared_dir()
+    if not (path / "tracks").is_dir():
+        pytest.skip("../shared/tracks not present")
+    return path
+
+
+@pytest.fixture(scope="session")
+def lmp3() -> olap.Vehicle:
+    """The bundled LMP3 (ICE) of the default problem."""
+    return olap.Vehicle.from_toml(ROOT / "problems" / "vehicles" / "lmp3.toml")
+
+
+@pytest.fixture(scope="session")
+def electric_car() -> olap.Vehicle:
+    return olap.Vehicle.from_toml(ROOT / "problems" / "vehicles" / "electric_prototype.toml")
+
+
+@pytest.fixture(scope="session")
+def estoril() -> olap.Track:
+    """The bundled Estoril segment table at the default step."""
+    return olap.Track.from_toml(ROOT / "tracks" / "estoril.toml")
+
+
+@pytest.fixture(scope="session")
+def estoril_lap(estoril, lmp3) -> olap.Lap:
+    return olap.solve_qss(estoril, lmp3)
+
+
+@pytest.fixture(scope="session")
+def spa5() -> olap.Track:
+    return olap.Track.from_csv(shared_file("tracks/Spa.csv"), ds=5.0)
+
+
+# ---------------------------------------------------------------------- independent physics
+# Written out again from the conventions (not calling olap's own formulas), so that tests
+# comparing against them check olap rather than olap against itself.
+def fz_total(m, rho, cla, v):
+    """Car normal load m g + 1/2 rho cla v^2 [N]."""
+    return m * G + 0.5 * rho * cla * v * v
+
+
+def mu_y_ref(tyre, fz):
+    dfz = (fz / 4.0 - tyre.fz0) / tyre.fz0
+    return (tyre.pdy1 + tyre.pdy2 * dfz) / (1.0 + tyre.pdy3 * tyre.gamma ** 2) * tyre.lambda_muy
+
+
+def mu_x_ref(tyre, fz):
+    dfz = (fz / 4.0 - tyre.fz0) / tyre.fz0
+    return (tyre.pdx1 + tyre.pdx2 * dfz) * tyre.lambda_mux
+
+
+def resistance_ref(car, v, grade=0.0):
+    """1/2 rho cda v^2 + frr (m g cos + F_L) + m g sin [N]."""
+    a = car.aero
+    fl = 0.5 * a.rho * a.cla * v * v
+    return (0.5 * a.rho * a.cda * v * v + car.tyre.frr * (car.mass * G * math.cos(grade) + fl)
+            + car.mass * G * math.sin(grade))
