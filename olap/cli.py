@@ -31,6 +31,8 @@ def main(argv=None) -> int:
         return EXIT_INPUT
     try:
         return args.func(args)
+    except BrokenPipeError:  # output piped into head & co.
+        return 0
     except OlapError as exc:
         if args.debug:
             raise
@@ -58,8 +60,21 @@ def _parser():
     s.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
     s.add_argument("--out", default="olap_out", help="output folder (default: olap_out)")
     s.add_argument("--plot", action="store_true", help="also write PNG figures")
+    s.add_argument("--budget", type=float, default=None, metavar="KWH",
+                   help="OCP: store energy allowed per lap [kWh] (fuel or battery)")
     s.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
     s.set_defaults(func=cmd_solve)
+    pa = sub.add_parser("pareto", help="lap time against energy budget (OCP), with the "
+                        "marginal value of energy and a capped-power QSS baseline")
+    pa.add_argument("problem", nargs="?", help="problem TOML file (default: the bundled one)")
+    pa.add_argument("--points", type=int, default=5, help="number of budgets (default 5)")
+    pa.add_argument("--lowest", type=float, default=80.0,
+                    help="lowest budget, %% of the unconstrained lap's energy (default 80)")
+    pa.add_argument("--line", choices=("fixed", "free"), default=None)
+    pa.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    pa.add_argument("--out", default="olap_pareto", help="output folder")
+    pa.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+    pa.set_defaults(func=cmd_pareto)
     return p
 
 
@@ -154,7 +169,9 @@ def cmd_solve(args) -> int:
     if method in ("ocp", "both"):
         from .ocp import solve_ocp
 
-        opts = {k: v for k, v in problem.solver.items() if k not in ("method", "line")}
+        opts = problem.ocp_options()
+        if args.budget is not None:
+            opts["energy_budget"] = args.budget * 3.6e6
         laps.append(solve_ocp(problem.track, problem.vehicle, line=line, warm_start=qss,
                               **opts))
     tr = problem.track
@@ -183,6 +200,84 @@ def cmd_solve(args) -> int:
     if failed:
         raise SolverError(f"{failed[0].method} {failed[0].status}: {failed[0].message}")
     return 0
+
+
+def cmd_pareto(args) -> int:
+    from .planning import capped_power_lap, pareto
+
+    problem = _load(args)
+    if args.points < 2:
+        raise OlapError(f"--points {args.points}: need at least 2")
+    if not 0 < args.lowest < 100:
+        raise OlapError(f"--lowest {args.lowest}: must be a percentage in (0, 100)")
+    line = args.line or problem.solver.get("line", "fixed")
+    fractions = np.linspace(1.0, args.lowest / 100.0, args.points)
+    tr, car = problem.track, problem.vehicle
+    print(f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m, {line} line; "
+          f"{car.name}")
+    front = pareto(tr, car, fractions=fractions, line=line,
+                   progress=lambda pt: print(f"  budget {pt.budget / 3.6e6:.3f} kWh: "
+                                             f"{pt.time:.3f} s ({pt.lap.status})", flush=True))
+    print(front.table())
+    out = Path(args.out)
+    rows = ["budget_pct,budget_kWh,energy_kWh,lap_time_s,delta_s,s_per_kWh,status,"
+            "heuristic_lap_time_s,heuristic_power_pct"]
+    print(f"\n{'budget %':>9}{'optimal s':>11}{'capped-power QSS s':>20}{'gain s':>9}")
+    for k, pt in enumerate(front.points):
+        h = capped_power_lap(tr, car, pt.budget)
+        spk = pt.seconds_per_kwh
+        pct = 100 * pt.budget / front.energy_unconstrained
+        rows.append(f"{pct:.2f},{pt.budget / 3.6e6:.6f},{pt.store / 3.6e6:.6f},{pt.time:.4f},"
+                    f"{pt.time - front.unconstrained.time:.4f},"
+                    f"{'' if spk is None else f'{spk:.4f}'},{pt.lap.status},"
+                    f"{h.time if h.success else float('nan'):.4f},"
+                    f"{100 * h.info.get('power_factor', float('nan')):.2f}")
+        print(f"{pct:>9.1f}{pt.time:>11.3f}{h.time:>20.3f}{h.time - pt.time:>9.3f}")
+        if pt.lap.success:
+            pt.lap.to_csv(out / f"lap_{k:02d}_{pct:.0f}pct.csv")
+    write_text_atomic(out / "pareto.csv", "\n".join(rows) + "\n")
+    _pareto_plot(front, out / "pareto.png")
+    print(f"wrote {out}/")
+    failed = [pt for pt in front.points if not pt.lap.success]
+    if failed:
+        raise SolverError(f"{len(failed)} budget(s) did not converge: {failed[0].lap.message}")
+    return 0
+
+
+def _pareto_plot(front, path):
+    """Lap time vs energy, and where each plan drives, coasts and regenerates."""
+    from matplotlib.figure import Figure
+
+    from ._io import atomic_path
+
+    fig = Figure(figsize=(10, 7.5), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1)
+    e = [pt.store / 3.6e6 for pt in front.points]
+    t = [pt.time for pt in front.points]
+    ax1.plot(e, t, "o-")
+    for pt, ei, ti in zip(front.points, e, t):
+        spk = pt.seconds_per_kwh
+        if spk is not None:
+            ax1.annotate(f"{spk:.2f} s/kWh", (ei, ti), textcoords="offset points",
+                         xytext=(5, 5), fontsize=8)
+    ax1.set_xlabel("store energy per lap [kWh]")
+    ax1.set_ylabel("lap time [s]")
+    ax1.set_title("Minimum lap time against energy budget")
+    ax1.grid(True, alpha=0.3)
+    for pt in (front.points[0], front.points[-1]):
+        lap = pt.lap
+        pct = 100 * pt.budget / front.energy_unconstrained
+        ax2.plot(lap.s, lap.drive / 1e3, lw=0.8, label=f"drive, {pct:.0f} %")
+        if "regen_N" in lap.channels:
+            ax2.plot(lap.s, -lap.channels["regen_N"] / 1e3, lw=0.8, label=f"regen, {pct:.0f} %")
+        else:
+            ax2.plot(lap.s, -lap.brake / 1e3, lw=0.8, label=f"brake, {pct:.0f} %")
+    ax2.set_xlabel("distance [m]")
+    ax2.set_ylabel("wheel force [kN] (drive > 0)")
+    ax2.legend(fontsize=8, ncol=2)
+    ax2.grid(True, alpha=0.3)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
 
 
 def _comparison(a, b, track) -> str:

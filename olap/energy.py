@@ -83,6 +83,16 @@ def segment_terms(vehicle, v0, v1, length, grade):
     }
 
 
+def store_energy(powertrain, traction_work, regen_work=0.0):
+    """Energy drawn from the store for wheel traction work and regenerated braking work [J]:
+    traction / tank_to_wheel - regen_efficiency * regen (eq. 14-15). Arithmetic only (the OCP's
+    energy row uses it on CasADi expressions)."""
+    out = traction_work / powertrain.tank_to_wheel
+    if powertrain.kind == "electric":
+        out = out - powertrain.regen_efficiency * regen_work
+    return out
+
+
 def lap_segments(lap):
     """(v0, v1, length, grade, dt) per segment of a lap; length from the lap's own times, so
     that it is the driven path length on a free line too."""
@@ -107,19 +117,16 @@ def energy(lap, vehicle=None) -> Energy:
     pt = vehicle.powertrain
     litres = None
     regen = 0.0
-    if pt.kind == "ice":
-        store = traction / pt.tank_to_wheel
-        litres = store / KWH / pt.fuel_energy_density
-        kind = "fuel"
-    elif pt.kind == "electric":
+    regen_work = 0.0
+    if pt.kind == "electric":
         with np.errstate(divide="ignore", invalid="ignore"):
             p_brake = np.where(dt > 0, np.maximum(-work, 0.0) / dt, 0.0)
-        regen = float(pt.regen_efficiency * np.sum(np.minimum(p_brake, pt.regen_power) * dt))
-        store = traction / pt.tank_to_wheel - regen
-        kind = "battery"
-    else:
-        store = traction / pt.tank_to_wheel
-        kind = "wheel"
+        regen_work = float(np.sum(np.minimum(p_brake, pt.regen_power) * dt))
+        regen = pt.regen_efficiency * regen_work
+    store = float(store_energy(pt, traction, regen_work))
+    kind = {"ice": "fuel", "electric": "battery"}.get(pt.kind, "wheel")
+    if pt.kind == "ice":
+        litres = store / KWH / pt.fuel_energy_density
     return Energy(traction=traction, net=float(work.sum()), braking=braking, regen=regen,
                   store=store, traction_split=t_split, net_split=n_split, store_kind=kind,
                   fuel_litres=litres)

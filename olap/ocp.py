@@ -4,7 +4,8 @@ The problem, in the spatial domain (arc length s of the centre line as independe
 
     minimise    T = sum_i 2 ds sigma_i / (v_i + v_i+1)                     (lap time)
     states      v (speed); free line also n (lateral offset), xi (heading error)
-    controls    fd, fb >= 0 (tyre drive / brake force, constant per segment); free line ay
+    controls    fd, fb >= 0 (tyre drive / brake force, constant per segment); free line ay;
+                with energy planning on an electric car also fr (regenerative share of fb)
     dynamics    M (v_i+1^2 - v_i^2) / (2 ds sigma_i) = fd_i - fb_i - kd vbar_i^2 - c_i
                 n'  = sigma sin(xi),  xi' = sigma ay / v^2 - kappa        (trapezoidal)
                 sigma = (1 - n kappa) / cos(xi), per segment the mean of its two nodes
@@ -13,15 +14,20 @@ The problem, in the spatial domain (arc length s of the centre line as independe
                          powertrain envelope at vbar (eq. 5, 8b)
                 bounds:  -w_right + w/2 <= n <= w_left - w/2, 1 - n kappa >= 0.1
     boundary    closed lap: periodic; sprint: v_0 = start speed
+    planning    E = sum_i (fd_i L_i / eta - eta_regen fr_i L_i) <= budget (olap.energy's
+                definition), fr <= fb, fr (v_i + v_i+1)/2 <= regen_power; or minimise E with
+                T <= cap (``objective="energy"``)
 
-with M = m + m_f, vbar^2 and aybar the means of the segment's nodes, and on the fixed line
-n = xi = 0, ay = v^2 kappa. This is the QSS's discretisation (``olap.qss``) exactly, so the QSS lap
-is a feasible point and the warm start, and the OCP lap time is <= the QSS's. The scheme is
-second-order in ds (limits and resistance at the segment's mean v^2; trapezoidal n, xi).
+with M = m + m_f, vbar^2 and aybar the means of the segment's nodes, L_i = ds sigma_i, and on
+the fixed line n = xi = 0, ay = v^2 kappa. This is the QSS's discretisation (``olap.qss``)
+exactly, so the QSS lap is a feasible point and the warm start, and the OCP lap time is <= the
+QSS's. The scheme is second-order in ds (limits and resistance at the segment's mean v^2;
+trapezoidal n, xi).
 
-The NLP is built once per problem shape with vectorised SX expressions (no per-node loop) and
-cached; vehicle parameters are NLP parameters, so ``LapOCP.solve(vehicle=...)`` re-solves a
-changed car without rebuilding.
+The NLP is built once per problem shape: one SX function of a segment and its exact derivatives,
+mapped over all segments (``Function.map``), with the global gradient, Jacobian and Hessian
+assembled from the mapped blocks by constant sparse index maps. Vehicle parameters are NLP
+parameters, so ``LapOCP.solve(vehicle=...)`` re-solves a changed car without rebuilding.
 """
 from __future__ import annotations
 
@@ -31,7 +37,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .errors import SolverError, TrackError
+from .errors import InfeasibleError, SolverError, TrackError
 from .lap import Lap, make_lap, segment_grade
 from .vehicle import G
 
@@ -44,9 +50,15 @@ V_FLOOR = 1.0  # m/s, lowest speed on a free line (ay / v^2 is singular at v = 0
 PARAMS = ("mass", "rotating_mass", "aero.cda", "aero.cla", "aero.rho", "tyre.frr", "tyre.fz0",
           "tyre.pdx1", "tyre.pdx2", "tyre.pdy1", "tyre.pdy2", "tyre.pdy3", "tyre.gamma",
           "tyre.lambda_mux", "tyre.lambda_muy")
-POWERTRAIN_PARAMS = {"power": ("powertrain.max_power",),
-                     "electric": ("powertrain.max_power", "powertrain.max_torque"),
-                     "ice": ("powertrain.torque_factor",)}
+POWERTRAIN_PARAMS = {
+    "power": ("powertrain.max_power", "powertrain.drive_efficiency"),
+    "electric": ("powertrain.max_power", "powertrain.max_torque",
+                 "powertrain.drive_efficiency", "powertrain.regen_power",
+                 "powertrain.regen_efficiency"),
+    "ice": ("powertrain.torque_factor", "powertrain.engine_efficiency"),
+}
+PLANNING = (None, "budget", "min_energy")  # what the cumulative variable q counts (see _build)
+REGEN_INCENTIVE = 1e-4  # objective credit per unit of scaled regen force (see _segment_function)
 
 DEFAULT_IPOPT = {
     "linear_solver": "mumps",
@@ -87,11 +99,13 @@ class _NLP:
     lbg: np.ndarray
     ubg: np.ndarray
     nx: int
-    layout: dict  # name -> slice of x
+    layout: dict  # name -> index array into x
     M: int
     nseg: int
     line: str
     closed: bool
+    planning: str | None
+    regen: bool
     param_names: tuple
     build_time: float
     variants: dict = field(default_factory=dict)  # solvers with other IPOPT options
@@ -101,58 +115,90 @@ class LapOCP:
     """The minimum-time problem of one track, line and vehicle structure, built once.
 
     ``solve(vehicle, warm_start)`` solves it for any vehicle with the same structure (same
-    powertrain kind and curves), updating the NLP parameters only.
+    powertrain kind and curves), updating the NLP parameters only. ``planning="budget"`` adds the
+    lap's store energy as a constraint row (``solve(energy_budget=...)``); ``"min_energy"``
+    minimises that energy with the lap time as a row (``solve(time_cap=...)``).
     """
 
-    def __init__(self, track, vehicle, line: str = "fixed", regularisation: float = 1e-3):
+    def __init__(self, track, vehicle, line: str = "fixed", regularisation: float = 1e-3,
+                 planning: str | None = None):
         if line not in ("fixed", "free"):
             raise SolverError(f"line = {line!r}: allowed: 'fixed', 'free'")
+        if planning not in PLANNING:
+            raise SolverError(f"planning = {planning!r}: allowed: None, 'budget', 'min_energy'")
         self.track = track
         self.vehicle = vehicle
         self.line = line
         self.regularisation = float(regularisation)
+        self.planning = planning
         self.nlp = _build(track, line, _structure_key(vehicle), vehicle.powertrain,
-                          self.regularisation)
+                          self.regularisation, planning)
 
     # ------------------------------------------------------------------ solve
     def solve(self, vehicle=None, warm_start: Lap | None = None, ipopt: dict | None = None,
-              retry: bool = True) -> Lap:
+              retry: bool = True, energy_budget: float | None = None,
+              time_cap: float | None = None) -> Lap:
+        """Solve. energy_budget [J of store energy] needs ``planning="budget"``; time_cap [s]
+        needs ``planning="min_energy"``. A warm start that is a solution of this same NLP also
+        hands over its multipliers (IPOPT warm start): neighbouring solves take few
+        iterations."""
         from .qss import solve_qss
 
         vehicle = vehicle or self.vehicle
         if _structure_key(vehicle) != _structure_key(self.vehicle):
             raise SolverError("this OCP was built for another powertrain; build a new LapOCP")
-        track, nlp = self.track, self.nlp
+        nlp = self.nlp
+        if energy_budget is not None and nlp.planning != "budget":
+            raise SolverError("energy_budget needs LapOCP(..., planning='budget')")
+        if time_cap is not None and nlp.planning != "min_energy":
+            raise SolverError("time_cap needs LapOCP(..., planning='min_energy')")
         t0 = _time.perf_counter()
         if warm_start is None:
-            warm_start = solve_qss(track, vehicle)
-        self._warm_status, self._warm_message = warm_start.status, warm_start.message
-        x0 = self._initial_guess(vehicle, warm_start)
+            warm_start = solve_qss(self.track, vehicle)
         lbx, ubx = self._bounds(vehicle)
-        x0 = np.clip(x0, lbx, ubx)
         p = np.array([float(vehicle.get(n)) for n in nlp.param_names])
+        lbg, ubg = nlp.lbg, nlp.ubg
         opts = dict(ipopt or {})
+        if nlp.planning == "budget":
+            ubx[nlp.layout["q"][-1]] = np.inf if energy_budget is None else \
+                energy_budget / (_energy_scale(vehicle, self.track) * nlp.nseg)
+        elif nlp.planning == "min_energy":
+            ubx[nlp.layout["q"][-1]] = np.inf if time_cap is None else \
+                time_cap / (_time_scale(self.track) * nlp.nseg)
+        raw = warm_start.info.get("_solution")
+        if raw is not None and raw[0] is nlp:  # a solution of this same NLP: reuse it as is
+            x0 = raw[1]
+        else:
+            x0 = self._initial_guess(vehicle, warm_start)
+        x0 = np.clip(x0, lbx, ubx)
         attempts = [opts]
         if retry:
             attempts.append(dict(opts, mu_strategy="adaptive", mu_init=1e-1))
         messages = []
         for k, extra in enumerate(attempts):
-            sol, stats = _call(nlp, x0, p, lbx, ubx, extra)
+            sol, stats = _call(nlp, x0, p, lbx, ubx, lbg, ubg, extra)
             status = stats.get("return_status", "unknown")
             ok = bool(stats.get("success", False))
             messages.append(f"attempt {k + 1}: {status} after {stats.get('iter_count', 0)} it")
             if ok:
                 break
         x = np.asarray(sol["x"]).ravel()
-        lap = self._to_lap(vehicle, x, ok, status, stats, messages,
-                           _time.perf_counter() - t0)
-        return lap
+        info = {"planning": nlp.planning, "_solution": (nlp, x)}
+        if nlp.planning == "budget":
+            # d(lap time)/d(budget) [s/J]: the multiplier of the budget bound
+            lam_x = np.asarray(sol["lam_x"]).ravel()
+            info["dT_dE"] = -lam_x[nlp.layout["q"][-1]] * _time_scale(self.track) / \
+                (_energy_scale(vehicle, self.track) * nlp.nseg)
+            info["energy_budget"] = energy_budget
+        elif nlp.planning == "min_energy":
+            info["time_cap"] = time_cap
+        return self._to_lap(vehicle, x, ok, status, stats, messages, warm_start,
+                            _time.perf_counter() - t0, info)
 
     # ------------------------------------------------------------------ pieces
     def _initial_guess(self, vehicle, lap: Lap) -> np.ndarray:
         """Decision variables from a lap (QSS or OCP), interpolated to this track's nodes."""
-        nlp, track = self.nlp, self.track
-        s = track.s
+        nlp, s = self.nlp, self.track.s
         M, nseg = nlp.M, nlp.nseg
         x = np.zeros(nlp.nx)
         v = np.interp(s, lap.s, lap.v)
@@ -162,13 +208,24 @@ class LapOCP:
         brake = np.interp(s, lap.s, lap.brake)[:nseg]
         x[nlp.layout["fd"]] = drive / mg
         x[nlp.layout["fb"]] = brake / mg
+        if nlp.regen:
+            vm = 0.5 * (v[:-1] + v[1:])[:nseg]
+            pt = vehicle.powertrain
+            x[nlp.layout["fr"]] = np.minimum(brake, pt.regen_power / np.maximum(vm, 1.0)) / mg
         if nlp.line == "free":
-            n = np.interp(s, lap.s, lap.n)
-            xi = np.interp(s, lap.s, lap.channels.get("xi_rad", np.zeros_like(lap.s)))
-            ay = np.interp(s, lap.s, lap.ay)
-            x[nlp.layout["n"]] = n[:M]
-            x[nlp.layout["xi"]] = xi[:M]
-            x[nlp.layout["ay"]] = ay[:M] / G
+            xi = lap.channels.get("xi_rad", np.zeros_like(lap.s))
+            x[nlp.layout["n"]] = np.interp(s, lap.s, lap.n)[:M]
+            x[nlp.layout["xi"]] = np.interp(s, lap.s, xi)[:M]
+            x[nlp.layout["ay"]] = np.interp(s, lap.s, lap.ay)[:M] / G
+        if nlp.planning is not None:  # the running sum of the guess
+            from .energy import store_energy
+
+            if nlp.planning == "budget":
+                fr = x[nlp.layout["fr"]] * mg if nlp.regen else 0.0
+                term = store_energy(vehicle.powertrain, drive, fr) / mg
+            else:
+                term = 2.0 / (v[:-1] + v[1:])[:nseg] * V_SCALE
+            x[nlp.layout["q"]] = np.cumsum(term) / nseg
         return x
 
     def _bounds(self, vehicle):
@@ -176,16 +233,18 @@ class LapOCP:
         M = nlp.M
         lbx = np.full(nlp.nx, -np.inf)
         ubx = np.full(nlp.nx, np.inf)
-        cap = vehicle.speed_cap
         lo = V_FLOOR if nlp.line == "free" else 0.0
         lbx[nlp.layout["v"]] = lo / V_SCALE
-        ubx[nlp.layout["v"]] = cap / V_SCALE
+        ubx[nlp.layout["v"]] = vehicle.speed_cap / V_SCALE
         if not track.closed:
             v0 = max(track.start_speed or 0.0, lo)
-            i0 = nlp.layout["v"].start
+            i0 = nlp.layout["v"][0]
             lbx[i0] = ubx[i0] = v0 / V_SCALE
-        for key in ("fd", "fb"):
-            lbx[nlp.layout[key]] = 0.0
+        for key in ("fd", "fb", "fr"):
+            if key in nlp.layout:
+                lbx[nlp.layout[key]] = 0.0
+        if "q_init" in nlp.layout:
+            lbx[nlp.layout["q_init"]] = ubx[nlp.layout["q_init"]] = 0.0
         if nlp.line == "free":
             hw = 0.5 * vehicle.width
             nmax = track.w_left[:M] - hw
@@ -207,17 +266,24 @@ class LapOCP:
             ubx[nlp.layout["xi"]] = XI_MAX
         return lbx, ubx
 
-    def _to_lap(self, vehicle, x, ok, status, stats, messages, wall) -> Lap:
+    def _to_lap(self, vehicle, x, ok, status, stats, messages, warm, wall, info) -> Lap:
         nlp, track = self.nlp, self.track
-        M = nlp.M
 
         def nodes(a):
             a = np.asarray(a, float)
             return np.concatenate([a, a[:1]]) if nlp.closed else a
 
+        def segs(a):
+            a = np.asarray(a, float)
+            return np.concatenate([a, a[:1] if nlp.closed else a[-1:]])
+
         v = nodes(x[nlp.layout["v"]] * V_SCALE)
-        kw = {}
-        channels = {}
+        kw, channels = {}, {}
+        mg = vehicle.mass * G
+        channels["fd_N"] = segs(x[nlp.layout["fd"]] * mg)
+        channels["fb_N"] = segs(x[nlp.layout["fb"]] * mg)
+        if nlp.regen:
+            channels["regen_N"] = segs(x[nlp.layout["fr"]] * mg)
         if nlp.line == "free":
             kw = dict(n=nodes(x[nlp.layout["n"]]), xi=nodes(x[nlp.layout["xi"]]),
                       ay=nodes(x[nlp.layout["ay"]] * G))
@@ -225,61 +291,98 @@ class LapOCP:
         msg = f"IPOPT: {status}"
         if len(messages) > 1:
             msg += " (" + "; ".join(messages) + ")"
-        if not ok and self._warm_status == "infeasible":
-            msg = f"{self._warm_message}; {msg}"
-        lap = make_lap(track, vehicle, v, method="ocp", success=ok, status=status,
-                       message=msg, iterations=int(stats.get("iter_count", 0)),
-                       solve_time=wall, channels=channels,
-                       info={"line": nlp.line, "build_time": nlp.build_time,
-                             "attempts": len(messages)}, **kw)
-        return lap
+        if not ok and warm.status == "infeasible":
+            msg = f"{warm.message}; {msg}"
+        info.update(line=nlp.line, build_time=nlp.build_time, attempts=len(messages))
+        return make_lap(track, vehicle, v, method="ocp", success=ok, status=status,
+                        message=msg, iterations=int(stats.get("iter_count", 0)),
+                        solve_time=wall, channels=channels, info=info, **kw)
+
+
+def _energy_scale(vehicle, track):
+    """Energy unit of the NLP's energy row [J]: m g ds."""
+    return vehicle.mass * G * track.ds
+
+
+def _time_scale(track):
+    """Time unit of the NLP's objective and time row [s]: ds / V_SCALE."""
+    return track.ds / V_SCALE
 
 
 def solve_ocp(track, vehicle, line: str = "fixed", warm_start: Lap | None = None,
               regularisation: float = 1e-3, ipopt: dict | None = None, retry: bool = True,
               max_iter: int | None = None, tol: float | None = None,
-              print_level: int | None = None, **unknown) -> Lap:
+              print_level: int | None = None, energy_budget: float | None = None,
+              **unknown) -> Lap:
     """Minimum-time lap of ``vehicle`` on ``track`` (see the module docstring).
 
     line: "fixed" (centre line) or "free" (racing line inside the track width, with the car's
-    half width as margin). warm_start: a Lap to start from (default: ``solve_qss``). The Lap
-    carries IPOPT's return status and iteration count; an unconverged solve has
-    ``success=False``.
+    half width as margin). warm_start: a Lap to start from (default: ``solve_qss``).
+    energy_budget: store energy allowed per lap [J] (fuel for ICE, battery for electric).
+    The Lap carries IPOPT's return status and iteration count; an unconverged solve has
+    ``success=False``. A budget below what finishing the lap needs raises ``InfeasibleError``
+    stating the minimum (see ``olap.planning``).
     """
     if unknown:
         raise SolverError(f"solve_ocp: unknown option(s) {', '.join(sorted(unknown))}; allowed: "
                           f"line, warm_start, regularisation, ipopt, retry, max_iter, tol, "
-                          f"print_level")
+                          f"print_level, energy_budget")
     opts = dict(ipopt or {})
     for key, val in (("max_iter", max_iter), ("tol", tol), ("print_level", print_level)):
         if val is not None:
             opts[key] = val
+    if energy_budget is not None:
+        from .planning import solve_with_budget
+
+        return solve_with_budget(track, vehicle, energy_budget, line=line,
+                                 warm_start=warm_start, regularisation=regularisation,
+                                 ipopt=opts, retry=retry)
     ocp = LapOCP(track, vehicle, line=line, regularisation=regularisation)
     return ocp.solve(vehicle, warm_start=warm_start, ipopt=opts, retry=retry)
 
 
 # ---------------------------------------------------------------------- transcription
-def _segment_function(powertrain, line, names, reg):
-    """One segment of the transcription as a CasADi SX function of its local variables.
+@dataclass(frozen=True)
+class _Segment:
+    """The symbolic segment: local variables, data, parameters, objective term and its
+    constraint rows with their bounds; ``nz``/``nu``: node-state and control counts."""
+
+    y: object
+    d: object
+    p: object
+    obj: object
+    g: object
+    bounds: np.ndarray
+    nz: int
+    nu: int
+
+
+def _segment_function(powertrain, line, names, reg, planning=None) -> _Segment:
+    """One segment of the transcription as CasADi SX expressions of its local variables.
 
     y: the scaled variables of its start node z0, end node z1 (v/V_SCALE; free line also
-    n [m], xi [rad], ay/g) and its controls u = (fd, fb)/(m g); d = (kappa0, kappa1, grade, ds);
-    p: vehicle parameters. Outputs: the objective term (segment time in units of ds/V_SCALE,
-    plus the ay-rate regularisation) and the constraint rows, with their bounds.
+    n [m], xi [rad], ay/g) and its controls u = (fd, fb[, fr])/(m g); d = (kappa0, kappa1, grade,
+    ds, nseg); p: vehicle parameters. ``planning``: None (minimum time); "budget" (minimum time;
+    u ends with q, the lap's store energy so far in units of m g ds nseg, and y with the previous
+    segment's q); "min_energy" (minimum store energy; q counts the time instead).
     """
     import casadi as ca
 
+    from .energy import store_energy
     from .vehicle import Vehicle
 
     nz = 4 if line == "free" else 1
-    y = ca.SX.sym("y", 2 * nz + 2)
-    d = ca.SX.sym("d", 4)
+    regen = planning is not None and powertrain.kind == "electric"
+    nu = 2 + int(regen) + int(planning is not None)
+    y = ca.SX.sym("y", 2 * nz + nu + int(planning is not None))
+    d = ca.SX.sym("d", 5)
     p = ca.SX.sym("p", len(names))
     car = Vehicle(powertrain=powertrain).with_params({n: p[k] for k, n in enumerate(names)})
     k0, k1, grade, ds = d[0], d[1], d[2], d[3]
     mg = car.mass * G
     v0, v1 = V_SCALE * y[0], V_SCALE * y[nz]
     fd, fb = mg * y[2 * nz], mg * y[2 * nz + 1]
+    fr = mg * y[2 * nz + 2] if regen else 0.0
     if line == "free":
         n0, xi0, ay0 = y[1], y[2], G * y[3]
         n1, xi1, ay1 = y[nz + 1], y[nz + 2], G * y[nz + 3]
@@ -293,9 +396,14 @@ def _segment_function(powertrain, line, names, reg):
     wbar = 0.5 * (w0 + w1)
     vbar = ca.sqrt(wbar)
     aybar = 0.5 * (ay0 + ay1)
-    # objective: segment time, in units of ds / V_SCALE so that a node's gradient is O(1)
-    # (IPOPT's absolute tolerances then mean the same on every mesh)
-    obj = 2.0 * sigma / (v0 + v1) * V_SCALE
+    # segment time, in units of ds / V_SCALE so that a node's gradient is O(1) (IPOPT's
+    # absolute tolerances then mean the same on every mesh)
+    t_term = 2.0 * sigma / (v0 + v1) * V_SCALE
+    # store energy of the segment (olap.energy's definition), in units of m g ds
+    e_term = store_energy(car.powertrain, fd * sigma, fr * sigma) / mg
+    obj = e_term if planning == "min_energy" else t_term
+    if regen:  # a tiny credit for regenerating: fr would be free when the budget is slack
+        obj -= REGEN_INCENTIVE * y[2 * nz + 2]
     if line == "free" and reg > 0:  # control-rate regularisation: stops trapezoidal ringing
         obj += reg * (y[nz + 3] - y[3]) ** 2
     # dynamics: constant acceleration over the segment (v^2 linear), eq. 1
@@ -316,24 +424,34 @@ def _segment_function(powertrain, line, names, reg):
     for gd in car.drive_constraints(vbar, fd):
         rows.append(gd)
         bounds.append((-ca.inf, 0.0))
-    return y, d, p, obj, ca.vertcat(*rows), np.array(bounds, dtype=float)
+    if regen:  # regeneration: a share of the braking force, within the regen power
+        rows += [(fr - fb) / mg,
+                 (fr * 0.5 * (v0 + v1) - car.powertrain.regen_power) / (mg * V_SCALE)]
+        bounds += [(-ca.inf, 0.0), (-ca.inf, 0.0)]
+    if planning is not None:  # running sum: q - q_prev = this segment's energy (or time)
+        q, q_prev, nseg = y[2 * nz + nu - 1], y[2 * nz + nu], d[4]
+        rows.append((q - q_prev) * nseg - (e_term if planning == "budget" else t_term))
+        bounds.append((0.0, 0.0))
+    return _Segment(y=y, d=d, p=p, obj=obj, g=ca.vertcat(*rows),
+                    bounds=np.array(bounds, dtype=float), nz=nz, nu=nu)
 
 
-def _derivatives(y, d, p, obj, g):
-    """SX functions of a segment: value (objective term, constraints), objective gradient,
-    constraint Jacobian and Lagrangian Hessian; and the local sparsity (row, col) of the
-    Jacobian and of the Hessian's lower triangle."""
+def _derivatives(seg: _Segment):
+    """SX functions of a segment: objective term, constraint rows (with the planning rows
+    last), objective gradient, constraint Jacobian, Lagrangian Hessian; and the local sparsity
+    (row, col) of the Jacobian and of the Hessian's lower triangle."""
     import casadi as ca
 
+    y, d, p = seg.y, seg.d, seg.p
+    g = seg.g
     sigma = ca.SX.sym("sigma")
     lam = ca.SX.sym("lam", g.numel())
-    grad = ca.gradient(obj, y)
     jac = ca.jacobian(g, y)
-    hess = ca.tril(ca.hessian(sigma * obj + ca.dot(lam, g), y)[0])
+    hess = ca.tril(ca.hessian(sigma * seg.obj + ca.dot(lam, g), y)[0])
     fns = {
-        "f": ca.Function("segment_f", [y, d, p], [obj]),
+        "f": ca.Function("segment_f", [y, d, p], [seg.obj]),
         "g": ca.Function("segment_g", [y, d, p], [g]),
-        "grad": ca.Function("segment_grad", [y, d, p], [grad]),
+        "grad": ca.Function("segment_grad", [y, d, p], [ca.gradient(seg.obj, y)]),
         "jac": ca.Function("segment_jac", [y, d, p], [ca.vertcat(*jac.nonzeros())]),
         "hess": ca.Function("segment_hess", [y, d, p, sigma, lam],
                             [ca.vertcat(*hess.nonzeros())]),
@@ -342,14 +460,15 @@ def _derivatives(y, d, p, obj, g):
 
 
 @lru_cache(maxsize=16)
-def _build(track, line, structure, powertrain, reg) -> _NLP:
-    """Build the NLP once per (track, line, powertrain structure, regularisation).
+def _build(track, line, structure, powertrain, reg, planning=None) -> _NLP:
+    """Build the NLP once per (track, line, powertrain structure, regularisation, planning).
 
-    One SX function of a segment (``_segment_function``) and its exact derivatives are mapped
-    over all segments (``Function.map``); the global gradient, constraint Jacobian and
-    Lagrangian Hessian are assembled from the mapped blocks with constant sparse index maps and
-    handed to IPOPT. Building therefore costs the same on any mesh, and evaluation runs compiled
-    SX code per segment.
+    The segment function and its derivatives are mapped over all segments; the global
+    gradient, constraint Jacobian and Lagrangian Hessian are assembled from the mapped blocks
+    with constant sparse scatter matrices and handed to IPOPT. Building therefore costs the same
+    on any mesh, and evaluation runs compiled SX code per segment. With ``planning`` a running
+    sum q of the segments' store energy ("budget") or time ("min_energy") keeps the KKT matrix
+    banded: the budget or cap is a bound on the last q.
     """
     import casadi as ca
 
@@ -358,56 +477,63 @@ def _build(track, line, structure, powertrain, reg) -> _NLP:
     nseg = track.n_segments
     M = nseg if closed else nseg + 1
     names = PARAMS + POWERTRAIN_PARAMS[powertrain.kind]
-    y, d, p, obj, g, seg_bounds = _segment_function(powertrain, line, names, reg)
-    fns, (jr, jc), (hr, hc) = _derivatives(y, d, p, obj, g)
-    nz, ng, ny = (4 if line == "free" else 1), g.numel(), y.numel()
+    seg = _segment_function(powertrain, line, names, reg, planning)
+    fns, (jr, jc), (hr, hc) = _derivatives(seg)
+    nz, nu, ny, ng = seg.nz, seg.nu, seg.y.numel(), seg.g.numel()
+    regen = powertrain.kind == "electric" and planning is not None
 
-    # decision variables: per node k its scaled state z_k, then segment k's controls u_k
-    block = nz + 2
-    nx = block * nseg + (0 if closed else nz)
+    # decision variables: per node k its scaled state z_k, then segment k's controls u_k; with
+    # planning one more variable at the end, q before the first segment (fixed at 0)
+    block = nz + nu
+    nx = block * nseg + (0 if closed else nz) + (planning is not None)
     node0 = np.arange(M) * block
-    layout = {"v": slice(0, nx, block), "fd": slice(nz, nx, block),
-              "fb": slice(nz + 1, nx, block)}
+    seg0 = np.arange(nseg) * block
+    layout = {"v": node0.copy(), "fd": seg0 + nz, "fb": seg0 + nz + 1}
+    if regen:
+        layout["fr"] = seg0 + nz + 2
+    if planning is not None:
+        layout["q"] = seg0 + nz + nu - 1
+        layout["q_init"] = np.array([nx - 1])
     if line == "free":
-        layout.update(n=slice(1, nx, block), xi=slice(2, nx, block), ay=slice(3, nx, block))
+        layout.update(n=node0 + 1, xi=node0 + 2, ay=node0 + 3)
     k = np.arange(nseg)
     start, end = node0[k], node0[(k + 1) % M]
-    local = np.concatenate([start[:, None] + np.arange(nz), end[:, None] + np.arange(nz),
-                            start[:, None] + nz + np.arange(2)], axis=1)  # (nseg, ny)
+    cols = [start[:, None] + np.arange(nz), end[:, None] + np.arange(nz),
+            start[:, None] + nz + np.arange(nu)]
+    if planning is not None:
+        cols.append(np.concatenate([[nx - 1], layout["q"][:-1]])[:, None])
+    local = np.concatenate(cols, axis=1)  # (nseg, ny): where each local variable lives in x
 
     X = ca.MX.sym("x", nx)
-    P = ca.MX.sym("p", len(names))
+    P = ca.MX.sym("p", seg.p.numel())
     lam_f = ca.MX.sym("lam_f")
-    lam_g = ca.MX.sym("lam_g", ng * nseg)
+    nrow = ng * nseg
+    lam_g = ca.MX.sym("lam_g", nrow)
     Y = ca.reshape(X[local.ravel().tolist()], ny, nseg)
     D = ca.DM(np.vstack([track.kappa[:nseg], track.kappa[1:nseg + 1], segment_grade(track),
-                         np.diff(track.s)]))
+                         np.diff(track.s), np.full(nseg, float(nseg))]))
+
     def mapped(name, *args):  # the segment function over all segments, on both cores
         return fns[name].map(nseg, "thread", MAP_THREADS)(*args)
 
-    f_blk = mapped("f", Y, D, P)
-    g_blk = mapped("g", Y, D, P)
-    gr_blk = mapped("grad", Y, D, P)
-    j_blk = mapped("jac", Y, D, P)
-    h_blk = mapped("hess", Y, D, P, lam_f, ca.reshape(lam_g, ng, nseg))
-    f = ca.sum2(f_blk)
-    gvec = ca.vec(g_blk)
-
+    f = ca.sum2(mapped("f", Y, D, P))
+    gvec = ca.vec(mapped("g", Y, D, P))
     # gradient: scatter-add the segment gradients onto x
-    cols = np.arange(ny * nseg)
-    A_grad = _scatter(local.ravel(), cols, nx, ny * nseg)
-    grad = ca.mtimes(A_grad, ca.vec(gr_blk))
+    grad = ca.mtimes(_scatter(local.ravel(), np.arange(ny * nseg), nx, ny * nseg),
+                     ca.vec(mapped("grad", Y, D, P)))
     # Jacobian: every block entry has its own place; only the CCS order differs
-    rows_j = (k[:, None] * ng + np.asarray(jr)[None, :]).ravel()
-    cols_j = local[:, np.asarray(jc)].ravel()
-    sp_j, perm_j = _ccs(ng * nseg, nx, rows_j, cols_j)
-    jac = ca.MX(sp_j, ca.vec(j_blk)[perm_j.tolist()])
+    jr, jc = np.asarray(jr), np.asarray(jc)
+    rows_j = (k[:, None] * ng + jr[None, :]).ravel()
+    cols_j = local[:, jc].ravel()
+    sp_j, idx_j = _unique_entries(nrow, nx, rows_j, cols_j)
+    A_j = _scatter(idx_j, np.arange(len(idx_j)), sp_j.nnz(), len(idx_j))
+    jac = ca.MX(sp_j, ca.mtimes(A_j, ca.vec(mapped("jac", Y, D, P))))
     # Hessian (upper triangle for IPOPT): blocks overlap on shared nodes, so scatter-add
+    lam_seg = ca.reshape(lam_g, ng, nseg)
     gi, gj = local[:, np.asarray(hr)].ravel(), local[:, np.asarray(hc)].ravel()
-    r_h, c_h = np.minimum(gi, gj), np.maximum(gi, gj)
-    sp_h, uniq = _ccs_unique(nx, r_h, c_h)
-    A_h = _scatter(uniq, np.arange(len(uniq)), sp_h.nnz(), len(uniq))
-    hess = ca.MX(sp_h, ca.mtimes(A_h, ca.vec(h_blk)))
+    sp_h, idx_h = _unique_entries(nx, nx, np.minimum(gi, gj), np.maximum(gi, gj))
+    A_h = _scatter(idx_h, np.arange(len(idx_h)), sp_h.nnz(), len(idx_h))
+    hess = ca.MX(sp_h, ca.mtimes(A_h, ca.vec(mapped("hess", Y, D, P, lam_f, lam_seg))))
 
     problem = {"x": X, "p": P, "f": f, "g": gvec}
     derivs = {
@@ -416,12 +542,12 @@ def _build(track, line, structure, powertrain, reg) -> _NLP:
         "hess_lag": ca.Function("hess_lag", [X, P, lam_f, lam_g], [hess],
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
     }
-    lbg = np.tile(seg_bounds[:, 0], nseg)
-    ubg = np.tile(seg_bounds[:, 1], nseg)
-    solver = _ipopt(problem, derivs, {})
-    return _NLP(solver=solver, problem=problem, derivatives=derivs, lbg=lbg, ubg=ubg, nx=nx,
-                layout=layout, M=M, nseg=nseg, line=line, closed=closed, param_names=names,
-                build_time=_time.perf_counter() - t0)
+    lbg = np.tile(seg.bounds[:, 0], nseg)
+    ubg = np.tile(seg.bounds[:, 1], nseg)
+    return _NLP(solver=_ipopt(problem, derivs, {}), problem=problem, derivatives=derivs,
+                lbg=lbg, ubg=ubg, nx=nx, layout=layout, M=M, nseg=nseg, line=line,
+                closed=closed, planning=planning, regen=regen,
+                param_names=names, build_time=_time.perf_counter() - t0)
 
 
 def _scatter(rows, cols, nrow, ncol):
@@ -436,26 +562,16 @@ def _scatter(rows, cols, nrow, ncol):
     return ca.DM(sp, m.data.tolist())
 
 
-def _ccs(nrow, ncol, rows, cols):
-    """Sparsity of distinct entries (rows[i], cols[i]) and the permutation into CCS order."""
+def _unique_entries(nrow, ncol, rows, cols):
+    """Sparsity of the distinct (row, col) pairs and, for each input entry, the index of its
+    nonzero (in CasADi's column-major order)."""
     import casadi as ca
 
-    order = np.lexsort((rows, cols))
-    r, c = rows[order], cols[order]
-    colptr = np.searchsorted(c, np.arange(ncol + 1))
-    return ca.Sparsity(nrow, ncol, colptr.tolist(), r.tolist()), order
-
-
-def _ccs_unique(n, rows, cols):
-    """Sparsity of the distinct (row, col) pairs of an n x n matrix, and for each input entry the
-    index of its nonzero."""
-    import casadi as ca
-
-    key = cols.astype(np.int64) * n + rows
+    key = cols.astype(np.int64) * nrow + rows
     uniq, inverse = np.unique(key, return_inverse=True)
-    r, c = uniq % n, uniq // n
-    colptr = np.searchsorted(c, np.arange(n + 1))
-    return ca.Sparsity(n, n, colptr.tolist(), r.tolist()), inverse
+    r, c = uniq % nrow, uniq // nrow
+    colptr = np.searchsorted(c, np.arange(ncol + 1))
+    return ca.Sparsity(nrow, ncol, colptr.tolist(), r.tolist()), inverse
 
 
 def _ipopt(problem, derivatives, options):
@@ -466,7 +582,7 @@ def _ipopt(problem, derivatives, options):
                       "error_on_fail": False, **derivatives})
 
 
-def _call(nlp, x0, p, lbx, ubx, ipopt_opts):
+def _call(nlp, x0, p, lbx, ubx, lbg, ubg, ipopt_opts, **multipliers):
     """Run IPOPT; other options than the defaults use a solver variant built (once) from the
     same symbolic problem."""
     solver = nlp.solver
@@ -475,5 +591,5 @@ def _call(nlp, x0, p, lbx, ubx, ipopt_opts):
         if key not in nlp.variants:
             nlp.variants[key] = _ipopt(nlp.problem, nlp.derivatives, ipopt_opts)
         solver = nlp.variants[key]
-    sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+    sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **multipliers)
     return sol, solver.stats()

@@ -28,8 +28,8 @@ from .vehicle import Vehicle
 
 TRACK_KEYS = {"file", "ds", "smoothing", "closed", "width", "start_speed", "segment", "name",
               "start_x", "start_y", "start_heading"}
-SOLVER_KEYS = {"method", "line", "ipopt", "max_iter", "tol", "print_level", "energy_budget",
-               "regularisation", "warm_start", "retry"}
+SOLVER_KEYS = {"method", "line", "ipopt", "max_iter", "tol", "print_level",
+               "energy_budget_kwh", "regularisation", "retry"}
 TOP_KEYS = {"name", "description", "track", "vehicle", "solver"}
 
 
@@ -61,6 +61,11 @@ class Problem:
             if key in solver and solver[key] not in allowed:
                 raise ProblemError(f"{path}: [solver] {key} = {solver[key]!r}: allowed: "
                                    f"{', '.join(allowed)}")
+        budget = solver.get("energy_budget_kwh")
+        if budget is not None and (isinstance(budget, bool) or not isinstance(budget, (int, float))
+                                   or not budget > 0):
+            raise ProblemError(f"{path}: [solver] energy_budget_kwh = {budget!r}: must be a "
+                               f"positive number (store energy per lap, kWh)")
         spec = dict(data["track"])
         check_keys(spec, TRACK_KEYS, f"{path}: [track]", ProblemError)
         if ds is not None:
@@ -79,6 +84,14 @@ class Problem:
 
     def with_vehicle(self, vehicle: Vehicle) -> "Problem":
         return replace(self, vehicle=vehicle)
+
+    def ocp_options(self) -> dict:
+        """Keyword arguments of ``solve_ocp`` from the [solver] table (SI units)."""
+        opts = {k: v for k, v in self.solver.items()
+                if k in ("ipopt", "max_iter", "tol", "print_level", "regularisation", "retry")}
+        if "energy_budget_kwh" in self.solver:
+            opts["energy_budget"] = float(self.solver["energy_budget_kwh"]) * 3.6e6
+        return opts
 
 
 def load_track(spec: dict, base: Path, where: str = "[track]") -> Track:

@@ -1,0 +1,184 @@
+"""Energy-constrained lap planning: minimum lap time under an energy budget, the minimum energy
+needed to finish a lap, the lap-time / energy Pareto front, and a QSS heuristic to compare with.
+
+Budgets are store energy per lap [J] (fuel energy for ``ice``, battery energy for ``electric``,
+wheel energy / efficiency for ``power``), as defined once in ``olap.energy.store_energy``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .energy import KWH, energy
+from .errors import InfeasibleError, SolverError
+from .lap import Lap
+from .qss import solve_qss
+
+MIN_ENERGY_TIME_FACTOR = 1.5  # lap-time cap of the minimum-energy problem, x the fastest lap
+
+
+def _planner(track, vehicle, line, regularisation, planning="budget"):
+    from .ocp import LapOCP
+
+    return LapOCP(track, vehicle, line=line, regularisation=regularisation, planning=planning)
+
+
+def minimum_energy(track, vehicle, time_cap: float, line: str = "fixed",
+                   warm_start: Lap | None = None, regularisation: float = 1e-3,
+                   ipopt: dict | None = None) -> Lap:
+    """The lap that needs the least store energy while finishing within ``time_cap`` [s]."""
+    ocp = _planner(track, vehicle, line, regularisation, "min_energy")
+    return ocp.solve(vehicle, warm_start=warm_start, ipopt=ipopt, time_cap=time_cap)
+
+
+def solve_with_budget(track, vehicle, budget: float, line: str = "fixed",
+                      warm_start: Lap | None = None, regularisation: float = 1e-3,
+                      ipopt: dict | None = None, retry: bool = True,
+                      time_cap: float | None = None) -> Lap:
+    """Minimum lap time with at most ``budget`` [J] of store energy per lap.
+
+    If the budget cannot be met, the minimum-energy problem (lap time capped at ``time_cap``,
+    default 1.5 x the unconstrained lap) is solved and ``InfeasibleError`` states its energy.
+    """
+    if not (isinstance(budget, (int, float)) and math.isfinite(budget) and budget > 0):
+        raise InfeasibleError(f"energy budget = {budget!r} J: must be a positive number")
+    ocp = _planner(track, vehicle, line, regularisation)
+    warm = warm_start if warm_start is not None else solve_qss(track, vehicle)
+    lap = ocp.solve(vehicle, warm_start=warm, ipopt=ipopt, retry=retry, energy_budget=budget)
+    if lap.success:
+        return lap
+    from .ocp import LapOCP
+
+    fastest = LapOCP(track, vehicle, line=line, regularisation=regularisation).solve(
+        vehicle, warm_start=warm, ipopt=ipopt)
+    cap = time_cap or MIN_ENERGY_TIME_FACTOR * fastest.time
+    low = minimum_energy(track, vehicle, cap, line=line, warm_start=fastest,
+                         regularisation=regularisation, ipopt=ipopt)
+    if low.success:
+        e_min = energy(low, vehicle).store
+        if budget < e_min * (1 - 1e-6):
+            raise InfeasibleError(
+                f"energy budget {budget / KWH:.3f} kWh is below the {e_min / KWH:.3f} kWh the "
+                f"car needs to finish the lap within {cap:.1f} s (the minimum-energy lap at "
+                f"{MIN_ENERGY_TIME_FACTOR:g} x the fastest lap time {fastest.time:.2f} s)")
+    return lap  # feasible budget but an unconverged solve: success=False with IPOPT's status
+
+
+@dataclass(frozen=True)
+class ParetoPoint:
+    """One point of the front: the budget [J], the lap, its energy and its marginal value."""
+
+    budget: float
+    lap: Lap
+    store: float  # J, from olap.energy on the solved lap
+    dT_dE: float | None  # s/J from the budget constraint's multiplier
+
+    @property
+    def time(self):
+        return self.lap.time
+
+    @property
+    def seconds_per_kwh(self):
+        """Lap time saved by one more kWh at this point [s/kWh] (>= 0)."""
+        return None if self.dT_dE is None else max(-self.dT_dE * KWH, 0.0)
+
+
+@dataclass(frozen=True)
+class Pareto:
+    """Lap time against energy budget; ``unconstrained`` is the minimum-time lap."""
+
+    unconstrained: Lap
+    energy_unconstrained: float
+    points: list = field(default_factory=list)
+
+    def table(self) -> str:
+        lines = [f"{'budget %':>9}{'budget kWh':>12}{'energy kWh':>12}{'lap time s':>12}"
+                 f"{'delta s':>9}{'s per kWh':>11}  status"]
+        t0 = self.unconstrained.time
+        for p in self.points:
+            spk = p.seconds_per_kwh
+            lines.append(f"{100 * p.budget / self.energy_unconstrained:>9.1f}"
+                         f"{p.budget / KWH:>12.4f}{p.store / KWH:>12.4f}{p.time:>12.3f}"
+                         f"{p.time - t0:>+9.3f}{'' if spk is None else f'{spk:11.2f}'}"
+                         f"  {p.lap.status}")
+        return "\n".join(lines)
+
+
+def pareto(track, vehicle, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8),
+           line: str = "fixed", regularisation: float = 1e-3, ipopt: dict | None = None,
+           progress=None) -> Pareto:
+    """Sweep energy budgets [J] (default: ``fractions`` of the unconstrained lap's energy), each
+    solve warm-started from the previous point; returns lap time against energy."""
+    from .ocp import LapOCP
+
+    ocp = _planner(track, vehicle, line, regularisation)
+    qss = solve_qss(track, vehicle)
+    free = LapOCP(track, vehicle, line=line, regularisation=regularisation).solve(
+        vehicle, warm_start=qss, ipopt=ipopt)
+    if not free.success:
+        raise SolverError(f"the unconstrained lap did not converge: {free.message}")
+    e0 = energy(free, vehicle).store
+    if budgets is None:
+        budgets = [f * e0 for f in fractions]
+    points, warm = [], free
+    for b in sorted(budgets, reverse=True):
+        if b >= e0:  # the budget does not bind: the minimum-time lap is the answer
+            points.append(ParetoPoint(budget=b, lap=free, store=e0, dT_dE=0.0))
+            if progress:
+                progress(points[-1])
+            continue
+        lap = ocp.solve(vehicle, warm_start=warm, ipopt=ipopt, energy_budget=b)
+        points.append(ParetoPoint(budget=b, lap=lap, store=energy(lap, vehicle).store,
+                                  dT_dE=lap.info.get("dT_dE")))
+        if progress:
+            progress(points[-1])
+        if lap.success:
+            warm = lap
+    return Pareto(unconstrained=free, energy_unconstrained=e0, points=points)
+
+
+def _power_key(vehicle):
+    return {"ice": "powertrain.torque_factor"}.get(vehicle.powertrain.kind,
+                                                   "powertrain.max_power")
+
+
+def capped_power_lap(track, vehicle, budget: float, tol: float = 1e-4) -> Lap:
+    """QSS heuristic for a budget: the largest power cap (a factor on ``max_power``, or on the
+    torque for ICE) whose flat-out QSS lap uses at most ``budget`` [J]. Returns that lap with
+    ``info['power_factor']``; success=False if even a 1 % cap exceeds the budget."""
+    key = _power_key(vehicle)
+    base = float(vehicle.get(key.removeprefix("vehicle.")))
+
+    def run(f):
+        car = vehicle.with_params({key: base * f})
+        lap = solve_qss(track, car)
+        return lap, energy(lap, car).store
+
+    lap, e = run(1.0)
+    if e <= budget:
+        return _tag(lap, 1.0)
+    lo, hi = 0.01, 1.0
+    lap_lo, e_lo = run(lo)
+    if e_lo > budget or not lap_lo.success:
+        return _tag(lap_lo, lo, ok=False)
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lap_m, e_m = run(mid)
+        if lap_m.success and e_m <= budget:
+            lo, lap_lo = mid, lap_m
+        else:
+            hi = mid
+    return _tag(lap_lo, lo)
+
+
+def _tag(lap, factor, ok=True):
+    from dataclasses import replace
+
+    info = dict(lap.info, power_factor=factor)
+    if ok:
+        return replace(lap, info=info, method="qss-capped",
+                       message=f"QSS with the power capped at {100 * factor:.1f} %")
+    return replace(lap, info=info, method="qss-capped", success=False, status="infeasible",
+                   message="even 1 % of the power exceeds the budget")

@@ -1,0 +1,106 @@
+"""Energy-constrained planning: budgets, the Pareto front, the heuristic, infeasibility."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import olap
+from olap.energy import KWH, energy
+from olap.errors import InfeasibleError
+from olap.planning import capped_power_lap, minimum_energy, pareto, solve_with_budget
+from olap.problem import Problem
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def electric():
+    pb = Problem.from_toml(ROOT / "problems" / "electric_estoril.toml", ds=5.0)
+    return pb.track, pb.vehicle
+
+
+@pytest.fixture(scope="module")
+def front(electric):
+    tr, car = electric
+    return pareto(tr, car, fractions=(1.0, 0.95, 0.9, 0.85))
+
+
+def test_energy_of_solved_laps_meets_the_budget(front, electric):
+    _, car = electric
+    for pt in front.points[1:]:
+        assert pt.lap.success, pt.lap.message
+        # one definition of energy (olap.energy.store_energy) in the NLP and in the
+        # post-processing: the binding budget is met to IPOPT's tolerance; 0.1 % allowed
+        e = energy(pt.lap, car).store
+        assert e <= pt.budget * 1.001
+        assert e == pytest.approx(pt.budget, rel=1e-3)
+
+
+def test_lap_time_monotone_in_budget_and_marginal_value(front):
+    times = [pt.time for pt in front.points]  # budgets descending
+    assert all(b >= a - 1e-6 for a, b in zip(times, times[1:]))
+    assert times[-1] > times[0] + 0.05  # 85 % of the energy costs real time
+    # the multiplier's marginal value grows as the budget tightens (convex front)
+    spk = [pt.seconds_per_kwh for pt in front.points[1:]]
+    assert all(b > a for a, b in zip(spk, spk[1:]))
+    # and agrees in size with the finite difference of the front (secant between points)
+    p1, p2 = front.points[1], front.points[2]
+    secant = (p2.time - p1.time) / ((p1.budget - p2.budget) / KWH)
+    assert min(p1.seconds_per_kwh, p2.seconds_per_kwh) * 0.8 <= secant <= \
+        max(p1.seconds_per_kwh, p2.seconds_per_kwh) * 1.2
+
+
+def test_slack_budget_gives_the_unconstrained_lap(electric, front):
+    tr, car = electric
+    lap = solve_with_budget(tr, car, 1.2 * front.energy_unconstrained)
+    assert lap.success
+    assert lap.time == pytest.approx(front.unconstrained.time, rel=1e-5)
+
+
+def test_optimal_plan_beats_capped_power_heuristic(front, electric):
+    tr, car = electric
+    for pt in front.points[1:]:
+        h = capped_power_lap(tr, car, pt.budget)
+        assert h.success and energy(h, car).store <= pt.budget * (1 + 1e-9)
+        assert pt.time <= h.time
+
+
+def test_infeasible_budget_states_the_minimum(electric, front):
+    tr, car = electric
+    with pytest.raises(InfeasibleError, match=r"below the .* kWh the car needs"):
+        # below the rolling-resistance work of the lap even at walking pace: no lap at all
+        solve_with_budget(tr, car, 0.01 * front.energy_unconstrained)
+
+
+def test_minimum_energy_lap_respects_the_time_cap(electric, front):
+    tr, car = electric
+    cap = 1.2 * front.unconstrained.time
+    low = minimum_energy(tr, car, cap, warm_start=front.unconstrained)
+    assert low.success, low.message
+    assert low.time <= cap * (1 + 1e-6)
+    assert energy(low, car).store < 0.8 * front.energy_unconstrained
+
+
+def test_fuel_budget_for_an_ice_car():
+    pb = Problem.from_toml(ROOT / "problems" / "lmp3_estoril.toml", ds=5.0)
+    free = olap.solve_ocp(pb.track, pb.vehicle)
+    e0 = energy(free, pb.vehicle).store
+    lap = olap.solve_ocp(pb.track, pb.vehicle, energy_budget=0.9 * e0)
+    assert lap.success, lap.message
+    e = energy(lap, pb.vehicle)
+    assert e.store == pytest.approx(0.9 * e0, rel=1e-3)
+    assert e.fuel_litres == pytest.approx(e.store / KWH / 9.6111, rel=1e-9)
+    assert lap.time > free.time
+
+
+def test_cli_pareto_writes_front(tmp_path):
+    from olap.cli import main
+
+    rc = main(["pareto", str(ROOT / "problems" / "electric_estoril_limited.toml"),
+               "--points", "3", "--lowest", "90", "--out", str(tmp_path)])
+    assert rc == 0
+    rows = (tmp_path / "pareto.csv").read_text().splitlines()
+    assert len(rows) == 4 and rows[0].startswith("budget_pct")
+    assert (tmp_path / "pareto.png").stat().st_size > 10000
+    lap_csv = sorted(tmp_path.glob("lap_*.csv"))
+    assert len(lap_csv) == 3 and "regen_N" in lap_csv[-1].read_text().splitlines()[0]
