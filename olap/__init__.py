@@ -12,6 +12,7 @@ from .vehicle import Vehicle
 from .qss import solve_qss
 from .energy import Energy, energy
 from .problem import Problem
+from .measured import MeasuredLap, compare
 
 __version__ = "0.1.0"
 
@@ -22,10 +23,14 @@ def __getattr__(name):
         from . import ocp
 
         return getattr(ocp, name)
+    if name == "pareto":
+        from .planning import pareto
+
+        return pareto
     raise AttributeError(f"module 'olap' has no attribute '{name}'")
 
 
 __all__ = ["Track", "Vehicle", "Lap", "Energy", "Problem", "solve_qss", "solve_ocp", "LapOCP",
-           "energy", "format_time",
+           "energy", "format_time", "MeasuredLap", "compare", "pareto",
            "OlapError", "TrackError", "VehicleError", "ProblemError", "SolverError",
            "InfeasibleError", "__version__"]

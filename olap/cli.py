@@ -62,7 +62,8 @@ def _parser():
     s.add_argument("--plot", action="store_true", help="also write PNG figures")
     s.add_argument("--budget", type=float, default=None, metavar="KWH",
                    help="OCP: store energy allowed per lap [kWh] (fuel or battery)")
-    s.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+    s.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help=argparse.SUPPRESS)
     s.set_defaults(func=cmd_solve)
     pa = sub.add_parser("pareto", help="lap time against energy budget (OCP), with the "
                         "marginal value of energy and a capped-power QSS baseline")
@@ -73,7 +74,8 @@ def _parser():
     pa.add_argument("--line", choices=("fixed", "free"), default=None)
     pa.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
     pa.add_argument("--out", default="olap_pareto", help="output folder")
-    pa.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+    pa.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                    help=argparse.SUPPRESS)
     pa.set_defaults(func=cmd_pareto)
     return p
 

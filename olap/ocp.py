@@ -9,8 +9,9 @@ The problem, in the spatial domain (arc length s of the centre line as independe
     dynamics    M (v_i+1^2 - v_i^2) / (2 ds sigma_i) = fd_i - fb_i - kd vbar_i^2 - c_i
                 n'  = sigma sin(xi),  xi' = sigma ay / v^2 - kappa        (trapezoidal)
                 sigma = (1 - n kappa) / cos(xi), per segment the mean of its two nodes
-    path        node:    (m ay_i / Fy_max(v_i))^2 <= 1                    (pure lateral, eq. 9-10)
-                segment: ((fd - fb)/Fx_max(vbar))^2 + (m aybar/Fy_max(vbar))^2 <= 1 (eq. 13)
+    path        node:    (a_i / Fx_max(v_i))^2 + (m ay_i / Fy_max(v_i))^2 <= 1, a_i >= 0
+                         (a: the grip the lateral force leaves, eq. 13; eq. 9-10 at a = 0)
+                segment: fd_i + fb_i <= (a_i + a_i+1) / 2 (trapezoidal grip over the segment)
                          powertrain envelope at vbar (eq. 5, 8b)
                 bounds:  -w_right + w/2 <= n <= w_left - w/2, 1 - n kappa >= 0.1
     boundary    closed lap: periodic; sprint: v_0 = start speed
@@ -18,11 +19,11 @@ The problem, in the spatial domain (arc length s of the centre line as independe
                 definition), fr <= fb, fr (v_i + v_i+1)/2 <= regen_power; or minimise E with
                 T <= cap (``objective="energy"``)
 
-with M = m + m_f, vbar^2 and aybar the means of the segment's nodes, L_i = ds sigma_i, and on
-the fixed line n = xi = 0, ay = v^2 kappa. This is the QSS's discretisation (``olap.qss``)
+with M = m + m_f, vbar^2 the mean of the segment's nodes' v^2, L_i = ds sigma_i, and on the fixed
+line n = xi = 0, ay = v^2 kappa. This is the QSS's discretisation (``olap.qss``)
 exactly, so the QSS lap is a feasible point and the warm start, and the OCP lap time is <= the
-QSS's. The scheme is second-order in ds (limits and resistance at the segment's mean v^2;
-trapezoidal n, xi).
+QSS's. The scheme is second-order in ds (trapezoidal grip, resistance and powertrain at the
+segment's mean v^2; trapezoidal n, xi).
 
 The NLP is built once per problem shape: one SX function of a segment and its exact derivatives,
 mapped over all segments (``Function.map``), with the global gradient, Jacobian and Hessian
@@ -212,11 +213,15 @@ class LapOCP:
             vm = 0.5 * (v[:-1] + v[1:])[:nseg]
             pt = vehicle.powertrain
             x[nlp.layout["fr"]] = np.minimum(brake, pt.regen_power / np.maximum(vm, 1.0)) / mg
+        ay = np.interp(s, lap.s, lap.ay)[:M]
         if nlp.line == "free":
             xi = lap.channels.get("xi_rad", np.zeros_like(lap.s))
             x[nlp.layout["n"]] = np.interp(s, lap.s, lap.n)[:M]
             x[nlp.layout["xi"]] = np.interp(s, lap.s, xi)[:M]
-            x[nlp.layout["ay"]] = np.interp(s, lap.s, lap.ay)[:M] / G
+            x[nlp.layout["ay"]] = ay / G
+        else:
+            ay = v[:M] ** 2 * self.track.kappa[:M]
+        x[nlp.layout["a"]] = vehicle.longitudinal_limit(v[:M], vehicle.mass * ay) / mg
         if nlp.planning is not None:  # the running sum of the guess
             from .energy import store_energy
 
@@ -236,11 +241,13 @@ class LapOCP:
         lo = V_FLOOR if nlp.line == "free" else 0.0
         lbx[nlp.layout["v"]] = lo / V_SCALE
         ubx[nlp.layout["v"]] = vehicle.speed_cap / V_SCALE
-        if not track.closed:
+        if not track.closed:  # the start node: given speed, and its grip (no segment ends there)
             v0 = max(track.start_speed or 0.0, lo)
             i0 = nlp.layout["v"][0]
             lbx[i0] = ubx[i0] = v0 / V_SCALE
-        for key in ("fd", "fb", "fr"):
+            grip0 = vehicle.longitudinal_limit(v0, vehicle.mass * v0 * v0 * track.kappa[0])
+            ubx[nlp.layout["a"][0]] = float(grip0) / (vehicle.mass * G)
+        for key in ("fd", "fb", "fr", "a"):
             if key in nlp.layout:
                 lbx[nlp.layout[key]] = 0.0
         if "q_init" in nlp.layout:
@@ -361,7 +368,8 @@ def _segment_function(powertrain, line, names, reg, planning=None) -> _Segment:
     """One segment of the transcription as CasADi SX expressions of its local variables.
 
     y: the scaled variables of its start node z0, end node z1 (v/V_SCALE; free line also
-    n [m], xi [rad], ay/g) and its controls u = (fd, fb[, fr])/(m g); d = (kappa0, kappa1, grade,
+    n [m], xi [rad], ay/g; then a/(m g), the longitudinal grip the lateral force leaves) and its
+    controls u = (fd, fb[, fr])/(m g); d = (kappa0, kappa1, grade,
     ds, nseg); p: vehicle parameters. ``planning``: None (minimum time); "budget" (minimum time;
     u ends with q, the lap's store energy so far in units of m g ds nseg, and y with the previous
     segment's q); "min_energy" (minimum store energy; q counts the time instead).
@@ -371,7 +379,7 @@ def _segment_function(powertrain, line, names, reg, planning=None) -> _Segment:
     from .energy import store_energy
     from .vehicle import Vehicle
 
-    nz = 4 if line == "free" else 1
+    nz = 5 if line == "free" else 2  # (v[, n, xi, ay], a): a, the grip left at the node
     regen = planning is not None and powertrain.kind == "electric"
     nu = 2 + int(regen) + int(planning is not None)
     y = ca.SX.sym("y", 2 * nz + nu + int(planning is not None))
@@ -381,6 +389,7 @@ def _segment_function(powertrain, line, names, reg, planning=None) -> _Segment:
     k0, k1, grade, ds = d[0], d[1], d[2], d[3]
     mg = car.mass * G
     v0, v1 = V_SCALE * y[0], V_SCALE * y[nz]
+    a0, a1 = mg * y[nz - 1], mg * y[2 * nz - 1]
     fd, fb = mg * y[2 * nz], mg * y[2 * nz + 1]
     fr = mg * y[2 * nz + 2] if regen else 0.0
     if line == "free":
@@ -395,7 +404,6 @@ def _segment_function(powertrain, line, names, reg, planning=None) -> _Segment:
     w0, w1 = v0 * v0, v1 * v1
     wbar = 0.5 * (w0 + w1)
     vbar = ca.sqrt(wbar)
-    aybar = 0.5 * (ay0 + ay1)
     # segment time, in units of ds / V_SCALE so that a node's gradient is O(1) (IPOPT's
     # absolute tolerances then mean the same on every mesh)
     t_term = 2.0 * sigma / (v0 + v1) * V_SCALE
@@ -415,12 +423,12 @@ def _segment_function(powertrain, line, names, reg, planning=None) -> _Segment:
         dxi0, dxi1 = sig0 * ay0 / w0 - k0, sig1 * ay1 / w1 - k1
         rows += [n1 - n0 - 0.5 * ds * (dn0 + dn1), xi1 - xi0 - 0.5 * ds * (dxi0 + dxi1)]
         bounds += [(0.0, 0.0), (0.0, 0.0)]
-    # path constraints: lateral limit at the end node (eq. 9-10), friction ellipse over the
-    # segment (eq. 13), powertrain envelope (eq. 5, 8b)
-    _, fym1 = car.tyre_limits(v1)
-    fxm, fym = car.tyre_limits(vbar)
-    rows += [(car.mass * ay1 / fym1) ** 2, ((fd - fb) / fxm) ** 2 + (car.mass * aybar / fym) ** 2]
-    bounds += [(-ca.inf, 1.0), (-ca.inf, 1.0)]
+    # path constraints: the friction ellipse at the end node bounds the grip a left by the
+    # lateral force (eq. 13; with a >= 0 it is also the pure lateral limit, eq. 9-10); the
+    # segment's force is within the trapezoidal mean of its nodes' grip; powertrain envelope at
+    # the segment's mean speed (eq. 5, 8b)
+    rows += [car.friction_usage(v1, a1, car.mass * ay1), (fd + fb - 0.5 * (a0 + a1)) / mg]
+    bounds += [(-ca.inf, 1.0), (-ca.inf, 0.0)]
     for gd in car.drive_constraints(vbar, fd):
         rows.append(gd)
         bounds.append((-ca.inf, 0.0))
@@ -488,7 +496,7 @@ def _build(track, line, structure, powertrain, reg, planning=None) -> _NLP:
     nx = block * nseg + (0 if closed else nz) + (planning is not None)
     node0 = np.arange(M) * block
     seg0 = np.arange(nseg) * block
-    layout = {"v": node0.copy(), "fd": seg0 + nz, "fb": seg0 + nz + 1}
+    layout = {"v": node0.copy(), "a": node0 + nz - 1, "fd": seg0 + nz, "fb": seg0 + nz + 1}
     if regen:
         layout["fr"] = seg0 + nz + 2
     if planning is not None:

@@ -3,11 +3,12 @@
 
 1. Apex speeds: the pure-lateral limit at every node, in closed form (``Vehicle.apex_speed``).
 2. Forward pass (eq. 8, 13): over segment i the acceleration is constant and the tractive force
-   is min(drive envelope, Fx_max sqrt(1 - (Fy/Fy_max)^2)), with the limits at the segment's mean
-   speed (v^2 = mean of its nodes' v^2), the lateral force the mean of its nodes' m v^2 kappa,
-   and the resistance kd v^2 + c at the mean v^2:
+   is min(drive envelope at the segment's mean speed (v^2 = mean of its nodes' v^2), the
+   trapezoidal mean over its two nodes of the grip left by the lateral force,
+   Fx_max sqrt(1 - (Fy/Fy_max)^2) at each node's own speed), and the resistance kd v^2 + c is
+   taken at the mean v^2:
    M (v_i+1^2 - v_i^2) / (2 ds) = Fx - kd (v_i^2 + v_i+1^2)/2 - c,  M = m + m_f,
-   solved for v_i+1 by a few fixed-point iterations, then capped by the apex speed.
+   solved for v_i+1 by a bracketing root finder (Illinois), then capped by the apex speed.
 3. Reverse pass (eq. 12, 13): the same from each segment's end node backwards, with the braking
    force of the ellipse, drag, rolling and grade all decelerating.
 4. The profile is the node-wise minimum. A closed lap starts both passes at the slowest apex and
@@ -34,39 +35,102 @@ import numpy as np
 from .lap import Lap, make_lap, segment_grade
 
 TABLE_DV = 0.05  # m/s, speed step of the tabulated vehicle limits used by the kernel
-N_FIXED = 4  # fixed-point iterations of each implicit step (residual < 1e-9 relative)
+MAX_LAPS = 200  # passes of a closed lap that no corner limits, until its profile is periodic
 
 
-def _long_force(w0, w1, k0, k1, m, dv, FX, FY, FD, drive):
-    """Tyre force left on a segment by its lateral demand (eq. 13), with ``drive`` also capped by
-    the powertrain (eq. 8e). Everything at the segment's mean speed, v^2 = (w0 + w1)/2, with the
-    segment's lateral force m (w0 k0 + w1 k1)/2 (w = v^2 at its nodes, k = curvature)."""
-    v = math.sqrt(0.5 * (w0 + w1))
+def _table(tab, v, dv):
+    """Linear interpolation of a table on the uniform speed grid 0, dv, 2 dv, ..."""
     x = v / dv
     k = int(x)
-    if k >= FX.shape[0] - 1:
-        k = FX.shape[0] - 2
-        f = 1.0
-    else:
-        f = x - k
-    fxm = FX[k] * (1.0 - f) + FX[k + 1] * f
-    fym = FY[k] * (1.0 - f) + FY[k + 1] * f
-    r = abs(0.5 * m * (w0 * k0 + w1 * k1)) / fym
-    avail = 0.0 if r >= 1.0 else fxm * math.sqrt(1.0 - r * r)
-    if drive:
-        fd = FD[k] * (1.0 - f) + FD[k + 1] * f
-        if fd < avail:
-            return fd
-    return avail
+    if k >= tab.shape[0] - 1:
+        return tab[tab.shape[0] - 1]
+    f = x - k
+    return tab[k] * (1.0 - f) + tab[k + 1] * f
 
 
-def _passes(kappa, cseg, vapex, ds, kd, me, m, dv, FX, FY, FD, closed, v_start, n_fixed):
-    """Forward and reverse passes; returns (v_forward, v_reverse) at the nodes.
+def _node_grip(w, kappa, m, dv, FX, FY):
+    """Longitudinal tyre force left at a node by its lateral demand m v^2 kappa, at the node's
+    own speed (eq. 13): Fx_max sqrt(1 - (Fy/Fy_max)^2), 0 at or beyond the lateral limit."""
+    v = math.sqrt(w)
+    fxm = _table(FX, v, dv)
+    fym = _table(FY, v, dv)
+    fy = abs(m * w * kappa)
+    if fym <= fy or fxm <= 0.0:
+        return 0.0
+    r = fy / fym
+    return fxm * math.sqrt(1.0 - r * r)
+
+
+def _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD):
+    """The segment equation solved for its unknown end x (speed^2): forward, the end speed^2
+    reached from the start w; reverse, the start speed^2 from which the car brakes to the end w.
+    The force is the trapezoidal mean of the grip its two nodes leave (eq. 13; g_known: the
+    known node's), which integrates the force over the segment and stays accurate where the grip
+    falls to zero at an apex; forward it is also capped by the powertrain at the segment's mean
+    speed (eq. 8e)."""
+    if forward:
+        f = 0.5 * (g_known + _node_grip(x, kb, m, dv, FX, FY))
+        fd = _table(FD, math.sqrt(0.5 * (w + x)), dv)
+        if fd < f:
+            f = fd
+        return (w * (1.0 - p) + 2.0 * ds * (f - c) / me) / (1.0 + p)
+    f = 0.5 * (_node_grip(x, ka, m, dv, FX, FY) + g_known)
+    return (w * (1.0 + p) + 2.0 * ds * (f + c) / me) / (1.0 - p)
+
+
+def _step(w, cap, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD):
+    """Root of h(x) = rhs(x) - x on [0, cap] (h decreases: more speed, less grip left).
+    Returns cap when the car reaches it; else fixed-point iterations, which converge in 2-3
+    steps where rhs is flat, and where they do not (near the lateral limit sqrt(1 - r^2) is
+    steep and they can cycle) the Illinois variant of regula falsi, which keeps a bracket."""
+    g_known = _node_grip(w, ka if forward else kb, m, dv, FX, FY)
+    hb = _rhs(cap, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD) - cap
+    if hb >= 0.0:
+        return cap
+    x = w
+    for _it in range(6):
+        xn = _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD)
+        if xn < 0.0:
+            xn = 0.0
+        elif xn > cap:
+            xn = cap
+        if abs(xn - x) <= 1e-10 * (1.0 + xn):
+            return xn
+        x = xn
+    ha = _rhs(0.0, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD)
+    if ha <= 0.0:
+        return 0.0
+    a, b = 0.0, cap
+    side = 0
+    for _it in range(100):
+        x = b - hb * (b - a) / (hb - ha)
+        hx = _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD) - x
+        if hx > 0.0:
+            a, ha = x, hx
+            if side == 1:
+                hb *= 0.5
+            side = 1
+        else:
+            b, hb = x, hx
+            if side == -1:
+                ha *= 0.5
+            side = -1
+        if abs(hx) <= 1e-12 * (1.0 + x):
+            return x
+        if b - a <= 1e-12 * (1.0 + b):
+            break
+    return a  # the bracket's feasible side: the force available there covers the need
+
+
+def _passes(kappa, cseg, vapex, ds, kd, me, m, dv, FX, FY, FD, closed, v_start, max_laps):
+    """Forward and reverse passes; returns (v_forward, v_reverse, laps) at the nodes.
 
     kappa, vapex: per node (M nodes; closed: M = N segments wrapping, open: M = N + 1);
-    cseg: grade/rolling constant per segment. Each step solves the segment equation implicitly
-    (the limits depend on the segment's mean speed) by ``n_fixed`` fixed-point iterations from
-    the explicit estimate.
+    cseg: grade/rolling constant per segment. Each step solves the segment equation for its
+    unknown end (``_step``). A closed lap starts at the slowest apex; where the car arrives there
+    slower than it left (no corner limits the lap), the pass is repeated from the arrival speed
+    until the profile is periodic; ``laps`` is the number of passes (max_laps + 1: not
+    converged).
     """
     M = kappa.shape[0]
     nseg = M if closed else M - 1
@@ -78,52 +142,43 @@ def _passes(kappa, cseg, vapex, ds, kd, me, m, dv, FX, FY, FD, closed, v_start, 
         for i in range(M):
             if vapex[i] < vapex[start]:
                 start = i
+    laps = 0
     # forward
     v0 = vapex[start] if closed else v_start
-    for _rep in range(5):
+    for rep in range(max_laps + 1):
+        laps = rep + 1
         fw[start] = v0
         w = v0 * v0
         for j in range(nseg):
             i = (start + j) % M
             nxt = (i + 1) % M
-            wn = w
-            for _it in range(n_fixed):
-                fx = _long_force(w, wn, kappa[i], kappa[nxt], m, dv, FX, FY, FD, True)
-                wn = (w * (1.0 - p) + 2.0 * ds * (fx - cseg[i]) / me) / (1.0 + p)
-                if wn < 0.0:
-                    wn = 0.0
-            cap = vapex[nxt] * vapex[nxt]
-            w = wn if wn < cap else cap
+            w = _step(w, vapex[nxt] * vapex[nxt], kappa[i], kappa[nxt], cseg[i], True,
+                      p, ds, me, m, dv, FX, FY, FD)
             if j < nseg - 1 or not closed:
                 fw[nxt] = math.sqrt(w)
         v = math.sqrt(w)
-        if not closed or v >= v0 - 1e-9:
+        if not closed or v >= v0 - 1e-9 * (1.0 + v0):
             break
         v0 = v
     # reverse
     end = start if closed else M - 1
     v0 = vapex[end]
-    for _rep in range(5):
+    for rep in range(max_laps + 1):
+        laps = max(laps, rep + 1)
         rv[end] = v0
         w = v0 * v0
         for j in range(nseg):
             nxt = (end - j) % M          # node we come from (the segment's end)
             i = (nxt - 1) % M            # the segment and its start node
-            wp = w
-            for _it in range(n_fixed):
-                fb = _long_force(wp, w, kappa[i], kappa[nxt], m, dv, FX, FY, FD, False)
-                wp = (w * (1.0 + p) + 2.0 * ds * (fb + cseg[i]) / me) / (1.0 - p)
-                if wp < 0.0:
-                    wp = 0.0
-            cap = vapex[i] * vapex[i]
-            w = wp if wp < cap else cap
+            w = _step(w, vapex[i] * vapex[i], kappa[i], kappa[nxt], cseg[i], False,
+                      p, ds, me, m, dv, FX, FY, FD)
             if j < nseg - 1 or not closed:
                 rv[i] = math.sqrt(w)
         v = math.sqrt(w)
-        if not closed or v >= v0 - 1e-9:
+        if not closed or v >= v0 - 1e-9 * (1.0 + v0):
             break
         v0 = v
-    return fw, rv
+    return fw, rv, laps
 
 
 def _compile():
@@ -134,10 +189,11 @@ def _compile():
         import numba
     except Exception:  # pragma: no cover - numba missing or broken: pure Python
         return None
-    long_force = numba.njit(cache=True)(_long_force)
-    scope = dict(_passes.__globals__, _long_force=long_force)
-    passes = types.FunctionType(_passes.__code__, scope, "_passes")
-    return numba.njit(cache=True)(passes)
+    jit = numba.njit(cache=True)
+    scope = dict(_passes.__globals__)
+    for fn in (_table, _node_grip, _rhs, _step, _passes):  # each against the compiled ones
+        scope[fn.__name__] = jit(types.FunctionType(fn.__code__, scope, fn.__name__))
+    return scope["_passes"]
 
 
 _passes_jit = _compile()
@@ -173,13 +229,17 @@ def solve_qss(track, vehicle, use_numba: bool | None = None) -> Lap:
     cseg = np.ascontiguousarray(cseg, dtype=float)
     FX, FY, FD = vehicle_tables(vehicle, cap)
     v_start = float(track.start_speed or 0.0) if not closed else 0.0
-    fw, rv = _kernel(use_numba)(kappa, cseg, vapex, float(track.ds), float(kd),
-                                float(vehicle.mass_long), float(vehicle.mass), TABLE_DV,
-                                FX, FY, FD, closed, v_start, N_FIXED)
+    fw, rv, laps = _kernel(use_numba)(kappa, cseg, vapex, float(track.ds), float(kd),
+                                      float(vehicle.mass_long), float(vehicle.mass), TABLE_DV,
+                                      FX, FY, FD, closed, v_start, MAX_LAPS)
     v = np.minimum(fw, rv)
     if closed:
         v = np.concatenate([v, v[:1]])
     success, status, message = True, "ok", "QSS forward/reverse passes"
+    if laps > MAX_LAPS:
+        success, status = False, "not_periodic"
+        message = (f"the closed-lap speed profile did not become periodic in {MAX_LAPS} passes "
+                   f"(no corner limits the car)")
     if not closed and v_start > rv[0] + 1e-6:
         success, status = False, "infeasible"
         where = _first_limit(track, vehicle, vapex)

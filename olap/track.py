@@ -417,7 +417,8 @@ def _interp(un, u, vals, periodic):
 
 
 def _check_ds(ds, where):
-    if not (isinstance(ds, (int, float)) and math.isfinite(ds) and 0.05 <= ds <= 50):
+    if isinstance(ds, bool) or not (isinstance(ds, (int, float)) and math.isfinite(ds)
+                                    and 0.05 <= ds <= 50):
         raise TrackError(f"{where}: ds = {ds!r}: must be a step in [0.05, 50] m")
 
 

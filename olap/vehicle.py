@@ -77,14 +77,32 @@ class Vehicle:
             val = getattr(self, key)
             if is_number(val) and not (math.isfinite(val) and ok(val)):
                 raise VehicleError(f"vehicle.{key} = {val!r}: must be a finite number {rule}")
-        if is_number(self.mass):
-            fy0 = self.tyre_limits(0.0)[1]
-            fx0 = self.tyre_limits(0.0)[0]
-            if is_number(fy0) and (fy0 <= 0 or fx0 <= 0):
-                raise VehicleError(
-                    "vehicle.tyre: the friction coefficients are <= 0 at the static load "
-                    f"(mu_x = {fx0 / (self.mass * G):.3g}, mu_y = {fy0 / (self.mass * G):.3g}); "
-                    "check pdx1/pdx2/pdy1/pdy2 and fz0")
+        if all(is_number(x) for x in (self.mass, self.tyre.pdx2, self.tyre.pdy2,
+                                      self.aero.cla, self.tyre.fz0)):
+            self._check_grip()
+
+    def _check_grip(self):
+        """mu_x and mu_y must stay positive at every load the car can see: from the static load
+        up to the load at its flat top speed (with pdx2, pdy2 < 0 they fall with load). Beyond
+        it the solvers treat vanished grip as none left."""
+        fx0, fy0 = self.tyre_limits(0.0)
+        if fy0 <= 0 or fx0 <= 0:
+            raise VehicleError(
+                "vehicle.tyre: the friction coefficients are <= 0 at the static load "
+                f"(mu_x = {fx0 / (self.mass * G):.3g}, mu_y = {fy0 / (self.mass * G):.3g}); "
+                "check pdx1/pdx2/pdy1/pdy2 and fz0")
+        top = self.top_speed
+        v = np.linspace(0.0, top, 200)
+        fz = self.normal_load(v)
+        mux, muy = self.tyre.mu_x(fz), self.tyre.mu_y(fz)
+        bad = np.nonzero((mux <= 0.05) | (muy <= 0.05))[0]
+        if len(bad):
+            k = bad[0]
+            raise VehicleError(
+                f"vehicle.tyre: the friction coefficient falls to {min(mux[k], muy[k]):.3g} at "
+                f"{v[k]:.0f} m/s (load {fz[k]:.0f} N, {fz[k] / 4 / self.tyre.fz0:.1f} x fz0 per "
+                f"tyre), below the car's top speed {top:.0f} m/s; pdx2/pdy2 "
+                f"({self.tyre.pdx2}, {self.tyre.pdy2}) are too negative for this downforce")
 
     # ------------------------------------------------------------------ construction
     @classmethod
