@@ -77,6 +77,19 @@ def _parser():
     pa.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                     help=argparse.SUPPRESS)
     pa.set_defaults(func=cmd_pareto)
+    va = sub.add_parser("validate", help="compare a simulated lap with a measured (logged) one: "
+                        "the paper's Table 1/2")
+    va.add_argument("problem", nargs="?", help="problem TOML file (default: the bundled one)")
+    va.add_argument("--measured", required=True, help="logged lap CSV (distance or time, "
+                    "speed; optional ax, ay, throttle, fuel or energy)")
+    va.add_argument("--method", choices=("qss", "ocp"), default="qss")
+    va.add_argument("--line", choices=("fixed", "free"), default="fixed")
+    va.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    va.add_argument("--fuel-litres", type=float, default=None,
+                    help="the measured lap's fuel use, if the log has no fuel column")
+    va.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                    help=argparse.SUPPRESS)
+    va.set_defaults(func=cmd_validate)
     return p
 
 
@@ -243,6 +256,25 @@ def cmd_pareto(args) -> int:
     failed = [pt for pt in front.points if not pt.lap.success]
     if failed:
         raise SolverError(f"{len(failed)} budget(s) did not converge: {failed[0].lap.message}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from .measured import MeasuredLap, compare
+    from .qss import solve_qss
+
+    problem = _load(args)
+    measured = MeasuredLap.from_csv(args.measured, fuel_litres=args.fuel_litres)
+    lap = solve_qss(problem.track, problem.vehicle)
+    if args.method == "ocp":
+        from .ocp import solve_ocp
+
+        lap = solve_ocp(problem.track, problem.vehicle, line=args.line, warm_start=lap,
+                        **{k: v for k, v in problem.ocp_options().items()
+                           if k != "energy_budget"})
+    if not lap.success:
+        raise SolverError(f"{lap.method} {lap.status}: {lap.message}")
+    print(compare(lap, measured, problem.vehicle).to_text())
     return 0
 
 

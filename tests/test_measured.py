@@ -214,3 +214,29 @@ def test_scaled_and_figures_only(sim):
     assert c.predicted_time.sim is None and c.rms_speed_error is None
     assert "Pred real trajec time" not in c.to_text()
     assert "1:38.295" in c.to_text()
+
+
+def test_cli_validate_prints_the_paper_table(tmp_path, capsys):
+    """`olap validate` on a synthetic log 4 % slower than the QSS lap: lap-time error -4 %
+    (sim vs real), within 0.2 % for the 10 Hz sampling of the log."""
+    import numpy as np
+
+    import olap
+    from olap.cli import main
+    from olap.problem import Problem, default_problem_path
+
+    pb = Problem.from_toml(default_problem_path(), ds=5.0)
+    lap = olap.solve_qss(pb.track, pb.vehicle)
+    t = np.arange(0.0, lap.time / 0.96, 0.1)
+    s = np.interp(t * 0.96, lap.t, lap.s)
+    v = np.interp(s, lap.s, lap.v) * 0.96
+    log = tmp_path / "log.csv"
+    log.write_text("time [s],speed [km/h]\n" + "".join(f"{a:.2f},{b * 3.6:.4f}\n"
+                                                       for a, b in zip(t, v)))
+    assert main(["validate", "--measured", str(log), "--ds", "5"]) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if x.startswith("Lap time"))
+    err = float(line.split()[-1])
+    assert err == pytest.approx(-4.0, abs=0.2)
+    assert main(["validate", "--measured", str(tmp_path / "missing.csv")]) == 2
+    assert "missing.csv" in capsys.readouterr().err
