@@ -90,6 +90,32 @@ def _parser():
     va.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                     help=argparse.SUPPRESS)
     va.set_defaults(func=cmd_validate)
+    sw = sub.add_parser("sweep", help="parameter sweep (grid or one-at-a-time) on a process "
+                        "pool or a dask cluster; writes sweep.csv")
+    sw.add_argument("problem", nargs="?", help="problem TOML file (default: the bundled one)")
+    sw.add_argument("--param", action="append", required=True, metavar="NAME=LO:HI:N",
+                    help="e.g. vehicle.aero.cda=0.6:1.2:7 or tyre.pdy1=1.5,1.6,1.7 (repeat)")
+    sw.add_argument("--method", choices=("qss", "ocp"), default="qss")
+    sw.add_argument("--design", choices=("grid", "oat"), default="grid")
+    sw.add_argument("--line", choices=("fixed", "free"), default=None)
+    sw.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    sw.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="dask.distributed scheduler address (needs the [dask] extra)")
+    sw.add_argument("--out", default="sweep.csv", help="output CSV (default sweep.csv)")
+    sw.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                    help=argparse.SUPPRESS)
+    sw.set_defaults(func=cmd_sweep)
+    gr = sub.add_parser("gradients", help="dT/dp and dE/dp of the optimal lap, from one solve "
+                        "(NLP parametric sensitivity)")
+    gr.add_argument("problem", nargs="?", help="problem TOML file (default: the bundled one)")
+    gr.add_argument("--param", action="append", default=None, metavar="NAME",
+                    help="parameter (repeat); default: mass, cda, cla, frr, pdx1/2, pdy1/2, power")
+    gr.add_argument("--line", choices=("fixed", "free"), default=None)
+    gr.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    gr.add_argument("--plot", default=None, metavar="PNG", help="write a tornado plot")
+    gr.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                    help=argparse.SUPPRESS)
+    gr.set_defaults(func=cmd_gradients)
     return p
 
 
@@ -276,6 +302,95 @@ def cmd_validate(args) -> int:
         raise SolverError(f"{lap.method} {lap.status}: {lap.message}")
     print(compare(lap, measured, problem.vehicle).to_text())
     return 0
+
+
+def _parse_param(text):
+    name, eq, spec = text.partition("=")
+    if not eq or not name:
+        raise OlapError(f"--param {text!r}: expected NAME=LO:HI:N or NAME=v1,v2,...")
+    try:
+        if ":" in spec:
+            lo, hi, n = spec.split(":")
+            values = np.linspace(float(lo), float(hi), int(n))
+        else:
+            values = np.array([float(v) for v in spec.split(",")])
+    except ValueError:
+        raise OlapError(f"--param {text!r}: values must be numbers (LO:HI:N or v1,v2,...)") \
+            from None
+    if len(values) == 0:
+        raise OlapError(f"--param {text!r}: no values")
+    return name.strip(), values
+
+
+def cmd_sweep(args) -> int:
+    from .sensitivity import sweep
+
+    problem = _load(args)
+    params = dict(_parse_param(p) for p in args.param)
+    client = None
+    if args.scheduler:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise OlapError("--scheduler needs dask.distributed: pip install 'olap[dask]'") \
+                from None
+        client = Client(args.scheduler)
+    try:
+        table = sweep(problem, params, method=args.method, design_kind=args.design,
+                      line=args.line, executor=client)
+    finally:
+        if client is not None:
+            client.close()
+    table.to_csv(args.out)
+    ok = sum(1 for r in table.rows if r.get("success"))
+    print(f"{len(table)} variants ({ok} ok) in {table.wall_time:.2f} s -> {args.out}")
+    names = list(params)
+    head = "".join(f"{n.split('.')[-1]:>12}" for n in names)
+    print(f"{head}{'lap time s':>12}{'top km/h':>10}{'store kWh':>11}  status")
+    for r in table.rows:
+        vals = "".join(f"{r.get(n.removeprefix('vehicle.'), float('nan')):>12.4g}" for n in names)
+        print(f"{vals}{r.get('lap_time_s', float('nan')):>12.3f}"
+              f"{r.get('top_speed_kmh', float('nan')):>10.1f}"
+              f"{r.get('store_energy_kWh', float('nan')):>11.3f}  {r['status']}")
+    return 0
+
+
+def cmd_gradients(args) -> int:
+    from .sensitivity import gradients
+
+    problem = _load(args)
+    g = gradients(problem, parameters=args.param, line=args.line)
+    print(f"{problem.name}: {g.lap.method} {g.lap.info.get('line')} line, lap "
+          f"{format_time(g.time)}, store energy {g.energy / 3.6e6:.3f} kWh "
+          f"(solve {g.lap.solve_time:.2f} s, sensitivities {g.wall_time:.2f} s)")
+    print(g.table())
+    if args.plot:
+        _tornado(g, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _tornado(g, path):
+    """Elasticities of lap time and energy, largest first."""
+    from matplotlib.figure import Figure
+
+    from ._io import atomic_path
+
+    names = sorted(g.parameters, key=lambda n: abs(g.elasticity(n)))
+    fig = Figure(figsize=(9, 0.45 * len(names) + 1.5), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2, sharey=True)
+    y = np.arange(len(names))
+    ax1.barh(y, [g.elasticity(n) for n in names], color="tab:blue")
+    ax2.barh(y, [g.elasticity(n, "energy") for n in names], color="tab:orange")
+    ax1.set_yticks(y, names)
+    ax1.set_xlabel("% lap time per % parameter")
+    ax2.set_xlabel("% store energy per % parameter")
+    for ax in (ax1, ax2):
+        ax.axvline(0, color="k", lw=0.8)
+        ax.grid(True, axis="x", alpha=0.3)
+    fig.suptitle("Sensitivities of the optimal lap (elasticities)")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
 
 
 def _pareto_plot(front, path):

@@ -109,6 +109,10 @@ class _NLP:
     regen: bool
     param_names: tuple
     build_time: float
+    segment: object = None  # the symbolic _Segment (for sensitivities)
+    powertrain: object = None
+    local: np.ndarray = None  # (nseg, ny): where each segment's local variables live in x
+    data: object = None  # (5, nseg) DM: the segments' data d
     variants: dict = field(default_factory=dict)  # solvers with other IPOPT options
 
 
@@ -184,7 +188,9 @@ class LapOCP:
             if ok:
                 break
         x = np.asarray(sol["x"]).ravel()
-        info = {"planning": nlp.planning, "_solution": (nlp, x)}
+        info = {"planning": nlp.planning,
+                "_solution": (nlp, x, np.asarray(sol["lam_x"]).ravel(),
+                              np.asarray(sol["lam_g"]).ravel(), p)}
         if nlp.planning == "budget":
             # d(lap time)/d(budget) [s/J]: the multiplier of the budget bound
             lam_x = np.asarray(sol["lam_x"]).ravel()
@@ -555,7 +561,8 @@ def _build(track, line, structure, powertrain, reg, planning=None) -> _NLP:
     return _NLP(solver=_ipopt(problem, derivs, {}), problem=problem, derivatives=derivs,
                 lbg=lbg, ubg=ubg, nx=nx, layout=layout, M=M, nseg=nseg, line=line,
                 closed=closed, planning=planning, regen=regen,
-                param_names=names, build_time=_time.perf_counter() - t0)
+                param_names=names, build_time=_time.perf_counter() - t0, segment=seg,
+                powertrain=powertrain, local=local, data=D)
 
 
 def _scatter(rows, cols, nrow, ncol):

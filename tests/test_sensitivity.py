@@ -1,0 +1,108 @@
+"""Sweeps (process pool, dask) and exact gradients of the optimal lap."""
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from olap.energy import energy
+from olap.ocp import LapOCP
+from olap.problem import Problem
+from olap.sensitivity import design, gradients, sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def electric():
+    return Problem.from_toml(ROOT / "problems" / "electric_estoril.toml", ds=5.0)
+
+
+@pytest.fixture(scope="module")
+def grads(electric):
+    return gradients(electric, parameters=["mass", "aero.cda", "aero.cla", "tyre.pdy1",
+                                           "powertrain.max_power"])
+
+
+@pytest.mark.parametrize("name", ["mass", "aero.cda", "aero.cla", "tyre.pdy1",
+                                  "powertrain.max_power"])
+def test_gradients_match_central_differences(electric, grads, name):
+    """Against re-solved OCPs: central differences with a 0.1 % step, solved to 1e-10 (the
+    lap energy is only piecewise smooth in p, so a 1 % step already errs by up to 10 % on
+    pdy1); the sensitivity is exact up to the solve's tolerance: 1 % allowed (spec)."""
+    car = electric.vehicle
+    ocp = LapOCP(electric.track, car)
+    base = grads.lap
+    v = car.get(name)
+    h = 1e-3 * v
+    up = ocp.solve(car.with_params({name: v + h}), warm_start=base, ipopt={"tol": 1e-10})
+    dn = ocp.solve(car.with_params({name: v - h}), warm_start=base, ipopt={"tol": 1e-10})
+    assert up.success and dn.success
+    dT = (up.time - dn.time) / (2 * h)
+    dE = (energy(up, up.vehicle).store - energy(dn, dn.vehicle).store) / (2 * h)
+    assert grads.dT[name] == pytest.approx(dT, rel=0.01)
+    assert grads.dE[name] == pytest.approx(dE, rel=0.01)
+
+
+def test_gradient_signs_and_elasticities(grads):
+    # heavier and draggier: slower; more grip, downforce or power: faster
+    assert grads.dT["mass"] > 0 and grads.dT["aero.cda"] > 0
+    assert grads.dT["tyre.pdy1"] < 0 and grads.dT["aero.cla"] < 0
+    assert grads.dT["powertrain.max_power"] < 0
+    # elasticity = dT/dp * p / T, dimensionless
+    e = grads.elasticity("mass")
+    assert e == pytest.approx(grads.dT["mass"] * grads.values["mass"] / grads.time)
+    assert 0.05 < e < 0.5
+
+
+def test_designs():
+    assert len(design({"a": [1, 2, 3], "b": [4, 5]}, "grid")) == 6
+    assert len(design({"a": [1, 2, 3], "b": [4, 5]}, "oat")) == 5
+
+
+def test_qss_sweep_rows_and_failures(electric):
+    table = sweep(electric, {"aero.cda": [0.7, 0.8, 0.9], "mass": [1000.0, -5.0]},
+                  executor=ThreadPoolExecutor(2))
+    assert len(table) == 6
+    bad = [r for r in table.rows if r["mass"] == -5.0]
+    assert all(r["status"] == "error" and "mass" in r["message"] for r in bad)
+    good = [r for r in table.rows if r["mass"] == 1000.0]
+    times = [r["lap_time_s"] for r in sorted(good, key=lambda r: r["aero.cda"])]
+    assert all(b > a for a, b in zip(times, times[1:]))  # more drag, slower
+    text = table.to_csv()
+    assert text.splitlines()[0].startswith("aero.cda,mass,status")
+
+
+def test_process_pool_and_dask_give_the_same_table(electric):
+    distributed = pytest.importorskip("distributed")
+    params = {"aero.cla": [2.0, 2.4, 2.8], "tyre.pdy1": [1.6, 1.7]}
+    local = sweep(electric, params)  # the default: a local process pool
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = sweep(electric, params, executor=client)
+    a, b = local.column("lap_time_s"), remote.column("lap_time_s")
+    assert np.all(np.isfinite(a)) and np.array_equal(a, b)
+
+
+def test_ocp_sweep_reuses_one_nlp(electric):
+    table = sweep(electric, {"mass": [1040.0, 1080.0, 1120.0]}, method="ocp",
+                  executor=ThreadPoolExecutor(1), chunks=1)
+    assert all(r["success"] for r in table.rows)
+    times = table.column("lap_time_s")
+    assert np.all(np.diff(times) > 0)
+
+
+def test_cli_sweep_and_gradients(tmp_path, capsys):
+    from olap.cli import main
+
+    out = tmp_path / "s.csv"
+    assert main(["sweep", str(ROOT / "problems" / "electric_estoril.toml"), "--ds", "5",
+                 "--param", "vehicle.aero.cda=0.7:0.9:3", "--out", str(out)]) == 0
+    assert len(out.read_text().splitlines()) == 4
+    assert main(["sweep", "--param", "aero.cda=a:b:c"]) == 2
+    assert "values must be numbers" in capsys.readouterr().err
+    png = tmp_path / "t.png"
+    assert main(["gradients", str(ROOT / "problems" / "electric_estoril.toml"), "--ds", "5",
+                 "--param", "mass", "--param", "aero.cda", "--plot", str(png)]) == 0
+    assert "aero.cda" in capsys.readouterr().out and png.stat().st_size > 5000
