@@ -7,6 +7,8 @@ wheel energy / efficiency for ``power``), as defined once in ``olap.energy.store
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -108,35 +110,85 @@ class Pareto:
 
 def pareto(track, vehicle, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8),
            line: str = "fixed", regularisation: float = 1e-3, ipopt: dict | None = None,
-           progress=None) -> Pareto:
-    """Sweep energy budgets [J] (default: ``fractions`` of the unconstrained lap's energy), each
-    solve warm-started from the previous point; returns lap time against energy."""
+           progress=None, workers: int | None = None) -> Pareto:
+    """Sweep energy budgets [J] (default: ``fractions`` of the unconstrained lap's energy) and
+    return lap time against energy.
+
+    Budgets that do not bind return the unconstrained lap. The others are shared out to
+    ``workers`` processes (default: 2 when there are more than two budgets, on a 2-core
+    machine); each worker builds the NLP once and warm-starts every budget from its previous
+    one (the first from the unconstrained lap). ``workers=1`` runs them here, in order.
+    """
     from .ocp import LapOCP
 
-    ocp = _planner(track, vehicle, line, regularisation)
-    qss = solve_qss(track, vehicle)
-    free = LapOCP(track, vehicle, line=line, regularisation=regularisation).solve(
-        vehicle, warm_start=qss, ipopt=ipopt)
-    if not free.success:
-        raise SolverError(f"the unconstrained lap did not converge: {free.message}")
-    e0 = energy(free, vehicle).store
-    if budgets is None:
-        budgets = [f * e0 for f in fractions]
-    points, warm = [], free
-    for b in sorted(budgets, reverse=True):
-        if b >= e0:  # the budget does not bind: the minimum-time lap is the answer
-            points.append(ParetoPoint(budget=b, lap=free, store=e0, dT_dE=0.0))
-            if progress:
-                progress(points[-1])
-            continue
-        lap = ocp.solve(vehicle, warm_start=warm, ipopt=ipopt, energy_budget=b)
-        points.append(ParetoPoint(budget=b, lap=lap, store=energy(lap, vehicle).store,
-                                  dT_dE=lap.info.get("dT_dE")))
+    n_cpu = os.cpu_count() or 1
+    pool = None
+    if workers is None:
+        workers = min(2, n_cpu) if (budgets is None and len(fractions) > 3) or \
+            (budgets is not None and len(budgets) > 3) else 1
+    if workers > 1:  # start the workers now: their start-up overlaps the unconstrained solve
+        pool = ProcessPoolExecutor(max_workers=workers)
+        warmups = [pool.submit(_warm_up) for _ in range(workers)]
+    try:
+        qss = solve_qss(track, vehicle)
+        free = LapOCP(track, vehicle, line=line, regularisation=regularisation).solve(
+            vehicle, warm_start=qss, ipopt=ipopt)
+        if not free.success:
+            raise SolverError(f"the unconstrained lap did not converge: {free.message}")
+        e0 = energy(free, vehicle).store
+        if budgets is None:
+            budgets = [f * e0 for f in fractions]
+        budgets = sorted(budgets, reverse=True)
+        slack = [b for b in budgets if b >= e0]
+        tight = [b for b in budgets if b < e0]
+        points = [ParetoPoint(budget=b, lap=free, store=e0, dT_dE=0.0) for b in slack]
+        args = (track, vehicle, line, regularisation, ipopt)
+        if pool is None or len(tight) < 2:
+            chunks = [_front_chunk(*args, free, tight)]
+        else:
+            for w in warmups:
+                w.result()
+            light = _portable(free)
+            futures = [pool.submit(_front_chunk, *args, light, tight[k::workers])
+                       for k in range(workers)]
+            parts = [f.result() for f in futures]
+            chunks = [sorted(sum(parts, []), key=lambda p: -p.budget)]
+        for pt in chunks[0]:
+            points.append(pt)
         if progress:
-            progress(points[-1])
+            for pt in points:
+                progress(pt)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return Pareto(unconstrained=free, energy_unconstrained=e0, points=points)
+
+
+def _warm_up():
+    """Import what a worker needs (CasADi, the numba kernel) before the work arrives."""
+    from . import ocp  # noqa: F401
+
+    return os.getpid()
+
+
+def _portable(lap: Lap) -> Lap:
+    """The lap without its handle on the in-process NLP, so that it pickles."""
+    from dataclasses import replace
+
+    return replace(lap, info={k: v for k, v in lap.info.items() if k != "_solution"})
+
+
+def _front_chunk(track, vehicle, line, regularisation, ipopt, warm, budgets):
+    """Budgets solved in order on one NLP, each warm-started from the previous."""
+    ocp = _planner(track, vehicle, line, regularisation)
+    out = []
+    for b in budgets:
+        lap = ocp.solve(vehicle, warm_start=warm, ipopt=ipopt, energy_budget=b)
+        out.append(ParetoPoint(budget=b, lap=_portable(lap), store=energy(lap, vehicle).store,
+                               dT_dE=lap.info.get("dT_dE")))
         if lap.success:
             warm = lap
-    return Pareto(unconstrained=free, energy_unconstrained=e0, points=points)
+    return out
 
 
 def _power_key(vehicle):

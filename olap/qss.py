@@ -84,11 +84,8 @@ def _step(w, cap, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD):
     steps where rhs is flat, and where they do not (near the lateral limit sqrt(1 - r^2) is
     steep and they can cycle) the Illinois variant of regula falsi, which keeps a bracket."""
     g_known = _node_grip(w, ka if forward else kb, m, dv, FX, FY)
-    hb = _rhs(cap, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD) - cap
-    if hb >= 0.0:
-        return cap
     x = w
-    for _it in range(6):
+    for _it in range(6):  # clamped to [0, cap]: at the cap it stops once rhs(cap) >= cap
         xn = _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD)
         if xn < 0.0:
             xn = 0.0
@@ -97,6 +94,9 @@ def _step(w, cap, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD):
         if abs(xn - x) <= 1e-10 * (1.0 + xn):
             return xn
         x = xn
+    hb = _rhs(cap, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD) - cap
+    if hb >= 0.0:
+        return cap
     ha = _rhs(0.0, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD)
     if ha <= 0.0:
         return 0.0

@@ -273,9 +273,12 @@ def vehicles(draw):
     tyre = Tyre(frr=draw(st.floats(0.0, 0.03)), fz0=mass * G / 4 * draw(st.floats(0.7, 1.4)),
                 pdx1=draw(st.floats(0.9, 2.0)), pdx2=draw(st.floats(-0.2, 0.05)),
                 pdy1=draw(st.floats(0.9, 2.0)), pdy2=draw(st.floats(-0.2, 0.05)))
-    return Vehicle(mass=mass, rotating_mass=draw(st.floats(0.0, 50.0)),
-                   aero=Aero(cda=draw(st.floats(0.2, 1.5)), cla=draw(st.floats(0.0, 4.0))),
-                   tyre=tyre, powertrain=pt)
+    try:
+        return Vehicle(mass=mass, rotating_mass=draw(st.floats(0.0, 50.0)),
+                       aero=Aero(cda=draw(st.floats(0.2, 1.5)), cla=draw(st.floats(0.0, 4.0))),
+                       tyre=tyre, powertrain=pt)
+    except olap.VehicleError:  # e.g. grip that vanishes below the top speed: refused, fine
+        assume(False)
 
 
 def _grip_stays_positive(car):
