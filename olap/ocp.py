@@ -47,6 +47,7 @@ XI_MAX = 1.2  # rad, bound on the heading error
 SIGMA_MIN = 0.1  # lower bound on 1 - n kappa (the curvilinear singularity)
 MAP_THREADS = 2  # threads evaluating the mapped segment functions
 V_FLOOR = 1.0  # m/s, lowest speed on a free line (ay / v^2 is singular at v = 0)
+SLOWER_TOL = 1e-4  # a converged OCP slower than its QSS warm start by more than this fails
 
 PARAMS = ("mass", "rotating_mass", "aero.cda", "aero.cla", "aero.rho", "tyre.frr", "tyre.fz0",
           "tyre.pdx1", "tyre.pdx2", "tyre.pdy1", "tyre.pdy2", "tyre.pdy3", "tyre.gamma",
@@ -306,10 +307,22 @@ class LapOCP:
             msg += " (" + "; ".join(messages) + ")"
         if not ok and warm.status == "infeasible":
             msg = f"{warm.message}; {msg}"
+
         info.update(line=nlp.line, build_time=nlp.build_time, attempts=len(messages))
-        return make_lap(track, vehicle, v, method="ocp", success=ok, status=status,
-                        message=msg, iterations=int(stats.get("iter_count", 0)),
-                        solve_time=wall, channels=channels, info=info, **kw)
+        lap = make_lap(track, vehicle, v, method="ocp", success=ok, status=status,
+                       message=msg, iterations=int(stats.get("iter_count", 0)),
+                       solve_time=wall, channels=channels, info=info, **kw)
+        if lap.success and nlp.planning is None and warm.method == "qss" and warm.success \
+                and warm.track is track and warm.vehicle == vehicle \
+                and lap.time > warm.time * (1 + SLOWER_TOL):
+            # the QSS lap is a feasible point of this NLP (on either line): a "converged" OCP
+            # slower than it is a false convergence, never a result
+            from dataclasses import replace
+
+            lap = replace(lap, success=False, status="slower_than_qss",
+                          message=f"IPOPT reported {status}, but the lap ({lap.time:.3f} s) is "
+                                  f"slower than the QSS lap it started from ({warm.time:.3f} s)")
+        return lap
 
 
 def _energy_scale(vehicle, track):

@@ -136,3 +136,16 @@ def test_free_line_on_a_circle_takes_the_inside():
     inner = R - (w / 2 - car.width / 2)
     assert np.allclose(lap.n, w / 2 - car.width / 2, atol=1e-4)
     assert np.allclose(lap.v, np.sqrt(1.5 * G * inner), rtol=1e-3)
+
+
+def test_converged_ocp_slower_than_its_qss_is_a_failure(estoril5):
+    """The QSS lap is feasible for the OCP: an OCP lap slower than it is reported, not
+    returned. Simulated with a QSS lap whose clock runs 10 % fast."""
+    from dataclasses import replace
+
+    tr, car = estoril5.track, estoril5.vehicle
+    qss = olap.solve_qss(tr, car)
+    fake = replace(qss, t=qss.t * 0.9)
+    lap = solve_ocp(tr, car, warm_start=fake)
+    assert not lap.success and lap.status == "slower_than_qss"
+    assert "slower than the QSS" in lap.message
