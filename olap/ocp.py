@@ -615,9 +615,18 @@ def _call(nlp, x0, p, lbx, ubx, lbg, ubg, ipopt_opts, **multipliers):
     same symbolic problem."""
     solver = nlp.solver
     if ipopt_opts:
+        if not isinstance(ipopt_opts, dict):
+            raise SolverError(f"ipopt options must be a table of IPOPT options, got "
+                              f"{ipopt_opts!r}")
         key = tuple(sorted(ipopt_opts.items()))
         if key not in nlp.variants:
-            nlp.variants[key] = _ipopt(nlp.problem, nlp.derivatives, ipopt_opts)
+            try:
+                nlp.variants[key] = _ipopt(nlp.problem, nlp.derivatives, ipopt_opts)
+            except RuntimeError as exc:
+                detail = str(exc).strip().splitlines()[-1]
+                detail = detail.split(": ", 1)[-1] if ": " in detail else detail
+                raise SolverError(f"[solver] ipopt: {detail} (see the IPOPT options "
+                                  f"reference)") from None
         solver = nlp.variants[key]
     sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **multipliers)
     return sol, solver.stats()

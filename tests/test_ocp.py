@@ -149,3 +149,10 @@ def test_converged_ocp_slower_than_its_qss_is_a_failure(estoril5):
     lap = solve_ocp(tr, car, warm_start=fake)
     assert not lap.success and lap.status == "slower_than_qss"
     assert "slower than the QSS" in lap.message
+
+
+def test_unknown_ipopt_option_is_a_clear_error(estoril5):
+    from olap.errors import SolverError
+
+    with pytest.raises(SolverError, match="No such IPOPT option: max_itr"):
+        solve_ocp(estoril5.track, estoril5.vehicle, ipopt={"max_itr": 5})
