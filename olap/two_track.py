@@ -1,0 +1,886 @@
+"""Two-track vehicle: four wheels with their own loads and friction ellipses, and the
+quasi-steady-state acceleration envelope the solvers use in place of the point mass's ellipse
+(GitHub issue 8).
+
+The car (SI units throughout; ``a``, ``b``: CoG to front / rear axle, ``L = a + b``)::
+
+    [vehicle]          model = "two_track", name, mass, rotating_mass, width
+    [vehicle.chassis]  cog_height, wheelbase, front_weight_fraction (= b / L), track_front,
+                       track_rear, roll_stiffness_front_fraction (default 0.5)
+    [vehicle.aero]     cda, cla, rho as for the point mass, plus front_downforce_fraction
+                       (default: the front weight fraction, i.e. no aero balance shift)
+    [vehicle.tyre]     the reduced Pacejka tyre of ``olap.tyre``, *per tyre*; optional
+                       [vehicle.tyre.front] / [vehicle.tyre.rear] override keys per axle
+    [vehicle.powertrain]  as for the point mass, plus driven = "rear" | "front" | "all"
+    [vehicle.brakes]   front_fraction = 0.6 (fixed balance) or "ideal" (default)
+
+The envelope, per speed v and lateral acceleration ay >= 0 (the car is symmetric), is the
+largest drive force and the largest braking force the tyres can put on the road, with these
+modelling assumptions (quasi-static: no transients, no pitch/roll dynamics):
+
+* Loads: static weight split by ``front_weight_fraction``, downforce 1/2 rho cla v^2 split by
+  ``front_downforce_fraction``. Longitudinal load transfer F h / L from the total tyre
+  longitudinal force F (drive > 0, braking < 0). Drag is taken to act at the CoG height (it
+  pitches the car not at all), the rotating mass and the rolling resistance do not enter the
+  load transfer, the road is level (grade only enters the resistance). Lateral load transfer
+  m ay h, split between the axles by the roll-stiffness fraction (roll centres at ground level:
+  all of it elastic), Delta Fz_axle = m ay h lambda_axle / track_axle. A wheel that would lift
+  (load < 0) ends the envelope (a race car with a sane CoG never gets there).
+* Yaw balance (steady state, no yaw acceleration): Fy_front a = Fy_rear b with
+  Fy_front + Fy_rear = m ay, so Fy_front = m ay b / L = m ay front_weight_fraction. Steer angles
+  are small (tyre forces act along the car's axes). Longitudinal forces are equal left and
+  right on an axle (below), so they add no yaw moment.
+* Across an axle the lateral force is shared in proportion to each wheel's lateral capacity
+  mu_y(Fz_w) Fz_w: both wheels of an axle run at the same lateral utilisation r_axle
+  = Fy_axle / (sum of the axle's capacities) (both tyres work at about the same slip angle).
+  An axle with r_axle > 1 cannot hold the car.
+* Each wheel's longitudinal capacity is its own load-sensitive friction ellipse:
+  X_w = mu_x(Fz_w) Fz_w sqrt(1 - r_axle^2), mu from ``olap.tyre`` at the wheel's own load
+  (``Tyre.mu_x(4 Fz_w)``: the Tyre's formulas take a car load shared by four tyres).
+* Drive: equal force on every driven wheel (open differentials, equal torque split; a
+  centre differential splits 50/50 on "all"), so the weakest driven wheel limits:
+  F_drive = n_driven min over the driven wheels of X_w.
+* Braking: equal force left and right on an axle (one brake pressure per axle); the axle gives
+  2 min(X_left, X_right). Fixed balance f: B = min(front / f, rear / (1 - f)); "ideal": every
+  axle at its own limit, B = front + rear.
+* Consistency: F enters the loads it is limited by, so the envelope force is the fixed point
+  F = capacity(F): the largest F reached from 0 along which every axle holds laterally and the
+  capacity covers F; a vectorised scan and bisection on F over the whole grid.
+* The envelope is the tyres' only: the powertrain limit (``drive_force(v)``) and the
+  resistances are applied by the solvers, as for the point mass.
+* Lateral limit ``ay_max(v)``: the yaw-balanced pure-lateral limit at zero longitudinal force,
+  in closed form (per axle a quadratic in ay; the smaller axle limit, or wheel lift). Beyond it
+  the envelope gives no grip (a car whose rear saturates first can corner a little harder
+  while accelerating; that sliver is left out).
+
+Representation: the grid is (v, s) with s = |ay| / ay_max(v) in [0, 1], so each speed's grid
+spans exactly its feasible lateral range, and the tables hold q = (F / Fz(v))^2 with
+Fz(v) = m g + 1/2 rho cla v^2 the car's normal load. For the point mass q = mu_x^2 (1 - s^2),
+which a tensor cubic B-spline reproduces almost exactly; the squared form has no infinite slope
+at the lateral limit. The two-track envelope has a genuine kink at ay = 0 (the inner wheel,
+which limits an open differential, changes side; a grid in ay^2 would turn it into a sqrt), so
+the CasADi expressions smooth |ay| over AY_SMOOTH = 0.01 m/s^2. The s grid clusters at the
+limit, s = 1 - (1 - t)^2 with t uniform, where the limiting axle and the limiting wheel change
+and the envelope has its kinks: on the bundled cars the 30 x 40 B-splines are within 0.4 % of
+the normal load of the exact solve at random (v, ay) (99 % of the points within 0.25 %).
+``ay_max`` is a 1-D cubic B-spline on an 8 x finer speed grid (it has a kink where the limiting
+axle changes). ``Envelope.casadi_functions()`` gives CasADi Functions of (v, ay) built on these
+B-splines; the numpy evaluation calls the very same Functions, and ``Envelope.qss_tables``
+samples them on a fine grid for the QSS kernel (``table_grip`` is the numba-compatible lookup).
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field, fields
+from functools import cached_property, lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from . import _io
+from ._num import is_number
+from .errors import VehicleError, check_keys
+from .powertrain import POWERTRAINS, PowerLimited
+from .tyre import N_TYRES, Tyre
+from .vehicle import G, Aero, Vehicle, _number, _sub
+
+DRIVEN = ("rear", "front", "all")
+# order of the wheel arrays; "outer" is the right-hand side, the outer one for ay > 0 (left turn)
+WHEELS = ("front_outer", "front_inner", "rear_outer", "rear_inner")
+NV, NS = 30, 40  # default envelope grid: speeds x normalised lateral accelerations
+LAT_REFINE = 8  # the 1-D lateral limit spline has LAT_REFINE x finer speed steps
+SCAN, BISECT = 24, 34  # scan steps and bisection halvings of the envelope's force solve
+TOL = 1e-9  # slack on the lateral utilisation (the grid's s = 1 sits exactly on the limit)
+
+
+# ---------------------------------------------------------------------- data
+@dataclass(frozen=True)
+class Chassis:
+    """Mass distribution and geometry [m].
+
+    front_weight_fraction: static front-axle share of the weight, b / L (b: CoG to rear axle);
+    roll_stiffness_front_fraction: front share of the lateral load transfer.
+    """
+
+    cog_height: float = 0.3
+    wheelbase: float = 2.8
+    front_weight_fraction: float = 0.5
+    track_front: float = 1.6
+    track_rear: float = 1.6
+    roll_stiffness_front_fraction: float = 0.5
+
+    def __post_init__(self):
+        rules = (("cog_height", ">= 0", lambda x: x >= 0),
+                 ("wheelbase", "> 0", lambda x: x > 0),
+                 ("front_weight_fraction", "in (0, 1)", lambda x: 0 < x < 1),
+                 ("track_front", "> 0", lambda x: x > 0),
+                 ("track_rear", "> 0", lambda x: x > 0),
+                 ("roll_stiffness_front_fraction", "in [0, 1]", lambda x: 0 <= x <= 1))
+        for key, rule, ok in rules:
+            val = getattr(self, key)
+            if is_number(val) and not (math.isfinite(val) and ok(val)):
+                raise VehicleError(f"vehicle.chassis.{key} = {val!r}: must be {rule}")
+
+    @property
+    def a(self):
+        """CoG to front axle [m]."""
+        return (1.0 - self.front_weight_fraction) * self.wheelbase
+
+    @property
+    def b(self):
+        """CoG to rear axle [m]."""
+        return self.front_weight_fraction * self.wheelbase
+
+
+@dataclass(frozen=True)
+class TwoTrackVehicle:
+    """Two-track race car; the fields of ``olap.vehicle.Vehicle`` plus the chassis, a tyre per
+    axle (per tyre, as ``olap.tyre.Tyre``), the driven axle(s), the brake balance and the aero
+    balance. See the module docstring for the model."""
+
+    name: str = "car"
+    mass: float = 1000.0
+    rotating_mass: float = 0.0
+    width: float = 2.0
+    aero: Aero = field(default_factory=Aero)
+    chassis: Chassis = field(default_factory=Chassis)
+    tyre_front: Tyre = field(default_factory=Tyre)
+    tyre_rear: Tyre = field(default_factory=Tyre)
+    powertrain: object = field(default_factory=PowerLimited)
+    driven: str = "rear"
+    brake_front_fraction: object = "ideal"  # float in [0, 1], or "ideal"
+    front_downforce_fraction: object = None  # None: chassis.front_weight_fraction
+    model = "two_track"
+
+    # the dotted-parameter helpers work on any frozen dataclass tree
+    get = Vehicle.get
+    with_params = Vehicle.with_params
+
+    def __post_init__(self):
+        for key, rule, ok in (("mass", "> 0", lambda x: x > 0),
+                              ("rotating_mass", ">= 0", lambda x: x >= 0),
+                              ("width", ">= 0", lambda x: x >= 0)):
+            val = getattr(self, key)
+            if is_number(val) and not (math.isfinite(val) and ok(val)):
+                raise VehicleError(f"vehicle.{key} = {val!r}: must be a finite number {rule}")
+        if self.driven not in DRIVEN:
+            raise VehicleError(f"vehicle.powertrain.driven = {self.driven!r}: allowed: "
+                               f"{', '.join(repr(d) for d in DRIVEN)}")
+        bf = self.brake_front_fraction
+        if isinstance(bf, str):
+            if bf != "ideal":
+                raise VehicleError(f"vehicle.brakes.front_fraction = {bf!r}: allowed: a number "
+                                   f"in [0, 1] or 'ideal'")
+        elif is_number(bf) and not (math.isfinite(bf) and 0 <= bf <= 1):
+            raise VehicleError(f"vehicle.brakes.front_fraction = {bf!r}: must be in [0, 1] "
+                               f"(front share of the braking force) or 'ideal'")
+        kf = self.front_downforce_fraction
+        if is_number(kf) and not (math.isfinite(kf) and 0 <= kf <= 1):
+            raise VehicleError(f"vehicle.aero.front_downforce_fraction = {kf!r}: must be in "
+                               f"[0, 1]")
+        if self._numeric():
+            self._check_grip()
+
+    def _numeric(self) -> bool:
+        vals = [self.mass, self.aero.cla, self.aero.rho, self.aero_front_fraction]
+        vals += [getattr(self.chassis, f.name) for f in fields(Chassis)]
+        for t in (self.tyre_front, self.tyre_rear):
+            vals += [getattr(t, f.name) for f in fields(Tyre)]
+        if not isinstance(self.brake_front_fraction, str):
+            vals.append(self.brake_front_fraction)
+        return all(is_number(x) for x in vals)
+
+    def _check_grip(self):
+        """Every wheel's mu_x, mu_y positive at the loads it sees straight-line from standstill
+        to the flat top speed; the car must corner at standstill."""
+        v = np.linspace(0.0, self.top_speed, 100)
+        zf, zr = self.axle_loads(v, 0.0)
+        for axle, tyre, z in (("front", self.tyre_front, zf), ("rear", self.tyre_rear, zr)):
+            if np.any(z <= 0):
+                raise VehicleError(f"vehicle: the {axle} axle load falls to {z.min():.0f} N "
+                                   f"(aerodynamic lift); check aero.cla and "
+                                   f"front_downforce_fraction")
+            fw = 0.5 * z
+            mux, muy = _mu_x(tyre, fw), _mu_y(tyre, fw)
+            bad = np.nonzero((mux <= 0.05) | (muy <= 0.05))[0]
+            if len(bad):
+                k = bad[0]
+                raise VehicleError(
+                    f"vehicle.tyre ({axle}): the friction coefficient falls to "
+                    f"{min(mux[k], muy[k]):.3g} at {v[k]:.0f} m/s (load {fw[k]:.0f} N per tyre, "
+                    f"{fw[k] / tyre.fz0:.1f} x fz0); check pdx1/pdx2/pdy1/pdy2 and fz0")
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_toml(cls, path) -> "TwoTrackVehicle":
+        """Read a vehicle file with a ``[vehicle]`` table, ``model = "two_track"``."""
+        data = _io.read_toml(path, VehicleError)
+        if "vehicle" not in data:
+            raise VehicleError(f"{path}: no [vehicle] table")
+        try:
+            return cls.from_dict(data["vehicle"])
+        except VehicleError as exc:
+            raise VehicleError(f"{path}: {exc}") from None
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TwoTrackVehicle":
+        """Build from the ``[vehicle]`` table (nested dicts); see the module docstring."""
+        if not isinstance(d, dict):
+            raise VehicleError("[vehicle] must be a table")
+        top = {"name", "mass", "rotating_mass", "width", "model", "aero", "chassis", "tyre",
+               "powertrain", "brakes"}
+        check_keys(d, top, "[vehicle] (model = 'two_track')", VehicleError)
+        if d.get("model", "two_track") != "two_track":
+            raise VehicleError(f"vehicle.model = {d['model']!r}: a two-track vehicle needs "
+                               f"model = 'two_track' (allowed: 'point_mass', 'two_track')")
+        for key, what in (("mass", "total mass in kg"), ("chassis", "[vehicle.chassis] table")):
+            if key not in d:
+                raise VehicleError(f"[vehicle]: missing key '{key}' ({what})")
+        scalars = {k: _number(d[k], f"vehicle.{k}") for k in ("mass", "rotating_mass", "width")
+                   if k in d}
+        name = d.get("name", "car")
+        if not isinstance(name, str):
+            raise VehicleError("vehicle.name: must be a string")
+        # aero: the point mass's table plus the aero balance
+        aero_d = d.get("aero", {})
+        if not isinstance(aero_d, dict):
+            raise VehicleError("vehicle.aero must be a table")
+        aero_d = dict(aero_d)
+        allowed = [f.name for f in fields(Aero)] + ["front_downforce_fraction"]
+        check_keys(aero_d, allowed, "[vehicle.aero]", VehicleError)
+        kf = aero_d.pop("front_downforce_fraction", None)
+        if kf is not None:
+            kf = _number(kf, "vehicle.aero.front_downforce_fraction")
+        aero = _sub({"aero": aero_d}, "aero", Aero)
+        # chassis: all geometry required, the roll-stiffness split defaults to 50/50
+        ch = d["chassis"]
+        if not isinstance(ch, dict):
+            raise VehicleError("vehicle.chassis must be a table")
+        check_keys(ch, [f.name for f in fields(Chassis)], "[vehicle.chassis]", VehicleError)
+        for f in fields(Chassis):
+            if f.name not in ch and f.name != "roll_stiffness_front_fraction":
+                raise VehicleError(f"[vehicle.chassis]: missing key '{f.name}'")
+        chassis = _sub(d, "chassis", Chassis)
+        tyre_front, tyre_rear = _tyres(d.get("tyre", {}))
+        # powertrain: the point mass's table plus driven
+        pt = d.get("powertrain", {})
+        if not isinstance(pt, dict):
+            raise VehicleError(f"vehicle.powertrain = {pt!r}: must be a table "
+                               f"([vehicle.powertrain] with type = 'power', 'ice' or 'electric')")
+        pt = dict(pt)
+        driven = pt.pop("driven", "rear")
+        if not isinstance(driven, str) or driven not in DRIVEN:
+            raise VehicleError(f"vehicle.powertrain.driven = {driven!r}: allowed: "
+                               f"{', '.join(repr(x) for x in DRIVEN)}")
+        powertrain = _powertrain(pt)
+        # brakes
+        br = d.get("brakes", {})
+        if not isinstance(br, dict):
+            raise VehicleError("vehicle.brakes must be a table")
+        check_keys(br, ["front_fraction"], "[vehicle.brakes]", VehicleError)
+        bf = br.get("front_fraction", "ideal")
+        if not isinstance(bf, str):
+            bf = _number(bf, "vehicle.brakes.front_fraction")
+        return cls(name=name, aero=aero, chassis=chassis, tyre_front=tyre_front,
+                   tyre_rear=tyre_rear, powertrain=powertrain, driven=driven,
+                   brake_front_fraction=bf, front_downforce_fraction=kf, **scalars)
+
+    def to_point_mass(self) -> Vehicle:
+        """The equivalent point mass (same mass, aero, powertrain; the tyre: the front/rear
+        tyres' coefficients averaged with the static weight split, i.e. the tyre itself when
+        both axles have the same). Exact for a car with identical tyres, zero CoG height,
+        50/50 weight and downforce splits and all-wheel drive (see the tests)."""
+        return self._point_mass
+
+    @cached_property
+    def _point_mass(self) -> Vehicle:
+        if self.tyre_front == self.tyre_rear:
+            tyre = self.tyre_front
+        else:
+            wf = self.chassis.front_weight_fraction
+            tyre = Tyre(**{f.name: wf * getattr(self.tyre_front, f.name)
+                           + (1 - wf) * getattr(self.tyre_rear, f.name) for f in fields(Tyre)})
+        return Vehicle(name=self.name, mass=self.mass, rotating_mass=self.rotating_mass,
+                       width=self.width, aero=self.aero, tyre=tyre, powertrain=self.powertrain)
+
+    # ------------------------------------------------------------------ the point-mass interface
+    @property
+    def aero_front_fraction(self):
+        """Front share of the downforce."""
+        kf = self.front_downforce_fraction
+        return self.chassis.front_weight_fraction if kf is None else kf
+
+    @property
+    def mass_long(self):
+        """Longitudinal inertia m + m_f [kg]."""
+        return self.mass + self.rotating_mass
+
+    @property
+    def n_driven(self) -> int:
+        return 4 if self.driven == "all" else 2
+
+    def downforce(self, v):
+        """F_L = 1/2 rho cla v^2 [N]."""
+        return 0.5 * self.aero.rho * self.aero.cla * v * v
+
+    def normal_load(self, v):
+        """Total normal load m g + F_L [N]."""
+        return self.mass * G + self.downforce(v)
+
+    def resistance_coeffs(self, grade=0.0):
+        """(kd, c), resistance = kd v^2 + c, with each axle's own rolling-resistance coefficient
+        on its share of the weight and of the downforce."""
+        wf, kf = self.chassis.front_weight_fraction, self.aero_front_fraction
+        frr_w = wf * self.tyre_front.frr + (1 - wf) * self.tyre_rear.frr
+        frr_a = kf * self.tyre_front.frr + (1 - kf) * self.tyre_rear.frr
+        kd = 0.5 * self.aero.rho * (self.aero.cda + frr_a * self.aero.cla)
+        if is_number(grade) or isinstance(grade, np.ndarray):
+            cos, sin = np.cos(grade), np.sin(grade)
+        else:
+            import casadi
+
+            cos, sin = casadi.cos(grade), casadi.sin(grade)
+        return kd, self.mass * G * (frr_w * cos + sin)
+
+    def resistance(self, v, grade=0.0):
+        kd, c = self.resistance_coeffs(grade)
+        return kd * v * v + c
+
+    def drive_force(self, v):
+        """Powertrain envelope at the wheels [N] (all driven wheels together)."""
+        return self.powertrain.drive_force(v)
+
+    def drive_constraints(self, v, f):
+        return self.powertrain.drive_constraints(v, f)
+
+    top_speed = Vehicle.top_speed
+    speed_cap = Vehicle.speed_cap
+
+    # ------------------------------------------------------------------ loads and forces
+    def axle_loads(self, v, fx):
+        """(front, rear) axle normal loads [N] at speed v with total tyre longitudinal force
+        fx [N] (drive > 0): weight, downforce and the longitudinal load transfer fx h / L."""
+        ch = self.chassis
+        fl = self.downforce(v)
+        kf = self.aero_front_fraction
+        dz = fx * ch.cog_height / ch.wheelbase
+        wgt = self.mass * G
+        return (ch.front_weight_fraction * wgt + kf * fl - dz,
+                (1 - ch.front_weight_fraction) * wgt + (1 - kf) * fl + dz)
+
+    def lateral_transfer(self, ay):
+        """(front, rear) lateral load transfer per axle [N]: m ay h lambda / track."""
+        ch = self.chassis
+        lam = ch.roll_stiffness_front_fraction
+        mh = self.mass * ay * ch.cog_height
+        return mh * lam / ch.track_front, mh * (1 - lam) / ch.track_rear
+
+    def wheel_loads(self, v, ay, fx=0.0):
+        """Normal loads [N] of the 4 wheels, stacked in the order of ``WHEELS``."""
+        zf, zr = self.axle_loads(v, fx)
+        df, dr = self.lateral_transfer(ay)
+        return np.stack(np.broadcast_arrays(0.5 * zf + df, 0.5 * zf - df,
+                                            0.5 * zr + dr, 0.5 * zr - dr))
+
+    def _state(self, v, ay, fx):
+        """Wheel loads, lateral utilisation per axle and the wheels' longitudinal capacities."""
+        fz = self.wheel_loads(v, ay, fx)
+        fzp = np.maximum(fz, 0.0)
+        tf, tr = self.tyre_front, self.tyre_rear
+        cf = _cap_y(tf, fzp[0]) + _cap_y(tf, fzp[1])
+        cr = _cap_y(tr, fzp[2]) + _cap_y(tr, fzp[3])
+        wf = self.chassis.front_weight_fraction
+        m_ay = self.mass * np.abs(ay)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rf = np.where(cf > 0, wf * m_ay / cf, np.inf)
+            rr = np.where(cr > 0, (1 - wf) * m_ay / cr, np.inf)
+        kf = np.sqrt(np.maximum(1.0 - rf * rf, 0.0))
+        kr = np.sqrt(np.maximum(1.0 - rr * rr, 0.0))
+        xcap = np.stack([np.maximum(_mu_x(tf, fzp[0]), 0) * fzp[0] * kf,
+                         np.maximum(_mu_x(tf, fzp[1]), 0) * fzp[1] * kf,
+                         np.maximum(_mu_x(tr, fzp[2]), 0) * fzp[2] * kr,
+                         np.maximum(_mu_x(tr, fzp[3]), 0) * fzp[3] * kr])
+        ok = (fz.min(axis=0) >= -1e-9 * self.mass * G) & (rf <= 1 + TOL) & (rr <= 1 + TOL)
+        return fz, rf, rr, xcap, ok
+
+    def _drive_capacity(self, xcap):
+        if self.driven == "rear":
+            return 2.0 * np.minimum(xcap[2], xcap[3])
+        if self.driven == "front":
+            return 2.0 * np.minimum(xcap[0], xcap[1])
+        return 4.0 * xcap.min(axis=0)
+
+    def _brake_capacity(self, xcap):
+        front = 2.0 * np.minimum(xcap[0], xcap[1])
+        rear = 2.0 * np.minimum(xcap[2], xcap[3])
+        f = self.brake_front_fraction
+        if isinstance(f, str):  # ideal
+            return front + rear
+        if f == 0:
+            return rear
+        if f == 1:
+            return front
+        return np.minimum(front / f, rear / (1.0 - f))
+
+    def _feasible(self, v, ay, fx):
+        """True where the total tyre force fx (drive > 0, brake < 0) is within the envelope."""
+        _, _, _, xcap, ok = self._state(v, ay, fx)
+        cap = np.where(fx >= 0, self._drive_capacity(xcap), self._brake_capacity(xcap))
+        return ok & (cap >= np.abs(fx))
+
+    def wheel_forces(self, v, ay, fx):
+        """The quasi-static wheel forces at (v, ay) with total longitudinal tyre force fx [N]
+        (drive > 0, braking < 0), shared as the model shares them. Returns a dict of arrays
+        stacked in the order of ``WHEELS``: fx, fy, fz [N], usage (fx/(mu_x fz))^2
+        + (fy/(mu_y fz))^2 (<= 1 inside every wheel's ellipse), x, y: wheel positions from the
+        CoG [m] (x forward, y left; ay > 0 turns left, so the outer wheels are on the right),
+        and yaw_moment [N m] about the CoG."""
+        v, ay, fx = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (v, ay, fx)))
+        fz, rf, rr, xcap, ok = self._state(v, ay, fx)
+        fzp = np.maximum(fz, 0.0)
+        tf, tr = self.tyre_front, self.tyre_rear
+        ch = self.chassis
+        wf = ch.front_weight_fraction
+        capy = np.stack([_cap_y(tf, fzp[0]), _cap_y(tf, fzp[1]),
+                         _cap_y(tr, fzp[2]), _cap_y(tr, fzp[3])])
+        m_ay = self.mass * ay
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fy_f = wf * m_ay * capy[:2] / (capy[0] + capy[1])
+            fy_r = (1 - wf) * m_ay * capy[2:] / (capy[2] + capy[3])
+        fy = np.concatenate([fy_f, fy_r])
+        drive = np.maximum(fx, 0.0)
+        brake = np.maximum(-fx, 0.0)
+        mask = {"rear": (0, 0, 1, 1), "front": (1, 1, 0, 0), "all": (1, 1, 1, 1)}[self.driven]
+        share_d = np.array(mask, float)[(slice(None),) + (None,) * v.ndim] / self.n_driven
+        f = self.brake_front_fraction
+        if isinstance(f, str):
+            front = 2.0 * np.minimum(xcap[0], xcap[1])
+            rear = 2.0 * np.minimum(xcap[2], xcap[3])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                f = np.where(front + rear > 0, front / (front + rear), 0.5)
+        f = np.broadcast_to(np.asarray(f, float), v.shape)
+        share_b = np.stack([0.5 * f, 0.5 * f, 0.5 * (1 - f), 0.5 * (1 - f)])
+        fxw = drive * share_d - brake * share_b
+        with np.errstate(divide="ignore", invalid="ignore"):
+            usage = ((fxw / (np.stack([_mu_x(tf, fzp[0]), _mu_x(tf, fzp[1]),
+                                       _mu_x(tr, fzp[2]), _mu_x(tr, fzp[3])]) * fzp)) ** 2
+                     + (fy / capy) ** 2)
+        x = np.array([ch.a, ch.a, -ch.b, -ch.b])
+        y = np.array([-0.5 * ch.track_front, 0.5 * ch.track_front,
+                      -0.5 * ch.track_rear, 0.5 * ch.track_rear])
+        ex = (slice(None),) + (None,) * v.ndim
+        yaw = (x[ex] * fy - y[ex] * fxw).sum(axis=0)
+        return {"fx": fxw, "fy": fy, "fz": fz, "usage": usage, "x": x, "y": y,
+                "yaw_moment": yaw, "r_front": rf, "r_rear": rr, "feasible": ok}
+
+    def lateral_limit(self, v):
+        """Yaw-balanced pure-lateral limit ay_max(v) [m/s^2] at zero longitudinal force, in
+        closed form: per axle, m ay w_axle <= c0 Z + c1 (Z^2/2 + 2 k^2 ay^2) (the two wheels'
+        capacities c0 Fz + c1 Fz^2 at loads Z/2 +- k ay), a quadratic in ay whose smallest
+        positive root is the axle's limit; the smaller axle limit, or where a wheel lifts."""
+        v = np.asarray(v, dtype=float)
+        zf, zr = self.axle_loads(v, 0.0)
+        ch = self.chassis
+        lam = ch.roll_stiffness_front_fraction
+        wf = ch.front_weight_fraction
+        out = np.full(v.shape, np.inf)
+        for tyre, z, w, k in ((self.tyre_front, zf, wf,
+                               self.mass * ch.cog_height * lam / ch.track_front),
+                              (self.tyre_rear, zr, 1 - wf,
+                               self.mass * ch.cog_height * (1 - lam) / ch.track_rear)):
+            c0, c1 = tyre.lateral_coeffs()
+            c1 = N_TYRES * c1  # per wheel: mu_y(4 Fz) Fz = c0 Fz + 4 c1 Fz^2
+            A = 2.0 * c1 * k * k
+            B = self.mass * w
+            C = c0 * z + 0.5 * c1 * z * z
+            disc = B * B - 4.0 * A * C
+            with np.errstate(divide="ignore", invalid="ignore"):
+                root = np.where(disc >= 0, 2.0 * C / (B + np.sqrt(np.maximum(disc, 0.0))),
+                                np.inf)
+                lift = 0.5 * z / k if k > 0 else np.inf
+            out = np.minimum(out, np.minimum(root, lift))
+        return out
+
+    # ------------------------------------------------------------------ envelope
+    def envelope(self, nv: int = NV, ns: int = NS) -> "Envelope":
+        """The (v, ay) envelope, built once per vehicle and grid (cached)."""
+        return _cached_envelope(self, int(nv), int(ns))
+
+    def ay_max(self, v):
+        """Lateral acceleration limit at speed v [m/s^2] (the envelope's spline)."""
+        return self.envelope().ay_limit(v)
+
+    def apex_speed(self, kappa):
+        """Pure-lateral speed limit at curvature kappa: v^2 |kappa| = ay_max(v), capped."""
+        return self.envelope().apex_speed(kappa, self.speed_cap)
+
+    def drive_limit(self, v, fy):
+        """Tyre drive force left [N] with a lateral force fy [N] (cf. longitudinal_limit)."""
+        return self.envelope().fx_drive(v, np.abs(fy) / self.mass)
+
+    def brake_limit(self, v, fy):
+        """Tyre braking force left [N] with a lateral force fy [N]."""
+        return self.envelope().fx_brake(v, np.abs(fy) / self.mass)
+
+
+def _mu_x(tyre, fz_wheel):
+    return tyre.mu_x(N_TYRES * fz_wheel)
+
+
+def _mu_y(tyre, fz_wheel):
+    return tyre.mu_y(N_TYRES * fz_wheel)
+
+
+def _cap_y(tyre, fz_wheel):
+    """A wheel's pure lateral capacity mu_y(Fz) Fz [N] at its own load."""
+    return tyre.mu_y(N_TYRES * fz_wheel) * fz_wheel
+
+
+def _tyres(t):
+    """(front, rear) tyres from [vehicle.tyre] with optional front/rear override tables."""
+    if not isinstance(t, dict):
+        raise VehicleError("vehicle.tyre must be a table")
+    names = [f.name for f in fields(Tyre)]
+    check_keys(t, names + ["front", "rear"], "[vehicle.tyre]", VehicleError)
+    base = {k: _number(v, f"vehicle.tyre.{k}") for k, v in t.items() if k in names}
+    Tyre(**base)  # a bad shared value is named as vehicle.tyre.<key>
+    out = []
+    for axle in ("front", "rear"):
+        over = t.get(axle, {})
+        if not isinstance(over, dict):
+            raise VehicleError(f"vehicle.tyre.{axle} must be a table")
+        check_keys(over, names, f"[vehicle.tyre.{axle}]", VehicleError)
+        vals = dict(base, **{k: _number(v, f"vehicle.tyre.{axle}.{k}") for k, v in over.items()})
+        try:
+            out.append(Tyre(**vals))
+        except VehicleError as exc:  # then an override is bad: name it so
+            raise VehicleError(str(exc).replace("vehicle.tyre.", f"vehicle.tyre.{axle}.")
+                               ) from None
+    return tuple(out)
+
+
+def _powertrain(pt: dict):
+    """The powertrain from [vehicle.powertrain] without its ``driven`` key (the same rules as
+    ``Vehicle.from_dict``; unknown keys list ``driven`` among the allowed ones)."""
+    kind = pt.pop("type", "power")
+    if not isinstance(kind, str) or kind not in POWERTRAINS:
+        raise VehicleError(f"vehicle.powertrain.type = {kind!r}: allowed: "
+                           f"{', '.join(repr(k) for k in POWERTRAINS)}")
+    pt_cls = POWERTRAINS[kind]
+    allowed = [f.name for f in fields(pt_cls)]
+    check_keys(pt, allowed + ["type", "driven"], f"[vehicle.powertrain] (type = '{kind}')",
+               VehicleError)
+    vals = {}
+    for k, val in pt.items():
+        if k in ("rpm", "torque", "gear_ratios"):
+            if not isinstance(val, list):
+                raise VehicleError(f"vehicle.powertrain.{k}: must be an array of numbers")
+            vals[k] = tuple(_number(x, f"vehicle.powertrain.{k}[{i}]") for i, x in enumerate(val))
+        else:
+            vals[k] = _number(val, f"vehicle.powertrain.{k}")
+    if kind == "ice":
+        for k in ("rpm", "torque", "gear_ratios"):
+            if k not in vals:
+                raise VehicleError(f"[vehicle.powertrain] (type = 'ice'): missing key '{k}'")
+    return pt_cls(**vals)
+
+
+def vehicle_from_dict(d: dict):
+    """Point-mass ``Vehicle`` or ``TwoTrackVehicle`` by the table's ``model`` key."""
+    model = d.get("model", "point_mass") if isinstance(d, dict) else None
+    if model == "two_track":
+        return TwoTrackVehicle.from_dict(d)
+    if model == "point_mass":
+        return Vehicle.from_dict(d)
+    if model is None:
+        raise VehicleError("[vehicle] must be a table")
+    raise VehicleError(f"vehicle.model = {model!r}: allowed: 'point_mass', 'two_track'")
+
+
+def vehicle_from_toml(path):
+    """Either vehicle model from a TOML file with a ``[vehicle]`` table."""
+    data = _io.read_toml(path, VehicleError)
+    if "vehicle" not in data:
+        raise VehicleError(f"{path}: no [vehicle] table")
+    try:
+        return vehicle_from_dict(data["vehicle"])
+    except VehicleError as exc:
+        raise VehicleError(f"{path}: {exc}") from None
+
+
+# ---------------------------------------------------------------------- envelope
+S_POWER = 2.0  # the s grid clusters at the lateral limit: s = 1 - (1 - t)^S_POWER, t uniform
+
+
+def s_of_t(t):
+    """Grid coordinate t in [0, 1] (uniform) -> s = |ay| / ay_max in [0, 1], clustered at s = 1
+    where the limiting axle and the driven/braked wheels change (kinks in the envelope)."""
+    return 1.0 - (1.0 - np.asarray(t, dtype=float)) ** S_POWER
+
+
+AY_SMOOTH = 1e-2  # m/s^2: |ay| ~ sqrt(ay^2 + d^2) in the CasADi expressions (smooth at 0;
+#                   off by d^2 / (2 |ay|), i.e. < 1e-4 m/s^2 from |ay| = 0.5 m/s^2 up)
+
+
+@dataclass(frozen=True, eq=False)
+class Envelope:
+    """The quasi-steady-state envelope of a two-track car (see the module docstring).
+
+    v_grid (nv,) [m/s]; s_grid (ns,): s = |ay| / ay_max(v) in [0, 1] (``s_of_t`` of a
+    uniform t); ay_max (nv,) [m/s^2] at v_grid; ay_grid (nv, ns) [m/s^2]: the lateral
+    accelerations of the grid points; fx_drive_max, fx_brake_max (nv, ns) [N]: the
+    tyre-limited drive and braking force capacities there (positive; no powertrain, no
+    resistances). v_lat, ay_lat: the finer grid of the lateral-limit spline. weight = m g,
+    k_aero = 1/2 rho cla: Fz(v) = weight + k_aero v^2.
+    """
+
+    v_grid: np.ndarray
+    s_grid: np.ndarray
+    ay_max: np.ndarray
+    fx_drive_max: np.ndarray
+    fx_brake_max: np.ndarray
+    v_lat: np.ndarray
+    ay_lat: np.ndarray
+    weight: float
+    k_aero: float
+    build_time: float = 0.0
+
+    @property
+    def ay_grid(self) -> np.ndarray:
+        return self.s_grid[None, :] * self.ay_max[:, None]
+
+    @property
+    def v_max(self) -> float:
+        return float(self.v_grid[-1])
+
+    def normal_load(self, v):
+        return self.weight + self.k_aero * v * v
+
+    def _q(self, fx):
+        return (fx / self.normal_load(self.v_grid)[:, None]) ** 2
+
+    # --------------------------------------------------------------- CasADi
+    @cached_property
+    def _splines(self):
+        import casadi as ca
+
+        vals = {}
+        for key, fx in (("drive", self.fx_drive_max), ("brake", self.fx_brake_max)):
+            vals[key] = ca.interpolant(f"q_{key}", "bspline", [self.v_grid, self.s_grid],
+                                       self._q(fx).ravel(order="F"))
+        vals["ay"] = ca.interpolant("ay_limit", "bspline", [self.v_lat], self.ay_lat)
+        return vals
+
+    def casadi_expressions(self, v, ay):
+        """CasADi expressions at speed v and lateral acceleration ay (either sign): a dict with
+        ay_limit; u = (ay / ay_limit)^2 (u <= 1 is the lateral limit, a smooth row); s, the
+        grid coordinate |ay| / ay_limit (|ay| smoothed over AY_SMOOTH); q_drive, q_brake, the
+        squared normalised capacities (fx within the capacity: (fx / normal_load)^2 <= q);
+        normal_load; fx_drive, fx_brake [N] (0 beyond the lateral limit). v is clipped to the
+        grid, s to 1 (the B-splines are 0 outside their grid)."""
+        import casadi as ca
+
+        sp = self._splines
+        vc = ca.fmin(ca.fmax(v, 0.0), self.v_max)
+        aylim = sp["ay"](vc)
+        u = (ay / aylim) ** 2
+        s = ca.sqrt(ay * ay + AY_SMOOTH ** 2) / aylim
+        sc = ca.fmin(s, 1.0)
+        fz = self.weight + self.k_aero * vc * vc
+        out = {"ay_limit": aylim, "u": u, "s": s, "normal_load": fz}
+        inside = ca.if_else(u <= 1.0, 1.0, 0.0)
+        for key in ("drive", "brake"):
+            q = sp[key](ca.vertcat(vc, sc))
+            out[f"q_{key}"] = q
+            out[f"fx_{key}"] = inside * fz * ca.sqrt(ca.fmax(q, 0.0))
+        return out
+
+    def casadi_functions(self) -> dict:
+        """CasADi Functions (built once): ay_limit(v); lateral_usage(v, ay)
+        = (ay / ay_limit(v))^2; q_drive(v, ay), q_brake(v, ay); fx_drive(v, ay),
+        fx_brake(v, ay) [N]; drive_usage(v, ay, fx) = (fx / Fz(v))^2 - q_drive(v, ay) (<= 0
+        within the envelope), brake_usage(v, ay, fx) likewise. Usable in SX and MX graphs."""
+        return self._functions
+
+    @cached_property
+    def _functions(self):
+        import casadi as ca
+
+        v, ay, fx = ca.SX.sym("v"), ca.SX.sym("ay"), ca.SX.sym("fx")
+        e = self.casadi_expressions(v, ay)
+        fz = e["normal_load"]
+        fns = {"ay_limit": ca.Function("ay_limit", [v], [e["ay_limit"]], ["v"], ["ay_limit"]),
+               "lateral_usage": ca.Function("lateral_usage", [v, ay], [e["u"]], ["v", "ay"],
+                                            ["u"])}
+        for key in ("drive", "brake"):
+            fns[f"q_{key}"] = ca.Function(f"q_{key}", [v, ay], [e[f"q_{key}"]], ["v", "ay"],
+                                          [f"q_{key}"])
+            fns[f"fx_{key}"] = ca.Function(f"fx_{key}", [v, ay], [e[f"fx_{key}"]], ["v", "ay"],
+                                           [f"fx_{key}"])
+            fns[f"{key}_usage"] = ca.Function(f"{key}_usage", [v, ay, fx],
+                                              [(fx / fz) ** 2 - e[f"q_{key}"]],
+                                              ["v", "ay", "fx"], ["usage"])
+        # on the grid coordinates (v, s), for the QSS tables
+        s = ca.SX.sym("s")
+        vc = ca.fmin(ca.fmax(v, 0.0), self.v_max)
+        for key in ("drive", "brake"):
+            fns[f"_q_{key}_vs"] = ca.Function(f"q_{key}_vs", [v, s],
+                                              [self._splines[key](ca.vertcat(vc, s))])
+        return fns
+
+    # --------------------------------------------------------------- numpy
+    def _eval(self, name, *args):
+        args = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in args))
+        shape = args[0].shape
+        if args[0].size == 0:
+            return np.zeros(shape)
+        out = self._functions[name](*(a.reshape(1, -1) for a in args))
+        return np.asarray(out, dtype=float).reshape(shape)
+
+    def ay_limit(self, v):
+        """Lateral acceleration limit [m/s^2] at speed v (numpy, vectorised)."""
+        return self._eval("ay_limit", v)
+
+    def fx_drive(self, v, ay):
+        """Tyre drive force capacity [N] at (v, ay) (numpy, vectorised; 0 beyond the limit)."""
+        return self._eval("fx_drive", v, ay)
+
+    def fx_brake(self, v, ay):
+        """Tyre braking force capacity [N] at (v, ay) (positive; 0 beyond the limit)."""
+        return self._eval("fx_brake", v, ay)
+
+    def apex_speed(self, kappa, cap):
+        """Largest speed v <= cap with v^2 |kappa| <= ay_limit(v) from standstill up (the first
+        crossing), vectorised: a scan of the lateral grid, then bisection."""
+        kappa = np.abs(np.asarray(kappa, dtype=float))
+        shape = kappa.shape
+        k = kappa.ravel()
+        cap = float(min(cap, self.v_max))
+        vg = self.v_lat[self.v_lat < cap]
+        vg = np.append(vg, cap)
+        ayg = self.ay_limit(vg)
+        over = vg[None, :] ** 2 * k[:, None] > ayg[None, :]
+        has = over.any(axis=1)
+        idx = np.nonzero(has)[0]
+        j = over[idx].argmax(axis=1)
+        lo, hi, kk = vg[np.maximum(j - 1, 0)], vg[j], k[idx]
+        for _ in range(48):
+            mid = 0.5 * (lo + hi)
+            ok = mid * mid * kk <= self.ay_limit(mid)
+            lo = np.where(ok, mid, lo)
+            hi = np.where(ok, hi, mid)
+        out = np.full(k.shape, cap)
+        out[idx] = lo
+        return out.reshape(shape)
+
+    def qss_tables(self, v_max: float | None = None, dv: float = 0.1, nt: int = 81) -> dict:
+        """Tables for the QSS kernel, sampled from the same B-splines: speeds 0, dv, 2 dv, ...
+        up to v_max (+ 2 dv); the lateral coordinate t = 0 .. 1 uniform in nt points,
+        s = s_of_t(t) (clustered at the limit like the envelope grid). Keys: dv, dt,
+        AY (nv,) [m/s^2], FZ (nv,) [N], QD, QB (nv, nt): the squared normalised drive / brake
+        capacities (capacity = FZ sqrt(q)). ``table_grip`` reads them."""
+        v_max = self.v_max if v_max is None else float(v_max)
+        v = np.arange(0.0, v_max + 2 * dv, dv)
+        t = np.linspace(0.0, 1.0, nt)
+        V, S = np.meshgrid(v, s_of_t(t), indexing="ij")
+        tables = {"dv": float(dv), "dt": float(t[1] - t[0]),
+                  "AY": np.ascontiguousarray(self.ay_limit(v)),
+                  "FZ": np.ascontiguousarray(self.normal_load(np.minimum(v, self.v_max)))}
+        for key, name in (("QD", "_q_drive_vs"), ("QB", "_q_brake_vs")):
+            tables[key] = np.ascontiguousarray(self._eval(name, V, S))
+        return tables
+
+
+def table_grip(w, kappa, dv, dt, AY, FZ, Q):
+    """Longitudinal tyre force left [N] at a node with speed^2 w and curvature kappa, from the
+    tables of ``Envelope.qss_tables`` (Q: QD for drive, QB for braking): bilinear in (v, t),
+    s = w |kappa| / ay_limit(v), t = 1 - (1 - s)^(1/S_POWER); 0 at or beyond the lateral
+    limit. Written for numba (the QSS kernel's ``_node_grip`` for a two-track car)."""
+    v = math.sqrt(w)
+    x = v / dv
+    k = int(x)
+    n = AY.shape[0]
+    if k >= n - 1:
+        k = n - 2
+        f = 1.0
+    else:
+        f = x - k
+    aylim = AY[k] * (1.0 - f) + AY[k + 1] * f
+    ay = w * abs(kappa)
+    if ay >= aylim:
+        return 0.0
+    y = (1.0 - (1.0 - ay / aylim) ** (1.0 / S_POWER)) / dt
+    j = int(y)
+    ns = Q.shape[1]
+    if j >= ns - 1:
+        j = ns - 2
+    g = y - j
+    q = ((Q[k, j] * (1.0 - g) + Q[k, j + 1] * g) * (1.0 - f)
+         + (Q[k + 1, j] * (1.0 - g) + Q[k + 1, j + 1] * g) * f)
+    if q <= 0.0:
+        return 0.0
+    return (FZ[k] * (1.0 - f) + FZ[k + 1] * f) * math.sqrt(q)
+
+
+def _max_force(car, v, ay, sign):
+    """Largest |F| (F = sign |F|) reached from 0 with the envelope feasible all the way, per
+    grid point: a scan of SCAN steps up to an upper bound of any tyre capacity, then bisection
+    between the last feasible and the first infeasible step."""
+    fz = car.normal_load(v)
+    mu_peak = 0.0
+    for t in (car.tyre_front, car.tyre_rear):  # mu is linear in the load: extreme at an end
+        mu_peak = np.maximum(mu_peak, np.maximum(_mu_x(t, 0.0 * fz), _mu_x(t, fz)))
+    fhi = 1.01 * np.maximum(mu_peak, 0.0) * fz  # sum of the 4 wheels' mu Fz: no force beyond
+    lo = np.zeros_like(fz)
+    hi = fhi.copy()
+    found = np.zeros(fz.shape, dtype=bool)
+    for k in range(1, SCAN + 1):
+        fk = fhi * (k / SCAN)
+        bad = ~car._feasible(v, ay, sign * fk) & ~found
+        hi = np.where(bad, fk, hi)
+        found |= bad
+        lo = np.where(found, lo, fk)
+    for _ in range(BISECT):
+        mid = 0.5 * (lo + hi)
+        ok = car._feasible(v, ay, sign * mid)
+        lo = np.where(ok, mid, lo)
+        hi = np.where(ok, hi, mid)
+    return lo
+
+
+def build_envelope(car: TwoTrackVehicle, nv: int = NV, ns: int = NS,
+                   v_max: float | None = None) -> Envelope:
+    """Solve the envelope on an nv x ns grid (speeds 0 .. v_max, default 1.05 x the speed cap,
+    so that bounds on the speed stay inside the splines)."""
+    if not car._numeric():
+        raise VehicleError("the two-track envelope needs numeric vehicle parameters (got a "
+                           "symbolic one: rebuild the envelope per parameter value)")
+    if nv < 4 or ns < 4:
+        raise VehicleError(f"envelope grid {nv} x {ns}: need at least 4 x 4 points")
+    t0 = _time.perf_counter()
+    v_max = 1.05 * car.speed_cap if v_max is None else float(v_max)
+    v = np.linspace(0.0, v_max, nv)
+    s = s_of_t(np.linspace(0.0, 1.0, ns))
+    aymax = car.lateral_limit(v)
+    if not np.all(np.isfinite(aymax) & (aymax > 0)):
+        raise VehicleError("vehicle: no finite positive lateral limit (check the tyre)")
+    V = np.repeat(v[:, None], ns, axis=1)
+    AY = s[None, :] * aymax[:, None]
+    fd = _max_force(car, V, AY, 1.0)
+    fb = _max_force(car, V, AY, -1.0)
+    v_lat = np.linspace(0.0, v_max, LAT_REFINE * (nv - 1) + 1)
+    return Envelope(v_grid=v, s_grid=s, ay_max=aymax, fx_drive_max=fd, fx_brake_max=fb,
+                    v_lat=v_lat, ay_lat=car.lateral_limit(v_lat), weight=float(car.mass * G),
+                    k_aero=float(0.5 * car.aero.rho * car.aero.cla),
+                    build_time=_time.perf_counter() - t0)
+
+
+@lru_cache(maxsize=32)
+def _cached_envelope(car, nv, ns):
+    return build_envelope(car, nv, ns)
+
+
+def load_two_track(path) -> TwoTrackVehicle:
+    """Two-track vehicle from a TOML file path."""
+    return TwoTrackVehicle.from_toml(Path(path))
