@@ -31,11 +31,20 @@ def atomic_path(path, suffix=None):
 
     An exception (or Ctrl-C) inside the block removes the temporary file, so ``path`` is either
     the old file or the complete new one, never half a file.
+    An ``OSError`` (folder not writable, a file where the folder should be, disk full) becomes
+    an ``OlapError`` naming ``path``.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix or ".tmp",
-                               dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.",
+                                   suffix=suffix or path.suffix or ".tmp", dir=path.parent)
+    except (FileExistsError, NotADirectoryError) as exc:  # a file where a folder should be
+        blocker = next((p for p in (path.parent, *path.parent.parents) if p.is_file()),
+                       path.parent)
+        raise OlapError(f"{path}: cannot write ({blocker} is a file, not a folder)") from exc
+    except OSError as exc:
+        raise OlapError(f"{path}: cannot write ({_reason(exc)})") from exc
     os.close(fd)
     try:
         yield Path(tmp)
@@ -43,10 +52,18 @@ def atomic_path(path, suffix=None):
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it owner-only; give the usual mode
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise OlapError(f"{path}: cannot write ({_reason(exc)})") from exc
         raise
+
+
+def _reason(exc: OSError) -> str:
+    if exc.strerror and exc.filename:
+        return f"{exc.strerror}: {exc.filename}"
+    return exc.strerror or str(exc)
 
 
 def write_text_atomic(path, text: str) -> None:

@@ -9,6 +9,7 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -23,9 +24,20 @@ from .problem import Problem, default_problem_path
 EXIT_INPUT = 2
 
 
+def _one_line_warnings(message, category, filename, lineno, file=None, line=None):
+    """olap's own warnings as one line on stderr, like its errors."""
+    from .errors import OlapWarning
+
+    if issubclass(category, OlapWarning):
+        print(f"olap: warning: {message}", file=sys.stderr)
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
 def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    warnings.showwarning = _one_line_warnings
     if not getattr(args, "command", None):
         parser.print_help()
         return EXIT_INPUT
@@ -228,6 +240,8 @@ def cmd_solve(args) -> int:
         name = "lap.csv" if len(laps) == 1 else f"lap_{lap.method}.csv"
         if lap.success:
             lap.to_csv(out / name)
+        else:  # never leave an older run's lap beside this run's failed summary
+            (out / name).unlink(missing_ok=True)
     summary = dict(recs[-1])
     if len(recs) > 1:
         summary["laps"] = {r["method"]: r for r in recs}

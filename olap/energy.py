@@ -69,17 +69,18 @@ class Energy:
 
 def segment_terms(vehicle, v0, v1, length, grade):
     """Eq. 1 times the segment length for segments from speed v0 to v1 over ``length`` [m] at
-    ``grade`` [rad]: a dict of the inertia, aero, rolling and grade work [J]. Arithmetic only,
-    so it also evaluates on CasADi expressions (the OCP's energy constraint uses it)."""
+    ``grade`` [rad]: a dict of the inertia, aero, rolling and grade work [J]. The resistance is
+    the vehicle's own (``resistance_coeffs``: drag + rolling of weight and downforce + grade),
+    so any vehicle model gives the same split; arithmetic only."""
     v2m = 0.5 * (v0 * v0 + v1 * v1)
-    cos, sin = np.cos(grade), np.sin(grade)
-    a = vehicle.aero
+    kd, c = vehicle.resistance_coeffs(grade)
+    drag = 0.5 * vehicle.aero.rho * vehicle.aero.cda
+    grade_force = vehicle.mass * G * np.sin(grade)
     return {
         "inertia": vehicle.mass_long * 0.5 * (v1 * v1 - v0 * v0),
-        "aero": 0.5 * a.rho * a.cda * v2m * length,
-        "rolling": vehicle.tyre.frr * (vehicle.mass * G * cos + 0.5 * a.rho * a.cla * v2m)
-        * length,
-        "grade": vehicle.mass * G * sin * length,
+        "aero": drag * v2m * length,
+        "rolling": ((kd - drag) * v2m + (c - grade_force)) * length,
+        "grade": grade_force * length,
     }
 
 

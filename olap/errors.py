@@ -33,6 +33,11 @@ class InfeasibleError(SolverError):
     """A problem with no feasible solution (e.g. a sprint start speed above a corner's limit)."""
 
 
+class OlapWarning(UserWarning):
+    """An input olap accepts but cannot fully check (e.g. a track that crosses itself with no
+    elevation data to tell a bridge from a level crossing)."""
+
+
 def did_you_mean(key: str, allowed) -> str:
     """' (did you mean 'x'?)' when ``key`` is close to one of ``allowed``, else ''."""
     close = difflib.get_close_matches(key, list(allowed), n=1, cutoff=0.6)

@@ -77,14 +77,26 @@ DEFAULT_IPOPT = {
 }
 
 
+TWO_TRACK_PARAMS = ("mass", "rotating_mass", "aero.cda", "aero.cla", "aero.rho",
+                    "tyre_front.frr", "tyre_rear.frr")
+
+
+def _is_two_track(vehicle) -> bool:
+    return getattr(vehicle, "model", "point_mass") == "two_track"
+
+
 def parameter_names(vehicle) -> tuple:
-    """The vehicle parameters that are NLP parameters (re-solve without rebuilding)."""
-    return PARAMS + POWERTRAIN_PARAMS[vehicle.powertrain.kind]
+    """The vehicle parameters that are NLP parameters (re-solve without rebuilding). A
+    two-track car's grip envelope is tabulated numbers: its NLP is built per vehicle."""
+    base = TWO_TRACK_PARAMS if _is_two_track(vehicle) else PARAMS
+    return base + POWERTRAIN_PARAMS[vehicle.powertrain.kind]
 
 
 def _structure_key(vehicle):
     """What the NLP's shape depends on, beyond the parameter values."""
     pt = vehicle.powertrain
+    if _is_two_track(vehicle):
+        return ("two_track", vehicle)
     if pt.kind == "ice":
         return ("ice", pt.rpm, pt.torque, pt.gear_ratios, pt.final_drive, pt.wheel_radius,
                 pt.rpm_limit, pt.driveline_efficiency)
@@ -138,7 +150,8 @@ class LapOCP:
         self.regularisation = float(regularisation)
         self.planning = planning
         self.nlp = _build(track, line, _structure_key(vehicle), vehicle.powertrain,
-                          self.regularisation, planning)
+                          self.regularisation, planning,
+                          vehicle if _is_two_track(vehicle) else None)
 
     # ------------------------------------------------------------------ solve
     def solve(self, vehicle=None, warm_start: Lap | None = None, ipopt: dict | None = None,
@@ -228,7 +241,11 @@ class LapOCP:
             x[nlp.layout["ay"]] = ay / G
         else:
             ay = v[:M] ** 2 * self.track.kappa[:M]
-        x[nlp.layout["a"]] = vehicle.longitudinal_limit(v[:M], vehicle.mass * ay) / mg
+        if "ab" in nlp.layout:  # two-track: drive and brake grip apart
+            x[nlp.layout["a"]] = vehicle.drive_limit(v[:M], vehicle.mass * ay) / mg
+            x[nlp.layout["ab"]] = vehicle.brake_limit(v[:M], vehicle.mass * ay) / mg
+        else:
+            x[nlp.layout["a"]] = vehicle.longitudinal_limit(v[:M], vehicle.mass * ay) / mg
         if nlp.planning is not None:  # the running sum of the guess
             from .energy import store_energy
 
@@ -252,9 +269,15 @@ class LapOCP:
             v0 = max(track.start_speed or 0.0, lo)
             i0 = nlp.layout["v"][0]
             lbx[i0] = ubx[i0] = v0 / V_SCALE
-            grip0 = vehicle.longitudinal_limit(v0, vehicle.mass * v0 * v0 * track.kappa[0])
-            ubx[nlp.layout["a"][0]] = float(grip0) / (vehicle.mass * G)
-        for key in ("fd", "fb", "fr", "a"):
+            fy0 = vehicle.mass * v0 * v0 * track.kappa[0]
+            if "ab" in nlp.layout:
+                ubx[nlp.layout["a"][0]] = float(vehicle.drive_limit(v0, fy0)) / (vehicle.mass * G)
+                ubx[nlp.layout["ab"][0]] = float(vehicle.brake_limit(v0, fy0)) / (
+                    vehicle.mass * G)
+            else:
+                grip0 = vehicle.longitudinal_limit(v0, fy0)
+                ubx[nlp.layout["a"][0]] = float(grip0) / (vehicle.mass * G)
+        for key in ("fd", "fb", "fr", "a", "ab"):
             if key in nlp.layout:
                 lbx[nlp.layout[key]] = 0.0
         if "q_init" in nlp.layout:
@@ -383,7 +406,7 @@ class _Segment:
     nu: int
 
 
-def _segment_function(powertrain, line, names, reg, planning=None) -> _Segment:
+def _segment_function(powertrain, line, names, reg, planning=None, two_track=None) -> _Segment:
     """One segment of the transcription as CasADi SX expressions of its local variables.
 
     y: the scaled variables of its start node z0, end node z1 (v/V_SCALE; free line also
@@ -398,13 +421,16 @@ def _segment_function(powertrain, line, names, reg, planning=None) -> _Segment:
     from .energy import store_energy
     from .vehicle import Vehicle
 
-    nz = 5 if line == "free" else 2  # (v[, n, xi, ay], a): a, the grip left at the node
+    # node state (v[, n, xi, ay][, ab], a): a, the grip left at the node (two-track: a for
+    # driving, ab for braking)
+    nz = (5 if line == "free" else 2) + (two_track is not None)
     regen = planning is not None and powertrain.kind == "electric"
     nu = 2 + int(regen) + int(planning is not None)
     y = ca.SX.sym("y", 2 * nz + nu + int(planning is not None))
     d = ca.SX.sym("d", 5)
     p = ca.SX.sym("p", len(names))
-    car = Vehicle(powertrain=powertrain).with_params({n: p[k] for k, n in enumerate(names)})
+    base = two_track if two_track is not None else Vehicle(powertrain=powertrain)
+    car = base.with_params({n: p[k] for k, n in enumerate(names)})
     k0, k1, grade, ds = d[0], d[1], d[2], d[3]
     mg = car.mass * G
     v0, v1 = V_SCALE * y[0], V_SCALE * y[nz]
@@ -446,8 +472,17 @@ def _segment_function(powertrain, line, names, reg, planning=None) -> _Segment:
     # lateral force (eq. 13; with a >= 0 it is also the pure lateral limit, eq. 9-10); the
     # segment's force is within the trapezoidal mean of its nodes' grip; powertrain envelope at
     # the segment's mean speed (eq. 5, 8b)
-    rows += [car.friction_usage(v1, a1, car.mass * ay1), (fd + fb - 0.5 * (a0 + a1)) / mg]
-    bounds += [(-ca.inf, 1.0), (-ca.inf, 0.0)]
+    if two_track is None:
+        rows += [car.friction_usage(v1, a1, car.mass * ay1), (fd + fb - 0.5 * (a0 + a1)) / mg]
+        bounds += [(-ca.inf, 1.0), (-ca.inf, 0.0)]
+    else:  # the two-track envelope: lateral limit, drive and brake grip at the node apart
+        env = two_track.envelope().casadi_functions()
+        ab0, ab1 = mg * y[nz - 2], mg * y[2 * nz - 2]
+        rows += [env["lateral_usage"](v1, ay1), env["drive_usage"](v1, ay1, a1),
+                 env["brake_usage"](v1, ay1, ab1), (fd - 0.5 * (a0 + a1)) / mg,
+                 (fb - 0.5 * (ab0 + ab1)) / mg]
+        bounds += [(-ca.inf, 1.0), (-ca.inf, 0.0), (-ca.inf, 0.0), (-ca.inf, 0.0),
+                   (-ca.inf, 0.0)]
     for gd in car.drive_constraints(vbar, fd):
         rows.append(gd)
         bounds.append((-ca.inf, 0.0))
@@ -487,7 +522,7 @@ def _derivatives(seg: _Segment):
 
 
 @lru_cache(maxsize=16)
-def _build(track, line, structure, powertrain, reg, planning=None) -> _NLP:
+def _build(track, line, structure, powertrain, reg, planning=None, two_track=None) -> _NLP:
     """Build the NLP once per (track, line, powertrain structure, regularisation, planning).
 
     The segment function and its derivatives are mapped over all segments; the global
@@ -503,8 +538,9 @@ def _build(track, line, structure, powertrain, reg, planning=None) -> _NLP:
     closed = track.closed
     nseg = track.n_segments
     M = nseg if closed else nseg + 1
-    names = PARAMS + POWERTRAIN_PARAMS[powertrain.kind]
-    seg = _segment_function(powertrain, line, names, reg, planning)
+    names = (TWO_TRACK_PARAMS if two_track is not None else PARAMS) + \
+        POWERTRAIN_PARAMS[powertrain.kind]
+    seg = _segment_function(powertrain, line, names, reg, planning, two_track)
     fns, (jr, jc), (hr, hc) = _derivatives(seg)
     nz, nu, ny, ng = seg.nz, seg.nu, seg.y.numel(), seg.g.numel()
     regen = powertrain.kind == "electric" and planning is not None
@@ -516,6 +552,8 @@ def _build(track, line, structure, powertrain, reg, planning=None) -> _NLP:
     node0 = np.arange(M) * block
     seg0 = np.arange(nseg) * block
     layout = {"v": node0.copy(), "a": node0 + nz - 1, "fd": seg0 + nz, "fb": seg0 + nz + 1}
+    if two_track is not None:
+        layout["ab"] = node0 + nz - 2
     if regen:
         layout["fr"] = seg0 + nz + 2
     if planning is not None:

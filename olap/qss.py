@@ -29,10 +29,12 @@ import math
 import os
 import time as _time
 import types
+from functools import lru_cache
 
 import numpy as np
 
 from .lap import Lap, make_lap, segment_grade
+from .two_track import table_grip
 
 TABLE_DV = 0.05  # m/s, speed step of the tabulated vehicle limits used by the kernel
 MAX_LAPS = 200  # passes of a closed lap that no corner limits, until its profile is periodic
@@ -48,12 +50,14 @@ def _table(tab, v, dv):
     return tab[k] * (1.0 - f) + tab[k + 1] * f
 
 
-def _node_grip(w, kappa, m, dv, FX, FY):
+def _grip_ellipse(w, kappa, m, grip, forward):
     """Longitudinal tyre force left at a node by its lateral demand m v^2 kappa, at the node's
-    own speed (eq. 13): Fx_max sqrt(1 - (Fy/Fy_max)^2), 0 at or beyond the lateral limit."""
+    own speed: the point-mass friction ellipse Fx_max sqrt(1 - (Fy/Fy_max)^2) (eq. 13), the same
+    for driving and braking; grip = (dv, FX, FY), tables of Fx_max(v), Fy_max(v). 0 at or beyond
+    the lateral limit."""
     v = math.sqrt(w)
-    fxm = _table(FX, v, dv)
-    fym = _table(FY, v, dv)
+    fxm = _table(grip[1], v, grip[0])
+    fym = _table(grip[2], v, grip[0])
     fy = abs(m * w * kappa)
     if fym <= fy or fxm <= 0.0:
         return 0.0
@@ -61,7 +65,17 @@ def _node_grip(w, kappa, m, dv, FX, FY):
     return fxm * math.sqrt(1.0 - r * r)
 
 
-def _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD):
+def _grip_envelope(w, kappa, m, grip, forward):
+    """The same from a two-track envelope, for driving (``forward``) or braking; grip =
+    (dv, dt, AY, FZ, QD, QB) of ``olap.two_track.Envelope.qss_tables``."""
+    return table_grip(w, kappa, grip[0], grip[1], grip[2], grip[3],
+                      grip[4] if forward else grip[5])
+
+
+_node_grip = _grip_ellipse  # rebound per vehicle model in _kernels()
+
+
+def _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, grip, FD):
     """The segment equation solved for its unknown end x (speed^2): forward, the end speed^2
     reached from the start w; reverse, the start speed^2 from which the car brakes to the end w.
     The force is the trapezoidal mean of the grip its two nodes leave (eq. 13; g_known: the
@@ -69,24 +83,24 @@ def _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD):
     falls to zero at an apex; forward it is also capped by the powertrain at the segment's mean
     speed (eq. 8e)."""
     if forward:
-        f = 0.5 * (g_known + _node_grip(x, kb, m, dv, FX, FY))
+        f = 0.5 * (g_known + _node_grip(x, kb, m, grip, True))
         fd = _table(FD, math.sqrt(0.5 * (w + x)), dv)
         if fd < f:
             f = fd
         return (w * (1.0 - p) + 2.0 * ds * (f - c) / me) / (1.0 + p)
-    f = 0.5 * (_node_grip(x, ka, m, dv, FX, FY) + g_known)
+    f = 0.5 * (_node_grip(x, ka, m, grip, False) + g_known)
     return (w * (1.0 + p) + 2.0 * ds * (f + c) / me) / (1.0 - p)
 
 
-def _step(w, cap, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD):
+def _step(w, cap, ka, kb, c, forward, p, ds, me, m, dv, grip, FD):
     """Root of h(x) = rhs(x) - x on [0, cap] (h decreases: more speed, less grip left).
     Returns cap when the car reaches it; else fixed-point iterations, which converge in 2-3
     steps where rhs is flat, and where they do not (near the lateral limit sqrt(1 - r^2) is
     steep and they can cycle) the Illinois variant of regula falsi, which keeps a bracket."""
-    g_known = _node_grip(w, ka if forward else kb, m, dv, FX, FY)
+    g_known = _node_grip(w, ka if forward else kb, m, grip, forward)
     x = w
     for _it in range(6):  # clamped to [0, cap]: at the cap it stops once rhs(cap) >= cap
-        xn = _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD)
+        xn = _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, grip, FD)
         if xn < 0.0:
             xn = 0.0
         elif xn > cap:
@@ -94,17 +108,17 @@ def _step(w, cap, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD):
         if abs(xn - x) <= 1e-10 * (1.0 + xn):
             return xn
         x = xn
-    hb = _rhs(cap, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD) - cap
+    hb = _rhs(cap, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, grip, FD) - cap
     if hb >= 0.0:
         return cap
-    ha = _rhs(0.0, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD)
+    ha = _rhs(0.0, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, grip, FD)
     if ha <= 0.0:
         return 0.0
     a, b = 0.0, cap
     side = 0
     for _it in range(100):
         x = b - hb * (b - a) / (hb - ha)
-        hx = _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD) - x
+        hx = _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, grip, FD) - x
         if hx > 0.0:
             a, ha = x, hx
             if side == 1:
@@ -122,7 +136,7 @@ def _step(w, cap, ka, kb, c, forward, p, ds, me, m, dv, FX, FY, FD):
     return a  # the bracket's feasible side: the force available there covers the need
 
 
-def _passes(kappa, cseg, vapex, ds, kd, me, m, dv, FX, FY, FD, closed, v_start, max_laps):
+def _passes(kappa, cseg, vapex, ds, kd, me, m, dv, grip, FD, closed, v_start, max_laps):
     """Forward and reverse passes; returns (v_forward, v_reverse, laps) at the nodes.
 
     kappa, vapex: per node (M nodes; closed: M = N segments wrapping, open: M = N + 1);
@@ -153,7 +167,7 @@ def _passes(kappa, cseg, vapex, ds, kd, me, m, dv, FX, FY, FD, closed, v_start, 
             i = (start + j) % M
             nxt = (i + 1) % M
             w = _step(w, vapex[nxt] * vapex[nxt], kappa[i], kappa[nxt], cseg[i], True,
-                      p, ds, me, m, dv, FX, FY, FD)
+                      p, ds, me, m, dv, grip, FD)
             if j < nseg - 1 or not closed:
                 fw[nxt] = math.sqrt(w)
         v = math.sqrt(w)
@@ -171,7 +185,7 @@ def _passes(kappa, cseg, vapex, ds, kd, me, m, dv, FX, FY, FD, closed, v_start, 
             nxt = (end - j) % M          # node we come from (the segment's end)
             i = (nxt - 1) % M            # the segment and its start node
             w = _step(w, vapex[i] * vapex[i], kappa[i], kappa[nxt], cseg[i], False,
-                      p, ds, me, m, dv, FX, FY, FD)
+                      p, ds, me, m, dv, grip, FD)
             if j < nseg - 1 or not closed:
                 rv[i] = math.sqrt(w)
         v = math.sqrt(w)
@@ -181,36 +195,73 @@ def _passes(kappa, cseg, vapex, ds, kd, me, m, dv, FX, FY, FD, closed, v_start, 
     return fw, rv, laps
 
 
-def _compile():
-    """The kernel compiled by numba (cache=True: once per install), or None without numba."""
-    if os.environ.get("OLAP_NO_NUMBA"):
-        return None
+def _kernels():
+    """The passes for each grip model ("ellipse", "envelope"), numba-compiled (cache=True: once
+    per install) unless numba is missing or OLAP_NO_NUMBA is set, and in pure Python. Each model
+    gets its own copy of the functions with ``_node_grip`` bound to its grip, so the compiled
+    point-mass kernel carries no branch for the other model."""
     try:
         import numba
+
+        jit = None if os.environ.get("OLAP_NO_NUMBA") else numba.njit(cache=True)
     except Exception:  # pragma: no cover - numba missing or broken: pure Python
-        return None
-    jit = numba.njit(cache=True)
-    scope = dict(_passes.__globals__)
-    for fn in (_table, _node_grip, _rhs, _step, _passes):  # each against the compiled ones
-        scope[fn.__name__] = jit(types.FunctionType(fn.__code__, scope, fn.__name__))
-    return scope["_passes"]
+        jit = None
+    out = {}
+    for model, grip_fn in (("ellipse", _grip_ellipse), ("envelope", _grip_envelope)):
+        for compiled in ((False, True) if jit else (False,)):
+            scope = dict(_passes.__globals__)
+            wrap = jit if compiled else (lambda f: f)
+            scope["table_grip"] = wrap(table_grip)
+            scope["_table"] = wrap(types.FunctionType(_table.__code__, scope, "_table"))
+            scope["_node_grip"] = wrap(types.FunctionType(grip_fn.__code__, scope,
+                                                          grip_fn.__name__))
+            for fn in (_rhs, _step, _passes):
+                scope[fn.__name__] = wrap(types.FunctionType(fn.__code__, scope, fn.__name__))
+            out[(model, compiled)] = scope["_passes"]
+    return out
 
 
-_passes_jit = _compile()
+_KERNELS = _kernels()
+_passes_jit = _KERNELS.get(("ellipse", True))
 
 
-def _kernel(use_numba: bool | None):
-    if use_numba is False or _passes_jit is None:
-        return _passes
-    return _passes_jit
+def _kernel(use_numba: bool | None, model: str = "ellipse"):
+    compiled = use_numba is not False and (model, True) in _KERNELS
+    return _KERNELS[(model, compiled)]
 
 
 def vehicle_tables(vehicle, vmax: float, dv: float = TABLE_DV):
-    """Vehicle limits tabulated on a uniform speed grid 0..vmax: (Fx_max, Fy_max, drive) [N]."""
+    """The vehicle's limits for the kernel, on a uniform speed grid 0..vmax: (model, grip, FD),
+    grip as ``_grip_ellipse`` / ``_grip_envelope`` read it and FD the powertrain envelope [N]."""
     grid = np.arange(0.0, vmax + 2 * dv, dv)
+    fd = np.ascontiguousarray(vehicle.drive_force(grid), dtype=float)
+    if getattr(vehicle, "model", "point_mass") == "two_track":
+        return "envelope", _envelope_tables(vehicle, float(vmax)), fd
     fx, fy = vehicle.tyre_limits(grid)
-    return (np.ascontiguousarray(fx, dtype=float), np.ascontiguousarray(fy, dtype=float),
-            np.ascontiguousarray(vehicle.drive_force(grid), dtype=float))
+    return "ellipse", (float(dv), np.ascontiguousarray(fx, dtype=float),
+                       np.ascontiguousarray(fy, dtype=float)), fd
+
+
+def _apex_from_table(kappa, dv, AY, cap):
+    """Largest v <= cap with v^2 |kappa| <= ay_limit(v), ay_limit tabulated every dv (the
+    lateral limit grows with downforce, so bisection on the sign of the margin)."""
+    grid = np.arange(len(AY)) * dv
+    k = np.abs(kappa)
+    lo, hi = np.zeros_like(k), np.full_like(k, cap)
+    ok = hi * hi * k <= np.interp(hi, grid, AY)
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        fits = mid * mid * k <= np.interp(mid, grid, AY)
+        lo = np.where(fits, mid, lo)
+        hi = np.where(fits, hi, mid)
+    return np.ascontiguousarray(np.where(ok, cap, lo))
+
+
+@lru_cache(maxsize=16)
+def _envelope_tables(vehicle, vmax):
+    """A two-track envelope tabulated for the kernel, once per vehicle and speed range."""
+    tab = vehicle.envelope().qss_tables(vmax)
+    return (float(tab["dv"]), float(tab["dt"]), tab["AY"], tab["FZ"], tab["QD"], tab["QB"])
 
 
 def solve_qss(track, vehicle, use_numba: bool | None = None) -> Lap:
@@ -224,14 +275,17 @@ def solve_qss(track, vehicle, use_numba: bool | None = None) -> Lap:
     M = track.n_segments if closed else track.n_segments + 1
     kappa = np.ascontiguousarray(track.kappa[:M], dtype=float)
     cap = vehicle.speed_cap
-    vapex = np.ascontiguousarray(vehicle.apex_speed(kappa), dtype=float)
+    model, grip, FD = vehicle_tables(vehicle, cap)
+    if model == "envelope":  # from the same tables the passes read (a vectorised bisection)
+        vapex = _apex_from_table(kappa, grip[0], grip[2], cap)
+    else:
+        vapex = np.ascontiguousarray(vehicle.apex_speed(kappa), dtype=float)
     kd, cseg = vehicle.resistance_coeffs(segment_grade(track))
     cseg = np.ascontiguousarray(cseg, dtype=float)
-    FX, FY, FD = vehicle_tables(vehicle, cap)
     v_start = float(track.start_speed or 0.0) if not closed else 0.0
-    fw, rv, laps = _kernel(use_numba)(kappa, cseg, vapex, float(track.ds), float(kd),
+    fw, rv, laps = _kernel(use_numba, model)(kappa, cseg, vapex, float(track.ds), float(kd),
                                       float(vehicle.mass_long), float(vehicle.mass), TABLE_DV,
-                                      FX, FY, FD, closed, v_start, MAX_LAPS)
+                                      grip, FD, closed, v_start, MAX_LAPS)
     v = np.minimum(fw, rv)
     if closed:
         v = np.concatenate([v, v[:1]])

@@ -126,6 +126,9 @@ def lap_gradients(ocp, lap, parameters=None) -> Gradients:
         raise SolverError("gradients need a converged solution of this OCP")
     nlp, x, lam_x, lam_g, pval = raw
     vehicle = lap.vehicle
+    if getattr(vehicle, "model", "point_mass") == "two_track":
+        raise SolverError("gradients: available for the point-mass model; a two-track car's "
+                          "envelope is tabulated, use sweep() for its sensitivities")
     names = list(nlp.param_names)
     parameters = tuple(parameters or names)
     for n in parameters:

@@ -22,22 +22,43 @@ curvature kappa = dpsi/ds > 0 in a left turn, lateral offset n > 0 to the left; 
 [rad] > 0 uphill.
 
 Arrays hold N + 1 nodes from s = 0 to s = length; on a closed track node N is node 0 again.
+
+Checks on point data (``Track.from_points``, so also CSV and GeoJSON):
+
+* the step ``ds`` must resolve the sharpest corner: a TrackError when one step would turn by more
+  than ``MAX_STEP_TURN`` = 2 rad (115 deg) there (roughly ds > 2 x the corner's radius), naming
+  ds, the corner's smallest radius and the largest ds that works;
+* a centre line that crosses itself: real circuits do, over a bridge (Suzuka's figure-eight), so
+  a crossing is accepted where it can be a bridge and an error where it cannot:
+  a near-parallel crossing (< ``CROSSING_MIN_ANGLE`` = 30 deg) or two passes less than 50 m
+  apart along the track (a knot of the spline) is an error; with elevation data (a ``z_m``
+  column, ``z``) the two passes must be at least ``BRIDGE_CLEARANCE`` = 3 m apart in height, or
+  it is a level crossing and an error (a figure-eight without a bridge); without elevation data
+  a steep crossing is taken as a bridge with an ``OlapWarning``. ``allow_crossing=True`` accepts
+  every crossing silently, ``False`` rejects every one. Crossings found are listed in
+  ``track.info["crossings"]``.
 """
 from __future__ import annotations
 
 import json
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from . import _io
-from .errors import TrackError, check_keys
+from .errors import OlapWarning, TrackError, check_keys
 
 DEFAULT_SMOOTHING = 0.5  # m RMS, see the module docstring
 DEFAULT_DS = 2.0  # m
 EARTH_RADIUS = 6371008.8  # m, mean radius (IUGG)
+# self-crossings of a point track (see Track.from_points)
+CROSSING_MIN_ANGLE = 30.0  # deg: below, a crossing is a near-parallel overlap, never a bridge
+BRIDGE_CLEARANCE = 3.0  # m: elevation difference of the two passes that makes a crossing a bridge
+LOOP_MIN_SEPARATION = 50.0  # m: two passes closer than this along the track are a knot
+MAX_STEP_TURN = 2.0  # rad (115 deg): the most a step of ds may turn at the sharpest corner
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,19 +159,21 @@ class Track:
     @classmethod
     def from_csv(cls, path, ds: float = DEFAULT_DS, smoothing: float = DEFAULT_SMOOTHING,
                  closed: bool = True, start_speed: float | None = None,
-                 name: str | None = None) -> "Track":
+                 name: str | None = None, allow_crossing: bool | None = None) -> "Track":
         """Racetrack-database CSV: columns x_m, y_m, w_tr_right_m, w_tr_left_m [, z_m]."""
         path = Path(path)
         cols = _read_csv(path)
         return cls.from_points(cols["x_m"], cols["y_m"], cols["w_tr_left_m"],
                                cols["w_tr_right_m"], cols.get("z_m"), ds=ds, smoothing=smoothing,
                                closed=closed, start_speed=start_speed,
-                               name=name or path.stem, source=str(path))
+                               name=name or path.stem, source=str(path),
+                               allow_crossing=allow_crossing)
 
     @classmethod
     def from_geojson(cls, path, width: float = 12.0, ds: float = DEFAULT_DS,
                      smoothing: float = DEFAULT_SMOOTHING, closed: bool | None = None,
-                     start_speed: float | None = None, name: str | None = None) -> "Track":
+                     start_speed: float | None = None, name: str | None = None,
+                     allow_crossing: bool | None = None) -> "Track":
         """GeoJSON LineString (or the first LineString feature) of WGS84 lon/lat points,
         projected equirectangularly about its centroid to local metres; constant ``width`` [m].
         Closed when the first and last points coincide (within 20 m), unless ``closed`` says."""
@@ -163,8 +186,12 @@ class Track:
             raise TrackError(f"{path}: not valid JSON ({exc})") from None
         coords, props = _geojson_line(data, path)
         lon, lat = coords[:, 0], coords[:, 1]
-        if np.any(np.abs(lat) > 90) or np.any(np.abs(lon) > 180):
-            raise TrackError(f"{path}: coordinates must be lon/lat in degrees")
+        bad = np.nonzero((np.abs(lat) > 90) | (np.abs(lon) > 180))[0]
+        if len(bad):
+            k = int(bad[0])
+            raise TrackError(f"{path}: coordinates must be lon/lat in degrees: point {k + 1} is "
+                             f"[{lon[k]:g}, {lat[k]:g}]; allowed: lon in [-180, 180], lat in "
+                             f"[-90, 90], in GeoJSON's [lon, lat] order")
         lat0, lon0 = np.radians(lat.mean()), np.radians(lon.mean())
         x = EARTH_RADIUS * math.cos(lat0) * (np.radians(lon) - lon0)
         y = EARTH_RADIUS * (np.radians(lat) - lat0)
@@ -175,25 +202,37 @@ class Track:
         half = np.full(len(x), width / 2.0)
         return cls.from_points(x, y, half, half, None, ds=ds, smoothing=smoothing, closed=closed,
                                start_speed=start_speed,
-                               name=name or props.get("Name") or path.stem, source=str(path))
+                               name=name or props.get("Name") or path.stem, source=str(path),
+                               allow_crossing=allow_crossing)
 
     @classmethod
     def from_points(cls, x, y, w_left, w_right, z=None, ds: float = DEFAULT_DS,
                     smoothing: float = DEFAULT_SMOOTHING, closed: bool = True,
                     start_speed: float | None = None, name: str = "track",
-                    source: str = "") -> "Track":
+                    source: str = "", allow_crossing: bool | None = None) -> "Track":
         """Fit a smoothing cubic spline (periodic when closed) through centre-line points and
-        resample it, with widths and elevation, to a uniform step close to ``ds``."""
+        resample it, with widths and elevation, to a uniform step close to ``ds``.
+
+        Repeated consecutive points are dropped. The step must resolve the sharpest corner, and
+        a centre line that crosses itself must be able to do so over a bridge (see the module
+        docstring; ``allow_crossing``)."""
         from scipy.interpolate import splev, splprep, splrep
 
         where = source or name
         _check_ds(ds, where)
-        if not (isinstance(smoothing, (int, float)) and math.isfinite(smoothing)
-                and smoothing >= 0):
+        if isinstance(smoothing, bool) or not (isinstance(smoothing, (int, float))
+                                               and math.isfinite(smoothing) and smoothing >= 0):
             raise TrackError(f"{where}: smoothing = {smoothing!r}: must be >= 0 (m RMS)")
-        x, y = np.asarray(x, float), np.asarray(y, float)
-        wl, wr = np.asarray(w_left, float), np.asarray(w_right, float)
-        z = np.zeros_like(x) if z is None else np.asarray(z, float)
+        if allow_crossing is not None:
+            if not isinstance(allow_crossing, (bool, np.bool_)):
+                raise TrackError(f"{where}: allow_crossing = {allow_crossing!r}: allowed: None "
+                                 f"(bridges only), true, false")
+            allow_crossing = bool(allow_crossing)
+        if not isinstance(closed, (bool, np.bool_)):
+            raise TrackError(f"{where}: closed = {closed!r}: must be true or false")
+        closed = bool(closed)
+        z_known = z is not None
+        x, y, wl, wr, z = _point_columns(where, x, y, w_left, w_right, z)
         # recentre: a huge coordinate offset (UTM) must not cost precision
         x0, y0 = float(np.mean(x)), float(np.mean(y))
         x, y = x - x0, y - y0
@@ -205,9 +244,6 @@ class Track:
             pts = pts[:-1]
         if len(pts) < 4:
             raise TrackError(f"{where}: only {len(pts)} distinct points; need at least 4")
-        if np.any(pts[:, 2:4] <= 0):
-            row = int(np.nonzero(np.any(pts[:, 2:4] <= 0, axis=1))[0][0])
-            raise TrackError(f"{where}: track width <= 0 at point {row + 1}; widths must be > 0")
         loop = np.vstack([pts, pts[:1]]) if closed else pts
         seg = np.hypot(np.diff(loop[:, 0]), np.diff(loop[:, 1]))
         u = np.concatenate([[0.0], np.cumsum(seg)])
@@ -225,6 +261,9 @@ class Track:
         arc = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(fine))])
         length = float(arc[-1])
         n = max(int(round(length / ds)), 4 if closed else 1)
+        _check_step(where, ds, length / n, tck, fine, arc, dx, dy, closed, (x0, y0), smoothing)
+        crossings = _check_crossings(where, tck, fine, arc, closed, (x0, y0),
+                                     (u, loop[:, 4]) if z_known else None, allow_crossing)
         s = np.linspace(0.0, length, n + 1)
         un = np.interp(s, arc, fine)
         px, py = splev(un, tck)
@@ -250,7 +289,7 @@ class Track:
         return cls(name=name, s=s, x=px + x0, y=py + y0, heading=heading, kappa=kappa, z=zn,
                    grade=grade, w_left=wl_n, w_right=wr_n, closed=closed,
                    start_speed=_start_speed(start_speed, closed, where), smoothing=smoothing,
-                   source=source)
+                   source=source, info={"crossings": crossings} if crossings else {})
 
     @classmethod
     def from_toml(cls, path, ds: float = DEFAULT_DS, **kw) -> "Track":
@@ -289,6 +328,15 @@ class Track:
         """
         where = source or name
         _check_ds(ds, where)
+        if not isinstance(closed, (bool, np.bool_)):
+            raise TrackError(f"{where}: closed = {closed!r}: must be true or false")
+        closed = bool(closed)
+        for key, val, rule in (("width", width, "> 0 m"), ("start_x", start_x, "in m"),
+                               ("start_y", start_y, "in m"),
+                               ("start_heading", start_heading, "in rad")):
+            if isinstance(val, bool) or not isinstance(val, (int, float)) \
+                    or not math.isfinite(val) or (key == "width" and val <= 0):
+                raise TrackError(f"{where}: {key} = {val!r}: must be a finite number {rule}")
         if not isinstance(segments, list) or not segments:
             raise TrackError(f"{where}: 'segment' must be a non-empty array of tables")
         kap, lens, dzs, wid = [], [], [], []
@@ -422,6 +470,216 @@ def _check_ds(ds, where):
         raise TrackError(f"{where}: ds = {ds!r}: must be a step in [0.05, 50] m")
 
 
+def _point_columns(where, x, y, w_left, w_right, z):
+    """The point columns as equally long 1-D float arrays of finite numbers, widths > 0."""
+    cols = {}
+    for key, val in (("x", x), ("y", y), ("w_left", w_left), ("w_right", w_right), ("z", z)):
+        if val is None:
+            continue
+        try:
+            arr = np.asarray(val, dtype=float)
+        except (TypeError, ValueError):
+            raise TrackError(f"{where}: {key} must be an array of numbers") from None
+        if arr.ndim != 1:
+            raise TrackError(f"{where}: {key} must be a 1-D array of numbers (one per point), "
+                             f"got shape {arr.shape}")
+        cols[key] = arr
+    npts = len(cols["x"])
+    for key, arr in cols.items():
+        if len(arr) != npts:
+            raise TrackError(f"{where}: {key} has {len(arr)} values for {npts} points; every "
+                             f"column needs one value per point")
+        bad = np.nonzero(~np.isfinite(arr))[0]
+        if len(bad):
+            raise TrackError(f"{where}: {key} at point {bad[0] + 1} is {arr[bad[0]]}: must be a "
+                             f"finite number")
+    for key in ("w_left", "w_right"):
+        bad = np.nonzero(cols[key] <= 0)[0]
+        if len(bad):
+            raise TrackError(f"{where}: track width <= 0 at point {bad[0] + 1} ({key} = "
+                             f"{cols[key][bad[0]]:g} m); widths must be > 0 m")
+    z = cols.get("z", np.zeros(npts))
+    return cols["x"], cols["y"], cols["w_left"], cols["w_right"], z
+
+
+def _turn_per_step(h, fine, arc, psi, closed):
+    """Net heading change |psi(a + h) - psi(a)| over every window [a, a + h] of the fine grid."""
+    length = arc[-1]
+    if closed:
+        arc2 = np.concatenate([arc, arc[1:] + length])
+        psi2 = np.concatenate([psi, psi[1:] + (psi[-1] - psi[0])])
+        return np.abs(np.interp(arc + h, arc2, psi2) - psi)
+    ok = arc + h <= length
+    turn = np.zeros_like(arc)
+    turn[ok] = np.abs(np.interp(arc[ok] + h, arc, psi) - psi[ok])
+    return turn
+
+
+def _check_step(where, ds, h, tck, fine, arc, dx, dy, closed, offset, smoothing):
+    """TrackError when one step h turns by more than MAX_STEP_TURN at the sharpest corner: the
+    nodes then skip the corner (its curvature is sampled once or not at all). Where no step of
+    the allowed range would do, the spline has a cusp (it turns back on itself)."""
+    psi = np.unwrap(np.arctan2(dy, dx))
+    turn = _turn_per_step(h, fine, arc, psi, closed)
+    k = int(np.argmax(turn))
+    if turn[k] <= MAX_STEP_TURN:
+        return
+    from scipy.interpolate import splev
+
+    # the corner: its smallest radius inside the offending window, and the largest step that works
+    win = (arc >= arc[k]) & (arc <= arc[k] + h)
+    d1x, d1y = dx[win], dy[win]
+    d2x, d2y = splev(fine[win], tck, der=2)
+    kap = np.abs(d1x * d2y - d1y * d2x) / np.hypot(d1x, d1y) ** 3
+    j = int(np.argmax(kap))
+    s_apex = float(arc[win][j])
+    px, py = splev(fine[win][j], tck)
+    lo, hi = 0.0, h
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if _turn_per_step(mid, fine, arc, psi, closed).max() <= MAX_STEP_TURN:
+            lo = mid
+        else:
+            hi = mid
+    at = (f"at s = {s_apex:.0f} m (x = {float(px) + offset[0]:.1f}, "
+          f"y = {float(py) + offset[1]:.1f})")
+    if lo < 0.05:
+        raise TrackError(
+            f"{where}: the centre line turns back on itself {at}: a cusp of the spline "
+            f"(radius {1.0 / kap[j]:.2g} m) that no step can follow (out-of-order or noisy "
+            f"points?); allowed: corners a step of >= 0.05 m can follow; try a larger smoothing "
+            f"(now {smoothing:g} m RMS)")
+    # the largest ds (2 decimals) whose actual step length / round(length / ds) is <= lo
+    n_min = math.ceil(arc[-1] / max(lo, 1e-9))
+    lo = math.floor(100.0 * arc[-1] / n_min) / 100.0
+    raise TrackError(
+        f"{where}: ds = {ds:g} m is too coarse for the corner {at}: its smallest radius "
+        f"is {1.0 / kap[j]:.1f} m and one {h:.2f} m step turns by "
+        f"{math.degrees(turn[k]):.0f} deg there; allowed: a step that turns by at most "
+        f"{math.degrees(MAX_STEP_TURN):.0f} deg, here ds <= {max(lo, 0.05):.2f} m (or a "
+        f"larger smoothing, if the corner is noise)")
+
+
+def _segment_crossings(px, py, closed):
+    """Proper intersections of the non-adjacent segments of a polyline (closed: the last point
+    joins the first): arrays (i, j, ti, tj), i < j, segment i from point i to i + 1 crossed at
+    parameter ti in [0, 1). Candidate pairs come from a uniform grid of the segment midpoints
+    (cell = the longest segment), so the cost is linear in the number of points."""
+    if closed:
+        px, py = np.append(px, px[0]), np.append(py, py[0])
+    ax, ay, dx, dy = px[:-1], py[:-1], np.diff(px), np.diff(py)
+    nseg = len(dx)
+    h = float(np.max(np.hypot(dx, dy))) if nseg else 0.0
+    empty = (np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros(0))
+    if nseg < 3 or h <= 0:
+        return empty
+    mx, my = ax + 0.5 * dx, ay + 0.5 * dy
+    cx = np.floor((mx - mx.min()) / h).astype(np.int64)
+    cy = np.floor((my - my.min()) / h).astype(np.int64)
+    rows = int(cy.max()) + 3
+    key = (cx + 1) * rows + (cy + 1)
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    seg = np.arange(nseg)
+    I, J = [], []
+    for ox in (-1, 0, 1):
+        for oy in (-1, 0, 1):
+            target = key + ox * rows + oy
+            lo = np.searchsorted(skey, target, "left")
+            cnt = np.searchsorted(skey, target, "right") - lo
+            tot = int(cnt.sum())
+            if not tot:
+                continue
+            first = np.repeat(lo - (np.cumsum(cnt) - cnt), cnt)
+            I.append(np.repeat(seg, cnt))
+            J.append(order[np.arange(tot) + first])
+    i, j = np.concatenate(I), np.concatenate(J)
+    keep = j > i + 1
+    if closed:
+        keep &= ~((i == 0) & (j == nseg - 1))
+    i, j = i[keep], j[keep]
+    den = dx[i] * dy[j] - dy[i] * dx[j]
+    ex, ey = ax[j] - ax[i], ay[j] - ay[i]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ti = (ex * dy[j] - ey * dx[j]) / den
+        tj = (ex * dy[i] - ey * dx[i]) / den
+    hit = (den != 0) & (ti >= 0) & (ti < 1) & (tj >= 0) & (tj < 1)
+    i, j, ti, tj = i[hit], j[hit], ti[hit], tj[hit]
+    srt = np.lexsort((j, i))
+    return i[srt], j[srt], ti[srt], tj[srt]
+
+
+def _check_crossings(where, tck, fine, arc, closed, offset, elevation, allow):
+    """Find where the centre line crosses itself and judge each crossing (module docstring).
+    elevation: (u, z) of the given points, or None without elevation data. Returns the
+    crossings as dicts (s1, s2 [m], x, y [m], angle [deg], dz [m] or None)."""
+    from scipy.interpolate import splev
+
+    if allow is True:
+        return []
+    length = float(arc[-1])
+    m = max(int(math.ceil(length / 1.0)), 16)  # a polyline with ~1 m chords
+    sc = np.linspace(0.0, length, m + 1)
+    uc = np.interp(sc, arc, fine)
+    px, py = splev(uc, tck)
+    px, py = np.asarray(px), np.asarray(py)
+    if closed:  # the last point is the first again
+        px, py = px[:-1], py[:-1]
+    i, j, ti, tj = _segment_crossings(px, py, closed)
+    out = []
+    npt = len(px)
+    for a, b, ta, tb in zip(i, j, ti, tj):
+        a1, b1 = (a + 1) % npt, (b + 1) % npt
+        s1 = sc[a] + ta * (length / m)
+        s2 = sc[b] + tb * (length / m)
+        if out and abs(s1 - out[-1]["s1"]) < 10.0 and abs(s2 - out[-1]["s2"]) < 10.0:
+            continue  # the same crossing, hit by neighbouring chords
+        d1 = np.array([px[a1] - px[a], py[a1] - py[a]])
+        d2 = np.array([px[b1] - px[b], py[b1] - py[b]])
+        cos = abs(float(d1 @ d2)) / float(np.linalg.norm(d1) * np.linalg.norm(d2))
+        angle = math.degrees(math.acos(min(cos, 1.0)))
+        x = float(px[a] + ta * d1[0]) + offset[0]
+        y = float(py[a] + ta * d1[1]) + offset[1]
+        dz = None
+        if elevation is not None:
+            u, z = elevation
+            za = np.interp(uc[a] + ta * (uc[a + 1] - uc[a]), u, z)
+            zb = np.interp(uc[b] + tb * (uc[b + 1] - uc[b]), u, z)
+            dz = float(abs(za - zb))
+        out.append({"s1": float(s1), "s2": float(s2), "x": x, "y": y, "angle": angle,
+                    "dz": dz})
+    for c in out:
+        sep = abs(c["s2"] - c["s1"])
+        if closed:
+            sep = min(sep, length - sep)
+        at = (f"at x = {c['x']:.1f}, y = {c['y']:.1f} (s = {c['s1']:.0f} m and "
+              f"{c['s2']:.0f} m, at {c['angle']:.0f} deg)")
+        ok = "allowed: crossings over a bridge"
+        if allow is False:
+            raise TrackError(f"{where}: the centre line crosses itself {at} and "
+                             f"allow_crossing = false; allowed: no crossing (or "
+                             f"allow_crossing = true for a bridge)")
+        if sep < LOOP_MIN_SEPARATION:
+            raise TrackError(f"{where}: the centre line loops on itself {at}, only {sep:.0f} m "
+                             f"apart along the track (a knot of the spline: noisy or "
+                             f"out-of-order points?); {ok}, passes >= "
+                             f"{LOOP_MIN_SEPARATION:g} m apart; try a larger smoothing")
+        if c["angle"] < CROSSING_MIN_ANGLE:
+            raise TrackError(f"{where}: the centre line overlaps itself {at}: a near-parallel "
+                             f"crossing, not a bridge (check the point order); {ok}, at >= "
+                             f"{CROSSING_MIN_ANGLE:g} deg (or allow_crossing = true)")
+        if c["dz"] is not None and c["dz"] < BRIDGE_CLEARANCE:
+            raise TrackError(f"{where}: the centre line crosses itself at level {at}: the two "
+                             f"passes are {c['dz']:.1f} m apart in height, no bridge; {ok}, "
+                             f">= {BRIDGE_CLEARANCE:g} m apart in z (or allow_crossing = true)")
+        if c["dz"] is None:
+            warnings.warn(f"{where}: the centre line crosses itself {at}; taken as a bridge "
+                          f"(no elevation data to check it: give z_m, or allow_crossing = true "
+                          f"to accept it silently, false to reject it)", OlapWarning,
+                          stacklevel=4)
+    return out
+
+
 def _start_speed(v0, closed, where):
     if closed:
         return None
@@ -495,6 +753,12 @@ def _read_csv(path: Path) -> dict:
             data[r, c] = val
     if len(rows) < 4:
         raise TrackError(f"{path}: {len(rows)} data rows; a track needs at least 4 points")
+    for c, name in enumerate(header):
+        if name.startswith("w_tr_"):
+            bad = np.nonzero(data[:, c] <= 0)[0]
+            if len(bad):
+                raise TrackError(f"{path}: line {rows[bad[0]][0]}, column {name}: track width "
+                                 f"<= 0 ({data[bad[0], c]:g} m); widths must be > 0 m")
     return {name: data[:, c] for c, name in enumerate(header)}
 
 

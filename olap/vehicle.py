@@ -84,7 +84,8 @@ class Vehicle:
     def _check_grip(self):
         """mu_x and mu_y must stay positive at every load the car can see: from the static load
         up to the load at its flat top speed (with pdx2, pdy2 < 0 they fall with load). Beyond
-        it the solvers treat vanished grip as none left."""
+        it the solvers treat vanished grip as none left. The normal load must stay positive up
+        to the top speed too (aerodynamic lift, cla < 0, smaller than the weight)."""
         fx0, fy0 = self.tyre_limits(0.0)
         if fy0 <= 0 or fx0 <= 0:
             raise VehicleError(
@@ -92,6 +93,15 @@ class Vehicle:
                 f"(mu_x = {fx0 / (self.mass * G):.3g}, mu_y = {fy0 / (self.mass * G):.3g}); "
                 "check pdx1/pdx2/pdy1/pdy2 and fz0")
         top = self.top_speed
+        cap = self.speed_cap
+        if self.normal_load(cap) <= 0:
+            v0 = math.sqrt(self.mass * G / (0.5 * self.aero.rho * -self.aero.cla))
+            raise VehicleError(
+                f"vehicle.aero.cla = {self.aero.cla!r}: the aerodynamic lift exceeds the car's "
+                f"weight from {v0:.0f} m/s, below its speed cap {cap:.0f} m/s (top speed "
+                f"{top:.0f} m/s; the car would take off); allowed: cla > "
+                f"{-2 * self.mass * G / (self.aero.rho * cap**2):.3g} m^2 for this car "
+                f"(< 0 is lift)")
         v = np.linspace(0.0, top, 200)
         fz = self.normal_load(v)
         mux, muy = self.tyre.mu_x(fz), self.tyre.mu_y(fz)
@@ -132,11 +142,13 @@ class Vehicle:
                    if k in d}
         aero = _sub(d, "aero", Aero)
         tyre = _sub(d, "tyre", Tyre)
-        pt = dict(d.get("powertrain", {}))
+        pt = d.get("powertrain", {})
         if not isinstance(pt, dict):
-            raise VehicleError("vehicle.powertrain must be a table")
+            raise VehicleError(f"vehicle.powertrain = {pt!r}: must be a table "
+                               f"([vehicle.powertrain] with type = 'power', 'ice' or 'electric')")
+        pt = dict(pt)
         kind = pt.pop("type", "power")
-        if kind not in POWERTRAINS:
+        if not isinstance(kind, str) or kind not in POWERTRAINS:
             raise VehicleError(f"vehicle.powertrain.type = {kind!r}: allowed: "
                                f"{', '.join(repr(k) for k in POWERTRAINS)}")
         pt_cls = POWERTRAINS[kind]
@@ -282,7 +294,7 @@ class Vehicle:
         C = c0 * W + c1 * W * W
         cap = self.speed_cap
         disc = B * B - 4.0 * A * C
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # no root: the cap
             den = -B + np.sqrt(np.maximum(disc, 0.0))
             u = np.where((disc >= 0) & (den > 0), 2.0 * C / den, np.inf)
         return np.minimum(np.sqrt(u), cap)
