@@ -38,7 +38,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .errors import InfeasibleError, SolverError, TrackError
+from .errors import SolverError, TrackError
 from .lap import Lap, make_lap, segment_grade
 from .vehicle import G
 

@@ -11,7 +11,6 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
-import numpy as np
 
 from .energy import KWH, energy
 from .errors import InfeasibleError, SolverError

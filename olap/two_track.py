@@ -81,9 +81,9 @@ import numpy as np
 from . import _io
 from ._num import is_number
 from .errors import VehicleError, check_keys
-from .powertrain import POWERTRAINS, PowerLimited
+from .powertrain import PowerLimited
 from .tyre import N_TYRES, Tyre
-from .vehicle import G, Aero, Vehicle, _number, _sub
+from .vehicle import G, Aero, Vehicle, _number, _sub, parse_powertrain
 
 DRIVEN = ("rear", "front", "all")
 # order of the wheel arrays; "outer" is the right-hand side, the outer one for ay > 0 (left turn)
@@ -212,16 +212,7 @@ class TwoTrackVehicle:
                     f"{fw[k] / tyre.fz0:.1f} x fz0); check pdx1/pdx2/pdy1/pdy2 and fz0")
 
     # ------------------------------------------------------------------ construction
-    @classmethod
-    def from_toml(cls, path) -> "TwoTrackVehicle":
-        """Read a vehicle file with a ``[vehicle]`` table, ``model = "two_track"``."""
-        data = _io.read_toml(path, VehicleError)
-        if "vehicle" not in data:
-            raise VehicleError(f"{path}: no [vehicle] table")
-        try:
-            return cls.from_dict(data["vehicle"])
-        except VehicleError as exc:
-            raise VehicleError(f"{path}: {exc}") from None
+    from_toml = classmethod(Vehicle.from_toml.__func__)  # reads [vehicle], then from_dict
 
     @classmethod
     def from_dict(cls, d: dict) -> "TwoTrackVehicle":
@@ -273,7 +264,7 @@ class TwoTrackVehicle:
         if not isinstance(driven, str) or driven not in DRIVEN:
             raise VehicleError(f"vehicle.powertrain.driven = {driven!r}: allowed: "
                                f"{', '.join(repr(x) for x in DRIVEN)}")
-        powertrain = _powertrain(pt)
+        powertrain = parse_powertrain(pt, extra_keys=("driven",))
         # brakes
         br = d.get("brakes", {})
         if not isinstance(br, dict):
@@ -558,32 +549,6 @@ def _tyres(t):
             raise VehicleError(str(exc).replace("vehicle.tyre.", f"vehicle.tyre.{axle}.")
                                ) from None
     return tuple(out)
-
-
-def _powertrain(pt: dict):
-    """The powertrain from [vehicle.powertrain] without its ``driven`` key (the same rules as
-    ``Vehicle.from_dict``; unknown keys list ``driven`` among the allowed ones)."""
-    kind = pt.pop("type", "power")
-    if not isinstance(kind, str) or kind not in POWERTRAINS:
-        raise VehicleError(f"vehicle.powertrain.type = {kind!r}: allowed: "
-                           f"{', '.join(repr(k) for k in POWERTRAINS)}")
-    pt_cls = POWERTRAINS[kind]
-    allowed = [f.name for f in fields(pt_cls)]
-    check_keys(pt, allowed + ["type", "driven"], f"[vehicle.powertrain] (type = '{kind}')",
-               VehicleError)
-    vals = {}
-    for k, val in pt.items():
-        if k in ("rpm", "torque", "gear_ratios"):
-            if not isinstance(val, list):
-                raise VehicleError(f"vehicle.powertrain.{k}: must be an array of numbers")
-            vals[k] = tuple(_number(x, f"vehicle.powertrain.{k}[{i}]") for i, x in enumerate(val))
-        else:
-            vals[k] = _number(val, f"vehicle.powertrain.{k}")
-    if kind == "ice":
-        for k in ("rpm", "torque", "gear_ratios"):
-            if k not in vals:
-                raise VehicleError(f"[vehicle.powertrain] (type = 'ice'): missing key '{k}'")
-    return pt_cls(**vals)
 
 
 def vehicle_from_dict(d: dict):

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from . import _io
-from ._num import is_number, sqrt
+from ._num import is_number
 from .errors import VehicleError, check_keys
-from .powertrain import ICE, POWERTRAINS, Electric, PowerLimited
+from .powertrain import POWERTRAINS, PowerLimited
 from .tyre import Tyre
 
 G = 9.81  # m/s^2, as in the seed paper (fz0 = 1000 kg * 9.81 / 4 = 2452.5 N)
@@ -142,35 +142,11 @@ class Vehicle:
                    if k in d}
         aero = _sub(d, "aero", Aero)
         tyre = _sub(d, "tyre", Tyre)
-        pt = d.get("powertrain", {})
-        if not isinstance(pt, dict):
-            raise VehicleError(f"vehicle.powertrain = {pt!r}: must be a table "
-                               f"([vehicle.powertrain] with type = 'power', 'ice' or 'electric')")
-        pt = dict(pt)
-        kind = pt.pop("type", "power")
-        if not isinstance(kind, str) or kind not in POWERTRAINS:
-            raise VehicleError(f"vehicle.powertrain.type = {kind!r}: allowed: "
-                               f"{', '.join(repr(k) for k in POWERTRAINS)}")
-        pt_cls = POWERTRAINS[kind]
-        allowed = [f.name for f in fields(pt_cls)]
-        check_keys(pt, allowed + ["type"], f"[vehicle.powertrain] (type = '{kind}')", VehicleError)
-        vals = {}
-        for k, val in pt.items():
-            if k in ("rpm", "torque", "gear_ratios"):
-                if not isinstance(val, list):
-                    raise VehicleError(f"vehicle.powertrain.{k}: must be an array of numbers")
-                vals[k] = tuple(_number(x, f"vehicle.powertrain.{k}[{i}]")
-                                for i, x in enumerate(val))
-            else:
-                vals[k] = _number(val, f"vehicle.powertrain.{k}")
-        if kind == "ice":
-            for k in ("rpm", "torque", "gear_ratios"):
-                if k not in vals:
-                    raise VehicleError(f"[vehicle.powertrain] (type = 'ice'): missing key '{k}'")
+        powertrain = parse_powertrain(d.get("powertrain", {}))
         name = d.get("name", "car")
         if not isinstance(name, str):
             raise VehicleError("vehicle.name: must be a string")
-        return cls(name=name, aero=aero, tyre=tyre, powertrain=pt_cls(**vals), **scalars)
+        return cls(name=name, aero=aero, tyre=tyre, powertrain=powertrain, **scalars)
 
     # ------------------------------------------------------------------ parameters
     def get(self, name: str):
@@ -302,6 +278,36 @@ class Vehicle:
     def ay_max(self, v):
         """Pure lateral acceleration limit at speed v [m/s^2]."""
         return self.tyre_limits(v)[1] / self.mass
+
+
+def parse_powertrain(pt, extra_keys=()):
+    """The powertrain of a [vehicle.powertrain] table: ``type`` picks the class, every other key
+    is one of its fields (arrays for rpm, torque, gear_ratios); ``extra_keys`` are allowed and
+    left to the caller (a two-track car's ``driven``)."""
+    if not isinstance(pt, dict):
+        raise VehicleError(f"vehicle.powertrain = {pt!r}: must be a table "
+                           f"([vehicle.powertrain] with type = 'power', 'ice' or 'electric')")
+    pt = {k: v for k, v in pt.items() if k not in extra_keys}
+    kind = pt.pop("type", "power")
+    if not isinstance(kind, str) or kind not in POWERTRAINS:
+        raise VehicleError(f"vehicle.powertrain.type = {kind!r}: allowed: "
+                           f"{', '.join(repr(k) for k in POWERTRAINS)}")
+    pt_cls = POWERTRAINS[kind]
+    allowed = [f.name for f in fields(pt_cls)] + ["type", *extra_keys]
+    check_keys(pt, allowed, f"[vehicle.powertrain] (type = '{kind}')", VehicleError)
+    vals = {}
+    for k, val in pt.items():
+        if k in ("rpm", "torque", "gear_ratios"):
+            if not isinstance(val, list):
+                raise VehicleError(f"vehicle.powertrain.{k}: must be an array of numbers")
+            vals[k] = tuple(_number(x, f"vehicle.powertrain.{k}[{i}]") for i, x in enumerate(val))
+        else:
+            vals[k] = _number(val, f"vehicle.powertrain.{k}")
+    if kind == "ice":
+        for k in ("rpm", "torque", "gear_ratios"):
+            if k not in vals:
+                raise VehicleError(f"[vehicle.powertrain] (type = 'ice'): missing key '{k}'")
+    return pt_cls(**vals)
 
 
 def _number(val, where):
