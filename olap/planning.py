@@ -47,7 +47,9 @@ def solve_with_budget(track, vehicle, budget: float, line: str = "fixed",
         raise InfeasibleError(f"energy budget = {budget!r} J: must be a positive number")
     ocp = _planner(track, vehicle, line, regularisation)
     warm = warm_start if warm_start is not None else solve_qss(track, vehicle)
-    lap = ocp.solve(vehicle, warm_start=warm, ipopt=ipopt, retry=retry, energy_budget=budget)
+    # first without the retry: an infeasible budget is told apart by the minimum-energy solve
+    # below, which is cheaper than a second barrier strategy on a problem with no solution
+    lap = ocp.solve(vehicle, warm_start=warm, ipopt=ipopt, retry=False, energy_budget=budget)
     if lap.success:
         return lap
     from .ocp import LapOCP
@@ -64,7 +66,10 @@ def solve_with_budget(track, vehicle, budget: float, line: str = "fixed",
                 f"energy budget {budget / KWH:.3f} kWh is below the {e_min / KWH:.3f} kWh the "
                 f"car needs to finish the lap within {cap:.1f} s (the minimum-energy lap at "
                 f"{MIN_ENERGY_TIME_FACTOR:g} x the fastest lap time {fastest.time:.2f} s)")
-    return lap  # feasible budget but an unconverged solve: success=False with IPOPT's status
+    if retry:  # a feasible budget that did not converge: the retry policy's second attempt
+        lap = ocp.solve(vehicle, warm_start=low if low.success else warm, ipopt=ipopt,
+                        retry=True, energy_budget=budget)
+    return lap  # success=False with IPOPT's status if it still did not converge
 
 
 @dataclass(frozen=True)
