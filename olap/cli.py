@@ -55,79 +55,73 @@ def main(argv=None) -> int:
         return 130
 
 
+def _command(sub, name, help_text, func, ds=True):
+    """A subcommand with the arguments every command shares: the problem file, --ds and the
+    (hidden) --debug that may also come after the command."""
+    p = sub.add_parser(name, help=help_text)
+    p.add_argument("problem", nargs="?", help="problem TOML file (default: the bundled LMP3 "
+                   "at Estoril)")
+    if ds:
+        p.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help=argparse.SUPPRESS)
+    p.set_defaults(func=func)
+    return p
+
+
 def _parser():
     p = argparse.ArgumentParser(prog="olap", description="Minimum-lap-time simulation and "
                                 "energy planning for race cars.")
     p.add_argument("--version", action="version", version=f"olap {__version__}")
     p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = p.add_subparsers(dest="command")
-    s = sub.add_parser("solve", help="simulate a lap (QSS, OCP or both) and write lap.csv, "
-                       "summary.json")
-    s.add_argument("problem", nargs="?", help="problem TOML file (default: the bundled LMP3 "
-                   "at Estoril)")
+    line = dict(choices=("fixed", "free"), default=None,
+                help="OCP line: fixed centre line or free racing line")
+
+    s = _command(sub, "solve", "simulate a lap (QSS, OCP or both) and write lap.csv, "
+                 "summary.json", cmd_solve)
     s.add_argument("--method", choices=("qss", "ocp", "both"), default=None,
                    help="solver (default: [solver] method, else qss)")
-    s.add_argument("--line", choices=("fixed", "free"), default=None,
-                   help="OCP line: fixed centre line or free racing line")
-    s.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    s.add_argument("--line", **line)
     s.add_argument("--out", default="olap_out", help="output folder (default: olap_out)")
     s.add_argument("--plot", action="store_true", help="also write PNG figures")
     s.add_argument("--budget", type=float, default=None, metavar="KWH",
                    help="OCP: store energy allowed per lap [kWh] (fuel or battery)")
-    s.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                   help=argparse.SUPPRESS)
-    s.set_defaults(func=cmd_solve)
-    pa = sub.add_parser("pareto", help="lap time against energy budget (OCP), with the "
-                        "marginal value of energy and a capped-power QSS baseline")
-    pa.add_argument("problem", nargs="?", help="problem TOML file (default: the bundled one)")
+
+    pa = _command(sub, "pareto", "lap time against energy budget (OCP), with the marginal "
+                  "value of energy and a capped-power QSS baseline", cmd_pareto)
     pa.add_argument("--points", type=int, default=5, help="number of budgets (default 5)")
     pa.add_argument("--lowest", type=float, default=80.0,
                     help="lowest budget, %% of the unconstrained lap's energy (default 80)")
-    pa.add_argument("--line", choices=("fixed", "free"), default=None)
-    pa.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    pa.add_argument("--line", **line)
     pa.add_argument("--out", default="olap_pareto", help="output folder")
-    pa.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                    help=argparse.SUPPRESS)
-    pa.set_defaults(func=cmd_pareto)
-    va = sub.add_parser("validate", help="compare a simulated lap with a measured (logged) one: "
-                        "the paper's Table 1/2")
-    va.add_argument("problem", nargs="?", help="problem TOML file (default: the bundled one)")
+
+    va = _command(sub, "validate", "compare a simulated lap with a measured (logged) one: "
+                  "the paper's Table 1/2", cmd_validate)
     va.add_argument("--measured", required=True, help="logged lap CSV (distance or time, "
                     "speed; optional ax, ay, throttle, fuel or energy)")
     va.add_argument("--method", choices=("qss", "ocp"), default="qss")
-    va.add_argument("--line", choices=("fixed", "free"), default="fixed")
-    va.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    va.add_argument("--line", **dict(line, default="fixed"))
     va.add_argument("--fuel-litres", type=float, default=None,
                     help="the measured lap's fuel use, if the log has no fuel column")
-    va.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                    help=argparse.SUPPRESS)
-    va.set_defaults(func=cmd_validate)
-    sw = sub.add_parser("sweep", help="parameter sweep (grid or one-at-a-time) on a process "
-                        "pool or a dask cluster; writes sweep.csv")
-    sw.add_argument("problem", nargs="?", help="problem TOML file (default: the bundled one)")
+
+    sw = _command(sub, "sweep", "parameter sweep (grid or one-at-a-time) on a process pool or "
+                  "a dask cluster; writes sweep.csv", cmd_sweep)
     sw.add_argument("--param", action="append", required=True, metavar="NAME=LO:HI:N",
                     help="e.g. vehicle.aero.cda=0.6:1.2:7 or tyre.pdy1=1.5,1.6,1.7 (repeat)")
     sw.add_argument("--method", choices=("qss", "ocp"), default="qss")
     sw.add_argument("--design", choices=("grid", "oat"), default="grid")
-    sw.add_argument("--line", choices=("fixed", "free"), default=None)
-    sw.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    sw.add_argument("--line", **line)
     sw.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="dask.distributed scheduler address (needs the [dask] extra)")
     sw.add_argument("--out", default="sweep.csv", help="output CSV (default sweep.csv)")
-    sw.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                    help=argparse.SUPPRESS)
-    sw.set_defaults(func=cmd_sweep)
-    gr = sub.add_parser("gradients", help="dT/dp and dE/dp of the optimal lap, from one solve "
-                        "(NLP parametric sensitivity)")
-    gr.add_argument("problem", nargs="?", help="problem TOML file (default: the bundled one)")
+
+    gr = _command(sub, "gradients", "dT/dp and dE/dp of the optimal lap, from one solve (NLP "
+                  "parametric sensitivity)", cmd_gradients)
     gr.add_argument("--param", action="append", default=None, metavar="NAME",
                     help="parameter (repeat); default: mass, cda, cla, frr, pdx1/2, pdy1/2, power")
-    gr.add_argument("--line", choices=("fixed", "free"), default=None)
-    gr.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    gr.add_argument("--line", **line)
     gr.add_argument("--plot", default=None, metavar="PNG", help="write a tornado plot")
-    gr.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                    help=argparse.SUPPRESS)
-    gr.set_defaults(func=cmd_gradients)
     return p
 
 

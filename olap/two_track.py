@@ -334,17 +334,9 @@ class TwoTrackVehicle:
             cos, sin = casadi.cos(grade), casadi.sin(grade)
         return kd, self.mass * G * (frr_w * cos + sin)
 
-    def resistance(self, v, grade=0.0):
-        kd, c = self.resistance_coeffs(grade)
-        return kd * v * v + c
-
-    def drive_force(self, v):
-        """Powertrain envelope at the wheels [N] (all driven wheels together)."""
-        return self.powertrain.drive_force(v)
-
-    def drive_constraints(self, v, f):
-        return self.powertrain.drive_constraints(v, f)
-
+    resistance = Vehicle.resistance
+    drive_force = Vehicle.drive_force  # all driven wheels together
+    drive_constraints = Vehicle.drive_constraints
     top_speed = Vehicle.top_speed
     speed_cap = Vehicle.speed_cap
 
