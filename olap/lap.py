@@ -178,8 +178,9 @@ def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", succe
     ok = bool(success and np.all(np.isfinite(t)))
     if success and not ok:
         status, message = "stalled", "the car comes to a stop on the track (infinite time)"
+    gear, rpm = vehicle.powertrain.operating_point(v)
     return Lap(s=track.s.copy(), v=v, t=t, ax=nodes(a), ay=np.asarray(ay, float), n=n, x=x, y=y,
-               gear=vehicle.powertrain.gear(v), rpm=vehicle.powertrain.engine_rpm(v),
+               gear=gear, rpm=rpm,
                fz=vehicle.normal_load(v), drive=drive, brake=brake, power=drive * v,
                grade=track.grade.copy(), kappa=track.kappa.copy(), closed=track.closed,
                method=method, success=ok, status=status, message=message,

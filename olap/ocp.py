@@ -139,7 +139,7 @@ class LapOCP:
     """
 
     def __init__(self, track, vehicle, line: str = "fixed", regularisation: float = 1e-3,
-                 planning: str | None = None):
+                 planning: str | None = None, threads: int = MAP_THREADS):
         if line not in ("fixed", "free"):
             raise SolverError(f"line = {line!r}: allowed: 'fixed', 'free'")
         if planning not in PLANNING:
@@ -151,7 +151,7 @@ class LapOCP:
         self.planning = planning
         self.nlp = _build(track, line, _structure_key(vehicle), vehicle.powertrain,
                           self.regularisation, planning,
-                          vehicle if _is_two_track(vehicle) else None)
+                          vehicle if _is_two_track(vehicle) else None, int(threads))
 
     # ------------------------------------------------------------------ solve
     def solve(self, vehicle=None, warm_start: Lap | None = None, ipopt: dict | None = None,
@@ -522,7 +522,8 @@ def _derivatives(seg: _Segment):
 
 
 @lru_cache(maxsize=16)
-def _build(track, line, structure, powertrain, reg, planning=None, two_track=None) -> _NLP:
+def _build(track, line, structure, powertrain, reg, planning=None, two_track=None,
+           threads=MAP_THREADS) -> _NLP:
     """Build the NLP once per (track, line, powertrain structure, regularisation, planning).
 
     The segment function and its derivatives are mapped over all segments; the global
@@ -579,7 +580,7 @@ def _build(track, line, structure, powertrain, reg, planning=None, two_track=Non
                          np.diff(track.s), np.full(nseg, float(nseg))]))
 
     def mapped(name, *args):  # the segment function over all segments, on both cores
-        return fns[name].map(nseg, "thread", MAP_THREADS)(*args)
+        return fns[name].map(nseg, "thread", threads)(*args)
 
     f = ca.sum2(mapped("f", Y, D, P))
     gvec = ca.vec(mapped("g", Y, D, P))

@@ -20,10 +20,11 @@ from .qss import solve_qss
 MIN_ENERGY_TIME_FACTOR = 1.5  # lap-time cap of the minimum-energy problem, x the fastest lap
 
 
-def _planner(track, vehicle, line, regularisation, planning="budget"):
-    from .ocp import LapOCP
+def _planner(track, vehicle, line, regularisation, planning="budget", threads=None):
+    from .ocp import MAP_THREADS, LapOCP
 
-    return LapOCP(track, vehicle, line=line, regularisation=regularisation, planning=planning)
+    return LapOCP(track, vehicle, line=line, regularisation=regularisation, planning=planning,
+                  threads=threads or MAP_THREADS)
 
 
 def minimum_energy(track, vehicle, time_cap: float, line: str = "fixed",
@@ -153,7 +154,8 @@ def pareto(track, vehicle, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8),
             for w in warmups:
                 w.result()
             light = _portable(free)
-            futures = [pool.submit(_front_chunk, *args, light, tight[k::workers])
+            # one evaluation thread per worker: the workers already share the cores
+            futures = [pool.submit(_front_chunk, *args, light, tight[k::workers], 1)
                        for k in range(workers)]
             parts = [f.result() for f in futures]
             chunks = [sorted(sum(parts, []), key=lambda p: -p.budget)]
@@ -182,9 +184,9 @@ def _portable(lap: Lap) -> Lap:
     return replace(lap, info={k: v for k, v in lap.info.items() if k != "_solution"})
 
 
-def _front_chunk(track, vehicle, line, regularisation, ipopt, warm, budgets):
+def _front_chunk(track, vehicle, line, regularisation, ipopt, warm, budgets, threads=None):
     """Budgets solved in order on one NLP, each warm-started from the previous."""
-    ocp = _planner(track, vehicle, line, regularisation)
+    ocp = _planner(track, vehicle, line, regularisation, threads=threads)
     out = []
     for b in budgets:
         lap = ocp.solve(vehicle, warm_start=warm, ipopt=ipopt, energy_budget=b)

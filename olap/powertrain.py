@@ -67,6 +67,10 @@ class PowerLimited:
     def engine_rpm(self, v):
         return np.full(np.shape(v), np.nan)
 
+    def operating_point(self, v):
+        """(gear, engine or motor rpm) at speed v."""
+        return self.gear(v), self.engine_rpm(v)
+
     @property
     def tank_to_wheel(self):
         return self.drive_efficiency
@@ -119,6 +123,10 @@ class Electric:
 
     def engine_rpm(self, v):
         return np.asarray(v) * self.gear_ratio / self.wheel_radius / RPM
+
+    def operating_point(self, v):
+        """(gear, motor rpm) at speed v."""
+        return self.gear(v), self.engine_rpm(v)
 
     @property
     def tank_to_wheel(self):
@@ -204,8 +212,13 @@ class ICE:
         return self._gear_forces(v)[0].argmax(axis=0) + 1
 
     def engine_rpm(self, v):
+        return self.operating_point(v)[1]
+
+    def operating_point(self, v):
+        """(gear, engine rpm) at speed v: the gear with the most power (eq. 5)."""
         f, rpm = self._gear_forces(v)
-        return np.take_along_axis(rpm, f.argmax(axis=0)[None], axis=0)[0]
+        best = f.argmax(axis=0)
+        return best + 1, np.take_along_axis(rpm, best[None], axis=0)[0]
 
     def _envelope_spline(self):
         """Cubic B-spline through the nominal (torque_factor = 1) envelope, for CasADi."""

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -229,7 +230,7 @@ class Vehicle:
         """Expressions <= 0 when the wheel force f [N] is within the powertrain envelope."""
         return self.powertrain.drive_constraints(v, f)
 
-    @property
+    @cached_property
     def top_speed(self) -> float:
         """Flat-road top speed [m/s]: drive force = resistance, or the rev limit."""
         vmax = min(self.powertrain.max_speed, 200.0)
