@@ -87,6 +87,9 @@ def _parser():
     s.add_argument("--plot", action="store_true", help="also write PNG figures")
     s.add_argument("--budget", type=float, default=None, metavar="KWH",
                    help="OCP: store energy allowed per lap [kWh] (fuel or battery)")
+    s.add_argument("--compare-models", action="store_true",
+                   help="a two-track problem: also drive its equivalent point mass (QSS) and "
+                   "show where the time goes")
 
     pa = _command(sub, "pareto", "lap time against energy budget (OCP), with the marginal "
                   "value of energy and a capped-power QSS baseline", cmd_pareto)
@@ -221,6 +224,19 @@ def cmd_solve(args) -> int:
             opts["energy_budget"] = args.budget * 3.6e6
         laps.append(solve_ocp(problem.track, problem.vehicle, line=line, warm_start=qss,
                               **opts))
+    if args.compare_models:
+        if getattr(problem.vehicle, "model", "point_mass") != "two_track":
+            raise OlapError("--compare-models needs a two-track vehicle (model = \"two_track\"); "
+                            "it compares it with its equivalent point mass")
+        pm = problem.vehicle.to_point_mass()
+        pm_lap = solve_qss(problem.track, pm)
+        rec_pm = lap_summary(pm_lap, problem.with_vehicle(pm))
+        rec_tt = lap_summary(qss, problem)
+        rec_pm["method"], rec_tt["method"] = "point mass", "two-track"
+        print(_table([rec_pm, rec_tt]))
+        print()
+        print(_comparison(pm_lap, qss, problem.track, labels=("point mass", "two-track")))
+        print()
     tr = problem.track
     print(f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m, smoothing = "
           f"{tr.smoothing}{'' if tr.closed else f', sprint from {tr.start_speed:g} m/s'}; "
@@ -437,23 +453,24 @@ def _pareto_plot(front, path):
         fig.savefig(tmp, dpi=120, format="png")
 
 
-def _comparison(a, b, track) -> str:
+def _comparison(a, b, track, labels=None) -> str:
     """Where along the lap lap b gains on lap a: per corner (entry to next entry) deltas."""
+    la, lb = labels or (a.method, b.method)
     corners = track.corners()
-    lines = [f"{b.method.upper()} vs {a.method.upper()}: {b.time - a.time:+.3f} s "
+    lines = [f"{lb.upper()} vs {la.upper()}: {b.time - a.time:+.3f} s "
              f"({100 * (b.time / a.time - 1):+.2f} %)"]
     if not corners:
         return lines[0]
     edges = [c[1] for c in corners] + [track.length]
     edges = [0.0] + edges if edges[0] > 0 else edges
-    lines.append(f"{'section':<22}{'from (m)':>9}{'to (m)':>9}{a.method:>9}{b.method:>9}"
+    lines.append(f"{'section':<22}{'from (m)':>9}{'to (m)':>9}{la[:10]:>11}{lb[:10]:>11}"
                  f"{'delta (s)':>11}")
     ta, tb = a.time_at(np.asarray(edges)), b.time_at(np.asarray(edges))
     names = {c[1]: f"T{c[0]} ({c[4]})" for c in corners}
     for k in range(len(edges) - 1):
         name = names.get(edges[k], "start")
         da, db = ta[k + 1] - ta[k], tb[k + 1] - tb[k]
-        lines.append(f"{name:<22}{edges[k]:>9.0f}{edges[k + 1]:>9.0f}{da:>9.3f}{db:>9.3f}"
+        lines.append(f"{name:<22}{edges[k]:>9.0f}{edges[k + 1]:>9.0f}{da:>11.3f}{db:>11.3f}"
                      f"{db - da:>+11.3f}")
     return "\n".join(lines)
 

@@ -379,15 +379,20 @@ def gg_envelope(vehicle, v, n: int = 181):
     """(ay, ax_drive, ax_brake) [m/s^2] of the g-g envelope at speed v [m/s] on a flat road
     (paper Fig. 3, eq. 12-13): for ay in [-ay_max, ay_max], drive ax = (min(drive force,
     tyre force left) - resistance) / (m + m_f), brake ax = -(tyre force left + resistance) /
-    (m + m_f)."""
+    (m + m_f). The tyre force left is the point mass's ellipse, or a two-track car's envelope
+    (its drive and brake grip apart)."""
     v = float(v)
     aymax = float(vehicle.ay_max(v))
     ay = aymax * np.sin(np.linspace(-0.5 * np.pi, 0.5 * np.pi, n))
-    fxl = vehicle.longitudinal_limit(v, vehicle.mass * ay)
+    if hasattr(vehicle, "drive_limit"):  # a two-track car: drive and brake grip differ
+        fxd = vehicle.drive_limit(np.full_like(ay, v), vehicle.mass * ay)
+        fxb = vehicle.brake_limit(np.full_like(ay, v), vehicle.mass * ay)
+    else:
+        fxd = fxb = vehicle.longitudinal_limit(v, vehicle.mass * ay)
     res = float(vehicle.resistance(v))
     m = vehicle.mass_long
-    drive = (np.minimum(float(np.asarray(vehicle.drive_force(np.asarray(v)))), fxl) - res) / m
-    brake = -(fxl + res) / m
+    drive = (np.minimum(float(np.asarray(vehicle.drive_force(np.asarray(v)))), fxd) - res) / m
+    brake = -(fxb + res) / m
     return ay, drive, brake
 
 

@@ -47,3 +47,28 @@ def test_two_track_kernel_matches_python(estoril):
     a = olap.solve_qss(estoril, tt)
     b = olap.solve_qss(estoril, tt, use_numba=False)
     assert np.max(np.abs(a.v - b.v)) < 1e-9
+
+
+def test_cli_compare_models(tmp_path, capsys):
+    from olap.cli import main
+
+    problem = ROOT / "problems" / "lmp3_estoril_two_track.toml"
+    assert main(["solve", str(problem), "--ds", "5", "--compare-models", "--out",
+                 str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "TWO-TRACK vs POINT MASS: +" in out and "T1 (right)" in out
+    # a point-mass problem has nothing to compare with: one-line error, exit 2
+    assert main(["solve", "--compare-models", "--out", str(tmp_path)]) == 2
+    assert "needs a two-track vehicle" in capsys.readouterr().err
+
+
+def test_gg_envelope_of_a_two_track_car():
+    from olap.plots import gg_diagram, gg_envelope
+
+    tt = TwoTrackVehicle.from_toml(ROOT / "problems" / "vehicles" / "lmp3_two_track.toml")
+    ay, drive, brake = gg_envelope(tt, 40.0)
+    pm_ay, pm_drive, pm_brake = gg_envelope(tt.to_point_mass(), 40.0)
+    assert ay.max() < pm_ay.max()  # load transfer costs lateral grip
+    assert np.all(brake <= 0) and np.max(drive) > 0
+    fig = gg_diagram(tt, 40.0)
+    assert fig.axes and fig.axes[0].lines
