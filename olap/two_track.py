@@ -83,7 +83,8 @@ from ._num import is_number
 from .errors import VehicleError, check_keys
 from .powertrain import PowerLimited
 from .tyre import N_TYRES, Tyre
-from .vehicle import G, Aero, Vehicle, _number, _sub, parse_powertrain
+from .vehicle import (MASS_RULES, G, Aero, Vehicle, _number, _sub, check_numbers,
+                      parse_powertrain)
 
 DRIVEN = ("rear", "front", "all")
 # order of the wheel arrays; "outer" is the right-hand side, the outer one for ay > 0 (left turn)
@@ -117,10 +118,7 @@ class Chassis:
                  ("track_front", "> 0", lambda x: x > 0),
                  ("track_rear", "> 0", lambda x: x > 0),
                  ("roll_stiffness_front_fraction", "in [0, 1]", lambda x: 0 <= x <= 1))
-        for key, rule, ok in rules:
-            val = getattr(self, key)
-            if is_number(val) and not (math.isfinite(val) and ok(val)):
-                raise VehicleError(f"vehicle.chassis.{key} = {val!r}: must be {rule}")
+        check_numbers(self, "vehicle.chassis", rules)
 
     @property
     def a(self):
@@ -158,12 +156,7 @@ class TwoTrackVehicle:
     with_params = Vehicle.with_params
 
     def __post_init__(self):
-        for key, rule, ok in (("mass", "> 0", lambda x: x > 0),
-                              ("rotating_mass", ">= 0", lambda x: x >= 0),
-                              ("width", ">= 0", lambda x: x >= 0)):
-            val = getattr(self, key)
-            if is_number(val) and not (math.isfinite(val) and ok(val)):
-                raise VehicleError(f"vehicle.{key} = {val!r}: must be a finite number {rule}")
+        check_numbers(self, "vehicle", MASS_RULES)
         if self.driven not in DRIVEN:
             raise VehicleError(f"vehicle.powertrain.driven = {self.driven!r}: allowed: "
                                f"{', '.join(repr(d) for d in DRIVEN)}")

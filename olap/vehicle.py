@@ -34,6 +34,20 @@ from .tyre import Tyre
 G = 9.81  # m/s^2, as in the seed paper (fz0 = 1000 kg * 9.81 / 4 = 2452.5 N)
 
 
+def check_numbers(obj, where: str, rules) -> None:
+    """Raise VehicleError for the first numeric field of ``obj`` that is not finite or breaks
+    its rule; rules: (key, what is allowed, predicate). Symbolic (CasADi) values are skipped."""
+    for key, rule, ok in rules:
+        val = getattr(obj, key)
+        if is_number(val) and not (math.isfinite(val) and ok(val)):
+            raise VehicleError(f"{where}.{key} = {val!r}: must be {rule}")
+
+
+MASS_RULES = (("mass", "a finite number > 0", lambda x: x > 0),
+              ("rotating_mass", "a finite number >= 0", lambda x: x >= 0),
+              ("width", "a finite number >= 0", lambda x: x >= 0))
+
+
 @dataclass(frozen=True)
 class Aero:
     """Constant aerodynamic coefficients (eq. 6): F_D = 1/2 rho cda v^2, F_L = 1/2 rho cla v^2.
@@ -46,11 +60,9 @@ class Aero:
     rho: float = 1.2
 
     def __post_init__(self):
-        for key, rule, ok in (("cda", ">= 0", lambda x: x >= 0), ("cla", "finite", lambda x: True),
-                              ("rho", "> 0", lambda x: x > 0)):
-            val = getattr(self, key)
-            if is_number(val) and not (math.isfinite(val) and ok(val)):
-                raise VehicleError(f"vehicle.aero.{key} = {val!r}: must be {rule}")
+        check_numbers(self, "vehicle.aero", (("cda", ">= 0", lambda x: x >= 0),
+                                             ("cla", "finite", lambda x: True),
+                                             ("rho", "> 0", lambda x: x > 0)))
 
 
 @dataclass(frozen=True)
@@ -72,12 +84,7 @@ class Vehicle:
     model = "point_mass"
 
     def __post_init__(self):
-        for key, rule, ok in (("mass", "> 0", lambda x: x > 0),
-                              ("rotating_mass", ">= 0", lambda x: x >= 0),
-                              ("width", ">= 0", lambda x: x >= 0)):
-            val = getattr(self, key)
-            if is_number(val) and not (math.isfinite(val) and ok(val)):
-                raise VehicleError(f"vehicle.{key} = {val!r}: must be a finite number {rule}")
+        check_numbers(self, "vehicle", MASS_RULES)
         if all(is_number(x) for x in (self.mass, self.tyre.pdx2, self.tyre.pdy2,
                                       self.aero.cla, self.tyre.fz0)):
             self._check_grip()
