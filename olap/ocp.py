@@ -77,8 +77,13 @@ DEFAULT_IPOPT = {
 }
 
 
-TWO_TRACK_PARAMS = ("mass", "rotating_mass", "aero.cda", "aero.cla", "aero.rho",
-                    "tyre_front.frr", "tyre_rear.frr")
+_TYRE = ("frr", "fz0", "pdx1", "pdx2", "pdy1", "pdy2", "pdy3", "gamma", "lambda_mux",
+         "lambda_muy")
+TWO_TRACK_PARAMS = (("mass", "rotating_mass", "aero.cda", "aero.cla", "aero.rho")
+                    + tuple(f"chassis.{k}" for k in (
+                        "cog_height", "wheelbase", "front_weight_fraction", "track_front",
+                        "track_rear", "roll_stiffness_front_fraction"))
+                    + tuple(f"tyre_{axle}.{k}" for axle in ("front", "rear") for k in _TYRE))
 
 
 def _is_two_track(vehicle) -> bool:
@@ -86,21 +91,46 @@ def _is_two_track(vehicle) -> bool:
 
 
 def parameter_names(vehicle) -> tuple:
-    """The vehicle parameters that are NLP parameters (re-solve without rebuilding). A
-    two-track car's grip envelope is tabulated numbers: its NLP is built per vehicle."""
-    base = TWO_TRACK_PARAMS if _is_two_track(vehicle) else PARAMS
+    """The vehicle parameters that are NLP parameters (re-solve without rebuilding)."""
+    if _is_two_track(vehicle):
+        base = TWO_TRACK_PARAMS
+        if vehicle.front_downforce_fraction is not None:
+            base += ("front_downforce_fraction",)
+        if not isinstance(vehicle.brake_front_fraction, str) \
+                and 0 < vehicle.brake_front_fraction < 1:
+            base += ("brake_front_fraction",)
+    else:
+        base = PARAMS
     return base + POWERTRAIN_PARAMS[vehicle.powertrain.kind]
 
 
 def _structure_key(vehicle):
     """What the NLP's shape depends on, beyond the parameter values."""
     pt = vehicle.powertrain
-    if _is_two_track(vehicle):
-        return ("two_track", vehicle)
     if pt.kind == "ice":
-        return ("ice", pt.rpm, pt.torque, pt.gear_ratios, pt.final_drive, pt.wheel_radius,
-                pt.rpm_limit, pt.driveline_efficiency)
-    return (pt.kind,)
+        key = ("ice", pt.rpm, pt.torque, pt.gear_ratios, pt.final_drive, pt.wheel_radius,
+               pt.rpm_limit, pt.driveline_efficiency)
+    else:
+        key = (pt.kind,)
+    if _is_two_track(vehicle):  # which wheels drive and brake, and what is a parameter
+        bf = vehicle.brake_front_fraction
+        brakes = bf if isinstance(bf, str) or bf in (0, 1) else "fixed"
+        key += ("two_track", vehicle.driven, brakes, vehicle.front_downforce_fraction is None,
+                vehicle.inner_wheel_limits, vehicle.wheels_keep_load)
+    return key
+
+
+def _serves(built, key) -> bool:
+    """Whether an NLP built for structure ``built`` solves a vehicle of structure ``key``: the
+    same, or a two-track NLP with rows the vehicle does not need (both wheels' rows serve a car
+    whose inner wheel limits; load rows serve a car that keeps its loads)."""
+    if built == key:
+        return True
+    if "two_track" not in built or len(built) != len(key):
+        return False
+    *b, b_inner, b_keeps = built
+    *k, k_inner, k_keeps = key
+    return b == k and (k_inner or not b_inner) and (k_keeps or not b_keeps)
 
 
 @dataclass(eq=False)
@@ -164,8 +194,10 @@ class LapOCP:
         from .qss import solve_qss
 
         vehicle = vehicle or self.vehicle
-        if _structure_key(vehicle) != _structure_key(self.vehicle):
-            raise SolverError("this OCP was built for another powertrain; build a new LapOCP")
+        if not _serves(_structure_key(self.vehicle), _structure_key(vehicle)):
+            raise SolverError("this OCP was built for another vehicle structure (powertrain; for "
+                              "a two-track car also the driven wheels, the brakes, and whether "
+                              "a wheel can lift); build a new LapOCP")
         nlp = self.nlp
         if energy_budget is not None and nlp.planning != "budget":
             raise SolverError("energy_budget needs LapOCP(..., planning='budget')")
@@ -242,8 +274,12 @@ class LapOCP:
         else:
             ay = v[:M] ** 2 * self.track.kappa[:M]
         if "ab" in nlp.layout:  # two-track: drive and brake grip apart
-            x[nlp.layout["a"]] = vehicle.drive_limit(v[:M], vehicle.mass * ay) / mg
-            x[nlp.layout["ab"]] = vehicle.brake_limit(v[:M], vehicle.mass * ay) / mg
+            fy = vehicle.mass * ay
+            x[nlp.layout["a"]] = vehicle.drive_limit(v[:M], fy) / mg
+            ab = vehicle.brake_limit(v[:M], fy)
+            x[nlp.layout["ab"]] = ab / mg
+            if "abf" in nlp.layout:
+                x[nlp.layout["abf"]] = vehicle.brake_split(v[:M], fy, ab) / mg
         else:
             x[nlp.layout["a"]] = vehicle.longitudinal_limit(v[:M], vehicle.mass * ay) / mg
         if nlp.planning is not None:  # the running sum of the guess
@@ -264,7 +300,12 @@ class LapOCP:
         ubx = np.full(nlp.nx, np.inf)
         lo = V_FLOOR if nlp.line == "free" else 0.0
         lbx[nlp.layout["v"]] = lo / V_SCALE
-        ubx[nlp.layout["v"]] = vehicle.speed_cap / V_SCALE
+        if nlp.line == "fixed" and "ab" in nlp.layout:  # two-track: no node faster than its
+            # pure-lateral limit (implied by the grip rows; as a bound it also keeps the loads
+            # physical, see _segment_function)
+            ubx[nlp.layout["v"]] = vehicle.apex_speed(track.kappa[:M]) / V_SCALE
+        else:
+            ubx[nlp.layout["v"]] = vehicle.speed_cap / V_SCALE
         if not track.closed:  # the start node: given speed, and its grip (no segment ends there)
             v0 = max(track.start_speed or 0.0, lo)
             i0 = nlp.layout["v"][0]
@@ -274,10 +315,12 @@ class LapOCP:
                 ubx[nlp.layout["a"][0]] = float(vehicle.drive_limit(v0, fy0)) / (vehicle.mass * G)
                 ubx[nlp.layout["ab"][0]] = float(vehicle.brake_limit(v0, fy0)) / (
                     vehicle.mass * G)
+                if "abf" in nlp.layout:  # no segment ends here: bound it by ab
+                    ubx[nlp.layout["abf"][0]] = ubx[nlp.layout["ab"][0]]
             else:
                 grip0 = vehicle.longitudinal_limit(v0, fy0)
                 ubx[nlp.layout["a"][0]] = float(grip0) / (vehicle.mass * G)
-        for key in ("fd", "fb", "fr", "a", "ab"):
+        for key in ("fd", "fb", "fr", "a", "ab", "abf"):
             if key in nlp.layout:
                 lbx[nlp.layout[key]] = 0.0
         if "q_init" in nlp.layout:
@@ -406,6 +449,13 @@ class _Segment:
     nu: int
 
 
+def _n_two_track_grip(two_track) -> int:
+    """Extra node variables of a two-track car: ab (braking grip), and abf with ideal brakes."""
+    if two_track is None:
+        return 0
+    return 2 if isinstance(two_track.brake_front_fraction, str) else 1
+
+
 def _segment_function(powertrain, line, names, reg, planning=None, two_track=None) -> _Segment:
     """One segment of the transcription as CasADi SX expressions of its local variables.
 
@@ -421,9 +471,9 @@ def _segment_function(powertrain, line, names, reg, planning=None, two_track=Non
     from .energy import store_energy
     from .vehicle import Vehicle
 
-    # node state (v[, n, xi, ay][, ab], a): a, the grip left at the node (two-track: a for
-    # driving, ab for braking)
-    nz = (5 if line == "free" else 2) + (two_track is not None)
+    # node state (v[, n, xi, ay][, abf, ab], a): a, the grip left at the node (two-track: a
+    # for driving, ab for braking, abf the front axle's part of ab with ideal brakes)
+    nz = (5 if line == "free" else 2) + _n_two_track_grip(two_track)
     regen = planning is not None and powertrain.kind == "electric"
     nu = 2 + int(regen) + int(planning is not None)
     y = ca.SX.sym("y", 2 * nz + nu + int(planning is not None))
@@ -475,14 +525,18 @@ def _segment_function(powertrain, line, names, reg, planning=None, two_track=Non
     if two_track is None:
         rows += [car.friction_usage(v1, a1, car.mass * ay1), (fd + fb - 0.5 * (a0 + a1)) / mg]
         bounds += [(-ca.inf, 1.0), (-ca.inf, 0.0)]
-    else:  # the two-track envelope: lateral limit, drive and brake grip at the node apart
-        env = two_track.envelope().casadi_functions()
+    else:  # the two-track envelope (exact): the end node's drive grip a and braking grip ab
         ab0, ab1 = mg * y[nz - 2], mg * y[2 * nz - 2]
-        rows += [env["lateral_usage"](v1, ay1), env["drive_usage"](v1, ay1, a1),
-                 env["brake_usage"](v1, ay1, ab1), (fd - 0.5 * (a0 + a1)) / mg,
-                 (fb - 0.5 * (ab0 + ab1)) / mg]
-        bounds += [(-ca.inf, 1.0), (-ca.inf, 0.0), (-ca.inf, 0.0), (-ca.inf, 0.0),
-                   (-ca.inf, 0.0)]
+        abf1 = mg * y[2 * nz - 3] if _n_two_track_grip(two_track) == 2 else None
+        # on a free line ay is free: the load rows keep it off the spurious region beyond wheel
+        # lift (there the capacities' formulas turn over); on the fixed line the speed bound at
+        # each node's pure-lateral limit does that (_bounds). A free line's ay changes sign
+        # freely: both wheels of an axle get their rows (no |ay| kink to smooth)
+        lift = line == "free" or not two_track.wheels_keep_load
+        inner = line == "fixed" and two_track.inner_wheel_limits
+        env = car.envelope_rows(v1, ay1, a1, ab1, abf1, inner, lift)
+        rows += env + [(fd - 0.5 * (a0 + a1)) / mg, (fb - 0.5 * (ab0 + ab1)) / mg]
+        bounds += [(-ca.inf, 0.0)] * (len(env) + 2)
     for gd in car.drive_constraints(vbar, fd):
         rows.append(gd)
         bounds.append((-ca.inf, 0.0))
@@ -539,8 +593,8 @@ def _build(track, line, structure, powertrain, reg, planning=None, two_track=Non
     closed = track.closed
     nseg = track.n_segments
     M = nseg if closed else nseg + 1
-    names = (TWO_TRACK_PARAMS if two_track is not None else PARAMS) + \
-        POWERTRAIN_PARAMS[powertrain.kind]
+    names = parameter_names(two_track) if two_track is not None else \
+        PARAMS + POWERTRAIN_PARAMS[powertrain.kind]
     seg = _segment_function(powertrain, line, names, reg, planning, two_track)
     fns, (jr, jc), (hr, hc) = _derivatives(seg)
     nz, nu, ny, ng = seg.nz, seg.nu, seg.y.numel(), seg.g.numel()
@@ -555,6 +609,8 @@ def _build(track, line, structure, powertrain, reg, planning=None, two_track=Non
     layout = {"v": node0.copy(), "a": node0 + nz - 1, "fd": seg0 + nz, "fb": seg0 + nz + 1}
     if two_track is not None:
         layout["ab"] = node0 + nz - 2
+        if _n_two_track_grip(two_track) == 2:
+            layout["abf"] = node0 + nz - 3
     if regen:
         layout["fr"] = seg0 + nz + 2
     if planning is not None:
@@ -641,9 +697,32 @@ def _unique_entries(nrow, ncol, rows, cols):
     return ca.Sparsity(nrow, ncol, colptr.tolist(), r.tolist()), inverse
 
 
+@lru_cache(maxsize=1)
+def _single_thread_blas() -> bool:
+    """Run CasADi's bundled OpenBLAS (MUMPS's dense kernels) on one thread, unless the user set
+    OPENBLAS_NUM_THREADS. The KKT systems here are banded and their dense fronts tiny; OpenBLAS's
+    worker threads only spin against the thread-mapped function evaluations (Spa at 2 m, fixed
+    line: 1.59 -> 1.21 s on 2 cores). Only CasADi's private copy is touched, not numpy's. Once
+    per process; True if it was applied."""
+    import ctypes
+    import os
+
+    import casadi as ca
+
+    if "OPENBLAS_NUM_THREADS" in os.environ:
+        return False
+    path = os.path.join(os.path.dirname(ca.__file__), "libcasadi-tp-openblas.so.0")
+    try:
+        ctypes.CDLL(path).openblas_set_num_threads(1)
+    except (OSError, AttributeError):  # another platform or build: leave it as it is
+        return False
+    return True
+
+
 def _ipopt(problem, derivatives, options):
     import casadi as ca
 
+    _single_thread_blas()
     return ca.nlpsol("lap_ocp", "ipopt", problem,
                      {"ipopt": dict(DEFAULT_IPOPT, **options), "print_time": False,
                       "error_on_fail": False, **derivatives})

@@ -67,9 +67,8 @@ def _grip_ellipse(w, kappa, m, grip, forward):
 
 def _grip_envelope(w, kappa, m, grip, forward):
     """The same from a two-track envelope, for driving (``forward``) or braking; grip =
-    (dv, dt, AY, FZ, QD, QB) of ``olap.two_track.Envelope.qss_tables``."""
-    return table_grip(w, kappa, grip[0], grip[1], grip[2], grip[3],
-                      grip[4] if forward else grip[5])
+    (dv, dt, AY, XD, XB) of ``olap.two_track.qss_tables``."""
+    return table_grip(w, kappa, grip[0], grip[1], grip[2], grip[3] if forward else grip[4])
 
 
 _node_grip = _grip_ellipse  # rebound per vehicle model in _kernels()
@@ -259,9 +258,12 @@ def _apex_from_table(kappa, dv, AY, cap):
 
 @lru_cache(maxsize=16)
 def _envelope_tables(vehicle, vmax):
-    """A two-track envelope tabulated for the kernel, once per vehicle and speed range."""
-    tab = vehicle.envelope().qss_tables(vmax)
-    return (float(tab["dv"]), float(tab["dt"]), tab["AY"], tab["FZ"], tab["QD"], tab["QB"])
+    """A two-track car's exact envelope tabulated for the kernel, once per vehicle and speed
+    range (``olap.two_track.qss_tables``)."""
+    from .two_track import qss_tables
+
+    tab = qss_tables(vehicle, vmax)
+    return (float(tab["dv"]), float(tab["dt"]), tab["AY"], tab["XD"], tab["XB"])
 
 
 def solve_qss(track, vehicle, use_numba: bool | None = None) -> Lap:

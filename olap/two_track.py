@@ -93,6 +93,10 @@ NV, NS = 30, 40  # default envelope grid: speeds x normalised lateral accelerati
 LAT_REFINE = 8  # the 1-D lateral limit spline has LAT_REFINE x finer speed steps
 SCAN, BISECT = 24, 34  # scan steps and bisection halvings of the envelope's force solve
 TOL = 1e-9  # slack on the lateral utilisation (the grid's s = 1 sits exactly on the limit)
+LIFT_MARGIN = 0.05  # share of the static wheel load the envelope must leave every wheel for the
+#                     OCP to drop its load rows
+INNER_SMOOTH = 1e-4  # |d| ~ sqrt(d^2 + e^2) - e, e = INNER_SMOOTH m g: the OCP's inner wheel
+#                      load is smooth where ay changes sign (~1 N, ay ~ 0.01 m/s^2 for a race car)
 
 
 # ---------------------------------------------------------------------- data
@@ -478,26 +482,178 @@ class TwoTrackVehicle:
             out = np.minimum(out, np.minimum(root, lift))
         return out
 
-    # ------------------------------------------------------------------ envelope
-    def envelope(self, nv: int = NV, ns: int = NS) -> "Envelope":
-        """The (v, ay) envelope, built once per vehicle and grid (cached)."""
-        return _cached_envelope(self, int(nv), int(ns))
+    # ------------------------------------------------------------------ exact limits
+    def _axles(self, v, ay, fx):
+        """Per axle (front, rear): (axle load Z, lateral transfer d, tyre, lateral utilisation
+        r = Fy_axle / (the two wheels' capacities)), with total longitudinal tyre force fx [N].
+        Arithmetic only: floats, numpy arrays and CasADi expressions alike. The two wheels'
+        capacities mu_y(Fz) Fz at loads Z/2 +- d add up to c0 Z + c1 (Z^2/2 + 2 d^2)."""
+        zf, zr = self.axle_loads(v, fx)
+        df, dr = self.lateral_transfer(ay)
+        wf = self.chassis.front_weight_fraction
+        out = []
+        for tyre, z, d, share in ((self.tyre_front, zf, df, wf),
+                                  (self.tyre_rear, zr, dr, 1.0 - wf)):
+            c0, c1 = tyre.lateral_coeffs()
+            c1 = N_TYRES * c1
+            capy = c0 * z + c1 * (0.5 * z * z + 2.0 * d * d)
+            out.append((z, d, tyre, share * self.mass * ay / capy))
+        return out
 
-    def ay_max(self, v):
-        """Lateral acceleration limit at speed v [m/s^2] (the envelope's spline)."""
-        return self.envelope().ay_limit(v)
+    def _wheel_shares(self, drive, brake, brake_front=None):
+        """Longitudinal force per wheel (front, rear) [N] in the drive and the braking state;
+        None where an axle carries none. brake_front: the front axle's braking force for
+        ideal brakes (a decision of the OCP), else the fixed balance applies."""
+        half = 0.5
+        if self.driven == "rear":
+            d = (None, half * drive)
+        elif self.driven == "front":
+            d = (half * drive, None)
+        else:
+            d = (0.25 * drive, 0.25 * drive)
+        f = self.brake_front_fraction
+        if isinstance(f, str):  # ideal: the split is free
+            b = (half * brake_front, half * (brake - brake_front))
+        elif is_number(f) and f == 0:
+            b = (None, half * brake)
+        elif is_number(f) and f == 1:
+            b = (half * brake, None)
+        else:
+            b = (half * f * brake, half * (1.0 - f) * brake)
+        return d, b
 
-    def apex_speed(self, kappa):
-        """Pure-lateral speed limit at curvature kappa: v^2 |kappa| = ay_max(v), capped."""
-        return self.envelope().apex_speed(kappa, self.speed_cap)
+    def envelope_rows(self, v, ay, drive, brake, brake_front=None, inner_only=None,
+                      lift_rows=None):
+        """The envelope as smooth constraint rows, each <= 0 (the OCP's node grip constraints):
+        a drive force ``drive`` >= 0 and a braking force ``brake`` >= 0 [N] are both within the
+        envelope at (v, ay) exactly when every row is <= 0. In the driving and in the braking
+        state, each axle without longitudinal force holds laterally, r^2 - 1 <= 0, and each
+        wheel with longitudinal force f stays in its friction ellipse,
+        (f / (mu_x(Fz_w) Fz_w))^2 + r^2 - 1 <= 0 (module docstring); the inner wheel of the
+        axle that unloads (front driving, rear braking) keeps its load. Ideal brakes:
+        ``brake_front`` [N], the front axle's part, with brake_front <= brake.
+
+        Lateral utilisation grows on the axle that unloads, so the two states also keep ay
+        within the pure lateral limit and every force in between is feasible (the rows describe
+        the same set as the envelope's solve from 0). ``inner_only`` (default
+        ``self.inner_wheel_limits``): when a wheel's capacity mu_x(Fz) Fz grows with its load
+        over the whole envelope, the inner (lighter) wheel of an axle limits it, and one row at
+        the load Z/2 - |d| stands for both wheels (|d| smoothed over INNER_SMOOTH: at most
+        that much load too much, ~1 N); otherwise both wheels get a row. ``lift_rows``
+        (default: not ``self.wheels_keep_load``): the inner-wheel load rows, left out when no
+        wheel comes near lifting anywhere in the envelope. Arithmetic only (numpy or
+        CasADi)."""
+        mg = self.mass * G
+        if inner_only is None:
+            inner_only = self.inner_wheel_limits
+        if lift_rows is None:
+            lift_rows = not self.wheels_keep_load
+        shares_d, shares_b = self._wheel_shares(drive, brake, brake_front)
+        eps = INNER_SMOOTH * mg
+        rows = []
+        for fx, shares, unloading in ((drive, shares_d, 0), (-brake, shares_b, 1)):
+            for k, ((z, d, tyre, r), f) in enumerate(zip(self._axles(v, ay, fx), shares)):
+                absd = (d * d + eps * eps) ** 0.5 - eps
+                if f is None:
+                    rows.append(r * r - 1.0)
+                else:
+                    loads = (0.5 * z - absd,) if inner_only else (0.5 * z + d, 0.5 * z - d)
+                    for load in loads:
+                        rows.append((f / (_mu_x(tyre, load) * load)) ** 2 + r * r - 1.0)
+                if lift_rows and k == unloading:
+                    rows.append((absd - 0.5 * z) / mg)
+        if isinstance(self.brake_front_fraction, str):
+            rows.append((brake_front - brake) / mg)
+        return rows
+
+    def _envelope_loads(self):
+        """Wheel loads (4, nv, ns) [N] at the envelope's grid points, driving and braking at
+        its limits."""
+        env = self.envelope()
+        V = np.repeat(env.v_grid[:, None], len(env.s_grid), axis=1)
+        return [self.wheel_loads(V, env.ay_grid, sign * fx)
+                for sign, fx in ((1.0, env.fx_drive_max), (-1.0, env.fx_brake_max))]
+
+    @cached_property
+    def wheels_keep_load(self) -> bool:
+        """True when every wheel keeps at least LIFT_MARGIN of its static load everywhere in
+        the envelope (at its drive and braking limits): then no load row can bind."""
+        if not self._numeric():
+            raise VehicleError("wheels_keep_load needs numeric vehicle parameters")
+        zf, zr = self.axle_loads(0.0, 0.0)
+        static = min(float(zf), float(zr)) / 2
+        return min(float(w.min()) for w in self._envelope_loads()) >= LIFT_MARGIN * static
+
+    @cached_property
+    def inner_wheel_limits(self) -> bool:
+        """True when every wheel's longitudinal capacity mu_x(Fz) Fz grows with its load up to
+        the heaviest load the envelope puts on it (with a 10 % margin): then the inner wheel of
+        an axle is the one that limits it (``envelope_rows``). Numeric vehicles only."""
+        if not self._numeric():
+            raise VehicleError("inner_wheel_limits needs numeric vehicle parameters")
+        loads = self._envelope_loads()
+        for k, tyre in ((0, self.tyre_front), (1, self.tyre_front), (2, self.tyre_rear),
+                        (3, self.tyre_rear)):
+            fmax = 1.1 * max(float(w[k].max()) for w in loads)
+            # d/dFz [mu_x(4 Fz) Fz] = mu_x(4 Fz) + 4 Fz mu_x'(...), linear in Fz
+            slope = 2.0 * _mu_x(tyre, fmax) - _mu_x(tyre, 0.0)
+            if not slope > 0:
+                return False
+        return True
 
     def drive_limit(self, v, fy):
-        """Tyre drive force left [N] with a lateral force fy [N] (cf. longitudinal_limit)."""
-        return self.envelope().fx_drive(v, np.abs(fy) / self.mass)
+        """Tyre drive force left [N] with a lateral force fy [N] (cf. longitudinal_limit): the
+        exact envelope (numpy, vectorised; 0 beyond the lateral limit)."""
+        return self._limit(v, fy, 1.0)
 
     def brake_limit(self, v, fy):
-        """Tyre braking force left [N] with a lateral force fy [N]."""
-        return self.envelope().fx_brake(v, np.abs(fy) / self.mass)
+        """Tyre braking force left [N] with a lateral force fy [N] (positive; exact)."""
+        return self._limit(v, fy, -1.0)
+
+    def _limit(self, v, fy, sign):
+        v, ay = np.broadcast_arrays(np.asarray(v, dtype=float),
+                                    np.abs(np.asarray(fy, dtype=float)) / self.mass)
+        lim = self.lateral_limit(v)
+        inside = ay <= lim * (1.0 + 1e-6)  # a lap a hair beyond it (tabulated limits) is at it
+        return np.where(inside, _max_force(self, v, np.minimum(ay, lim), sign), 0.0)
+
+    def brake_split(self, v, fy, brake):
+        """Front axle's share of a braking force ``brake`` [N] at (v, fy) (the fixed balance, or
+        for ideal brakes each axle in proportion to its capacity, as ``wheel_forces``)."""
+        w = self.wheel_forces(v, np.abs(np.asarray(fy, dtype=float)) / self.mass,
+                              -np.asarray(brake, dtype=float))
+        return -(w["fx"][0] + w["fx"][1])
+
+    def apex_speed(self, kappa):
+        """Pure-lateral speed limit at curvature kappa: the largest v <= the speed cap with
+        v^2 |kappa| <= ay_max(v) from standstill up (the closed-form lateral limit; a scan,
+        then bisection)."""
+        kappa = np.abs(np.asarray(kappa, dtype=float))
+        shape, k = kappa.shape, kappa.ravel()
+        cap = float(self.speed_cap)
+        vg = np.linspace(0.0, cap, 257)
+        over = vg[None, :] ** 2 * k[:, None] > self.lateral_limit(vg)[None, :]
+        idx = np.nonzero(over.any(axis=1))[0]
+        j = over[idx].argmax(axis=1)
+        lo, hi, kk = vg[np.maximum(j - 1, 0)], vg[j], k[idx]
+        for _ in range(48):
+            mid = 0.5 * (lo + hi)
+            ok = mid * mid * kk <= self.lateral_limit(mid)
+            lo = np.where(ok, mid, lo)
+            hi = np.where(ok, hi, mid)
+        out = np.full(k.shape, cap)
+        out[idx] = lo
+        return out.reshape(shape)
+
+    def ay_max(self, v):
+        """Lateral acceleration limit at speed v [m/s^2] (closed form, ``lateral_limit``)."""
+        return self.lateral_limit(v)
+
+    # ------------------------------------------------------------------ envelope
+    def envelope(self, nv: int = NV, ns: int = NS) -> "Envelope":
+        """The (v, ay) envelope on a grid with its B-splines, built once per vehicle and grid
+        (cached)."""
+        return _cached_envelope(self, int(nv), int(ns))
 
 
 def _mu_x(tyre, fz_wheel):
@@ -560,7 +716,7 @@ def vehicle_from_toml(path):
 
 
 # ---------------------------------------------------------------------- envelope
-S_POWER = 2.0  # the s grid clusters at the lateral limit: s = 1 - (1 - t)^S_POWER, t uniform
+S_POWER = 2.0  # (table_grip assumes 2) the s grid clusters at the lateral limit: s = 1 - (1 - t)^S_POWER, t uniform
 
 
 def s_of_t(t):
@@ -724,28 +880,32 @@ class Envelope:
         out[idx] = lo
         return out.reshape(shape)
 
-    def qss_tables(self, v_max: float | None = None, dv: float = 0.1, nt: int = 81) -> dict:
-        """Tables for the QSS kernel, sampled from the same B-splines: speeds 0, dv, 2 dv, ...
-        up to v_max (+ 2 dv); the lateral coordinate t = 0 .. 1 uniform in nt points,
-        s = s_of_t(t) (clustered at the limit like the envelope grid). Keys: dv, dt,
-        AY (nv,) [m/s^2], FZ (nv,) [N], QD, QB (nv, nt): the squared normalised drive / brake
-        capacities (capacity = FZ sqrt(q)). ``table_grip`` reads them."""
-        v_max = self.v_max if v_max is None else float(v_max)
-        v = np.arange(0.0, v_max + 2 * dv, dv)
-        t = np.linspace(0.0, 1.0, nt)
-        V, S = np.meshgrid(v, s_of_t(t), indexing="ij")
-        tables = {"dv": float(dv), "dt": float(t[1] - t[0]),
-                  "AY": np.ascontiguousarray(self.ay_limit(v)),
-                  "FZ": np.ascontiguousarray(self.normal_load(np.minimum(v, self.v_max)))}
-        for key, name in (("QD", "_q_drive_vs"), ("QB", "_q_brake_vs")):
-            tables[key] = np.ascontiguousarray(self._eval(name, V, S))
-        return tables
+
+def qss_tables(car: "TwoTrackVehicle", v_max: float, dv: float = 0.4, nt: int = 161) -> dict:
+    """Tables of the exact envelope for the QSS kernel: speeds 0, dv, 2 dv, ... up to v_max
+    (+ 2 dv); the lateral coordinate t = 0 .. 1 uniform in nt points, s = s_of_t(t) (clustered
+    at the limit like the envelope grid). Keys: dv, dt, AY (nv,) [m/s^2] (the closed-form
+    lateral limit), XD, XB (nv, nt) [N]: the drive / brake force capacities, each solved
+    exactly at its table point (the force solve of ``build_envelope``). Near the lateral limit
+    a capacity goes as sqrt(1 - s), which is linear in t, so ``table_grip``'s bilinear lookup
+    is accurate there too: the QSS and the OCP (``envelope_rows``) drive on the same envelope
+    to ~1e-4 of the normal load on the bundled cars. About 0.3 s per car; cached by the
+    solver."""
+    v = np.arange(0.0, float(v_max) + 2 * dv, dv)
+    t = np.linspace(0.0, 1.0, nt)
+    aymax = car.lateral_limit(v)
+    V = np.repeat(v[:, None], nt, axis=1)
+    AY = s_of_t(t)[None, :] * aymax[:, None]
+    tables = {"dv": float(dv), "dt": float(t[1] - t[0]), "AY": np.ascontiguousarray(aymax)}
+    for key, sign in (("XD", 1.0), ("XB", -1.0)):
+        tables[key] = np.ascontiguousarray(_max_force(car, V, AY, sign))
+    return tables
 
 
-def table_grip(w, kappa, dv, dt, AY, FZ, Q):
+def table_grip(w, kappa, dv, dt, AY, X):
     """Longitudinal tyre force left [N] at a node with speed^2 w and curvature kappa, from the
-    tables of ``Envelope.qss_tables`` (Q: QD for drive, QB for braking): bilinear in (v, t),
-    s = w |kappa| / ay_limit(v), t = 1 - (1 - s)^(1/S_POWER); 0 at or beyond the lateral
+    tables of ``qss_tables`` (X: XD for drive, XB for braking): bilinear in (v, t),
+    s = w |kappa| / ay_limit(v), t = 1 - sqrt(1 - s) (S_POWER = 2); 0 at or beyond the lateral
     limit. Written for numba (the QSS kernel's ``_node_grip`` for a two-track car)."""
     v = math.sqrt(w)
     x = v / dv
@@ -760,17 +920,14 @@ def table_grip(w, kappa, dv, dt, AY, FZ, Q):
     ay = w * abs(kappa)
     if ay >= aylim:
         return 0.0
-    y = (1.0 - (1.0 - ay / aylim) ** (1.0 / S_POWER)) / dt
+    y = (1.0 - math.sqrt(1.0 - ay / aylim)) / dt
     j = int(y)
-    ns = Q.shape[1]
+    ns = X.shape[1]
     if j >= ns - 1:
         j = ns - 2
     g = y - j
-    q = ((Q[k, j] * (1.0 - g) + Q[k, j + 1] * g) * (1.0 - f)
-         + (Q[k + 1, j] * (1.0 - g) + Q[k + 1, j + 1] * g) * f)
-    if q <= 0.0:
-        return 0.0
-    return (FZ[k] * (1.0 - f) + FZ[k + 1] * f) * math.sqrt(q)
+    return ((X[k, j] * (1.0 - g) + X[k, j + 1] * g) * (1.0 - f)
+            + (X[k + 1, j] * (1.0 - g) + X[k + 1, j + 1] * g) * f)
 
 
 def _max_force(car, v, ay, sign):

@@ -13,7 +13,8 @@ from olap import Vehicle, VehicleError
 from olap.powertrain import ICE, Electric, PowerLimited
 from olap.tyre import Tyre
 from olap.two_track import (WHEELS, Chassis, Envelope, TwoTrackVehicle, _max_force,
-                            build_envelope, table_grip, vehicle_from_dict, vehicle_from_toml)
+                            build_envelope, qss_tables, table_grip, vehicle_from_dict,
+                            vehicle_from_toml)
 from olap.vehicle import G, Aero
 
 from conftest import ROOT
@@ -268,9 +269,8 @@ def test_casadi_functions_match_numpy_and_differentiate():
 
 def test_qss_tables_and_the_kernel_lookup():
     car = TwoTrackVehicle.from_toml(LMP3)
-    env = car.envelope()
-    tab = env.qss_tables(car.speed_cap)
-    assert tab["AY"].shape[0] == tab["QD"].shape[0] == tab["FZ"].shape[0]
+    tab = qss_tables(car, car.speed_cap)
+    assert tab["AY"].shape[0] == tab["XD"].shape[0] == tab["XB"].shape[0]
     rng = np.random.default_rng(3)
     v, ay = _random_points(car, 500, rng, s_max=0.999)
     kappa = ay / np.maximum(v, 1e-6) ** 2
@@ -282,16 +282,72 @@ def test_qss_tables_and_the_kernel_lookup():
     except ImportError:  # pragma: no cover
         pass
     lookup["python"] = table_grip
+    fz = car.normal_load(v)
     for fn in lookup.values():
-        for key, ref in (("QD", env.fx_drive(v, ay)), ("QB", env.fx_brake(v, ay))):
-            got = np.array([fn(vi * vi, ki, tab["dv"], tab["dt"], tab["AY"], tab["FZ"],
-                               tab[key]) for vi, ki in zip(v, kappa)])
-            assert np.max(np.abs(got - ref) / car.normal_load(v)) < 2e-3
+        for key, sign in (("XD", 1.0), ("XB", -1.0)):
+            ref = _max_force(car, v, ay, sign)
+            got = np.array([fn(vi * vi, ki, tab["dv"], tab["dt"], tab["AY"], tab[key])
+                            for vi, ki in zip(v, kappa)])
+            err = (got - ref) / fz
+            # bilinear between exact table points: the kinks where the limiting wheel or
+            # axle changes set the error (measured 1.3e-3 worst, 7e-5 at the 99th
+            # percentile); above the exact envelope by at most ~1e-4 (the convex kinks)
+            assert np.abs(err).max() < 2.5e-3 and np.percentile(np.abs(err), 99) < 3e-4
+            assert err.max() < 3e-4
     # beyond the limit: nothing left
     vv = 30.0
-    k_over = 1.01 * float(env.ay_limit(vv)) / vv ** 2
-    assert table_grip(vv ** 2, k_over, tab["dv"], tab["dt"], tab["AY"], tab["FZ"],
-                      tab["QD"]) == 0.0
+    k_over = 1.01 * float(car.lateral_limit(vv)) / vv ** 2
+    assert table_grip(vv ** 2, k_over, tab["dv"], tab["dt"], tab["AY"], tab["XD"]) == 0.0
+
+
+CARS = [("rear", 0.6), ("front", 0.7), ("all", "ideal"), ("rear", "ideal"), ("all", 1.0),
+        ("rear", 0.0)]
+
+
+@pytest.mark.parametrize("driven,brakes", CARS)
+@pytest.mark.parametrize("inner_only", [True, False])
+def test_envelope_rows_are_the_exact_envelope(driven, brakes, inner_only):
+    """The OCP's rows hold at the exact envelope (drive and braking limits together), one of
+    them binds in each state, and 0.1 % more force breaks one (0.3 % with the smoothed inner
+    wheel)."""
+    base = TwoTrackVehicle.from_toml(LMP3)
+    car = base.with_params({"driven": driven, "brake_front_fraction": brakes})
+    rng = np.random.default_rng(11)
+    v, ay = _random_points(car, 2000, rng, s_max=0.999)
+    ay = ay * rng.choice([-1.0, 1.0], ay.shape)  # both turning directions
+    fy = car.mass * ay
+    fd, fb = car.drive_limit(v, fy), car.brake_limit(v, fy)
+    bf = car.brake_split(v, fy, fb)
+    rows = np.array(car.envelope_rows(v, ay, fd, fb, bf, inner_only=inner_only,
+                                      lift_rows=True))
+    # the exact solve stops within ~1e-9 of the limit; the smoothed |d| of the inner-wheel
+    # form leaves it up to INNER_SMOOTH m g (~1 N) of load, a usage change of ~1e-3 at most
+    tol = 2e-3 if inner_only else 1e-6
+    assert rows.max() <= 1e-6
+    assert np.all(rows.max(axis=0) > -tol)
+    k = 1.003 if inner_only else 1.001
+    more = np.array(car.envelope_rows(v, ay, k * fd + 1.0, fb, bf, inner_only=inner_only,
+                                      lift_rows=True))
+    assert np.all(more.max(axis=0) > 0)
+    scale = k * fb + 1.0
+    more = np.array(car.envelope_rows(v, ay, fd, scale, bf * scale / np.maximum(fb, 1e-9),
+                                      inner_only=inner_only, lift_rows=True))
+    assert np.all(more.max(axis=0) > 0)
+
+
+def test_inner_wheel_and_load_checks():
+    car = TwoTrackVehicle.from_toml(LMP3)
+    assert car.inner_wheel_limits and car.wheels_keep_load
+    # a tyre whose capacity turns over below the loads it sees: both wheels need their rows
+    soft = car.with_params({"tyre_rear.pdx2": -0.7})
+    assert not soft.inner_wheel_limits
+    # a tall, narrow car lifts a wheel inside its envelope: the load rows stay
+    tall = with_chassis(car, cog_height=0.9, track_front=1.2, track_rear=1.2)
+    assert not tall.wheels_keep_load
+    with pytest.raises(VehicleError, match="numeric"):
+        import casadi as ca
+
+        car.with_params({"mass": ca.SX.sym("m")}).inner_wheel_limits
 
 
 def test_apex_speed_solves_the_lateral_limit():

@@ -72,3 +72,115 @@ def test_gg_envelope_of_a_two_track_car():
     assert np.all(brake <= 0) and np.max(drive) > 0
     fig = gg_diagram(tt, 40.0)
     assert fig.axes and fig.axes[0].lines
+
+
+# ---------------------------------------------------------------------- the OCP
+@pytest.fixture(scope="module")
+def estoril5():
+    return Problem.from_toml(ROOT / "problems" / "lmp3_estoril.toml", ds=5.0).track
+
+
+@pytest.fixture(scope="module")
+def lmp3():
+    return TwoTrackVehicle.from_toml(ROOT / "problems" / "vehicles" / "lmp3_two_track.toml")
+
+
+@pytest.mark.parametrize("line", ["fixed", "free"])
+def test_symmetric_two_track_ocp_is_the_point_mass_ocp(estoril5, line):
+    """The point-mass limit of the two-track car (zero CoG height, 50/50, all-wheel drive,
+    identical tyres, ideal brakes) on the OCP: its rows describe exactly the point mass's
+    ellipse, so the optimal laps agree to the solver tolerance (spec: <= 0.1 %; measured
+    ~1e-6 relative)."""
+    car = symmetric_car()
+    a = olap.solve_ocp(estoril5, car, line=line)
+    b = olap.solve_ocp(estoril5, car.to_point_mass(), line=line)
+    assert a.success and b.success, (a.message, b.message)
+    assert a.time == pytest.approx(b.time, rel=2e-4)
+    assert np.max(np.abs(a.v - b.v)) < 0.01 * b.v.max()
+
+
+@pytest.mark.parametrize("line", ["fixed", "free"])
+def test_lmp3_two_track_ocp(estoril5, lmp3, line):
+    """The two-track LMP3 on the OCP: converged, no slower than its QSS warm start (the QSS
+    lap is feasible to the tables' interpolation), slower than the point-mass OCP, and every
+    node inside the exact envelope."""
+    q = olap.solve_qss(estoril5, lmp3)
+    lap = olap.solve_ocp(estoril5, lmp3, line=line, warm_start=q)
+    pm = olap.solve_ocp(estoril5, lmp3.to_point_mass(), line=line)
+    assert lap.success, lap.message
+    assert lap.time <= q.time * (1 + 1e-4)
+    assert pm.time < lap.time < 1.1 * pm.time
+    if line == "fixed":  # the centre line: the OCP improves the QSS lap only a little
+        assert lap.time > 0.995 * q.time
+    # every node's grip variables inside the exact envelope (its rows, to IPOPT's tolerance:
+    # in force that tolerance can be several N where a row is flat, at the lateral limit),
+    # every segment's force within the trapezoidal mean of its nodes' grip, and the nodes'
+    # grip above the exact solve's by no more than the inner wheel's smoothed |d| gives the
+    # fixed line (INNER_SMOOTH m g ~ 1 N of load: ~3 N of force on two wheels)
+    nlp, x = lap.info["_solution"][0], lap.info["_solution"][1]
+    mg = lmp3.mass * 9.81
+    a, ab = x[nlp.layout["a"]] * mg, x[nlp.layout["ab"]] * mg
+    M = len(a)
+    rows = np.array(lmp3.envelope_rows(lap.v[:M], lap.ay[:M], a, ab, lift_rows=True))
+    assert rows.max() < 1e-5
+    fd, fb = lap.channels["fd_N"][:-1], lap.channels["fb_N"][:-1]
+    nxt = np.roll(np.arange(M), -1)
+    assert np.all(fd <= 0.5 * (a + a[nxt]) + 1e-6 * mg)
+    assert np.all(fb <= 0.5 * (ab + ab[nxt]) + 1e-6 * mg)
+    assert np.all(a <= lmp3.drive_limit(lap.v[:M], lmp3.mass * lap.ay[:M] * (1 - 1e-5)) + 5.0)
+
+
+def test_two_track_ocp_reuses_its_nlp_across_chassis(estoril5, lmp3):
+    """Chassis and tyre figures are NLP parameters: one build serves a chassis sweep, and the
+    re-solve equals a fresh build. A higher CoG costs time. At 0.36 m the LMP3's inner front
+    wheel reaches zero load in slow corners: its NLP carries the load rows, and serves the
+    0.30 m car too (there they never bind); the 0.30 m car's NLP has none and refuses it."""
+    from olap.ocp import LapOCP
+
+    tall = lmp3.with_params({"chassis.cog_height": 0.36})
+    assert lmp3.wheels_keep_load and not tall.wheels_keep_load
+    ocp = LapOCP(estoril5, tall)
+    high = ocp.solve(tall)
+    low = ocp.solve(lmp3)
+    fresh = olap.solve_ocp(estoril5, lmp3)
+    assert high.success and low.success and fresh.success
+    assert low.time == pytest.approx(fresh.time, rel=1e-6)
+    assert high.time > low.time
+    with pytest.raises(olap.SolverError, match="structure"):
+        LapOCP(estoril5, lmp3).solve(tall)
+
+
+def test_two_track_ideal_brakes_and_front_drive_ocp(estoril5, lmp3):
+    """Ideal brakes (the OCP chooses the front/rear split per node) and front drive."""
+    for car in (lmp3.with_params({"brake_front_fraction": "ideal"}),
+                lmp3.with_params({"driven": "front"})):
+        q = olap.solve_qss(estoril5, car)
+        lap = olap.solve_ocp(estoril5, car, warm_start=q)
+        assert lap.success, lap.message
+        assert 0.995 * q.time < lap.time <= q.time * (1 + 1e-4)
+    ideal = olap.solve_qss(estoril5, lmp3.with_params({"brake_front_fraction": "ideal"}))
+    assert ideal.time < olap.solve_qss(estoril5, lmp3).time  # fixed balance costs time
+
+
+def test_two_track_energy_budget(estoril5, lmp3):
+    """Energy-budget planning on a two-track car: the budget binds and costs time."""
+    from olap.planning import solve_with_budget
+
+    free = olap.solve_ocp(estoril5, lmp3)
+    need = olap.energy(free, lmp3).store
+    lap = solve_with_budget(estoril5, lmp3, 0.9 * need)
+    assert lap.success, lap.message
+    assert olap.energy(lap, lmp3).store == pytest.approx(0.9 * need, rel=1e-3)
+    assert lap.time > free.time
+
+
+def test_two_track_sprint_ocp():
+    """The Formula Student two-track car on its standing-start sprint."""
+    problem = Problem.from_toml(ROOT / "problems" / "fs_autocross_two_track.toml", ds=1.0)
+    q = olap.solve_qss(problem.track, problem.vehicle)
+    lap = olap.solve_ocp(problem.track, problem.vehicle, warm_start=q)
+    assert q.success and lap.success, lap.message
+    assert lap.v[0] == pytest.approx(0.0, abs=1e-9)
+    assert lap.time <= q.time * (1 + 1e-4)
+    pm = olap.solve_qss(problem.track, problem.vehicle.to_point_mass())
+    assert q.time > pm.time
