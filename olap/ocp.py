@@ -1,4 +1,4 @@
-"""Minimum-time optimal control of the point-mass car on a discretised track (IPOPT via CasADi).
+"""Minimum-time optimal control of a car on a discretised track (IPOPT via CasADi).
 
 The problem, in the spatial domain (arc length s of the centre line as independent variable):
 
@@ -22,7 +22,15 @@ The problem, in the spatial domain (arc length s of the centre line as independe
 with M = m + m_f, vbar^2 the mean of the segment's nodes' v^2, L_i = ds sigma_i, and on the fixed
 line n = xi = 0, ay = v^2 kappa. This is the QSS's discretisation (``olap.qss``)
 exactly, so the QSS lap is a feasible point and the warm start, and the OCP lap time is <= the
-QSS's. The scheme is second-order in ds (trapezoidal grip, resistance and powertrain at the
+QSS's.
+
+A two-track car (``olap.two_track``) drives on its own envelope, in closed form: each node has
+a drive grip a_i and a braking grip ab_i (with ideal brakes also the front axle's part abf_i),
+and the rows of ``TwoTrackVehicle.envelope_rows`` hold at (v_i, ay_i, a_i) and
+(v_i, ay_i, -ab_i): every loaded wheel inside its own friction ellipse under the load transfer
+its force causes, each axle holding its yaw-balanced share of m ay. The segment rows become
+fd_i <= (a_i + a_i+1)/2 and fb_i <= (ab_i + ab_i+1)/2. The QSS reads the same envelope from
+exactly solved tables, so its lap is feasible here to their interpolation (~1e-4 of the load). The scheme is second-order in ds (trapezoidal grip, resistance and powertrain at the
 segment's mean v^2; trapezoidal n, xi).
 
 The NLP is built once per problem shape: one SX function of a segment and its exact derivatives,
@@ -116,7 +124,7 @@ def _structure_key(vehicle):
         bf = vehicle.brake_front_fraction
         brakes = bf if isinstance(bf, str) or bf in (0, 1) else "fixed"
         key += ("two_track", vehicle.driven, brakes, vehicle.front_downforce_fraction is None,
-                vehicle.inner_wheel_limits, vehicle.wheels_keep_load)
+                vehicle.inner_wheel_limits, vehicle.slides_before_lift)
     return key
 
 
@@ -154,6 +162,7 @@ class _NLP:
     build_time: float
     segment: object = None  # the symbolic _Segment (for sensitivities)
     powertrain: object = None
+    vehicle: object = None  # a two-track car: the template the segment was built from
     local: np.ndarray = None  # (nseg, ny): where each segment's local variables live in x
     data: object = None  # (5, nseg) DM: the segments' data d
     variants: dict = field(default_factory=dict)  # solvers with other IPOPT options
@@ -344,6 +353,9 @@ class LapOCP:
             ubx[nlp.layout["n"]] = nmax
             lbx[nlp.layout["xi"]] = -XI_MAX
             ubx[nlp.layout["xi"]] = XI_MAX
+            if "ab" in nlp.layout:  # two-track: |ay| far from the rows' spurious region
+                lim = vehicle.ay_bound / G
+                lbx[nlp.layout["ay"]], ubx[nlp.layout["ay"]] = -lim, lim
         return lbx, ubx
 
     def _to_lap(self, vehicle, x, ok, status, stats, messages, warm, wall, info) -> Lap:
@@ -449,11 +461,19 @@ class _Segment:
     nu: int
 
 
-def _n_two_track_grip(two_track) -> int:
-    """Extra node variables of a two-track car: ab (braking grip), and abf with ideal brakes."""
-    if two_track is None:
-        return 0
-    return 2 if isinstance(two_track.brake_front_fraction, str) else 1
+def _node_slots(line, two_track) -> tuple:
+    """The scaled variables of a node, in order: v/V_SCALE; free line n [m], xi [rad], ay/g;
+    a two-track car with ideal brakes abf/(m g), the front axle's part of the braking grip,
+    and ab/(m g), the braking grip; last a/(m g), the grip left at the node (a two-track car:
+    for driving)."""
+    slots = ["v"]
+    if line == "free":
+        slots += ["n", "xi", "ay"]
+    if two_track is not None:
+        if isinstance(two_track.brake_front_fraction, str):
+            slots.append("abf")
+        slots.append("ab")
+    return tuple(slots + ["a"])
 
 
 def _segment_function(powertrain, line, names, reg, planning=None, two_track=None) -> _Segment:
@@ -471,12 +491,13 @@ def _segment_function(powertrain, line, names, reg, planning=None, two_track=Non
     from .energy import store_energy
     from .vehicle import Vehicle
 
-    # node state (v[, n, xi, ay][, abf, ab], a): a, the grip left at the node (two-track: a
-    # for driving, ab for braking, abf the front axle's part of ab with ideal brakes)
-    nz = (5 if line == "free" else 2) + _n_two_track_grip(two_track)
+    slots = _node_slots(line, two_track)
+    nz = len(slots)
     regen = planning is not None and powertrain.kind == "electric"
     nu = 2 + int(regen) + int(planning is not None)
     y = ca.SX.sym("y", 2 * nz + nu + int(planning is not None))
+    z0 = {name: y[k] for k, name in enumerate(slots)}  # the segment's start node
+    z1 = {name: y[nz + k] for k, name in enumerate(slots)}  # and its end node
     d = ca.SX.sym("d", 5)
     p = ca.SX.sym("p", len(names))
     base = two_track if two_track is not None else Vehicle(powertrain=powertrain)
@@ -526,15 +547,20 @@ def _segment_function(powertrain, line, names, reg, planning=None, two_track=Non
         rows += [car.friction_usage(v1, a1, car.mass * ay1), (fd + fb - 0.5 * (a0 + a1)) / mg]
         bounds += [(-ca.inf, 1.0), (-ca.inf, 0.0)]
     else:  # the two-track envelope (exact): the end node's drive grip a and braking grip ab
-        ab0, ab1 = mg * y[nz - 2], mg * y[2 * nz - 2]
-        abf1 = mg * y[2 * nz - 3] if _n_two_track_grip(two_track) == 2 else None
-        # on a free line ay is free: the load rows keep it off the spurious region beyond wheel
-        # lift (there the capacities' formulas turn over); on the fixed line the speed bound at
-        # each node's pure-lateral limit does that (_bounds). A free line's ay changes sign
-        # freely: both wheels of an axle get their rows (no |ay| kink to smooth)
-        lift = line == "free" or not two_track.wheels_keep_load
-        inner = line == "fixed" and two_track.inner_wheel_limits
-        env = car.envelope_rows(v1, ay1, a1, ab1, abf1, inner, lift)
+        ab0, ab1 = mg * z0["ab"], mg * z1["ab"]
+        abf1 = mg * z1["abf"] if "abf" in z1 else None
+        # the fixed line knows |ay| = v^2 |kappa| (kappa is data): one row for an axle's inner
+        # wheel; a free line's ay changes sign: both wheels get their rows (the kink where
+        # the inner wheel changes side stays out of the expressions)
+        fixed = line == "fixed"
+        ay_abs = w1 * ca.fabs(k1) if fixed else None
+        # load rows only for a car that could lift a wheel before sliding; beyond the lateral
+        # limit the rows' formulas turn over (spurious feasible points at absurd ay): the
+        # bounds keep ay off them (_bounds: the fixed line's speed at each node's lateral
+        # limit, the free line's |ay| within the car's ay_bound)
+        lift = not two_track.slides_before_lift
+        env = car.envelope_rows(v1, ay1, a1, ab1, abf1, fixed and two_track.inner_wheel_limits,
+                                lift, ay_abs)
         rows += env + [(fd - 0.5 * (a0 + a1)) / mg, (fb - 0.5 * (ab0 + ab1)) / mg]
         bounds += [(-ca.inf, 0.0)] * (len(env) + 2)
     for gd in car.drive_constraints(vbar, fd):
@@ -606,18 +632,13 @@ def _build(track, line, structure, powertrain, reg, planning=None, two_track=Non
     nx = block * nseg + (0 if closed else nz) + (planning is not None)
     node0 = np.arange(M) * block
     seg0 = np.arange(nseg) * block
-    layout = {"v": node0.copy(), "a": node0 + nz - 1, "fd": seg0 + nz, "fb": seg0 + nz + 1}
-    if two_track is not None:
-        layout["ab"] = node0 + nz - 2
-        if _n_two_track_grip(two_track) == 2:
-            layout["abf"] = node0 + nz - 3
+    layout = {name: node0 + k for k, name in enumerate(_node_slots(line, two_track))}
+    layout.update(fd=seg0 + nz, fb=seg0 + nz + 1)
     if regen:
         layout["fr"] = seg0 + nz + 2
     if planning is not None:
         layout["q"] = seg0 + nz + nu - 1
         layout["q_init"] = np.array([nx - 1])
-    if line == "free":
-        layout.update(n=node0 + 1, xi=node0 + 2, ay=node0 + 3)
     k = np.arange(nseg)
     start, end = node0[k], node0[(k + 1) % M]
     cols = [start[:, None] + np.arange(nz), end[:, None] + np.arange(nz),
@@ -670,7 +691,7 @@ def _build(track, line, structure, powertrain, reg, planning=None, two_track=Non
                 lbg=lbg, ubg=ubg, nx=nx, layout=layout, M=M, nseg=nseg, line=line,
                 closed=closed, planning=planning, regen=regen,
                 param_names=names, build_time=_time.perf_counter() - t0, segment=seg,
-                powertrain=powertrain, local=local, data=D)
+                powertrain=powertrain, vehicle=two_track, local=local, data=D)
 
 
 def _scatter(rows, cols, nrow, ncol):

@@ -34,8 +34,12 @@ DEFAULT_GRADIENT_PARAMS = ("mass", "aero.cda", "aero.cla", "tyre.frr", "tyre.pdx
 POWER_PARAM = {"ice": "powertrain.torque_factor", "electric": "powertrain.max_power",
                "power": "powertrain.max_power"}
 ACTIVE_TOL = 1e-6  # a constraint or bound met to this (scaled) slack counts as active
-KKT_REG = 1e-8
-GRADIENT_TOL = 1e-8  # IPOPT tolerance of the solve the gradients are taken at  # primal-dual regularisation of the KKT matrix (degenerate active sets)
+KKT_REG = 1e-8  # primal-dual regularisation of the KKT matrix (degenerate active sets)
+GRADIENT_TOL = 1e-8  # IPOPT tolerance of the solve the gradients are taken at
+TWO_TRACK_GRADIENT_PARAMS = ("mass", "aero.cda", "aero.cla", "chassis.cog_height",
+                             "chassis.front_weight_fraction",
+                             "chassis.roll_stiffness_front_fraction", "tyre_front.pdy1",
+                             "tyre_rear.pdy1", "tyre_rear.pdx1")
 
 
 # ============================================================================ gradients
@@ -83,8 +87,8 @@ def _sensitivity_functions(nlp):
     seg = nlp.segment
     y, d, p = seg.y, seg.d, seg.p
     nz = seg.nz
-    car = Vehicle(powertrain=nlp.powertrain).with_params(
-        {n: p[k] for k, n in enumerate(nlp.param_names)})
+    base = nlp.vehicle if nlp.vehicle is not None else Vehicle(powertrain=nlp.powertrain)
+    car = base.with_params({n: p[k] for k, n in enumerate(nlp.param_names)})
     mg = car.mass * G
     v0, v1 = V_SCALE * y[0], V_SCALE * y[nz]
     fd, fb = mg * y[2 * nz], mg * y[2 * nz + 1]
@@ -126,9 +130,6 @@ def lap_gradients(ocp, lap, parameters=None) -> Gradients:
         raise SolverError("gradients need a converged solution of this OCP")
     nlp, x, lam_x, lam_g, pval = raw
     vehicle = lap.vehicle
-    if getattr(vehicle, "model", "point_mass") == "two_track":
-        raise SolverError("gradients: available for the point-mass model; a two-track car's "
-                          "envelope is tabulated, use sweep() for its sensitivities")
     names = list(nlp.param_names)
     parameters = tuple(parameters or names)
     for n in parameters:
@@ -230,7 +231,9 @@ def gradients(problem, parameters=None, line: str | None = None, warm_start=None
     from .ocp import LapOCP
 
     car = problem.vehicle
-    if parameters is None:
+    if parameters is None and getattr(car, "model", "point_mass") == "two_track":
+        parameters = TWO_TRACK_GRADIENT_PARAMS + (POWER_PARAM[car.powertrain.kind],)
+    elif parameters is None:
         parameters = DEFAULT_GRADIENT_PARAMS + (POWER_PARAM[car.powertrain.kind],)
     parameters = tuple(p.removeprefix("vehicle.") for p in parameters)
     line = line or problem.solver.get("line", "fixed")

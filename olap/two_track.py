@@ -53,20 +53,33 @@ modelling assumptions (quasi-static: no transients, no pitch/roll dynamics):
   the envelope gives no grip (a car whose rear saturates first can corner a little harder
   while accelerating; that sliver is left out).
 
-Representation: the grid is (v, s) with s = |ay| / ay_max(v) in [0, 1], so each speed's grid
-spans exactly its feasible lateral range, and the tables hold q = (F / Fz(v))^2 with
-Fz(v) = m g + 1/2 rho cla v^2 the car's normal load. For the point mass q = mu_x^2 (1 - s^2),
-which a tensor cubic B-spline reproduces almost exactly; the squared form has no infinite slope
-at the lateral limit. The two-track envelope has a genuine kink at ay = 0 (the inner wheel,
-which limits an open differential, changes side; a grid in ay^2 would turn it into a sqrt), so
-the CasADi expressions smooth |ay| over AY_SMOOTH = 0.01 m/s^2. The s grid clusters at the
-limit, s = 1 - (1 - t)^2 with t uniform, where the limiting axle and the limiting wheel change
-and the envelope has its kinks: on the bundled cars the 30 x 40 B-splines are within 0.4 % of
-the normal load of the exact solve at random (v, ay) (99 % of the points within 0.25 %).
-``ay_max`` is a 1-D cubic B-spline on an 8 x finer speed grid (it has a kink where the limiting
-axle changes). ``Envelope.casadi_functions()`` gives CasADi Functions of (v, ay) built on these
-B-splines; the numpy evaluation calls the very same Functions, and ``Envelope.qss_tables``
-samples them on a fine grid for the QSS kernel (``table_grip`` is the numba-compatible lookup).
+The solvers drive on this envelope exactly:
+
+* The OCP (``olap.ocp``) puts it in as constraint rows (``envelope_rows``): in the driving
+  state at F = a and the braking state at F = -ab, each axle without longitudinal force holds
+  laterally (r^2 <= 1) and each wheel with force f stays in its ellipse,
+  (f / (mu_x(Fz) Fz))^2 + r^2 <= 1. Lateral utilisation grows on the axle a force unloads, so
+  the two states imply the pure lateral limit and every force in between. When a wheel's
+  capacity grows with its load (``inner_wheel_limits``) the inner wheel limits its axle and
+  the fixed line, which knows |ay| = v^2 |kappa|, writes one row for it; a free line's ay
+  changes sign, so both wheels get their rows there. When an axle always slides before its
+  inner wheel could lift (``slides_before_lift``, the per-axle static rollover threshold) no
+  load rows are needed; otherwise they are added. Chassis and tyre figures are NLP parameters.
+* The QSS reads tables of the exact force solve (``qss_tables``, bilinear lookup
+  ``table_grip``, ~1e-4 of the normal load off), and ``drive_limit`` / ``brake_limit`` /
+  ``apex_speed`` solve it exactly.
+* A weakness of equal force left and right: where the inner wheel of a braked axle runs out of
+  load (a tall, narrow car in slow corners) the axle, and with a fixed balance the car, has no
+  braking left. The QSS copes; the OCP rarely gets through that notch (use ideal brakes there).
+
+``build_envelope`` also tabulates the envelope on a (v, s) grid, s = |ay| / ay_max(v) in
+[0, 1], so each speed's grid spans exactly its feasible lateral range, with smooth CasADi
+B-splines of q = (F / Fz(v))^2 (Fz(v) = m g + 1/2 rho cla v^2) for plots and for users who want a
+differentiable g-g-v surface of their own (``Envelope.casadi_functions``): the two-track
+envelope has a genuine kink at ay = 0 (the inner wheel, which limits an open differential,
+changes side), which these smooth over AY_SMOOTH = 0.01 m/s^2; the s grid clusters at the
+limit, s = 1 - (1 - t)^2 with t uniform, where the limiting axle and wheel change. On the
+bundled cars the 30 x 40 B-splines are within 0.6 % of the normal load of the exact solve.
 """
 from __future__ import annotations
 
@@ -93,8 +106,8 @@ NV, NS = 30, 40  # default envelope grid: speeds x normalised lateral accelerati
 LAT_REFINE = 8  # the 1-D lateral limit spline has LAT_REFINE x finer speed steps
 SCAN, BISECT = 24, 34  # scan steps and bisection halvings of the envelope's force solve
 TOL = 1e-9  # slack on the lateral utilisation (the grid's s = 1 sits exactly on the limit)
-LIFT_MARGIN = 0.05  # share of the static wheel load the envelope must leave every wheel for the
-#                     OCP to drop its load rows
+LIFT_MARGIN = 0.98  # slides_before_lift: an axle's grip at zero inner load below 98 % of need
+AY_BOUND = 1.5  # the free line's |ay| bound, x the largest lateral limit
 INNER_SMOOTH = 1e-4  # |d| ~ sqrt(d^2 + e^2) - e, e = INNER_SMOOTH m g: the OCP's inner wheel
 #                      load is smooth where ay changes sign (~1 N, ay ~ 0.01 m/s^2 for a race car)
 
@@ -523,7 +536,7 @@ class TwoTrackVehicle:
         return d, b
 
     def envelope_rows(self, v, ay, drive, brake, brake_front=None, inner_only=None,
-                      lift_rows=None):
+                      lift_rows=None, ay_abs=None):
         """The envelope as smooth constraint rows, each <= 0 (the OCP's node grip constraints):
         a drive force ``drive`` >= 0 and a braking force ``brake`` >= 0 [N] are both within the
         envelope at (v, ay) exactly when every row is <= 0. In the driving and in the braking
@@ -539,21 +552,23 @@ class TwoTrackVehicle:
         ``self.inner_wheel_limits``): when a wheel's capacity mu_x(Fz) Fz grows with its load
         over the whole envelope, the inner (lighter) wheel of an axle limits it, and one row at
         the load Z/2 - |d| stands for both wheels (|d| smoothed over INNER_SMOOTH: at most
-        that much load too much, ~1 N); otherwise both wheels get a row. ``lift_rows``
-        (default: not ``self.wheels_keep_load``): the inner-wheel load rows, left out when no
-        wheel comes near lifting anywhere in the envelope. Arithmetic only (numpy or
+        that much load too much, ~1 N; ``ay_abs``, an exact |ay| where the caller has one,
+        replaces the smoothing); otherwise both wheels get a row. ``lift_rows``
+        (default: not ``self.slides_before_lift``): the inner-wheel load rows, left out when
+        an axle always slides before its inner wheel could lift. Arithmetic only (numpy or
         CasADi)."""
         mg = self.mass * G
         if inner_only is None:
             inner_only = self.inner_wheel_limits
         if lift_rows is None:
-            lift_rows = not self.wheels_keep_load
+            lift_rows = not self.slides_before_lift
         shares_d, shares_b = self._wheel_shares(drive, brake, brake_front)
         eps = INNER_SMOOTH * mg
+        d_abs = None if ay_abs is None else self.lateral_transfer(ay_abs)
         rows = []
         for fx, shares, unloading in ((drive, shares_d, 0), (-brake, shares_b, 1)):
             for k, ((z, d, tyre, r), f) in enumerate(zip(self._axles(v, ay, fx), shares)):
-                absd = (d * d + eps * eps) ** 0.5 - eps
+                absd = (d * d + eps * eps) ** 0.5 - eps if d_abs is None else d_abs[k]
                 if f is None:
                     rows.append(r * r - 1.0)
                 else:
@@ -575,14 +590,34 @@ class TwoTrackVehicle:
                 for sign, fx in ((1.0, env.fx_drive_max), (-1.0, env.fx_brake_max))]
 
     @cached_property
-    def wheels_keep_load(self) -> bool:
-        """True when every wheel keeps at least LIFT_MARGIN of its static load everywhere in
-        the envelope (at its drive and braking limits): then no load row can bind."""
+    def ay_bound(self) -> float:
+        """A bound on |ay| [m/s^2] far beyond the lateral limit (AY_BOUND x its largest value
+        up to the speed cap): the OCP's free line keeps ay within it."""
+        return float(AY_BOUND * self.lateral_limit(np.linspace(0.0, self.speed_cap, 200)).max())
+
+    @cached_property
+    def slides_before_lift(self) -> bool:
+        """True when no inner wheel can lift while its axle holds laterally, whatever the
+        speed and the longitudinal force: at zero inner load the axle's load is the lateral
+        transfer 2 k |ay| (k = m h lambda / track), all of it on the outer wheel, whose
+        capacity mu_y(2 k |ay|) 2 k |ay| must then fall short of the axle's share of m |ay|
+        for every |ay| up to ``ay_bound``: mu_y 2 h lambda / track < share, the per-axle form
+        of the static rollover threshold (with 2 % margin). Then the OCP's rows need no load
+        rows (module docstring). Numeric vehicles only."""
         if not self._numeric():
-            raise VehicleError("wheels_keep_load needs numeric vehicle parameters")
-        zf, zr = self.axle_loads(0.0, 0.0)
-        static = min(float(zf), float(zr)) / 2
-        return min(float(w.min()) for w in self._envelope_loads()) >= LIFT_MARGIN * static
+            raise VehicleError("slides_before_lift needs numeric vehicle parameters")
+        ch = self.chassis
+        lam = ch.roll_stiffness_front_fraction
+        wf = ch.front_weight_fraction
+        for tyre, share, k in ((self.tyre_front, wf, self.mass * ch.cog_height * lam
+                                / ch.track_front),
+                               (self.tyre_rear, 1 - wf, self.mass * ch.cog_height * (1 - lam)
+                                / ch.track_rear)):
+            load = 2.0 * k * self.ay_bound  # the outer wheel's load at lift, at most
+            mu = max(float(_mu_y(tyre, 0.0)), float(_mu_y(tyre, load)))  # linear in load
+            if not 2.0 * k * mu < LIFT_MARGIN * share * self.mass:
+                return False
+        return True
 
     @cached_property
     def inner_wheel_limits(self) -> bool:

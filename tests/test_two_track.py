@@ -335,19 +335,25 @@ def test_envelope_rows_are_the_exact_envelope(driven, brakes, inner_only):
     assert np.all(more.max(axis=0) > 0)
 
 
-def test_inner_wheel_and_load_checks():
+def test_inner_wheel_and_lift_checks():
     car = TwoTrackVehicle.from_toml(LMP3)
-    assert car.inner_wheel_limits and car.wheels_keep_load
+    assert car.inner_wheel_limits and car.slides_before_lift
     # a tyre whose capacity turns over below the loads it sees: both wheels need their rows
     soft = car.with_params({"tyre_rear.pdx2": -0.7})
     assert not soft.inner_wheel_limits
-    # a tall, narrow car lifts a wheel inside its envelope: the load rows stay
-    tall = with_chassis(car, cog_height=0.9, track_front=1.2, track_rear=1.2)
-    assert not tall.wheels_keep_load
+    # the per-axle rollover threshold: mu_y 2 h lambda / track against the axle's weight
+    # share. Front: 1.8 x 2 x 0.3 x 0.55 / 1.6 = 1.24 < 0.4 x 0.98 ... in units of the share:
+    # the LMP3 slides first up to h ~ 0.35 m; at 0.36 m its inner front wheel can lift, and the
+    # envelope does reach zero load there (slow corners)
+    tall = with_chassis(car, cog_height=0.36)
+    assert not tall.slides_before_lift
+    env = tall.envelope()
+    assert min(float(w.min()) for w in tall._envelope_loads()) < 1e-3 * car.mass
+    assert with_chassis(car, cog_height=0.0).slides_before_lift
     with pytest.raises(VehicleError, match="numeric"):
         import casadi as ca
 
-        car.with_params({"mass": ca.SX.sym("m")}).inner_wheel_limits
+        car.with_params({"mass": ca.SX.sym("m")}).slides_before_lift
 
 
 def test_apex_speed_solves_the_lateral_limit():

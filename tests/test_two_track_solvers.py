@@ -133,21 +133,25 @@ def test_lmp3_two_track_ocp(estoril5, lmp3, line):
 def test_two_track_ocp_reuses_its_nlp_across_chassis(estoril5, lmp3):
     """Chassis and tyre figures are NLP parameters: one build serves a chassis sweep, and the
     re-solve equals a fresh build. A higher CoG costs time. At 0.36 m the LMP3's inner front
-    wheel reaches zero load in slow corners: its NLP carries the load rows, and serves the
-    0.30 m car too (there they never bind); the 0.30 m car's NLP has none and refuses it."""
+    wheel can lift before the axle slides: its NLP carries the load rows, and serves the
+    0.30 m car too (there they never bind); the 0.30 m car's NLP has none and refuses it.
+    (Ideal brakes: with a fixed balance and equal force left and right, a lifting inner wheel
+    leaves its axle, and so the car, no braking at all, a notch in the envelope that IPOPT
+    does not get through; see the module docstring of olap.two_track.)"""
     from olap.ocp import LapOCP
 
-    tall = lmp3.with_params({"chassis.cog_height": 0.36})
-    assert lmp3.wheels_keep_load and not tall.wheels_keep_load
+    low = lmp3.with_params({"brake_front_fraction": "ideal"})
+    tall = low.with_params({"chassis.cog_height": 0.36})
+    assert low.slides_before_lift and not tall.slides_before_lift
     ocp = LapOCP(estoril5, tall)
     high = ocp.solve(tall)
-    low = ocp.solve(lmp3)
-    fresh = olap.solve_ocp(estoril5, lmp3)
-    assert high.success and low.success and fresh.success
-    assert low.time == pytest.approx(fresh.time, rel=1e-6)
-    assert high.time > low.time
+    again = ocp.solve(low)
+    fresh = olap.solve_ocp(estoril5, low)
+    assert high.success and again.success and fresh.success
+    assert again.time == pytest.approx(fresh.time, rel=1e-6)
+    assert high.time > again.time
     with pytest.raises(olap.SolverError, match="structure"):
-        LapOCP(estoril5, lmp3).solve(tall)
+        LapOCP(estoril5, low).solve(tall)
 
 
 def test_two_track_ideal_brakes_and_front_drive_ocp(estoril5, lmp3):
@@ -184,3 +188,27 @@ def test_two_track_sprint_ocp():
     assert lap.time <= q.time * (1 + 1e-4)
     pm = olap.solve_qss(problem.track, problem.vehicle.to_point_mass())
     assert q.time > pm.time
+
+
+def test_two_track_gradients_match_central_differences():
+    """dT/dp by the adjoint of the two-track OCP's KKT system (chassis and tyre figures are
+    NLP parameters) against central differences of re-solves. The step is 1e-6 relative: the
+    lap time has kinks where a segment's limiting axle changes (at 1e-4 the one-sided
+    differences already disagree by ~20 % on tyre_front.pdy1), and within them the two agree
+    to ~1e-7; 1e-4 leaves room for the solves' 1e-11 tolerance over the 2e-6 step."""
+    from olap.ocp import LapOCP
+    from olap.sensitivity import gradients
+
+    problem = Problem.from_toml(ROOT / "problems" / "lmp3_estoril_two_track.toml", ds=5.0)
+    names = ("mass", "chassis.cog_height", "chassis.roll_stiffness_front_fraction",
+             "tyre_rear.pdy1")
+    g = gradients(problem, parameters=names)
+    car = problem.vehicle
+    ocp = LapOCP(problem.track, car)
+    for n in names:
+        p0 = float(car.get(n))
+        h = 1e-6 * abs(p0)
+        tp = ocp.solve(car.with_params({n: p0 + h}), ipopt={"tol": 1e-11}).time
+        tm = ocp.solve(car.with_params({n: p0 - h}), ipopt={"tol": 1e-11}).time
+        assert g.dT[n] == pytest.approx((tp - tm) / (2 * h), rel=1e-4), n
+    assert g.dT["chassis.cog_height"] > 0  # a higher CoG is slower
