@@ -63,10 +63,11 @@ class Gradients:
         return d[name] * self.values[name] / base if base else float("nan")
 
     def table(self) -> str:
-        lines = [f"{'parameter':<26}{'value':>12}{'dT/dp':>13}{'elast. T':>10}"
+        w = max([26] + [len(n) + 2 for n in self.parameters])
+        lines = [f"{'parameter':<{w}}{'value':>12}{'dT/dp':>13}{'elast. T':>10}"
                  f"{'dE/dp (kWh)':>14}{'elast. E':>10}"]
         for n in self.parameters:
-            lines.append(f"{n:<26}{self.values[n]:>12.5g}{self.dT[n]:>13.5g}"
+            lines.append(f"{n:<{w}}{self.values[n]:>12.5g}{self.dT[n]:>13.5g}"
                          f"{self.elasticity(n):>10.4f}{self.dE[n] / KWH:>14.5g}"
                          f"{self.elasticity(n, 'energy'):>10.4f}")
         return "\n".join(lines)
