@@ -1,7 +1,6 @@
 """Energy-constrained planning: budgets, the Pareto front, the heuristic, infeasibility."""
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import olap

@@ -347,7 +347,6 @@ def test_inner_wheel_and_lift_checks():
     # envelope does reach zero load there (slow corners)
     tall = with_chassis(car, cog_height=0.36)
     assert not tall.slides_before_lift
-    env = tall.envelope()
     assert min(float(w.min()) for w in tall._envelope_loads()) < 1e-3 * car.mass
     assert with_chassis(car, cog_height=0.0).slides_before_lift
     with pytest.raises(VehicleError, match="numeric"):
