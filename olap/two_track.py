@@ -70,7 +70,11 @@ The solvers drive on this envelope exactly:
   ``apex_speed`` solve it exactly.
 * A weakness of equal force left and right: where the inner wheel of a braked axle runs out of
   load (a tall, narrow car in slow corners) the axle, and with a fixed balance the car, has no
-  braking left. The QSS copes; the OCP rarely gets through that notch (use ideal brakes there).
+  braking left, a deep notch in the envelope. A car that can lift a wheel gets its wheel rows
+  in the division-free form f^2 <= (mu_x Fz)^2 (1 - r^2), which stays finite at zero load
+  (the LMP3 with its CoG at 0.36 m: 45 IPOPT iterations on Estoril). Near that notch, without
+  lifting, the free-line OCP needs about twice the point mass's iterations (the bundled LMP3's
+  inner front wheel keeps ~13 % of its static load in slow corners).
 
 ``build_envelope`` also tabulates the envelope on a (v, s) grid, s = |ay| / ay_max(v) in
 [0, 1], so each speed's grid spans exactly its feasible lateral range, with smooth CasADi
@@ -542,8 +546,9 @@ class TwoTrackVehicle:
         envelope at (v, ay) exactly when every row is <= 0. In the driving and in the braking
         state, each axle without longitudinal force holds laterally, r^2 - 1 <= 0, and each
         wheel with longitudinal force f stays in its friction ellipse,
-        (f / (mu_x(Fz_w) Fz_w))^2 + r^2 - 1 <= 0 (module docstring); the inner wheel of the
-        axle that unloads (front driving, rear braking) keeps its load. Ideal brakes:
+        (f / (mu_x(Fz_w) Fz_w))^2 + r^2 - 1 <= 0 (module docstring; with load rows as
+        (f^2 - (mu_x Fz_w)^2 (1 - r^2)) / (m g)^2 <= 0, finite at zero load); the inner wheel of
+        the axle that unloads (front driving, rear braking) keeps its load. Ideal brakes:
         ``brake_front`` [N], the front axle's part, with brake_front <= brake.
 
         Lateral utilisation grows on the axle that unloads, so the two states also keep ay
@@ -574,7 +579,11 @@ class TwoTrackVehicle:
                 else:
                     loads = (0.5 * z - absd,) if inner_only else (0.5 * z + d, 0.5 * z - d)
                     for load in loads:
-                        rows.append((f / (_mu_x(tyre, load) * load)) ** 2 + r * r - 1.0)
+                        if lift_rows:  # loads may reach 0: no division by them
+                            cap = _mu_x(tyre, load) * load
+                            rows.append((f * f - cap * cap * (1.0 - r * r)) / (mg * mg))
+                        else:
+                            rows.append((f / (_mu_x(tyre, load) * load)) ** 2 + r * r - 1.0)
                 if lift_rows and k == unloading:
                     rows.append((absd - 0.5 * z) / mg)
         if isinstance(self.brake_front_fraction, str):

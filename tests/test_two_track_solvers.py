@@ -135,12 +135,11 @@ def test_two_track_ocp_reuses_its_nlp_across_chassis(estoril5, lmp3):
     re-solve equals a fresh build. A higher CoG costs time. At 0.36 m the LMP3's inner front
     wheel can lift before the axle slides: its NLP carries the load rows, and serves the
     0.30 m car too (there they never bind); the 0.30 m car's NLP has none and refuses it.
-    (Ideal brakes: with a fixed balance and equal force left and right, a lifting inner wheel
-    leaves its axle, and so the car, no braking at all, a notch in the envelope that IPOPT
-    does not get through; see the module docstring of olap.two_track.)"""
+    With a fixed balance and equal force left and right, a lifting inner wheel leaves the car
+    no braking there: the wheel rows of such a car divide by no load (olap.two_track)."""
     from olap.ocp import LapOCP
 
-    low = lmp3.with_params({"brake_front_fraction": "ideal"})
+    low = lmp3
     tall = low.with_params({"chassis.cog_height": 0.36})
     assert low.slides_before_lift and not tall.slides_before_lift
     ocp = LapOCP(estoril5, tall)
