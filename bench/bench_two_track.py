@@ -8,8 +8,8 @@ OCP (fixed and free line), on the authored Estoril and on real circuits (../shar
 The point mass is ``TwoTrackVehicle.to_point_mass()``: the same mass, aero, powertrain and
 (front) tyre, so the difference is load transfer, the driven wheels and the brake balance.
 QSS times are medians of --repeat runs (the envelope tables built once per car, excluded, and
-timed on their own); OCP times are the solve from the QSS warm start (build excluded, timed
-on its own). The last column is the two-track time over the point-mass time.
+timed on their own); OCP times are the faster of two identical solves from the QSS warm start
+(so that neither car pays the process's first-solve costs; build excluded, timed on its own). The last column is the two-track time over the point-mass time.
 """
 import argparse
 import statistics
@@ -101,7 +101,8 @@ def main():
                     t0 = time.perf_counter()
                     ocp = LapOCP(tr, c, line=line)
                     build = time.perf_counter() - t0
-                    lap = ocp.solve(c, warm_start=q[key])
+                    laps = [ocp.solve(c, warm_start=q[key]) for _ in range(2)]
+                    lap = min(laps, key=lambda x: x.solve_time)  # the same solve twice
                     res[key] = (lap, build)
                 a, b = res["pm"][0], res["tt"][0]
                 print(f"{name:<10}{ds:>4g} {'OCP ' + line:<10}{olap.format_time(a.time):>11}"
