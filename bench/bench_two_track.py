@@ -9,7 +9,8 @@ The point mass is ``TwoTrackVehicle.to_point_mass()``: the same mass, aero, powe
 (front) tyre, so the difference is load transfer, the driven wheels and the brake balance.
 QSS times are medians of --repeat runs (the envelope tables built once per car, excluded, and
 timed on their own); OCP times are the faster of two identical solves from the QSS warm start
-(so that neither car pays the process's first-solve costs; build excluded, timed on its own). The last column is the two-track time over the point-mass time.
+(so that neither car pays the process's first-solve costs; build excluded, timed on its own).
+The last column is the two-track time over the point-mass time.
 """
 import argparse
 import statistics

@@ -30,8 +30,10 @@ and the rows of ``TwoTrackVehicle.envelope_rows`` hold at (v_i, ay_i, a_i) and
 (v_i, ay_i, -ab_i): every loaded wheel inside its own friction ellipse under the load transfer
 its force causes, each axle holding its yaw-balanced share of m ay. The segment rows become
 fd_i <= (a_i + a_i+1)/2 and fb_i <= (ab_i + ab_i+1)/2. The QSS reads the same envelope from
-exactly solved tables, so its lap is feasible here to their interpolation (~1e-4 of the load). The scheme is second-order in ds (trapezoidal grip, resistance and powertrain at the
-segment's mean v^2; trapezoidal n, xi).
+exactly solved tables, so its lap is feasible here to their interpolation (~1e-4 of the load).
+
+The scheme is second-order in ds (trapezoidal grip, resistance and powertrain at the segment's
+mean v^2; trapezoidal n, xi).
 
 The NLP is built once per problem shape: one SX function of a segment and its exact derivatives,
 mapped over all segments (``Function.map``), with the global gradient, Jacobian and Hessian
@@ -131,14 +133,14 @@ def _structure_key(vehicle):
 def _serves(built, key) -> bool:
     """Whether an NLP built for structure ``built`` solves a vehicle of structure ``key``: the
     same, or a two-track NLP with rows the vehicle does not need (both wheels' rows serve a car
-    whose inner wheel limits; load rows serve a car that keeps its loads)."""
+    whose inner wheel limits; load rows serve a car that slides before a wheel lifts)."""
     if built == key:
         return True
     if "two_track" not in built or len(built) != len(key):
         return False
-    *b, b_inner, b_keeps = built
-    *k, k_inner, k_keeps = key
-    return b == k and (k_inner or not b_inner) and (k_keeps or not b_keeps)
+    *b, b_inner, b_slides = built
+    *k, k_inner, k_slides = key
+    return b == k and (k_inner or not b_inner) and (k_slides or not b_slides)
 
 
 @dataclass(eq=False)

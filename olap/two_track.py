@@ -760,7 +760,8 @@ def vehicle_from_toml(path):
 
 
 # ---------------------------------------------------------------------- envelope
-S_POWER = 2.0  # (table_grip assumes 2) the s grid clusters at the lateral limit: s = 1 - (1 - t)^S_POWER, t uniform
+S_POWER = 2.0  # the s grid clusters at the lateral limit: s = 1 - (1 - t)^S_POWER, t uniform
+#                 (table_grip's lookup assumes 2)
 
 
 def s_of_t(t):
