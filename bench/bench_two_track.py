@@ -102,7 +102,7 @@ def main():
                     t0 = time.perf_counter()
                     ocp = LapOCP(tr, c, line=line)
                     build = time.perf_counter() - t0
-                    laps = [ocp.solve(c, warm_start=q[key]) for _ in range(2)]
+                    laps = [ocp.solve(c, warm_start=q[key]) for _ in range(3)]
                     lap = min(laps, key=lambda x: x.solve_time)  # the same solve twice
                     res[key] = (lap, build)
                 a, b = res["pm"][0], res["tt"][0]

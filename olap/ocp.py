@@ -312,8 +312,8 @@ class LapOCP:
         lo = V_FLOOR if nlp.line == "free" else 0.0
         lbx[nlp.layout["v"]] = lo / V_SCALE
         if nlp.line == "fixed" and "ab" in nlp.layout:  # two-track: no node faster than its
-            # pure-lateral limit (implied by the grip rows; as a bound it also keeps the loads
-            # physical, see _segment_function)
+            # pure-lateral limit (on the fixed line the bound is that row of the envelope,
+            # envelope_rows(lateral_row=False); it also keeps the loads physical)
             ubx[nlp.layout["v"]] = vehicle.apex_speed(track.kappa[:M]) / V_SCALE
         else:
             ubx[nlp.layout["v"]] = vehicle.speed_cap / V_SCALE
@@ -562,7 +562,7 @@ def _segment_function(powertrain, line, names, reg, planning=None, two_track=Non
         # limit, the free line's |ay| within the car's ay_bound)
         lift = not two_track.slides_before_lift
         env = car.envelope_rows(v1, ay1, a1, ab1, abf1, fixed and two_track.inner_wheel_limits,
-                                lift, ay_abs)
+                                lift, ay_abs, lateral_row=not fixed)
         rows += env + [(fd - 0.5 * (a0 + a1)) / mg, (fb - 0.5 * (ab0 + ab1)) / mg]
         bounds += [(-ca.inf, 0.0)] * (len(env) + 2)
     for gd in car.drive_constraints(vbar, fd):

@@ -26,10 +26,12 @@ modelling assumptions (quasi-static: no transients, no pitch/roll dynamics):
   m ay h, split between the axles by the roll-stiffness fraction (roll centres at ground level:
   all of it elastic), Delta Fz_axle = m ay h lambda_axle / track_axle. A wheel that would lift
   (load < 0) ends the envelope (a race car with a sane CoG never gets there).
-* Yaw balance (steady state, no yaw acceleration): Fy_front a = Fy_rear b with
-  Fy_front + Fy_rear = m ay, so Fy_front = m ay b / L = m ay front_weight_fraction. Steer angles
-  are small (tyre forces act along the car's axes). Longitudinal forces are equal left and
-  right on an axle (below), so they add no yaw moment.
+* Yaw balance (steady state, no yaw acceleration): the axles' lateral forces, with
+  Fy_front + Fy_rear = m ay, balance every yaw moment: Fy_front a - Fy_rear b = Delta, the
+  moment of the longitudinal forces' left/right split. Driving it is zero (equal force left and
+  right, below), so Fy_front = m ay b / L = m ay front_weight_fraction; braking, the heavier
+  outer wheel brakes harder and the front axle takes the extra lateral force. Steer angles are
+  small (tyre forces act along the car's axes).
 * Across an axle the lateral force is shared in proportion to each wheel's lateral capacity
   mu_y(Fz_w) Fz_w: both wheels of an axle run at the same lateral utilisation r_axle
   = Fy_axle / (sum of the axle's capacities) (both tyres work at about the same slip angle).
@@ -40,9 +42,14 @@ modelling assumptions (quasi-static: no transients, no pitch/roll dynamics):
 * Drive: equal force on every driven wheel (open differentials, equal torque split; a
   centre differential splits 50/50 on "all"), so the weakest driven wheel limits:
   F_drive = n_driven min over the driven wheels of X_w.
-* Braking: equal force left and right on an axle (one brake pressure per axle); the axle gives
-  2 min(X_left, X_right). Fixed balance f: B = min(front / f, rear / (1 - f)); "ideal": every
-  axle at its own limit, B = front + rear.
+* Braking: each wheel brakes to its own limit. One pressure per axle brakes both wheels
+  equally until the lighter one reaches its limit; from there it holds its friction force and
+  the heavier one takes the rest, so at the envelope both are at their limits, each wheel's
+  force in proportion to its capacity X0_w = mu_x(Fz_w) Fz_w and its lateral force in
+  proportion to mu_y(Fz_w) Fz_w: the axle's wheels share one usage,
+  (B_axle / sum X0)^2 + (Fy_axle / sum Y0)^2 <= 1 (``_brake_axles``). Fixed balance f: axle
+  forces f B and (1 - f) B; "ideal": every axle at its own limit, B = front + rear (a fixed
+  point of the yaw moment, which couples them; the OCP chooses the split per node).
 * Consistency: F enters the loads it is limited by, so the envelope force is the fixed point
   F = capacity(F): the largest F reached from 0 along which every axle holds laterally and the
   capacity covers F; a vectorised scan and bisection on F over the whole grid.
@@ -56,10 +63,11 @@ modelling assumptions (quasi-static: no transients, no pitch/roll dynamics):
 The solvers drive on this envelope exactly:
 
 * The OCP (``olap.ocp``) puts it in as constraint rows (``envelope_rows``): in the driving
-  state at F = a and the braking state at F = -ab, each axle without longitudinal force holds
-  laterally (r^2 <= 1) and each wheel with force f stays in its ellipse,
-  (f / (mu_x(Fz) Fz))^2 + r^2 <= 1. Lateral utilisation grows on the axle a force unloads, so
-  the two states imply the pure lateral limit and every force in between. When a wheel's
+  state at F = a and the braking state at F = -ab: driving, each axle without drive holds
+  laterally (r^2 <= 1) and each driven wheel with force f stays in its ellipse,
+  (f / (mu_x(Fz) Fz))^2 + r^2 <= 1; braking, each axle's shared usage <= 1; and the rear axle
+  holds at no force (on the fixed line a speed bound at each node's lateral limit instead).
+  Then every force in between is feasible too. When a wheel's
   capacity grows with its load (``inner_wheel_limits``) the inner wheel limits its axle and
   the fixed line, which knows |ay| = v^2 |kappa|, writes one row for it; a free line's ay
   changes sign, so both wheels get their rows there. When an axle always slides before its
@@ -68,13 +76,12 @@ The solvers drive on this envelope exactly:
 * The QSS reads tables of the exact force solve (``qss_tables``, bilinear lookup
   ``table_grip``, ~1e-4 of the normal load off), and ``drive_limit`` / ``brake_limit`` /
   ``apex_speed`` solve it exactly.
-* A weakness of equal force left and right: where the inner wheel of a braked axle runs out of
-  load (a tall, narrow car in slow corners) the axle, and with a fixed balance the car, has no
-  braking left, a deep notch in the envelope. A car that can lift a wheel gets its wheel rows
-  in the division-free form f^2 <= (mu_x Fz)^2 (1 - r^2), which stays finite at zero load
-  (the LMP3 with its CoG at 0.36 m: 45 IPOPT iterations on Estoril). Near that notch, without
-  lifting, the free-line OCP needs about twice the point mass's iterations (the bundled LMP3's
-  inner front wheel keeps ~13 % of its static load in slow corners).
+* Braking rows are per axle and even in ay (no inner-wheel kink). An earlier model with
+  equal braking force left and right limited each axle by its lighter wheel: where the inner
+  wheel ran out of load in slow corners the envelope had a notch that cost the free-line OCP
+  twice the point mass's iterations (88 against 37 on Estoril; now 39). A car that can lift a
+  wheel gets its driven-wheel rows in the division-free form f^2 <= (mu_x Fz)^2 (1 - r^2),
+  which stays finite at zero load.
 
 ``build_envelope`` also tabulates the envelope on a (v, s) grid, s = |ay| / ay_max(v) in
 [0, 1], so each speed's grid spans exactly its feasible lateral range, with smooth CasADi
@@ -408,23 +415,84 @@ class TwoTrackVehicle:
             return 2.0 * np.minimum(xcap[0], xcap[1])
         return 4.0 * xcap.min(axis=0)
 
-    def _brake_capacity(self, xcap):
-        front = 2.0 * np.minimum(xcap[0], xcap[1])
-        rear = 2.0 * np.minimum(xcap[2], xcap[3])
-        f = self.brake_front_fraction
-        if isinstance(f, str):  # ideal
-            return front + rear
-        if f == 0:
-            return rear
-        if f == 1:
-            return front
-        return np.minimum(front / f, rear / (1.0 - f))
-
     def _feasible(self, v, ay, fx):
         """True where the total tyre force fx (drive > 0, brake < 0) is within the envelope."""
-        _, _, _, xcap, ok = self._state(v, ay, fx)
-        cap = np.where(fx >= 0, self._drive_capacity(xcap), self._brake_capacity(xcap))
-        return ok & (cap >= np.abs(fx))
+        v, ay, fx = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (v, ay, fx)))
+        _, _, _, xcap, ok = self._state(v, ay, np.maximum(fx, 0.0))
+        drive = ok & (self._drive_capacity(xcap) >= fx)
+        return np.where(fx >= 0, drive, self._brake_ok(v, ay, np.maximum(-fx, 0.0)))
+
+    # ------------------------------------------------------------------ braking
+    def _brake_axles(self, v, ay, b_front, b_rear):
+        """Braking with axle forces b_front, b_rear >= 0 [N]. Per axle (front, rear) a dict:
+        load z, lateral transfer d (signed), the wheels' pure capacities X0p, X0m (mu_x Fz Fz
+        at loads z/2 +- d), Y0p, Y0m (mu_y Fz Fz), their sums SX, SY, the braking force B and
+        the lateral force Fy. Each braked wheel takes the axle's force in proportion to its
+        capacity (both wheels reach their limits together), so the heavier wheel brakes harder;
+        the yaw moment of that, Delta = sum (track/2) B (X0p - X0m) / SX, is taken up by the
+        axles' lateral forces: a Fy_f - b Fy_r = Delta, Fy_f + Fy_r = m ay. Arithmetic only
+        (numpy or CasADi)."""
+        ch = self.chassis
+        zf, zr = self.axle_loads(v, -(b_front + b_rear))
+        df, dr = self.lateral_transfer(ay)
+        axles = []
+        delta = 0.0
+        for tyre, z, d, B, track in ((self.tyre_front, zf, df, b_front, ch.track_front),
+                                     (self.tyre_rear, zr, dr, b_rear, ch.track_rear)):
+            lp, lm = 0.5 * z + d, 0.5 * z - d
+            x0p, x0m = _mu_x(tyre, lp) * lp, _mu_x(tyre, lm) * lm
+            y0p, y0m = _cap_y(tyre, lp), _cap_y(tyre, lm)
+            ax = {"z": z, "d": d, "X0p": x0p, "X0m": x0m, "SX": x0p + x0m, "Y0p": y0p,
+                  "Y0m": y0m, "SY": y0p + y0m, "B": B}
+            delta = delta + 0.5 * track * B * (x0p - x0m) / ax["SX"]
+            axles.append(ax)
+        L = ch.wheelbase
+        axles[0]["Fy"] = (self.mass * ay * ch.b + delta) / L
+        axles[1]["Fy"] = (self.mass * ay * ch.a - delta) / L
+        return axles
+
+    def _brake_split_ideal(self, v, ay, brake, iterations=8):
+        """Ideal brakes at total braking force ``brake``: the axle forces with both axles at
+        their limit at these loads (a fixed point of the yaw moment, which couples them), and
+        the capacity front + rear. numpy."""
+        bf = 0.5 * brake
+        br = brake - bf
+        for _ in range(iterations):
+            axles = self._brake_axles(v, ay, bf, br)
+            caps = []
+            for ax in axles:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    r = np.where(ax["SY"] > 0, ax["Fy"] / ax["SY"], np.inf)
+                caps.append(np.maximum(ax["SX"], 0.0) * np.sqrt(np.maximum(1.0 - r * r, 0.0)))
+            bf, br = caps
+        return bf, br
+
+    def _brake_forces(self, v, ay, brake):
+        """Axle braking forces (front, rear) [N] for a total ``brake``: the fixed balance, or
+        for ideal brakes in proportion to the axles' capacities."""
+        f = self.brake_front_fraction
+        if isinstance(f, str):
+            cf, cr = self._brake_split_ideal(v, ay, brake)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                share = np.where(cf + cr > 0, cf / (cf + cr), 0.5)
+            return share * brake, (1.0 - share) * brake
+        return f * brake, (1.0 - f) * brake
+
+    def _brake_ok(self, v, ay, brake):
+        """True where a total braking force ``brake`` >= 0 is within the envelope: wheels keep
+        their loads and every axle's wheels stay inside their ellipses (the same usage on
+        both: B <= SX sqrt(1 - (Fy / SY)^2))."""
+        bf, br = self._brake_forces(v, ay, brake)
+        axles = self._brake_axles(v, ay, bf, br)
+        ok = np.ones(np.shape(brake), dtype=bool)
+        for ax in axles:
+            ok &= np.minimum(0.5 * ax["z"] + ax["d"], 0.5 * ax["z"] - ax["d"]) >= \
+                -1e-9 * self.mass * G
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = np.where(ax["SY"] > 0, np.abs(ax["Fy"]) / ax["SY"], np.inf)
+            cap = np.maximum(ax["SX"], 0.0) * np.sqrt(np.maximum(1.0 - r * r, 0.0))
+            ok &= (r <= 1.0 + TOL) & (cap >= ax["B"])
+        return ok
 
     def wheel_forces(self, v, ay, fx):
         """The quasi-static wheel forces at (v, ay) with total longitudinal tyre force fx [N]
@@ -450,19 +518,25 @@ class TwoTrackVehicle:
         brake = np.maximum(-fx, 0.0)
         mask = {"rear": (0, 0, 1, 1), "front": (1, 1, 0, 0), "all": (1, 1, 1, 1)}[self.driven]
         share_d = np.array(mask, float)[(slice(None),) + (None,) * v.ndim] / self.n_driven
-        f = self.brake_front_fraction
-        if isinstance(f, str):
-            front = 2.0 * np.minimum(xcap[0], xcap[1])
-            rear = 2.0 * np.minimum(xcap[2], xcap[3])
+        fxw = drive * share_d
+        mux = np.stack([_mu_x(tf, fzp[0]), _mu_x(tf, fzp[1]), _mu_x(tr, fzp[2]),
+                        _mu_x(tr, fzp[3])])
+        if np.any(fx < 0):  # braking: each wheel in proportion to its capacity (_brake_axles)
+            bf, br = self._brake_forces(v, ay, brake)
+            axles = self._brake_axles(v, ay, bf, br)
             with np.errstate(divide="ignore", invalid="ignore"):
-                f = np.where(front + rear > 0, front / (front + rear), 0.5)
-        f = np.broadcast_to(np.asarray(f, float), v.shape)
-        share_b = np.stack([0.5 * f, 0.5 * f, 0.5 * (1 - f), 0.5 * (1 - f)])
-        fxw = drive * share_d - brake * share_b
+                fxb = np.stack([ax["B"] * ax[k] / ax["SX"] for ax in axles
+                                for k in ("X0p", "X0m")])
+                fyb = np.stack([ax["Fy"] * ax[k] / ax["SY"] for ax in axles
+                                for k in ("Y0p", "Y0m")])
+            braking = fx < 0
+            fxw = np.where(braking, -np.nan_to_num(fxb), fxw)
+            fy = np.where(braking, np.nan_to_num(fyb), fy)
+            rf = np.where(braking, np.abs(axles[0]["Fy"]) / axles[0]["SY"], rf)
+            rr = np.where(braking, np.abs(axles[1]["Fy"]) / axles[1]["SY"], rr)
+            ok = np.where(braking, self._brake_ok(v, ay, brake), ok)
         with np.errstate(divide="ignore", invalid="ignore"):
-            usage = ((fxw / (np.stack([_mu_x(tf, fzp[0]), _mu_x(tf, fzp[1]),
-                                       _mu_x(tr, fzp[2]), _mu_x(tr, fzp[3])]) * fzp)) ** 2
-                     + (fy / capy) ** 2)
+            usage = (fxw / (mux * fzp)) ** 2 + (fy / capy) ** 2
         x = np.array([ch.a, ch.a, -ch.b, -ch.b])
         y = np.array([-0.5 * ch.track_front, 0.5 * ch.track_front,
                       -0.5 * ch.track_rear, 0.5 * ch.track_rear])
@@ -517,46 +591,38 @@ class TwoTrackVehicle:
             out.append((z, d, tyre, share * self.mass * ay / capy))
         return out
 
-    def _wheel_shares(self, drive, brake, brake_front=None):
-        """Longitudinal force per wheel (front, rear) [N] in the drive and the braking state;
-        None where an axle carries none. brake_front: the front axle's braking force for
-        ideal brakes (a decision of the OCP), else the fixed balance applies."""
-        half = 0.5
+    def _drive_shares(self, drive):
+        """Drive force per wheel (front, rear) [N]; None where an axle is not driven (open
+        differentials: equal force on the driven wheels)."""
         if self.driven == "rear":
-            d = (None, half * drive)
-        elif self.driven == "front":
-            d = (half * drive, None)
-        else:
-            d = (0.25 * drive, 0.25 * drive)
-        f = self.brake_front_fraction
-        if isinstance(f, str):  # ideal: the split is free
-            b = (half * brake_front, half * (brake - brake_front))
-        elif is_number(f) and f == 0:
-            b = (None, half * brake)
-        elif is_number(f) and f == 1:
-            b = (half * brake, None)
-        else:
-            b = (half * f * brake, half * (1.0 - f) * brake)
-        return d, b
+            return (None, 0.5 * drive)
+        if self.driven == "front":
+            return (0.5 * drive, None)
+        return (0.25 * drive, 0.25 * drive)
 
     def envelope_rows(self, v, ay, drive, brake, brake_front=None, inner_only=None,
-                      lift_rows=None, ay_abs=None):
+                      lift_rows=None, ay_abs=None, lateral_row=True):
         """The envelope as smooth constraint rows, each <= 0 (the OCP's node grip constraints):
         a drive force ``drive`` >= 0 and a braking force ``brake`` >= 0 [N] are both within the
-        envelope at (v, ay) exactly when every row is <= 0. In the driving and in the braking
-        state, each axle without longitudinal force holds laterally, r^2 - 1 <= 0, and each
-        wheel with longitudinal force f stays in its friction ellipse,
-        (f / (mu_x(Fz_w) Fz_w))^2 + r^2 - 1 <= 0 (module docstring; with load rows as
-        (f^2 - (mu_x Fz_w)^2 (1 - r^2)) / (m g)^2 <= 0, finite at zero load); the inner wheel of
-        the axle that unloads (front driving, rear braking) keeps its load. Ideal brakes:
-        ``brake_front`` [N], the front axle's part, with brake_front <= brake.
+        envelope at (v, ay) exactly when every row is <= 0.
 
-        Lateral utilisation grows on the axle that unloads, so the two states also keep ay
-        within the pure lateral limit and every force in between is feasible (the rows describe
-        the same set as the envelope's solve from 0). ``inner_only`` (default
+        Driving: each axle without drive holds laterally, r^2 - 1 <= 0, and each driven wheel
+        (equal force f on each, open differentials) stays in its friction ellipse,
+        (f / (mu_x(Fz_w) Fz_w))^2 + r^2 - 1 <= 0 (with load rows as
+        (f^2 - (mu_x Fz_w)^2 (1 - r^2)) / (m g)^2 <= 0, finite at zero load). Braking: each
+        axle's wheels at one usage, (B / SX)^2 + (Fy / SY)^2 - 1 <= 0, with the lateral forces
+        of the yaw balance that includes the moment of unequal braking (``_brake_axles``).
+        The inner wheel of the axle that unloads (front driving, rear braking) keeps its load.
+        Ideal brakes: ``brake_front`` [N], the front axle's part, with brake_front <= brake.
+
+        A first row keeps the rear axle within its pure lateral limit (at no longitudinal
+        force); the driving state implies the front's (driving unloads it). Every force in
+        between is then feasible: the rows describe the same set as the envelope's solve
+        from 0. ``lateral_row=False`` leaves that row to the caller (the fixed-line OCP bounds
+        each node's speed at its pure-lateral limit instead). ``inner_only`` (default
         ``self.inner_wheel_limits``): when a wheel's capacity mu_x(Fz) Fz grows with its load
-        over the whole envelope, the inner (lighter) wheel of an axle limits it, and one row at
-        the load Z/2 - |d| stands for both wheels (|d| smoothed over INNER_SMOOTH: at most
+        over the whole envelope, the inner (lighter) driven wheel limits its axle, and one row
+        at the load Z/2 - |d| stands for both wheels (|d| smoothed over INNER_SMOOTH: at most
         that much load too much, ~1 N; ``ay_abs``, an exact |ay| where the caller has one,
         replaces the smoothing); otherwise both wheels get a row. ``lift_rows``
         (default: not ``self.slides_before_lift``): the inner-wheel load rows, left out when
@@ -567,28 +633,51 @@ class TwoTrackVehicle:
             inner_only = self.inner_wheel_limits
         if lift_rows is None:
             lift_rows = not self.slides_before_lift
-        shares_d, shares_b = self._wheel_shares(drive, brake, brake_front)
+        shares_d = self._drive_shares(drive)
         eps = INNER_SMOOTH * mg
         d_abs = None if ay_abs is None else self.lateral_transfer(ay_abs)
+
+        def absd_of(k, d):
+            return (d * d + eps * eps) ** 0.5 - eps if d_abs is None else d_abs[k]
+
+        # the pure lateral limit at the rear: driving loads the rear, and braking moves lateral
+        # force to the front (the moment of unequal braking), so neither state implies it
         rows = []
-        for fx, shares, unloading in ((drive, shares_d, 0), (-brake, shares_b, 1)):
-            for k, ((z, d, tyre, r), f) in enumerate(zip(self._axles(v, ay, fx), shares)):
-                absd = (d * d + eps * eps) ** 0.5 - eps if d_abs is None else d_abs[k]
-                if f is None:
-                    rows.append(r * r - 1.0)
-                else:
-                    loads = (0.5 * z - absd,) if inner_only else (0.5 * z + d, 0.5 * z - d)
-                    for load in loads:
-                        if lift_rows:  # loads may reach 0: no division by them
-                            cap = _mu_x(tyre, load) * load
-                            rows.append((f * f - cap * cap * (1.0 - r * r)) / (mg * mg))
-                        else:
-                            rows.append((f / (_mu_x(tyre, load) * load)) ** 2 + r * r - 1.0)
-                if lift_rows and k == unloading:
-                    rows.append((absd - 0.5 * z) / mg)
+        if lateral_row:
+            r_rear0 = self._axles(v, ay, 0.0)[1][3]
+            rows.append(r_rear0 * r_rear0 - 1.0)
+        # driving
+        for k, ((z, d, tyre, r), f) in enumerate(zip(self._axles(v, ay, drive), shares_d)):
+            absd = absd_of(k, d)
+            if f is None:
+                rows.append(r * r - 1.0)
+            else:
+                loads = (0.5 * z - absd,) if inner_only else (0.5 * z + d, 0.5 * z - d)
+                for load in loads:
+                    if lift_rows:  # loads may reach 0: no division by them
+                        cap = _mu_x(tyre, load) * load
+                        rows.append((f * f - cap * cap * (1.0 - r * r)) / (mg * mg))
+                    else:
+                        rows.append((f / (_mu_x(tyre, load) * load)) ** 2 + r * r - 1.0)
+            if lift_rows and k == 0:
+                rows.append((absd - 0.5 * z) / mg)
+        # braking
+        bf, br = self._brake_forces_symbolic(brake, brake_front)
+        for k, ax in enumerate(self._brake_axles(v, ay, bf, br)):
+            rows.append((ax["B"] / ax["SX"]) ** 2 + (ax["Fy"] / ax["SY"]) ** 2 - 1.0)
+            if lift_rows and k == 1:
+                rows.append((absd_of(k, ax["d"]) - 0.5 * ax["z"]) / mg)
         if isinstance(self.brake_front_fraction, str):
             rows.append((brake_front - brake) / mg)
         return rows
+
+    def _brake_forces_symbolic(self, brake, brake_front=None):
+        """Axle braking forces (front, rear) for the rows: the fixed balance, or the given
+        front part (ideal brakes)."""
+        f = self.brake_front_fraction
+        if isinstance(f, str):
+            return brake_front, brake - brake_front
+        return f * brake, (1.0 - f) * brake
 
     def _envelope_loads(self):
         """Wheel loads (4, nv, ns) [N] at the envelope's grid points, driving and braking at

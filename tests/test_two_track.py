@@ -195,11 +195,19 @@ def test_yaw_balance_and_saturation_at_every_envelope_point(path, variant):
     for fx in (env.fx_drive_max, -env.fx_brake_max):
         w = car.wheel_forces(V, AY, fx)
         assert np.all(w["feasible"])
-        # lateral balance, the yaw balance Fy_f a = Fy_r b, and no yaw from the Fx split
+        # lateral balance, and the yaw balance: driving, equal forces left and right and
+        # Fy_f a = Fy_r b; braking, the heavier wheel brakes harder and the axles' lateral
+        # forces take up that moment (a Fy_f - b Fy_r = moment of the Fx split)
         np.testing.assert_allclose(w["fy"].sum(axis=0), car.mass * AY, rtol=1e-12, atol=1e-9)
         fyf, fyr = w["fy"][:2].sum(axis=0), w["fy"][2:].sum(axis=0)
-        np.testing.assert_allclose(fyf * car.chassis.a, fyr * car.chassis.b, rtol=1e-12,
-                                   atol=1e-9)
+        m_fx = (w["y"][:, None, None] * w["fx"]).sum(axis=0)
+        np.testing.assert_allclose(fyf * car.chassis.a - fyr * car.chassis.b, m_fx,
+                                   rtol=1e-9, atol=1e-9 * car.mass * G * wb)
+        if np.all(fx >= 0):
+            np.testing.assert_allclose(m_fx, 0.0, atol=1e-9 * car.mass * G * wb)
+        else:  # the outer (right, heavier) wheels brake harder: a yaw moment -m_fx out of
+            # the turn, which the front axle's extra lateral force balances
+            assert np.all(m_fx[(AY > 0) & (fx < -1.0)] > 0)
         np.testing.assert_allclose(w["yaw_moment"], 0.0, atol=1e-9 * car.mass * G * wb)
         np.testing.assert_allclose(w["fx"].sum(axis=0), fx, rtol=1e-12, atol=1e-9)
         # every wheel inside its own ellipse, and at the envelope some wheel on it

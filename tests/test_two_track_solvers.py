@@ -189,12 +189,14 @@ def test_two_track_sprint_ocp():
     assert q.time > pm.time
 
 
-def test_two_track_gradients_match_central_differences():
+def test_two_track_gradients_match_finite_differences():
     """dT/dp by the adjoint of the two-track OCP's KKT system (chassis and tyre figures are
-    NLP parameters) against central differences of re-solves. The step is 1e-6 relative: the
-    lap time has kinks where a segment's limiting axle changes (at 1e-4 the one-sided
-    differences already disagree by ~20 % on tyre_front.pdy1), and within them the two agree
-    to ~1e-7; 1e-4 leaves room for the solves' 1e-11 tolerance over the 2e-6 step."""
+    NLP parameters) against differences of re-solves at a 1e-6 relative step. The lap time
+    has kinks where a node's limiting row changes (tyre_rear.pdy1 has one within 1e-6 of the
+    bundled value: its one-sided differences there are -13.785 and -13.800, and at 1e-7 the
+    central difference meets the adjoint's -13.8001 to 2e-8), so the adjoint must lie between
+    the forward and the backward difference, to 1e-4 (the solves' 1e-11 tolerance over the
+    step)."""
     from olap.ocp import LapOCP
     from olap.sensitivity import gradients
 
@@ -204,10 +206,13 @@ def test_two_track_gradients_match_central_differences():
     g = gradients(problem, parameters=names)
     car = problem.vehicle
     ocp = LapOCP(problem.track, car)
+    t0 = ocp.solve(car, ipopt={"tol": 1e-11}).time
     for n in names:
         p0 = float(car.get(n))
         h = 1e-6 * abs(p0)
         tp = ocp.solve(car.with_params({n: p0 + h}), ipopt={"tol": 1e-11}).time
         tm = ocp.solve(car.with_params({n: p0 - h}), ipopt={"tol": 1e-11}).time
-        assert g.dT[n] == pytest.approx((tp - tm) / (2 * h), rel=1e-4), n
+        fwd, bwd = (tp - t0) / h, (t0 - tm) / h
+        tol = 1e-4 * abs(g.dT[n])
+        assert min(fwd, bwd) - tol <= g.dT[n] <= max(fwd, bwd) + tol, (n, g.dT[n], fwd, bwd)
     assert g.dT["chassis.cog_height"] > 0  # a higher CoG is slower
