@@ -2,6 +2,7 @@
 OCP (fixed and free line), on the authored Estoril and on real circuits (../shared/tracks).
 
     python bench/bench_two_track.py [--tracks estoril Spa Norisring] [--ds 2] [--repeat 20]
+                                    [--ocp-repeat 5]
                                     [--vehicle problems/vehicles/lmp3_two_track.toml]
                                     [--set chassis.roll_stiffness_front_fraction=0.45 ...]
 
@@ -60,6 +61,7 @@ def main():
     ap.add_argument("--ds", nargs="+", type=float, default=[2.0])
     ap.add_argument("--repeat", type=int, default=20)
     ap.add_argument("--lines", nargs="+", default=["fixed", "free"])
+    ap.add_argument("--ocp-repeat", type=int, default=5)
     ap.add_argument("--vehicle", default=str(ROOT / "problems" / "vehicles" /
                                              "lmp3_two_track.toml"))
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
@@ -102,8 +104,9 @@ def main():
                     t0 = time.perf_counter()
                     ocp = LapOCP(tr, c, line=line)
                     build = time.perf_counter() - t0
-                    laps = [ocp.solve(c, warm_start=q[key]) for _ in range(3)]
-                    lap = min(laps, key=lambda x: x.solve_time)  # the same solve twice
+                    laps = [ocp.solve(c, warm_start=q[key]) for _ in range(args.ocp_repeat)]
+                    # the same solve repeated: the median time (the first pays one-off costs)
+                    lap = sorted(laps, key=lambda x: x.solve_time)[len(laps) // 2]
                     res[key] = (lap, build)
                 a, b = res["pm"][0], res["tt"][0]
                 print(f"{name:<10}{ds:>4g} {'OCP ' + line:<10}{olap.format_time(a.time):>11}"
