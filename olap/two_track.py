@@ -759,24 +759,9 @@ class TwoTrackVehicle:
 
     def apex_speed(self, kappa):
         """Pure-lateral speed limit at curvature kappa: the largest v <= the speed cap with
-        v^2 |kappa| <= ay_max(v) from standstill up (the closed-form lateral limit; a scan,
-        then bisection)."""
-        kappa = np.abs(np.asarray(kappa, dtype=float))
-        shape, k = kappa.shape, kappa.ravel()
+        v^2 |kappa| <= ay_max(v) from standstill up (the closed-form lateral limit)."""
         cap = float(self.speed_cap)
-        vg = np.linspace(0.0, cap, 257)
-        over = vg[None, :] ** 2 * k[:, None] > self.lateral_limit(vg)[None, :]
-        idx = np.nonzero(over.any(axis=1))[0]
-        j = over[idx].argmax(axis=1)
-        lo, hi, kk = vg[np.maximum(j - 1, 0)], vg[j], k[idx]
-        for _ in range(48):
-            mid = 0.5 * (lo + hi)
-            ok = mid * mid * kk <= self.lateral_limit(mid)
-            lo = np.where(ok, mid, lo)
-            hi = np.where(ok, hi, mid)
-        out = np.full(k.shape, cap)
-        out[idx] = lo
-        return out.reshape(shape)
+        return _first_crossing(kappa, self.lateral_limit, np.linspace(0.0, cap, 257))
 
     def ay_max(self, v):
         """Lateral acceleration limit at speed v [m/s^2] (closed form, ``lateral_limit``)."""
@@ -992,27 +977,29 @@ class Envelope:
 
     def apex_speed(self, kappa, cap):
         """Largest speed v <= cap with v^2 |kappa| <= ay_limit(v) from standstill up (the first
-        crossing), vectorised: a scan of the lateral grid, then bisection."""
-        kappa = np.abs(np.asarray(kappa, dtype=float))
-        shape = kappa.shape
-        k = kappa.ravel()
+        crossing, on the B-splines' lateral limit)."""
         cap = float(min(cap, self.v_max))
-        vg = self.v_lat[self.v_lat < cap]
-        vg = np.append(vg, cap)
-        ayg = self.ay_limit(vg)
-        over = vg[None, :] ** 2 * k[:, None] > ayg[None, :]
-        has = over.any(axis=1)
-        idx = np.nonzero(has)[0]
-        j = over[idx].argmax(axis=1)
-        lo, hi, kk = vg[np.maximum(j - 1, 0)], vg[j], k[idx]
-        for _ in range(48):
-            mid = 0.5 * (lo + hi)
-            ok = mid * mid * kk <= self.ay_limit(mid)
-            lo = np.where(ok, mid, lo)
-            hi = np.where(ok, hi, mid)
-        out = np.full(k.shape, cap)
-        out[idx] = lo
-        return out.reshape(shape)
+        return _first_crossing(kappa, self.ay_limit, np.append(self.v_lat[self.v_lat < cap], cap))
+
+
+def _first_crossing(kappa, ay_limit, grid):
+    """Largest v <= grid[-1] with v^2 |kappa| <= ay_limit(v) from standstill up, vectorised over
+    kappa: a scan of ``grid`` for the first speed beyond the limit, then bisection (48
+    halvings) between it and the grid speed before."""
+    kappa = np.abs(np.asarray(kappa, dtype=float))
+    k = kappa.ravel()
+    over = grid[None, :] ** 2 * k[:, None] > ay_limit(grid)[None, :]
+    idx = np.nonzero(over.any(axis=1))[0]
+    j = over[idx].argmax(axis=1)
+    lo, hi, kk = grid[np.maximum(j - 1, 0)], grid[j], k[idx]
+    for _ in range(48):
+        mid = 0.5 * (lo + hi)
+        ok = mid * mid * kk <= ay_limit(mid)
+        lo = np.where(ok, mid, lo)
+        hi = np.where(ok, hi, mid)
+    out = np.full(k.shape, float(grid[-1]))
+    out[idx] = lo
+    return out.reshape(kappa.shape)
 
 
 def qss_tables(car: "TwoTrackVehicle", v_max: float, dv: float = 0.4, nt: int = 161) -> dict:
