@@ -14,7 +14,6 @@ timed on their own); OCP times are the faster of two identical solves from the Q
 The last column is the two-track time over the point-mass time.
 """
 import argparse
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -23,19 +22,11 @@ import olap
 from olap.ocp import LapOCP
 from olap.two_track import TwoTrackVehicle, build_envelope, qss_tables
 
+from bench_qss import median_time  # run as a script: bench/ is on sys.path
+
 ROOT = Path(__file__).resolve().parents[1]
 TRACKS = ROOT.parent / "shared" / "tracks"
 PAPER = {"estoril": ("1:31.507 point mass, 1:39.6 RaceLap 4-wheel, 1:38.295 real lap")}
-
-
-def median_time(fn, repeat):
-    fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def load_track(name, ds):
