@@ -9,8 +9,9 @@ OCP (fixed and free line), on the authored Estoril and on real circuits (../shar
 The point mass is ``TwoTrackVehicle.to_point_mass()``: the same mass, aero, powertrain and
 (front) tyre, so the difference is load transfer, the driven wheels and the brake balance.
 QSS times are medians of --repeat runs (the envelope tables built once per car, excluded, and
-timed on their own); OCP times are the faster of two identical solves from the QSS warm start
-(so that neither car pays the process's first-solve costs; build excluded, timed on its own).
+timed on their own); OCP times are the medians of --ocp-repeat identical solves from the QSS
+warm start, the two cars in turn, after one solve each that is not counted (the process's
+first-solve costs; build excluded, timed on its own).
 The last column is the two-track time over the point-mass time.
 """
 import argparse
@@ -90,15 +91,19 @@ def main():
                   f"{q['tt_t'] / q['pm_t']:>6.2f}  {q['pm'].status}/{q['tt'].status}",
                   flush=True)
             for line in args.lines:
-                res = {}
+                ocps, builds, laps = {}, {}, {"pm": [], "tt": []}
                 for key, c in (("pm", pm), ("tt", car)):
                     t0 = time.perf_counter()
-                    ocp = LapOCP(tr, c, line=line)
-                    build = time.perf_counter() - t0
-                    laps = [ocp.solve(c, warm_start=q[key]) for _ in range(args.ocp_repeat)]
-                    # the same solve repeated: the median time (the first pays one-off costs)
-                    lap = sorted(laps, key=lambda x: x.solve_time)[len(laps) // 2]
-                    res[key] = (lap, build)
+                    ocps[key] = LapOCP(tr, c, line=line)
+                    builds[key] = time.perf_counter() - t0
+                    ocps[key].solve(c, warm_start=q[key])  # the first pays one-off costs
+                # the same solves repeated, the two cars in turn (the machine's drift hits
+                # both): the median time
+                for _ in range(args.ocp_repeat):
+                    for key, c in (("pm", pm), ("tt", car)):
+                        laps[key].append(ocps[key].solve(c, warm_start=q[key]))
+                res = {key: (sorted(laps[key], key=lambda x: x.solve_time)[len(laps[key]) // 2],
+                             builds[key]) for key in laps}
                 a, b = res["pm"][0], res["tt"][0]
                 print(f"{name:<10}{ds:>4g} {'OCP ' + line:<10}{olap.format_time(a.time):>11}"
                       f"{olap.format_time(b.time):>11}{100 * (b.time / a.time - 1):>+7.2f}%"

@@ -231,7 +231,7 @@ class LapOCP:
         if raw is not None and raw[0] is nlp:  # a solution of this same NLP: reuse it as is
             x0 = raw[1]
         else:
-            x0 = self._initial_guess(vehicle, warm_start)
+            x0 = self._initial_guess(vehicle, warm_start, ubx[nlp.layout["v"]] * V_SCALE)
         x0 = np.clip(x0, lbx, ubx)
         attempts = [opts]
         if retry:
@@ -260,12 +260,18 @@ class LapOCP:
                             _time.perf_counter() - t0, info)
 
     # ------------------------------------------------------------------ pieces
-    def _initial_guess(self, vehicle, lap: Lap) -> np.ndarray:
-        """Decision variables from a lap (QSS or OCP), interpolated to this track's nodes."""
+    def _initial_guess(self, vehicle, lap: Lap, v_max: np.ndarray) -> np.ndarray:
+        """Decision variables from a lap (QSS or OCP), interpolated to this track's nodes, the
+        speeds within their bounds v_max [m/s]. A two-track car's grips are the exact ones at
+        the lateral acceleration within the lateral limit: a QSS lap from tables can sit a hair
+        beyond a node's exact limit, where the exact grips are zero, although the lap holds
+        that speed with the grip just inside it (Estoril, fixed line: 20 IPOPT iterations
+        instead of 24)."""
         nlp, s = self.nlp, self.track.s
         M, nseg = nlp.M, nlp.nseg
         x = np.zeros(nlp.nx)
         v = np.interp(s, lap.s, lap.v)
+        v[:M] = np.minimum(v[:M], v_max)
         x[nlp.layout["v"]] = v[:M] / V_SCALE
         mg = vehicle.mass * G
         drive = np.interp(s, lap.s, lap.drive)[:nseg]
@@ -284,8 +290,10 @@ class LapOCP:
             x[nlp.layout["ay"]] = ay / G
         else:
             ay = v[:M] ** 2 * self.track.kappa[:M]
-        if "ab" in nlp.layout:  # two-track: drive and brake grip apart
-            fy = vehicle.mass * ay
+        if "ab" in nlp.layout:  # two-track: drive and brake grip apart, at the lateral
+            # acceleration within the lateral limit (beyond it the exact grips are 0)
+            lim = vehicle.lateral_limit(v[:M])
+            fy = vehicle.mass * np.clip(ay, -lim, lim)
             x[nlp.layout["a"]] = vehicle.drive_limit(v[:M], fy) / mg
             ab = vehicle.brake_limit(v[:M], fy)
             x[nlp.layout["ab"]] = ab / mg
@@ -592,13 +600,15 @@ def _derivatives(seg: _Segment):
     lam = ca.SX.sym("lam", g.numel())
     jac = ca.jacobian(g, y)
     hess = ca.tril(ca.hessian(sigma * seg.obj + ca.dot(lam, g), y)[0])
+    cse = {"cse": True}  # IPOPT asks for values with derivatives: one pass computes both
     fns = {
-        "f": ca.Function("segment_f", [y, d, p], [seg.obj]),
-        "g": ca.Function("segment_g", [y, d, p], [g]),
-        "grad": ca.Function("segment_grad", [y, d, p], [ca.gradient(seg.obj, y)]),
-        "jac": ca.Function("segment_jac", [y, d, p], [ca.vertcat(*jac.nonzeros())]),
+        "f": ca.Function("segment_f", [y, d, p], [seg.obj], cse),
+        "g": ca.Function("segment_g", [y, d, p], [g], cse),
+        "f_grad": ca.Function("segment_f_grad", [y, d, p], [seg.obj, ca.gradient(seg.obj, y)],
+                              cse),
+        "g_jac": ca.Function("segment_g_jac", [y, d, p], [g, ca.vertcat(*jac.nonzeros())], cse),
         "hess": ca.Function("segment_hess", [y, d, p, sigma, lam],
-                            [ca.vertcat(*hess.nonzeros())]),
+                            [ca.vertcat(*hess.nonzeros())], cse),
     }
     return fns, jac.sparsity().get_triplet(), hess.sparsity().get_triplet()
 
@@ -663,16 +673,18 @@ def _build(track, line, structure, powertrain, reg, planning=None, two_track=Non
 
     f = ca.sum2(mapped("f", Y, D, P))
     gvec = ca.vec(mapped("g", Y, D, P))
+    f_seg, grad_seg = mapped("f_grad", Y, D, P)
+    g_seg, jac_seg = mapped("g_jac", Y, D, P)
     # gradient: scatter-add the segment gradients onto x
     grad = ca.mtimes(_scatter(local.ravel(), np.arange(ny * nseg), nx, ny * nseg),
-                     ca.vec(mapped("grad", Y, D, P)))
+                     ca.vec(grad_seg))
     # Jacobian: every block entry has its own place; only the CCS order differs
     jr, jc = np.asarray(jr), np.asarray(jc)
     rows_j = (k[:, None] * ng + jr[None, :]).ravel()
     cols_j = local[:, jc].ravel()
     sp_j, idx_j = _unique_entries(nrow, nx, rows_j, cols_j)
     A_j = _scatter(idx_j, np.arange(len(idx_j)), sp_j.nnz(), len(idx_j))
-    jac = ca.MX(sp_j, ca.mtimes(A_j, ca.vec(mapped("jac", Y, D, P))))
+    jac = ca.MX(sp_j, ca.mtimes(A_j, ca.vec(jac_seg)))
     # Hessian (upper triangle for IPOPT): blocks overlap on shared nodes, so scatter-add
     lam_seg = ca.reshape(lam_g, ng, nseg)
     gi, gj = local[:, np.asarray(hr)].ravel(), local[:, np.asarray(hc)].ravel()
@@ -682,8 +694,10 @@ def _build(track, line, structure, powertrain, reg, planning=None, two_track=Non
 
     problem = {"x": X, "p": P, "f": f, "g": gvec}
     derivs = {
-        "grad_f": ca.Function("grad_f", [X, P], [f, grad], ["x", "p"], ["f", "grad_f_x"]),
-        "jac_g": ca.Function("jac_g", [X, P], [gvec, jac], ["x", "p"], ["g", "jac_g_x"]),
+        "grad_f": ca.Function("grad_f", [X, P], [ca.sum2(f_seg), grad], ["x", "p"],
+                              ["f", "grad_f_x"]),
+        "jac_g": ca.Function("jac_g", [X, P], [ca.vec(g_seg), jac], ["x", "p"],
+                             ["g", "jac_g_x"]),
         "hess_lag": ca.Function("hess_lag", [X, P, lam_f, lam_g], [hess],
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
     }

@@ -440,11 +440,16 @@ class TwoTrackVehicle:
         for tyre, z, d, B, track in ((self.tyre_front, zf, df, b_front, ch.track_front),
                                      (self.tyre_rear, zr, dr, b_rear, ch.track_rear)):
             lp, lm = 0.5 * z + d, 0.5 * z - d
-            x0p, x0m = _mu_x(tyre, lp) * lp, _mu_x(tyre, lm) * lm
-            y0p, y0m = _cap_y(tyre, lp), _cap_y(tyre, lm)
-            ax = {"z": z, "d": d, "X0p": x0p, "X0m": x0m, "SX": x0p + x0m, "Y0p": y0p,
-                  "Y0m": y0m, "SY": y0p + y0m, "B": B}
-            delta = delta + 0.5 * track * B * (x0p - x0m) / ax["SX"]
+            # the sums and the difference in the quadratic forms c0 Fz + c1 Fz^2 (fewer
+            # operations for the OCP's derivatives): X0p + X0m = c0 z + c1 (z^2/2 + 2 d^2),
+            # X0p - X0m = 2 d (c0 + c1 z)
+            cx0, cx1 = _wheel_coeffs(tyre.longitudinal_coeffs())
+            cy0, cy1 = _wheel_coeffs(tyre.lateral_coeffs())
+            sq = 0.5 * z * z + 2.0 * d * d
+            ax = {"z": z, "d": d, "X0p": _mu_x(tyre, lp) * lp, "X0m": _mu_x(tyre, lm) * lm,
+                  "SX": cx0 * z + cx1 * sq, "Y0p": _cap_y(tyre, lp), "Y0m": _cap_y(tyre, lm),
+                  "SY": cy0 * z + cy1 * sq, "B": B}
+            delta = delta + track * B * d * (cx0 + cx1 * z) / ax["SX"]
             axles.append(ax)
         L = ch.wheelbase
         axles[0]["Fy"] = (self.mass * ay * ch.b + delta) / L
@@ -585,8 +590,7 @@ class TwoTrackVehicle:
         out = []
         for tyre, z, d, share in ((self.tyre_front, zf, df, wf),
                                   (self.tyre_rear, zr, dr, 1.0 - wf)):
-            c0, c1 = tyre.lateral_coeffs()
-            c1 = N_TYRES * c1
+            c0, c1 = _wheel_coeffs(tyre.lateral_coeffs())
             capy = c0 * z + c1 * (0.5 * z * z + 2.0 * d * d)
             out.append((z, d, tyre, share * self.mass * ay / capy))
         return out
@@ -653,12 +657,13 @@ class TwoTrackVehicle:
                 rows.append(r * r - 1.0)
             else:
                 loads = (0.5 * z - absd,) if inner_only else (0.5 * z + d, 0.5 * z - d)
+                cx0, cx1 = _wheel_coeffs(tyre.longitudinal_coeffs())
                 for load in loads:
+                    cap = (cx0 + cx1 * load) * load  # mu_x(Fz) Fz
                     if lift_rows:  # loads may reach 0: no division by them
-                        cap = _mu_x(tyre, load) * load
                         rows.append((f * f - cap * cap * (1.0 - r * r)) / (mg * mg))
                     else:
-                        rows.append((f / (_mu_x(tyre, load) * load)) ** 2 + r * r - 1.0)
+                        rows.append((f / cap) ** 2 + r * r - 1.0)
             if lift_rows and k == 0:
                 rows.append((absd - 0.5 * z) / mg)
         # braking
@@ -780,6 +785,13 @@ def _mu_x(tyre, fz_wheel):
 
 def _mu_y(tyre, fz_wheel):
     return tyre.mu_y(N_TYRES * fz_wheel)
+
+
+def _wheel_coeffs(coeffs):
+    """(c0, c1) of a wheel's capacity c0 Fz + c1 Fz^2 at its own load Fz from a tyre's
+    ``longitudinal_coeffs()`` or ``lateral_coeffs()`` (which are per car load: mu(4 Fz) Fz)."""
+    c0, c1 = coeffs
+    return c0, N_TYRES * c1
 
 
 def _cap_y(tyre, fz_wheel):

@@ -64,6 +64,12 @@ class Tyre:
         return ((self.pdy1 + self.pdy2 * self.dfz(fz)) / (1.0 + self.pdy3 * self.gamma**2)
                 * self.lambda_muy)
 
+    def longitudinal_coeffs(self):
+        """(c0, c1) with Fx_max(Fz) = c0 Fz + c1 Fz^2 [N], the quadratic form of eq. 3a + 4a."""
+        c0 = (self.pdx1 - self.pdx2) * self.lambda_mux
+        c1 = self.pdx2 * self.lambda_mux / (N_TYRES * self.fz0)
+        return c0, c1
+
     def lateral_coeffs(self):
         """(c0, c1) with Fy_max(Fz) = c0 Fz + c1 Fz^2 [N], the quadratic form of eq. 3b + 4b."""
         den = 1.0 + self.pdy3 * self.gamma**2
