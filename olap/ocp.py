@@ -262,11 +262,10 @@ class LapOCP:
     # ------------------------------------------------------------------ pieces
     def _initial_guess(self, vehicle, lap: Lap, v_max: np.ndarray) -> np.ndarray:
         """Decision variables from a lap (QSS or OCP), interpolated to this track's nodes, the
-        speeds within their bounds v_max [m/s]. A two-track car's grips are the exact ones at
-        the lateral acceleration within the lateral limit: a QSS lap from tables can sit a hair
-        beyond a node's exact limit, where the exact grips are zero, although the lap holds
-        that speed with the grip just inside it (Estoril, fixed line: 20 IPOPT iterations
-        instead of 24)."""
+        speeds within their bounds v_max [m/s]. A two-track car's grips for its own QSS lap
+        come from the QSS's tables: the lap is consistent with them, and it can sit a hair
+        beyond a node's exact lateral limit, where the exact grips are zero (a guess with
+        those took Estoril's fixed line 24 IPOPT iterations instead of 20)."""
         nlp, s = self.nlp, self.track.s
         M, nseg = nlp.M, nlp.nseg
         x = np.zeros(nlp.nx)
@@ -290,15 +289,22 @@ class LapOCP:
             x[nlp.layout["ay"]] = ay / G
         else:
             ay = v[:M] ** 2 * self.track.kappa[:M]
-        if "ab" in nlp.layout:  # two-track: drive and brake grip apart, at the lateral
-            # acceleration within the lateral limit (beyond it the exact grips are 0)
-            lim = vehicle.lateral_limit(v[:M])
-            fy = vehicle.mass * np.clip(ay, -lim, lim)
-            x[nlp.layout["a"]] = vehicle.drive_limit(v[:M], fy) / mg
-            ab = vehicle.brake_limit(v[:M], fy)
+        if "ab" in nlp.layout:  # two-track: drive and brake grip apart
+            if lap.method == "qss" and lap.vehicle == vehicle:  # the grips of the QSS lap:
+                # from the tables it drove on (cached), |ay| held within their lateral limit
+                from .qss import _envelope_tables
+                from .two_track import table_grips
+
+                tables = _envelope_tables(vehicle, vehicle.speed_cap)
+                a, ab = (table_grips(tables, v[:M], ay, key) for key in ("XD", "XB"))
+            else:  # exact, at |ay| within the lateral limit (beyond it the grips are 0)
+                lim = vehicle.lateral_limit(v[:M])
+                fy = vehicle.mass * np.clip(ay, -lim, lim)
+                a, ab = vehicle.drive_limit(v[:M], fy), vehicle.brake_limit(v[:M], fy)
+            x[nlp.layout["a"]] = a / mg
             x[nlp.layout["ab"]] = ab / mg
             if "abf" in nlp.layout:
-                x[nlp.layout["abf"]] = vehicle.brake_split(v[:M], fy, ab) / mg
+                x[nlp.layout["abf"]] = vehicle.brake_split(v[:M], vehicle.mass * ay, ab) / mg
         else:
             x[nlp.layout["a"]] = vehicle.longitudinal_limit(v[:M], vehicle.mass * ay) / mg
         if nlp.planning is not None:  # the running sum of the guess

@@ -1035,6 +1035,29 @@ def qss_tables(car: "TwoTrackVehicle", v_max: float, dv: float = 0.4, nt: int = 
     return tables
 
 
+def table_grips(tables, v, ay, key):
+    """``table_grip`` over arrays (numpy), with |ay| held at the tabulated lateral limit:
+    tables = (dv, dt, AY, XD, XB) as the QSS caches them, v [m/s], ay [m/s^2], key "XD"
+    (drive) or "XB" (braking). The OCP's warm start takes a two-track car's grips from here:
+    the grips of the QSS lap it starts from, 100x faster than the exact solve."""
+    dv, dt, AY, XD, XB = tables
+    X = XD if key == "XD" else XB
+    v = np.asarray(v, dtype=float)
+    x = v / dv
+    n, ns = AY.shape[0], X.shape[1]
+    k0 = x.astype(int)
+    k = np.minimum(k0, n - 2)
+    f = np.where(k0 >= n - 1, 1.0, x - k)
+    aylim = AY[k] * (1.0 - f) + AY[k + 1] * f
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(aylim > 0, np.abs(np.asarray(ay, dtype=float)) / aylim, 1.0)
+    y = (1.0 - np.sqrt(1.0 - np.minimum(s, 1.0))) / dt
+    j = np.minimum(y.astype(int), ns - 2)
+    g = y - j
+    return ((X[k, j] * (1.0 - g) + X[k, j + 1] * g) * (1.0 - f)
+            + (X[k + 1, j] * (1.0 - g) + X[k + 1, j + 1] * g) * f)
+
+
 def table_grip(w, kappa, dv, dt, AY, X):
     """Longitudinal tyre force left [N] at a node with speed^2 w and curvature kappa, from the
     tables of ``qss_tables`` (X: XD for drive, XB for braking): bilinear in (v, t),
