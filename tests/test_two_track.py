@@ -13,8 +13,8 @@ from olap import Vehicle, VehicleError
 from olap.powertrain import ICE, Electric, PowerLimited
 from olap.tyre import Tyre
 from olap.two_track import (WHEELS, Chassis, Envelope, TwoTrackVehicle, _max_force,
-                            build_envelope, qss_tables, table_grip, vehicle_from_dict,
-                            vehicle_from_toml)
+                            build_envelope, qss_tables, table_grip, table_grips,
+                            vehicle_from_dict, vehicle_from_toml)
 from olap.vehicle import G, Aero
 
 from conftest import ROOT
@@ -306,6 +306,19 @@ def test_qss_tables_and_the_kernel_lookup():
     vv = 30.0
     k_over = 1.01 * float(car.lateral_limit(vv)) / vv ** 2
     assert table_grip(vv ** 2, k_over, tab["dv"], tab["dt"], tab["AY"], tab["XD"]) == 0.0
+    # the vectorised lookup (the OCP's warm start) is the kernel's, to round-off, and holds
+    # |ay| at the tabulated limit beyond it (speeds up to past the table's end)
+    tables = (tab["dv"], tab["dt"], tab["AY"], tab["XD"], tab["XB"])
+    vs = np.concatenate([v, [0.0, car.speed_cap + 5.0]])
+    ays = np.concatenate([ay, [0.0, 1.0]]) * np.where(rng.random(len(vs)) < 0.5, -1.0, 1.0)
+    for key in ("XD", "XB"):
+        got = table_grips(tables, vs, ays, key)
+        ref = [table_grip(vi * vi, a / max(vi * vi, 1e-12), *tables[:3], tab[key])
+               for vi, a in zip(vs, np.abs(ays))]
+        assert np.allclose(got, ref, rtol=1e-12, atol=1e-9 * car.mass * G)
+        at_limit = table_grips(tables, [vv], [float(car.lateral_limit(vv))], key)
+        assert table_grips(tables, [vv], [3.0 * car.lateral_limit(vv)], key) == \
+            pytest.approx(at_limit, rel=1e-3)
 
 
 CARS = [("rear", 0.6), ("front", 0.7), ("all", "ideal"), ("rear", "ideal"), ("all", 1.0),

@@ -86,6 +86,28 @@ def lmp3():
 
 
 @pytest.mark.parametrize("line", ["fixed", "free"])
+def test_two_track_warm_start_is_consistent_with_the_rows(estoril5, lmp3, line):
+    """The OCP's guess from the car's own QSS lap meets the NLP's rows to the QSS tables'
+    accuracy: the QSS holds some corners a hair beyond the exact lateral limit, where exact
+    grips would be 0 and the guess ~0.1 m g infeasible (it cost 20 % more iterations)."""
+    import casadi as ca
+
+    from olap.ocp import V_SCALE, LapOCP
+
+    qss = olap.solve_qss(estoril5, lmp3)
+    ocp = LapOCP(estoril5, lmp3, line=line)
+    nlp = ocp.nlp
+    lbx, ubx = ocp._bounds(lmp3)
+    x0 = np.clip(ocp._initial_guess(lmp3, qss, ubx[nlp.layout["v"]] * V_SCALE), lbx, ubx)
+    p = np.array([float(lmp3.get(n)) for n in nlp.param_names])
+    g = np.asarray(ca.Function("g", [nlp.problem["x"], nlp.problem["p"]],
+                               [nlp.problem["g"]])(x0, p)).ravel()
+    # rows in units of m g or of tyre usage: the tables' lookup error is <= 2.5e-3 of the
+    # normal load (test_qss_tables_and_the_kernel_lookup), the QSS's own speeds ~1e-4 off
+    assert np.max(np.maximum(g - nlp.ubg, nlp.lbg - g)) < 3e-3
+
+
+@pytest.mark.parametrize("line", ["fixed", "free"])
 def test_symmetric_two_track_ocp_is_the_point_mass_ocp(estoril5, line):
     """The point-mass limit of the two-track car (zero CoG height, 50/50, all-wheel drive,
     identical tyres, ideal brakes) on the OCP: its rows describe exactly the point mass's
