@@ -69,6 +69,14 @@ def spa5() -> olap.Track:
     return olap.Track.from_csv(shared_file("tracks/Spa.csv"), ds=5.0)
 
 
+# an LMP3-like engine for property tests of ICE cars (5 points of the curve in
+# problems/vehicles/lmp3.toml)
+LMP3_ICE = dict(rpm=(1000.0, 3000.0, 5000.0, 6800.0, 7500.0),
+                torque=(300.0, 480.0, 550.0, 440.0, 350.0),
+                gear_ratios=(2.92, 2.18, 1.74, 1.45, 1.24, 1.08), final_drive=3.25,
+                wheel_radius=0.345, rpm_limit=7400.0)
+
+
 # ---------------------------------------------------------------------- independent physics
 # Written out again from the conventions (not calling olap's own formulas), so that tests
 # comparing against them check olap rather than olap against itself.

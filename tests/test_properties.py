@@ -16,6 +16,8 @@ from olap.powertrain import ICE, Electric, PowerLimited
 from olap.tyre import Tyre
 from olap.vehicle import G, Aero
 
+from conftest import LMP3_ICE
+
 SETTINGS = settings(max_examples=25, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
 
@@ -44,12 +46,6 @@ def point_tracks(draw):
     return dict(x=x, y=y, w_left=wl, w_right=wr, z=z,
                 ds=draw(st.sampled_from([1.0, 2.0, 5.0])),
                 smoothing=draw(st.sampled_from([0.0, 0.5, 2.0])))
-
-
-LMP3_ICE = dict(rpm=(1000.0, 3000.0, 5000.0, 6800.0, 7500.0),
-                torque=(300.0, 480.0, 550.0, 440.0, 350.0),
-                gear_ratios=(2.92, 2.18, 1.74, 1.45, 1.24, 1.08), final_drive=3.25,
-                wheel_radius=0.345, rpm_limit=7400.0)
 
 
 @st.composite

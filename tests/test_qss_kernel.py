@@ -18,7 +18,7 @@ from olap.powertrain import ICE, Electric, PowerLimited
 from olap.tyre import Tyre
 from olap.vehicle import G, Aero
 
-from conftest import requires_shared, shared_file
+from conftest import LMP3_ICE, requires_shared, shared_file
 
 needs_numba = pytest.mark.skipif(olap.qss._passes_jit is None,
                                  reason="numba not available (or OLAP_NO_NUMBA set)")
@@ -248,12 +248,6 @@ def tracks(draw):
     assume(sum(s["length"] for s in segs) < 6000.0)
     return Track.from_segments(segs, ds=ds, closed=closed, start_speed=start,
                                width=draw(st.floats(5.0, 20.0)))
-
-
-LMP3_ICE = dict(rpm=(1000.0, 3000.0, 5000.0, 6800.0, 7500.0),
-                torque=(300.0, 480.0, 550.0, 440.0, 350.0),
-                gear_ratios=(2.92, 2.18, 1.74, 1.45, 1.24, 1.08), final_drive=3.25,
-                wheel_radius=0.345, rpm_limit=7400.0)
 
 
 @st.composite
