@@ -70,3 +70,13 @@ def write_text_atomic(path, text: str) -> None:
     """Write ``text`` to ``path`` atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
+
+
+def check_writable(folder) -> None:
+    """Raise ``OlapError`` now if files cannot be written into ``folder`` (created if missing),
+    so that a long solve does not end on an unwritable output."""
+    probe = Path(folder) / ".olap-write-check"
+    with atomic_path(probe) as tmp:
+        tmp.write_text("", encoding="utf-8")
+    with contextlib.suppress(OSError):
+        probe.unlink()

@@ -126,6 +126,7 @@ class MeasuredLap:
     name: str = "measured"
     source: str = ""
     figures: dict = field(default_factory=dict)
+    columns: dict = field(default_factory=dict)  # role -> (column name, unit read)
     method = "measured"
     track = None
     vehicle = None
@@ -134,6 +135,13 @@ class MeasuredLap:
     @property
     def info(self):
         return {"line": "measured"}
+
+    def describe_columns(self) -> str:
+        """The columns recognised in the log and the units they were read in, one line."""
+        if not self.columns:
+            return "figures only (no trace)" if not self.has_trace else "arrays"
+        return ", ".join(f"{role} = '{name}' [{unit or '-'}]"
+                         for role, (name, unit) in self.columns.items())
 
     # ------------------------------------------------------------------ summaries
     @property
@@ -439,7 +447,8 @@ class MeasuredLap:
         fuel = fuel_litres if fuel_litres is not None else consumed("fuel")
         energy = energy_kwh if energy_kwh is not None else consumed("energy")
         return cls(s=s, v=v, t=t, ax=fill("ax"), ay=fill("ay"), throttle=fill("throttle"),
-                   fuel_litres=fuel, energy_kwh=energy, name=name, source=where)
+                   fuel_litres=fuel, energy_kwh=energy, name=name, source=where,
+                   columns={r: (names.get(r, r), (units or {}).get(r)) for r in cols})
 
 
 # ---------------------------------------------------------------------- comparison
@@ -531,8 +540,8 @@ def table(comparisons) -> str:
     for c in comps:
         head += [c.sim_label, "Error (%)"]
     names = {"lap_time": "Lap time (min:sec)", "predicted_time": "Pred real trajec time ¹",
-             "avg_speed": "Avg speed (km/h)" + (" ²" if base.avg_speed_kind == "distance"
-                                                else ""),
+             "avg_speed": "Mean speed over distance (km/h) ²" if base.avg_speed_kind == "distance"
+             else "Avg speed (km/h)",
              "top_speed": "Top speed (km/h)", "energy": "Energy cons (kWh)"}
     # the predicted real-trajectory time only says something when the lengths differ
     longer = [c for c in comps if c.predicted_time.sim is not None
@@ -569,8 +578,8 @@ def table(comparisons) -> str:
                 f"({notes}).")
         out += textwrap.wrap(foot, 92, subsequent_indent="  ")
     if base.avg_speed_kind == "distance":
-        out.append("² Mean of the speed over distance (as the paper's tables), not length / "
-                   "time.")
+        out.append("² The mean of the speed over distance, as in the paper's tables; olap's "
+                   "average speed is length / lap time.")
     return "\n".join(out)
 
 

@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 
 from .energy import KWH, energy
-from .errors import InfeasibleError, SolverError
+from .errors import InfeasibleError, SolverError, VehicleError
 from .lap import Lap
 from .qss import solve_qss
 
@@ -57,6 +57,10 @@ def solve_with_budget(track, vehicle, budget: float, line: str = "fixed",
 
     fastest = LapOCP(track, vehicle, line=line, regularisation=regularisation).solve(
         vehicle, warm_start=warm, ipopt=ipopt)
+    if not fastest.success:  # no minimum time to cap the minimum-energy lap with
+        if time_cap is None:
+            return lap  # the budgeted solve's own failure, with IPOPT's status
+        fastest = warm
     cap = time_cap or MIN_ENERGY_TIME_FACTOR * fastest.time
     low = minimum_energy(track, vehicle, cap, line=line, warm_start=fastest,
                          regularisation=regularisation, ipopt=ipopt)
@@ -89,7 +93,7 @@ class ParetoPoint:
     @property
     def seconds_per_kwh(self):
         """Lap time saved by one more kWh at this point [s/kWh] (>= 0)."""
-        return None if self.dT_dE is None else max(-self.dT_dE * KWH, 0.0)
+        return None if self.dT_dE is None else max(-self.dT_dE * KWH, 0.0) + 0.0  # no -0.0
 
 
 @dataclass(frozen=True)
@@ -115,7 +119,8 @@ class Pareto:
 
 def pareto(track, vehicle, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8),
            line: str = "fixed", regularisation: float = 1e-3, ipopt: dict | None = None,
-           progress=None, workers: int | None = None) -> Pareto:
+           progress=None, workers: int | None = None, retry: bool = True,
+           include=()) -> Pareto:
     """Sweep energy budgets [J] (default: ``fractions`` of the unconstrained lap's energy) and
     return lap time against energy.
 
@@ -123,6 +128,10 @@ def pareto(track, vehicle, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8),
     ``workers`` processes (default: 2 when there are more than two budgets, on a 2-core
     machine); each worker builds the NLP once and warm-starts every budget from its previous
     one (the first from the unconstrained lap). ``workers=1`` runs them here, in order.
+    ``include``: more budgets [J] solved besides those (e.g. a problem's own budget).
+    ``progress(point)`` is called as each point is solved (in the order they finish).
+    ``ipopt`` (IPOPT options) and ``retry`` apply to every solve. A Ctrl-C stops the workers
+    at once and raises ``KeyboardInterrupt``.
     """
     from .ocp import LapOCP
 
@@ -137,37 +146,56 @@ def pareto(track, vehicle, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8),
     try:
         qss = solve_qss(track, vehicle)
         free = LapOCP(track, vehicle, line=line, regularisation=regularisation).solve(
-            vehicle, warm_start=qss, ipopt=ipopt)
+            vehicle, warm_start=qss, ipopt=ipopt, retry=retry)
         if not free.success:
             raise SolverError(f"the unconstrained lap did not converge: {free.message}")
         e0 = energy(free, vehicle).store
         if budgets is None:
             budgets = [f * e0 for f in fractions]
-        budgets = sorted(budgets, reverse=True)
+        budgets = sorted({*budgets, *include}, reverse=True)
         slack = [b for b in budgets if b >= e0]
         tight = [b for b in budgets if b < e0]
         points = [ParetoPoint(budget=b, lap=free, store=e0, dT_dE=0.0) for b in slack]
-        args = (track, vehicle, line, regularisation, ipopt)
+        if progress:
+            for pt in points:
+                progress(pt)
+        args = (track, vehicle, line, regularisation, ipopt, retry)
         if pool is None or len(tight) < 2:
-            chunks = [_front_chunk(*args, free, tight)]
+            points += _front_chunk(*args, free, tight, progress=progress)
         else:
             for w in warmups:
                 w.result()
             light = _portable(free)
-            # one evaluation thread per worker: the workers already share the cores
+            # one evaluation thread per worker: the workers already share the cores; each
+            # worker solves one budget per task, in order, warm-started from its previous one
             futures = [pool.submit(_front_chunk, *args, light, tight[k::workers], 1)
                        for k in range(workers)]
-            parts = [f.result() for f in futures]
-            chunks = [sorted(sum(parts, []), key=lambda p: -p.budget)]
-        for pt in chunks[0]:
-            points.append(pt)
-        if progress:
-            for pt in points:
-                progress(pt)
+            parts = []
+            for fut in as_completed(futures):
+                part = fut.result()
+                parts += part
+                if progress:
+                    for pt in part:
+                        progress(pt)
+            points += sorted(parts, key=lambda p: -p.budget)
+    except BaseException:  # Ctrl-C or an error: stop the workers now, not after their work
+        if pool is not None:
+            _stop(pool)
+            pool = None
+        raise
     finally:
         if pool is not None:
             pool.shutdown()
     return Pareto(unconstrained=free, energy_unconstrained=e0, points=points)
+
+
+def _stop(pool):
+    """Shut a process pool down at once: pending tasks cancelled, running workers killed."""
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
 
 
 def _warm_up():
@@ -184,14 +212,17 @@ def _portable(lap: Lap) -> Lap:
     return replace(lap, info={k: v for k, v in lap.info.items() if k != "_solution"})
 
 
-def _front_chunk(track, vehicle, line, regularisation, ipopt, warm, budgets, threads=None):
+def _front_chunk(track, vehicle, line, regularisation, ipopt, retry, warm, budgets,
+                 threads=None, progress=None):
     """Budgets solved in order on one NLP, each warm-started from the previous."""
     ocp = _planner(track, vehicle, line, regularisation, threads=threads)
     out = []
     for b in budgets:
-        lap = ocp.solve(vehicle, warm_start=warm, ipopt=ipopt, energy_budget=b)
+        lap = ocp.solve(vehicle, warm_start=warm, ipopt=ipopt, retry=retry, energy_budget=b)
         out.append(ParetoPoint(budget=b, lap=_portable(lap), store=energy(lap, vehicle).store,
                                dT_dE=lap.info.get("dT_dE")))
+        if progress:
+            progress(out[-1])
         if lap.success:
             warm = lap
     return out
@@ -202,36 +233,60 @@ def _power_key(vehicle):
                                                    "powertrain.max_power")
 
 
+MIN_POWER_FACTOR = 0.01  # the weakest power cap the heuristic tries first
+
+
 def capped_power_lap(track, vehicle, budget: float, tol: float = 1e-4) -> Lap:
     """QSS heuristic for a budget: the largest power cap (a factor on ``max_power``, or on the
     torque for ICE) whose flat-out QSS lap uses at most ``budget`` [J]. Returns that lap with
-    ``info['power_factor']``; success=False if even a 1 % cap exceeds the budget."""
+    ``info['power_factor']``.
+
+    Only cars that exist are searched: below some factor the drive force no longer overcomes
+    the resistance (the vehicle cannot be built) or the QSS lap fails; the weakest car that
+    still laps bounds the search. If even that one needs more than the budget, the lap comes
+    back with ``success=False``, status ``'infeasible'`` and the energy it needs."""
     key = _power_key(vehicle)
-    base = float(vehicle.get(key.removeprefix("vehicle.")))
+    base = float(vehicle.get(key))
 
-    def run(f):
-        car = vehicle.with_params({key: base * f})
+    def run(f):  # (lap, store energy) of the car with the cap f, or None if it cannot lap
+        try:
+            car = vehicle.with_params({key: base * f})
+        except VehicleError:
+            return None
         lap = solve_qss(track, car)
-        return lap, energy(lap, car).store
+        return (lap, energy(lap, car).store) if lap.success else None
 
-    lap, e = run(1.0)
-    if e <= budget:
-        return _tag(lap, 1.0)
-    lo, hi = 0.01, 1.0
-    lap_lo, e_lo = run(lo)
-    if e_lo > budget or not lap_lo.success:
-        return _tag(lap_lo, lo, ok=False)
-    while hi - lo > tol:
+    top = run(1.0)
+    if top is None:
+        raise SolverError(f"the QSS lap of {vehicle.name} does not succeed; no power cap to "
+                          f"search")
+    if top[1] <= budget:
+        return _tag(top[0], 1.0)
+    lo, low = MIN_POWER_FACTOR, run(MIN_POWER_FACTOR)
+    if low is None:  # the weakest car that laps: bisect on existence (monotone in the cap)
+        bad, good, best = lo, 1.0, top
+        while good - bad > tol:
+            mid = 0.5 * (bad + good)
+            res = run(mid)
+            if res is None:
+                bad = mid
+            else:
+                good, best = mid, res
+        lo, low = good, best
+    if low[1] > budget:
+        return _tag(low[0], lo, ok=False, need=low[1])
+    hi = 1.0
+    while hi - lo > tol:  # the largest cap within the budget (energy grows with the cap)
         mid = 0.5 * (lo + hi)
-        lap_m, e_m = run(mid)
-        if lap_m.success and e_m <= budget:
-            lo, lap_lo = mid, lap_m
+        res = run(mid)
+        if res is not None and res[1] <= budget:
+            lo, low = mid, res
         else:
             hi = mid
-    return _tag(lap_lo, lo)
+    return _tag(low[0], lo)
 
 
-def _tag(lap, factor, ok=True):
+def _tag(lap, factor, ok=True, need=None):
     from dataclasses import replace
 
     info = dict(lap.info, power_factor=factor)
@@ -239,4 +294,6 @@ def _tag(lap, factor, ok=True):
         return replace(lap, info=info, method="qss-capped",
                        message=f"QSS with the power capped at {100 * factor:.1f} %")
     return replace(lap, info=info, method="qss-capped", success=False, status="infeasible",
-                   message="even 1 % of the power exceeds the budget")
+                   message=f"even the weakest car that still laps (power capped at "
+                           f"{100 * factor:.2f} %) needs {need / KWH:.3f} kWh, above the "
+                           f"budget")

@@ -49,11 +49,50 @@ class Problem:
     track_spec: dict = field(default_factory=dict)
 
     @classmethod
-    def from_toml(cls, path, ds: float | None = None) -> "Problem":
-        """Read a problem file; ``ds`` overrides ``[track] ds``."""
+    def from_toml(cls, path, ds: float | None = None, *, track: str | Path | None = None,
+                  vehicle: str | Path | None = None, overrides=()) -> "Problem":
+        """Read a problem file; ``ds`` overrides ``[track] ds``.
+
+        ``track`` / ``vehicle``: a track file (.csv, .geojson, .toml) or vehicle file that
+        replaces the problem's [track] (keeping its ds) or [vehicle] table; paths relative to
+        the working directory. ``overrides``: ``"table.key=value"`` strings (TOML values; a bare
+        word is a string), e.g. ``"vehicle.mass=1050"``, ``"vehicle.aero.cla=3.0"``,
+        ``"track.ds=1"``, ``"solver.line=free"``; a vehicle in its own file is read first, so
+        its keys can be set too.
+        """
         path = Path(path)
         data = _io.read_toml(path, ProblemError)
+        return cls.from_dict(data, path, ds=ds, track=track, vehicle=vehicle,
+                             overrides=overrides)
+
+    @classmethod
+    def from_files(cls, track, vehicle=None, ds: float | None = None, overrides=(),
+                   name: str | None = None) -> "Problem":
+        """A problem from a track file and a vehicle file (default: the bundled default
+        problem's car), with the default solver options."""
+        vehicle = vehicle or _default_vehicle_file()
+        data = {"track": {"file": str(Path(track).resolve())},
+                "vehicle": {"file": str(Path(vehicle).resolve())}}
+        if name:
+            data["name"] = name
+        return cls.from_dict(data, Path.cwd() / "<command line>", ds=ds, overrides=overrides)
+
+    @classmethod
+    def from_dict(cls, data: dict, path, ds: float | None = None, *, track=None, vehicle=None,
+                  overrides=()) -> "Problem":
+        """A problem from the tables of a problem file (``path``: where it came from, for
+        messages and relative paths); see ``from_toml`` for the other arguments."""
+        path = Path(path)
+        data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
         check_keys(data, TOP_KEYS, str(path), ProblemError)
+        if track is not None:
+            keep = {k: data["track"][k] for k in ("ds",) if isinstance(data.get("track"), dict)
+                    and k in data["track"]}
+            data["track"] = {"file": str(Path(track).resolve()), **keep}
+        if vehicle is not None:
+            data["vehicle"] = {"file": str(Path(vehicle).resolve())}
+        if track is not None or vehicle is not None:
+            data.pop("name", None)
         for key in ("track", "vehicle"):
             if key not in data:
                 raise ProblemError(f"{path}: missing [{key}] table")
@@ -61,6 +100,8 @@ class Problem:
             if key in data and not isinstance(data[key], dict):
                 raise ProblemError(f"{path}: {key} = {data[key]!r}: must be a table ([{key}]"
                                    + (" with file = ..." if key != "solver" else "") + ")")
+        if overrides:
+            _apply_overrides(data, overrides, path)
         solver = data.get("solver", {})
         check_keys(solver, SOLVER_KEYS, f"{path}: [solver]", ProblemError)
         _check_solver(solver, path)
@@ -73,14 +114,20 @@ class Problem:
                                    or not budget > 0):
             raise ProblemError(f"{path}: [solver] energy_budget_kwh = {budget!r}: must be a "
                                f"positive number (store energy per lap, kWh)")
+        if solver.get("method") == "qss":  # the QSS cannot honour these: never ignore them
+            for key in ocp_only(solver):
+                raise ProblemError(f"{path}: [solver] {key} = {solver[key]!r} needs the OCP, but "
+                                   f"method = 'qss'; allowed: method = 'ocp' or 'both' (or "
+                                   f"remove {key})")
         spec = dict(data["track"])
         check_keys(spec, TRACK_KEYS, f"{path}: [track]", ProblemError)
         if ds is not None:
             spec["ds"] = ds
-        track = load_track(spec, path.parent, where=str(path))
-        vehicle = _load_vehicle(data["vehicle"], path)
-        name = data.get("name", path.stem)
-        return cls(name=str(name), track=track, vehicle=vehicle, solver=solver, path=path,
+        built = load_track(spec, path.parent, where=str(path))
+        car = _load_vehicle(data["vehicle"], path)
+        renamed = track is not None or vehicle is not None or path.name.startswith("<")
+        name = data.get("name") or (f"{car.name} at {built.name}" if renamed else path.stem)
+        return cls(name=str(name), track=built, vehicle=car, solver=solver, path=path,
                    track_spec=spec)
 
     def with_ds(self, ds: float) -> "Problem":
@@ -99,6 +146,99 @@ class Problem:
         if "energy_budget_kwh" in self.solver:
             opts["energy_budget"] = float(self.solver["energy_budget_kwh"]) * 3.6e6
         return opts
+
+
+OCP_ONLY = {"line": lambda v: v == "free", "energy_budget_kwh": lambda v: v is not None}
+OCP_TUNING = ("ipopt", "max_iter", "tol", "print_level", "regularisation", "retry")
+
+
+def ocp_only(solver: dict) -> list:
+    """The [solver] keys whose values only the OCP can honour (a free line, an energy budget)."""
+    return [k for k, needs in OCP_ONLY.items() if k in solver and needs(solver[k])]
+
+
+def resolve_method(problem, method=None, line=None, budget=None, allowed=("qss", "ocp", "both"),
+                   what="--method"):
+    """The one rule for options that need the OCP, on the command line and in [solver].
+
+    A free line or an energy budget needs the OCP. Such an option selects the OCP when no
+    method was asked for at its own level or above (the command line over the problem file):
+    ``--line free`` on a problem whose [solver] says method = "qss" runs the OCP. A method
+    that cannot honour it, asked for at that level or above, is an error naming both. Returns
+    (method, line, note): ``note`` says what selected the OCP, or "".
+    """
+    solver = problem.solver
+    cli_needs = [opt for opt, on in (("--line free", line == "free"),
+                                     ("--budget", budget is not None)) if on]
+    file_needs = [f"[solver] {k} = {solver[k]!r}" for k in ocp_only(solver)
+                  if not (k == "line" and line is not None)
+                  and not (k == "energy_budget_kwh" and budget is not None)]
+    file_method = solver.get("method")
+    note = ""
+    if method is not None:
+        if method == "qss" and (cli_needs or file_needs):
+            need = (cli_needs + file_needs)[0]
+            raise ProblemError(f"{need} needs the OCP, but {what} qss was asked for; allowed: "
+                               f"{what} " + " or ".join(m for m in allowed if m != "qss"))
+    elif cli_needs:
+        method = file_method if file_method in allowed and file_method != "qss" else "ocp"
+        if method not in allowed:
+            method = "ocp"
+        if file_method in (None, "qss"):
+            note = f"{' and '.join(cli_needs)} selects the OCP"
+    else:
+        method = file_method or "qss"
+        if method not in allowed:
+            method = "ocp" if "ocp" in allowed else allowed[0]
+        if file_needs and file_method is None:
+            method, note = "ocp", f"{file_needs[0]} selects the OCP"
+    line = line or solver.get("line", "fixed")
+    return method, line, note
+
+
+def _apply_overrides(data: dict, overrides, path: Path) -> None:
+    """Apply ``table.key=value`` settings (``--set``) to the problem's tables, in place."""
+    import tomllib
+
+    for item in overrides:
+        key, eq, text = str(item).partition("=")
+        key = key.strip()
+        parts = key.split(".")
+        if not eq or len(parts) < 2 or not all(parts) or parts[0] not in ("track", "vehicle",
+                                                                          "solver"):
+            raise ProblemError(f"--set {item!r}: expected TABLE.KEY=VALUE with TABLE one of "
+                               f"track, vehicle, solver (e.g. vehicle.mass=1050, track.ds=1, "
+                               f"solver.line=free)")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()  # a bare word: a string
+        table = data.setdefault(parts[0], {})
+        if parts[0] == "vehicle" and "file" in table:  # set keys of the car's own file
+            vfile = Path(table["file"])
+            vfile = vfile if vfile.is_absolute() else path.parent / vfile
+            vdata = _io.read_toml(vfile, VehicleError)
+            if not isinstance(vdata.get("vehicle"), dict):
+                raise VehicleError(f"{vfile}: no [vehicle] table")
+            table = data["vehicle"] = _deep_copy(vdata["vehicle"])
+        node = table
+        for part in parts[1:-1]:
+            nxt = node.setdefault(part, {})
+            if not isinstance(nxt, dict):
+                raise ProblemError(f"--set {item!r}: {part} is a value, not a table")
+            node = nxt
+        node[parts[-1]] = value
+        if parts[0] == "track" and parts[-1] == "file" and isinstance(value, str):
+            node["file"] = str(Path(value).resolve())
+
+
+def _deep_copy(d):
+    return {k: _deep_copy(v) if isinstance(v, dict) else v for k, v in d.items()}
+
+
+def _default_vehicle_file() -> Path:
+    data = _io.read_toml(default_problem_path(), ProblemError)
+    return default_problem_path().parent / data["vehicle"]["file"]
 
 
 def _check_solver(solver: dict, path: Path) -> None:

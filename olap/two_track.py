@@ -550,6 +550,19 @@ class TwoTrackVehicle:
         return {"fx": fxw, "fy": fy, "fz": fz, "usage": usage, "x": x, "y": y,
                 "yaw_moment": yaw, "r_front": rf, "r_rear": rr, "feasible": ok}
 
+    def lap_channels(self, v, ay, fx) -> dict:
+        """Per-node diagnostics for a lap's CSV: each wheel's normal load [N] and friction
+        usage (fx/(mu_x fz))^2 + (fy/(mu_y fz))^2 (<= 1 inside its ellipse) from
+        ``wheel_forces``, wheels by position: front right, front left, rear right, rear left
+        (y < 0 is right; the outer wheels in a left turn, ay > 0, are the right ones)."""
+        w = self.wheel_forces(v, ay, fx)
+        out = {}
+        for k, pos in enumerate(("fr", "fl", "rr", "rl")):
+            out[f"fz_{pos}_N"] = w["fz"][k]
+        for k, pos in enumerate(("fr", "fl", "rr", "rl")):
+            out[f"usage_{pos}"] = w["usage"][k]
+        return out
+
     def lateral_limit(self, v):
         """Yaw-balanced pure-lateral limit ay_max(v) [m/s^2] at zero longitudinal force, in
         closed form: per axle, m ay w_axle <= c0 Z + c1 (Z^2/2 + 2 k^2 ay^2) (the two wheels'

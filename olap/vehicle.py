@@ -206,6 +206,13 @@ class Vehicle:
         fxm, fym = self.tyre_limits(v)
         return (fx / fxm) ** 2 + (fy / fym) ** 2
 
+    def lap_channels(self, v, ay, fx) -> dict:
+        """Per-node diagnostics for a lap's CSV at speed v [m/s], lateral acceleration ay
+        [m/s^2] and tyre force fx [N] (drive > 0): the friction-ellipse usage of eq. 13
+        (<= 1 inside the ellipse, to the discretisation: fx is the mean of the constant forces
+        of the two segments that meet at the node)."""
+        return {"usage": self.friction_usage(v, fx, self.mass * np.asarray(ay))}
+
     def longitudinal_limit(self, v, fy):
         """Tyre force left for driving or braking with a lateral force fy [N] (eq. 13), numpy."""
         fxm, fym = self.tyre_limits(v)

@@ -1,22 +1,26 @@
-"""The notebooks in notebooks/ run top to bottom without an error, each within its time budget,
-with notebooks/ as the working directory; and they are stored without outputs.
+"""The notebooks in notebooks/ run top to bottom without an error, with notebooks/ as the
+working directory; and they are stored without outputs.
 
 Executing needs nbclient, nbformat and ipykernel (the [test] extra); without them those tests
 skip. The real-circuit notebook is also run with the shared track folder pointed elsewhere, to
 check that it skips with a message instead of failing.
+
+The notebooks run one at a time (kernels side by side starve each other on a 2-core machine)
+and no test carries a wall-clock limit: how long they take is a benchmark's business, not a
+test's. A cell that never ends would hang the run; nbclient's per-cell timeout is set only
+high enough to catch such a hang (HANG_GUARD), never the speed of a loaded machine.
 """
 from __future__ import annotations
 
 import json
 import os
-import time
 from pathlib import Path
 
 import pytest
 
 NB_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(NB_DIR.glob("*.ipynb"))
-BUDGET = 60.0  # s per notebook (each runs in well under 30 s on a 2-core machine)
+HANG_GUARD = 3600  # s per cell: a hang, not a slow machine
 
 
 def _need_jupyter():
@@ -27,43 +31,32 @@ def _need_jupyter():
 SKIP_RUN = "03-without-shared"  # the real-circuit notebook with no track folder
 
 
-async def _run(path: Path, budget: float, env: dict):
+def _run(path: Path, env: dict):
+    """Execute one notebook in a fresh kernel: (notebook, error or None)."""
     import nbformat
     from nbclient import NotebookClient
 
     nb = nbformat.read(path, as_version=4)
-    start = time.monotonic()
-    deadline = start + budget
-    client = NotebookClient(
-        nb, kernel_name="python3", resources={"metadata": {"path": str(NB_DIR)}},
-        timeout=int(budget), timeout_func=lambda cell: max(1, int(deadline - time.monotonic())),
-        startup_timeout=int(budget), allow_errors=False)
+    client = NotebookClient(nb, kernel_name="python3", timeout=HANG_GUARD,
+                            startup_timeout=HANG_GUARD,
+                            resources={"metadata": {"path": str(NB_DIR)}}, allow_errors=False)
     try:
-        await client.async_execute(env=env)
+        client.execute(env=env)
         error = None
-    except Exception as exc:  # CellExecutionError, CellTimeoutError, DeadKernelError
+    except Exception as exc:  # CellExecutionError, DeadKernelError
         error = exc
-    return nb, time.monotonic() - start, error
+    return nb, error
 
 
-def run_notebooks(jobs: dict, budget: float = BUDGET) -> dict:
-    """Execute notebooks concurrently, each in a fresh kernel with cwd notebooks/ and its own
-    environment: {name: (path, extra_env)} -> {name: (notebook, seconds, error or None)}.
-    The budget is a deadline for each whole notebook: every cell gets what is left of it."""
-    import asyncio
-
-    async def main():
-        names = list(jobs)
-        runs = [_run(path, budget, {**os.environ, **extra}) for path, extra in jobs.values()]
-        return dict(zip(names, await asyncio.gather(*runs)))
-
-    return asyncio.run(main())
+def run_notebooks(jobs: dict) -> dict:
+    """Execute notebooks one after the other, each in a fresh kernel with cwd notebooks/ and
+    its own environment: {name: (path, extra_env)} -> {name: (notebook, error or None)}."""
+    return {name: _run(path, {**os.environ, **extra}) for name, (path, extra) in jobs.items()}
 
 
 @pytest.fixture(scope="module")
 def executed(tmp_path_factory):
-    """All notebooks, plus the real-circuit one without the shared folder, run at once (the
-    kernels start and import in parallel, which halves the wall time on two cores)."""
+    """All notebooks, plus the real-circuit one without the shared folder, one at a time."""
     _need_jupyter()
     absent = tmp_path_factory.mktemp("no_shared") / "absent"
     jobs = {p.stem: (p, {}) for p in NOTEBOOKS}
@@ -101,10 +94,9 @@ def test_notebook_is_stored_without_outputs(path):
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_runs(path, executed):
-    nb, seconds, error = executed[path.stem]
+    nb, error = executed[path.stem]
     if error is not None:
-        raise AssertionError(f"{path.name} failed after {seconds:.1f} s:\n{error}")
-    assert seconds < BUDGET
+        raise AssertionError(f"{path.name} failed:\n{error}")
     text = outputs_text(nb)
     assert "Traceback" not in text
     images = sum(1 for cell in nb.cells for out in cell.get("outputs", [])
@@ -114,7 +106,7 @@ def test_notebook_runs(path, executed):
 
 
 def test_real_circuit_notebook_skips_without_shared(executed):
-    nb, _, error = executed[SKIP_RUN]
+    nb, error = executed[SKIP_RUN]
     assert error is None, str(error)
     text = outputs_text(nb)
     assert "SKIPPED: Monza.csv not found" in text

@@ -99,7 +99,9 @@ def test_cli_pareto_writes_front(tmp_path):
                "--points", "3", "--lowest", "90", "--out", str(tmp_path)])
     assert rc == 0
     rows = (tmp_path / "pareto.csv").read_text().splitlines()
-    assert len(rows) == 4 and rows[0].startswith("budget_pct")
+    # three budgets and the problem's own (4 kWh, [solver] energy_budget_kwh)
+    assert len(rows) == 5 and rows[0].startswith("budget_pct")
+    assert any(r.split(",")[1].startswith("4.0000") for r in rows[1:])
     assert (tmp_path / "pareto.png").stat().st_size > 10000
     lap_csv = sorted(tmp_path.glob("lap_*.csv"))
     assert len(lap_csv) == 3 and "regen_N" in lap_csv[-1].read_text().splitlines()[0]
