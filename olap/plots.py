@@ -3,22 +3,33 @@
 Every function builds and returns a :class:`matplotlib.figure.Figure` of its own, never touching
 pyplot's global state, so it is safe on a headless machine (Agg), in threads and in notebooks
 (the figure displays as the cell's value, after ``%matplotlib inline``). Nothing here calls
-``show()``. ``write_figures`` saves the standard set as PNGs, each atomically.
+``show()``. ``write_figures`` saves the standard set as PNGs, each atomically;
+``write_validation_figures`` the comparison of simulated laps with a measured one.
 
 Laps are :class:`olap.Lap` results or :class:`olap.measured.MeasuredLap` logged data; anything
 with ``s`` [m] and ``v`` [m/s] arrays (and ``ax``/``ay``/``t`` where a figure needs them) works.
 Plots use km/h for speeds, g for accelerations, m for distances, N for forces and kWh for
 energies.
+
+Colours: each method has one colour in every figure (``METHOD_COLORS``: QSS, OCP fixed line,
+OCP free line, point mass, two-track, measured), found from the lap's label when it names one
+(``labels=("point mass", "two-track")``), else from the lap's method (``method_key``). Laps no
+method claims, or a second lap of a method already drawn, take the next of ``OTHER_COLORS``.
 """
 from __future__ import annotations
 
+import re
+import textwrap
 from pathlib import Path
 
 import numpy as np
 from matplotlib import colormaps
-from matplotlib.collections import LineCollection
+from matplotlib import patheffects
+from matplotlib.collections import Collection, LineCollection, PathCollection
 from matplotlib.colors import Normalize
+from matplotlib.container import BarContainer
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.transforms import blended_transform_factory
 
 from ._io import atomic_path
@@ -28,8 +39,18 @@ from .vehicle import G
 KMH = 3.6
 PALETTE = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
            "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
-PREFERRED = {"qss": "tab:blue", "ocp fixed": "tab:orange", "ocp free": "tab:green",
-             "measured": "black"}
+# one colour per method, the same in every figure
+METHOD_COLORS = {"qss": "tab:blue", "ocp fixed": "tab:orange", "ocp free": "tab:green",
+                 "point mass": "tab:purple", "two-track": "tab:red", "measured": "black"}
+PREFERRED = METHOD_COLORS  # the former name
+# for laps no method claims: none of them is a method's colour
+OTHER_COLORS = ("tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray", "goldenrod",
+                "navy", "teal", "crimson", "darkslategray")
+# how a label names a method (checked in this order, on the label in lower case with '-' and
+# '_' as spaces)
+_LABEL_KEYS = ((r"\bpoint ?mass\b", "point mass"), (r"\btwo ?track\b", "two-track"),
+               (r"\bmeasured\b", "measured"), (r"\bocp free\b", "ocp free"),
+               (r"\bocp fixed\b", "ocp fixed"), (r"\bqss\b", "qss"))
 SPEED_CMAP = "turbo"
 DPI = 120
 
@@ -72,12 +93,39 @@ def _labels(laps, labels):
     return [str(x) for x in labels]
 
 
-def _colors(laps):
+def method_key(lap=None, label=None):
+    """The key in ``METHOD_COLORS`` of a lap: "measured" for logged data, else the method a
+    ``label`` names ("point mass", "two-track", "OCP free line ...", "QSS ..."), else the lap's
+    own ("qss", "ocp fixed", "ocp free"); None when neither is a known method."""
+    if lap is not None and _kind(lap) == "measured":
+        return "measured"
+    if label is not None:
+        text = " ".join(re.sub(r"[-_]", " ", str(label).lower()).split())
+        for pattern, key in _LABEL_KEYS:
+            if re.search(pattern, text):
+                return key
+    if lap is not None:
+        kind = _kind(lap)
+        return kind if kind in METHOD_COLORS else None
+    return None
+
+
+def method_color(lap=None, label=None):
+    """The colour of a lap's method (``method_key``) in every figure, None when it has none."""
+    return METHOD_COLORS.get(method_key(lap, label))
+
+
+def _colors(laps, labels=None):
+    """Each lap's colour: its method's (``method_color``), unless an earlier lap of the figure
+    took it; then the next of ``OTHER_COLORS``."""
+    laps = list(laps)
+    labels = [None] * len(laps) if labels is None else list(labels)
     used, out = set(), []
-    for lap in laps:
-        c = PREFERRED.get(_kind(lap))
+    for lap, label in zip(laps, labels):
+        c = method_color(lap, label)
         if c is None or c in used:
-            c = next((p for p in PALETTE if p not in used), "tab:gray")
+            free = [x for x in OTHER_COLORS if x not in used]
+            c = free[0] if free else OTHER_COLORS[len(out) % len(OTHER_COLORS)]
         used.add(c)
         out.append(c)
     return out
@@ -106,6 +154,46 @@ def _has(lap, name):
     return arr is not None and len(np.atleast_1d(arr)) == len(lap.s)
 
 
+def _has_data(artist) -> bool:
+    """Whether a legend handle draws anything (a line with a finite point, a scatter with a
+    point, a filled area, a bar)."""
+    if isinstance(artist, Line2D):
+        x = np.asarray(artist.get_xdata(), float)
+        y = np.asarray(artist.get_ydata(), float)
+        return bool(np.any(np.isfinite(x) & np.isfinite(y)))
+    if isinstance(artist, PathCollection):
+        return len(artist.get_offsets()) > 0
+    if isinstance(artist, Collection):
+        return len(artist.get_paths()) > 0
+    if isinstance(artist, BarContainer):
+        return len(artist.patches) > 0
+    return True
+
+
+def _legend_entries(axes):
+    """(handles, labels) of the labelled artists of ``axes`` that draw something, each label
+    once."""
+    handles, labels, seen = [], [], set()
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab in seen or not _has_data(h):
+                continue
+            seen.add(lab)
+            handles.append(h)
+            labels.append(lab)
+    return handles, labels
+
+
+def _legend(where, axes=None, **kw):
+    """A legend on ``where`` (an axes or the figure) of the series of ``axes`` (default
+    ``where``) that have data: none when there is no such series."""
+    axes = [where] if axes is None else list(axes)
+    handles, labels = _legend_entries(axes)
+    if not handles:
+        return None
+    return where.legend(handles, labels, **kw)
+
+
 def _corner_marks(ax, track, text=True, fontsize=8):
     """Shade each corner (entry to exit) and write its number at the top of the axes."""
     if track is None:
@@ -130,9 +218,53 @@ def _side_colorbar(fig, ax, mappable):
     return fig.colorbar(mappable, cax=cax)
 
 
-def _finish(fig):
-    fig.set_layout_engine("constrained")
+def _titles(fig):
+    out = [t for ax in fig.axes for t in (ax.title,) if t.get_text()]
+    sup = getattr(fig, "_suptitle", None)
+    if sup is not None and sup.get_text():
+        out.append(sup)
+    return out
+
+
+def _fit_titles(fig, pad_px=4.0):
+    """Wrap, and if need be shrink, every title (axes titles and the suptitle) that does not fit
+    in the figure: a title is centred on its axes, so the room is twice the distance from that
+    centre to the nearer figure edge. The text is broken after ': ' (a track's name) first,
+    then between words."""
+    for _ in range(4):
+        fig.draw_without_rendering()
+        fb = fig.bbox
+        bad = []
+        for t in _titles(fig):
+            bb = t.get_window_extent()
+            if bb.x0 < fb.x0 + pad_px - 0.5 or bb.x1 > fb.x1 - pad_px + 0.5 \
+                    or bb.y1 > fb.y1 + 0.5:
+                bad.append((t, bb))
+        if not bad:
+            return fig
+        for t, bb in bad:
+            centre = 0.5 * (bb.x0 + bb.x1)
+            room = 2.0 * min(centre - fb.x0, fb.x1 - centre) - 2.0 * pad_px
+            text = t.get_text()
+            lines = text.split("\n")
+            longest = max(len(x) for x in lines)
+            if bb.width > 0 and room > 0 and len(lines) < 3:
+                chars = max(12, int(longest * room / bb.width * 0.97))
+                head, sep, tail = text.replace("\n", " ").partition(": ")
+                if sep and len(head) + 1 <= chars and "\n" not in text:
+                    parts = [head + ":"] + textwrap.wrap(tail, chars)
+                else:
+                    parts = textwrap.wrap(text.replace("\n", " "), chars)
+                t.set_text("\n".join(parts))
+            else:
+                t.set_fontsize(t.get_fontsize() * max(0.6, room / max(bb.width, 1.0)))
     return fig
+
+
+def _finish(fig):
+    if fig.get_layout_engine() is None:
+        fig.set_layout_engine("constrained")
+    return _fit_titles(fig)
 
 
 def _new(figsize):
@@ -147,7 +279,7 @@ def speed_profile(laps, labels=None, corners=True):
     labels = _labels(laps, labels)
     fig = _new((11, 4.8))
     ax = fig.add_subplot()
-    for lap, label, c in zip(laps, labels, _colors(laps)):
+    for lap, label, c in zip(laps, labels, _colors(laps, labels)):
         ls = "--" if _kind(lap) == "measured" else "-"
         ax.plot(lap.s, np.asarray(lap.v) * KMH, color=c, ls=ls, lw=1.5, label=label)
     vmax = max(float(np.nanmax(np.asarray(lap.v))) for lap in laps) * KMH
@@ -160,7 +292,7 @@ def speed_profile(laps, labels=None, corners=True):
     tr = _track_of(laps)
     ax.set_title("Speed profile" + (f": {tr.name}" if tr is not None else ""))
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=9, framealpha=0.9)
+    _legend(ax, loc="lower right", fontsize=9, framealpha=0.9)
     return _finish(fig)
 
 
@@ -170,7 +302,7 @@ def accel_traces(laps, labels=None, corners=True):
     labels = _labels(laps, labels)
     fig = _new((11, 6.4))
     axs = fig.subplots(2, 1, sharex=True)
-    colors = _colors(laps)
+    colors = _colors(laps, labels)
     for k, (name, title) in enumerate((("ax", "Longitudinal acceleration a$_x$ [g]"),
                                        ("ay", "Lateral acceleration a$_y$ [g]"))):
         ax = axs[k]
@@ -186,7 +318,9 @@ def accel_traces(laps, labels=None, corners=True):
         ax.grid(alpha=0.3)
         if corners:
             _corner_marks(ax, _track_of(laps), text=(k == 0))
-    axs[0].legend(loc="lower right", fontsize=9, framealpha=0.9, ncol=min(len(laps), 3))
+    # one entry per lap drawn in either panel (a logged lap may have only one of ax, ay)
+    _legend(axs[0], axs, loc="lower right", fontsize=9, framealpha=0.9,
+            ncol=min(len(laps), 3))
     axs[1].set_xlabel("Distance [m]")
     axs[1].set_xlim(0, max(float(lap.s[-1]) for lap in laps))
     axs[0].set_title("Accelerations (positive a$_y$ = left turn)")
@@ -202,7 +336,7 @@ def aero_traces(laps, labels=None, vehicle=None, corners=True):
     fig = _new((11, 6.4))
     axs = fig.subplots(2, 1, sharex=True)
     weight = None
-    for lap, label, c in zip(laps, labels, _colors(laps)):
+    for lap, label, c in zip(laps, labels, _colors(laps, labels)):
         veh = vehicle or getattr(lap, "vehicle", None) or _vehicle_of(laps)
         a = veh.aero
         v2 = np.asarray(lap.v) ** 2
@@ -219,8 +353,8 @@ def aero_traces(laps, labels=None, vehicle=None, corners=True):
         ax.set_ylim(bottom=0)
         if corners:
             _corner_marks(ax, _track_of(laps), text=(k == 0))
-    axs[0].legend(loc="lower right", fontsize=9, framealpha=0.9)
-    axs[1].legend(loc="lower right", fontsize=9, framealpha=0.9)
+    _legend(axs[0], loc="lower right", fontsize=9, framealpha=0.9)
+    _legend(axs[1], loc="lower right", fontsize=9, framealpha=0.9)
     axs[1].set_xlabel("Distance [m]")
     axs[1].set_xlim(0, max(float(lap.s[-1]) for lap in laps))
     return _finish(fig)
@@ -256,8 +390,7 @@ def time_delta(lap_a, lap_b, labels=None, corners=True):
     ax.set_ylabel("Time delta t$_b$ − t$_a$ [s]")
     ax.set_title(f"Time delta, b = {lb} vs a = {la}: {delta[-1]:+.3f} s over the lap")
     ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="lower left", fontsize=9, framealpha=0.9)
+    _legend(ax, loc="lower left", fontsize=9, framealpha=0.9)
     return _finish(fig)
 
 
@@ -271,11 +404,12 @@ _MAP_CHANNELS = {
 }
 
 
-def track_map(lap, color="speed", corners=True):
+def track_map(lap, color="speed", corners=True, label=None):
     """Bird's-eye map of ``lap``: its line (the racing line when the lap has a lateral offset,
     else the centre line) coloured by ``color`` ("speed", "ax", "ay", "gear" or "power") with a
     colourbar, the track edges (centre line +- w_left / w_right along the normal), the start
-    and driving direction, and the corner numbers, at equal aspect."""
+    and driving direction, and the corner numbers, at equal aspect. The title names the track
+    and the lap (``label``, default ``lap_label``); a long one is wrapped to the figure."""
     if color not in _MAP_CHANNELS:
         raise ValueError(f"color = {color!r}: allowed: {', '.join(_MAP_CHANNELS)}")
     tr = getattr(lap, "track", None)
@@ -327,10 +461,17 @@ def track_map(lap, color="speed", corners=True):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     line = "racing line" if free else "centre line"
-    ax.set_title(f"{tr.name}: {lap_label(lap)}, {line}, coloured by {color}")
+    if label is None:
+        name = lap_label(lap)
+    else:  # an explicit label, with the lap time when it does not give it
+        name = str(label)
+        t = getattr(lap, "time", None)
+        if t is not None and np.isfinite(t) and format_time(t) not in name:
+            name += f" {format_time(t)}"
+    ax.set_title(f"{tr.name}: {name}, {line}, coloured by {color}")
     ax.grid(alpha=0.2)
     if free:
-        ax.legend(loc="best", fontsize=9)
+        _legend(ax, loc="best", fontsize=9)
     return _finish(fig)
 
 
@@ -396,126 +537,362 @@ def gg_envelope(vehicle, v, n: int = 181):
     return ay, drive, brake
 
 
-def gg_diagram(vehicle, v=40.0, lap=None, near=None):
-    """The g-g diagram of ``vehicle`` at speed ``v`` [m/s] (a number or several), as in paper
-    Fig. 3, with the (ay, ax) points of ``lap`` over it: all of them coloured by speed, or, with
-    ``near`` [m/s], only those within +-near of a v (in the envelope's colour)."""
-    speeds = [float(x) for x in np.atleast_1d(v)]
-    fig = _new((7.8, 7))
-    ax = fig.add_subplot()
-    vs = np.asarray(lap.v) if lap is not None else np.asarray(speeds)
-    norm = Normalize(min(vs.min(), min(speeds)) * KMH, max(vs.max(), max(speeds)) * KMH)
+def gg_speeds(laps, n: int = 4):
+    """``n`` round speeds [m/s] (multiples of 10 km/h, or 5 km/h on a slow lap) spanning the
+    speed range of ``laps`` (one or several; from the slowest, at least 10 km/h, to the
+    fastest), for the envelopes of a g-g diagram."""
+    vs = np.concatenate([np.asarray(lap.v, float).ravel() for lap in _as_list(laps)])
+    vs = vs[np.isfinite(vs)]
+    if not len(vs):
+        raise ValueError("no finite speeds")
+    lo, hi = max(float(vs.min()) * KMH, 10.0), max(float(vs.max()) * KMH, 10.0)
+    step = 10.0 if hi - lo >= 60.0 else 5.0
+    lo_r = min(np.ceil(lo / step) * step, hi)
+    hi_r = max(np.floor(hi / step) * step, lo_r)
+    kmh = np.unique(np.round(np.linspace(lo_r, hi_r, max(int(n), 1)) / step) * step)
+    return [float(k / KMH) for k in kmh]
+
+
+def _speed_text(u):
+    return f"{u * KMH:.0f} km/h ({u:.3g} m/s)"
+
+
+def _gg_axes(fig, ax, vehicle, speeds, lap, near, norm, label, colorbar=True):
+    """Draw one g-g diagram (envelopes of ``vehicle`` at ``speeds``, the points of ``lap``)
+    into ``ax``; returns the scatter of all points (or None). ``label`` False: the points get
+    no legend entry."""
     cmap = colormaps[SPEED_CMAP]
     single = len(speeds) == 1
+    sc = None
     if lap is not None and _has(lap, "ax") and _has(lap, "ay"):
         lax, lay = np.asarray(lap.ax) / G, np.asarray(lap.ay) / G
+        name = lap_label(lap) if label is None else str(label)
         if near is None:
             sc = ax.scatter(lay, lax, c=np.asarray(lap.v) * KMH, cmap=cmap, norm=norm, s=7,
-                            alpha=0.8, lw=0, label=f"{lap_label(lap)}, all points", zorder=2)
-            _side_colorbar(fig, ax, sc).set_label("Speed [km/h]")
+                            alpha=0.8, lw=0, zorder=2,
+                            label="_points" if label is False else f"{name}, all points")
+            if colorbar:
+                _side_colorbar(fig, ax, sc).set_label("Speed [km/h]")
         else:
-            for k, u in enumerate(speeds):
+            for u in speeds:
                 sel = np.abs(np.asarray(lap.v) - u) <= near
+                if not np.any(sel):  # no point of the lap at this speed: no empty series
+                    continue
                 ax.scatter(lay[sel], lax[sel], s=14, lw=0, alpha=0.9, zorder=2,
                            color="tab:blue" if single else cmap(norm(u * KMH)),
-                           label=f"{lap_label(lap)}, points at {u:g} ± {near:g} m/s")
+                           label="_points" if label is False
+                           else f"{name}, points at {u:g} ± {near:g} m/s")
+    # several envelopes in the points' speed colours, each outlined so it shows over them
+    stroke = [patheffects.Stroke(linewidth=2.8, foreground="k"), patheffects.Normal()]
     for u in speeds:
         ay, drive, brake = gg_envelope(vehicle, u)
         c = "k" if single else cmap(norm(u * KMH))
         ax.plot(np.concatenate([ay, ay[::-1], ay[:1]]) / G,
-                np.concatenate([drive, brake[::-1], drive[:1]]) / G, color=c, lw=2, zorder=3,
-                label=f"envelope at {u:g} m/s ({u * KMH:.0f} km/h)")
+                np.concatenate([drive, brake[::-1], drive[:1]]) / G, color=c,
+                lw=2 if single else 1.6, zorder=3 if single else 1.5,
+                path_effects=None if single else stroke,
+                label=f"envelope at {_speed_text(u)}")
     ax.axhline(0, color="0.4", lw=0.6)
     ax.axvline(0, color="0.4", lw=0.6)
-    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("Lateral acceleration a$_y$ [g]")
+    ax.grid(alpha=0.3)
+    return sc
+
+
+def _gg_norm(speeds, laps):
+    vs = [np.asarray(speeds, float)]
+    vs += [np.asarray(lap.v, float) for lap in laps if lap is not None]
+    allv = np.concatenate(vs)
+    allv = allv[np.isfinite(allv)]
+    lo, hi = float(allv.min()) * KMH, float(allv.max()) * KMH
+    return Normalize(lo, hi if hi > lo else lo + 1.0)
+
+
+def _at_text(speeds):
+    if len(speeds) == 1:
+        return f"{speeds[0]:g} m/s ({speeds[0] * KMH:.0f} km/h)"
+    return ", ".join(f"{u * KMH:.0f}" for u in speeds) + " km/h"
+
+
+def gg_diagram(vehicle, v=40.0, lap=None, near=None, label=None):
+    """The g-g diagram of ``vehicle`` at speed ``v`` [m/s] (a number or several, e.g.
+    ``gg_speeds(lap)``), as in paper Fig. 3, with the (ay, ax) points of ``lap`` over it: all
+    of them coloured by speed (several envelopes are drawn in the same speed colours), or, with
+    ``near`` [m/s], only those within +-near of a v (in the envelope's colour; a speed the
+    lap never drives at gets no points and no legend entry). ``label``: the lap's, default
+    ``lap_label``."""
+    speeds = [float(x) for x in np.atleast_1d(v)]
+    fig = _new((7.8, 7))
+    ax = fig.add_subplot()
+    norm = _gg_norm(speeds, [lap])
+    _gg_axes(fig, ax, vehicle, speeds, lap, near, norm, label)
+    ax.set_aspect("equal", adjustable="datalim")
     ax.set_ylabel("Longitudinal acceleration a$_x$ [g]  (negative: braking)")
     name = getattr(vehicle, "name", "car")
-    at = f"{speeds[0]:g} m/s" if single else ", ".join(f"{u:g}" for u in speeds) + " m/s"
-    ax.set_title(f"g-g diagram of the {name} at {at}")
-    ax.grid(alpha=0.3)
+    ax.set_title(f"g-g diagram of the {name} at {_at_text(speeds)}")
     fig.set_layout_engine("constrained")
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", fontsize=8,
-               ncol=2 if len(speeds) > 1 else 2, frameon=False)
-    return fig
+    _legend(fig, [ax], loc="outside lower center", fontsize=8,
+            ncol=2 if len(speeds) < 3 else 3, frameon=False)
+    return _finish(fig)
 
 
-def ggv_surface(vehicle, speeds=None, lap=None, n: int = 73):
-    """The g-g-v performance envelope as a 3-D surface: the g-g envelope (``gg_envelope``) at
-    each speed of ``speeds`` [m/s] (default: 5 m/s to the top speed), stacked along a speed
-    axis [km/h]; optionally the lap's (ay, ax, v) points inside it."""
+def gg_compare(laps, labels=None, v=None, near=None):
+    """g-g diagrams of several laps side by side, each with the envelopes of its own car
+    (``lap.vehicle``) at the speeds ``v`` [m/s] (default ``gg_speeds`` of all the laps) and its
+    points coloured by speed, on shared axes and one speed scale: e.g. a point-mass and a
+    two-track lap of the same car."""
+    laps = _as_list(laps)
+    labels = _labels(laps, labels)
+    speeds = gg_speeds(laps) if v is None else [float(x) for x in np.atleast_1d(v)]
+    n = len(laps)
+    fig = _new((min(6.0 * n + 1.4, 20.0), 6.2))
+    axs = np.atleast_1d(fig.subplots(1, n, sharex=True, sharey=True))
+    norm = _gg_norm(speeds, laps)
+    sc = None
+    names = []
+    for ax, lap, label, c in zip(axs, laps, labels, _colors(laps, labels)):
+        veh = _vehicle_of([lap])
+        names.append(getattr(veh, "name", "car"))
+        sc = _gg_axes(fig, ax, veh, speeds, lap, near, norm, False, colorbar=False) or sc
+        ax.set_aspect("equal", adjustable="box")
+        t = getattr(lap, "time", None)
+        ax.set_title(label + (f", {format_time(t)}" if t is not None and np.isfinite(t)
+                              and format_time(t) not in label else ""),
+                     color=c, fontweight="bold")
+    axs[0].set_ylabel("Longitudinal acceleration a$_x$ [g]  (negative: braking)")
+    fig.set_layout_engine("constrained")
+    if sc is not None:
+        fig.colorbar(sc, ax=list(axs), shrink=0.85, pad=0.02).set_label(
+            "Speed of the lap's points [km/h]")
+    cars = list(dict.fromkeys(names))
+    fig.suptitle(f"g-g diagrams of the {' and the '.join(cars)} at {_at_text(speeds)}, "
+                 f"each lap in its own car's envelopes")
+    _legend(fig, axs, loc="outside lower center", fontsize=8, ncol=min(len(speeds), 4),
+            frameon=False)
+    return _finish(fig)
+
+
+def ggv_grid(vehicle, speeds=None, n: int = 73):
+    """(X, Y, Z) of the g-g-v surface: row k is the closed outline of the g-g envelope
+    (``gg_envelope``) at ``speeds[k]`` [m/s] (default: 24 from 5 m/s to 98 % of the top
+    speed), X = ay [g], Y = ax [g] (drive side from -ay_max to +ay_max, then the brake side
+    back, then the first point again: a two-track car's envelope is not closed at +-ay_max by
+    itself), Z = speed [km/h]."""
     if speeds is None:
         speeds = np.linspace(5.0, 0.98 * vehicle.top_speed, 24)
     speeds = np.asarray(speeds, float)
     X, Y, Z = [], [], []
     for u in speeds:
         ay, drive, brake = gg_envelope(vehicle, u, n)
-        X.append(np.concatenate([ay, ay[::-1]]) / G)
-        Y.append(np.concatenate([drive, brake[::-1]]) / G)
-        Z.append(np.full(2 * n, u * KMH))
-    X, Y, Z = np.array(X), np.array(Y), np.array(Z)
+        X.append(np.concatenate([ay, ay[::-1], ay[:1]]) / G)
+        Y.append(np.concatenate([drive, brake[::-1], drive[:1]]) / G)
+        Z.append(np.full(2 * n + 1, u * KMH))
+    return np.array(X), np.array(Y), np.array(Z)
+
+
+def ggv_surface(vehicle, speeds=None, lap=None, n: int = 73, label=None):
+    """The g-g-v performance envelope as a 3-D surface: the g-g envelope at each speed of
+    ``speeds`` [m/s] (``ggv_grid``), stacked along a speed axis [km/h]; optionally the lap's
+    (ay, ax, v) points inside it (legend at the bottom, clear of the title)."""
+    X, Y, Z = ggv_grid(vehicle, speeds, n)
     fig = _new((9, 7.5))
-    ax = fig.add_subplot(projection="3d")
+    ax = fig.add_axes([0.0, 0.04, 0.8, 0.9], projection="3d")
     surf = ax.plot_surface(X, Y, Z, cmap=SPEED_CMAP, linewidth=0, antialiased=True, alpha=0.55,
                            rstride=1, cstride=2)
     if lap is not None and _has(lap, "ax") and _has(lap, "ay"):
         ax.scatter(np.asarray(lap.ay) / G, np.asarray(lap.ax) / G, np.asarray(lap.v) * KMH,
-                   s=3, color="k", depthshade=False, label=lap_label(lap))
-        ax.legend(loc="upper left", fontsize=8, bbox_to_anchor=(0.02, 0.95))
-    fig.colorbar(surf, ax=ax, shrink=0.6, pad=0.12).set_label("Speed [km/h]")
+                   s=3, color="k", depthshade=False,
+                   label=lap_label(lap) if label is None else str(label))
+    cax = fig.add_axes([0.88, 0.2, 0.025, 0.6])
+    fig.colorbar(surf, cax=cax).set_label("Speed [km/h]")
     ax.set_xlabel("a$_y$ [g]")
     ax.set_ylabel("a$_x$ [g]")
     ax.set_zlabel("Speed [km/h]")
     ax.view_init(elev=22, azim=-60)
-    ax.set_box_aspect(None, zoom=0.95)
-    ax.set_title(f"g-g-v envelope of the {getattr(vehicle, 'name', 'car')}", y=1.0)
-    fig.subplots_adjust(left=0.02, right=0.95, bottom=0.03, top=0.97)
-    return fig
+    ax.set_box_aspect(None, zoom=1.05)
+    fig.suptitle(f"g-g-v envelope of the {getattr(vehicle, 'name', 'car')}", y=0.95,
+                 va="top")
+    _legend(fig, [ax], loc="lower left", bbox_to_anchor=(0.02, 0.02), fontsize=8,
+            markerscale=2.5)
+    return _fit_titles(fig)
 
 
 # ---------------------------------------------------------------------- energy
 TERM_NAMES = ("inertia", "aero", "rolling", "grade")
 
 
-def energy_split(energies, labels=None):
+def _kwh_text(v):
+    return f"{v:.2f}" if abs(v) >= 0.095 else f"{v:.3f}"
+
+
+def energy_split(energies, labels=None, colors=None):
     """Bar chart of the wheel energy per lap [kWh], split into inertia, aero, rolling and grade
     work: traction (segments with F > 0, the paper's split, with its percentages) and net (all
-    segments; on a closed lap the inertia term is ~0)."""
+    segments; on a closed lap the inertia term is ~0). Each bar has its value over it (under
+    it when negative); a term ~0 (under 0.5 % of the largest) is marked '≈0' just above the
+    zero line, whatever its sign, so the mark stays inside the axes, clear of the term names.
+    ``colors``: one per energy, default each label's method colour (``method_color``)."""
     energies = _as_list(energies)
     if labels is None:
         labels = [f"lap {k + 1}" for k in range(len(energies))]
     labels = [str(x) for x in labels]
     if len(labels) != len(energies):
         raise ValueError(f"{len(labels)} labels for {len(energies)} energies")
+    if colors is None:
+        colors = _colors([None] * len(energies), labels)
+    colors = list(colors)
+    if len(colors) != len(energies):
+        raise ValueError(f"{len(colors)} colors for {len(energies)} energies")
     fig = _new((12, 5.2))
     axs = fig.subplots(1, 2, sharey=True)
     x = np.arange(len(TERM_NAMES))
     width = 0.8 / len(energies)
-    for k, (e, label) in enumerate(zip(energies, labels)):
-        c = PALETTE[k % len(PALETTE)]
+    values = {which: [np.array([(e.traction_split if which == "traction" else e.net_split)[t]
+                                for t in TERM_NAMES]) / 3.6e6 for e in energies]
+              for which in ("traction", "net")}
+    biggest = max(float(np.max(np.abs(v))) for vals in values.values() for v in vals)
+    tiny = max(5e-3 * biggest, 1e-9)
+    lowest = min(0.0, min(float(np.min(v)) for vals in values.values() for v in vals))
+    for k, (e, label, c) in enumerate(zip(energies, labels, colors)):
         for ax, which in ((axs[0], "traction"), (axs[1], "net")):
-            split = e.traction_split if which == "traction" else e.net_split
-            vals = np.array([split[t] for t in TERM_NAMES]) / 3.6e6
+            vals = values[which][k]
             total = vals.sum()
             store = {"fuel": "fuel", "battery": "battery"}.get(e.store_kind, "store")
             lab = (f"{label}: {total:.2f} kWh" + (f" ({store} {e.store_kwh:.1f} kWh)"
                                                   if which == "traction" else ""))
-            bars = ax.bar(x + (k - (len(energies) - 1) / 2) * width, vals, width * 0.95,
-                          color=c, label=lab)
-            txt = ["≈0" if abs(v) < 0.005 else f"{v:.2f}\n{100 * v / total:.1f}%"
-                   if which == "traction" and total else f"{v:.2f}" for v in vals]
-            ax.bar_label(bars, labels=txt, fontsize=8, padding=2)
+            xs = x + (k - (len(energies) - 1) / 2) * width
+            ax.bar(xs, vals, width * 0.95, color=c, label=lab)
+            for xc, v in zip(xs, vals):
+                if abs(v) < tiny:
+                    text, y, up = "≈0", 0.0, True
+                elif which == "traction" and total:
+                    text, y, up = f"{_kwh_text(v)}\n{100 * v / total:.1f}%", v, v >= 0
+                else:
+                    text, y, up = _kwh_text(v), v, v >= 0
+                ax.annotate(text, (xc, y), xytext=(0, 2 if up else -2),
+                            textcoords="offset points", ha="center",
+                            va="bottom" if up else "top", fontsize=8, annotation_clip=False)
     for ax, title in ((axs[0], "Traction energy at the wheels (F > 0)"),
                       (axs[1], "Net energy at the wheels (all segments)")):
         ax.set_xticks(x, [t.capitalize() for t in TERM_NAMES])
         ax.axhline(0, color="0.4", lw=0.6)
         ax.set_title(title)
         ax.grid(axis="y", alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
+        _legend(ax, loc="upper right", fontsize=8, framealpha=0.9)
     axs[0].set_ylabel("Energy per lap [kWh]")
-    lo, hi = axs[0].get_ylim()
-    axs[0].set_ylim(min(lo, 0), hi * 1.18)
+    # room above the tallest bar for its label and the legend; below 0 for a '≈0' mark's
+    # baseline and the labels under negative bars
+    top = max(biggest, tiny)
+    lo = lowest - (0.16 * top if lowest < -tiny else 0.02 * top)
+    axs[0].set_ylim(lo, max(float(np.max([np.max(v) for vals in values.values()
+                                          for v in vals])), 0.0) + 0.3 * top)
     return _finish(fig)
+
+
+# ---------------------------------------------------------------------- validation
+def _times(lap):
+    """Elapsed time [s] at each of ``lap.s``: its own ``t`` when it has one, else integrated
+    at constant acceleration per interval (as olap's laps are)."""
+    t = getattr(lap, "t", None)
+    if t is not None and len(np.atleast_1d(t)) == len(lap.s) \
+            and np.all(np.isfinite(np.asarray(t, float))):
+        return np.asarray(t, float) - float(np.asarray(t, float)[0])
+    s = np.asarray(lap.s, float)
+    v = np.asarray(lap.v, float)
+    vm = np.maximum(v[:-1] + v[1:], 1e-9)
+    return np.concatenate([[0.0], np.cumsum(2.0 * np.diff(s) / vm)])
+
+
+def validation_figure(sim_lap, measured, labels=None, corners=True):
+    """A simulated lap (or several) against a measured one: speed [km/h] of each over distance
+    (top; the measured lap dashed in its colour), and the time slip t_sim - t_measured [s] at
+    each distance (bottom; negative: the simulation is ahead), with the lap-time difference
+    and the RMS speed difference in the legend. The measured distance is scaled to the (first)
+    simulated lap's length when they differ (a different trajectory), as ``olap.measured.
+    compare`` does. ``labels``: one per simulated lap, then the measured lap's (default
+    ``lap_label``). Raises ValueError for a measured lap with no trace (``from_figures``)."""
+    sims = _as_list(sim_lap)
+    if not sims:
+        raise ValueError("no simulated lap")
+    if getattr(measured, "s", None) is None or getattr(measured, "v", None) is None:
+        raise ValueError("the measured lap has no trace (distance and speed samples) to plot")
+    labels = _labels(sims + [measured], labels)
+    colors = _colors(sims + [measured], labels)
+    length = float(np.asarray(sims[0].s, float)[-1])
+    ms = np.asarray(measured.s, float) - float(measured.s[0])
+    scaled = abs(ms[-1] - length) > 1e-6 * max(length, 1.0)
+    ms_scaled = ms * (length / ms[-1]) if scaled else ms
+    mv = np.asarray(measured.v, float)
+    mt = _times(measured)
+    fig = _new((11, 7.2))
+    axs = fig.subplots(2, 1, sharex=True, height_ratios=[2.2, 1.3])
+    vmax = float(np.nanmax(mv))
+    for lap, label, c in zip(sims, labels, colors):
+        sa = np.asarray(lap.s, float)
+        va = np.asarray(lap.v, float)
+        vmax = max(vmax, float(np.nanmax(va)))
+        s_on = sa * (ms_scaled[-1] / sa[-1]) if abs(sa[-1] - length) > 1e-6 * length else sa
+        diff = (va - np.interp(s_on, ms_scaled, mv)) * KMH
+        w = np.gradient(sa)
+        rms = float(np.sqrt(np.sum(w * diff * diff) / np.sum(w)))
+        axs[0].plot(sa, va * KMH, color=c, lw=1.5, label=f"{label} (RMS Δv {rms:.1f} km/h)")
+        slip = _times(lap) - np.interp(s_on, ms_scaled, mt)
+        axs[1].plot(sa, slip, color=c, lw=1.5, label=f"{label}: {slip[-1]:+.3f} s at the end")
+    mlabel = labels[-1]
+    mc = colors[-1]
+    axs[0].plot(ms_scaled, mv * KMH, color=mc, ls="--", lw=1.4, label=mlabel)
+    axs[0].set_ylim(0, vmax * KMH * 1.12)
+    axs[0].set_ylabel("Speed [km/h]")
+    axs[1].axhline(0.0, color="0.4", lw=0.6)
+    lo, hi = axs[1].get_ylim()
+    pad = 0.1 * max(hi - lo, 0.05)
+    axs[1].set_ylim(min(lo, 0.0) - pad, max(hi, 0.0) + pad)
+    axs[1].set_ylabel("Time slip t$_{sim}$ − t$_{meas}$ [s]\n(negative: simulation ahead)")
+    axs[1].set_xlabel("Distance [m]" + (f" (measured lap scaled from {ms[-1]:.0f} m to "
+                                        f"{length:.0f} m)" if scaled else ""))
+    axs[1].set_xlim(0, max(length, float(ms_scaled[-1])))
+    for k, ax in enumerate(axs):
+        ax.grid(alpha=0.3)
+        if corners:
+            _corner_marks(ax, _track_of(sims), text=(k == 0))
+    _legend(axs[0], loc="lower right", fontsize=9, framealpha=0.9)
+    _legend(axs[1], loc="best", fontsize=9, framealpha=0.9)
+    tr = _track_of(sims)
+    where = f" at {tr.name}" if tr is not None else ""
+    mtime = format_time(float(mt[-1]))
+    axs[0].set_title(f"Simulated vs measured{where}: {mlabel}"
+                     + ("" if mtime in mlabel else f", {mtime}"))
+    return _finish(fig)
+
+
+def _finite(laps, labels):
+    keep = [k for k, lap in enumerate(laps) if np.all(np.isfinite(np.asarray(lap.v, float)))]
+    return [laps[k] for k in keep], [labels[k] for k in keep]
+
+
+def write_validation_figures(sim_laps, measured, out, labels=None) -> list:
+    """Write the comparison of simulated laps with a measured one into the folder ``out``:
+    validation.png (``validation_figure``: speeds overlaid and the time slip) and, when the
+    measured lap has ax or ay, validation_accel.png (``accel_traces`` of the simulated laps and
+    the measured one, its distance scaled to the simulated length). ``labels``: one per
+    simulated lap, then the measured lap's. Simulated laps whose speeds are not finite (a
+    failed solve) are left out. Each file is written atomically. Returns the paths written."""
+    out = Path(out)
+    sims = _as_list(sim_laps)
+    labels = _labels(sims + [measured], labels)
+    sims, sim_labels = _finite(sims, labels[:-1])
+    if not sims:
+        return []
+    labels = sim_labels + [labels[-1]]
+    out.mkdir(parents=True, exist_ok=True)
+    written = [_save(validation_figure(sims, measured, labels), out / "validation.png")]
+    if _has(measured, "ax") or _has(measured, "ay"):
+        length = float(np.asarray(sims[0].s, float)[-1])
+        meas = measured
+        if hasattr(measured, "scaled") and getattr(measured, "has_trace", True):
+            meas = measured.scaled(length)
+        written.append(_save(accel_traces(sims + [meas], labels), out / "validation_accel.png"))
+    return written
 
 
 # ---------------------------------------------------------------------- all at once
@@ -525,38 +902,76 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def write_figures(laps, problem, out, gg_speed=40.0) -> list:
+def _same(a, b) -> bool:
+    if a is b:
+        return True
+    try:
+        return bool(a == b)
+    except Exception:  # noqa: BLE001 - a vehicle whose == is not a plain bool
+        return False
+
+
+def write_figures(laps, problem, out, gg_speed=None, labels=None) -> list:
     """Write the standard figures of ``laps`` (simulated for ``problem``) into the folder
-    ``out``: speed.png, map.png (the last lap, i.e. the OCP when there are two), gg.png
-    (envelope at ``gg_speed`` m/s, the paper's 40, with every point of that lap coloured by
-    speed), energy.png, and with two or more laps accel.png and delta.png (second minus
-    first). Each file is written atomically. Laps whose speeds are not finite (a failed solve)
-    are left out. Returns the paths written."""
+    ``out``: speed.png, accel.png, map.png (the last lap, i.e. the OCP when there are two),
+    gg.png, energy.png (each lap's own car: ``lap.vehicle``, else ``problem.vehicle``), and
+    with two or more laps delta.png (second minus first).
+
+    gg.png: the envelopes at ``gg_speed`` [m/s] (a number or several; default ``gg_speeds``:
+    four spanning the lap's speed range) under the last lap's points coloured by speed; when
+    the laps are of different cars (``--compare-models``: a point mass and a two-track), one
+    panel per car (``gg_compare``) with its own envelopes. ``labels``: one per lap (e.g.
+    ``("point mass", "two-track")``), default ``lap_label``; a label naming a method sets the
+    lap's colour (``METHOD_COLORS``). Laps whose speeds are not finite (a failed solve) are
+    left out. Each file is written atomically. Returns the paths written."""
     from .energy import energy
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    laps = [lap for lap in _as_list(laps) if np.all(np.isfinite(np.asarray(lap.v, float)))]
+    laps = _as_list(laps)
+    laps, labels = _finite(laps, _labels(laps, labels))
     if not laps:
         return []
-    vehicle = problem.vehicle
-    sims = [lap for lap in laps if getattr(lap, "track", None) is not None]
-    written = [_save(speed_profile(laps), out / "speed.png")]
+    out.mkdir(parents=True, exist_ok=True)
+
+    def car(lap):
+        return getattr(lap, "vehicle", None) or problem.vehicle
+
+    sims = [(lap, lab) for lap, lab in zip(laps, labels)
+            if getattr(lap, "track", None) is not None]
+    written = [_save(speed_profile(laps, labels), out / "speed.png"),
+               _save(accel_traces(laps, labels), out / "accel.png")]
     if sims:
-        written.append(_save(track_map(sims[-1]), out / "map.png"))
-    main = sims[-1] if sims else None
-    written.append(_save(gg_diagram(vehicle, gg_speed, lap=main), out / "gg.png"))
+        written.append(_save(track_map(sims[-1][0], label=sims[-1][1]), out / "map.png"))
+    # one g-g panel per car: the last lap of each
+    cars = []
+    for lap, lab in sims:
+        for k, (veh, _, _) in enumerate(cars):
+            if _same(veh, car(lap)):
+                cars[k] = (veh, lap, lab)
+                break
+        else:
+            cars.append((car(lap), lap, lab))
+    if len(cars) > 1:
+        gg_laps = [lap for _, lap, _ in cars]
+        v = gg_speeds(gg_laps) if gg_speed is None else gg_speed
+        fig = gg_compare(gg_laps, [lab for _, _, lab in cars], v=v)
+    else:
+        veh, main, lab = cars[0] if cars else (problem.vehicle, None, None)
+        v = (gg_speeds(main if main is not None else laps) if gg_speed is None else gg_speed)
+        fig = gg_diagram(veh, v, lap=main, label=lab)
+    written.append(_save(fig, out / "gg.png"))
     if sims:
-        es = [energy(lap, getattr(lap, "vehicle", None) or vehicle) for lap in sims]
-        written.append(_save(energy_split(es, [lap_label(lap) for lap in sims]),
+        es = [energy(lap, car(lap)) for lap, _ in sims]
+        labs = [lab for _, lab in sims]
+        written.append(_save(energy_split(es, labs, _colors([lap for lap, _ in sims], labs)),
                              out / "energy.png"))
     if len(laps) >= 2:
-        written.append(_save(accel_traces(laps), out / "accel.png"))
         if all(np.all(np.isfinite(np.asarray(lap.t, float))) for lap in laps[:2]):
-            written.append(_save(time_delta(laps[0], laps[1]), out / "delta.png"))
+            written.append(_save(time_delta(laps[0], laps[1], labels[:2]), out / "delta.png"))
     return written
 
 
-__all__ = ["speed_profile", "track_map", "gg_diagram", "gg_envelope", "ggv_surface",
-           "accel_traces", "aero_traces", "energy_split", "time_delta", "write_figures",
-           "lap_label"]
+__all__ = ["speed_profile", "track_map", "gg_diagram", "gg_compare", "gg_envelope", "gg_speeds",
+           "ggv_grid", "ggv_surface", "accel_traces", "aero_traces", "energy_split",
+           "time_delta", "validation_figure", "write_figures", "write_validation_figures",
+           "lap_label", "method_key", "method_color", "METHOD_COLORS"]

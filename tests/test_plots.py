@@ -241,7 +241,8 @@ def test_write_figures_one_lap_and_a_failed_one(tmp_path, qss, problem, monkeypa
     monkeypatch.setattr(plots, "DPI", 50)  # faster; the resolution is not under test here
     broken = replace(qss, v=np.full_like(qss.v, np.nan), success=False, status="failed")
     paths = plots.write_figures([qss, broken], problem, tmp_path)
-    assert sorted(p.name for p in paths) == ["energy.png", "gg.png", "map.png", "speed.png"]
+    assert sorted(p.name for p in paths) == ["accel.png", "energy.png", "gg.png", "map.png",
+                                             "speed.png"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in paths)
     assert plots.write_figures(broken, problem, tmp_path / "none") == []
 
@@ -258,3 +259,327 @@ def test_write_figures_replaces_old_files_atomically(tmp_path, qss, problem, mon
         plots.write_figures(qss, problem, tmp_path)
     assert (tmp_path / "speed.png").read_bytes() == old
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+# ---------------------------------------------------------------------- the figure issue items
+from matplotlib.colors import to_rgba  # noqa: E402
+
+LONG_NAME = "Autódromo Internacional do Estoril Fernanda Pires da Silva"
+
+
+@pytest.fixture
+def captured(monkeypatch):
+    """write_figures / write_validation_figures without writing: {file name: Figure}."""
+    figs = {}
+
+    def keep(fig, path):
+        figs[path.name] = fig
+        return path
+
+    monkeypatch.setattr(plots, "_save", keep)
+    return figs
+
+
+@pytest.fixture(scope="module")
+def models():
+    """A two-track FS car and its equivalent point mass on the FS autocross (QSS, ds = 2 m)."""
+    pb = Problem.from_toml("problems/fs_autocross_two_track.toml", ds=2.0)
+    pm_car = pb.vehicle.to_point_mass()
+    return pb, olap.solve_qss(pb.track, pm_car), olap.solve_qss(pb.track, pb.vehicle)
+
+
+def legend_texts(legend):
+    return [t.get_text() for t in legend.get_texts()] if legend is not None else []
+
+
+def all_legend_texts(fig):
+    out = legend_texts(fig.legends[0]) if fig.legends else []
+    for ax in fig.axes:
+        out += legend_texts(ax.get_legend())
+    return out
+
+
+def series(ax, label):
+    """The artists of ``ax`` labelled ``label``."""
+    return [a for a in ax.get_children() if getattr(a, "get_label", lambda: "")() == label]
+
+
+def envelope_speeds(ax):
+    """The speeds [km/h] of the g-g envelopes drawn in ``ax``, from their legend labels."""
+    import re
+    out = []
+    for ln in labelled_lines(ax):
+        m = re.match(r"envelope at (\d+) km/h", ln.get_label())
+        if m:
+            out.append(float(m.group(1)))
+    return out
+
+
+def test_one_colour_per_method_in_every_figure(qss, ocp, problem):
+    blue, green = to_rgba(plots.METHOD_COLORS["qss"]), to_rgba(plots.METHOD_COLORS["ocp free"])
+    assert blue != green
+    for laps in ([qss, ocp], [ocp, qss], [ocp]):
+        for fig in (plots.speed_profile(laps), plots.accel_traces(laps),
+                    plots.aero_traces(laps)):
+            for ln in labelled_lines(fig.axes[0]):
+                if ln.get_label().startswith("QSS"):
+                    assert to_rgba(ln.get_color()) == blue
+                elif ln.get_label().startswith("OCP free"):
+                    assert to_rgba(ln.get_color()) == green
+    # an energy chart of the OCP lap alone is not in the QSS colour
+    e = olap.energy(ocp, problem.vehicle)
+    fig = plots.energy_split([e], [plots.lap_label(ocp)])
+    assert to_rgba(fig.axes[0].patches[0].get_facecolor()) == green
+    fig = plots.energy_split([olap.energy(qss, problem.vehicle), e],
+                             [plots.lap_label(qss), plots.lap_label(ocp)])
+    assert [to_rgba(c.patches[0].get_facecolor()) for c in fig.axes[0].containers] \
+        == [blue, green]
+    # labels naming a method take its colour; a measured lap is always the measured colour
+    assert plots.method_key(qss, "point mass") == "point mass"
+    assert plots.method_key(qss, "two-track") == "two-track"
+    meas = MeasuredLap.from_arrays(speed=qss.v, distance=qss.s, name="qss export")
+    assert plots.method_key(meas, plots.lap_label(meas)) == "measured"
+    assert len(set(plots.METHOD_COLORS.values())) == len(plots.METHOD_COLORS)
+    assert not set(plots.OTHER_COLORS) & set(plots.METHOD_COLORS.values())
+    many = plots.speed_profile([qss] * 13, labels=[f"{k} kW" for k in range(13)])
+    colours = [to_rgba(ln.get_color()) for ln in labelled_lines(many.axes[0])]
+    assert len(colours) == 13 and len(set(colours[:11])) == 11
+
+
+def test_compare_models_colours_and_labels_in_every_figure(models, captured):
+    pb, pm, tt = models
+    labels = ("point mass", "two-track")
+    plots.write_figures([pm, tt], pb, "unused", labels=labels)
+    assert set(captured) == {"speed.png", "accel.png", "map.png", "gg.png", "energy.png",
+                             "delta.png"}
+    colour = {k: to_rgba(plots.METHOD_COLORS[k]) for k in labels}
+    for name in ("speed.png", "accel.png"):
+        ax = captured[name].axes[0]
+        assert set(legend_texts(ax.get_legend())) == set(labels)
+        for lab in labels:
+            assert to_rgba(series(ax, lab)[0].get_color()) == colour[lab]
+    trac = captured["energy.png"].axes[0]
+    texts = legend_texts(trac.get_legend())
+    assert [t.split(":")[0] for t in texts] == list(labels)
+    assert [to_rgba(c.patches[0].get_facecolor()) for c in trac.containers] \
+        == [colour[lab] for lab in labels]
+    title = captured["delta.png"].axes[0].get_title()
+    assert "point mass" in title and "two-track" in title
+
+
+def test_compare_models_draws_each_cars_own_envelope_and_energy(models, captured):
+    pb, pm, tt = models
+    plots.write_figures([pm, tt], pb, "unused", labels=("point mass", "two-track"))
+    fig = captured["gg.png"]
+    panels = [ax for ax in fig.axes if envelope_speeds(ax)]
+    assert len(panels) == 2
+    assert "point mass" in panels[0].get_title() and "two-track" in panels[1].get_title()
+    for ax, lap in zip(panels, (pm, tt)):
+        sc = [c for c in ax.collections if isinstance(c, PathCollection)]
+        assert len(sc) == 1
+        np.testing.assert_allclose(sc[0].get_offsets()[:, 0], lap.ay / G)
+        u = envelope_speeds(ax)[0] / 3.6
+        ay, drive, brake = plots.gg_envelope(lap.vehicle, u)
+        env = [ln for ln in labelled_lines(ax) if ln.get_label().startswith("envelope")][0]
+        np.testing.assert_allclose(env.get_xdata()[:len(ay)], ay / G)
+        np.testing.assert_allclose(env.get_ydata()[:len(ay)], drive / G)
+    # the two cars' envelopes differ (the two-track has load transfer): not one car twice
+    a, b = (labelled_lines(ax)[0].get_ydata() for ax in panels)
+    assert not np.allclose(a, b)
+    # energy: each lap with its own car
+    trac = captured["energy.png"].axes[0]
+    for cont, lap in zip(trac.containers, (pm, tt)):
+        e = olap.energy(lap, lap.vehicle)
+        np.testing.assert_allclose([p.get_height() for p in cont],
+                                   [e.traction_split[k] / 3.6e6 for k in plots.TERM_NAMES])
+
+
+def test_gg_png_has_envelopes_spanning_the_lap_speeds(qss, problem, captured):
+    plots.write_figures(qss, problem, "unused")
+    ax = captured["gg.png"].axes[0]
+    speeds = envelope_speeds(ax)
+    assert len(speeds) >= 3
+    lo, hi = qss.v.min() * 3.6, qss.v.max() * 3.6
+    assert min(speeds) <= lo + 0.1 * (hi - lo) and max(speeds) >= hi - 0.1 * (hi - lo)
+    assert all(lo - 10 <= u <= hi + 10 for u in speeds)
+    # the points are coloured by speed on the scale the envelopes are coloured on
+    sc = [c for c in ax.collections if isinstance(c, PathCollection)][0]
+    env = [ln for ln in labelled_lines(ax) if ln.get_label().startswith("envelope")]
+    for ln, u in zip(env, speeds):
+        assert to_rgba(ln.get_color()) == pytest.approx(sc.to_rgba(u), abs=1e-9)
+    # gg_speeds: round, ordered, spanning; a standing start gives at least 10 km/h
+    us = np.array(plots.gg_speeds(qss)) * 3.6
+    np.testing.assert_allclose(us, np.round(us / 10) * 10, atol=1e-9)
+    assert np.all(np.diff(us) > 0)
+    sprint = replace(qss, v=np.linspace(0.0, 30.0, len(qss.v)))
+    assert plots.gg_speeds(sprint)[0] * 3.6 >= 10 - 1e-9
+
+
+def test_write_figures_of_one_lap_writes_accel(qss, problem, captured):
+    plots.write_figures([qss], problem, "unused")
+    assert "accel.png" in captured
+    ax_long = captured["accel.png"].axes[0]
+    assert len(labelled_lines(ax_long)) == 1
+    np.testing.assert_allclose(labelled_lines(ax_long)[0].get_ydata(), qss.ax / G)
+    assert "delta.png" not in captured
+
+
+def _inside(inner, outer, tol=0.5):
+    return (inner.x0 >= outer.x0 - tol and inner.x1 <= outer.x1 + tol
+            and inner.y0 >= outer.y0 - tol and inner.y1 <= outer.y1 + tol)
+
+
+def test_map_title_of_a_long_track_name_is_not_clipped(qss):
+    lap = replace(qss, track=replace(qss.track, name=LONG_NAME))
+    fig = plots.track_map(lap)
+    fig.draw_without_rendering()
+    title = fig.axes[0].title
+    assert _inside(title.get_window_extent(), fig.bbox)
+    text = " ".join(title.get_text().split())
+    assert LONG_NAME in text and plots.lap_label(qss) in text  # wrapped, nothing cut
+
+
+def test_no_title_of_the_standard_figures_is_clipped(qss, ocp, problem, captured):
+    long = [replace(lap, track=replace(lap.track, name=LONG_NAME)) for lap in (qss, ocp)]
+    plots.write_figures(long, problem, "unused")
+    for name, fig in captured.items():
+        fig.draw_without_rendering()
+        for ax in fig.axes:
+            if ax.get_title():
+                assert _inside(ax.title.get_window_extent(), fig.bbox), name
+
+
+def test_no_legend_entry_for_a_series_without_data(qss, problem):
+    # no point of the lap is near 5 m/s: that speed's envelope is drawn, its points are not
+    fig = plots.gg_diagram(problem.vehicle, [5.0, 30.0], lap=qss, near=1.0)
+    texts = all_legend_texts(fig)
+    assert not any("points at 5 " in t for t in texts)
+    assert any("points at 30 " in t for t in texts)
+    assert sum(t.startswith("envelope") for t in texts) == 2
+    # a logged lap with ay only: one entry per lap that is drawn, none for an empty series
+    meas = MeasuredLap.from_arrays(speed=qss.v[::2], distance=qss.s[::2], ay=qss.ay[::2],
+                                   name="logger")
+    fig = plots.accel_traces([qss, meas])
+    texts = legend_texts(fig.axes[0].get_legend())
+    assert texts == [plots.lap_label(qss), plots.lap_label(meas)]
+    # every entry of every standard figure stands for something drawn
+    for fig in (plots.speed_profile([qss, meas]), plots.time_delta(qss, qss),
+                plots.gg_diagram(problem.vehicle, [5.0], lap=qss, near=0.5)):
+        for ax in fig.axes:
+            for lab in legend_texts(ax.get_legend()):
+                assert any(plots._has_data(a) for a in series(ax, lab)), lab
+    assert plots.time_delta(qss, qss).axes[0].get_legend() is None  # no lap ahead or behind
+
+
+def test_energy_labels_stay_inside_the_axes_clear_of_the_term_names(problem, qss):
+    e = olap.energy(qss, problem.vehicle)
+    kwh = 3.6e6
+    # a closed lap: net inertia a hair below 0, grade exactly 0, the rest positive
+    tiny = replace(e, net_split={"inertia": -2e-4 * kwh, "aero": 1.9 * kwh,
+                                 "rolling": 0.2 * kwh, "grade": 0.0},
+                   traction_split={"inertia": 2.9 * kwh, "aero": 1.7 * kwh,
+                                   "rolling": 0.18 * kwh, "grade": 1e-5 * kwh})
+    downhill = replace(e, net_split={"inertia": 0.3 * kwh, "aero": 0.1 * kwh,
+                                     "rolling": 0.02 * kwh, "grade": -0.25 * kwh})
+    for es in ([tiny], [tiny, e], [downhill]):
+        fig = plots.energy_split(es, [f"lap {k}" for k in range(len(es))])
+        fig.draw_without_rendering()
+        for ax in fig.axes[:2]:
+            box = ax.get_window_extent()
+            ticks = [t.get_window_extent() for t in ax.get_xticklabels() if t.get_text()]
+            assert len(ax.texts) == 4 * len(es)
+            for t in ax.texts:
+                bb = t.get_window_extent()
+                assert _inside(bb, box), t.get_text()
+                assert not any(bb.overlaps(tb) for tb in ticks), t.get_text()
+        if es[0] is tiny:  # the ~0 terms are marked just above the zero line, never under it
+            ax = fig.axes[1]
+            zero = ax.transData.transform((0.0, 0.0))[1]
+            marks = [t for t in ax.texts if t.get_text() == "≈0"]
+            assert len(marks) >= 2
+            assert all(t.get_window_extent().y0 >= zero for t in marks)
+
+
+def test_ggv_surface_of_a_two_track_car_is_closed_and_finite(models):
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    car = models[0].vehicle
+    X, Y, Z = plots.ggv_grid(car, speeds=np.linspace(5.0, 0.98 * car.top_speed, 8), n=37)
+    assert X.shape == Y.shape == Z.shape == (8, 2 * 37 + 1)
+    assert np.all(np.isfinite(X)) and np.all(np.isfinite(Y)) and np.all(np.isfinite(Z))
+    # each speed's outline returns to its first point: no slit where the two-track's drive
+    # and brake limits do not meet at -ay_max
+    np.testing.assert_array_equal(X[:, 0], X[:, -1])
+    np.testing.assert_array_equal(Y[:, 0], Y[:, -1])
+    _, drive, brake = plots.gg_envelope(car, 5.0, 37)
+    assert abs(drive[0] - brake[0]) > 1e-3  # the case that tore: the ends do not meet
+    fig = plots.ggv_surface(car, speeds=np.linspace(5.0, 30.0, 6), n=37)
+    assert any(isinstance(c, Poly3DCollection) for c in fig.axes[0].collections)
+
+
+def test_ggv_legend_is_clear_of_the_title(problem, qss):
+    car = replace(problem.vehicle, name="Ligier JS P320 LMP3 (2021 spec, Michelin tyres)")
+    fig = plots.ggv_surface(car, speeds=np.linspace(10, 70, 7), lap=qss)
+    fig.draw_without_rendering()
+    legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    titles = [ax.title for ax in fig.axes if ax.get_title()]
+    sup = getattr(fig, "_suptitle", None)
+    titles += [sup] if sup is not None and sup.get_text() else []
+    assert len(legends) == 1 and len(titles) == 1
+    lb, tb = legends[0].get_window_extent(), titles[0].get_window_extent()
+    assert not lb.overlaps(tb)
+    assert _inside(lb, fig.bbox) and _inside(tb, fig.bbox)
+
+
+def synthetic_log(lap, name="logger"):
+    """A logged lap 2 % longer and 3 % slower than ``lap``, at 10 Hz, with ax and ay."""
+    t = np.arange(0.0, lap.time * 1.03, 0.1)
+    tl = t / 1.03
+    v = np.interp(tl, lap.t, lap.v) * 0.99
+    return MeasuredLap.from_arrays(speed=v, time=t, ax=np.interp(tl, lap.t, lap.ax),
+                                   ay=np.interp(tl, lap.t, lap.ay), name=name)
+
+
+def test_validation_figure(qss, ocp):
+    meas = synthetic_log(ocp)
+    fig = plots.validation_figure([qss, ocp], meas)
+    speed, slip = fig.axes[:2]
+    lines = labelled_lines(speed)
+    assert len(lines) == 3
+    np.testing.assert_allclose(lines[0].get_ydata(), qss.v * 3.6)
+    assert lines[2].get_label() == plots.lap_label(meas) and lines[2].get_linestyle() == "--"
+    # the measured distance is scaled to the simulated length
+    assert lines[2].get_xdata()[-1] == pytest.approx(qss.s[-1])
+    assert "scaled" in slip.get_xlabel() and "[s]" in slip.get_ylabel()
+    slips = labelled_lines(slip)
+    assert len(slips) == 2
+    for ln, lap in zip(slips, (qss, ocp)):
+        y = ln.get_ydata()
+        assert y[0] == pytest.approx(0.0, abs=1e-9)
+        assert y[-1] == pytest.approx(lap.time - meas.time, abs=1e-6)
+        assert f"{lap.time - meas.time:+.3f} s" in ln.get_label()
+    # the same method colours as every other figure
+    colours = [to_rgba(ln.get_color()) for ln in lines]
+    assert colours == [to_rgba(plots.METHOD_COLORS[k]) for k in ("qss", "ocp free", "measured")]
+    fig = plots.validation_figure(qss, meas, labels=["sim", "car 7"])
+    assert legend_texts(fig.axes[0].get_legend())[1] == "car 7"
+    assert "car 7" in fig.axes[0].get_title()
+    with pytest.raises(ValueError, match="labels"):
+        plots.validation_figure(qss, meas, labels=["sim"])
+    with pytest.raises(ValueError, match="trace"):
+        plots.validation_figure(qss, MeasuredLap.from_figures(98.3, 164.5, 257.0))
+
+
+def test_write_validation_figures(tmp_path, qss, ocp, monkeypatch):
+    monkeypatch.setattr(plots, "DPI", 50)
+    meas = synthetic_log(ocp)
+    paths = plots.write_validation_figures([qss, ocp], meas, tmp_path / "v")
+    assert [p.name for p in paths] == ["validation.png", "validation_accel.png"]
+    assert sorted(p.name for p in (tmp_path / "v").iterdir()) == sorted(p.name for p in paths)
+    for p in paths:
+        assert p.read_bytes()[:8] == PNG
+    speed_only = MeasuredLap.from_arrays(speed=meas.v, distance=meas.s)
+    paths = plots.write_validation_figures(qss, speed_only, tmp_path / "w")
+    assert [p.name for p in paths] == ["validation.png"]
+    broken = replace(qss, v=np.full_like(qss.v, np.nan), success=False)
+    assert plots.write_validation_figures(broken, meas, tmp_path / "x") == []
