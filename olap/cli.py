@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from . import _io
 from ._io import write_text_atomic
 from .energy import energy
-from .errors import OlapError, SolverError
+from .errors import OlapError, OlapWarning, SolverError
 from .lap import format_time
 from .problem import Problem, default_problem_path
 
@@ -63,6 +64,13 @@ def _command(sub, name, help_text, func, ds=True):
                    "at Estoril)")
     if ds:
         p.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
+    p.add_argument("--track", default=None, metavar="FILE",
+                   help="a track file (.csv, .geojson, .toml) instead of the problem's [track]")
+    p.add_argument("--vehicle", default=None, metavar="FILE",
+                   help="a vehicle file instead of the problem's [vehicle]")
+    p.add_argument("--set", action="append", default=[], metavar="TABLE.KEY=VALUE",
+                   dest="overrides", help="override a problem key, e.g. vehicle.mass=1050, "
+                   "vehicle.aero.cla=3.0, track.ds=1, solver.line=free (repeat)")
     p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help=argparse.SUPPRESS)
     p.set_defaults(func=func)
@@ -97,32 +105,57 @@ def _parser():
     pa.add_argument("--lowest", type=float, default=80.0,
                     help="lowest budget, %% of the unconstrained lap's energy (default 80)")
     pa.add_argument("--line", **line)
-    pa.add_argument("--out", default="olap_pareto", help="output folder")
+    pa.add_argument("--out", default="olap_pareto", help="output folder (default: olap_pareto)")
 
     va = _command(sub, "validate", "compare a simulated lap with a measured (logged) one: "
                   "the paper's Table 1/2", cmd_validate)
     va.add_argument("--measured", required=True, help="logged lap CSV (distance or time, "
                     "speed; optional ax, ay, throttle, fuel or energy)")
-    va.add_argument("--method", choices=("qss", "ocp"), default="qss")
-    va.add_argument("--line", **dict(line, default="fixed"))
+    va.add_argument("--method", choices=("qss", "ocp", "both"), default=None,
+                    help="solver (default: [solver] method, else qss)")
+    va.add_argument("--line", **line)
     va.add_argument("--fuel-litres", type=float, default=None,
                     help="the measured lap's fuel use, if the log has no fuel column")
+    va.add_argument("--plot", default=None, metavar="DIR",
+                    help="write figures of measured against simulated laps into DIR")
 
     sw = _command(sub, "sweep", "parameter sweep (grid or one-at-a-time) on a process pool or "
                   "a dask cluster; writes sweep.csv", cmd_sweep)
     sw.add_argument("--param", action="append", required=True, metavar="NAME=LO:HI:N",
                     help="e.g. vehicle.aero.cda=0.6:1.2:7 or tyre.pdy1=1.5,1.6,1.7 (repeat)")
-    sw.add_argument("--method", choices=("qss", "ocp"), default="qss")
+    sw.add_argument("--method", choices=("qss", "ocp"), default=None,
+                    help="solver (default: [solver] method, else qss; a free line selects the "
+                    "ocp)")
     sw.add_argument("--design", choices=("grid", "oat"), default="grid")
     sw.add_argument("--line", **line)
     sw.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="dask.distributed scheduler address (needs the [dask] extra)")
-    sw.add_argument("--out", default="sweep.csv", help="output CSV (default sweep.csv)")
+    sw.add_argument("--connect-timeout", type=float, default=5.0, metavar="SECONDS",
+                    help="give up on a scheduler that does not answer within this (default 5)")
+    sw.add_argument("--out", default=None, metavar="CSV", help="output CSV, written as the "
+                    "rows finish (default sweep.csv)")
+    sw.add_argument("--resume", default=None, metavar="CSV",
+                    help="continue the sweep in CSV (an interrupted run's output; the same "
+                    "--param, --design, problem, --method and --line): its variants are not "
+                    "run again, except those lost with their workers")
+    sw.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                    help="variants per task (default: about 4 tasks per worker, at most 16 "
+                    "QSS or 8 OCP variants; the OCP variants of a task share one NLP)")
+    sw.epilog = ("The output is rewritten atomically as rows finish: it is always a whole CSV, "
+                 "in design order (column 'variant'). A worker that dies costs only the "
+                 "variants it was running: they are run once more, then become rows with "
+                 "status 'lost' and the reason. Ctrl-C stops at once (exit 130): the rows "
+                 "finished so far stay in the output and --resume continues it. Failed "
+                 "variants are listed on stderr, one line each; the exit code is 0 when any "
+                 "variant succeeded, 2 when none did (or on an input error).")
 
     gr = _command(sub, "gradients", "dT/dp and dE/dp of the optimal lap, from one solve (NLP "
                   "parametric sensitivity)", cmd_gradients)
     gr.add_argument("--param", action="append", default=None, metavar="NAME",
-                    help="parameter (repeat); default: mass, cda, cla, frr, pdx1/2, pdy1/2, power")
+                    help="parameter (repeat), dotted (aero.cda) or its last part when that is "
+                    "unique (cda); 'power' is the power or torque factor; default: mass, cda, "
+                    "cla, frr, pdx1/2, pdy1/2, power (a two-track car: its chassis and tyre "
+                    "figures)")
     gr.add_argument("--line", **line)
     gr.add_argument("--plot", default=None, metavar="PNG", help="write a tornado plot")
     return p
@@ -130,7 +163,20 @@ def _parser():
 
 def _load(args) -> Problem:
     path = args.problem or default_problem_path()
-    return Problem.from_toml(path, ds=args.ds)
+    return Problem.from_toml(path, ds=getattr(args, "ds", None),
+                             track=getattr(args, "track", None),
+                             vehicle=getattr(args, "vehicle", None),
+                             overrides=getattr(args, "overrides", ()))
+
+
+def _warn_unused_tuning(problem, method):
+    """[solver] OCP settings on a run that solves no OCP: said, never silently dropped."""
+    from .problem import OCP_TUNING
+
+    unused = [k for k in OCP_TUNING if k in problem.solver]
+    if unused and method == "qss":
+        warnings.warn(f"[solver] {', '.join(unused)}: OCP settings, unused by this QSS run",
+                      OlapWarning)
 
 
 def lap_summary(lap, problem, vehicle=None) -> dict:
@@ -174,8 +220,9 @@ def lap_summary(lap, problem, vehicle=None) -> dict:
     return rec
 
 
-def _table(recs: list) -> str:
-    """Paper Table-2-like text table, one column per lap."""
+def _table(recs: list, budget: float | None = None) -> str:
+    """Paper Table-2-like text table, one column per lap; ``budget`` [kWh] the OCP's energy
+    budget, named in its column's head."""
     rows = [
         ("Lap time (m:ss.sss)", lambda r: r["lap_time"]),
         ("Avg speed (km/h)", lambda r: f"{r['avg_speed_kmh']:.1f}"),
@@ -183,8 +230,8 @@ def _table(recs: list) -> str:
         ("Min speed (km/h)", lambda r: f"{r['min_speed_kmh']:.1f}"),
         ("Wheel energy, traction (kWh)", lambda r: f"{r['wheel_energy_kWh']:.3f}"),
         ("  inertia / aero / rolling / grade (%)", lambda r: " / ".join(
-            f"{100 * r['energy_split'][k]:.1f}" for k in ("inertia", "aero", "rolling",
-                                                          "grade"))),
+            f"{round(100 * r['energy_split'][k], 1) + 0.0:.1f}"  # + 0.0: never "-0.0"
+            for k in ("inertia", "aero", "rolling", "grade"))),
         ("Wheel energy, net (kWh)", lambda r: f"{r['net_wheel_energy_kWh']:.3f}"),
         (lambda r: f"{'Fuel' if r['store'] == 'fuel' else 'Battery' if r['store'] == 'battery' else 'Store'} energy (kWh)",
          lambda r: f"{r['store_energy_kWh']:.2f}" + (f" ({r['fuel_litres']:.2f} L)"
@@ -192,8 +239,14 @@ def _table(recs: list) -> str:
         ("Status", lambda r: r["status"] + (f" ({r['iterations']} it)" if r["iterations"]
                                             else "")),
     ]
-    head = ["", *[r["method"].upper() + (f" {r['line']}" if r["method"] == "ocp" else "")
-                  for r in recs]]
+    def title(r):
+        if r["method"] == "ocp":
+            return f"OCP {r['line']}" + (f", <= {budget:g} kWh" if budget is not None else "")
+        if r["method"] == "qss" and budget is not None:
+            return "QSS (no budget)"
+        return r["method"].upper()
+
+    head = ["", *[title(r) for r in recs]]
     lines = []
     for label, fn in rows:
         name = label(recs[0]) if callable(label) else label
@@ -205,66 +258,137 @@ def _table(recs: list) -> str:
     return "\n".join(out)
 
 
-def cmd_solve(args) -> int:
-    problem = _load(args)
-    method = args.method or problem.solver.get("method", "qss")
-    line = args.line or problem.solver.get("line", "fixed")
-    out = Path(args.out)
+def _solve(problem, method, line, budget=None, vehicle=None, qss=None):
+    """The laps of ``method`` ("qss", "ocp" or "both") for ``vehicle`` (default: the
+    problem's), the QSS first; ``budget`` [kWh] applies to the OCP."""
     from .qss import solve_qss
 
-    laps = []
-    qss = solve_qss(problem.track, problem.vehicle)
-    if method in ("qss", "both"):
-        laps.append(qss)
+    car = vehicle or problem.vehicle
+    qss = qss or solve_qss(problem.track, car)
+    laps = [qss] if method in ("qss", "both") else []
     if method in ("ocp", "both"):
         from .ocp import solve_ocp
 
         opts = problem.ocp_options()
-        if args.budget is not None:
-            opts["energy_budget"] = args.budget * 3.6e6
-        laps.append(solve_ocp(problem.track, problem.vehicle, line=line, warm_start=qss,
-                              **opts))
+        opts.pop("energy_budget", None)
+        if budget is not None:
+            opts["energy_budget"] = budget * 3.6e6
+        laps.append(solve_ocp(problem.track, car, line=line, warm_start=qss, **opts))
+    return laps
+
+
+def _header(problem) -> str:
+    tr = problem.track
+    return (f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m, smoothing = "
+            f"{tr.smoothing}{'' if tr.closed else f', sprint from {tr.start_speed:g} m/s'}; "
+            f"{problem.vehicle.name}")
+
+
+def cmd_solve(args) -> int:
+    problem = _load(args)
+    from .problem import resolve_method
+
+    if args.budget is not None and not (math.isfinite(args.budget) and args.budget > 0):
+        raise OlapError(f"--budget {args.budget:g}: must be a positive number of kWh per lap")
+    method, line, note = resolve_method(problem, args.method, args.line, args.budget)
+    _warn_unused_tuning(problem, method)
+    out = Path(args.out)
+    _io.check_writable(out)
+    budget = args.budget if args.budget is not None else \
+        problem.solver.get("energy_budget_kwh")
     if args.compare_models:
         if getattr(problem.vehicle, "model", "point_mass") != "two_track":
             raise OlapError("--compare-models needs a two-track vehicle (model = \"two_track\"); "
                             "it compares it with its equivalent point mass")
         pm = problem.vehicle.to_point_mass()
-        pm_lap = solve_qss(problem.track, pm)
-        rec_pm = lap_summary(pm_lap, problem.with_vehicle(pm))
-        rec_tt = lap_summary(qss, problem)
-        rec_pm["method"], rec_tt["method"] = "point mass", "two-track"
-        print(_table([rec_pm, rec_tt]))
-        print()
-        print(_comparison(pm_lap, qss, problem.track, labels=("point mass", "two-track")))
-        print()
+        pm_laps = _solve(problem, method, line, budget, vehicle=pm)
+    laps = _solve(problem, method, line, budget)
     tr = problem.track
-    print(f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m, smoothing = "
-          f"{tr.smoothing}{'' if tr.closed else f', sprint from {tr.start_speed:g} m/s'}; "
-          f"{problem.vehicle.name}")
+    print(_header(problem))
+    if note:
+        print(f"method: {note}")
     recs = [lap_summary(lap, problem) for lap in laps]
-    print(_table(recs))
+    print(_table(recs, budget=budget))
+    print()
+    print(_sections(laps))
     if len(laps) == 2:
         print()
         print(_comparison(laps[0], laps[1], tr))
-    for lap in laps:
-        name = "lap.csv" if len(laps) == 1 else f"lap_{lap.method}.csv"
+    summary = dict(recs[-1])
+    if len(recs) > 1:
+        summary["laps"] = {r["method"]: r for r in recs}
+    files = {("lap.csv" if len(laps) == 1 else f"lap_{lap.method}.csv"): lap for lap in laps}
+    if args.compare_models:
+        pm_problem = problem.with_vehicle(pm)
+        summary["compare_models"] = {}
+        for lap_pm, lap_tt in zip(pm_laps, laps):
+            kind = lap_tt.method + (f" {lap_tt.info.get('line')}" if lap_tt.method == "ocp"
+                                    else "")
+            rec_pm, rec_tt = lap_summary(lap_pm, pm_problem), lap_summary(lap_tt, problem)
+            summary["compare_models"][kind] = {"point_mass": rec_pm, "two_track": rec_tt}
+            rec_pm["method"], rec_tt["method"] = "point mass", "two-track"
+            print()
+            print(f"two-track against its point mass, {kind.upper()}:")
+            print(_table([rec_pm, rec_tt]))
+            print()
+            print(_comparison(lap_pm, lap_tt, tr, labels=("point mass", "two-track")))
+            files[f"lap_point_mass{'' if len(laps) == 1 else '_' + lap_pm.method}.csv"] = lap_pm
+    for name, lap in files.items():
         if lap.success:
             lap.to_csv(out / name)
         else:  # never leave an older run's lap beside this run's failed summary
             (out / name).unlink(missing_ok=True)
-    summary = dict(recs[-1])
-    if len(recs) > 1:
-        summary["laps"] = {r["method"]: r for r in recs}
     write_text_atomic(out / "summary.json", json.dumps(_clean(summary), indent=2) + "\n")
     if args.plot:
         from .plots import write_figures
 
         write_figures(laps, problem, out)
+        if args.compare_models:
+            _compare_figures(pm_laps, laps, problem, out)
     print(f"wrote {out}/")
-    failed = [lap for lap in laps if not lap.success]
+    failed = [lap for lap in files.values() if not lap.success]
     if failed:
         raise SolverError(f"{failed[0].method} {failed[0].status}: {failed[0].message}")
     return 0
+
+
+def _compare_figures(pm_laps, tt_laps, problem, out):
+    """Figures of each method's point-mass and two-track laps together."""
+    from .plots import write_figures
+
+    for lap_pm, lap_tt in zip(pm_laps, tt_laps):
+        sub = out / ("compare_models" if len(tt_laps) == 1 else f"compare_models_{lap_tt.method}")
+        write_figures([lap_pm, lap_tt], problem, sub, labels=("point mass", "two-track"))
+
+
+def _sections(laps) -> str:
+    """Sector times and, corner by corner, the minimum speed and the time from entry to exit
+    (the corners of ``Track.corners``), one column per lap."""
+    track = laps[0].track
+    names = [_method_label(lap) for lap in laps]
+    head = f"{'':<24}" + "".join(f"{n:>16}" for n in names)
+    lines = [head, "-" * len(head)]
+    sec = [lap.sector_times() for lap in laps]
+    for k in range(len(sec[0])):
+        lines.append(f"{f'Sector {k + 1} (s)':<24}" + "".join(f"{s[k]:>16.3f}" for s in sec))
+    for num, s0, apex, s1, side in track.corners():
+        cells = []
+        for lap in laps:
+            t0, t1 = lap.time_at([s0, s1])
+            inside = (lap.s >= s0) & (lap.s <= s1)
+            vmin = float(np.min(lap.v[inside])) if inside.any() else float(np.interp(apex, lap.s,
+                                                                                  lap.v))
+            cells.append(f"{t1 - t0:7.3f} s {vmin * 3.6:4.0f}")
+        lines.append(f"{f'T{num} {side[0].upper()} {s0:.0f}-{s1:.0f} m':<24}"
+                     + "".join(f"{c:>16}" for c in cells))
+    if track.corners():
+        lines.append("(corners: time from entry to exit, minimum speed in km/h)")
+    return "\n".join(lines)
+
+
+def _method_label(lap) -> str:
+    return lap.method.upper() + (f" {lap.info.get('line', 'fixed')}" if lap.method == "ocp"
+                                 else "")
 
 
 def cmd_pareto(args) -> int:
@@ -275,31 +399,55 @@ def cmd_pareto(args) -> int:
         raise OlapError(f"--points {args.points}: need at least 2")
     if not 0 < args.lowest < 100:
         raise OlapError(f"--lowest {args.lowest}: must be a percentage in (0, 100)")
+    out = Path(args.out)
+    _io.check_writable(out)
     line = args.line or problem.solver.get("line", "fixed")
     fractions = np.linspace(1.0, args.lowest / 100.0, args.points)
     tr, car = problem.track, problem.vehicle
+    opts = problem.ocp_options()
+    file_budget = opts.pop("energy_budget", None)
     print(f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m, {line} line; "
           f"{car.name}")
+    if file_budget is not None:  # the problem's own budget is one point of the front
+        print(f"  with the problem's budget, {file_budget / 3.6e6:.3f} kWh")
     front = pareto(tr, car, fractions=fractions, line=line,
+                   include=() if file_budget is None else (file_budget,),
+                   regularisation=opts.get("regularisation", 1e-3), ipopt=problem.ipopt_options(),
+                   retry=opts.get("retry", True),
                    progress=lambda pt: print(f"  budget {pt.budget / 3.6e6:.3f} kWh: "
                                              f"{pt.time:.3f} s ({pt.lap.status})", flush=True))
+    heuristics = []
+    for pt in front.points:  # the QSS baseline: a failure here never costs the front
+        try:
+            heuristics.append(capped_power_lap(tr, car, pt.budget))
+        except OlapError as exc:
+            warnings.warn(f"capped-power QSS baseline at {pt.budget / 3.6e6:.3f} kWh: {exc}",
+                          OlapWarning)
+            heuristics.append(None)
     print(front.table())
-    out = Path(args.out)
     rows = ["budget_pct,budget_kWh,energy_kWh,lap_time_s,delta_s,s_per_kWh,status,"
-            "heuristic_lap_time_s,heuristic_power_pct"]
+            "heuristic_lap_time_s,heuristic_power_pct,heuristic_status"]
     print(f"\n{'budget %':>9}{'optimal s':>11}{'capped-power QSS s':>20}{'gain s':>9}")
-    for k, pt in enumerate(front.points):
-        h = capped_power_lap(tr, car, pt.budget)
+    laps = {}
+    for k, (pt, h) in enumerate(zip(front.points, heuristics)):
         spk = pt.seconds_per_kwh
         pct = 100 * pt.budget / front.energy_unconstrained
+        ht = h.time if h is not None and h.success else float("nan")
+        hf = 100 * h.info.get("power_factor", float("nan")) if h is not None and h.success \
+            else float("nan")
         rows.append(f"{pct:.2f},{pt.budget / 3.6e6:.6f},{pt.store / 3.6e6:.6f},{pt.time:.4f},"
                     f"{pt.time - front.unconstrained.time:.4f},"
                     f"{'' if spk is None else f'{spk:.4f}'},{pt.lap.status},"
-                    f"{h.time if h.success else float('nan'):.4f},"
-                    f"{100 * h.info.get('power_factor', float('nan')):.2f}")
-        print(f"{pct:>9.1f}{pt.time:>11.3f}{h.time:>20.3f}{h.time - pt.time:>9.3f}")
+                    f"{'' if not math.isfinite(ht) else f'{ht:.4f}'},"
+                    f"{'' if not math.isfinite(hf) else f'{hf:.2f}'},"
+                    f"{'error' if h is None else h.status}")
+        hs = f"{ht:>20.3f}{ht - pt.time:>9.3f}" if math.isfinite(ht) else \
+            f"{('(' + (h.status if h is not None else 'error') + ')'):>20}{'':>9}"
+        print(f"{pct:>9.1f}{pt.time:>11.3f}{hs}")
         if pt.lap.success:
-            pt.lap.to_csv(out / f"lap_{k:02d}_{pct:.0f}pct.csv")
+            laps[f"lap_{k:02d}_{pct:.0f}pct.csv"] = pt.lap
+    for name, lap in laps.items():
+        lap.to_csv(out / name)
     write_text_atomic(out / "pareto.csv", "\n".join(rows) + "\n")
     _pareto_plot(front, out / "pareto.png")
     print(f"wrote {out}/")
@@ -310,32 +458,44 @@ def cmd_pareto(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from .measured import MeasuredLap, compare
-    from .qss import solve_qss
+    from .measured import MeasuredLap, compare, table
+    from .problem import resolve_method
 
     problem = _load(args)
+    method, line, note = resolve_method(problem, args.method, args.line)
+    _warn_unused_tuning(problem, method)
+    if args.plot:
+        _io.check_writable(args.plot)
     measured = MeasuredLap.from_csv(args.measured, fuel_litres=args.fuel_litres)
-    lap = solve_qss(problem.track, problem.vehicle)
-    if args.method == "ocp":
-        from .ocp import solve_ocp
+    if note:
+        print(f"method: {note}")
+    laps = _solve(problem, method, line, problem.solver.get("energy_budget_kwh"))
+    for lap in laps:
+        if not lap.success:
+            raise SolverError(f"{lap.method} {lap.status}: {lap.message}")
+    print(f"measured: {measured.name}: " + measured.describe_columns())
+    comps = [compare(lap, measured, problem.vehicle, sim_label=_method_label(lap))
+             for lap in laps]
+    print(comps[0].to_text() if len(comps) == 1 else table(comps))
+    if args.plot:
+        from .plots import write_validation_figures
 
-        lap = solve_ocp(problem.track, problem.vehicle, line=args.line, warm_start=lap,
-                        **{k: v for k, v in problem.ocp_options().items()
-                           if k != "energy_budget"})
-    if not lap.success:
-        raise SolverError(f"{lap.method} {lap.status}: {lap.message}")
-    print(compare(lap, measured, problem.vehicle).to_text())
+        for path in write_validation_figures(laps, measured, Path(args.plot)):
+            print(f"wrote {path}")
     return 0
 
 
 def _parse_param(text):
     name, eq, spec = text.partition("=")
-    if not eq or not name:
+    if not eq or not name.strip():
         raise OlapError(f"--param {text!r}: expected NAME=LO:HI:N or NAME=v1,v2,...")
     try:
         if ":" in spec:
             lo, hi, n = spec.split(":")
-            values = np.linspace(float(lo), float(hi), int(n))
+            n = int(n)
+            if n < 1:
+                raise OlapError(f"--param {text!r}: N = {n}: must be at least 1 (LO:HI:N)")
+            values = np.linspace(float(lo), float(hi), n)
         else:
             values = np.array([float(v) for v in spec.split(",")])
     except ValueError:
@@ -343,14 +503,38 @@ def _parse_param(text):
             from None
     if len(values) == 0:
         raise OlapError(f"--param {text!r}: no values")
+    if not np.all(np.isfinite(values)):
+        raise OlapError(f"--param {text!r}: values must be finite numbers")
     return name.strip(), values
 
 
 def cmd_sweep(args) -> int:
-    from .sensitivity import sweep
+    from .sensitivity import LOST, design, sweep
 
+    out = args.resume or args.out or "sweep.csv"
+    if args.resume and args.out and Path(args.out).resolve() != Path(args.resume).resolve():
+        raise OlapError(f"--resume {args.resume} with --out {args.out}: a resumed sweep goes on "
+                        f"in its own file; give --resume alone")
+    if not args.connect_timeout > 0:
+        raise OlapError(f"--connect-timeout {args.connect_timeout:g}: must be > 0 (seconds)")
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise OlapError(f"--chunk-size {args.chunk_size}: must be at least 1")
     problem = _load(args)
+    from .problem import resolve_method
+
+    args.method, args.line, note = resolve_method(problem, args.method, args.line,
+                                                  allowed=("qss", "ocp"))
+    _warn_unused_tuning(problem, args.method)
+    if args.method == "ocp" and "energy_budget_kwh" in problem.solver:
+        raise OlapError("sweep: the problem's [solver] energy_budget_kwh: sweeps solve the "
+                        "minimum-time lap; allowed: remove the budget, or `olap pareto` for "
+                        "lap time against energy")
+    if note:
+        print(f"method: {note}")
     params = dict(_parse_param(p) for p in args.param)
+    for name in params:  # an unknown parameter is an error before connecting to a cluster
+        problem.vehicle.get(name.removeprefix("vehicle."))
+    n_variants = len(design(params, args.design))
     client = None
     if args.scheduler:
         try:
@@ -358,24 +542,52 @@ def cmd_sweep(args) -> int:
         except ImportError:
             raise OlapError("--scheduler needs dask.distributed: pip install 'olap[dask]'") \
                 from None
-        client = Client(args.scheduler)
+        try:
+            client = Client(args.scheduler, timeout=args.connect_timeout)
+        except (OSError, TimeoutError, ValueError) as exc:  # unreachable, or a bad address
+            reason = " ".join(str(exc).split()) or type(exc).__name__
+            raise OlapError(f"--scheduler {args.scheduler}: cannot connect ({reason})") \
+                from None
+    where = f"dask scheduler {args.scheduler}" if client is not None else "local processes"
+    resuming = (" (resuming it)" if Path(out).exists() else " (not found: a new sweep)") \
+        if args.resume else ""
+    print(f"sweep of {n_variants} variants ({args.method}, {args.design}) on {where} -> "
+          f"{out}{resuming}", flush=True)
     try:
         table = sweep(problem, params, method=args.method, design_kind=args.design,
-                      line=args.line, executor=client)
+                      line=args.line, executor=client, out=out, resume=bool(args.resume),
+                      chunk_size=args.chunk_size)
     finally:
         if client is not None:
             client.close()
-    table.to_csv(args.out)
     ok = sum(1 for r in table.rows if r.get("success"))
-    print(f"{len(table)} variants ({ok} ok) in {table.wall_time:.2f} s -> {args.out}")
-    names = list(params)
+    print(f"{len(table)} variants ({ok} ok) in {table.wall_time:.2f} s -> {out}")
+    names = [n.removeprefix("vehicle.") for n in params]
     head = "".join(f"{n.split('.')[-1]:>12}" for n in names)
     print(f"{head}{'lap time s':>12}{'top km/h':>10}{'store kWh':>11}  status")
     for r in table.rows:
-        vals = "".join(f"{r.get(n.removeprefix('vehicle.'), float('nan')):>12.4g}" for n in names)
+        vals = "".join(f"{r.get(n, float('nan')):>12.4g}" for n in names)
         print(f"{vals}{r.get('lap_time_s', float('nan')):>12.3f}"
               f"{r.get('top_speed_kmh', float('nan')):>10.1f}"
               f"{r.get('store_energy_kWh', float('nan')):>11.3f}  {r['status']}")
+    failed = table.failed()
+    shown = 20  # one line per failed variant, up to this many
+    for r in failed[:shown]:
+        vals = ", ".join(f"{n}={r.get(n, float('nan')):g}" for n in names)
+        text = " ".join(str(r.get("message") or "").split())
+        msg = f"olap: warning: variant {r.get('variant')} ({vals}) {r.get('status')}: {text}"
+        print(msg if len(msg) <= 160 else msg[:157] + "...", file=sys.stderr)
+    if len(failed) > shown:
+        print(f"olap: warning: ... and {len(failed) - shown} more failed variants (columns "
+              f"status and message of {out})", file=sys.stderr)
+    lost = sum(1 for r in failed if r.get("status") == LOST)
+    if lost:
+        print(f"olap: warning: {lost} variant(s) lost with their workers: run the same command "
+              f"with --resume {out} to run them again", file=sys.stderr)
+    if table.rows and len(failed) == len(table.rows):
+        raise SolverError(f"all {len(table.rows)} variants failed (first: "
+                          f"{' '.join(str(failed[0].get('message') or '').split())[:100]}); "
+                          f"see {out}")
     return 0
 
 
@@ -383,7 +595,13 @@ def cmd_gradients(args) -> int:
     from .sensitivity import gradients
 
     problem = _load(args)
-    g = gradients(problem, parameters=args.param, line=args.line)
+    if args.plot:
+        _io.check_writable(Path(args.plot).parent)
+    opts = problem.ocp_options()
+    if "energy_budget" in opts:
+        warnings.warn("gradients are of the minimum-time lap: the problem's [solver] "
+                      "energy_budget_kwh does not apply", OlapWarning)
+    g = gradients(problem, parameters=args.param, line=args.line, ipopt=problem.ipopt_options())
     print(f"{problem.name}: {g.lap.method} {g.lap.info.get('line')} line, lap "
           f"{format_time(g.time)}, store energy {g.energy / 3.6e6:.3f} kWh "
           f"(solve {g.lap.solve_time:.2f} s, sensitivities {g.wall_time:.2f} s)")

@@ -578,7 +578,7 @@ def table(comparisons) -> str:
                 f"({notes}).")
         out += textwrap.wrap(foot, 92, subsequent_indent="  ")
     if base.avg_speed_kind == "distance":
-        out.append("² The mean of the speed over distance, as in the paper's tables; olap's "
+        out.append("² Mean of the speed over distance, as in the paper's tables; olap's "
                    "average speed is length / lap time.")
     return "\n".join(out)
 

@@ -139,6 +139,15 @@ class Problem:
     def with_vehicle(self, vehicle: Vehicle) -> "Problem":
         return replace(self, vehicle=vehicle)
 
+    def ipopt_options(self) -> dict:
+        """The IPOPT options of [solver]: its [solver.ipopt] table and the max_iter, tol and
+        print_level shortcuts."""
+        ipopt = dict(self.solver.get("ipopt") or {})
+        for key in ("max_iter", "tol", "print_level"):
+            if key in self.solver:
+                ipopt[key] = self.solver[key]
+        return ipopt
+
     def ocp_options(self) -> dict:
         """Keyword arguments of ``solve_ocp`` from the [solver] table (SI units)."""
         opts = {k: v for k, v in self.solver.items()

@@ -43,9 +43,11 @@ def test_compare_known_speed_scaling(sim):
     assert "energy" not in err and c.energy is None
     # same length: the predicted real-trajectory time is the lap time
     assert c.predicted_time.sim == pytest.approx(sim.time)
-    # RMS of 0.05 v over (uniform) distance
-    assert c.rms_speed_error == pytest.approx(0.05 * np.sqrt(np.mean(sim.v ** 2)) * 3.6,
-                                              rel=2e-3)
+    # RMS of 0.05 v over distance (the nodes' spacing as weights: a segment table's mesh
+    # has its nodes at the segments' joints, so the steps differ)
+    w = np.gradient(sim.s)
+    assert c.rms_speed_error == pytest.approx(
+        0.05 * np.sqrt(np.sum(w * sim.v ** 2) / np.sum(w)) * 3.6, rel=2e-3)
     assert c.max_speed_error == pytest.approx(0.05 * sim.top_speed * 3.6)
     text = c.to_text()
     for word in ("Lap time", "Avg speed", "Top speed", "Error (%)", "RMS speed error",

@@ -1,0 +1,298 @@
+"""Long sweeps: rows streamed to the file, --resume, dead workers, Ctrl-C, the CLI's failure
+report and scheduler errors, and OCP chunks whose vehicle structure changes.
+
+Worker deaths are injected without any hook in olap: the tests put a picklable wrapper of this
+module (``Killer``) in the place of ``olap.sensitivity._run_chunk``; the sweep submits whatever
+is there, so the worker processes (forked, spawned or dask's) unpickle it from this module."""
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+import olap
+import olap.sensitivity as sens
+from olap.cli import main
+from olap.errors import ProblemError
+from olap.problem import Problem
+from olap.sensitivity import SweepTable, sweep
+
+from conftest import ROOT
+
+FS = ROOT / "problems" / "fs_autocross.toml"
+OLAP = [sys.executable, "-m", "olap.cli"]
+real_run_chunk = sens._run_chunk
+
+
+@pytest.fixture(scope="module")
+def fs():
+    return Problem.from_toml(FS)
+
+
+class Killer:
+    """``_run_chunk`` whose worker process dies (``os._exit(17)``) on a chunk holding the
+    variant ``name = value``: every time, or only the first time (``marker``: a file it creates
+    as it dies, so that the retry lives)."""
+
+    def __init__(self, name, value, marker=None):
+        self.name, self.value, self.marker = name, value, marker
+
+    def __call__(self, problem, method, line, variants):
+        if any(v.get(self.name) == self.value for v in variants):
+            if self.marker is None:
+                os._exit(17)
+            try:
+                os.close(os.open(self.marker, os.O_CREAT | os.O_EXCL))
+            except FileExistsError:
+                pass
+            else:
+                os._exit(17)
+        return real_run_chunk(problem, method, line, variants)
+
+
+class Recorder:
+    """``_run_chunk`` (in-process executors) that records the variants it runs and can call
+    ``hook(variants)`` first."""
+
+    def __init__(self, hook=None):
+        self.ran, self.hook = [], hook
+
+    def __call__(self, problem, method, line, variants):
+        self.ran.extend(variants)
+        if self.hook:
+            self.hook(variants)
+        return real_run_chunk(problem, method, line, variants)
+
+
+MASSES = [200.0 + 10 * k for k in range(8)]
+
+
+def _times(table):
+    return [r.get("lap_time_s") for r in table.rows]
+
+
+# ---------------------------------------------------------------------- the output file
+def test_rows_stream_to_the_file_and_read_back_exactly(fs, tmp_path, monkeypatch):
+    out = tmp_path / "s.csv"
+    seen = []
+
+    def look(variants):  # while the sweep runs: the file already holds the finished rows
+        if out.exists():
+            seen.append(len(SweepTable.from_csv(out)))
+
+    monkeypatch.setattr(sens, "_run_chunk", Recorder(look))
+    cda = np.linspace(0.7, 0.9, 7)  # values with no short decimal form
+    table = sweep(fs, {"aero.cda": cda}, executor=ThreadPoolExecutor(1), chunk_size=1,
+                  out=out)
+    assert seen and max(seen) >= 1  # rows were on disk before the sweep ended
+    assert out.read_text() == table.to_csv()  # the final file is the whole table
+    back = SweepTable.from_csv(out)
+    assert back.columns == table.columns
+    assert [r["variant"] for r in back.rows] == list(range(7))
+    assert np.array_equal(back.column("aero.cda"), cda)  # exact float round trip
+    assert np.array_equal(back.column("lap_time_s"), table.column("lap_time_s"))
+    assert all(r["success"] is True for r in back.rows)
+    assert not list(tmp_path.glob(".s.csv*"))  # no temporary file left
+
+
+def test_resume_runs_only_what_is_missing_or_lost(fs, tmp_path, monkeypatch):
+    out = tmp_path / "s.csv"
+    params = {"mass": MASSES[:6]}
+    full = sweep(fs, params, executor=ThreadPoolExecutor(2), out=out)
+    lines = out.read_text().splitlines()
+    # keep variants 0, 2 and 3, the last of them lost with its worker
+    kept = [lines[0], lines[1], lines[3], lines[4].replace(",ok,True,", ",lost,False,")]
+    out.write_text("\n".join(kept) + "\n")
+    rec = Recorder()
+    monkeypatch.setattr(sens, "_run_chunk", rec)
+    again = sweep(fs, params, executor=ThreadPoolExecutor(2), out=out, resume=True)
+    assert sorted(v["mass"] for v in rec.ran) == [MASSES[1], MASSES[3], MASSES[4], MASSES[5]]
+    assert _times(again) == _times(full)
+    assert [r["variant"] for r in SweepTable.from_csv(out).rows] == list(range(6))
+    # nothing left to do: nothing runs, the file stays
+    rec.ran.clear()
+    before = out.read_text()
+    sweep(fs, params, executor=ThreadPoolExecutor(2), out=out, resume=True)
+    assert rec.ran == [] and out.read_text() == before
+    # a missing file starts a new sweep
+    new = sweep(fs, params, executor=ThreadPoolExecutor(2), out=tmp_path / "new.csv",
+                resume=True)
+    assert _times(new) == _times(full)
+
+
+def test_resume_refuses_another_sweep(fs, tmp_path):
+    out = tmp_path / "s.csv"
+    sweep(fs, {"mass": [200.0, 210.0]}, executor=ThreadPoolExecutor(1), out=out)
+    ex = ThreadPoolExecutor(1)
+    with pytest.raises(ProblemError, match="another design"):
+        sweep(fs, {"mass": [200.0, 210.000001]}, executor=ex, out=out, resume=True)
+    with pytest.raises(ProblemError, match="other parameters"):
+        sweep(fs, {"aero.cda": [1.0, 1.1]}, executor=ex, out=out, resume=True)
+    heavier = fs.with_vehicle(fs.vehicle.with_params({"aero.cla": 3.0}))
+    with pytest.raises(ProblemError, match="another problem"):
+        sweep(heavier, {"mass": [200.0, 210.0]}, executor=ex, out=out, resume=True)
+    with pytest.raises(ProblemError, match="another problem"):
+        sweep(fs, {"mass": [200.0, 210.0]}, method="ocp", executor=ex, out=out, resume=True)
+    with pytest.raises(ProblemError, match="needs out="):
+        sweep(fs, {"mass": [200.0]}, executor=ex, resume=True)
+    other = tmp_path / "other.csv"
+    other.write_text("mass,lap_time_s\n200,40\n")
+    with pytest.raises(ProblemError, match="not a sweep file"):
+        sweep(fs, {"mass": [200.0]}, executor=ex, out=other, resume=True)
+    assert main(["sweep", str(FS), "--param", "mass=200,220", "--resume", str(out)]) == 2
+
+
+# ---------------------------------------------------------------------- dead workers
+def test_process_pool_worker_death_costs_only_its_variants(fs, tmp_path, monkeypatch):
+    plain = sweep(fs, {"mass": MASSES}, chunk_size=3)
+    # a worker dies once (its chunk holds 230 kg): the default pool is replaced, the chunk's
+    # variants (and those of the chunk that died with the pool) run again, nothing is lost
+    monkeypatch.setattr(sens, "_run_chunk", Killer("mass", 230.0, tmp_path / "died"))
+    once = sweep(fs, {"mass": MASSES}, chunk_size=3, out=tmp_path / "once.csv")
+    assert (tmp_path / "died").exists()
+    assert _times(once) == _times(plain)
+    # it dies every time: after its retry, alone, that variant is a lost row with the reason
+    monkeypatch.setattr(sens, "_run_chunk", Killer("mass", 230.0))
+    with ProcessPoolExecutor(2) as pool:
+        table = sweep(fs, {"mass": MASSES}, executor=pool, chunk_size=3)
+    bad = [r for r in table.rows if not r["success"]]
+    assert [r["mass"] for r in bad] == [230.0]
+    assert bad[0]["status"] == "lost"
+    assert "BrokenProcessPool" in bad[0]["message"] and "code 17" in bad[0]["message"]
+    good = [r["lap_time_s"] for r in table.rows if r["success"]]
+    assert good == [t for t, m in zip(_times(plain), MASSES) if m != 230.0]
+
+
+def test_dask_worker_death_costs_only_its_variants(fs, tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    import dask
+
+    plain = sweep(fs, {"mass": MASSES}, executor=ThreadPoolExecutor(2))
+    # no re-runs by the scheduler itself: its KilledWorker comes at the first death
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                     host="127.0.0.1", dashboard_address=":0") as cluster, \
+            distributed.Client(cluster) as client:
+        monkeypatch.setattr(sens, "_run_chunk", Killer("mass", 230.0, tmp_path / "died"))
+        once = sweep(fs, {"mass": MASSES}, executor=client, chunk_size=2)
+        assert (tmp_path / "died").exists()
+        assert _times(once) == _times(plain)
+        monkeypatch.setattr(sens, "_run_chunk", Killer("mass", 230.0))
+        table = sweep(fs, {"mass": MASSES}, executor=client, chunk_size=2)
+    bad = [r for r in table.rows if not r["success"]]
+    assert [r["mass"] for r in bad] == [230.0]
+    assert bad[0]["status"] == "lost" and "KilledWorker" in bad[0]["message"]
+    assert [r.get("lap_time_s") for r in table.rows if r["success"]] == \
+        [t for t, m in zip(_times(plain), MASSES) if m != 230.0]
+
+
+# ---------------------------------------------------------------------- interrupts
+def test_keyboard_interrupt_propagates_and_keeps_the_finished_rows(fs, tmp_path, monkeypatch):
+    out = tmp_path / "s.csv"
+
+    def ctrl_c(variants):  # Ctrl-C while the fourth variant runs
+        if variants[0]["mass"] == MASSES[3]:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)
+
+    rec = Recorder(ctrl_c)
+    monkeypatch.setattr(sens, "_run_chunk", rec)
+    with pytest.raises(KeyboardInterrupt):
+        sweep(fs, {"mass": MASSES}, executor=ThreadPoolExecutor(1), chunk_size=1, out=out)
+    assert len(rec.ran) == 4  # nothing after it started
+    rows = SweepTable.from_csv(out).rows
+    assert [r["variant"] for r in rows] == [0, 1, 2]
+    assert not list(tmp_path.glob(".s.csv*"))
+
+
+def test_cli_ctrl_c_exits_130_at_once(tmp_path):
+    out = tmp_path / "s.csv"
+    proc = subprocess.Popen(OLAP + ["sweep", str(FS), "--param", "mass=200:400:20000",
+                                    "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not out.exists():  # the first rows are in: the sweep runs
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, stderr
+    assert stderr.strip().splitlines() == ["olap: interrupted"]
+    rows = SweepTable.from_csv(out).rows  # a whole CSV of the rows finished before
+    assert 0 < len(rows) < 20000
+    assert not list(tmp_path.glob(".s.csv*"))
+
+
+# ---------------------------------------------------------------------- the CLI
+def test_cli_reports_failed_variants(tmp_path, capsys):
+    out = tmp_path / "s.csv"
+    assert main(["sweep", str(FS), "--param", "mass=200,-5", "--out", str(out)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert err[0].startswith("olap: warning: variant 1 (mass=-5) error: vehicle.mass")
+    assert main(["sweep", str(FS), "--param", "mass=-5,-6", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and err[-1].startswith("olap: error: all 2 variants failed")
+    assert len(SweepTable.from_csv(out)) == 2  # the rows are written all the same
+
+
+def test_cli_resume(tmp_path, capsys):
+    out = tmp_path / "s.csv"
+    args = ["sweep", str(FS), "--param", "mass=200:300:6", "--param", "aero.cda=1.0,1.2"]
+    assert main(args + ["--out", str(out)]) == 0
+    full = out.read_text().splitlines()
+    out.write_text("\n".join(full[:5]) + "\n")
+    assert main(args + ["--resume", str(out)]) == 0
+    again = out.read_text().splitlines()
+    wall = full[0].split(",").index("wall_s")
+
+    def cells(lines):  # the re-run rows differ in their run time only
+        return [[c for k, c in enumerate(row) if k != wall] for row in csv.reader(lines)]
+
+    assert again[:5] == full[:5]  # the rows kept are rewritten as they were
+    assert cells(again) == cells(full)
+    assert main(args + ["--resume", str(out), "--out", str(tmp_path / "x.csv")]) == 2
+    assert "give --resume alone" in capsys.readouterr().err
+
+
+def test_cli_unreachable_scheduler_is_one_line(tmp_path):
+    res = subprocess.run(OLAP + ["sweep", str(FS), "--param", "mass=200", "--out",
+                                 str(tmp_path / "s.csv"), "--scheduler", "tcp://127.0.0.1:1",
+                                 "--connect-timeout", "1"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2
+    err = res.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("olap: error: --scheduler tcp://127.0.0.1:1: "
+                                               "cannot connect")
+    assert not (tmp_path / "s.csv").exists()
+
+
+# ---------------------------------------------------------------------- OCP structure
+def test_ocp_chunk_builds_a_new_nlp_when_the_structure_changes():
+    """A CoG height step that lets an inner wheel lift changes the two-track NLP's rows: the
+    chunk builds an NLP for that car instead of failing the variant."""
+    car = olap.two_track.vehicle_from_toml(ROOT / "problems" / "vehicles"
+                                           / "formula_student_two_track.toml")
+    low, tall = 0.25, 0.40
+    assert car.with_params({"chassis.cog_height": low}).slides_before_lift
+    assert not car.with_params({"chassis.cog_height": tall}).slides_before_lift
+    problem = Problem(name="skidpad", track=olap.Track.circle(30.0, ds=2.0), vehicle=car)
+    table = sweep(problem, {"chassis.cog_height": [low, tall]}, method="ocp",
+                  executor=ThreadPoolExecutor(1), chunks=1)
+    assert all(r["success"] for r in table.rows), [r["message"] for r in table.rows]
+    for r in table.rows:
+        v = car.with_params({"chassis.cog_height": r["chassis.cog_height"]})
+        fresh = olap.solve_ocp(problem.track, v)
+        assert r["lap_time_s"] == pytest.approx(fresh.time, rel=1e-6)
+    assert table.rows[1]["lap_time_s"] > table.rows[0]["lap_time_s"]
