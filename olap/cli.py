@@ -285,6 +285,8 @@ def _header(problem) -> str:
 
 
 def cmd_solve(args) -> int:
+    out = Path(args.out)
+    _io.check_writable(out)  # before any work (loading a problem runs its mesh check)
     problem = _load(args)
     from .problem import resolve_method
 
@@ -292,8 +294,6 @@ def cmd_solve(args) -> int:
         raise OlapError(f"--budget {args.budget:g}: must be a positive number of kWh per lap")
     method, line, note = resolve_method(problem, args.method, args.line, args.budget)
     _warn_unused_tuning(problem, method)
-    out = Path(args.out)
-    _io.check_writable(out)
     budget = args.budget if args.budget is not None else \
         problem.solver.get("energy_budget_kwh")
     if args.compare_models:
@@ -394,13 +394,13 @@ def _method_label(lap) -> str:
 def cmd_pareto(args) -> int:
     from .planning import capped_power_lap, pareto
 
-    problem = _load(args)
     if args.points < 2:
         raise OlapError(f"--points {args.points}: need at least 2")
     if not 0 < args.lowest < 100:
         raise OlapError(f"--lowest {args.lowest}: must be a percentage in (0, 100)")
     out = Path(args.out)
     _io.check_writable(out)
+    problem = _load(args)
     line = args.line or problem.solver.get("line", "fixed")
     fractions = np.linspace(1.0, args.lowest / 100.0, args.points)
     tr, car = problem.track, problem.vehicle
@@ -594,9 +594,9 @@ def cmd_sweep(args) -> int:
 def cmd_gradients(args) -> int:
     from .sensitivity import gradients
 
-    problem = _load(args)
     if args.plot:
         _io.check_writable(Path(args.plot).parent)
+    problem = _load(args)
     opts = problem.ocp_options()
     if "energy_budget" in opts:
         warnings.warn("gradients are of the minimum-time lap: the problem's [solver] "

@@ -67,7 +67,9 @@ class Lap:
 
     @property
     def avg_speed(self) -> float:
-        return self.distance / self.time if self.time > 0 else 0.0
+        """Average speed [m/s]: the track's length / lap time, on any line (as timing sheets
+        give it; a free line's own path length is ``distance``)."""
+        return self.length / self.time if self.time > 0 else 0.0
 
     @property
     def top_speed(self) -> float:
@@ -179,6 +181,13 @@ def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", succe
     if success and not ok:
         status, message = "stalled", "the car comes to a stop on the track (infinite time)"
     gear, rpm = vehicle.powertrain.operating_point(v)
+    # the tyre force at a node: the mean of the two segments' (constant) forces that meet there
+    f_node = np.concatenate([[force[0]], 0.5 * (force[:-1] + force[1:]), [force[-1]]])
+    if track.closed:
+        f_node[0] = f_node[-1] = 0.5 * (force[0] + force[-1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        diag = vehicle.lap_channels(v, np.asarray(ay, float), f_node)
+    channels = {**{k: np.asarray(a, float) for k, a in diag.items()}, **(channels or {})}
     return Lap(s=track.s.copy(), v=v, t=t, ax=nodes(a), ay=np.asarray(ay, float), n=n, x=x, y=y,
                gear=gear, rpm=rpm,
                fz=vehicle.normal_load(v), drive=drive, brake=brake, power=drive * v,

@@ -43,6 +43,7 @@ parameters, so ``LapOCP.solve(vehicle=...)`` re-solves a changed car without reb
 from __future__ import annotations
 
 import time as _time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -315,6 +316,7 @@ class LapOCP:
                 term = store_energy(vehicle.powertrain, drive, fr) / mg
             else:
                 term = 2.0 / (v[:-1] + v[1:])[:nseg] * V_SCALE
+            term = term * (np.diff(self.track.s)[:nseg] / self.track.ds)  # ds / ds_ref
             x[nlp.layout["q"]] = np.cumsum(term) / nseg
         return x
 
@@ -420,12 +422,12 @@ class LapOCP:
 
 
 def _energy_scale(vehicle, track):
-    """Energy unit of the NLP's energy row [J]: m g ds."""
+    """Energy unit of the NLP's energy row [J]: m g ds, ds the nominal step (length / nseg)."""
     return vehicle.mass * G * track.ds
 
 
 def _time_scale(track):
-    """Time unit of the NLP's objective and time row [s]: ds / V_SCALE."""
+    """Time unit of the NLP's objective and time row [s]: ds / V_SCALE, ds the nominal step."""
     return track.ds / V_SCALE
 
 
@@ -498,9 +500,11 @@ def _segment_function(powertrain, line, names, reg, planning=None, two_track=Non
     y: the scaled variables of its start node z0, end node z1 (v/V_SCALE; free line also
     n [m], xi [rad], ay/g; then a/(m g), the longitudinal grip the lateral force leaves) and its
     controls u = (fd, fb[, fr])/(m g); d = (kappa0, kappa1, grade,
-    ds, nseg); p: vehicle parameters. ``planning``: None (minimum time); "budget" (minimum time;
-    u ends with q, the lap's store energy so far in units of m g ds nseg, and y with the previous
-    segment's q); "min_energy" (minimum store energy; q counts the time instead).
+    ds, nseg, ds_ref): ds the segment's length, ds_ref = track.ds the nominal step (length /
+    nseg, the unit of the time and energy terms); p: vehicle parameters. ``planning``: None
+    (minimum time); "budget" (minimum time; u ends with q, the lap's store energy so far in
+    units of m g ds_ref nseg, and y with the previous segment's q); "min_energy" (minimum store
+    energy; q counts the time instead).
     """
     import casadi as ca
 
@@ -514,7 +518,7 @@ def _segment_function(powertrain, line, names, reg, planning=None, two_track=Non
     y = ca.SX.sym("y", 2 * nz + nu + int(planning is not None))
     z0 = {name: y[k] for k, name in enumerate(slots)}  # the segment's start node
     z1 = {name: y[nz + k] for k, name in enumerate(slots)}  # and its end node
-    d = ca.SX.sym("d", 5)
+    d = ca.SX.sym("d", 6)
     p = ca.SX.sym("p", len(names))
     base = two_track if two_track is not None else Vehicle(powertrain=powertrain)
     car = base.with_params({n: p[k] for k, n in enumerate(names)})
@@ -536,11 +540,11 @@ def _segment_function(powertrain, line, names, reg, planning=None, two_track=Non
     w0, w1 = v0 * v0, v1 * v1
     wbar = 0.5 * (w0 + w1)
     vbar = ca.sqrt(wbar)
-    # segment time, in units of ds / V_SCALE so that a node's gradient is O(1) (IPOPT's
-    # absolute tolerances then mean the same on every mesh)
-    t_term = 2.0 * sigma / (v0 + v1) * V_SCALE
-    # store energy of the segment (olap.energy's definition), in units of m g ds
-    e_term = store_energy(car.powertrain, fd * sigma, fr * sigma) / mg
+    # segment time, in units of ds_ref / V_SCALE so that a node's gradient is O(1) (IPOPT's
+    # absolute tolerances then mean the same on every mesh); ds / ds_ref: non-uniform meshes
+    t_term = 2.0 * sigma / (v0 + v1) * V_SCALE * (ds / d[5])
+    # store energy of the segment (olap.energy's definition), in units of m g ds_ref
+    e_term = store_energy(car.powertrain, fd * sigma, fr * sigma) / mg * (ds / d[5])
     obj = e_term if planning == "min_energy" else t_term
     if regen:  # a tiny credit for regenerating: fr would be free when the budget is slack
         obj -= REGEN_INCENTIVE * y[2 * nz + 2]
@@ -672,7 +676,8 @@ def _build(track, line, structure, powertrain, reg, planning=None, two_track=Non
     lam_g = ca.MX.sym("lam_g", nrow)
     Y = ca.reshape(X[local.ravel().tolist()], ny, nseg)
     D = ca.DM(np.vstack([track.kappa[:nseg], track.kappa[1:nseg + 1], segment_grade(track),
-                         np.diff(track.s), np.full(nseg, float(nseg))]))
+                         np.diff(track.s), np.full(nseg, float(nseg)),
+                         np.full(nseg, track.ds)]))
 
     def mapped(name, *args):  # the segment function over all segments, on both cores
         return fns[name].map(nseg, "thread", threads)(*args)
@@ -789,5 +794,38 @@ def _call(nlp, x0, p, lbx, ubx, lbg, ubg, ipopt_opts, **multipliers):
                 raise SolverError(f"[solver] ipopt: {detail} (see the IPOPT options "
                                   f"reference)") from None
         solver = nlp.variants[key]
-    sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **multipliers)
+    with _interrupts() as interrupted:
+        sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **multipliers)
+    if interrupted:  # CasADi turns Ctrl-C into an IPOPT failure: it is the user's stop
+        raise KeyboardInterrupt
     return sol, solver.stats()
+
+
+@contextmanager
+def _interrupts():
+    """Notice a Ctrl-C (SIGINT) during an IPOPT call. CasADi checks for signals between
+    iterations, catches the KeyboardInterrupt and returns the solve as failed
+    ("NonIpopt_Exception_Thrown"), which would read as an unconverged lap and be retried; the
+    yielded list is non-empty after such an interrupt, so the caller re-raises it. Only the main
+    thread can handle signals; elsewhere this does nothing."""
+    import signal
+    import threading
+
+    hits = []
+    if threading.current_thread() is not threading.main_thread():
+        yield hits
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is signal.SIG_IGN or previous is None:  # Ctrl-C ignored here (or not Python's)
+        yield hits
+        return
+
+    def handler(signum, frame):
+        hits.append(signum)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield hits
+    finally:
+        signal.signal(signal.SIGINT, previous)

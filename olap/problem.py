@@ -31,7 +31,7 @@ from .two_track import vehicle_from_dict, vehicle_from_toml
 from .vehicle import Vehicle
 
 TRACK_KEYS = {"file", "ds", "smoothing", "closed", "width", "start_speed", "segment", "name",
-              "start_x", "start_y", "start_heading", "allow_crossing"}
+              "start_x", "start_y", "start_heading", "allow_crossing", "check_mesh"}
 SOLVER_KEYS = {"method", "line", "ipopt", "max_iter", "tol", "print_level",
                "energy_budget_kwh", "regularisation", "retry"}
 TOP_KEYS = {"name", "description", "track", "vehicle", "solver"}
@@ -123,8 +123,19 @@ class Problem:
         check_keys(spec, TRACK_KEYS, f"{path}: [track]", ProblemError)
         if ds is not None:
             spec["ds"] = ds
+        check = spec.pop("check_mesh", True)
+        if not isinstance(check, bool):
+            raise ProblemError(f"{path}: [track] check_mesh = {check!r}: must be true or false")
         built = load_track(spec, path.parent, where=str(path))
         car = _load_vehicle(data["vehicle"], path)
+        if check:  # a ds that costs more than MESH_TOL of lap time is an error (olap.mesh)
+            from .mesh import check_mesh
+
+            try:
+                check_mesh(built, car)
+            except TrackError as exc:
+                raise TrackError(f"{path}: {exc} (or [track] check_mesh = false)") from None
+        spec["check_mesh"] = check
         renamed = track is not None or vehicle is not None or path.name.startswith("<")
         name = data.get("name") or (f"{car.name} at {built.name}" if renamed else path.stem)
         return cls(name=str(name), track=built, vehicle=car, solver=solver, path=path,

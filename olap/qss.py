@@ -7,7 +7,7 @@
    trapezoidal mean over its two nodes of the grip left by the lateral force,
    Fx_max sqrt(1 - (Fy/Fy_max)^2) at each node's own speed), and the resistance kd v^2 + c is
    taken at the mean v^2:
-   M (v_i+1^2 - v_i^2) / (2 ds) = Fx - kd (v_i^2 + v_i+1^2)/2 - c,  M = m + m_f,
+   M (v_i+1^2 - v_i^2) / (2 ds_i) = Fx - kd (v_i^2 + v_i+1^2)/2 - c,  M = m + m_f,
    solved for v_i+1 by a bracketing root finder (Illinois), then capped by the apex speed.
 3. Reverse pass (eq. 12, 13): the same from each segment's end node backwards, with the braking
    force of the ellipse, drag, rolling and grade all decelerating.
@@ -16,7 +16,9 @@
 
 Evaluating the limits at the segment's mean speed makes the scheme second-order accurate in ds
 (on Spa: 0.10 % between ds = 5 m and 1 m, 0.02 % between 2 m and 1 m).
-Constant acceleration per segment makes v^2 linear in s; the segment time is 2 ds/(v_i + v_i+1).
+Constant acceleration per segment makes v^2 linear in s; the segment time is
+2 ds_i / (v_i + v_i+1), ds_i = s_i+1 - s_i the segment's own length (segment tables have a
+non-uniform mesh, ``olap.track``).
 The same discretisation, with the same evaluation points, is the fixed-line OCP's (``olap.ocp``),
 so a QSS lap is a feasible point of the OCP and its warm start.
 
@@ -135,19 +137,20 @@ def _step(w, cap, ka, kb, c, forward, p, ds, me, m, dv, grip, FD):
     return a  # the bracket's feasible side: the force available there covers the need
 
 
-def _passes(kappa, cseg, vapex, ds, kd, me, m, dv, grip, FD, closed, v_start, max_laps):
+def _passes(kappa, cseg, vapex, dseg, kd, me, m, dv, grip, FD, closed, v_start, max_laps):
     """Forward and reverse passes; returns (v_forward, v_reverse, laps) at the nodes.
 
     kappa, vapex: per node (M nodes; closed: M = N segments wrapping, open: M = N + 1);
-    cseg: grade/rolling constant per segment. Each step solves the segment equation for its
-    unknown end (``_step``). A closed lap starts at the slowest apex; where the car arrives there
-    slower than it left (no corner limits the lap), the pass is repeated from the arrival speed
+    cseg: grade/rolling constant per segment; dseg: segment lengths [m] (segment i runs from
+    node i to node i + 1; the mesh may be non-uniform). Each step solves the segment equation
+    for its unknown end (``_step``). A closed lap starts at the slowest apex; where the car
+    arrives there slower than it left (no corner limits the lap), the pass is repeated from the
+    arrival speed
     until the profile is periodic; ``laps`` is the number of passes (max_laps + 1: not
     converged).
     """
     M = kappa.shape[0]
     nseg = M if closed else M - 1
-    p = ds * kd / me
     fw = np.empty(M)
     rv = np.empty(M)
     start = 0
@@ -165,8 +168,9 @@ def _passes(kappa, cseg, vapex, ds, kd, me, m, dv, grip, FD, closed, v_start, ma
         for j in range(nseg):
             i = (start + j) % M
             nxt = (i + 1) % M
+            h = dseg[i]
             w = _step(w, vapex[nxt] * vapex[nxt], kappa[i], kappa[nxt], cseg[i], True,
-                      p, ds, me, m, dv, grip, FD)
+                      h * kd / me, h, me, m, dv, grip, FD)
             if j < nseg - 1 or not closed:
                 fw[nxt] = math.sqrt(w)
         v = math.sqrt(w)
@@ -183,8 +187,9 @@ def _passes(kappa, cseg, vapex, ds, kd, me, m, dv, grip, FD, closed, v_start, ma
         for j in range(nseg):
             nxt = (end - j) % M          # node we come from (the segment's end)
             i = (nxt - 1) % M            # the segment and its start node
+            h = dseg[i]
             w = _step(w, vapex[i] * vapex[i], kappa[i], kappa[nxt], cseg[i], False,
-                      p, ds, me, m, dv, grip, FD)
+                      h * kd / me, h, me, m, dv, grip, FD)
             if j < nseg - 1 or not closed:
                 rv[i] = math.sqrt(w)
         v = math.sqrt(w)
@@ -285,7 +290,8 @@ def solve_qss(track, vehicle, use_numba: bool | None = None) -> Lap:
     kd, cseg = vehicle.resistance_coeffs(segment_grade(track))
     cseg = np.ascontiguousarray(cseg, dtype=float)
     v_start = float(track.start_speed or 0.0) if not closed else 0.0
-    fw, rv, laps = _kernel(use_numba, model)(kappa, cseg, vapex, float(track.ds), float(kd),
+    dseg = np.ascontiguousarray(np.diff(track.s), dtype=float)  # segment lengths [m]
+    fw, rv, laps = _kernel(use_numba, model)(kappa, cseg, vapex, dseg, float(kd),
                                       float(vehicle.mass_long), float(vehicle.mass), TABLE_DV,
                                       grip, FD, closed, v_start, MAX_LAPS)
     v = np.minimum(fw, rv)

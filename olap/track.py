@@ -1,20 +1,28 @@
-"""Tracks: a centre line resampled to a uniform step, with heading, curvature, grade and widths.
+"""Tracks: a discretised centre line with heading, curvature, grade and widths.
 
 Three sources:
 
 * ``Track.from_csv``: the racetrack-database format ``# x_m,y_m,w_tr_right_m,w_tr_left_m`` with an
   optional ``z_m`` column (closed loop, the last point does not repeat the first);
-* ``Track.from_geojson``: a GeoJSON LineString of lon/lat points, projected to local metres;
+* ``Track.from_geojson``: a GeoJSON LineString of lon/lat points, projected to local metres (a
+  Polygon's outer ring with a warning; see ``_geojson_line``);
 * ``Track.from_segments`` / ``Track.from_toml``: a table of straights and constant-radius arcs,
   for tracks the project authors (exact geometry, no smoothing needed).
 
-Point data are fitted with a smoothing periodic cubic spline (scipy ``splprep``). The smoothing
-level ``smoothing`` is the RMS distance [m] the spline may keep from the given points (the
+Point data are fitted with a smoothing periodic cubic spline (scipy ``splprep``) and resampled
+to a uniform step close to ``ds``. The smoothing level ``smoothing`` is the RMS distance [m] the
+spline may keep from the given points (the
 ``s = m * smoothing**2`` condition of ``splprep``): 0 interpolates, larger values remove GPS noise
 and curvature spikes but also cut corners. The default, ``DEFAULT_SMOOTHING`` = 0.5 m, removes the
 noise of the racetrack-database centre lines (already smoothed once) without flattening corners;
 it matters (on Spa, 0.25 vs 0.5 m moves a fixed-line QSS lap by about 2 %), so every summary states
 the level used.
+
+Segment tables get a node at every joint of two segments, carrying the tighter side's
+curvature, and a short cell of ds^2 / ``JOINT_CELL_SCALE`` on the other side; the rest of each
+segment is split into equal steps (``_segment_nodes``). The mesh is then non-uniform, and the
+lap time converges to second order in ds as on point data (Estoril: 0.02 % between 2 m and the
+converged lap; uniform nodes with cell-averaged curvature were first order, 0.3 %).
 
 Sign conventions: arc length s along the driving direction, heading psi counter-clockwise from +x,
 curvature kappa = dpsi/ds > 0 in a left turn, lateral offset n > 0 to the left; ``w_left`` and
@@ -22,12 +30,19 @@ curvature kappa = dpsi/ds > 0 in a left turn, lateral offset n > 0 to the left; 
 [rad] > 0 uphill.
 
 Arrays hold N + 1 nodes from s = 0 to s = length; on a closed track node N is node 0 again.
+Segment i runs from node i to node i + 1 and is ``np.diff(track.s)[i]`` long; ``Track.ds`` is
+the nominal step length / N (every step, on point data). Every track remembers how it was built
+and ``Track.resampled(ds)`` rebuilds it at another step from the same source geometry.
 
-Checks on point data (``Track.from_points``, so also CSV and GeoJSON):
+Whether a step resolves the corners is judged by the lap-time error it causes: ``olap.mesh``
+(``check_mesh``: Richardson extrapolation of QSS laps at ds, ds/2 and ds/4), not here. The
+tracks themselves keep purely geometric guards only where no step can give a meaningful lap:
 
-* the step ``ds`` must resolve the sharpest corner: a TrackError when one step would turn by more
-  than ``MAX_STEP_TURN`` = 2 rad (115 deg) there (roughly ds > 2 x the corner's radius), naming
-  ds, the corner's smallest radius and the largest ds that works;
+* point data: a spline that turns back on itself (a cusp: a step of 0.05 m turns by more than
+  ``MAX_STEP_TURN`` = 2 rad = 115 deg there), naming where, with a hint at the smoothing;
+* segment tables: an arc whose one step would turn by more than ``MAX_STEP_TURN`` (its
+  curvature is then sampled by a cell that skips most of the corner), naming the segment and
+  the largest ds that works;
 * a centre line that crosses itself: real circuits do, over a bridge (Suzuka's figure-eight), so
   a crossing is accepted where it can be a bridge and an error where it cannot:
   a near-parallel crossing (< ``CROSSING_MIN_ANGLE`` = 30 deg) or two passes less than 50 m
@@ -58,7 +73,9 @@ EARTH_RADIUS = 6371008.8  # m, mean radius (IUGG)
 CROSSING_MIN_ANGLE = 30.0  # deg: below, a crossing is a near-parallel overlap, never a bridge
 BRIDGE_CLEARANCE = 3.0  # m: elevation difference of the two passes that makes a crossing a bridge
 LOOP_MIN_SEPARATION = 50.0  # m: two passes closer than this along the track are a knot
-MAX_STEP_TURN = 2.0  # rad (115 deg): the most a step of ds may turn at the sharpest corner
+MAX_STEP_TURN = 2.0  # rad (115 deg): the most one step may turn (a segment arc; a cusp's test)
+CUSP_STEP = 0.05  # m: a step this short that still turns by MAX_STEP_TURN marks a cusp
+JOINT_CELL_SCALE = 40.0  # m: the short cell beside a segment joint is ds^2 / this long
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,6 +98,10 @@ class Track:
     source: str = ""
     closure_gap: float = 0.0
     info: dict = field(default_factory=dict)
+    # how the track was built, for ``resampled``: (constructor name, its keyword arguments but
+    # ds, name and source, the node array s it built); set by the constructors, None for
+    # hand-made tracks
+    _recipe: tuple | None = field(default=None, repr=False)
 
     # ------------------------------------------------------------------ basic properties
     @property
@@ -89,7 +110,10 @@ class Track:
 
     @property
     def ds(self) -> float:
-        return float(self.s[1] - self.s[0])
+        """The nominal step [m]: length / n_segments. Point tracks are uniform (every step is
+        ds); segment tables have a node at every joint, so their steps vary
+        (``np.diff(track.s)``)."""
+        return self.length / self.n_segments
 
     @property
     def n_segments(self) -> int:
@@ -99,6 +123,25 @@ class Track:
         kind = "closed" if self.closed else f"sprint from {self.start_speed:g} m/s"
         return (f"Track({self.name!r}, {self.length:.1f} m, {self.n_segments} segments of "
                 f"{self.ds:.3f} m, {kind}, smoothing={self.smoothing})")
+
+    def resampled(self, ds: float) -> "Track":
+        """This track rebuilt at step ``ds`` [m] from its source geometry (the segment table, or
+        the points and the fitting options: the same spline), with this track's closed /
+        start_speed and name. TrackError for a track no constructor built (or whose node
+        arrays were replaced since), which has no source geometry to resample."""
+        from dataclasses import replace
+
+        recipe = self._recipe
+        if recipe is None or recipe[2] is not self.s:
+            raise TrackError(f"{self.source or self.name}: cannot resample this track: its node "
+                             f"arrays were not built by a Track constructor; allowed: tracks "
+                             f"from from_csv, from_geojson, from_points, from_toml, "
+                             f"from_segments, circle, straight")
+        ctor, kw, _ = recipe
+        tr = getattr(type(self), ctor)(ds=ds, name=self.name, source=self.source, **kw)
+        if (tr.closed, tr.start_speed) != (self.closed, self.start_speed):
+            tr = replace(tr, closed=self.closed, start_speed=self.start_speed)
+        return tr
 
     def with_start_speed(self, v0: float) -> "Track":
         """An open-sprint copy starting at speed v0 [m/s]."""
@@ -176,7 +219,9 @@ class Track:
                      allow_crossing: bool | None = None) -> "Track":
         """GeoJSON LineString (or the first LineString feature) of WGS84 lon/lat points,
         projected equirectangularly about its centroid to local metres; constant ``width`` [m].
-        Closed when the first and last points coincide (within 20 m), unless ``closed`` says."""
+        Closed when the first and last points coincide (within 20 m), unless ``closed`` says.
+        A Polygon's outer ring is taken with an ``OlapWarning``; a Polygon with holes and a
+        MultiLineString of several parts are errors (``_geojson_line`` says why)."""
         path = Path(path)
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
@@ -213,9 +258,10 @@ class Track:
         """Fit a smoothing cubic spline (periodic when closed) through centre-line points and
         resample it, with widths and elevation, to a uniform step close to ``ds``.
 
-        Repeated consecutive points are dropped. The step must resolve the sharpest corner, and
-        a centre line that crosses itself must be able to do so over a bridge (see the module
-        docstring; ``allow_crossing``)."""
+        Repeated consecutive points are dropped. The spline must not turn back on itself (a
+        cusp), and a centre line that crosses itself must be able to do so over a bridge (see
+        the module docstring; ``allow_crossing``). Whether ds resolves the corners is for
+        ``olap.mesh.check_mesh`` to judge, by the lap-time error."""
         from scipy.interpolate import splev, splprep, splrep
 
         where = source or name
@@ -233,6 +279,9 @@ class Track:
         closed = bool(closed)
         z_known = z is not None
         x, y, wl, wr, z = _point_columns(where, x, y, w_left, w_right, z)
+        recipe = dict(x=x, y=y, w_left=wl, w_right=wr, z=z if z_known else None,
+                      smoothing=smoothing, closed=closed, start_speed=start_speed,
+                      allow_crossing=allow_crossing)
         # recentre: a huge coordinate offset (UTM) must not cost precision
         x0, y0 = float(np.mean(x)), float(np.mean(y))
         x, y = x - x0, y - y0
@@ -261,7 +310,7 @@ class Track:
         arc = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(fine))])
         length = float(arc[-1])
         n = max(int(round(length / ds)), 4 if closed else 1)
-        _check_step(where, ds, length / n, tck, fine, arc, dx, dy, closed, (x0, y0), smoothing)
+        _check_cusp(where, tck, fine, arc, dx, dy, closed, (x0, y0), smoothing)
         crossings = _check_crossings(where, tck, fine, arc, closed, (x0, y0),
                                      (u, loop[:, 4]) if z_known else None, allow_crossing)
         s = np.linspace(0.0, length, n + 1)
@@ -289,7 +338,8 @@ class Track:
         return cls(name=name, s=s, x=px + x0, y=py + y0, heading=heading, kappa=kappa, z=zn,
                    grade=grade, w_left=wl_n, w_right=wr_n, closed=closed,
                    start_speed=_start_speed(start_speed, closed, where), smoothing=smoothing,
-                   source=source, info={"crossings": crossings} if crossings else {})
+                   source=source, info={"crossings": crossings} if crossings else {},
+                   _recipe=("from_points", recipe, s))
 
     @classmethod
     def from_toml(cls, path, ds: float = DEFAULT_DS, **kw) -> "Track":
@@ -321,10 +371,14 @@ class Track:
 
         Each segment: ``type`` = "straight" (``length``) or "arc" (``length``, ``radius``,
         ``direction`` = "left" | "right"); optional ``dz`` (elevation change [m], spread
-        linearly) and ``width`` [m]. Node curvature is the cell average of the exact piecewise
-        constant curvature, so the heading is integrated exactly. A closed table must turn by
-        +-2 pi and return to its start height; the position gap at the end (``closure_gap``) is
-        reported and spread linearly over x, y (plotting only: kappa is exact).
+        linearly) and ``width`` [m]. Every joint is a node; each node carries the curvature,
+        grade and width of one segment (the tighter side at a joint), with a short cell on the
+        other side (``_segment_nodes``): a non-uniform mesh of round(length / ds) steps, on
+        which the lap time converges to second order. Heading, positions and elevation are
+        exact. A closed table must turn by +-2 pi and return to its start height; the position
+        gap at the end (``closure_gap``) is reported and spread linearly over x, y (plotting
+        only: kappa is exact). An arc whose one step would turn by more than MAX_STEP_TURN is
+        an error naming it and the largest ds that works.
         """
         where = source or name
         _check_ds(ds, where)
@@ -370,6 +424,9 @@ class Track:
             if wid[-1] <= 0:
                 raise TrackError(f"{at}: width = {wid[-1]}: must be > 0 m")
         kap, lens, dzs, wid = map(np.asarray, (kap, lens, dzs, wid))
+        recipe = dict(segments=[dict(sg) for sg in segments], closed=closed, width=width,
+                      start_speed=start_speed, start_x=start_x, start_y=start_y,
+                      start_heading=start_heading)
         edges = np.concatenate([[0.0], np.cumsum(lens)])
         total = float(edges[-1])
         psi_edges = start_heading + np.concatenate([[0.0], np.cumsum(kap * lens)])
@@ -382,30 +439,11 @@ class Track:
             if abs(z_edges[-1]) > 1e-6:
                 raise TrackError(f"{where}: a closed track must return to its start height; "
                                  f"the dz values sum to {z_edges[-1]:.3f} m")
-        n = max(int(round(total / ds)), 4 if closed else 1)
-        s = np.linspace(0.0, total, n + 1)
-        h = total / n
-
-        def psi_at(q):
-            if closed:
-                wraps = np.floor(q / total)
-                qq = q - wraps * total
-                return np.interp(qq, edges, psi_edges) + wraps * turn
-            return np.interp(q, edges, psi_edges, left=np.nan, right=np.nan)
-
-        def z_at(q):
-            if closed:
-                return np.interp(np.mod(q, total), edges, z_edges)
-            return np.interp(q, edges, z_edges)
-
-        if closed:
-            kappa = (psi_at(s + h / 2) - psi_at(s - h / 2)) / h
-            grade = np.arctan((z_at(s + h / 2) - z_at(s - h / 2)) / h)
-        else:
-            lo, hi = np.maximum(s - h / 2, 0.0), np.minimum(s + h / 2, total)
-            kappa = (psi_at(hi) - psi_at(lo)) / (hi - lo)
-            grade = np.arctan((z_at(hi) - z_at(lo)) / (hi - lo))
-        heading = psi_at(s) if closed else np.interp(s, edges, psi_edges)
+        slope = dzs / lens
+        s, own = _segment_nodes(where, lens, kap, slope, ds, closed)
+        heading = np.interp(s, edges, psi_edges)  # exact: psi is linear over each segment
+        kappa = kap[own]
+        grade = np.arctan(slope[own])
         # exact positions: integrate each segment in closed form
         seg = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, len(lens) - 1)
         xe, ye = [start_x], [start_y]
@@ -416,16 +454,16 @@ class Track:
         xe, ye = np.asarray(xe), np.asarray(ye)
         x, y = _advance(xe[seg], ye[seg], psi_edges[seg], kap[seg], s - edges[seg])
         gap = float(math.hypot(xe[-1] - xe[0], ye[-1] - ye[0])) if closed else 0.0
+        z = np.interp(s, edges, z_edges)
         if closed:
             x = x - (xe[-1] - xe[0]) * s / total
             y = y - (ye[-1] - ye[0]) * s / total
-            x[-1], y[-1] = x[0], y[0]
-        z = z_at(s)
-        w = wid[seg] / 2.0
+            x[-1], y[-1], z[-1] = x[0], y[0], z[0]
+        w = wid[own] / 2.0
         return cls(name=name, s=s, x=x, y=y, heading=heading, kappa=kappa, z=z, grade=grade,
                    w_left=w.copy(), w_right=w.copy(), closed=closed,
                    start_speed=_start_speed(start_speed, closed, where), smoothing="exact",
-                   source=source, closure_gap=gap)
+                   source=source, closure_gap=gap, _recipe=("from_segments", recipe, s))
 
     @classmethod
     def circle(cls, radius: float, ds: float = 1.0, width: float = 10.0,
@@ -456,6 +494,101 @@ def _advance(x, y, psi, k, L):
     xs = x + L * np.cos(psi)
     ys = y + L * np.sin(psi)
     return np.where(small, xs, xa), np.where(small, ys, ya)
+
+
+def _joint_cell(ds):
+    """Length [m] of the short cell beside a joint whose two sides differ (``_segment_nodes``):
+    ds^2 / JOINT_CELL_SCALE, at most ds / 4."""
+    return min(ds * ds / JOINT_CELL_SCALE, 0.25 * ds)
+
+
+def _segment_layout(lens, kap, slope, ds, closed):
+    """The mesh of a segment table at step ds (see ``_segment_nodes``): per table segment the
+    start and end (lo, hi [m]) of its regular part and its number of equal steps m there, the
+    short cells at its start / end (pad0, pad1 [m], 0 for none), and the owner of the node at
+    each joint."""
+    nt = len(lens)
+    edges = np.concatenate([[0.0], np.cumsum(lens)])
+    total = float(edges[-1])
+    n = max(int(round(total / ds)), 4 if closed else 1)  # segments in all, as on point data
+    eps = _joint_cell(total / n)
+    owner = np.minimum(np.arange(nt + 1), nt - 1)  # of the node at each joint
+    pad0, pad1 = np.zeros(nt), np.zeros(nt)
+    for j in list(range(1, nt)) + ([0] if closed and nt > 1 else []):
+        a, b = (j - 1) % nt, j
+        if kap[a] == kap[b] and slope[a] == slope[b]:
+            continue
+        if abs(kap[a]) > abs(kap[b]):
+            owner[j] = a
+            pad0[b] = eps
+        else:
+            pad1[a] = eps
+    if closed:
+        owner[nt] = owner[0]
+    pad0, pad1 = np.minimum(pad0, lens / 4.0), np.minimum(pad1, lens / 4.0)
+    lo, hi = edges[:-1] + pad0, edges[1:] - pad1
+    rest = hi - lo
+    # the n - (short cells) regular steps shared out in proportion to the lengths (largest
+    # remainder), at least one per segment
+    k = n - int(np.count_nonzero(pad0) + np.count_nonzero(pad1))
+    quota = rest * max(k, nt) / rest.sum()
+    m = np.maximum(1, np.floor(quota)).astype(np.int64)
+    while m.sum() > max(k, nt):  # the minimum of one step took more than the share
+        i = int(np.argmin(np.where(m > 1, rest / np.maximum(m - 1, 1), np.inf)))
+        m[i] -= 1
+    extra = max(k, nt) - int(m.sum())
+    if extra > 0:
+        m[np.argsort(m - quota, kind="stable")[:extra]] += 1
+    return lo, hi, m, pad0, pad1, owner
+
+
+def _segment_nodes(where, lens, kap, slope, ds, closed):
+    """Nodes of a segment table: (s [m], owner), owner[k] the table segment whose curvature,
+    grade and width node k carries.
+
+    Every joint of two segments is a node. Where the two sides differ (curvature or grade), the
+    node carries the side with the larger |curvature| (the speed at the joint must respect the
+    tighter limit, which holds just past it), and a node ``_joint_cell`` = ds^2 /
+    JOINT_CELL_SCALE away on the other side starts a short cell, so that the one cell whose end
+    nodes disagree with the geometry between them is O(ds^2) long: the lap time converges to
+    second order in ds, as on point data (without the short cell the end nodes of an O(ds) cell
+    disagree with it at every joint: first order). The lap has round(length / ds) segments in
+    all, as point data: the regular steps are shared out among the table segments in proportion
+    to their lengths, equal within each.
+
+    TrackError when one step of an arc turns by more than MAX_STEP_TURN (its curvature would be
+    sampled by one cell of a corner it skips), naming the arc and the largest ds that works."""
+    lo, hi, m, pad0, pad1, owner = _segment_layout(lens, kap, slope, ds, closed)
+    turn = np.abs(kap) * (hi - lo) / m
+    bad = np.nonzero(turn > MAX_STEP_TURN)[0]
+    if len(bad):
+        def fits(h):
+            lo_, hi_, m_ = _segment_layout(lens, kap, slope, h, closed)[:3]
+            return bool(np.all(np.abs(kap) * (hi_ - lo_) / m_ <= MAX_STEP_TURN))
+
+        a, b = 0.05, float(ds)  # the largest ds that fits (bisection; 0.01 m resolution)
+        if fits(a):
+            for _ in range(30):
+                mid = 0.5 * (a + b)
+                a, b = (mid, b) if fits(mid) else (a, mid)
+            a = math.floor(100.0 * a) / 100.0
+            while a > 0.05 and not fits(a):
+                a -= 0.01
+        i = int(bad[0])
+        raise TrackError(
+            f"{where}: ds = {ds:g} m is too coarse for segment {i + 1} (an arc of radius "
+            f"{1.0 / abs(kap[i]):.1f} m, {lens[i]:.1f} m long): one {(hi - lo)[i] / m[i]:.2f} m "
+            f"step turns by {math.degrees(turn[i]):.0f} deg there; allowed: a step that turns "
+            f"by at most {math.degrees(MAX_STEP_TURN):.0f} deg, here ds <= {a:.2f} m")
+    edges = np.concatenate([[0.0], np.cumsum(lens)])
+    s, own = [], []
+    for i in range(len(lens)):
+        k = np.arange(0 if pad0[i] else 1, m[i] + (1 if pad1[i] else 0))
+        s += [edges[i]] + list(lo[i] + (hi[i] - lo[i]) * k / m[i])
+        own += [owner[i]] + [i] * len(k)
+    s.append(edges[-1])
+    own.append(owner[-1])
+    return np.asarray(s, dtype=float), np.asarray(own, dtype=np.int64)
 
 
 def _interp(un, u, vals, periodic):
@@ -515,49 +648,32 @@ def _turn_per_step(h, fine, arc, psi, closed):
     return turn
 
 
-def _check_step(where, ds, h, tck, fine, arc, dx, dy, closed, offset, smoothing):
-    """TrackError when one step h turns by more than MAX_STEP_TURN at the sharpest corner: the
-    nodes then skip the corner (its curvature is sampled once or not at all). Where no step of
-    the allowed range would do, the spline has a cusp (it turns back on itself)."""
+def _check_cusp(where, tck, fine, arc, dx, dy, closed, offset, smoothing):
+    """TrackError where the spline turns back on itself (a cusp): a step of CUSP_STEP = 0.05 m
+    (the smallest ds allowed) turns by more than MAX_STEP_TURN there, so no step can follow the
+    centre line and no lap on it means anything. Whether a ds resolves the corners is judged by
+    the lap-time error it causes (``olap.mesh.check_mesh``), not here."""
     psi = np.unwrap(np.arctan2(dy, dx))
-    turn = _turn_per_step(h, fine, arc, psi, closed)
+    turn = _turn_per_step(CUSP_STEP, fine, arc, psi, closed)
     k = int(np.argmax(turn))
     if turn[k] <= MAX_STEP_TURN:
         return
     from scipy.interpolate import splev
 
-    # the corner: its smallest radius inside the offending window, and the largest step that works
-    win = (arc >= arc[k]) & (arc <= arc[k] + h)
+    win = (arc >= arc[k] - CUSP_STEP) & (arc <= arc[k] + 2 * CUSP_STEP)
     d1x, d1y = dx[win], dy[win]
     d2x, d2y = splev(fine[win], tck, der=2)
     kap = np.abs(d1x * d2y - d1y * d2x) / np.hypot(d1x, d1y) ** 3
     j = int(np.argmax(kap))
     s_apex = float(arc[win][j])
     px, py = splev(fine[win][j], tck)
-    lo, hi = 0.0, h
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        if _turn_per_step(mid, fine, arc, psi, closed).max() <= MAX_STEP_TURN:
-            lo = mid
-        else:
-            hi = mid
     at = (f"at s = {s_apex:.0f} m (x = {float(px) + offset[0]:.1f}, "
           f"y = {float(py) + offset[1]:.1f})")
-    if lo < 0.05:
-        raise TrackError(
-            f"{where}: the centre line turns back on itself {at}: a cusp of the spline "
-            f"(radius {1.0 / kap[j]:.2g} m) that no step can follow (out-of-order or noisy "
-            f"points?); allowed: corners a step of >= 0.05 m can follow; try a larger smoothing "
-            f"(now {smoothing:g} m RMS)")
-    # the largest ds (2 decimals) whose actual step length / round(length / ds) is <= lo
-    n_min = math.ceil(arc[-1] / max(lo, 1e-9))
-    lo = math.floor(100.0 * arc[-1] / n_min) / 100.0
     raise TrackError(
-        f"{where}: ds = {ds:g} m is too coarse for the corner {at}: its smallest radius "
-        f"is {1.0 / kap[j]:.1f} m and one {h:.2f} m step turns by "
-        f"{math.degrees(turn[k]):.0f} deg there; allowed: a step that turns by at most "
-        f"{math.degrees(MAX_STEP_TURN):.0f} deg, here ds <= {max(lo, 0.05):.2f} m (or a "
-        f"larger smoothing, if the corner is noise)")
+        f"{where}: the centre line turns back on itself {at}: a cusp of the spline "
+        f"(radius {1.0 / kap[j]:.2g} m) that no step can follow (out-of-order or noisy "
+        f"points?); allowed: corners a step of >= {CUSP_STEP:g} m can follow; try a larger "
+        f"smoothing (now {smoothing:g} m RMS)")
 
 
 def _segment_crossings(px, py, closed):
@@ -771,31 +887,75 @@ def _is_float(text):
 
 
 def _geojson_line(data, path):
-    def lines(obj):
+    """The centre line of a GeoJSON document: (lon/lat coordinates (n, 2), properties).
+
+    The first LineString (a bare geometry, a Feature, or the first such Feature of a
+    FeatureCollection) is the centre line; a MultiLineString of one part counts as that part.
+    Without one:
+
+    * a MultiLineString of several parts is an error: olap cannot tell which part is the centre
+      line, nor whether the parts join end to end (join them into one LineString);
+    * a Polygon is taken as its outer ring with an ``OlapWarning``: closed circuit outlines are
+      often saved as polygons (a closed ring), and that ring is then the centre line, so
+      refusing it would only make the user convert the file; the warning says so, because a
+      polygon may also be an area, and because the ring's order is the driving direction, which
+      RFC 7946 writers may have turned counter-clockwise. A Polygon with holes is an error: it
+      is an area (the track surface between an outer and an inner edge) whose outer ring is an
+      edge, not the centre line."""
+    found = {"line": [], "multi": [], "polygon": []}
+
+    def collect(obj, props):
         t = obj.get("type") if isinstance(obj, dict) else None
         if t == "FeatureCollection":
-            for f in obj.get("features", []):
-                yield from lines(f)
+            for f in obj.get("features") or []:
+                collect(f, {})
         elif t == "Feature":
-            for c, _ in lines(obj.get("geometry") or {}):
-                yield c, obj.get("properties") or {}
+            collect(obj.get("geometry") or {}, obj.get("properties") or {})
         elif t == "LineString":
-            yield obj.get("coordinates"), {}
+            found["line"].append((obj.get("coordinates"), props))
         elif t == "MultiLineString":
-            for c in obj.get("coordinates", []):
-                yield c, {}
+            parts = obj.get("coordinates") or []
+            if isinstance(parts, list) and len(parts) == 1:
+                found["line"].append((parts[0], props))
+            else:
+                found["multi"].append((parts, props))
         elif t == "Polygon":
-            yield (obj.get("coordinates") or [None])[0], {}
+            found["polygon"].append((obj.get("coordinates") or [None], props))
 
-    for coords, props in lines(data):
-        try:
-            arr = np.asarray(coords, dtype=float)
-        except (TypeError, ValueError):
-            raise TrackError(f"{path}: LineString coordinates are not numbers") from None
-        if arr.ndim != 2 or arr.shape[1] < 2:
-            raise TrackError(f"{path}: LineString coordinates must be [lon, lat] pairs")
-        if not np.all(np.isfinite(arr)):
-            raise TrackError(f"{path}: LineString has non-finite coordinates")
-        return arr[:, :2], props
-    raise TrackError(f"{path}: no LineString found (need a Feature/FeatureCollection with a "
-                     f"LineString geometry)")
+    collect(data, {})
+    if found["line"]:
+        coords, props = found["line"][0]
+    elif found["multi"]:
+        parts = found["multi"][0][0]
+        raise TrackError(f"{path}: the centre line is a MultiLineString of "
+                         f"{len(parts) if isinstance(parts, list) else 'no'} parts: which part "
+                         f"is the centre line, and do they join end to end? allowed: one "
+                         f"LineString (or a MultiLineString of one part); join the parts into "
+                         f"one LineString")
+    elif found["polygon"]:
+        rings, props = found["polygon"][0]
+        if isinstance(rings, list) and len(rings) > 1:
+            raise TrackError(f"{path}: a Polygon with {len(rings) - 1} hole(s) is an area (the "
+                             f"track surface between its outer and inner edges?), not a centre "
+                             f"line; allowed: a LineString centre line, or a Polygon without "
+                             f"holes whose ring is the centre line")
+        coords = rings[0] if isinstance(rings, list) and rings else None
+        warnings.warn(f"{path}: a Polygon, not a LineString: its outer ring is taken as the "
+                      f"centre line (a closed loop, driven in the ring's order: check the "
+                      f"direction, RFC 7946 writers make outer rings counter-clockwise); if it "
+                      f"outlines an area (the track surface), give the centre line as a "
+                      f"LineString instead", OlapWarning,
+                      stacklevel=3)
+    else:
+        raise TrackError(f"{path}: no LineString found (need a LineString geometry, or a "
+                         f"Feature/FeatureCollection with one; a Polygon's outer ring is also "
+                         f"taken)")
+    try:
+        arr = np.asarray(coords, dtype=float)
+    except (TypeError, ValueError):
+        raise TrackError(f"{path}: LineString coordinates are not numbers") from None
+    if arr.ndim != 2 or arr.shape[1] < 2:
+        raise TrackError(f"{path}: LineString coordinates must be [lon, lat] pairs")
+    if not np.all(np.isfinite(arr)):
+        raise TrackError(f"{path}: LineString has non-finite coordinates")
+    return arr[:, :2], props

@@ -198,23 +198,25 @@ def _stadium(straight=84.0, r=5.0, step=1.0):
 
 
 def test_ds_too_coarse_for_the_hairpins():
+    """A step that skips the 5 m hairpins is an error by the lap-time error it causes
+    (olap.mesh; the geometric 115-degree-per-step rule it replaces let Norisring at 20 m, 2.3 %
+    fast, through), naming the ds that works; that ds passes."""
+    from olap.mesh import check_mesh
+    from olap.problem import _load_vehicle
+
     x, y = _stadium()
     w = np.full(x.size, 3.0)
     # smoothing = 0: the 0.5 m default would itself tighten a 5 m hairpin (to ~2 m)
     kw = dict(smoothing=0.0, name="oval")
+    car = _load_vehicle({"file": "vehicles/formula_student.toml"}, ROOT / "problems" / "x.toml")
+    coarse = Track.from_points(x, y, w, w, ds=50.0, **kw)
     with pytest.raises(TrackError) as err:
-        Track.from_points(x, y, w, w, ds=50.0, **kw)
+        check_mesh(coarse, car)
     msg = str(err.value)
-    assert msg.startswith("oval: ds = 50 m is too coarse for the corner at s = ")
-    assert "allowed: a step that turns by at most 115 deg, here ds <= " in msg
-    radius = float(msg.split("its smallest radius is ", 1)[1].split(" m")[0])
-    assert 3.5 < radius < 5.5  # the hairpins' 5 m (the spline overshoots a little)
+    assert msg.startswith("oval: ds = 49.85 m is too coarse") and "lap time is off by" in msg
     allowed = float(msg.rsplit("ds <= ", 1)[1].split(" m")[0])
-    assert 5.0 < allowed < 15.0
-    ok = Track.from_points(x, y, w, w, ds=allowed, **kw)  # the suggested step works
-    assert ok.n_segments >= 13
-    with pytest.raises(TrackError, match="too coarse"):
-        Track.from_points(x, y, w, w, ds=allowed * 1.3, **kw)
+    assert 0.05 <= allowed < 15.0
+    check_mesh(Track.from_points(x, y, w, w, ds=allowed, **kw), car)  # the suggested ds works
     assert Track.from_points(x, y, w, w, ds=2.0, **kw).length == pytest.approx(200.0, rel=0.01)
 
 

@@ -6,6 +6,7 @@ helpers, scipy root finding and ODE integration), never with ``Vehicle.apex_spee
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from olap import Track, Vehicle, solve_qss
+from olap.ocp import solve_ocp
 from olap.powertrain import PowerLimited
 from olap.tyre import Tyre
 from olap.vehicle import G, Aero
@@ -177,7 +179,7 @@ def test_braking_zone_matches_exponential_closed_form():
     lap = solve_qss(tr, car)
     assert lap.success
     # reference: the last node whose segment (and the one before) has zero curvature at both
-    # ends (the node at s = 900 m holds the cell average 0.5/R)
+    # ends (the node at s = 900 m, the joint, carries the hairpin's 1/R)
     i_ref = int(np.searchsorted(tr.s, straight - 1.0 - 1e-9))
     assert np.all(tr.kappa[: i_ref + 1] == 0.0)
     s_ref, u_ref = tr.s[i_ref], lap.v[i_ref] ** 2
@@ -196,7 +198,81 @@ def test_braking_zone_matches_exponential_closed_form():
     assert abs(math.sqrt(u_nodrag) / lap.v[zone[0]] - 1.0) > 0.02
 
 
-# ---------------------------------------------------------------------- 4. mesh convergence
+# ---------------------------------------------------------------------- 4. non-uniform meshes
+def _alternating(track, short=0.5):
+    """The same straight or circle (constant curvature, no grade) on a non-uniform mesh:
+    steps alternate short and (2 - short) of the uniform step, the node arrays follow."""
+    h = track.length / track.n_segments
+    steps = np.where(np.arange(track.n_segments) % 2 == 0, short, 2.0 - short) * h
+    s = np.concatenate([[0.0], np.cumsum(steps)])
+    s *= track.length / s[-1]
+    k = float(track.kappa[0])
+    heading = k * s
+    if k == 0.0:
+        x, y = s.copy(), np.zeros_like(s)
+    else:
+        x, y = np.sin(heading) / k, (1.0 - np.cos(heading)) / k
+    const = np.full_like(s, 1.0)
+    return replace(track, s=s, x=x, y=y, heading=heading, kappa=k * const,
+                   z=np.zeros_like(s), grade=np.zeros_like(s), w_left=track.w_left[0] * const,
+                   w_right=track.w_right[0] * const)
+
+
+def test_constant_power_acceleration_on_a_non_uniform_mesh():
+    """The constant-power sprint of section 2 on steps alternating 0.5 and 1.5 m: the ODE, and
+    the uniform mesh's lap. Before the QSS took per-segment lengths it stepped every segment
+    by the first one's 0.5 m (the sprint took 20 % longer than the ODE's)."""
+    P = 300000.0
+    tyre = Tyre(pdx1=1.3, pdx2=-0.1)
+    car = Vehicle(mass=1000.0, rotating_mass=30.0, aero=Aero(cda=0.8, cla=3.3), tyre=tyre,
+                  powertrain=PowerLimited(P))
+    M = car.mass + car.rotating_mass
+    L, v0 = 1000.0, 10.0
+
+    def rhs(s, y):
+        v = y[0]
+        fz = fz_total(car.mass, car.aero.rho, car.aero.cla, v)
+        f = min(P / v, mu_x_ref(tyre, fz) * fz)
+        return [(f - resistance_ref(car, v)) / (M * v), 1.0 / v]
+
+    sol = solve_ivp(rhs, (0.0, L), [v0, 0.0], method="DOP853", rtol=1e-11, atol=1e-12,
+                    dense_output=True)
+    uniform = Track.straight(L, ds=1.0, start_speed=v0)
+    mixed = _alternating(uniform)
+    steps = np.diff(mixed.s)
+    assert steps.max() / steps.min() == pytest.approx(3.0)
+    lap = solve_qss(mixed, car)
+    assert lap.success
+    # 0.5 % (spec, as section 2); the scheme is second order: 2e-6 measured
+    assert lap.time == pytest.approx(sol.y[1, -1], rel=5e-3)
+    np.testing.assert_allclose(lap.v, sol.sol(lap.s)[0], rtol=5e-3)
+    # the uniform lap at 1 m agrees to the mesh error of either (second order: 6e-6 measured)
+    assert lap.time == pytest.approx(solve_qss(uniform, car).time, rel=1e-4)
+    # the fixed-line OCP on the same mesh: full power is optimal, the same lap (IPOPT's 1e-6
+    # tolerance on the rows; 1e-4 allowed)
+    ocp = solve_ocp(mixed, car)
+    assert ocp.success, ocp.message
+    assert ocp.time == pytest.approx(lap.time, rel=1e-4)
+
+
+@pytest.mark.parametrize("radius", [20.0, 80.0])
+def test_skidpad_on_a_non_uniform_mesh(radius):
+    mu = 1.45
+    car = _skidpad_car(Tyre(frr=0.0, pdy1=mu, pdy2=0.0), cla=0.0, mass=720.0)
+    track = _alternating(Track.circle(radius, ds=2.0), short=0.3)
+    v = math.sqrt(mu * G * radius)  # constant mu, no downforce, no resistance: exact
+    qss = solve_qss(track, car)
+    # 0.1 % as the uniform skidpad above (round-off only for the QSS)
+    np.testing.assert_allclose(qss.v, v, rtol=1e-3)
+    assert qss.time == pytest.approx(2 * math.pi * radius / v, rel=1e-3)
+    # the OCP's lateral limit is a constraint met to IPOPT's tolerance (1e-6): 0.1 %
+    ocp = solve_ocp(track, car)
+    assert ocp.success, ocp.message
+    np.testing.assert_allclose(ocp.v, v, rtol=1e-3)
+    assert ocp.time == pytest.approx(2 * math.pi * radius / v, rel=1e-3)
+
+
+# ---------------------------------------------------------------------- 5. mesh convergence
 @requires_shared
 def test_mesh_convergence_on_spa(lmp3):
     path = shared_file("tracks/Spa.csv")

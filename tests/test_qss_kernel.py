@@ -127,6 +127,52 @@ def test_numba_and_python_kernels_agree_on_sprint(lmp3):
     assert np.max(np.abs(fast.v - slow.v)) < 1e-9 and fast.v[0] == 20.0
 
 
+# ---------------------------------------------------------------------- non-uniform meshes
+def _patchwork_sprint(start_speed=0.0):
+    """A sprint on a strongly non-uniform mesh: 600 m of level straight pieces of 0.7, 3.0, 5.3
+    and 1.1 m (each one step or a few: steps from 0.7 to 3 m), a 15 m hairpin, 200 m more."""
+    pieces = [{"type": "straight", "length": L} for L in (0.7, 3.0, 5.3, 1.1) * 60]
+    pieces += [{"type": "arc", "length": 15.0 * math.pi, "radius": 15.0, "direction": "left"},
+               {"type": "straight", "length": 200.0}]
+    return Track.from_segments(pieces, ds=2.0, closed=False, start_speed=start_speed,
+                               name="patchwork")
+
+
+def test_kernel_steps_each_segment_by_its_own_length(lmp3, electric_car):
+    tr = _patchwork_sprint()
+    steps = np.diff(tr.s)
+    assert steps.min() < 0.8 and steps.max() > 2.5  # the premise: far from uniform
+    for car in (lmp3, electric_car):
+        lap = solve_qss(tr, car)
+        assert lap.success
+        usage, drive = _check_invariants(lap, tr, car)  # the segment equations, own lengths
+        assert usage.max() < 1.005 and drive.max() <= 1 + DRIVE_TOL
+        # flat out on the straight: the drive force is at the envelope on the segments of
+        # every length (a kernel stepping every segment by the first one's 0.7 m misses it:
+        # the force its speeds imply is 26 % to 100 % of the envelope here)
+        accel = (lap.ax[:-1] > 0.5) & (tr.s[:-1] > 50.0) & (tr.s[1:] < 550.0)
+        assert accel.sum() > 100
+        np.testing.assert_allclose(drive[accel], 1.0, atol=DRIVE_TOL)
+
+
+@needs_numba
+def test_numba_and_python_kernels_agree_on_a_non_uniform_mesh(lmp3):
+    tr = _patchwork_sprint(start_speed=15.0)
+    M = tr.n_segments + 1
+    kappa = np.ascontiguousarray(tr.kappa[:M])
+    model, grip, FD = olap.qss.vehicle_tables(lmp3, lmp3.speed_cap)
+    vapex = np.ascontiguousarray(lmp3.apex_speed(kappa), dtype=float)
+    kd, cseg = lmp3.resistance_coeffs(segment_grade(tr))
+    args = (kappa, np.ascontiguousarray(cseg, dtype=float), vapex, np.diff(tr.s), float(kd),
+            float(lmp3.mass_long), float(lmp3.mass), olap.qss.TABLE_DV, grip, FD, False, 15.0,
+            olap.qss.MAX_LAPS)
+    fw1, rv1, _ = olap.qss._kernel(True)(*args)
+    fw2, rv2, _ = olap.qss._kernel(False)(*args)
+    # the same arithmetic in the same order: identical up to libm differences
+    assert np.max(np.abs(fw1 - fw2)) < 1e-9 and np.max(np.abs(rv1 - rv2)) < 1e-9
+    np.testing.assert_array_equal(np.minimum(fw1, rv1), solve_qss(tr, lmp3).v)
+
+
 # ---------------------------------------------------------------------- invariants
 def test_invariants_on_estoril(estoril_lap, estoril, lmp3):
     assert estoril_lap.success and estoril_lap.status == "ok"

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 import math
 
 import numpy as np
@@ -9,6 +10,8 @@ import pytest
 
 import olap
 from olap import Track, TrackError
+from olap.errors import OlapWarning
+from olap.errors import OlapWarning
 
 from conftest import ROOT, requires_shared, shared_file
 
@@ -60,30 +63,77 @@ def test_straight_with_grade():
     np.testing.assert_allclose(tr.x, tr.s, atol=1e-9)
 
 
-def test_segment_table_node_curvature_is_cell_average():
-    # straight 100 m then a left arc R = 20 m of a quarter turn, ds = 1 m: the node at the
-    # junction averages its cell [99.5, 100.5]: half straight, half arc -> 0.5 / R
+def test_segment_table_has_nodes_at_the_joints():
+    """Straight 100 m, then a left arc R = 20 m of a quarter turn, ds = 1 m: a node at the
+    joint carries the arc (the tighter side: the speed there must respect it), a node
+    ds^2 / 40 m = 0.025 m before it is the last of the straight, and every node inside a
+    segment carries that segment's curvature exactly (no cell averages across a joint)."""
+    R = 20.0
     segs = [{"type": "straight", "length": 100.0},
-            {"type": "arc", "length": 0.5 * math.pi * 20.0, "radius": 20.0,
-             "direction": "left"}]
+            {"type": "arc", "length": 0.5 * math.pi * R, "radius": R, "direction": "left"}]
     tr = Track.from_segments(segs, ds=1.0, closed=False)
-    j = int(np.argmin(np.abs(tr.s - 100.0)))
-    frac_arc = (tr.s[j] + tr.ds / 2 - 100.0) / tr.ds  # share of the node's cell on the arc
-    assert 0.0 < frac_arc < 1.0  # the junction lies inside this cell (0.82 here)
-    assert tr.kappa[j] == pytest.approx(frac_arc / 20.0, rel=1e-9)
-    assert tr.kappa[j - 1] == 0.0 and tr.kappa[j + 1] == pytest.approx(1 / 20.0, rel=1e-12)
+    j = int(np.nonzero(tr.s == 100.0)[0][0])  # the joint is a node, exactly
+    assert tr.kappa[j] == 1.0 / R
+    assert tr.s[j] - tr.s[j - 1] == pytest.approx(tr.ds ** 2 / 40.0, rel=1e-9)  # ds ~ 1.003
+    assert tr.kappa[j - 1] == 0.0
+    np.testing.assert_array_equal(tr.kappa[:j], 0.0)
+    np.testing.assert_array_equal(tr.kappa[j:], 1.0 / R)
+    # the rest of each segment in equal steps; round(length / ds) segments in all
+    steps = np.diff(tr.s)
+    np.testing.assert_allclose(steps[: j - 1], steps[0], rtol=1e-9)
+    np.testing.assert_allclose(steps[j:], steps[j], rtol=1e-9)
+    assert tr.n_segments == round(tr.length / 1.0)
+    assert tr.ds == pytest.approx(tr.length / tr.n_segments, rel=1e-15)  # the nominal step
     # heading integrates exactly: a quarter turn at the end, and the end point of the arc
     assert tr.heading[-1] == pytest.approx(math.pi / 2, abs=1e-12)
-    assert tr.x[-1] == pytest.approx(100.0 + 20.0, abs=1e-9)
-    assert tr.y[-1] == pytest.approx(20.0, abs=1e-9)
+    assert tr.heading[j] == pytest.approx(0.0, abs=1e-15)
+    assert tr.x[-1] == pytest.approx(100.0 + R, abs=1e-9)
+    assert tr.y[-1] == pytest.approx(R, abs=1e-9)
+    np.testing.assert_allclose(np.hypot(tr.x[j:] - 100.0, tr.y[j:] - R), R, rtol=1e-12)
+
+
+def test_segment_joint_node_takes_the_tighter_side_and_grade():
+    """Arc R = 30 m (right) into a straight with a grade: the joint node is the arc's, with its
+    grade; the short cell is on the straight; a joint whose sides agree has no short cell."""
+    segs = [{"type": "straight", "length": 50.0}, {"type": "straight", "length": 50.0},
+            {"type": "arc", "length": 40.0, "radius": 30.0, "direction": "right", "dz": 0.4},
+            {"type": "straight", "length": 60.0, "dz": -3.0}]
+    tr = Track.from_segments(segs, ds=2.0, closed=False)
+    j = int(np.nonzero(tr.s == 140.0)[0][0])
+    assert tr.kappa[j] == -1.0 / 30.0 and tr.grade[j] == pytest.approx(math.atan(0.01))
+    assert tr.s[j + 1] - tr.s[j] == pytest.approx(tr.ds ** 2 / 40.0)  # into the straight
+    assert tr.kappa[j + 1] == 0.0 and tr.grade[j + 1] == pytest.approx(math.atan(-0.05))
+    assert tr.z[-1] == pytest.approx(-2.6, abs=1e-12)
+    # the two level straights agree: their joint at 50 m is a node, without a short cell
+    k = int(np.nonzero(tr.s == 50.0)[0][0])
+    assert min(tr.s[k + 1] - tr.s[k], tr.s[k] - tr.s[k - 1]) > 1.9
+
+
+def test_segment_arc_too_coarse_names_the_arc():
+    segs = [{"type": "straight", "length": 200.0},
+            {"type": "arc", "length": 15.0 * math.pi, "radius": 15.0, "direction": "left"},
+            {"type": "straight", "length": 100.0}]
+    with pytest.raises(TrackError) as err:
+        Track.from_segments(segs, ds=50.0, closed=False, name="hook")
+    msg = str(err.value)
+    # a 180 deg arc of 47 m in one step: 180 deg > 115 deg
+    assert msg.startswith("hook: ds = 50 m is too coarse for segment 2 (an arc of radius 15.0 m, "
+                          "47.1 m long): one 47.12 m step")
+    assert "step turns by 180 deg there; allowed: a step that turns by at most 115 deg, here " \
+        "ds <= " in msg
+    ok = float(msg.rsplit("ds <= ", 1)[1].split(" m")[0])
+    assert 20.0 < ok < 50.0
+    Track.from_segments(segs, ds=ok, closed=False)  # the suggested step builds
+    with pytest.raises(TrackError, match="too coarse for segment 2"):
+        Track.from_segments(segs, ds=ok + 0.5, closed=False)
 
 
 def test_closed_track_node_arrays_are_periodic(estoril):
     for arr in (estoril.x, estoril.y, estoril.z, estoril.w_left, estoril.w_right):
         assert arr[-1] == arr[0]
-    # the cell averages at s = 0 and s = L are computed apart: equal up to round-off
+    # node N is node 0 again: the same table segment's curvature and grade, exactly
     for arr in (estoril.kappa, estoril.grade):
-        assert arr[-1] == pytest.approx(arr[0], rel=1e-12, abs=1e-15)
+        assert arr[-1] == arr[0]
     assert len(estoril.s) == estoril.n_segments + 1
 
 
@@ -296,3 +346,89 @@ def test_bundled_tracks_load():
         tr = Track.from_file(path)
         assert tr.length > 100.0 and np.all(np.isfinite(tr.kappa)), path
         assert isinstance(tr, olap.Track)
+
+
+# ---------------------------------------------------------------------- resampling
+def _same_track(a, b):
+    for key in ("s", "x", "y", "heading", "kappa", "z", "grade", "w_left", "w_right"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    assert (a.name, a.closed, a.start_speed, a.smoothing, a.source) == \
+        (b.name, b.closed, b.start_speed, b.smoothing, b.source)
+
+
+def test_resampled_rebuilds_from_the_source_geometry(tmp_path):
+    """Every constructor keeps its recipe: resampling gives the track built at that step."""
+    path = ROOT / "tracks" / "estoril.toml"
+    _same_track(Track.from_toml(path, ds=5.0).resampled(2.0), Track.from_toml(path, ds=2.0))
+    _same_track(Track.circle(40.0, ds=3.0).resampled(1.0), Track.circle(40.0, ds=1.0))
+    _same_track(Track.straight(300.0, ds=2.0, start_speed=5.0, grade=0.02).resampled(0.5),
+                Track.straight(300.0, ds=0.5, start_speed=5.0, grade=0.02))
+    csv = _write(tmp_path, "ring.csv", [HEADER] + _circle_rows())
+    _same_track(Track.from_csv(csv, ds=4.0, smoothing=0.2).resampled(1.5),
+                Track.from_csv(csv, ds=1.5, smoothing=0.2))
+    gj = _geojson(tmp_path, {"type": "LineString", "coordinates": _lonlat_ring()})
+    _same_track(Track.from_geojson(gj, width=9.0, ds=3.0).resampled(1.0),
+                Track.from_geojson(gj, width=9.0, ds=1.0))
+    ang = np.linspace(0.0, 2 * math.pi, 60, endpoint=False)
+    pts = (80 * np.cos(ang), 50 * np.sin(ang), np.full(60, 4.0), np.full(60, 5.0),
+           3.0 * np.sin(ang))
+    _same_track(Track.from_points(*pts, ds=5.0, name="ellipse").resampled(2.0),
+                Track.from_points(*pts, ds=2.0, name="ellipse"))
+    # a sprint made from a closed lap stays that sprint
+    sprint = Track.from_toml(path, ds=5.0).with_start_speed(20.0).resampled(2.0)
+    assert not sprint.closed and sprint.start_speed == 20.0
+    np.testing.assert_array_equal(sprint.kappa, Track.from_toml(path, ds=2.0).kappa)
+    assert sprint.resampled(5.0).start_speed == 20.0
+
+
+def test_resampled_refuses_replaced_arrays():
+    from dataclasses import replace
+
+    tr = Track.circle(40.0, ds=2.0)
+    moved = replace(tr, s=tr.s * 1.0)
+    with pytest.raises(TrackError, match="cannot resample this track"):
+        moved.resampled(1.0)
+
+
+# ---------------------------------------------------------------------- GeoJSON geometries
+def test_geojson_polygon_is_its_outer_ring_with_a_warning(tmp_path):
+    ring = _lonlat_ring()
+    line = Track.from_geojson(_geojson(tmp_path, {"type": "LineString", "coordinates": ring},
+                                       "line.geojson"))
+    path = _geojson(tmp_path, {"type": "Feature", "properties": {"Name": "ring"},
+                               "geometry": {"type": "Polygon", "coordinates": [ring]}})
+    with pytest.warns(OlapWarning, match="a Polygon, not a LineString: its outer ring is "
+                                         "taken as the centre line"):
+        poly = Track.from_geojson(path)
+    assert poly.closed and poly.name == "ring"
+    np.testing.assert_array_equal(poly.kappa, line.kappa)
+    # with a hole it is an area (the track surface), not a centre line
+    hole = [[-9.39 + 0.5 * (p[0] + 9.39), 38.75 + 0.5 * (p[1] - 38.75)] for p in ring]
+    path = _geojson(tmp_path, {"type": "Polygon", "coordinates": [ring, hole]}, "area.geojson")
+    with pytest.raises(TrackError) as err:
+        Track.from_geojson(path)
+    assert "a Polygon with 1 hole(s) is an area" in str(err.value)
+    assert "allowed: a LineString centre line" in str(err.value)
+    # a LineString beside a Polygon (a paddock outline?) is the centre line, silently
+    coll = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [hole]}},
+        {"type": "Feature", "geometry": {"type": "LineString", "coordinates": ring}}]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        both = Track.from_geojson(_geojson(tmp_path, coll, "both.geojson"))
+    np.testing.assert_array_equal(both.kappa, line.kappa)
+
+
+def test_geojson_multilinestring(tmp_path):
+    ring = _lonlat_ring()
+    one = _geojson(tmp_path, {"type": "MultiLineString", "coordinates": [ring]}, "one.geojson")
+    line = _geojson(tmp_path, {"type": "LineString", "coordinates": ring}, "line.geojson")
+    np.testing.assert_array_equal(Track.from_geojson(one).kappa, Track.from_geojson(line).kappa)
+    # several parts: which is the centre line? (before: the first part, silently)
+    two = _geojson(tmp_path, {"type": "MultiLineString", "coordinates": [ring[:16], ring[15:]]},
+                   "two.geojson")
+    with pytest.raises(TrackError) as err:
+        Track.from_geojson(two)
+    msg = str(err.value)
+    assert msg.startswith(f"{two}: the centre line is a MultiLineString of 2 parts")
+    assert "allowed: one LineString (or a MultiLineString of one part)" in msg
