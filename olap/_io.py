@@ -73,10 +73,14 @@ def write_text_atomic(path, text: str) -> None:
 
 
 def check_writable(folder) -> None:
-    """Raise ``OlapError`` now if files cannot be written into ``folder`` (created if missing),
-    so that a long solve does not end on an unwritable output."""
-    probe = Path(folder) / ".olap-write-check"
-    with atomic_path(probe) as tmp:
-        tmp.write_text("", encoding="utf-8")
-    with contextlib.suppress(OSError):
-        probe.unlink()
+    """Raise ``OlapError`` now if files cannot be written into ``folder``, so that a long
+    solve does not end on an unwritable output. Nothing is created: the folder, or the first
+    of its parents that exists, must be a writable folder."""
+    folder = Path(folder)
+    probe = folder
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise OlapError(f"{folder}: cannot write ({probe} is a file, not a folder)")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OlapError(f"{folder}: cannot write (Permission denied: {probe})")
