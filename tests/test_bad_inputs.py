@@ -179,45 +179,8 @@ def test_utm_offset_gives_the_same_lap(lmp3):
     assert utm.x.mean() == pytest.approx(here.x.mean() + 4.5e5, abs=1e-3)
 
 
-def _stadium(straight=84.0, r=5.0, step=1.0):
-    """A ~200 m oval: two straights joined by 5 m-radius hairpins."""
-    per = 2 * straight + 2 * math.pi * r
-    pts = []
-    for q in np.arange(0.0, per, step):
-        if q < straight:
-            pts.append((q, -r))
-        elif q < straight + math.pi * r:
-            th = (q - straight) / r
-            pts.append((straight + r * math.sin(th), -r * math.cos(th)))
-        elif q < 2 * straight + math.pi * r:
-            pts.append((2 * straight + math.pi * r - q, r))
-        else:
-            th = (q - 2 * straight - math.pi * r) / r
-            pts.append((-r * math.sin(th), r * math.cos(th)))
-    return np.array(pts).T
-
-
-def test_ds_too_coarse_for_the_hairpins():
-    """A step that skips the 5 m hairpins is an error by the lap-time error it causes
-    (olap.mesh; the geometric 115-degree-per-step rule it replaces let Norisring at 20 m, 2.3 %
-    fast, through), naming the ds that works; that ds passes."""
-    from olap.mesh import check_mesh
-    from olap.problem import _load_vehicle
-
-    x, y = _stadium()
-    w = np.full(x.size, 3.0)
-    # smoothing = 0: the 0.5 m default would itself tighten a 5 m hairpin (to ~2 m)
-    kw = dict(smoothing=0.0, name="oval")
-    car = _load_vehicle({"file": "vehicles/formula_student.toml"}, ROOT / "problems" / "x.toml")
-    coarse = Track.from_points(x, y, w, w, ds=50.0, **kw)
-    with pytest.raises(TrackError) as err:
-        check_mesh(coarse, car)
-    msg = str(err.value)
-    assert msg.startswith("oval: ds = 49.85 m is too coarse") and "lap time is off by" in msg
-    allowed = float(msg.rsplit("ds <= ", 1)[1].split(" m")[0])
-    assert 0.05 <= allowed < 15.0
-    check_mesh(Track.from_points(x, y, w, w, ds=allowed, **kw), car)  # the suggested ds works
-    assert Track.from_points(x, y, w, w, ds=2.0, **kw).length == pytest.approx(200.0, rel=0.01)
+# a ds too coarse for a point track's hairpins: tests/test_mesh.py
+# (test_coarse_point_track_is_an_error_by_lap_time)
 
 
 # ====================================================================== crossings

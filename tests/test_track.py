@@ -11,7 +11,6 @@ import pytest
 import olap
 from olap import Track, TrackError
 from olap.errors import OlapWarning
-from olap.errors import OlapWarning
 
 from conftest import ROOT, requires_shared, shared_file
 
