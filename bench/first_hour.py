@@ -7,7 +7,7 @@ and the last line of the output; exits 1 if any command failed.
 The real circuits come from ../shared/tracks (skipped when absent) with the default problem's
 car (``olap solve --track``). A measured log for ``validate`` is made from each problem's own
 QSS lap (speed scaled by 0.97, as a slower real car). ``--quick`` runs the OCP commands at
-ds = 5 m.
+ds = 5 m on circuits (not on short tracks, whose mesh check refuses 5 m).
 """
 from __future__ import annotations
 
@@ -82,7 +82,8 @@ def main(argv=None) -> int:
                 f"{s:.3f},{0.97 * v * 3.6:.3f}\n" for s, v in zip(lap.s, lap.v)))
             budget = 0.9 * olap.energy(lap, problem.vehicle).store_kwh
             two_track = getattr(problem.vehicle, "model", "point_mass") == "two_track"
-            for label, cmd in commands(target, two_track, log, Path(tmp) / name, ds):
+            quick = ds if problem.track.ds < 5.0 and problem.track.length > 2000 else []
+            for label, cmd in commands(target, two_track, log, Path(tmp) / name, quick):
                 cmd = [f"{budget:.3f}" if c == "BUDGET" else c for c in cmd]
                 rc, wall, last = run(cmd)
                 failed += rc != 0

@@ -526,9 +526,8 @@ def cmd_sweep(args) -> int:
                                                   allowed=("qss", "ocp"))
     _warn_unused_tuning(problem, args.method)
     if args.method == "ocp" and "energy_budget_kwh" in problem.solver:
-        raise OlapError("sweep: the problem's [solver] energy_budget_kwh: sweeps solve the "
-                        "minimum-time lap; allowed: remove the budget, or `olap pareto` for "
-                        "lap time against energy")
+        print(f"each variant within the problem's energy budget, "
+              f"{problem.solver['energy_budget_kwh']:g} kWh per lap")
     if note:
         print(f"method: {note}")
     params = dict(_parse_param(p) for p in args.param)

@@ -461,14 +461,17 @@ def _run_chunk(problem, method, line, variants):
 
                 key = _structure_key(car)
                 entry = next((e for e in built if _serves(e[0], key)), None)
+                budget = problem.ocp_options().get("energy_budget")  # [solver], J
                 if entry is None:  # no NLP of this chunk serves this car: build one for it
                     entry = [key, LapOCP(problem.track, car, line=line,
                                          regularisation=problem.solver.get("regularisation",
-                                                                           1e-3)), None]
+                                                                           1e-3),
+                                         planning=None if budget is None else "budget"), None]
                     built.append(entry)
                 lap = entry[1].solve(car, warm_start=entry[2] or lap,
                                      ipopt=problem.ipopt_options(),
-                                     retry=problem.solver.get("retry", True))
+                                     retry=problem.solver.get("retry", True),
+                                     **({} if budget is None else {"energy_budget": budget}))
                 if lap.success:
                     entry[2] = lap
             row.update(_lap_row(lap, car))

@@ -274,3 +274,14 @@ def test_validate_prints_the_columns_it_recognised(tmp_path, capsys):
     assert main(["validate", str(FS), "--measured", str(log)]) == 0
     out = capsys.readouterr().out
     assert "distance = 'Distance [m]' [m]" in out and "speed = 'Speed [km/h]' [km/h]" in out
+
+
+def test_ocp_sweep_keeps_the_problems_energy_budget():
+    """[solver] energy_budget_kwh applies to an OCP sweep's variants (it was dropped)."""
+    from olap.sensitivity import sweep
+
+    p = Problem.from_toml(ROOT / "problems" / "electric_estoril_limited.toml")  # 4 kWh
+    table = sweep(p, {"vehicle.aero.cda": [0.6, 1.2]}, method="ocp", progress=False)
+    assert all(r["success"] for r in table.rows)
+    # the budget binds (the car's unconstrained lap needs ~4.4 kWh); IPOPT's 1e-6 tolerance
+    assert np.all(table.column("store_energy_kWh") <= 4.0 * (1 + 1e-5))
