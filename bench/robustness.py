@@ -19,7 +19,7 @@ from pathlib import Path
 
 import olap
 from olap.errors import OlapWarning
-from olap.two_track import vehicle_from_toml
+from olap.vehicle import load_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 TRACKS = ROOT.parent / "shared" / "tracks"
@@ -89,7 +89,7 @@ def main(argv=None) -> int:
         print(f"robustness: unknown track(s) {', '.join(unknown)}; allowed: "
               f"{', '.join(paths)}", file=sys.stderr)
         return 2
-    car = vehicle_from_toml(args.vehicle)  # a point mass or a two-track car
+    car = load_vehicle(args.vehicle)  # a point mass or a two-track car
     print(f"{len(names)} circuits x ds {args.ds} x {args.lines}, {car.name} "
           f"({Path(args.vehicle).name}), IPOPT defaults of olap.ocp")
     print(_row(HEAD))

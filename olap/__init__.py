@@ -1,36 +1,65 @@
 """olap: minimum-lap-time simulation and energy planning for race cars.
 
-Point-mass car (seed paper: "Energy Consumption Estimation in Lap Time Simulation"), driven round a
-discretised track by a quasi-steady-state simulation (``solve_qss``) or a minimum-time optimal
-control problem (``solve_ocp``); ``energy`` post-processes any lap.
+A car (``Vehicle``: the seed paper's point mass; ``TwoTrackVehicle``: quasi-static load
+transfer; both through one interface, ``olap.model.VehicleModel``) is driven round a discretised
+``Track`` by a quasi-steady-state simulation (``solve_qss``) or a minimum-time optimal control
+problem (``solve_ocp``, ``LapOCP``); ``energy`` post-processes any lap. The analyses
+(``pareto``, ``sweep``, ``gradients``) and the solvers share one convention:
+``f(track, vehicle, *, options)``; a ``Problem`` (a problem file) has them as methods.
+
+Everything is imported on first use, so ``import olap`` (and ``from olap import *``) stays fast
+and does not load CasADi (the OCP imports it when it builds an NLP).
 """
-from .errors import (InfeasibleError, OlapError, ProblemError, SolverError, TrackError,
-                     VehicleError)
-from .lap import Lap, format_time
-from .track import Track
-from .vehicle import Vehicle
-from .qss import solve_qss
-from .energy import Energy, energy
-from .problem import Problem
-from .measured import MeasuredLap, compare
+from .errors import (InfeasibleError, OlapError, OlapWarning, ProblemError, SolverError,
+                     TrackError, VehicleError)
+
+from .energy import Energy, energy  # eager: the name is also a submodule's, which an import
+#                                     of olap.energy elsewhere would otherwise bind here
 
 __version__ = "0.1.0"
 
+_LAZY = {
+    "Track": ("track", "Track"),
+    "Vehicle": ("vehicle", "Vehicle"),
+    "TwoTrackVehicle": ("two_track", "TwoTrackVehicle"),
+    "load_vehicle": ("vehicle", "load_vehicle"),
+    "Lap": ("lap", "Lap"),
+    "format_time": ("lap", "format_time"),
+    "solve_qss": ("qss", "solve_qss"),
+    "solve_ocp": ("ocp", "solve_ocp"),
+    "LapOCP": ("ocp", "LapOCP"),
+    "Problem": ("problem", "Problem"),
+    "MeasuredLap": ("measured", "MeasuredLap"),
+    "compare": ("measured", "compare"),
+    "pareto": ("planning", "pareto"),
+    "sweep": ("sensitivity", "sweep"),
+    "gradients": ("sensitivity", "gradients"),
+    "check_mesh": ("mesh", "check_mesh"),
+}
+
+
+_MODULES = ("cli", "energy", "errors", "lap", "measured", "mesh", "model", "ocp", "planning",
+            "plots", "powertrain", "problem", "qss", "sensitivity", "track", "two_track", "tyre",
+            "vehicle")
+
 
 def __getattr__(name):
-    # the OCP pulls in CasADi: imported on first use, so that QSS-only work starts fast
-    if name in ("solve_ocp", "LapOCP"):
-        from . import ocp
+    import importlib
 
-        return getattr(ocp, name)
-    if name == "pareto":
-        from .planning import pareto
+    if name in _LAZY:
+        module, attr = _LAZY[name]
+        value = getattr(importlib.import_module(f".{module}", __name__), attr)
+    elif name in _MODULES:  # olap.plots etc. without importing them first
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module 'olap' has no attribute '{name}'")
+    globals()[name] = value  # once
+    return value
 
-        return pareto
-    raise AttributeError(f"module 'olap' has no attribute '{name}'")
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
 
 
-__all__ = ["Track", "Vehicle", "Lap", "Energy", "Problem", "solve_qss", "solve_ocp", "LapOCP",
-           "energy", "format_time", "MeasuredLap", "compare", "pareto",
-           "OlapError", "TrackError", "VehicleError", "ProblemError", "SolverError",
-           "InfeasibleError", "__version__"]
+__all__ = [*_LAZY, "Energy", "energy", "OlapError", "TrackError", "VehicleError", "ProblemError", "SolverError",
+           "InfeasibleError", "OlapWarning", "__version__"]

@@ -431,7 +431,7 @@ def _time_scale(track):
     return track.ds / V_SCALE
 
 
-def solve_ocp(track, vehicle, line: str = "fixed", warm_start: Lap | None = None,
+def solve_ocp(track, vehicle, *, line: str = "fixed", warm_start: Lap | None = None,
               regularisation: float = 1e-3, ipopt: dict | None = None, retry: bool = True,
               max_iter: int | None = None, tol: float | None = None,
               print_level: int | None = None, energy_budget: float | None = None,

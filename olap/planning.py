@@ -27,7 +27,7 @@ def _planner(track, vehicle, line, regularisation, planning="budget", threads=No
                   threads=threads or MAP_THREADS)
 
 
-def minimum_energy(track, vehicle, time_cap: float, line: str = "fixed",
+def minimum_energy(track, vehicle, time_cap: float, *, line: str = "fixed",
                    warm_start: Lap | None = None, regularisation: float = 1e-3,
                    ipopt: dict | None = None) -> Lap:
     """The lap that needs the least store energy while finishing within ``time_cap`` [s]."""
@@ -35,7 +35,7 @@ def minimum_energy(track, vehicle, time_cap: float, line: str = "fixed",
     return ocp.solve(vehicle, warm_start=warm_start, ipopt=ipopt, time_cap=time_cap)
 
 
-def solve_with_budget(track, vehicle, budget: float, line: str = "fixed",
+def solve_with_budget(track, vehicle, budget: float, *, line: str = "fixed",
                       warm_start: Lap | None = None, regularisation: float = 1e-3,
                       ipopt: dict | None = None, retry: bool = True,
                       time_cap: float | None = None) -> Lap:
@@ -117,7 +117,7 @@ class Pareto:
         return "\n".join(lines)
 
 
-def pareto(track, vehicle, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8),
+def pareto(track, vehicle, *, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8),
            line: str = "fixed", regularisation: float = 1e-3, ipopt: dict | None = None,
            progress=None, workers: int | None = None, retry: bool = True,
            include=()) -> Pareto:
@@ -236,7 +236,7 @@ def _power_key(vehicle):
 MIN_POWER_FACTOR = 0.01  # the weakest power cap the heuristic tries first
 
 
-def capped_power_lap(track, vehicle, budget: float, tol: float = 1e-4) -> Lap:
+def capped_power_lap(track, vehicle, budget: float, *, tol: float = 1e-4) -> Lap:
     """QSS heuristic for a budget: the largest power cap (a factor on ``max_power``, or on the
     torque for ICE) whose flat-out QSS lap uses at most ``budget`` [J]. Returns that lap with
     ``info['power_factor']``.

@@ -27,8 +27,7 @@ from pathlib import Path
 from . import _io
 from .errors import OlapError, ProblemError, TrackError, VehicleError, check_keys
 from .track import DEFAULT_DS, DEFAULT_SMOOTHING, Track
-from .two_track import vehicle_from_dict, vehicle_from_toml
-from .vehicle import Vehicle
+from .vehicle import Vehicle, load_vehicle
 
 TRACK_KEYS = {"file", "ds", "smoothing", "closed", "width", "start_speed", "segment", "name",
               "start_x", "start_y", "start_heading", "allow_crossing", "check_mesh"}
@@ -150,6 +149,63 @@ class Problem:
     def with_vehicle(self, vehicle: Vehicle) -> "Problem":
         return replace(self, vehicle=vehicle)
 
+    @classmethod
+    def of(cls, track, vehicle, solver: dict | None = None, name: str | None = None):
+        """A problem of a track and a vehicle built in Python (default solver options)."""
+        return cls(name=name or f"{getattr(vehicle, 'name', 'car')} at {track.name}",
+                   track=track, vehicle=vehicle, solver=dict(solver or {}))
+
+    # ------------------------------------------------------------------ conveniences
+    def solve(self, method: str | None = None, line: str | None = None,
+              budget_kwh: float | None = None):
+        """The lap of ``method`` ("qss", "ocp"; default: [solver] method, with the rule of
+        ``resolve_method`` for a free line or a budget), or [QSS, OCP] for "both"; the
+        [solver] options apply. ``budget_kwh``: store energy per lap for the OCP."""
+        from .qss import solve_qss
+
+        method, line, _ = resolve_method(self, method, line, budget_kwh)
+        qss = solve_qss(self.track, self.vehicle)
+        if method == "qss":
+            return qss
+        from .ocp import solve_ocp
+
+        opts = self.ocp_options()
+        opts.pop("energy_budget", None)
+        budget = budget_kwh if budget_kwh is not None else self.solver.get("energy_budget_kwh")
+        if budget is not None:
+            opts["energy_budget"] = float(budget) * 3.6e6
+        ocp = solve_ocp(self.track, self.vehicle, line=line, warm_start=qss, **opts)
+        return [qss, ocp] if method == "both" else ocp
+
+    def gradients(self, parameters=None, **kw):
+        """``olap.sensitivity.gradients`` of this problem (its [solver] IPOPT options)."""
+        from .sensitivity import gradients
+
+        kw.setdefault("ipopt", self.ipopt_options())
+        return gradients(self, parameters=parameters, **kw)
+
+    def sweep(self, params: dict, **kw):
+        """``olap.sensitivity.sweep`` of this problem."""
+        from .sensitivity import sweep
+
+        return sweep(self, params, **kw)
+
+    def pareto(self, **kw):
+        """``olap.planning.pareto`` of this problem's track and car, with its [solver] IPOPT
+        options, regularisation, retry and line."""
+        from .planning import pareto
+
+        opts = self.ocp_options()
+        kw.setdefault("line", self.solver.get("line", "fixed"))
+        kw.setdefault("ipopt", self.ipopt_options())
+        for key in ("regularisation", "retry"):
+            if key in opts:
+                kw.setdefault(key, opts[key])
+        if "energy_budget" in opts:
+            kw.setdefault("include", (opts["energy_budget"],))
+        return pareto(self.track, self.vehicle, **kw)
+
+
     def ipopt_options(self) -> dict:
         """The IPOPT options of [solver]: its [solver.ipopt] table and the max_iter, tol and
         print_level shortcuts."""
@@ -166,6 +222,22 @@ class Problem:
         if "energy_budget_kwh" in self.solver:
             opts["energy_budget"] = float(self.solver["energy_budget_kwh"]) * 3.6e6
         return opts
+
+
+def problem_args(args, n_rest: int, what: str):
+    """The public convention of the analyses: ``f(track, vehicle, *rest)`` or
+    ``f(problem, *rest)``. Returns (problem, rest); a track and a vehicle become a problem with
+    the default solver options."""
+    if args and isinstance(args[0], Problem):
+        problem, rest = args[0], args[1:]
+    elif len(args) >= 2:
+        problem, rest = Problem.of(args[0], args[1]), args[2:]
+    else:
+        raise TypeError(f"{what}(track, vehicle, ...) or {what}(problem, ...)")
+    if len(rest) != n_rest:
+        raise TypeError(f"{what}: expected {n_rest} more positional argument(s) after the "
+                        f"track and vehicle (or the problem), got {len(rest)}")
+    return problem, rest
 
 
 OCP_ONLY = {"line": lambda v: v == "free", "energy_budget_kwh": lambda v: v is not None}
@@ -365,11 +437,11 @@ def _load_vehicle(table: dict, path: Path) -> Vehicle:
         if not vfile.is_absolute():
             vfile = path.parent / vfile
         try:
-            return vehicle_from_toml(vfile)
+            return load_vehicle(vfile)
         except VehicleError as exc:
             raise VehicleError(f"{path}: [vehicle] file = {table['file']!r}: {exc}") from None
     try:
-        return vehicle_from_dict(table)
+        return load_vehicle(table)
     except VehicleError as exc:
         raise VehicleError(f"{path}: {exc}") from None
 

@@ -129,6 +129,25 @@ def _sensitivity_functions(nlp):
     return fns
 
 
+def check_parameter_names(vehicle, names) -> None:
+    """A ``ProblemError`` for the first name that is not a vehicle parameter (``Vehicle.get``),
+    listing the OCP parameters as the valid ones (with did-you-mean)."""
+    from .errors import VehicleError, did_you_mean
+    from .ocp import parameter_names
+
+    for name in names:
+        key = str(name).strip().removeprefix("vehicle.")
+        try:
+            value = vehicle.get(key)
+        except VehicleError:
+            value = None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            valid = tuple(parameter_names(vehicle))
+            raise ProblemError(f"parameter '{name}' is not a numeric vehicle parameter"
+                               f"{did_you_mean(key, valid)}; allowed: dotted names of the "
+                               f"vehicle's numbers, e.g. {', '.join(valid)}")
+
+
 def resolve_parameters(vehicle, names) -> tuple:
     """The OCP parameter names of ``names``: dotted names with or without ``vehicle.``
     (``"vehicle.aero.cda"``, ``"aero.cda"``), the last part of one when it is unique
@@ -266,12 +285,16 @@ def _csc(m):
     return sp.csc_matrix(a)
 
 
-def gradients(problem, parameters=None, line: str | None = None, warm_start=None,
+def gradients(*args, parameters=None, line: str | None = None, warm_start=None,
               ipopt: dict | None = None) -> Gradients:
-    """Solve the minimum-time OCP of ``problem`` and return dT/dp, dE/dp for ``parameters``
-    (default: mass, cda, cla, frr, pdx1, pdx2, pdy1, pdy2 and the power parameter)."""
+    """``gradients(track, vehicle, ...)`` or ``gradients(problem, ...)``: solve the minimum-time
+    OCP and return dT/dp, dE/dp for ``parameters`` (names as ``resolve_parameters`` takes
+    them; default: mass, cda, cla, frr, pdx1, pdx2, pdy1, pdy2 and the power parameter; a
+    two-track car: its chassis and tyre figures)."""
     from .ocp import LapOCP
+    from .problem import problem_args
 
+    problem, _ = problem_args(args, 0, "gradients")
     car = problem.vehicle
     if parameters is None and getattr(car, "model", "point_mass") == "two_track":
         parameters = TWO_TRACK_GRADIENT_PARAMS + (POWER_PARAM[car.powertrain.kind],)
@@ -784,11 +807,13 @@ def _resumed(path, names, variants, dkey, pkey):
     return done
 
 
-def sweep(problem, params: dict, method: str = "qss", design_kind: str = "grid",
+def sweep(*args, method: str = "qss", design_kind: str = "grid",
           line: str | None = None, executor=None, chunks: int | None = None,
           progress: bool | None = None, out=None, resume: bool = False,
           chunk_size: int | None = None) -> SweepTable:
-    """Run the variants of ``params`` ({dotted parameter: values}) of ``problem``.
+    """``sweep(track, vehicle, params, ...)`` or ``sweep(problem, params, ...)``: run the
+    variants of ``params`` ({dotted parameter: values}, names as in ``Vehicle.get``, with or
+    without ``vehicle.``) of the car on the track (a problem's [solver] options apply).
 
     method: "qss" or "ocp"; design_kind: "grid" or "oat"; executor: any
     ``concurrent.futures.Executor`` or a ``dask.distributed.Client`` (default: a local process
@@ -818,8 +843,12 @@ def sweep(problem, params: dict, method: str = "qss", design_kind: str = "grid",
     the pool the sweep created are terminated (and the dask tasks of a client cancelled), the
     rows finished so far are written to ``out``, and the ``KeyboardInterrupt`` propagates.
     """
+    from .problem import problem_args
+
+    problem, (params,) = problem_args(args, 1, "sweep")
     if method not in ("qss", "ocp"):
         raise ProblemError(f"sweep method = {method!r}: allowed: 'qss', 'ocp'")
+    check_parameter_names(problem.vehicle, params)
     if resume and out is None:
         raise ProblemError("sweep(resume=True) needs out= (the file of the sweep to resume)")
     if chunks is not None and chunk_size is not None:

@@ -18,16 +18,17 @@ differentiate) without rebuilding. A two-track model implements the same methods
 """
 from __future__ import annotations
 
+import importlib
 import math
+import os
 from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
-from pathlib import Path
 
 import numpy as np
 
 from . import _io
 from ._num import is_number
-from .errors import VehicleError, check_keys
+from .errors import VehicleError, check_keys, did_you_mean
 from .powertrain import POWERTRAINS, PowerLimited
 from .tyre import Tyre
 
@@ -123,26 +124,26 @@ class Vehicle:
                 f"({self.tyre.pdx2}, {self.tyre.pdy2}) are too negative for this downforce")
 
     # ------------------------------------------------------------------ construction
+    # Both go through ``load_vehicle``. ``Vehicle``'s read any registered model (a two-track
+    # file gives a TwoTrackVehicle); another model's class borrows them (``from_toml =
+    # classmethod(Vehicle.from_toml.__func__)``) and then insists on its own model.
     @classmethod
-    def from_toml(cls, path) -> "Vehicle":
-        """Read a vehicle file with a ``[vehicle]`` table (see the README for the schema)."""
-        data = _io.read_toml(path, VehicleError)
-        if "vehicle" not in data:
-            raise VehicleError(f"{path}: no [vehicle] table")
-        try:
-            return cls.from_dict(data["vehicle"])
-        except VehicleError as exc:
-            raise VehicleError(f"{path}: {exc}") from None
+    def from_toml(cls, path):
+        """The vehicle of a file with a ``[vehicle]`` table (``load_vehicle``; the README has
+        the schema)."""
+        return load_vehicle(path, model=_own_model(cls))
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Vehicle":
-        """Build a vehicle from the ``[vehicle]`` table of a TOML file (nested dicts)."""
-        if not isinstance(d, dict):
-            raise VehicleError("[vehicle] must be a table")
+    def from_dict(cls, d: dict):
+        """The vehicle of a ``[vehicle]`` table of a TOML file (nested dicts; ``load_vehicle``)."""
+        return load_vehicle(d, model=_own_model(cls))
+
+    @classmethod
+    def _from_table(cls, d: dict) -> "Vehicle":
+        """A point mass from its ``[vehicle]`` table (the model already checked by
+        ``load_vehicle``)."""
         top = {"name", "mass", "rotating_mass", "width", "model", "aero", "tyre", "powertrain"}
         check_keys(d, top, "[vehicle]", VehicleError)
-        if d.get("model", "point_mass") != "point_mass":
-            raise VehicleError(f"vehicle.model = {d['model']!r}: allowed: 'point_mass'")
         for key in ("mass",):
             if key not in d:
                 raise VehicleError(f"[vehicle]: missing key '{key}' (total mass in kg)")
@@ -342,6 +343,76 @@ def _sub(d, key, cls):
     return cls(**{k: _number(v, f"vehicle.{key}.{k}") for k, v in sub.items()})
 
 
-def load_vehicle(path) -> Vehicle:
-    """Vehicle from a TOML file path (convenience alias of ``Vehicle.from_toml``)."""
-    return Vehicle.from_toml(Path(path))
+# ---------------------------------------------------------------------- the one loader
+DEFAULT_MODEL = "point_mass"
+MODELS: dict = {}  # [vehicle] model -> its class, or "module:Class" until first asked for
+
+
+def register_model(name: str, cls, *, replace: bool = False):
+    """Make ``[vehicle] model = name`` load with ``cls``: a class with a ``model`` attribute and a
+    ``_from_table(d)`` classmethod that builds the car from its ``[vehicle]`` table (a dict,
+    its model already checked), or a ``"package.module:Class"`` string naming one, imported the
+    first time a table asks for the model (the built-in two-track car is registered so, which
+    keeps ``olap.vehicle`` free of an import of ``olap.two_track``). Returns ``cls``."""
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"register_model: the model name must be a non-empty string, "
+                         f"got {name!r}")
+    if isinstance(cls, str):
+        if ":" not in cls:
+            raise ValueError(f"register_model({name!r}, {cls!r}): a string must name "
+                             f"'package.module:Class'")
+    elif not callable(getattr(cls, "_from_table", None)):
+        raise TypeError(f"register_model({name!r}, {cls!r}): the class needs a "
+                        f"_from_table(d) classmethod")
+    if name in MODELS and MODELS[name] is not cls and not replace:
+        raise ValueError(f"register_model: model {name!r} is already registered "
+                         f"({MODELS[name]!r}); pass replace=True to replace it")
+    MODELS[name] = cls
+    return cls
+
+
+def model_class(name: str):
+    """The class registered for ``[vehicle] model = name`` (imported on first use)."""
+    cls = MODELS[name]
+    if isinstance(cls, str):
+        module, _, attr = cls.partition(":")
+        cls = MODELS[name] = getattr(importlib.import_module(module), attr)
+    return cls
+
+
+def load_vehicle(source, model: str | None = None):
+    """The vehicle of ``source``: a path to a TOML file with a ``[vehicle]`` table, or that
+    ``[vehicle]`` table itself (a dict). Its ``model`` key (default "point_mass") picks the
+    class from ``MODELS`` ("point_mass": ``Vehicle``, "two_track": ``TwoTrackVehicle``, and any
+    model added with ``register_model``). ``model``: the model the table must be, and its
+    default when it names none (``TwoTrackVehicle.from_toml`` passes "two_track"). Errors are
+    VehicleErrors naming the file (for a path), the key and what is allowed."""
+    if isinstance(source, (str, os.PathLike)):
+        data = _io.read_toml(source, VehicleError)
+        if "vehicle" not in data:
+            raise VehicleError(f"{source}: no [vehicle] table")
+        try:
+            return load_vehicle(data["vehicle"], model)
+        except VehicleError as exc:
+            raise VehicleError(f"{source}: {exc}") from None
+    if not isinstance(source, dict):
+        raise VehicleError("[vehicle] must be a table")
+    name = source.get("model", model or DEFAULT_MODEL)
+    allowed = ", ".join(repr(m) for m in MODELS)
+    if not isinstance(name, str) or name not in MODELS:
+        hint = did_you_mean(name, MODELS) if isinstance(name, str) else ""
+        raise VehicleError(f"vehicle.model = {name!r}: unknown model{hint}; allowed: {allowed}")
+    if model is not None and name != model:
+        raise VehicleError(f"vehicle.model = {name!r}: a {model.replace('_', '-')} vehicle "
+                           f"needs model = '{model}' (allowed: {allowed})")
+    return model_class(name)._from_table(source)
+
+
+def _own_model(cls):
+    """The model ``cls.from_toml`` / ``cls.from_dict`` insist on: none for ``Vehicle`` (any
+    registered model), else the class's own."""
+    return None if cls is Vehicle else cls.model
+
+
+register_model("point_mass", Vehicle)
+register_model("two_track", "olap.two_track:TwoTrackVehicle")

@@ -282,8 +282,8 @@ def test_cli_unreachable_scheduler_is_one_line(tmp_path):
 def test_ocp_chunk_builds_a_new_nlp_when_the_structure_changes():
     """A CoG height step that lets an inner wheel lift changes the two-track NLP's rows: the
     chunk builds an NLP for that car instead of failing the variant."""
-    car = olap.two_track.vehicle_from_toml(ROOT / "problems" / "vehicles"
-                                           / "formula_student_two_track.toml")
+    car = olap.vehicle.load_vehicle(ROOT / "problems" / "vehicles"
+                                    / "formula_student_two_track.toml")
     low, tall = 0.25, 0.40
     assert car.with_params({"chassis.cog_height": low}).slides_before_lift
     assert not car.with_params({"chassis.cog_height": tall}).slides_before_lift

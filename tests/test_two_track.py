@@ -13,9 +13,8 @@ from olap import Vehicle, VehicleError
 from olap.powertrain import ICE, Electric, PowerLimited
 from olap.tyre import Tyre
 from olap.two_track import (WHEELS, Chassis, Envelope, TwoTrackVehicle, _max_force,
-                            build_envelope, qss_tables, table_grip, table_grips,
-                            vehicle_from_dict, vehicle_from_toml)
-from olap.vehicle import G, Aero
+                            build_envelope, qss_tables, table_grip, table_grips)
+from olap.vehicle import G, Aero, load_vehicle
 
 from conftest import ROOT
 
@@ -428,8 +427,8 @@ def test_bundled_two_track_files():
     fs = TwoTrackVehicle.from_toml(FS)
     assert isinstance(fs.powertrain, Electric) and fs.driven == "rear"
     assert fs.to_point_mass().tyre == Vehicle.from_toml(VEHICLES / "formula_student.toml").tyre
-    assert isinstance(vehicle_from_toml(LMP3), TwoTrackVehicle)
-    assert isinstance(vehicle_from_toml(VEHICLES / "lmp3.toml"), Vehicle)
+    assert isinstance(load_vehicle(LMP3), TwoTrackVehicle)
+    assert isinstance(load_vehicle(VEHICLES / "lmp3.toml"), Vehicle)
     assert lmp3.get("chassis.cog_height") == 0.30
     assert lmp3.with_params({"vehicle.chassis.cog_height": 0.25}).chassis.cog_height == 0.25
 
@@ -485,7 +484,7 @@ def test_schema_errors(edit, match):
 
 def test_dispatch_and_file_errors(tmp_path):
     with pytest.raises(VehicleError, match="allowed: 'point_mass', 'two_track'"):
-        vehicle_from_dict({"model": "bicycle", "mass": 1000.0})
+        load_vehicle({"model": "bicycle", "mass": 1000.0})
     bad = tmp_path / "car.toml"
     bad.write_text(LMP3.read_text().replace("track_rear = 1.55", "track_rear = 0.0"))
     with pytest.raises(VehicleError, match=r"car.toml: vehicle.chassis.track_rear = 0.0"):

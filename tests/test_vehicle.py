@@ -3,6 +3,7 @@ the closed-form apex speed, and bad vehicle descriptions."""
 from __future__ import annotations
 
 import math
+import tomllib
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ import olap
 from olap import Track, Vehicle, VehicleError, solve_qss
 from olap.powertrain import ICE, Electric, PowerLimited
 from olap.tyre import Tyre
-from olap.vehicle import G, Aero
+from olap.vehicle import G, Aero, load_vehicle
 
 from conftest import ROOT, fz_total, mu_x_ref, mu_y_ref, resistance_ref
 
@@ -163,6 +164,126 @@ def test_bundled_vehicles_load(name):
     assert car.speed_cap >= car.top_speed * (1 - 1e-12)
 
 
+VEHICLE_FILES = sorted((ROOT / "problems" / "vehicles").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", VEHICLE_FILES, ids=[p.stem for p in VEHICLE_FILES])
+def test_every_vehicle_file_loads_as_its_model(path):
+    """One loader: Vehicle.from_toml, load_vehicle of the path (Path or str) and of its
+    [vehicle] table all give the class its model key names, and the same car."""
+    from olap.two_track import TwoTrackVehicle
+
+    table = tomllib.loads(path.read_text())["vehicle"]
+    cls = {"point_mass": Vehicle, "two_track": TwoTrackVehicle}[table.get("model", "point_mass")]
+    car = olap.Vehicle.from_toml(path)
+    assert type(car) is cls and car.model == table.get("model", "point_mass")
+    assert load_vehicle(path) == car and load_vehicle(str(path)) == car
+    assert load_vehicle(table) == car and Vehicle.from_dict(table) == car
+    assert cls.from_toml(path) == car and cls.from_dict(table) == car
+
+
+def test_a_model_class_insists_on_its_own_model(tmp_path):
+    from olap.two_track import TwoTrackVehicle
+
+    point_mass = tmp_path / "car.toml"
+    point_mass.write_text('[vehicle]\nmodel = "point_mass"\nmass = 1000.0\n')
+    assert Vehicle.from_toml(point_mass) == Vehicle(mass=1000.0)
+    with pytest.raises(VehicleError) as err:
+        TwoTrackVehicle.from_toml(point_mass)
+    assert str(err.value) == (f"{point_mass}: vehicle.model = 'point_mass': a two-track vehicle "
+                              f"needs model = 'two_track' (allowed: 'point_mass', 'two_track')")
+    # no model key: the class's own model is the default
+    assert type(TwoTrackVehicle.from_dict(
+        {k: v for k, v in _table("lmp3_two_track").items() if k != "model"})) is TwoTrackVehicle
+    assert Vehicle.from_dict({"mass": 1000.0}) == Vehicle(mass=1000.0)
+
+
+@pytest.mark.parametrize("model, needle", [
+    ("two_trak", "vehicle.model = 'two_trak': unknown model (did you mean 'two_track'?); "
+                 "allowed: 'point_mass', 'two_track'"),
+    ("pointmass", "(did you mean 'point_mass'?)"),
+    ("bicycle", "vehicle.model = 'bicycle': unknown model; allowed: 'point_mass', 'two_track'"),
+    (2, "vehicle.model = 2: unknown model; allowed: 'point_mass', 'two_track'"),
+])
+def test_unknown_model(tmp_path, model, needle):
+    with pytest.raises(VehicleError) as err:
+        load_vehicle({"model": model, "mass": 1000.0})
+    assert needle in str(err.value)
+    path = tmp_path / "car.toml"
+    path.write_text(f"[vehicle]\nmodel = {model!r}\nmass = 1000.0\n".replace("'", '"'))
+    with pytest.raises(VehicleError) as err:
+        Vehicle.from_toml(path)
+    assert str(err.value).startswith(f"{path}: vehicle.model = ") and needle in str(err.value)
+    with pytest.raises(VehicleError, match=r"\[vehicle\] must be a table"):
+        load_vehicle(["mass", 1000.0])
+
+
+def test_a_third_model_plugs_in_by_registering(monkeypatch, tmp_path):
+    """A model registered with register_model loads through the same loader, from a table or
+    a file, with the loader's errors; the built-in models are untouched."""
+    from dataclasses import dataclass
+
+    import olap.vehicle as vehicle
+    from olap.errors import check_keys
+
+    @dataclass(frozen=True)
+    class Bicycle:
+        name: str = "bike"
+        mass: float = 100.0
+        model = "bicycle"
+        from_toml = classmethod(Vehicle.from_toml.__func__)
+        from_dict = classmethod(Vehicle.from_dict.__func__)
+
+        @classmethod
+        def _from_table(cls, d):
+            check_keys(d, ("model", "name", "mass"), "[vehicle] (model = 'bicycle')",
+                       VehicleError)
+            return cls(**{k: v for k, v in d.items() if k != "model"})
+
+    monkeypatch.setattr(vehicle, "MODELS", dict(vehicle.MODELS))  # restored after the test
+    assert vehicle.register_model("bicycle", Bicycle) is Bicycle
+    assert load_vehicle({"model": "bicycle", "mass": 80.0}) == Bicycle(mass=80.0)
+    path = tmp_path / "bike.toml"
+    path.write_text('[vehicle]\nmodel = "bicycle"\nname = "fixie"\nmass = 9.0\n')
+    assert Vehicle.from_toml(path) == Bicycle(name="fixie", mass=9.0) == Bicycle.from_toml(path)
+    assert type(load_vehicle(ROOT / "problems" / "vehicles" / "lmp3.toml")) is Vehicle
+    with pytest.raises(VehicleError) as err:
+        load_vehicle({"model": "bicycel"})
+    assert "(did you mean 'bicycle'?); allowed: 'point_mass', 'two_track', 'bicycle'" in \
+        str(err.value)
+    path.write_text('[vehicle]\nmodel = "bicycle"\nmas = 9.0\n')
+    with pytest.raises(VehicleError, match=r"bike.toml: \[vehicle\] \(model = 'bicycle'\): "
+                                           r"unknown key 'mas' \(did you mean 'mass'\?\)"):
+        load_vehicle(path)
+    with pytest.raises(VehicleError, match="a bicycle vehicle needs model = 'bicycle'"):
+        Bicycle.from_dict({"model": "point_mass", "mass": 1000.0})
+    # a lazy entry ("module:Class") is imported when first asked for
+    monkeypatch.setattr(vehicle, "_test_bicycle", Bicycle, raising=False)
+    vehicle.register_model("bicycle", "olap.vehicle:_test_bicycle", replace=True)
+    assert type(load_vehicle({"model": "bicycle"})) is Bicycle
+    with pytest.raises(ValueError, match="already registered"):
+        vehicle.register_model("two_track", Bicycle)
+    with pytest.raises(TypeError, match="_from_table"):
+        vehicle.register_model("car", object)
+
+
+def test_the_loader_has_no_import_cycle():
+    """olap.vehicle does not import the two-track package; either can be imported first."""
+    import subprocess
+    import sys
+
+    for first in ("olap.vehicle", "olap.two_track"):
+        code = (f"import sys, {first}\n"
+                "from olap.vehicle import load_vehicle\n"
+                f"car = load_vehicle({str(ROOT / 'problems/vehicles/lmp3_two_track.toml')!r})\n"
+                "assert type(car).__name__ == 'TwoTrackVehicle'\n")
+        subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+def _table(name):
+    return tomllib.loads((ROOT / "problems" / "vehicles" / f"{name}.toml").read_text())["vehicle"]
+
+
 def test_with_params_and_get(lmp3):
     heavy = lmp3.with_params({"mass": 1100.0, "aero.cla": 4.0, "vehicle.tyre.pdy1": 1.8})
     assert (heavy.mass, heavy.aero.cla, heavy.tyre.pdy1) == (1100.0, 4.0, 1.8)
@@ -203,7 +324,9 @@ ICE_OK = {"type": "ice", "rpm": [1000.0, 5000.0, 7000.0], "torque": [300.0, 500.
     ({"mass": 1000.0, "tyre": {"frr": 0.7}}, "frr"),
     ({"mass": 1000.0, "aero": {"rho": 0.0}}, "vehicle.aero.rho"),
     ({"mass": 1000.0, "aero": {"cda": -1.0}}, "vehicle.aero.cda"),
-    ({"mass": 1000.0, "model": "two_track"}, "allowed: 'point_mass'"),
+    ({"mass": 1000.0, "model": "bicycle"},
+     "vehicle.model = 'bicycle': unknown model; allowed: 'point_mass', 'two_track'"),
+    ({"mass": 1000.0, "model": "two_track"}, "[vehicle]: missing key 'chassis'"),
     ({"mass": 1000.0, "powertrain": {"max_power": -3.0}}, "max_power"),
     ({"mass": 1000.0, "powertrain": {"type": "electric", "drive_efficiency": 1.5}},
      "efficiency in (0, 1]"),
