@@ -8,11 +8,13 @@
    Fx_max sqrt(1 - (Fy/Fy_max)^2) at each node's own speed), and the resistance kd v^2 + c is
    taken at the mean v^2:
    M (v_i+1^2 - v_i^2) / (2 ds_i) = Fx - kd (v_i^2 + v_i+1^2)/2 - c,  M = m + m_f,
-   solved for v_i+1 by a bracketing root finder (Illinois), then capped by the apex speed.
+   solved for v_i+1 within [0, apex speed] (fixed-point iterations, else a bracketing root
+   finder, Illinois), always on the side where the force available covers the force needed.
 3. Reverse pass (eq. 12, 13): the same from each segment's end node backwards, with the braking
    force of the ellipse, drag, rolling and grade all decelerating.
 4. The profile is the node-wise minimum. A closed lap starts both passes at the slowest apex and
-   repeats them until the speed at the start node is periodic.
+   repeats them until the speed at the start node is periodic (the segment into it feasible to
+   SEAM_FORCE).
 
 Evaluating the limits at the segment's mean speed makes the scheme second-order accurate in ds
 (on Spa: 0.10 % between ds = 5 m and 1 m, 0.02 % between 2 m and 1 m).
@@ -20,7 +22,12 @@ Constant acceleration per segment makes v^2 linear in s; the segment time is
 2 ds_i / (v_i + v_i+1), ds_i = s_i+1 - s_i the segment's own length (segment tables have a
 non-uniform mesh, ``olap.track``).
 The same discretisation, with the same evaluation points, is the fixed-line OCP's (``olap.ocp``),
-so a QSS lap is a feasible point of the OCP and its warm start.
+so a QSS lap is a feasible point of the OCP and its warm start: the force F the final profile
+implies on every segment (``olap.lap.make_lap``'s), also where the two passes meet, is within
+the trapezoidal grip of its nodes and the drive envelope at its mean v^2 to round-off, since
+each step ends on its feasible side (``_step``, ``_passes``) and the point mass's tables lie
+below the vehicle's limits (``vehicle_tables``). A two-track car meets its envelope tables the
+same way (they are within ~1e-4 m g of its exact envelope).
 
 The sequential passes run in a numba-compiled kernel (cached on disk); without numba (or with
 ``OLAP_NO_NUMBA=1``) the same Python function runs, with identical results.
@@ -40,6 +47,7 @@ from .two_track import table_grip
 
 TABLE_DV = 0.05  # m/s, speed step of the tabulated vehicle limits used by the kernel
 MAX_LAPS = 200  # passes of a closed lap that no corner limits, until its profile is periodic
+SEAM_FORCE = 1e-9  # N/kg (1e-10 g): the force a closed lap's start node may be short of periodic
 
 
 def _table(tab, v, dv):
@@ -93,21 +101,29 @@ def _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, grip, FD):
     return (w * (1.0 + p) + 2.0 * ds * (f + c) / me) / (1.0 - p)
 
 
-def _step(w, cap, ka, kb, c, forward, p, ds, me, m, dv, grip, FD):
-    """Root of h(x) = rhs(x) - x on [0, cap] (h decreases: more speed, less grip left).
-    Returns cap when the car reaches it; else fixed-point iterations, which converge in 2-3
-    steps where rhs is flat, and where they do not (near the lateral limit sqrt(1 - r^2) is
-    steep and they can cycle) the Illinois variant of regula falsi, which keeps a bracket."""
+def _step(w, guess, cap, ka, kb, c, forward, p, ds, me, m, dv, grip, FD):
+    """Root of h(x) = rhs(x) - x on [0, cap] (h decreases: more speed, less grip left), from
+    its feasible side: h(x) >= 0 is exactly "the force the segment's equation needs between
+    w and x is within the force its nodes and the powertrain give there" (``_rhs``: forward
+    h = 2 ds (f - F) / (M (1 + p)), reverse h = 2 ds (f + F) / (M (1 - p)), F the force the
+    two speeds imply), so every returned x but 0 (a stall) makes the segment feasible.
+    Returns cap when the car reaches it; else fixed-point iterations from ``guess`` (the
+    passes extrapolate the last step's d(v^2)/ds), which converge in 2-3 steps where rhs is
+    flat and stop at an iterate that rhs maps above itself, and where they
+    do not (near the lateral limit sqrt(1 - r^2) is steep and they can cycle) the Illinois
+    variant of regula falsi, which keeps a bracket and returns its feasible side."""
     g_known = _node_grip(w, ka if forward else kb, m, grip, forward)
-    x = w
-    for _it in range(6):  # clamped to [0, cap]: at the cap it stops once rhs(cap) >= cap
+    x = guess if guess < cap else cap  # the first iterate: guess, within [0, cap]
+    if x < 0.0:
+        x = 0.0
+    for _it in range(7):  # clamped to [0, cap]: at the cap it stops once rhs(cap) >= cap
         xn = _rhs(x, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, grip, FD)
+        if xn >= x and (x >= cap or xn - x <= 1e-10 * (1.0 + x)):
+            return x  # h(x) = xn - x >= 0: feasible, and converged (or at the cap)
         if xn < 0.0:
             xn = 0.0
         elif xn > cap:
             xn = cap
-        if abs(xn - x) <= 1e-10 * (1.0 + xn):
-            return xn
         x = xn
     hb = _rhs(cap, w, g_known, ka, kb, c, forward, p, ds, me, m, dv, grip, FD) - cap
     if hb >= 0.0:
@@ -130,7 +146,7 @@ def _step(w, cap, ka, kb, c, forward, p, ds, me, m, dv, grip, FD):
             if side == -1:
                 ha *= 0.5
             side = -1
-        if abs(hx) <= 1e-12 * (1.0 + x):
+        if 0.0 <= hx <= 1e-12 * (1.0 + x):
             return x
         if b - a <= 1e-12 * (1.0 + b):
             break
@@ -143,11 +159,22 @@ def _passes(kappa, cseg, vapex, dseg, kd, me, m, dv, grip, FD, closed, v_start, 
     kappa, vapex: per node (M nodes; closed: M = N segments wrapping, open: M = N + 1);
     cseg: grade/rolling constant per segment; dseg: segment lengths [m] (segment i runs from
     node i to node i + 1; the mesh may be non-uniform). Each step solves the segment equation
-    for its unknown end (``_step``). A closed lap starts at the slowest apex; where the car
-    arrives there slower than it left (no corner limits the lap), the pass is repeated from the
-    arrival speed
-    until the profile is periodic; ``laps`` is the number of passes (max_laps + 1: not
-    converged).
+    for its unknown end (``_step``), so every segment of a pass is feasible. A closed lap starts
+    at the slowest apex; where the car arrives there slower than it left (no corner limits the
+    lap), the pass is repeated from the arrival speed until the segment into the start node,
+    which ends at the start speed, not the arrival, is feasible to SEAM_FORCE (``_seam_closed``;
+    a relative 1e-9 between the two, the criterion before, was 4e-5 of the drive force on a
+    3 cm segment). A repeated pass stops where it meets the previous one (a node's speed
+    unchanged: the rest of the pass, and its arrival, are the same). ``laps`` is the number of
+    passes (max_laps + 1: not periodic).
+
+    Where the two passes meet, a segment's start comes from one and its end from the other;
+    it is feasible too, since h decreases (``_step``): a braking point's segment (forward start
+    v0 <= the reverse pass's, reverse end v1 < the forward pass's) needs less drive than the
+    forward step from v0, whose h is >= 0 at its larger end, and less braking than the reverse
+    step into v1, whose h is >= 0 at its larger start; and the other mix (reverse start, forward
+    end) cannot occur: from a faster start the forward step, with a force >= 0 >= the reverse
+    step's, ends faster.
     """
     M = kappa.shape[0]
     nseg = M if closed else M - 1
@@ -161,42 +188,72 @@ def _passes(kappa, cseg, vapex, dseg, kd, me, m, dv, grip, FD, closed, v_start, 
     laps = 0
     # forward
     v0 = vapex[start] if closed else v_start
+    arrival = v0
     for rep in range(max_laps + 1):
         laps = rep + 1
         fw[start] = v0
         w = v0 * v0
+        slope = 0.0  # d(v^2)/ds of the last step: the next one's first guess
+        merged = False
         for j in range(nseg):
             i = (start + j) % M
             nxt = (i + 1) % M
             h = dseg[i]
-            w = _step(w, vapex[nxt] * vapex[nxt], kappa[i], kappa[nxt], cseg[i], True,
-                      h * kd / me, h, me, m, dv, grip, FD)
+            wn = _step(w, w + slope * h, vapex[nxt] * vapex[nxt], kappa[i], kappa[nxt],
+                       cseg[i], True, h * kd / me, h, me, m, dv, grip, FD)
+            slope = (wn - w) / h
+            w = wn
             if j < nseg - 1 or not closed:
-                fw[nxt] = math.sqrt(w)
-        v = math.sqrt(w)
-        if not closed or v >= v0 - 1e-9 * (1.0 + v0):
+                vn = math.sqrt(w)
+                if rep > 0 and vn == fw[nxt]:
+                    merged = True  # the previous pass from here on, and its arrival
+                    break
+                fw[nxt] = vn
+        if not merged:
+            arrival = math.sqrt(w)
+        if not closed or arrival >= v0 or _seam_closed(v0, arrival, dseg[(start - 1) % M],
+                                                        kd, me, m):
             break
-        v0 = v
+        v0 = arrival
     # reverse
     end = start if closed else M - 1
     v0 = vapex[end]
+    arrival = v0
     for rep in range(max_laps + 1):
         laps = max(laps, rep + 1)
         rv[end] = v0
         w = v0 * v0
+        slope = 0.0  # d(v^2)/ds of the last step: the next one's first guess
+        merged = False
         for j in range(nseg):
             nxt = (end - j) % M          # node we come from (the segment's end)
             i = (nxt - 1) % M            # the segment and its start node
             h = dseg[i]
-            w = _step(w, vapex[i] * vapex[i], kappa[i], kappa[nxt], cseg[i], False,
-                      h * kd / me, h, me, m, dv, grip, FD)
+            wn = _step(w, w + slope * h, vapex[i] * vapex[i], kappa[i], kappa[nxt], cseg[i],
+                       False, h * kd / me, h, me, m, dv, grip, FD)
+            slope = (wn - w) / h
+            w = wn
             if j < nseg - 1 or not closed:
-                rv[i] = math.sqrt(w)
-        v = math.sqrt(w)
-        if not closed or v >= v0 - 1e-9 * (1.0 + v0):
+                vn = math.sqrt(w)
+                if rep > 0 and vn == rv[i]:
+                    merged = True
+                    break
+                rv[i] = vn
+        if not merged:
+            arrival = math.sqrt(w)
+        if not closed or arrival >= v0 or _seam_closed(v0, arrival, dseg[start], kd, me, m):
             break
-        v0 = v
+        v0 = arrival
     return fw, rv, laps
+
+
+def _seam_closed(v0, arrival, L, kd, me, m):
+    """Whether a closed lap's pass that left its start node at v0 and came back at arrival < v0
+    is periodic enough: the segment of length L into the start node (reverse: out of it) then
+    needs (M / (2 L) + kd / 2)(v0^2 - arrival^2) more force than the tyres and powertrain give,
+    within SEAM_FORCE per kg of the car. (Repeating until arrival >= v0 exactly would take
+    many more passes where no corner limits the lap: the arrival's last digits do not converge.)"""
+    return (0.5 * me / L + 0.5 * kd) * (v0 * v0 - arrival * arrival) <= SEAM_FORCE * m
 
 
 def _kernels():
@@ -219,7 +276,7 @@ def _kernels():
             scope["_table"] = wrap(types.FunctionType(_table.__code__, scope, "_table"))
             scope["_node_grip"] = wrap(types.FunctionType(grip_fn.__code__, scope,
                                                           grip_fn.__name__))
-            for fn in (_rhs, _step, _passes):
+            for fn in (_rhs, _step, _seam_closed, _passes):
                 scope[fn.__name__] = wrap(types.FunctionType(fn.__code__, scope, fn.__name__))
             out[(model, compiled)] = scope["_passes"]
     return out
@@ -236,14 +293,45 @@ def _kernel(use_numba: bool | None, model: str = "ellipse"):
 
 def vehicle_tables(vehicle, vmax: float, dv: float = TABLE_DV):
     """The vehicle's limits for the kernel, on a uniform speed grid 0..vmax: (model, grip, FD),
-    grip as ``_grip_ellipse`` / ``_grip_envelope`` read it and FD the powertrain envelope [N]."""
+    grip as ``_grip_ellipse`` / ``_grip_envelope`` read it and FD the powertrain envelope [N],
+    held beyond vmax (no speed exceeds it). The point mass's Fx_max, Fy_max and the envelope
+    FD are tabulated from below (``_from_below``), so the kernel's grip and drive force never
+    exceed the vehicle's own and a QSS lap meets them (the OCP's rows) to round-off: a chord of
+    Fy_max above it by ~1e-7 would leave ~sqrt(2e-7) Fx_max of grip at the pure lateral limit."""
     grid = np.arange(0.0, vmax + 2 * dv, dv)
-    fd = np.ascontiguousarray(vehicle.drive_force(grid), dtype=float)
+    fd = _from_below(vehicle.drive_force(np.minimum(grid, vmax)), skip_first=True)
     if getattr(vehicle, "model", "point_mass") == "two_track":
         return "envelope", _envelope_tables(vehicle, float(vmax)), fd
     fx, fy = vehicle.tyre_limits(grid)
-    return "ellipse", (float(dv), np.ascontiguousarray(fx, dtype=float),
-                       np.ascontiguousarray(fy, dtype=float)), fd
+    return "ellipse", (float(dv), _from_below(fx), _from_below(fy)), fd
+
+
+TABLE_MARGIN = 1e-9  # relative, below the vehicle's limits: the exact apex speed is left no grip
+
+
+def _from_below(f, skip_first=False):
+    """Table values whose linear interpolation stays below the function f they sample (on a
+    uniform grid), contiguous floats. A chord over a cell exceeds a smooth f by at most
+    dv^2 max f''/8, a convex kink of slope jump J at a fraction t of the cell by J dv t (1 - t),
+    a step down of size S (a gear's rev limit) by S (1 - t); the second differences
+    d_k = f_k+1 - 2 f_k + f_k-1 at the cell's two nodes are ~dv^2 f'', J dv (1 - t, t) and
+    (-S, S). So each node is lowered by the larger of its two cells' bounds
+    max(d_k, d_k+1, 0) / 2 (4 x the smooth excess, the kink's exactly) or, where d_k < 0 < d_k+1,
+    min(-d_k, d_k+1), and by TABLE_MARGIN of itself. ``skip_first``: the first cell is left as
+    it is (the drive envelope: below dv only a standing start, where the tyres limit, and the
+    power limit's P / max(v, 1e-3) is not smooth there)."""
+    f = np.asarray(f, dtype=float)
+    d2 = np.zeros_like(f)
+    d2[1:-1] = f[2:] - 2.0 * f[1:-1] + f[:-2]
+    if skip_first:
+        d2[1] = 0.0
+    lo, hi = d2[:-1], d2[1:]
+    cell = np.maximum(0.5 * np.maximum(np.maximum(lo, hi), 0.0),
+                      np.where((lo < 0.0) & (hi > 0.0), np.minimum(-lo, hi), 0.0))
+    drop = np.zeros_like(f)
+    drop[:-1] = cell
+    drop[1:] = np.maximum(drop[1:], cell)
+    return np.ascontiguousarray(np.maximum(f - drop - TABLE_MARGIN * np.abs(f), 0.0))
 
 
 def _apex_from_table(kappa, dv, AY, cap):
@@ -271,7 +359,7 @@ def _envelope_tables(vehicle, vmax):
     return (float(tab["dv"]), float(tab["dt"]), tab["AY"], tab["XD"], tab["XB"])
 
 
-def solve_qss(track, vehicle, use_numba: bool | None = None) -> Lap:
+def solve_qss(track, vehicle, *, use_numba: bool | None = None) -> Lap:
     """Quasi-steady-state lap of ``vehicle`` on ``track`` (eq. 7-13); see the module docstring.
 
     A sprint whose start speed is above what the car can brake down to before the first

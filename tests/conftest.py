@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import olap
@@ -101,3 +102,34 @@ def resistance_ref(car, v, grade=0.0):
     fl = 0.5 * a.rho * a.cla * v * v
     return (0.5 * a.rho * a.cda * v * v + car.tyre.frr * (car.mass * G * math.cos(grade) + fl)
             + car.mass * G * math.sin(grade))
+
+
+# ---------------------------------------------------------------------- the scheme's limits
+# how far a lap may go beyond them: round-off of the force its speeds imply (the QSS's tables
+# lie below the vehicle's limits, olap.qss._from_below), in units of m g
+LIMIT_TOL = 1e-9
+
+
+def segment_usage(lap, track, vehicle, drive_grip=None, brake_grip=None):
+    """Per segment of a lap on a fixed line, its tyre force F = M (v1^2 - v0^2) / (2 ds) +
+    kd mean(v^2) + c (``olap.lap.make_lap``'s, the OCP's dynamics row) against the limits of
+    the discretisation (the OCP's rows): returns (usage, drive) with
+    usage = 1 + (|F| - the trapezoidal mean of the two nodes' grip for driving (F > 0) or
+    braking) / (m g), and drive = F / (powertrain envelope at the mean v^2) where F > 0 (else
+    0). Node grip: the vehicle's own, Fx_max sqrt(1 - (m v^2 kappa / Fy_max)^2), unless given
+    (a two-track car: its envelope's drive and braking grip)."""
+    from olap.lap import segment_grade
+
+    v = lap.v
+    w = v * v
+    wm = 0.5 * (w[:-1] + w[1:])
+    kd, c = vehicle.resistance_coeffs(segment_grade(track))
+    force = vehicle.mass_long * (w[1:] - w[:-1]) / (2.0 * np.diff(track.s)) + kd * wm + c
+    if drive_grip is None:
+        drive_grip = brake_grip = vehicle.longitudinal_limit(v, vehicle.mass * w * track.kappa)
+    grip = np.where(force > 0.0, 0.5 * (drive_grip[:-1] + drive_grip[1:]),
+                    0.5 * (brake_grip[:-1] + brake_grip[1:]))
+    usage = 1.0 + (np.abs(force) - grip) / (vehicle.mass * G)
+    with np.errstate(divide="ignore", invalid="ignore"):  # no envelope: inf if driven
+        drive = np.where(force > 0.0, force / vehicle.drive_force(np.sqrt(wm)), 0.0)
+    return usage, drive

@@ -1,6 +1,7 @@
 """Property-based checks on point tracks (issue 7): random smooth closed centre lines from a few
 Fourier modes, random widths and cars. Loading and solving raise nothing but OlapError, and every
-QSS lap keeps its invariants. (tests/test_qss_kernel.py does the same for segment tables.)"""
+QSS lap keeps its invariants, within the car's limits on every segment. (tests/test_qss_kernel.py
+does the same for segment tables.)"""
 from __future__ import annotations
 
 import math
@@ -16,7 +17,7 @@ from olap.powertrain import ICE, Electric, PowerLimited
 from olap.tyre import Tyre
 from olap.vehicle import G, Aero
 
-from conftest import LMP3_ICE
+from conftest import LIMIT_TOL, LMP3_ICE, segment_usage
 
 SETTINGS = settings(max_examples=25, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -112,6 +113,9 @@ def test_random_point_tracks_and_cars(spec, params):
     assert lap.time == np.float64(lap.t[-1])
     assert math.isclose(lap.time, float(np.sum(2.0 * ds / (v[:-1] + v[1:]))), rel_tol=1e-9)
     assert v[-1] == v[0]  # a closed lap is periodic
+    # every segment within the car's grip and drive envelope, the OCP's rows, to round-off
+    usage, drive = segment_usage(lap, track, car)
+    assert usage.max() <= 1 + LIMIT_TOL and drive.max() <= 1 + LIMIT_TOL
 
 
 @SETTINGS

@@ -18,7 +18,8 @@ from olap.powertrain import ICE, Electric, PowerLimited
 from olap.tyre import Tyre
 from olap.vehicle import G, Aero
 
-from conftest import LMP3_ICE, requires_shared, shared_file
+from conftest import (LIMIT_TOL, LMP3_ICE, ROOT, requires_shared, segment_usage,
+                      shared_file)
 
 needs_numba = pytest.mark.skipif(olap.qss._passes_jit is None,
                                  reason="numba not available (or OLAP_NO_NUMBA set)")
@@ -52,9 +53,10 @@ def segment_track():
 
 
 def _check_invariants(lap, track, vehicle):
-    """What every QSS lap must satisfy. Returns, per segment, the friction-ellipse usage
-    (Fx/Fx_max)^2 + (Fy/Fy_max)^2 and the drive force over the powertrain envelope, both at
-    the segment's mean v^2 (the QSS's own evaluation point), for the caller to bound."""
+    """What every QSS lap must satisfy. Returns, per segment, the usage and drive of
+    ``conftest.segment_usage`` (the force the speeds imply against the trapezoidal grip of the
+    two nodes and the powertrain envelope at the mean v^2: the scheme's, and the OCP's, rows),
+    for the caller to bound."""
     v = lap.v
     assert v.shape == track.s.shape
     assert np.all(np.isfinite(v)) and np.all(v >= 0.0)
@@ -75,28 +77,20 @@ def _check_invariants(lap, track, vehicle):
         # ax is the segment's constant acceleration
         a = (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * np.diff(track.s))
         np.testing.assert_allclose(lap.ax[:-1], a, rtol=1e-9, atol=1e-9)
-    w = v * v
-    wm = 0.5 * (w[:-1] + w[1:])
-    kd, c = vehicle.resistance_coeffs(segment_grade(track))
-    fx = vehicle.mass_long * (w[1:] - w[:-1]) / (2.0 * np.diff(track.s)) + kd * wm + c
-    fy = vehicle.mass * 0.5 * (w[:-1] * track.kappa[:-1] + w[1:] * track.kappa[1:])
-    fxm, fym = vehicle.tyre_limits(np.sqrt(wm))
-    usage = (fx / fxm) ** 2 + (fy / fym) ** 2
-    with np.errstate(divide="ignore", invalid="ignore"):  # no envelope: inf if driven
-        drive = np.where(fx > 0.0, fx / vehicle.drive_force(np.sqrt(wm)), 0.0)
-    return usage, drive
+    return segment_usage(lap, track, vehicle)
 
 
-# drive force within the powertrain envelope up to the linear interpolation of the 0.05 m/s
-# tables across the gear-change kinks (3.5e-4 measured on the LMP3)
-DRIVE_TOL = 1e-3
-
-
-def _seam(track, lap):
-    """Index of the segment that ends at the closed-lap passes' start node (the first slowest
-    apex), where SEAM_BUG leaves its jump."""
-    start = int(np.argmin(lap.channels["v_apex_mps"][:-1]))
-    return (start - 1) % track.n_segments
+# Bounds on usage and drive: 1 + LIMIT_TOL (conftest: 1e-9 m g), round-off. The kernel reads
+# the limits from tables whose linear interpolation lies below the vehicle's functions
+# (olap.qss._from_below: Fx_max, Fy_max ~1e-7 below, all by TABLE_MARGIN = 1e-9 at least),
+# every step returns a speed on the feasible side of its segment equation, and a closed lap's
+# seam is periodic to SEAM_FORCE = 1e-10 m g; what is left is the round-off of
+# F = M (v1^2 - v0^2) / (2 ds) on the shortest segments (< 1e-10 m g seen). Tables
+# interpolated through the limits, as before, left up to ~sqrt(2e-7) Fx_max of grip at the
+# pure lateral limit: 4.2e-4 m g too much on Estoril, ~1e-3 of Fx_max in random examples.
+# How far below its envelope the drive table may lie: the chord bound at the gear-change
+# kinks of the LMP3's (1.9e-3 there, < 1e-5 elsewhere)
+TABLE_GAP = 2e-3
 
 
 # ---------------------------------------------------------------------- numba == Python
@@ -146,13 +140,13 @@ def test_kernel_steps_each_segment_by_its_own_length(lmp3, electric_car):
         lap = solve_qss(tr, car)
         assert lap.success
         usage, drive = _check_invariants(lap, tr, car)  # the segment equations, own lengths
-        assert usage.max() < 1.005 and drive.max() <= 1 + DRIVE_TOL
+        assert usage.max() <= 1 + LIMIT_TOL and drive.max() <= 1 + LIMIT_TOL
         # flat out on the straight: the drive force is at the envelope on the segments of
         # every length (a kernel stepping every segment by the first one's 0.7 m misses it:
         # the force its speeds imply is 26 % to 100 % of the envelope here)
         accel = (lap.ax[:-1] > 0.5) & (tr.s[:-1] > 50.0) & (tr.s[1:] < 550.0)
         assert accel.sum() > 100
-        np.testing.assert_allclose(drive[accel], 1.0, atol=DRIVE_TOL)
+        assert np.all(drive[accel] >= 1.0 - TABLE_GAP)
 
 
 @needs_numba
@@ -177,10 +171,7 @@ def test_numba_and_python_kernels_agree_on_a_non_uniform_mesh(lmp3):
 def test_invariants_on_estoril(estoril_lap, estoril, lmp3):
     assert estoril_lap.success and estoril_lap.status == "ok"
     usage, drive = _check_invariants(estoril_lap, estoril, lmp3)
-    assert drive.max() <= 1 + DRIVE_TOL
-    # the friction ellipse holds except for the fixed-point/apex-cap defect (see the xfail
-    # below): 0.29 % at worst on this lap; a gross violation would be a different bug
-    assert usage.max() < 1.005
+    assert usage.max() <= 1 + LIMIT_TOL and drive.max() <= 1 + LIMIT_TOL
 
 
 def test_invariants_on_segment_track_and_sprint(segment_track, lmp3, electric_car):
@@ -188,12 +179,12 @@ def test_invariants_on_segment_track_and_sprint(segment_track, lmp3, electric_ca
         lap = solve_qss(segment_track, car)
         assert lap.success
         usage, drive = _check_invariants(lap, segment_track, car)
-        assert drive.max() <= 1 + DRIVE_TOL and usage.max() < 1.005
+        assert usage.max() <= 1 + LIMIT_TOL and drive.max() <= 1 + LIMIT_TOL
     sprint = Track.from_segments(SEGMENT_TRACK, ds=1.0, closed=False, start_speed=0.0)
     lap = solve_qss(sprint, lmp3)
     assert lap.success and lap.v[0] == 0.0 and lap.v[1] > 0.0
     usage, drive = _check_invariants(lap, sprint, lmp3)
-    assert drive.max() <= 1 + DRIVE_TOL and usage.max() < 1.005
+    assert usage.max() <= 1 + LIMIT_TOL and drive.max() <= 1 + LIMIT_TOL
 
 
 @requires_shared
@@ -201,22 +192,19 @@ def test_invariants_on_spa(spa5, lmp3):
     lap = solve_qss(spa5, lmp3)
     assert lap.success
     usage, drive = _check_invariants(lap, spa5, lmp3)
-    assert drive.max() <= 1 + DRIVE_TOL and usage.max() < 1.005
+    assert usage.max() <= 1 + LIMIT_TOL and drive.max() <= 1 + LIMIT_TOL
 
 
-def test_friction_ellipse_holds_on_estoril(estoril_lap, estoril, lmp3):
+def test_friction_ellipse_holds_at_the_lateral_limit(estoril_lap, estoril, lmp3):
+    """At the apexes, where the grip left falls to 0 like sqrt(1 - r^2): limit tables
+    interpolated through Fy_max (a chord ~1e-7 above it) left the QSS ~sqrt(2e-7) Fx_max of
+    grip at the pure lateral limit, 4.2e-4 m g beyond the car's own on the segments out of and
+    into the apexes of this lap (the OCP's rows)."""
     usage, _ = _check_invariants(estoril_lap, estoril, lmp3)
-    # tolerance: the tables' linear interpolation is ~1e-7; 1e-5 leaves a margin of 100
-    assert usage.max() <= 1.0 + 1e-5
-
-
-SEAM_BUG = (
-    "olap/qss.py _passes, closed lap: the forward pass is restarted from the slowest apex at "
-    "most 5 times ('for _rep in range(5)') and, when the car never reaches a lateral limit "
-    "(low power, big corners), has not converged to the periodic speed by then; the last "
-    "restart speed stays at the start node, so the lap has a speed jump there (0.76 m/s in "
-    "one 2 m segment, 2 g from a 30 kW car: 2.0-3.4 % above the 52.72 m/s steady state), "
-    "and success is still True. Expected: iterate to a periodic profile (or report failure)")
+    apex = estoril_lap.v >= estoril_lap.channels["v_apex_mps"] * (1 - 1e-12)
+    near = apex[:-1] | apex[1:]
+    assert near.sum() > 20  # the premise: many segments touch an apex
+    assert usage[near].max() <= 1 + LIMIT_TOL and usage[near].max() > 1 - 1e-3
 
 
 def test_closed_lap_converges_when_no_corner_limits():
@@ -232,6 +220,163 @@ def test_closed_lap_converges_when_no_corner_limits():
     assert lap.success
     # constant circle: no discretisation error; 1e-4 covers the tables' interpolation
     np.testing.assert_allclose(lap.v, v_top, rtol=1e-4)
+    # the seam: the passes repeat from the start node until the segment into it is feasible
+    # (a relative 1e-9 between start and arrival, the criterion before, left the drive force
+    # 4.1e-6 above the envelope there)
+    usage, drive = _check_invariants(lap, Track.circle(R, ds=2.0), car)
+    assert usage.max() <= 1 + LIMIT_TOL and drive.max() <= 1 + LIMIT_TOL
+
+
+# ---------------------------------------------------------------------- within the car's limits
+# a light, draggy car on a wide, slow-tyred budget: the resistance is 15 % of its grip, so the
+# lap spends long stretches at the lateral limit with the drag to hold (the random case of the
+# issue; 2.7e-4 m g beyond its grip here before)
+LIGHT_DRAGGY = dict(mass=220.0, rotating_mass=5.0, aero=Aero(cda=1.5, cla=1.0),
+                    tyre=Tyre(frr=0.03, fz0=220.0 * G / 4, pdx1=0.95, pdx2=-0.05, pdy1=1.9,
+                              pdy2=-0.05))
+
+
+def _ice_with_a_step():
+    """An engine whose second gear pulls half the first's at the first's rev limit (flat torque,
+    ratios 3 : 1.5): its envelope steps down there, 23 m/s, below the speed cap."""
+    return ICE(rpm=(1000.0, 7000.0), torque=(500.0, 500.0), gear_ratios=(3.0, 1.5),
+               final_drive=3.0, wheel_radius=0.33, rpm_limit=7000.0)
+
+
+@pytest.mark.parametrize("which", ["lmp3", "electric", "power", "ice_step", "light"])
+def test_tables_lie_below_the_vehicle_limits(which, lmp3, electric_car):
+    """The kernel's tables, as it interpolates them, never exceed the vehicle's Fx_max, Fy_max
+    and drive envelope (olap.qss._from_below): at gear-change kinks and at a gear's rev limit
+    too, and by little (Fx_max, Fy_max within 1e-6; the envelope within TABLE_GAP at kinks)."""
+    car = {"lmp3": lmp3, "electric": electric_car,
+           "power": Vehicle(powertrain=PowerLimited(300e3)),
+           "ice_step": Vehicle(powertrain=_ice_with_a_step()),
+           "light": Vehicle(**LIGHT_DRAGGY, powertrain=PowerLimited(80e3))}[which]
+    model, (dv, FX, FY), FD = olap.qss.vehicle_tables(car, car.speed_cap)
+    v = np.linspace(0.5, car.speed_cap, 400001)
+    grid = np.arange(FD.size) * dv
+    fx, fy = car.tyre_limits(v)
+    fd = car.drive_force(v)
+    for tab, exact in ((FX, fx), (FY, fy), (FD, fd)):
+        ratio = np.interp(v, grid, tab) / exact
+        assert ratio.max() <= 1.0 - 0.5 * olap.qss.TABLE_MARGIN
+    assert np.interp(v, grid, FX).min() / fx.max() > 0  # and not absurdly low
+    for tab, exact in ((FX, fx), (FY, fy)):
+        assert (np.interp(v, grid, tab) / exact).min() > 1 - 1e-6
+    assert np.median(np.interp(v, grid, FD) / fd) > 1 - 1e-5
+    if which == "ice_step":  # the premise: a step of half the force within the speed range
+        assert np.min(np.diff(fd)) < -0.4 * fd.max()
+
+
+def test_light_draggy_car_keeps_within_its_limits(segment_track):
+    """The light high-drag car of the issue, on the segment track closed and as a sprint, with
+    an engine whose envelope steps and a power-limited one: every segment within the grip and
+    the envelope to round-off."""
+    sprint = Track.from_segments(SEGMENT_TRACK, ds=3.5, closed=False, start_speed=5.0)
+    for pt in (PowerLimited(80e3), _ice_with_a_step()):
+        car = Vehicle(**LIGHT_DRAGGY, powertrain=pt)
+        for tr in (segment_track, sprint):
+            lap = solve_qss(tr, car)
+            assert lap.success
+            usage, drive = _check_invariants(lap, tr, car)
+            assert usage.max() <= 1 + LIMIT_TOL and drive.max() <= 1 + LIMIT_TOL
+            assert usage.max() > 1 - 1e-3  # the premise: the car is at its grip somewhere
+
+
+def test_every_step_ends_on_the_feasible_side(lmp3):
+    """``_step`` returns x with rhs(x) >= x: the force the segment needs is within what its
+    nodes give (its docstring). Near the lateral limit, where the fixed point is steep, an
+    iterate within 1e-10 of the root but on the other side was returned before (1e-7 Fx_max
+    too much braking seen)."""
+    model, grip, FD = olap.qss.vehicle_tables(lmp3, lmp3.speed_cap)
+    me, m, kd = float(lmp3.mass_long), float(lmp3.mass), lmp3.resistance_coeffs(0.0)[0]
+    rng = np.random.default_rng(3)
+    worst = np.inf
+    for _ in range(3000):
+        ka, kb = rng.uniform(-1 / 15.0, 1 / 15.0, 2) * rng.choice([1.0, 1e-2])
+        ds = rng.choice([0.05, 1.0, 5.0])
+        c = rng.uniform(-0.08, 0.08) * m * G
+        forward = bool(rng.integers(2))
+        known, unknown = (ka, kb) if forward else (kb, ka)
+        cap = float(lmp3.apex_speed(unknown)) ** 2
+        w = float(lmp3.apex_speed(known)) ** 2 * rng.uniform(0.9, 1.0)
+        args = (ka, kb, c, forward, ds * kd / me, ds, me, m, olap.qss.TABLE_DV, grip, FD)
+        guess = w if rng.integers(2) else rng.uniform(0.0, 1.2) * cap  # any first iterate
+        x = olap.qss._step(w, guess, cap, *args)
+        if x <= 0.0:
+            continue
+        g_known = olap.qss._node_grip(w, known, m, grip, forward)
+        h = olap.qss._rhs(x, w, g_known, *args[:2], *args[2:]) - x
+        worst = min(worst, h / (1.0 + x))
+        assert x <= cap
+    assert worst >= 0.0
+
+
+def test_where_the_passes_meet_the_segments_are_feasible(estoril, lmp3):
+    """The lap is the node-wise minimum of the two passes: at each braking point a segment
+    starts on the forward pass and ends on the reverse one. Those segments are within the
+    limits too (``_passes``: h decreases), and the other mix does not occur."""
+    lap = solve_qss(estoril, lmp3)
+    M = estoril.n_segments
+    model, grip, FD = olap.qss.vehicle_tables(lmp3, lmp3.speed_cap)
+    kd, cseg = lmp3.resistance_coeffs(segment_grade(estoril))
+    kappa = np.ascontiguousarray(estoril.kappa[:M])
+    fw, rv, _ = olap.qss._kernel(None)(
+        kappa, np.ascontiguousarray(cseg, dtype=float), np.ascontiguousarray(
+            lmp3.apex_speed(kappa)), np.diff(estoril.s), float(kd), float(lmp3.mass_long),
+        float(lmp3.mass), olap.qss.TABLE_DV, grip, FD, True, 0.0, olap.qss.MAX_LAPS)
+    fw, rv = np.append(fw, fw[0]), np.append(rv, rv[0])
+    np.testing.assert_array_equal(np.minimum(fw, rv), lap.v)
+    braking_point = (fw[:-1] < rv[:-1]) & (rv[1:] < fw[1:])
+    other = (rv[:-1] < fw[:-1]) & (fw[1:] < rv[1:])
+    assert braking_point.sum() >= 10 and not other.any()
+    usage, drive = _check_invariants(lap, estoril, lmp3)
+    assert usage[braking_point].max() <= 1 + LIMIT_TOL
+    assert drive[braking_point].max() <= 1 + LIMIT_TOL
+
+
+def test_two_track_laps_meet_their_envelope_tables():
+    """A two-track car drives the QSS on its envelope tables (``_grip_envelope``): its lap
+    meets them the same way, the drive and braking grip of its nodes (the tables' bilinear
+    lookup, the OCP's warm start) and its drive envelope, to round-off."""
+    from olap.qss import _envelope_tables
+    from olap.two_track import table_grips
+
+    p = olap.Problem.from_toml(ROOT / "problems" / "lmp3_estoril_two_track.toml", ds=5.0)
+    tr, car = p.track, p.vehicle
+    lap = solve_qss(tr, car)
+    assert lap.success
+    tables = _envelope_tables(car, car.speed_cap)
+    ay = lap.v ** 2 * tr.kappa
+    usage, drive = segment_usage(lap, tr, car, table_grips(tables, lap.v, ay, "XD"),
+                                 table_grips(tables, lap.v, ay, "XB"))
+    assert usage.max() <= 1 + LIMIT_TOL and drive.max() <= 1 + LIMIT_TOL
+    assert usage.max() > 1 - 1e-3 and drive.max() > 1 - TABLE_GAP  # at both, somewhere
+
+
+@pytest.mark.parametrize("problem", ["lmp3_estoril.toml", "electric_estoril.toml"])
+def test_qss_lap_is_a_feasible_warm_start_of_the_ocp(problem):
+    """The design's promise: the fixed-line OCP has the QSS's discretisation, so its guess from
+    the QSS lap (speeds, drive and brake forces, the nodes' exact grip) meets every NLP row
+    to round-off. (Before, the grip rows were 4.2e-4 m g beyond their bound on Estoril, the
+    electric car's power row 1.1e-6 of its power.)"""
+    import casadi as ca
+
+    from olap.ocp import V_SCALE, LapOCP
+
+    p = olap.Problem.from_toml(ROOT / "problems" / problem, ds=5.0)
+    tr, car = p.track, p.vehicle
+    qss = solve_qss(tr, car)
+    ocp = LapOCP(tr, car, line="fixed")
+    nlp = ocp.nlp
+    lbx, ubx = ocp._bounds(car)
+    x0 = ocp._initial_guess(car, qss, ubx[nlp.layout["v"]] * V_SCALE)
+    assert np.all(x0 >= lbx) and np.all(x0 <= ubx)  # within the bounds as it is
+    par = np.array([float(car.get(n)) for n in nlp.param_names])
+    g = np.asarray(ca.Function("g", [nlp.problem["x"], nlp.problem["p"]],
+                               [nlp.problem["g"]])(x0, par)).ravel()
+    # rows in units of m g, of tyre usage or of the envelope: round-off
+    assert np.max(np.maximum(g - nlp.ubg, nlp.lbg - g)) <= LIMIT_TOL
 
 
 def test_infeasible_sprint_start(lmp3):
@@ -323,8 +468,8 @@ def vehicles(draw):
 
 def _grip_stays_positive(car):
     """The model's domain: friction coefficients > 0 up to the speed cap, with a margin for
-    the limit tables, which run 2 x 0.05 m/s beyond it (see the xfail in test_vehicle.py for
-    what happens outside it)."""
+    the limit tables, which run 2 x 0.05 m/s beyond it (outside it: test_vehicle.py,
+    test_grip_that_vanishes_below_the_speed_cap_is_rejected_or_handled)."""
     fz = car.normal_load(1.05 * car.speed_cap)
     return car.tyre.mu_x(fz) > 0 and car.tyre.mu_y(fz) > 0
 
@@ -345,15 +490,10 @@ def test_random_tracks_and_cars(track, car):
     assert lap.success == (lap.status == "ok")
     usage, drive = _check_invariants(lap, track, car)
     if lap.success:
-        if track.closed:  # known defect SEAM_BUG (xfail above): a jump at the passes' start
-            usage[_seam(track, lap)] = drive[_seam(track, lap)] = 0.0
-        # the same fixed-point defect where the drive table is steep (the rev limiter in top
-        # gear: 4 kN to 0 within one 0.05 m/s cell) lets the drive exceed its envelope a
-        # little at the speed cap (0.16 % seen); 1 % bounds it, well below any real error
-        assert drive.max() <= 1.01
-        # known defect (test_friction_ellipse_holds_on_estoril): the excess is ~(F_res/Fx_max)^2,
-        # up to 2.3 % for a light high-drag car in 4000 random examples; 3 % bounds it
-        assert usage.max() < 1.03
+        # every segment, the closed lap's seam and the passes' meeting points included, within
+        # the car's limits to round-off (before: up to 1e-3 m g beyond the grip near the
+        # apexes, from the tables, and 4e-5 beyond the envelope at the seam)
+        assert usage.max() <= 1 + LIMIT_TOL and drive.max() <= 1 + LIMIT_TOL
     if olap.qss._passes_jit is not None:
         slow = solve_qss(track, car, use_numba=False)
         assert np.max(np.abs(slow.v - lap.v)) < 1e-9
