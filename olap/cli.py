@@ -297,10 +297,11 @@ def cmd_solve(args) -> int:
     budget = args.budget if args.budget is not None else \
         problem.solver.get("energy_budget_kwh")
     if args.compare_models:
-        if getattr(problem.vehicle, "model", "point_mass") != "two_track":
-            raise OlapError("--compare-models needs a two-track vehicle (model = \"two_track\"); "
-                            "it compares it with its equivalent point mass")
-        pm = problem.vehicle.to_point_mass()
+        pm = problem.vehicle.simpler_model()
+        if pm is None:
+            raise OlapError("--compare-models needs a two-track vehicle (model = \"two_track\") "
+                            "or another model with a simpler one to compare with; this car is "
+                            "the simplest, a point mass")
         pm_laps = _solve(problem, method, line, budget, vehicle=pm)
     laps = _solve(problem, method, line, budget)
     tr = problem.track

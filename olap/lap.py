@@ -20,7 +20,9 @@ from ._io import write_text_atomic
 @dataclass(frozen=True, eq=False)
 class Lap:
     """A lap; see the module docstring. SI units: s [m], v [m/s], t [s], ax, ay [m/s^2],
-    n [m], Fz, drive, brake [N], power [W], rpm [1/min]."""
+    n [m], Fz, drive, brake [N], power [W], rpm [1/min]. ``solution``: the OCP's solver state
+    of an OCP lap (``olap.ocp.OCPSolution``), which a lap sent to another process (pickled)
+    does not carry."""
 
     s: np.ndarray
     v: np.ndarray
@@ -49,6 +51,8 @@ class Lap:
     vehicle: object = None
     channels: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    solution: object = None  # an OCP lap's solver state (olap.ocp.OCPSolution): warm starts
+    #                          and gradients from it; None for other solvers, and once pickled
 
     # ------------------------------------------------------------------ summaries
     @property
@@ -140,11 +144,12 @@ def segment_grade(track) -> np.ndarray:
 
 def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", success=True,
              status="ok", message="", iterations=0, solve_time=0.0, channels=None,
-             info=None) -> Lap:
+             info=None, solution=None) -> Lap:
     """Post-process a speed profile on ``track`` into a Lap.
 
     v: node speeds [m/s] (N + 1). For a free racing line, n (lateral offset [m]), xi (heading
-    error [rad]) and ay (lateral acceleration [m/s^2]) at the nodes; the segment path length is
+    error [rad]) and ay (lateral acceleration [m/s^2]) at the nodes; ``solution``: the solver
+    state the lap carries (``Lap.solution``). The segment path length is
     ds * mean((1 - n kappa) / cos xi). v^2 is linear in distance over a segment (constant
     acceleration), so the segment time is 2 L / (v_i + v_i+1) and the wheel force
     F = (m + m_f) a + kd mean(v^2) + c(grade) of eq. 1 is exact for the profile.
@@ -194,4 +199,4 @@ def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", succe
                grade=track.grade.copy(), kappa=track.kappa.copy(), closed=track.closed,
                method=method, success=ok, status=status, message=message,
                iterations=iterations, solve_time=solve_time, track=track, vehicle=vehicle,
-               channels=dict(channels or {}), info=info)
+               channels=dict(channels or {}), info=info, solution=solution)

@@ -1,80 +1,24 @@
 """Energy-constrained lap planning: minimum lap time under an energy budget, the minimum energy
-needed to finish a lap, the lap-time / energy Pareto front, and a QSS heuristic to compare with.
+needed to finish a lap (both solved by ``olap.ocp.budget``, re-exported here), the lap-time /
+energy Pareto front, and a QSS heuristic to compare with.
 
 Budgets are store energy per lap [J] (fuel energy for ``ice``, battery energy for ``electric``,
 wheel energy / efficiency for ``power``), as defined once in ``olap.energy.store_energy``.
 """
 from __future__ import annotations
 
-import math
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
-
 from .energy import KWH, energy
-from .errors import InfeasibleError, SolverError, VehicleError
+from .errors import SolverError, VehicleError
 from .lap import Lap
+from .ocp import LapOCP
+from .ocp.budget import (MIN_ENERGY_TIME_FACTOR, minimum_energy, planner,  # noqa: F401
+                         solve_with_budget)
+from .powertrain import POWER_PARAMETER
 from .qss import solve_qss
-
-MIN_ENERGY_TIME_FACTOR = 1.5  # lap-time cap of the minimum-energy problem, x the fastest lap
-
-
-def _planner(track, vehicle, line, regularisation, planning="budget", threads=None):
-    from .ocp import MAP_THREADS, LapOCP
-
-    return LapOCP(track, vehicle, line=line, regularisation=regularisation, planning=planning,
-                  threads=threads or MAP_THREADS)
-
-
-def minimum_energy(track, vehicle, time_cap: float, *, line: str = "fixed",
-                   warm_start: Lap | None = None, regularisation: float = 1e-3,
-                   ipopt: dict | None = None) -> Lap:
-    """The lap that needs the least store energy while finishing within ``time_cap`` [s]."""
-    ocp = _planner(track, vehicle, line, regularisation, "min_energy")
-    return ocp.solve(vehicle, warm_start=warm_start, ipopt=ipopt, time_cap=time_cap)
-
-
-def solve_with_budget(track, vehicle, budget: float, *, line: str = "fixed",
-                      warm_start: Lap | None = None, regularisation: float = 1e-3,
-                      ipopt: dict | None = None, retry: bool = True,
-                      time_cap: float | None = None) -> Lap:
-    """Minimum lap time with at most ``budget`` [J] of store energy per lap.
-
-    If the budget cannot be met, the minimum-energy problem (lap time capped at ``time_cap``,
-    default 1.5 x the unconstrained lap) is solved and ``InfeasibleError`` states its energy.
-    """
-    if not (isinstance(budget, (int, float)) and math.isfinite(budget) and budget > 0):
-        raise InfeasibleError(f"energy budget = {budget!r} J: must be a positive number")
-    ocp = _planner(track, vehicle, line, regularisation)
-    warm = warm_start if warm_start is not None else solve_qss(track, vehicle)
-    # first without the retry: an infeasible budget is told apart by the minimum-energy solve
-    # below, which is cheaper than a second barrier strategy on a problem with no solution
-    lap = ocp.solve(vehicle, warm_start=warm, ipopt=ipopt, retry=False, energy_budget=budget)
-    if lap.success:
-        return lap
-    from .ocp import LapOCP
-
-    fastest = LapOCP(track, vehicle, line=line, regularisation=regularisation).solve(
-        vehicle, warm_start=warm, ipopt=ipopt)
-    if not fastest.success:  # no minimum time to cap the minimum-energy lap with
-        if time_cap is None:
-            return lap  # the budgeted solve's own failure, with IPOPT's status
-        fastest = warm
-    cap = time_cap or MIN_ENERGY_TIME_FACTOR * fastest.time
-    low = minimum_energy(track, vehicle, cap, line=line, warm_start=fastest,
-                         regularisation=regularisation, ipopt=ipopt)
-    if low.success:
-        e_min = energy(low, vehicle).store
-        if budget < e_min * (1 - 1e-6):
-            raise InfeasibleError(
-                f"energy budget {budget / KWH:.3f} kWh is below the {e_min / KWH:.3f} kWh the "
-                f"car needs to finish the lap within {cap:.1f} s (the minimum-energy lap at "
-                f"{MIN_ENERGY_TIME_FACTOR:g} x the fastest lap time {fastest.time:.2f} s)")
-    if retry:  # a feasible budget that did not converge: the retry policy's second attempt
-        lap = ocp.solve(vehicle, warm_start=low if low.success else warm, ipopt=ipopt,
-                        retry=True, energy_budget=budget)
-    return lap  # success=False with IPOPT's status if it still did not converge
 
 
 @dataclass(frozen=True)
@@ -133,8 +77,6 @@ def pareto(track, vehicle, *, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8
     ``ipopt`` (IPOPT options) and ``retry`` apply to every solve. A Ctrl-C stops the workers
     at once and raises ``KeyboardInterrupt``.
     """
-    from .ocp import LapOCP
-
     n_cpu = os.cpu_count() or 1
     pool = None
     if workers is None:
@@ -165,10 +107,10 @@ def pareto(track, vehicle, *, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8
         else:
             for w in warmups:
                 w.result()
-            light = _portable(free)
             # one evaluation thread per worker: the workers already share the cores; each
             # worker solves one budget per task, in order, warm-started from its previous one
-            futures = [pool.submit(_front_chunk, *args, light, tight[k::workers], 1)
+            # (the laps cross the process boundary without their solver state, Lap.solution)
+            futures = [pool.submit(_front_chunk, *args, free, tight[k::workers], 1)
                        for k in range(workers)]
             parts = []
             for fut in as_completed(futures):
@@ -199,27 +141,21 @@ def _stop(pool):
 
 
 def _warm_up():
-    """Import what a worker needs (CasADi, the numba kernel) before the work arrives."""
-    from . import ocp  # noqa: F401
+    """Import what a worker needs (CasADi and the OCP's transcription; the numba kernel came
+    with olap.qss) before the work arrives."""
+    from .ocp import assembly, transcription  # noqa: F401
 
     return os.getpid()
-
-
-def _portable(lap: Lap) -> Lap:
-    """The lap without its handle on the in-process NLP, so that it pickles."""
-    from dataclasses import replace
-
-    return replace(lap, info={k: v for k, v in lap.info.items() if k != "_solution"})
 
 
 def _front_chunk(track, vehicle, line, regularisation, ipopt, retry, warm, budgets,
                  threads=None, progress=None):
     """Budgets solved in order on one NLP, each warm-started from the previous."""
-    ocp = _planner(track, vehicle, line, regularisation, threads=threads)
+    ocp = planner(track, vehicle, line, regularisation, threads=threads)
     out = []
     for b in budgets:
         lap = ocp.solve(vehicle, warm_start=warm, ipopt=ipopt, retry=retry, energy_budget=b)
-        out.append(ParetoPoint(budget=b, lap=_portable(lap), store=energy(lap, vehicle).store,
+        out.append(ParetoPoint(budget=b, lap=lap, store=energy(lap, vehicle).store,
                                dT_dE=lap.info.get("dT_dE")))
         if progress:
             progress(out[-1])
@@ -229,8 +165,7 @@ def _front_chunk(track, vehicle, line, regularisation, ipopt, retry, warm, budge
 
 
 def _power_key(vehicle):
-    return {"ice": "powertrain.torque_factor"}.get(vehicle.powertrain.kind,
-                                                   "powertrain.max_power")
+    return POWER_PARAMETER[vehicle.powertrain.kind]
 
 
 MIN_POWER_FACTOR = 0.01  # the weakest power cap the heuristic tries first

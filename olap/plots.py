@@ -525,11 +525,7 @@ def gg_envelope(vehicle, v, n: int = 181):
     v = float(v)
     aymax = float(vehicle.ay_max(v))
     ay = aymax * np.sin(np.linspace(-0.5 * np.pi, 0.5 * np.pi, n))
-    if hasattr(vehicle, "drive_limit"):  # a two-track car: drive and brake grip differ
-        fxd = vehicle.drive_limit(np.full_like(ay, v), vehicle.mass * ay)
-        fxb = vehicle.brake_limit(np.full_like(ay, v), vehicle.mass * ay)
-    else:
-        fxd = fxb = vehicle.longitudinal_limit(v, vehicle.mass * ay)
+    fxd, fxb = vehicle.grip_limits(np.full_like(ay, v), vehicle.mass * ay)
     res = float(vehicle.resistance(v))
     m = vehicle.mass_long
     drive = (np.minimum(float(np.asarray(vehicle.drive_force(np.asarray(v)))), fxd) - res) / m

@@ -261,3 +261,32 @@ def _ice_envelope_spline(rpm, torque, gear_ratios, final_drive, wheel_radius, rp
 
 
 POWERTRAINS = {"power": PowerLimited, "ice": ICE, "electric": Electric}
+
+
+# ---------------------------------------------------------------------- the OCP's view
+# The powertrain part of every vehicle model's OCP interface (``parameter_names``,
+# ``structure_key``): which of its numbers are NLP parameters (re-solved and differentiated
+# without a rebuild); every other number is a constant of the built NLP.
+OCP_PARAMETERS = {
+    "power": ("max_power", "drive_efficiency"),
+    "electric": ("max_power", "max_torque", "drive_efficiency", "regen_power",
+                 "regen_efficiency"),
+    "ice": ("torque_factor", "engine_efficiency"),
+}
+POWER_PARAMETER = {"power": "powertrain.max_power", "electric": "powertrain.max_power",
+                   "ice": "powertrain.torque_factor"}  # "power" in gradients and sweeps
+
+
+def parameter_names(powertrain) -> tuple:
+    """The powertrain's NLP parameters as dotted vehicle parameters (``powertrain.max_power``)."""
+    return tuple(f"powertrain.{n}" for n in OCP_PARAMETERS[powertrain.kind])
+
+
+def structure_key(powertrain) -> tuple:
+    """What a built NLP bakes in of the powertrain: its kind and every field that is not an NLP
+    parameter (an ICE's curves and gearing, an electric motor's reduction and wheel radius)."""
+    from dataclasses import fields
+
+    params = OCP_PARAMETERS[powertrain.kind]
+    return (powertrain.kind,) + tuple((f.name, getattr(powertrain, f.name))
+                                      for f in fields(powertrain) if f.name not in params)

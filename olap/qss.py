@@ -42,6 +42,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from ._num import table_from_below
 from .lap import Lap, make_lap, segment_grade
 from .two_track import table_grip
 
@@ -295,68 +296,13 @@ def vehicle_tables(vehicle, vmax: float, dv: float = TABLE_DV):
     """The vehicle's limits for the kernel, on a uniform speed grid 0..vmax: (model, grip, FD),
     grip as ``_grip_ellipse`` / ``_grip_envelope`` read it and FD the powertrain envelope [N],
     held beyond vmax (no speed exceeds it). The point mass's Fx_max, Fy_max and the envelope
-    FD are tabulated from below (``_from_below``), so the kernel's grip and drive force never
+    FD are tabulated from below (``olap._num.table_from_below``), so the kernel's grip and drive force never
     exceed the vehicle's own and a QSS lap meets them (the OCP's rows) to round-off: a chord of
     Fy_max above it by ~1e-7 would leave ~sqrt(2e-7) Fx_max of grip at the pure lateral limit."""
     grid = np.arange(0.0, vmax + 2 * dv, dv)
-    fd = _from_below(vehicle.drive_force(np.minimum(grid, vmax)), skip_first=True)
-    if getattr(vehicle, "model", "point_mass") == "two_track":
-        return "envelope", _envelope_tables(vehicle, float(vmax)), fd
-    fx, fy = vehicle.tyre_limits(grid)
-    return "ellipse", (float(dv), _from_below(fx), _from_below(fy)), fd
-
-
-TABLE_MARGIN = 1e-9  # relative, below the vehicle's limits: the exact apex speed is left no grip
-
-
-def _from_below(f, skip_first=False):
-    """Table values whose linear interpolation stays below the function f they sample (on a
-    uniform grid), contiguous floats. A chord over a cell exceeds a smooth f by at most
-    dv^2 max f''/8, a convex kink of slope jump J at a fraction t of the cell by J dv t (1 - t),
-    a step down of size S (a gear's rev limit) by S (1 - t); the second differences
-    d_k = f_k+1 - 2 f_k + f_k-1 at the cell's two nodes are ~dv^2 f'', J dv (1 - t, t) and
-    (-S, S). So each node is lowered by the larger of its two cells' bounds
-    max(d_k, d_k+1, 0) / 2 (4 x the smooth excess, the kink's exactly) or, where d_k < 0 < d_k+1,
-    min(-d_k, d_k+1), and by TABLE_MARGIN of itself. ``skip_first``: the first cell is left as
-    it is (the drive envelope: below dv only a standing start, where the tyres limit, and the
-    power limit's P / max(v, 1e-3) is not smooth there)."""
-    f = np.asarray(f, dtype=float)
-    d2 = np.zeros_like(f)
-    d2[1:-1] = f[2:] - 2.0 * f[1:-1] + f[:-2]
-    if skip_first:
-        d2[1] = 0.0
-    lo, hi = d2[:-1], d2[1:]
-    cell = np.maximum(0.5 * np.maximum(np.maximum(lo, hi), 0.0),
-                      np.where((lo < 0.0) & (hi > 0.0), np.minimum(-lo, hi), 0.0))
-    drop = np.zeros_like(f)
-    drop[:-1] = cell
-    drop[1:] = np.maximum(drop[1:], cell)
-    return np.ascontiguousarray(np.maximum(f - drop - TABLE_MARGIN * np.abs(f), 0.0))
-
-
-def _apex_from_table(kappa, dv, AY, cap):
-    """Largest v <= cap with v^2 |kappa| <= ay_limit(v), ay_limit tabulated every dv (the
-    lateral limit grows with downforce, so bisection on the sign of the margin)."""
-    grid = np.arange(len(AY)) * dv
-    k = np.abs(kappa)
-    lo, hi = np.zeros_like(k), np.full_like(k, cap)
-    ok = hi * hi * k <= np.interp(hi, grid, AY)
-    for _ in range(50):
-        mid = 0.5 * (lo + hi)
-        fits = mid * mid * k <= np.interp(mid, grid, AY)
-        lo = np.where(fits, mid, lo)
-        hi = np.where(fits, hi, mid)
-    return np.ascontiguousarray(np.where(ok, cap, lo))
-
-
-@lru_cache(maxsize=16)
-def _envelope_tables(vehicle, vmax):
-    """A two-track car's exact envelope tabulated for the kernel, once per vehicle and speed
-    range (``olap.two_track.qss_tables``)."""
-    from .two_track import qss_tables
-
-    tab = qss_tables(vehicle, vmax)
-    return (float(tab["dv"]), float(tab["dt"]), tab["AY"], tab["XD"], tab["XB"])
+    fd = table_from_below(vehicle.drive_force(np.minimum(grid, vmax)), skip_first=True)
+    kernel, grip = vehicle.qss_grip(float(vmax), float(dv))  # the car's own grip tables
+    return kernel, grip, fd
 
 
 def solve_qss(track, vehicle, *, use_numba: bool | None = None) -> Lap:
@@ -371,10 +317,7 @@ def solve_qss(track, vehicle, *, use_numba: bool | None = None) -> Lap:
     kappa = np.ascontiguousarray(track.kappa[:M], dtype=float)
     cap = vehicle.speed_cap
     model, grip, FD = vehicle_tables(vehicle, cap)
-    if model == "envelope":  # from the same tables the passes read (a vectorised bisection)
-        vapex = _apex_from_table(kappa, grip[0], grip[2], cap)
-    else:
-        vapex = np.ascontiguousarray(vehicle.apex_speed(kappa), dtype=float)
+    vapex = np.ascontiguousarray(vehicle.qss_apex_speed(kappa, grip, cap), dtype=float)
     kd, cseg = vehicle.resistance_coeffs(segment_grade(track))
     cseg = np.ascontiguousarray(cseg, dtype=float)
     v_start = float(track.start_speed or 0.0) if not closed else 0.0

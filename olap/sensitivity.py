@@ -8,9 +8,10 @@ lap (seed paper sections 3.3-3.4, done properly).
   variants are retried once). ``out=`` writes the rows as they finish, ``resume=True``
   continues a sweep file. OCP variants of one task share one NLP (parameter updates, no
   rebuild; a new one when a variant's structure differs) and warm-start from each other.
-* ``gradients(problem, parameters)``: dT/dp and dE/dp of the minimum-time lap from one solve:
-  parametric sensitivity of the NLP's KKT conditions (an adjoint solve with the KKT matrix at
-  the optimum, active constraints and bounds held), plus elasticities.
+* ``gradients(problem, parameters)``: dT/dp and dE/dp of the minimum-time lap from one solve
+  (or ``gradients(lap)`` of a solved OCP lap, e.g. one under an energy budget, which holds
+  the budget): parametric sensitivity of the NLP's KKT conditions (an adjoint solve with the
+  KKT matrix at the optimum, active constraints and bounds held), plus elasticities.
 """
 from __future__ import annotations
 
@@ -36,19 +37,12 @@ import numpy as np
 from ._io import write_text_atomic
 from .energy import KWH, TERMS, energy
 from .errors import OlapError, ProblemError, SolverError
-from .vehicle import G
+from .powertrain import POWER_PARAMETER
 
-DEFAULT_GRADIENT_PARAMS = ("mass", "aero.cda", "aero.cla", "tyre.frr", "tyre.pdx1",
-                           "tyre.pdx2", "tyre.pdy1", "tyre.pdy2")
-POWER_PARAM = {"ice": "powertrain.torque_factor", "electric": "powertrain.max_power",
-               "power": "powertrain.max_power"}
+POWER_PARAM = POWER_PARAMETER  # "power" in gradients and sweeps: the car's power parameter
 ACTIVE_TOL = 1e-6  # a constraint or bound met to this (scaled) slack counts as active
 KKT_REG = 1e-8  # primal-dual regularisation of the KKT matrix (degenerate active sets)
 GRADIENT_TOL = 1e-8  # IPOPT tolerance of the solve the gradients are taken at
-TWO_TRACK_GRADIENT_PARAMS = ("mass", "aero.cda", "aero.cla", "chassis.cog_height",
-                             "chassis.front_weight_fraction",
-                             "chassis.roll_stiffness_front_fraction", "tyre_front.pdy1",
-                             "tyre_rear.pdy1", "tyre_rear.pdx1")
 
 
 # ============================================================================ gradients
@@ -83,39 +77,23 @@ class Gradients:
 
 
 def _sensitivity_functions(nlp):
-    """SX functions of a segment for the sensitivities, cached on the NLP: the lap-time and
-    store-energy terms with their gradients, and the mixed second derivatives of the
-    Lagrangian (d/dp of its gradient in y) and the parameter Jacobian of the constraints."""
-    if "_sens" in nlp.variants:
-        return nlp.variants["_sens"]
+    """SX functions of a segment for the sensitivities, cached on the NLP, built from the
+    transcription's own pieces (``olap.ocp.transcription``): the lap-time term of the objective
+    and the store-energy term of the planning row, in s and J, the energy evaluated on the
+    segment's net wheel force (``net_wheel_forces``: olap.energy's definition, the lap's own
+    energy); with their gradients, the mixed second derivatives of the Lagrangian (d/dp of
+    its gradient in y) and the parameter Jacobian of the constraints."""
+    if "sensitivity" in nlp.derived:
+        return nlp.derived["sensitivity"]
     import casadi as ca
 
-    from .energy import store_energy
-    from .ocp import V_SCALE
-    from .vehicle import Vehicle
+    from .ocp.layout import V_SCALE
+    from .ocp.transcription import lap_time_term, net_wheel_forces, store_energy_term
 
     seg = nlp.segment
-    y, d, p = seg.y, seg.d, seg.p
-    nz = seg.nz
-    base = nlp.vehicle if nlp.vehicle is not None else Vehicle(powertrain=nlp.powertrain)
-    car = base.with_params({n: p[k] for k, n in enumerate(nlp.param_names)})
-    mg = car.mass * G
-    v0, v1 = V_SCALE * y[0], V_SCALE * y[nz]
-    fd, fb = mg * y[2 * nz], mg * y[2 * nz + 1]
-    k0, k1, ds = d[0], d[1], d[3]
-    if nlp.line == "free":
-        sig = 0.5 * ((1 - y[1] * k0) / ca.cos(y[2]) + (1 - y[nz + 1] * k1) / ca.cos(y[nz + 2]))
-    else:
-        sig = 1.0
-    length = ds * sig
-    force = fd - fb  # = M a + kd mean(v^2) + c by the dynamics: olap.energy's wheel force
-    traction = ca.fmax(force, 0) * length
-    regen = 0.0
-    if nlp.powertrain.kind == "electric":  # olap.energy: braking power capped at regen_power
-        vm = 0.5 * (v0 + v1)
-        regen = ca.fmin(ca.fmax(-force, 0), car.powertrain.regen_power / vm) * length
-    E = store_energy(car.powertrain, traction, regen)
-    T = 2.0 * length / (v0 + v1)
+    y, d, p, st, car = seg.y, seg.d, seg.p, seg.state, seg.car
+    T = lap_time_term(st) * (st.ds_ref / V_SCALE)  # [s]
+    E = store_energy_term(car, st, *net_wheel_forces(car, st)) * (st.mg * st.ds_ref)  # [J]
     lam = ca.SX.sym("lam", seg.g.numel())
     lag = seg.obj + ca.dot(lam, seg.g)
     fns = {
@@ -125,7 +103,7 @@ def _sensitivity_functions(nlp):
                              [ca.vec(ca.densify(ca.jacobian(ca.gradient(lag, y), p))),
                               ca.vec(ca.densify(ca.jacobian(seg.g, p)))]),
     }
-    nlp.variants["_sens"] = fns
+    nlp.derived["sensitivity"] = fns
     return fns
 
 
@@ -133,7 +111,6 @@ def check_parameter_names(vehicle, names) -> None:
     """A ``ProblemError`` for the first name that is not a vehicle parameter (``Vehicle.get``),
     listing the OCP parameters as the valid ones (with did-you-mean)."""
     from .errors import VehicleError, did_you_mean
-    from .ocp import parameter_names
 
     for name in names:
         key = str(name).strip().removeprefix("vehicle.")
@@ -142,7 +119,7 @@ def check_parameter_names(vehicle, names) -> None:
         except VehicleError:
             value = None
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            valid = tuple(parameter_names(vehicle))
+            valid = tuple(vehicle.parameter_names())
             raise ProblemError(f"parameter '{name}' is not a numeric vehicle parameter"
                                f"{did_you_mean(key, valid)}; allowed: dotted names of the "
                                f"vehicle's numbers, e.g. {', '.join(valid)}")
@@ -153,9 +130,7 @@ def resolve_parameters(vehicle, names) -> tuple:
     (``"vehicle.aero.cda"``, ``"aero.cda"``), the last part of one when it is unique
     (``"cda"``), or ``"power"`` for the car's power or torque factor. An unknown or ambiguous
     name is a ``ProblemError`` listing the valid ones."""
-    from .ocp import parameter_names
-
-    valid = tuple(parameter_names(vehicle))
+    valid = tuple(vehicle.parameter_names())
     out = []
     for name in names:
         key = str(name).strip().removeprefix("vehicle.")
@@ -180,30 +155,34 @@ def resolve_parameters(vehicle, names) -> tuple:
     return tuple(out)
 
 
-def lap_gradients(ocp, lap, parameters=None) -> Gradients:
-    """dT/dp and dE/dp at the optimum ``lap`` of ``ocp`` (a ``LapOCP``); see the module doc."""
-    import scipy.sparse as sp
-    from scipy.sparse.linalg import splu
+@dataclass(frozen=True)
+class _SegmentTerms:
+    """The sensitivities' pieces assembled over x: the lap time T and energy E [s, J], their
+    gradients in x, the direct dE/dp, the mixed Hessian L_xp (nx, np) and the rows' parameter
+    Jacobian g_p (rows, np)."""
 
-    t0 = _time.perf_counter()
-    raw = lap.info.get("_solution")
-    if raw is None or raw[0] is not ocp.nlp or not lap.success:
-        raise SolverError("gradients need a converged solution of this OCP")
-    nlp, x, lam_x, lam_g, pval = raw
-    vehicle = lap.vehicle
-    names = list(nlp.param_names)
-    parameters = resolve_parameters(vehicle, parameters) if parameters else tuple(names)
+    T: float
+    E: float
+    gradT: np.ndarray
+    gradE: np.ndarray
+    dEdp: np.ndarray
+    Lxp: np.ndarray
+    Gp: np.ndarray
+
+
+def _segment_terms(sol) -> _SegmentTerms:
+    """``_sensitivity_functions`` mapped over the segments at the solution ``sol`` and
+    scatter-added onto x (as the NLP's own assembly)."""
+    nlp, x, pval = sol.nlp, sol.x, sol.p
     fns = _sensitivity_functions(nlp)
-    nseg, local = nlp.nseg, nlp.local
-    ny = local.shape[1]
-    npar = len(names)
+    lay = nlp.layout
+    nseg, local, nx = lay.nseg, lay.local, lay.nx
+    ny, npar, ng = local.shape[1], len(pval), nlp.segment.g.numel()
     Y = x[local].T  # (ny, nseg)
     D = np.asarray(nlp.data)
     E_k, T_k, gE, gT, gEp = (np.asarray(a) for a in fns["terms"].map(nseg)(Y, D, pval))
-    ng = nlp.segment.g.numel()
-    Lyp, gp = (np.asarray(a) for a in fns["mixed"].map(nseg)(Y, D, pval, lam_g.reshape(nseg, ng).T))
-    nx = nlp.nx
-    # assemble: gradients in x, the mixed Hessian L_xp (nx, np), the parameter Jacobian g_p
+    Lyp, gp = (np.asarray(a) for a in fns["mixed"].map(nseg)(Y, D, pval,
+                                                               sol.lam_g.reshape(nseg, ng).T))
     gradE, gradT = np.zeros(nx), np.zeros(nx)
     np.add.at(gradE, local.ravel(), gE.T.ravel())
     np.add.at(gradT, local.ravel(), gT.T.ravel())
@@ -211,61 +190,118 @@ def lap_gradients(ocp, lap, parameters=None) -> Gradients:
     blocks = Lyp.T.reshape(nseg, npar, ny).transpose(0, 2, 1)  # (nseg, ny, np)
     np.add.at(Lxp, local.ravel(), blocks.reshape(nseg * ny, npar))
     Gp = gp.T.reshape(nseg, npar, ng).transpose(0, 2, 1).reshape(nseg * ng, npar)
-    dEdp_direct = gEp.sum(axis=1)
-    # the KKT matrix at the optimum, active set held
-    H = _csc(nlp.derivatives["hess_lag"](x, pval, 1.0, lam_g))
+    return _SegmentTerms(T=float(T_k.sum()), E=float(E_k.sum()), gradT=gradT, gradE=gradE,
+                         dEdp=gEp.sum(axis=1), Lxp=Lxp, Gp=Gp)
+
+
+def _kkt_blocks(sol):
+    """The Lagrangian Hessian H (symmetric, CSC), the constraint Jacobian J and the rows g at
+    the solution."""
+    import scipy.sparse as sp
+
+    d = sol.nlp.derivatives
+    H = _csc(d["hess_lag"](sol.x, sol.p, 1.0, sol.lam_g))
     H = (H + H.T - sp.diags(H.diagonal())).tocsc()
-    J = _csc(nlp.derivatives["jac_g"](x, pval)[1])
-    # active set: equalities, and inequalities / bounds met to ACTIVE_TOL (IPOPT leaves slack
-    # ~ mu / multiplier ~ 1e-8 on active ones; inactive ones keep slack >> 1e-6 but may carry
-    # multipliers ~ mu / slack, so the multipliers alone would not tell)
-    g = np.asarray(nlp.derivatives["jac_g"](x, pval)[0]).ravel()
+    g, J = d["jac_g"](sol.x, sol.p)
+    return H, _csc(J), np.asarray(g).ravel()
+
+
+def _active_set(nlp, x, g, J, lbx, ubx):
+    """(rows, free, fixed): the active rows (equalities, and inequalities met to ACTIVE_TOL,
+    IPOPT leaving slack ~ mu / multiplier ~ 1e-8 on active ones while inactive ones keep slack
+    >> 1e-6 but may carry multipliers ~ mu / slack, so the multipliers alone would not tell),
+    the variables off their bounds and those held at one. Active rows that only involve held
+    variables (e.g. fd + fb <= grip with all four at zero) constrain nothing that moves: left
+    out."""
     eq = nlp.lbg == nlp.ubg
     rows = np.nonzero(eq | _met(g, nlp.lbg) | _met(g, nlp.ubg))[0]
-    lbx, ubx = ocp._bounds(vehicle)
     bound = _met(x, lbx) | _met(x, ubx)
-    free = np.nonzero(~bound)[0]
-    fixed = np.nonzero(bound)[0]
-    # drop active rows that only involve held variables (e.g. fd + fb <= grip with all four at
-    # zero): they constrain nothing that moves
+    free, fixed = np.nonzero(~bound)[0], np.nonzero(bound)[0]
     moving = np.asarray(abs(J[rows][:, free]).sum(axis=1)).ravel() > 0
-    rows = rows[moving]
-    # bounds that move with the parameters (the speed cap, a sprint's start grip)
-    dxB = np.zeros((len(fixed), npar))
-    for j, n in enumerate(names):
+    return rows[moving], free, fixed
+
+
+def _bound_derivatives(sol, track, vehicle, fixed, lbx, ubx):
+    """d(held bound)/dp (len(fixed), np) by a 1e-6 relative step: the bounds that move with
+    the parameters (the speed cap, a sprint's start grip, an energy budget in units of m g ds).
+    Forward (p >= 0 stays so); backward where p + h leaves the parameter's domain (an
+    efficiency of 1)."""
+    from .ocp import variable_bounds
+
+    nlp, x, pval = sol.nlp, sol.x, sol.p
+    dxB = np.zeros((len(fixed), len(pval)))
+    upper = np.abs(x[fixed] - ubx[fixed]) <= np.abs(x[fixed] - lbx[fixed])
+    b1 = np.where(upper, ubx[fixed], lbx[fixed])
+    for j, n in enumerate(nlp.param_names):
         h = 1e-6 * max(abs(pval[j]), 1e-3)
-        try:  # forward (p >= 0 stays so); backward where p + h leaves the parameter's domain
-            lo2, hi2 = ocp._bounds(vehicle.with_params({n: pval[j] + h}))  # (efficiency 1)
+        try:
+            lo2, hi2 = variable_bounds(nlp, track, vehicle.with_params({n: pval[j] + h}),
+                                       sol.limit)
         except OlapError:
             h = -h
-            lo2, hi2 = ocp._bounds(vehicle.with_params({n: pval[j] + h}))
-        upper = np.abs(x[fixed] - ubx[fixed]) <= np.abs(x[fixed] - lbx[fixed])
+            lo2, hi2 = variable_bounds(nlp, track, vehicle.with_params({n: pval[j] + h}),
+                                       sol.limit)
         b2 = np.where(upper, hi2[fixed], lo2[fixed])
-        b1 = np.where(upper, ubx[fixed], lbx[fixed])
         with np.errstate(invalid="ignore"):
             dxB[:, j] = np.nan_to_num((b2 - b1) / h, posinf=0.0, neginf=0.0)
-    HFF, HFB = H[free][:, free], H[free][:, fixed]
-    JAF, JAB = J[rows][:, free], J[rows][:, fixed]
-    nA = len(rows)
-    # degenerate active sets (dependent constraints at apexes) make K singular; a tiny
-    # primal-dual regularisation picks the least-change solution
-    K = sp.bmat([[HFF + KKT_REG * sp.eye(len(free)), JAF.T],
+    return dxB
+
+
+def _adjoint(H, J, rows, free, rhs):
+    """Solve the KKT system of the free variables and the active rows,
+    [[H_FF + r I, J_AF^T], [J_AF, -r I]] adj = [rhs; 0], r = KKT_REG (degenerate active sets,
+    dependent constraints at apexes, make it singular; the tiny primal-dual regularisation
+    picks the least-change solution)."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    JAF, nA = J[rows][:, free], len(rows)
+    K = sp.bmat([[H[free][:, free] + KKT_REG * sp.eye(len(free)), JAF.T],
                  [JAF, -KKT_REG * sp.eye(nA)]], format="csc")
-    lu = splu(K)
-    rhs = np.zeros((len(free) + nA, 2))
-    rhs[: len(free), 0] = gradT[free]
-    rhs[: len(free), 1] = gradE[free]
-    adj = lu.solve(rhs)
-    R = np.vstack([Lxp[free] + HFB @ dxB, Gp[rows] + JAB @ dxB])  # (nF + nA, np)
-    dT = gradT[fixed] @ dxB - adj[:, 0] @ R
-    dE = dEdp_direct + gradE[fixed] @ dxB - adj[:, 1] @ R
-    values = {n: float(pval[names.index(n)]) for n in parameters}
+    full = np.zeros((len(free) + nA, rhs.shape[1]))
+    full[: len(free)] = rhs
+    return splu(K).solve(full)
+
+
+def lap_gradients(lap, parameters=None) -> Gradients:
+    """dT/dp and dE/dp at the optimum ``lap`` (a converged OCP lap with its ``solution``); see
+    the module doc. With the active set held, x*(p) moves by dx_F = -K^-1 (R_F, R_A) and
+    dT/dp = grad_T_B dx_B/dp - adj_T . R, R = (L_xp + H_FB dx_B/dp, g_p + J_AB dx_B/dp); E
+    the same plus its direct dependence on p. An energy budget or time cap of the lap's
+    solve is held as the bound it is."""
+    t0 = _time.perf_counter()
+    sol = getattr(lap, "solution", None)
+    if sol is None or not lap.success:
+        raise SolverError("gradients need a converged OCP lap solved in this process "
+                          "(Lap.solution; a QSS lap, a failed solve or a lap sent between "
+                          "processes has none)")
+    nlp, vehicle, track = sol.nlp, lap.vehicle, lap.track
+    names = list(nlp.param_names)
+    parameters = resolve_parameters(vehicle, parameters) if parameters else tuple(names)
+    terms = _segment_terms(sol)
+    H, J, g = _kkt_blocks(sol)
+    lbx, ubx = _solved_bounds(sol, track, vehicle)
+    rows, free, fixed = _active_set(nlp, sol.x, g, J, lbx, ubx)
+    dxB = _bound_derivatives(sol, track, vehicle, fixed, lbx, ubx)
+    adj = _adjoint(H, J, rows, free, np.column_stack([terms.gradT[free], terms.gradE[free]]))
+    R = np.vstack([terms.Lxp[free] + H[free][:, fixed] @ dxB,
+                   terms.Gp[rows] + J[rows][:, fixed] @ dxB])  # (nF + nA, np)
+    dT = terms.gradT[fixed] @ dxB - adj[:, 0] @ R
+    dE = terms.dEdp + terms.gradE[fixed] @ dxB - adj[:, 1] @ R
     idx = [names.index(n) for n in parameters]
-    return Gradients(parameters=parameters, values=values,
+    return Gradients(parameters=parameters,
+                     values={n: float(sol.p[i]) for n, i in zip(parameters, idx)},
                      dT={n: float(dT[i]) for n, i in zip(parameters, idx)},
                      dE={n: float(dE[i]) for n, i in zip(parameters, idx)},
-                     time=float(T_k.sum()), energy=float(E_k.sum()), lap=lap,
+                     time=terms.T, energy=terms.E, lap=lap,
                      wall_time=_time.perf_counter() - t0)
+
+
+def _solved_bounds(sol, track, vehicle):
+    """(lbx, ubx) the solution was solved within (its energy budget or time cap included)."""
+    from .ocp import variable_bounds
+
+    return variable_bounds(sol.nlp, track, vehicle, sol.limit)
 
 
 def _met(values, bounds):
@@ -289,17 +325,28 @@ def gradients(*args, parameters=None, line: str | None = None, warm_start=None,
               ipopt: dict | None = None) -> Gradients:
     """``gradients(track, vehicle, ...)`` or ``gradients(problem, ...)``: solve the minimum-time
     OCP and return dT/dp, dE/dp for ``parameters`` (names as ``resolve_parameters`` takes
-    them; default: mass, cda, cla, frr, pdx1, pdx2, pdy1, pdy2 and the power parameter; a
-    two-track car: its chassis and tyre figures)."""
+    them; default: the car's ``default_gradient_parameters()``: mass, cda, cla, frr, pdx1,
+    pdx2, pdy1, pdy2 and the power parameter; a two-track car: its chassis and tyre figures).
+
+    ``gradients(lap, ...)``: those of a lap ``LapOCP.solve`` returned (its ``solution``), as it
+    was solved: an energy budget or a time cap is held (dT/dp at a fixed budget). The active
+    set is read off the solution: solve it tightly (``ipopt={"tol": 1e-8}``, as the solve here;
+    a 1e-6 solve leaves slacks that blur active and inactive constraints)."""
+    from .lap import Lap
     from .ocp import LapOCP
     from .problem import problem_args
 
+    if args and isinstance(args[0], Lap):
+        if len(args) > 1 or line is not None or warm_start is not None or ipopt is not None:
+            raise TypeError("gradients(lap, parameters=...): a solved lap takes no more "
+                            "arguments (its track, car, line and solve are its own)")
+        lap = args[0]
+        names = lap.vehicle.default_gradient_parameters() if parameters is None else parameters
+        return lap_gradients(lap, resolve_parameters(lap.vehicle, names))
     problem, _ = problem_args(args, 0, "gradients")
     car = problem.vehicle
-    if parameters is None and getattr(car, "model", "point_mass") == "two_track":
-        parameters = TWO_TRACK_GRADIENT_PARAMS + (POWER_PARAM[car.powertrain.kind],)
-    elif parameters is None:
-        parameters = DEFAULT_GRADIENT_PARAMS + (POWER_PARAM[car.powertrain.kind],)
+    if parameters is None:
+        parameters = car.default_gradient_parameters()
     parameters = resolve_parameters(car, parameters)  # before the solve, not after
     line = line or problem.solver.get("line", "fixed")
     ocp = LapOCP(problem.track, car, line=line)
@@ -308,7 +355,7 @@ def gradients(*args, parameters=None, line: str | None = None, warm_start=None,
     lap = ocp.solve(car, warm_start=warm_start, ipopt=dict({"tol": GRADIENT_TOL}, **(ipopt or {})))
     if not lap.success:
         raise SolverError(f"the OCP did not converge: {lap.message}")
-    return lap_gradients(ocp, lap, parameters)
+    return lap_gradients(lap, parameters)
 
 
 # ============================================================================ sweeps
@@ -466,13 +513,13 @@ def _digest(h, obj):
 
 def _run_chunk(problem, method, line, variants):
     """Solve a chunk of variants in one worker: each variant's QSS lap, and for the OCP one
-    NLP per vehicle structure met (``olap.ocp._structure_key``; one for the whole chunk unless
-    a parameter changes the structure, e.g. a CoG height that lets an inner wheel lift), each
+    NLP per vehicle structure met (``vehicle.serves``; one for the whole chunk unless a
+    parameter changes the structure, e.g. a CoG height that lets an inner wheel lift), each
     solve warm-started from the previous solution of its NLP."""
     from .qss import solve_qss
 
     out = []
-    built = []  # [structure key, LapOCP, last converged lap], in build order
+    built = []  # [LapOCP, last converged lap], in build order
     for var in variants:
         row = dict(var)
         t0 = _time.perf_counter()
@@ -480,23 +527,7 @@ def _run_chunk(problem, method, line, variants):
             car = problem.vehicle.with_params(var)
             lap = solve_qss(problem.track, car)
             if method == "ocp" and lap.success:
-                from .ocp import LapOCP, _serves, _structure_key
-
-                key = _structure_key(car)
-                entry = next((e for e in built if _serves(e[0], key)), None)
-                budget = problem.ocp_options().get("energy_budget")  # [solver], J
-                if entry is None:  # no NLP of this chunk serves this car: build one for it
-                    entry = [key, LapOCP(problem.track, car, line=line,
-                                         regularisation=problem.solver.get("regularisation",
-                                                                           1e-3),
-                                         planning=None if budget is None else "budget"), None]
-                    built.append(entry)
-                lap = entry[1].solve(car, warm_start=entry[2] or lap,
-                                     ipopt=problem.ipopt_options(),
-                                     retry=problem.solver.get("retry", True),
-                                     **({} if budget is None else {"energy_budget": budget}))
-                if lap.success:
-                    entry[2] = lap
+                lap = _ocp_variant(problem, line, car, lap, built)
             row.update(_lap_row(lap, car))
         except OlapError as exc:
             row.update(status="error", success=False, message=str(exc))
@@ -505,6 +536,27 @@ def _run_chunk(problem, method, line, variants):
         row["wall_s"] = _time.perf_counter() - t0
         out.append(row)
     return out
+
+
+def _ocp_variant(problem, line, car, qss, built):
+    """The OCP lap of one variant on the first NLP of ``built`` that serves its car (a new
+    one, appended, if none does), warm-started from that NLP's last converged lap."""
+    from .ocp import LapOCP
+
+    key = car.structure_key()
+    entry = next((e for e in built if e[0].vehicle.serves(key)), None)
+    budget = problem.ocp_options().get("energy_budget")  # [solver], J
+    if entry is None:  # no NLP of this chunk serves this car: build one for it
+        entry = [LapOCP(problem.track, car, line=line,
+                        regularisation=problem.solver.get("regularisation", 1e-3),
+                        planning=None if budget is None else "budget"), None]
+        built.append(entry)
+    lap = entry[0].solve(car, warm_start=entry[1] or qss, ipopt=problem.ipopt_options(),
+                         retry=problem.solver.get("retry", True),
+                         **({} if budget is None else {"energy_budget": budget}))
+    if lap.success:
+        entry[1] = lap
+    return lap
 
 
 def _lap_row(lap, car):

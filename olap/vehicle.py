@@ -10,7 +10,9 @@ vehicle for:
 * ``drive_force(v)`` and ``drive_constraints(v, f)``: the powertrain envelope (eq. 5, 8b);
 * ``resistance(v, grade)`` = kd v^2 + c(grade): drag, rolling resistance frr Fz, grade (eq. 1, 6,
   8c);
-* ``apex_speed(kappa)``: the pure-lateral speed limit (eq. 9-10, solved in closed form).
+* ``apex_speed(kappa)``: the pure-lateral speed limit (eq. 9-10, solved in closed form);
+* the OCP's rows, bounds, guess and NLP structure (``structure_key``, ``ocp_path_rows``, ...):
+  ``olap.point_mass_rows``, a mixin of ``Vehicle``.
 
 Every formula uses arithmetic operators only, so it evaluates on floats, numpy arrays and CasADi
 expressions; ``with_params`` swaps numbers for CasADi symbols so the OCP can re-solve (and
@@ -29,6 +31,7 @@ import numpy as np
 from . import _io
 from ._num import is_number
 from .errors import VehicleError, check_keys, did_you_mean
+from .point_mass_rows import PointMassRows
 from .powertrain import POWERTRAINS, PowerLimited
 from .tyre import Tyre
 
@@ -67,7 +70,7 @@ class Aero:
 
 
 @dataclass(frozen=True)
-class Vehicle:
+class Vehicle(PointMassRows):
     """Point-mass race car (seed paper section 2.1). SI units throughout.
 
     mass: total mass incl. driver [kg]; rotating_mass: fictive mass m_f of the rotating parts
@@ -159,11 +162,14 @@ class Vehicle:
 
     # ------------------------------------------------------------------ parameters
     def get(self, name: str):
-        """Value of a dotted parameter, e.g. ``'mass'``, ``'aero.cda'``, ``'tyre.pdy1'``."""
+        """Value of a dotted parameter, e.g. ``'mass'``, ``'aero.cda'``, ``'tyre.pdy1'``; an
+        unknown name is a ``VehicleError`` listing the car's numeric parameters."""
         obj = self
         for part in name.split("."):
             if not hasattr(obj, part) or part.startswith("_"):
-                raise VehicleError(f"unknown vehicle parameter '{name}'")
+                valid = numeric_parameters(self)
+                raise VehicleError(f"unknown vehicle parameter '{name}'"
+                                   f"{did_you_mean(name, valid)}; allowed: {', '.join(valid)}")
             obj = getattr(obj, part)
         return obj
 
@@ -294,6 +300,48 @@ class Vehicle:
     def ay_max(self, v):
         """Pure lateral acceleration limit at speed v [m/s^2]."""
         return self.tyre_limits(v)[1] / self.mass
+
+    def qss_grip(self, vmax: float, dv: float) -> tuple:
+        """The QSS kernel's grip of this car: ("ellipse", (dv, FX, FY)), Fx_max(v) and
+        Fy_max(v) of eq. 4 tabulated every dv [m/s] up to vmax, from below (the kernel never
+        finds more grip than the car has)."""
+        from ._num import table_from_below
+
+        grid = np.arange(0.0, vmax + 2 * dv, dv)
+        fx, fy = self.tyre_limits(grid)
+        return "ellipse", (float(dv), table_from_below(fx), table_from_below(fy))
+
+    def qss_apex_speed(self, kappa, grip, cap: float):
+        """Apex speeds [m/s]: the pure-lateral limit, in closed form (``apex_speed``)."""
+        return self.apex_speed(kappa)
+
+    def grip_limits(self, v, fy):
+        """(drive, brake) tyre force left [N] with a lateral force fy [N] at speed v [m/s]:
+        the friction ellipse of eq. 13, the same both ways (numpy, vectorised)."""
+        left = self.longitudinal_limit(v, fy)
+        return left, left
+
+    def simpler_model(self):
+        """The next simpler model of this car, for model comparisons: none below the point
+        mass."""
+        return None
+
+
+def numeric_parameters(obj, prefix: str = "") -> list:
+    """The dotted names of an object's numeric dataclass fields, nested ('mass', 'aero.cda',
+    'powertrain.max_power', ...): what ``get`` and ``with_params`` take."""
+    import dataclasses
+
+    out = []
+    for f in dataclasses.fields(obj):
+        if f.name.startswith("_"):
+            continue
+        val = getattr(obj, f.name)
+        if dataclasses.is_dataclass(val):
+            out += numeric_parameters(val, f"{prefix}{f.name}.")
+        elif isinstance(val, (int, float)) and not isinstance(val, bool):
+            out.append(f"{prefix}{f.name}")
+    return out
 
 
 def parse_powertrain(pt, extra_keys=()):

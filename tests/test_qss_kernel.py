@@ -82,7 +82,7 @@ def _check_invariants(lap, track, vehicle):
 
 # Bounds on usage and drive: 1 + LIMIT_TOL (conftest: 1e-9 m g), round-off. The kernel reads
 # the limits from tables whose linear interpolation lies below the vehicle's functions
-# (olap.qss._from_below: Fx_max, Fy_max ~1e-7 below, all by TABLE_MARGIN = 1e-9 at least),
+# (olap._num.table_from_below: Fx_max, Fy_max ~1e-7 below, all by TABLE_MARGIN = 1e-9 at least),
 # every step returns a speed on the feasible side of its segment equation, and a closed lap's
 # seam is periodic to SEAM_FORCE = 1e-10 m g; what is left is the round-off of
 # F = M (v1^2 - v0^2) / (2 ds) on the shortest segments (< 1e-10 m g seen). Tables
@@ -246,7 +246,7 @@ def _ice_with_a_step():
 @pytest.mark.parametrize("which", ["lmp3", "electric", "power", "ice_step", "light"])
 def test_tables_lie_below_the_vehicle_limits(which, lmp3, electric_car):
     """The kernel's tables, as it interpolates them, never exceed the vehicle's Fx_max, Fy_max
-    and drive envelope (olap.qss._from_below): at gear-change kinks and at a gear's rev limit
+    and drive envelope (olap._num.table_from_below): at gear-change kinks and at a gear's rev limit
     too, and by little (Fx_max, Fy_max within 1e-6; the envelope within TABLE_GAP at kinks)."""
     car = {"lmp3": lmp3, "electric": electric_car,
            "power": Vehicle(powertrain=PowerLimited(300e3)),
@@ -259,7 +259,7 @@ def test_tables_lie_below_the_vehicle_limits(which, lmp3, electric_car):
     fd = car.drive_force(v)
     for tab, exact in ((FX, fx), (FY, fy), (FD, fd)):
         ratio = np.interp(v, grid, tab) / exact
-        assert ratio.max() <= 1.0 - 0.5 * olap.qss.TABLE_MARGIN
+        assert ratio.max() <= 1.0 - 0.5 * olap._num.TABLE_MARGIN
     assert np.interp(v, grid, FX).min() / fx.max() > 0  # and not absurdly low
     for tab, exact in ((FX, fx), (FY, fy)):
         assert (np.interp(v, grid, tab) / exact).min() > 1 - 1e-6
@@ -339,14 +339,13 @@ def test_two_track_laps_meet_their_envelope_tables():
     """A two-track car drives the QSS on its envelope tables (``_grip_envelope``): its lap
     meets them the same way, the drive and braking grip of its nodes (the tables' bilinear
     lookup, the OCP's warm start) and its drive envelope, to round-off."""
-    from olap.qss import _envelope_tables
     from olap.two_track import table_grips
 
     p = olap.Problem.from_toml(ROOT / "problems" / "lmp3_estoril_two_track.toml", ds=5.0)
     tr, car = p.track, p.vehicle
     lap = solve_qss(tr, car)
     assert lap.success
-    tables = _envelope_tables(car, car.speed_cap)
+    tables = car.qss_grip(car.speed_cap)[1]  # the tables the kernel drives on
     ay = lap.v ** 2 * tr.kappa
     usage, drive = segment_usage(lap, tr, car, table_grips(tables, lap.v, ay, "XD"),
                                  table_grips(tables, lap.v, ay, "XB"))

@@ -97,8 +97,8 @@ def test_two_track_warm_start_is_consistent_with_the_rows(estoril5, lmp3, line):
     qss = olap.solve_qss(estoril5, lmp3)
     ocp = LapOCP(estoril5, lmp3, line=line)
     nlp = ocp.nlp
-    lbx, ubx = ocp._bounds(lmp3)
-    x0 = np.clip(ocp._initial_guess(lmp3, qss, ubx[nlp.layout["v"]] * V_SCALE), lbx, ubx)
+    lbx, ubx = ocp.bounds(lmp3)
+    x0 = np.clip(ocp.initial_guess(lmp3, qss, ubx[nlp.layout["v"]] * V_SCALE), lbx, ubx)
     p = np.array([float(lmp3.get(n)) for n in nlp.param_names])
     g = np.asarray(ca.Function("g", [nlp.problem["x"], nlp.problem["p"]],
                                [nlp.problem["g"]])(x0, p)).ravel()
@@ -139,7 +139,7 @@ def test_lmp3_two_track_ocp(estoril5, lmp3, line):
     # every segment's force within the trapezoidal mean of its nodes' grip, and the nodes'
     # grip above the exact solve's by no more than the inner wheel's smoothed |d| gives the
     # fixed line (INNER_SMOOTH m g ~ 1 N of load: ~3 N of force on two wheels)
-    nlp, x = lap.info["_solution"][0], lap.info["_solution"][1]
+    nlp, x = lap.solution.nlp, lap.solution.x
     mg = lmp3.mass * 9.81
     a, ab = x[nlp.layout["a"]] * mg, x[nlp.layout["ab"]] * mg
     M = len(a)

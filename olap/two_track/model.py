@@ -525,6 +525,31 @@ class TwoTrackVehicle(EnvelopeRows):
         """Lateral acceleration limit at speed v [m/s^2] (closed form, ``lateral_limit``)."""
         return self.lateral_limit(v)
 
+    def qss_grip(self, vmax: float, dv: float = None) -> tuple:
+        """The QSS kernel's grip of this car: ("envelope", (dv, dt, AY, XD, XB)), its exact
+        envelope tabulated over (v, |ay|) up to vmax [m/s] (``tables.kernel_tables``; the
+        kernel's own speed step dv is not used: the envelope has its own grid)."""
+        from .tables import kernel_tables
+
+        return "envelope", kernel_tables(self, float(vmax))
+
+    def qss_apex_speed(self, kappa, grip, cap: float):
+        """Apex speeds [m/s] from the same tables the QSS kernel reads (consistent with its
+        passes): the largest v <= cap with v^2 |kappa| within the tabulated lateral limit."""
+        from .._num import apex_from_table
+
+        return apex_from_table(kappa, grip[0], grip[2], cap)
+
+    def grip_limits(self, v, fy):
+        """(drive, brake) tyre force left [N] with a lateral force fy [N] at speed v [m/s]: the
+        exact envelope, driving and braking apart (``drive_limit``, ``brake_limit``)."""
+        return self.drive_limit(v, fy), self.brake_limit(v, fy)
+
+    def simpler_model(self):
+        """The next simpler model of this car, for model comparisons: its point mass
+        (``to_point_mass``)."""
+        return self.to_point_mass()
+
     # ------------------------------------------------------------------ envelope
     def envelope(self, nv: int = NV, ns: int = NS) -> "Envelope":
         """The (v, ay) envelope on a grid with its B-splines, built once per vehicle and grid

@@ -1,14 +1,18 @@
 """The OCP's view of the two-track envelope: closed-form constraint rows, each <= 0, that hold
 exactly where a drive and a braking force are within the envelope (docs/two_track.md, "The
-OCP's rows"), and the facts about a car that decide which rows it needs. A mixin of
-``TwoTrackVehicle``: the methods use its loads (``axle_loads``, ``lateral_transfer``), its
-braking model (``_brake_axles``) and its envelope grid."""
+OCP's rows"), the facts about a car that decide which rows it needs, and the car's side of the
+OCP interface (its NLP parameters and structure, node variables, rows, bounds and warm start;
+``olap.point_mass_rows`` has the point mass's). A mixin of ``TwoTrackVehicle``: the methods use
+its loads (``axle_loads``, ``lateral_transfer``), its braking model (``_brake_axles``) and its
+envelope grid."""
 from __future__ import annotations
 
+import math
 from functools import cached_property
 
 import numpy as np
 
+from .. import powertrain as _powertrain
 from ..errors import VehicleError
 from ..vehicle import G
 from .wheels import _mu_x, _mu_y, _wheel_coeffs
@@ -18,9 +22,145 @@ AY_BOUND = 1.5  # the free line's |ay| bound, x the largest lateral limit
 INNER_SMOOTH = 1e-4  # |d| ~ sqrt(d^2 + e^2) - e, e = INNER_SMOOTH m g: the OCP's inner wheel
 #                      load is smooth where ay changes sign (~1 N, ay ~ 0.01 m/s^2 for a race car)
 
+_TYRE = ("frr", "fz0", "pdx1", "pdx2", "pdy1", "pdy2", "pdy3", "gamma", "lambda_mux",
+         "lambda_muy")
+PARAMS = (("mass", "rotating_mass", "aero.cda", "aero.cla", "aero.rho")
+          + tuple(f"chassis.{k}" for k in (
+              "cog_height", "wheelbase", "front_weight_fraction", "track_front", "track_rear",
+              "roll_stiffness_front_fraction"))
+          + tuple(f"tyre_{axle}.{k}" for axle in ("front", "rear") for k in _TYRE))
+GRADIENT_PARAMS = ("mass", "aero.cda", "aero.cla", "chassis.cog_height",
+                   "chassis.front_weight_fraction", "chassis.roll_stiffness_front_fraction",
+                   "tyre_front.pdy1", "tyre_rear.pdy1", "tyre_rear.pdx1")
+
 
 class EnvelopeRows:
-    """``envelope_rows`` and its helpers, mixed into ``TwoTrackVehicle``."""
+    """``envelope_rows`` and its helpers, and the OCP interface (the methods every vehicle
+    model implements, as ``olap.point_mass_rows.PointMassRows``), mixed into
+    ``TwoTrackVehicle``."""
+
+    # ------------------------------------------------------------------ the NLP's shape
+    def structure_key(self) -> tuple:
+        """What the built NLP depends on beyond its parameter values: the powertrain's
+        constants (``olap.powertrain.structure_key``), the driven wheels, the brakes ("ideal",
+        all front or all rear, or a fixed balance that is a parameter), whether the aero
+        balance follows the weight, and which rows the car needs (``inner_wheel_limits``,
+        ``slides_before_lift``)."""
+        bf = self.brake_front_fraction
+        brakes = bf if isinstance(bf, str) or bf in (0, 1) else "fixed"
+        return ("two_track", _powertrain.structure_key(self.powertrain), self.driven, brakes,
+                self.front_downforce_fraction is None, self.inner_wheel_limits,
+                self.slides_before_lift)
+
+    def serves(self, key) -> bool:
+        """Whether an NLP built for this car's structure solves a car of structure ``key``: the
+        same, or one whose rows this NLP holds and more (both wheels' rows serve a car whose
+        inner wheel limits; load rows serve a car that slides before a wheel lifts)."""
+        built = self.structure_key()
+        if built == key:
+            return True
+        if key[0] != "two_track" or len(built) != len(key):
+            return False
+        *b, b_inner, b_slides = built
+        *k, k_inner, k_slides = key
+        return b == k and (k_inner or not b_inner) and (k_slides or not b_slides)
+
+    def parameter_names(self) -> tuple:
+        """The vehicle parameters that are NLP parameters: mass, aero, chassis and both tyres,
+        the aero balance and a fixed brake balance in (0, 1) where the car has them, and the
+        powertrain's (``olap.powertrain``)."""
+        base = PARAMS
+        if self.front_downforce_fraction is not None:
+            base += ("front_downforce_fraction",)
+        bf = self.brake_front_fraction
+        if not isinstance(bf, str) and 0 < bf < 1:
+            base += ("brake_front_fraction",)
+        return base + _powertrain.parameter_names(self.powertrain)
+
+    def default_gradient_parameters(self) -> tuple:
+        """The parameters ``olap.gradients`` differentiates by default: mass, cda, cla, the CoG
+        height, the weight and roll-stiffness splits, the tyres' pdy1 and the rear pdx1, and
+        the power (``max_power``, an ICE's ``torque_factor``)."""
+        return GRADIENT_PARAMS + (_powertrain.POWER_PARAMETER[self.powertrain.kind],)
+
+    # ------------------------------------------------------------------ the OCP's rows
+    def ocp_node_variables(self, line) -> tuple:
+        """The car's own node variables, forces in units of m g, in order: with ideal brakes
+        abf, the front axle's part of the braking grip; ab, the braking grip; a, the drive
+        grip (any ``line``)."""
+        ideal = isinstance(self.brake_front_fraction, str)
+        return ("abf",) * ideal + ("ab", "a")
+
+    def ocp_path_rows(self, car, node0, node1, fd, fb, line) -> list:
+        """Rows (expression, lower, upper) of one segment: the envelope at its end node,
+        ``envelope_rows(v1, ay1, a1, ab1, abf1) <= 0`` (every loaded wheel inside its friction
+        ellipse under the load transfer, driving at F = a1 and braking at F = -ab1), and the
+        segment's forces within the trapezoidal mean of its nodes' grips,
+        (fd - (a0 + a1) / 2) / (m g) <= 0 and (fb - (ab0 + ab1) / 2) / (m g) <= 0. ``car``:
+        this car with CasADi symbols for its NLP parameters (``self`` decides which rows);
+        node0, node1: the nodes' v [m/s], w = v^2, ay [m/s^2], kappa [1/m] and grips [N]; fd,
+        fb: the segment's drive and brake force [N].
+
+        The fixed line knows |ay| = v^2 |kappa| (kappa is data): one row for an axle's inner
+        wheel, and no rear lateral row (the bounds hold each node's speed at its lateral
+        limit); a free line's ay changes sign: both wheels get their rows (the kink where the
+        inner wheel changes side stays out of the expressions). Load rows only for a car that
+        could lift a wheel before sliding; beyond the lateral limit the rows' formulas turn
+        over (spurious feasible points at absurd ay): ``ocp_node_bounds`` keeps ay off them."""
+        import casadi as ca
+
+        mg = car.mass * G
+        fixed = line == "fixed"
+        ay_abs = node1.w * ca.fabs(node1.kappa) if fixed else None
+        env = car.envelope_rows(node1.v, node1.ay, node1.a, node1.ab, node1.get("abf"),
+                                fixed and self.inner_wheel_limits, not self.slides_before_lift,
+                                ay_abs, lateral_row=not fixed)
+        return [(row, -math.inf, 0.0) for row in env] + [
+            ((fd - 0.5 * (node0.a + node1.a)) / mg, -math.inf, 0.0),
+            ((fb - 0.5 * (node0.ab + node1.ab)) / mg, -math.inf, 0.0)]
+
+    def ocp_node_bounds(self, line, kappa, start=None) -> dict:
+        """Bounds (lower, upper) of the node variables over the nodes of curvature ``kappa``
+        [1/m], in SI units: the grips [N] >= 0; on the fixed line v [m/s] up to each node's
+        pure-lateral limit ``apex_speed(kappa)`` (the envelope's rear lateral row, which also
+        keeps the loads physical), on a free line up to the speed cap with |ay| <= ``ay_bound``
+        [m/s^2] (far from the rows' spurious region). ``start``: (v0 [m/s], fy0 [N]), a
+        sprint's first node, where no segment's rows bound the grips: a0 <= drive_limit,
+        ab0 and abf0 <= brake_limit there (exact)."""
+        n = len(kappa)
+        out = {"v": (0.0, self.apex_speed(kappa) if line == "fixed" else self.speed_cap)}
+        if line == "free":
+            out["ay"] = (-self.ay_bound, self.ay_bound)
+        a_hi, ab_hi = np.full(n, np.inf), np.full(n, np.inf)
+        if start is not None:
+            a_hi[0] = float(self.drive_limit(*start))
+            ab_hi[0] = float(self.brake_limit(*start))
+        out.update(a=(0.0, a_hi), ab=(0.0, ab_hi))
+        if "abf" in self.ocp_node_variables(line):
+            out["abf"] = (0.0, ab_hi)  # no segment ends at a sprint's start: abf <= ab there
+        return out
+
+    def ocp_node_guess(self, lap, v, ay) -> dict:
+        """The node variables [N] of a warm start at its node speeds v [m/s] and lateral
+        accelerations ay [m/s^2]. For the car's own QSS lap the grips of the tables it drove on
+        (``table_grips``, |ay| held within their lateral limit): the lap is consistent with
+        them, and it can sit a hair beyond a node's exact lateral limit, where the exact grips
+        are zero (a guess with those took Estoril's fixed line 24 IPOPT iterations instead of
+        20). Otherwise the exact grips at |ay| within the lateral limit. With ideal brakes abf
+        = ``brake_split(v, m ay, ab)``."""
+        if lap.method == "qss" and lap.vehicle == self:
+            from .tables import table_grips
+
+            tables = self.qss_grip(self.speed_cap)[1]
+            a, ab = (table_grips(tables, v, ay, key) for key in ("XD", "XB"))
+        else:
+            lim = self.lateral_limit(v)
+            fy = self.mass * np.clip(ay, -lim, lim)
+            a, ab = self.drive_limit(v, fy), self.brake_limit(v, fy)
+        out = {"a": a, "ab": ab}
+        if isinstance(self.brake_front_fraction, str):
+            out["abf"] = self.brake_split(v, self.mass * ay, ab)
+        return out
 
     def _axles(self, v, ay, fx):
         """Per axle (front, rear): (axle load Z, lateral transfer d, tyre, lateral utilisation

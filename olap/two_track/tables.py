@@ -4,6 +4,8 @@ numba in the QSS kernel (``olap.qss`` imports it at import time): plain Python o
 arrays, no imports of its own but ``math``."""
 from __future__ import annotations
 
+from functools import lru_cache
+
 import math
 from typing import TYPE_CHECKING
 
@@ -84,3 +86,11 @@ def table_grip(w, kappa, dv, dt, AY, X):
     g = y - j
     return ((X[k, j] * (1.0 - g) + X[k, j + 1] * g) * (1.0 - f)
             + (X[k + 1, j] * (1.0 - g) + X[k + 1, j + 1] * g) * f)
+
+
+@lru_cache(maxsize=16)
+def kernel_tables(car: TwoTrackVehicle, v_max: float) -> tuple:
+    """The car's exact envelope tabulated for the QSS kernel's "envelope" grip, once per car
+    and speed range: (dv, dt, AY, XD, XB) of ``qss_tables``."""
+    tab = qss_tables(car, v_max)
+    return (float(tab["dv"]), float(tab["dt"]), tab["AY"], tab["XD"], tab["XB"])

@@ -1,0 +1,113 @@
+"""The vehicle-model interface: everything a solver or an analysis may ask of a car.
+
+The point mass (``olap.vehicle.Vehicle``, the seed paper's model) and the quasi-static two-track
+car (``olap.two_track.TwoTrackVehicle``) implement all of it; the QSS, the OCP, energy,
+planning, sensitivity and plots use it without asking which model they have. A new model (a
+dynamic car is planned) implements it, registers with the one loader
+(``olap.vehicle.register_model``) and is then driven by every solver
+(``tests/test_model_interface.py``). See docs/architecture.md.
+
+SI units throughout: v [m/s], forces [N], accelerations [m/s^2], curvature [1/m]. "numpy or
+CasADi" methods take numbers, numpy arrays or CasADi expressions (the OCP builds its rows from a
+car whose parameters are CasADi symbols, ``with_params``).
+"""
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+
+@runtime_checkable
+class VehicleModel(Protocol):
+    """A car olap can drive. Attributes: ``name``, ``mass`` [kg], ``mass_long`` (m + m_f, eq. 1)
+    [kg], ``width`` [m], ``powertrain`` (``olap.powertrain``), ``speed_cap`` [m/s] (no lap is
+    faster: the top speed or the tyres' limit)."""
+
+    name: str
+    mass: float
+    width: float
+
+    @property
+    def mass_long(self) -> float:
+        """m + m_f (eq. 1) [kg]."""
+
+    @property
+    def speed_cap(self) -> float:
+        """No lap is faster [m/s]."""
+
+    # ------------------------------------------------------------------ parameters
+    def get(self, name: str):
+        """The value of a dotted parameter ('mass', 'aero.cda', ...)."""
+
+    def with_params(self, values: dict):
+        """A copy with dotted parameters replaced (numbers, or CasADi symbols)."""
+
+    def parameter_names(self) -> tuple:
+        """The parameters that are NLP parameters of the OCP (a change re-solves, no rebuild)."""
+
+    def default_gradient_parameters(self) -> tuple:
+        """The parameters ``olap.gradients`` reports by default."""
+
+    # ------------------------------------------------------------------ limits (numpy or CasADi)
+    def normal_load(self, v):
+        """Total normal load, weight and downforce (eq. 8a, 10b) [N]."""
+
+    def resistance_coeffs(self, grade=0.0):
+        """(kd, c): the resistance kd v^2 + c (drag, rolling, grade; eq. 1) [N s^2/m^2, N]."""
+
+    def resistance(self, v, grade=0.0):
+        """The resistance at speed v [N]."""
+
+    def drive_force(self, v):
+        """The powertrain's drive force envelope at the wheels (eq. 5, 8b) [N]."""
+
+    def drive_constraints(self, v, f):
+        """Rows <= 0 that hold where drive force f is within the powertrain envelope at v."""
+
+    def ay_max(self, v):
+        """The pure-lateral acceleration limit at speed v [m/s^2]."""
+
+    def apex_speed(self, kappa):
+        """The largest speed [m/s] at which the car holds curvature kappa (<= speed_cap)."""
+
+    def grip_limits(self, v, fy):
+        """(drive, brake) tyre force left with a lateral force fy [N] at speed v (numpy)."""
+
+    # ------------------------------------------------------------------ QSS
+    def qss_grip(self, vmax: float, dv: float):
+        """(kernel, tables): the QSS kernel's grip ("ellipse" or "envelope", see olap.qss)
+        tabulated up to vmax, never above the car's own limits."""
+
+    def qss_apex_speed(self, kappa, grip, cap: float):
+        """Apex speeds [m/s] consistent with the grip tables the kernel reads."""
+
+    # ------------------------------------------------------------------ OCP
+    def structure_key(self) -> tuple:
+        """What the NLP's shape depends on beyond the parameter values."""
+
+    def serves(self, key) -> bool:
+        """Whether an NLP built for this car's structure solves a car of structure ``key``."""
+
+    def ocp_node_variables(self, line: str) -> tuple:
+        """The car's own variables at each node (grips), by name, beyond v (and n, xi, ay)."""
+
+    def ocp_path_rows(self, car, node0, node1, fd, fb, line: str) -> list:
+        """The segment's path-constraint rows (expression, lower, upper) of the symbolic ``car``
+        at its start and end nodes (namespaces of the node variables) with drive and brake
+        force fd, fb [N]: the tyres' limits and the segment's force within its nodes' grip."""
+
+    def ocp_node_bounds(self, line: str, kappa, start=None) -> dict:
+        """Bounds of the node variables: {name: (lower, upper)} arrays, speed bounds included."""
+
+    def ocp_node_guess(self, lap, v, ay) -> dict:
+        """The node variables of a warm start from ``lap`` at node speeds v and lateral
+        accelerations ay."""
+
+    # ------------------------------------------------------------------ outputs
+    def lap_channels(self, v, ay, fx) -> dict:
+        """Per-node diagnostics for a lap's CSV (friction usage, wheel loads, ...)."""
+
+    def simpler_model(self):
+        """The next simpler model of the same car (for model comparisons), or None."""
+
+
+__all__ = ["VehicleModel"]

@@ -1,0 +1,131 @@
+"""The NLP from one segment: the segment function and its exact derivatives (SX, cse), mapped
+over all segments (``Function.map``, on ``threads`` threads), with the global gradient,
+constraint Jacobian and Lagrangian Hessian assembled from the mapped blocks by constant sparse
+index maps. Building therefore costs the same on any mesh, and evaluation runs compiled SX code
+per segment. No physics here: the segment is ``olap.ocp.transcription``'s.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .nlp import MAP_THREADS
+
+
+@dataclass(frozen=True)
+class Assembled:
+    """The global NLP: its MX problem {"x", "p", "f", "g"}, the exact derivative Functions
+    IPOPT takes (grad_f, jac_g, hess_lag) and the rows' bounds."""
+
+    problem: dict
+    derivatives: dict
+    lbg: np.ndarray
+    ubg: np.ndarray
+
+
+def segment_functions(seg):
+    """SX functions of a segment: objective term, constraint rows, objective gradient,
+    constraint Jacobian, Lagrangian Hessian (lower triangle); and the local sparsity
+    (row, col) of the Jacobian and of the Hessian's lower triangle."""
+    y, d, p, g = seg.y, seg.d, seg.p, seg.g
+    sigma = ca.SX.sym("sigma")
+    lam = ca.SX.sym("lam", g.numel())
+    jac = ca.jacobian(g, y)
+    hess = ca.tril(ca.hessian(sigma * seg.obj + ca.dot(lam, g), y)[0])
+    cse = {"cse": True}  # IPOPT asks for values with derivatives: one pass computes both
+    fns = {
+        "f": ca.Function("segment_f", [y, d, p], [seg.obj], cse),
+        "g": ca.Function("segment_g", [y, d, p], [g], cse),
+        "f_grad": ca.Function("segment_f_grad", [y, d, p], [seg.obj, ca.gradient(seg.obj, y)],
+                              cse),
+        "g_jac": ca.Function("segment_g_jac", [y, d, p], [g, ca.vertcat(*jac.nonzeros())], cse),
+        "hess": ca.Function("segment_hess", [y, d, p, sigma, lam],
+                            [ca.vertcat(*hess.nonzeros())], cse),
+    }
+    return fns, jac.sparsity().get_triplet(), hess.sparsity().get_triplet()
+
+
+def assemble(seg, local, data, nx, threads=MAP_THREADS) -> Assembled:
+    """The global NLP of ``seg`` mapped over the segments: ``local`` (nseg, ny), where each
+    segment's local variables live in x (``Layout.local``); ``data`` (len(DATA), nseg) DM, the
+    segments' data; nx the number of variables."""
+    fns, jac_triplet, hess_triplet = segment_functions(seg)
+    nseg, ny = local.shape
+    ng = seg.g.numel()
+    X = ca.MX.sym("x", nx)
+    P = ca.MX.sym("p", seg.p.numel())
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", ng * nseg)
+    Y = ca.reshape(X[local.ravel().tolist()], ny, nseg)
+
+    def mapped(name, *args):  # the segment function over all segments, on ``threads`` cores
+        return fns[name].map(nseg, "thread", threads)(*args)
+
+    f_seg, grad_seg = mapped("f_grad", Y, data, P)
+    g_seg, jac_seg = mapped("g_jac", Y, data, P)
+    hess_seg = mapped("hess", Y, data, P, lam_f, ca.reshape(lam_g, ng, nseg))
+    derivatives = {
+        "grad_f": ca.Function("grad_f", [X, P], [ca.sum2(f_seg), _gradient(grad_seg, local, nx)],
+                              ["x", "p"], ["f", "grad_f_x"]),
+        "jac_g": ca.Function("jac_g", [X, P],
+                             [ca.vec(g_seg), _jacobian(jac_seg, jac_triplet, local, ng, nx)],
+                             ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("hess_lag", [X, P, lam_f, lam_g],
+                                [_hessian(hess_seg, hess_triplet, local, nx)],
+                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+    }
+    problem = {"x": X, "p": P, "f": ca.sum2(mapped("f", Y, data, P)),
+               "g": ca.vec(mapped("g", Y, data, P))}
+    return Assembled(problem=problem, derivatives=derivatives,
+                     lbg=np.tile(seg.bounds[:, 0], nseg), ubg=np.tile(seg.bounds[:, 1], nseg))
+
+
+def _gradient(grad_seg, local, nx):
+    """The objective's gradient in x: the segment gradients (ny, nseg) scatter-added onto x."""
+    nseg, ny = local.shape
+    return ca.mtimes(_scatter(local.ravel(), np.arange(ny * nseg), nx, ny * nseg),
+                     ca.vec(grad_seg))
+
+
+def _jacobian(jac_seg, triplet, local, ng, nx):
+    """The constraint Jacobian (ng nseg, nx): every block entry (its local sparsity
+    ``triplet``) has its own place; only the CCS order differs."""
+    nseg = local.shape[0]
+    jr, jc = (np.asarray(t) for t in triplet)
+    rows = (np.arange(nseg)[:, None] * ng + jr[None, :]).ravel()
+    sp, idx = _unique_entries(ng * nseg, nx, rows, local[:, jc].ravel())
+    A = _scatter(idx, np.arange(len(idx)), sp.nnz(), len(idx))
+    return ca.MX(sp, ca.mtimes(A, ca.vec(jac_seg)))
+
+
+def _hessian(hess_seg, triplet, local, nx):
+    """The Lagrangian Hessian's upper triangle for IPOPT: the blocks (their lower triangles,
+    ``triplet``) overlap on shared nodes, so scatter-add."""
+    hr, hc = (np.asarray(t) for t in triplet)
+    gi, gj = local[:, hr].ravel(), local[:, hc].ravel()
+    sp, idx = _unique_entries(nx, nx, np.minimum(gi, gj), np.maximum(gi, gj))
+    A = _scatter(idx, np.arange(len(idx)), sp.nnz(), len(idx))
+    return ca.MX(sp, ca.mtimes(A, ca.vec(hess_seg)))
+
+
+def _scatter(rows, cols, nrow, ncol):
+    """Sparse 0/1 matrix (DM) with ones at (rows[i], cols[i]); duplicates add up."""
+    from scipy.sparse import coo_matrix
+
+    m = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(nrow, ncol)).tocsc()
+    m.sum_duplicates()
+    m.sort_indices()
+    sp = ca.Sparsity(nrow, ncol, m.indptr.tolist(), m.indices.tolist())
+    return ca.DM(sp, m.data.tolist())
+
+
+def _unique_entries(nrow, ncol, rows, cols):
+    """Sparsity of the distinct (row, col) pairs and, for each input entry, the index of its
+    nonzero (in CasADi's column-major order)."""
+    key = cols.astype(np.int64) * nrow + rows
+    uniq, inverse = np.unique(key, return_inverse=True)
+    r, c = uniq % nrow, uniq // nrow
+    colptr = np.searchsorted(c, np.arange(ncol + 1))
+    return ca.Sparsity(nrow, ncol, colptr.tolist(), r.tolist()), inverse

@@ -1,0 +1,114 @@
+"""IPOPT plumbing: the default options, solver variants for other options (built once per
+NLP from the same symbolic problem), CasADi's bundled OpenBLAS on one thread, and Ctrl-C
+during a solve reaching the caller as ``KeyboardInterrupt``."""
+from __future__ import annotations
+
+from contextlib import contextmanager
+from functools import lru_cache
+
+from ..errors import SolverError
+
+DEFAULT_IPOPT = {
+    "linear_solver": "mumps",
+    "hessian_approximation": "exact",
+    # from a (near-)feasible QSS warm start a monotone barrier from mu = 0.01 takes the fewest
+    # iterations (Spa, ds = 5 m, free line: 36 vs 51 adaptive); the retry uses adaptive
+    "mu_strategy": "monotone",
+    "mu_init": 1e-2,
+    "max_iter": 500,
+    "tol": 1e-6,
+    "acceptable_tol": 1e-4,
+    "print_level": 0,
+    "sb": "yes",
+}
+RETRY_IPOPT = {"mu_strategy": "adaptive", "mu_init": 1e-1}  # the second attempt's barrier
+
+
+@lru_cache(maxsize=1)
+def _single_thread_blas() -> bool:
+    """Run CasADi's bundled OpenBLAS (MUMPS's dense kernels) on one thread, unless the user set
+    OPENBLAS_NUM_THREADS. The KKT systems here are banded and their dense fronts tiny; OpenBLAS's
+    worker threads only spin against the thread-mapped function evaluations (Spa at 2 m, fixed
+    line: 1.59 -> 1.21 s on 2 cores). Only CasADi's private copy is touched, not numpy's. Once
+    per process; True if it was applied."""
+    import ctypes
+    import os
+
+    import casadi as ca
+
+    if "OPENBLAS_NUM_THREADS" in os.environ:
+        return False
+    path = os.path.join(os.path.dirname(ca.__file__), "libcasadi-tp-openblas.so.0")
+    try:
+        ctypes.CDLL(path).openblas_set_num_threads(1)
+    except (OSError, AttributeError):  # another platform or build: leave it as it is
+        return False
+    return True
+
+
+def solver(problem, derivatives, options):
+    """An IPOPT solver of ``problem`` with its exact ``derivatives`` and ``options`` over
+    DEFAULT_IPOPT."""
+    import casadi as ca
+
+    _single_thread_blas()
+    return ca.nlpsol("lap_ocp", "ipopt", problem,
+                     {"ipopt": dict(DEFAULT_IPOPT, **options), "print_time": False,
+                      "error_on_fail": False, **derivatives})
+
+
+def call(nlp, x0, p, lbx, ubx, lbg, ubg, ipopt_opts, **multipliers):
+    """Run IPOPT on ``nlp`` (an ``olap.ocp.nlp.NLP``); other options than the defaults use a
+    solver variant built (once) from the same symbolic problem. ``multipliers``: lam_x0,
+    lam_g0 to start from (none by default: ``olap.ocp.lap_ocp.warm_start_point``). Returns
+    (solution dict, stats)."""
+    solver_ = nlp.solver
+    if ipopt_opts:
+        if not isinstance(ipopt_opts, dict):
+            raise SolverError(f"ipopt options must be a table of IPOPT options, got "
+                              f"{ipopt_opts!r}")
+        key = tuple(sorted(ipopt_opts.items()))
+        if key not in nlp.variants:
+            try:
+                nlp.variants[key] = solver(nlp.problem, nlp.derivatives, ipopt_opts)
+            except RuntimeError as exc:
+                detail = str(exc).strip().splitlines()[-1]
+                detail = detail.split(": ", 1)[-1] if ": " in detail else detail
+                raise SolverError(f"[solver] ipopt: {detail} (see the IPOPT options "
+                                  f"reference)") from None
+        solver_ = nlp.variants[key]
+    with _interrupts() as interrupted:
+        sol = solver_(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **multipliers)
+    if interrupted:  # CasADi turns Ctrl-C into an IPOPT failure: it is the user's stop
+        raise KeyboardInterrupt
+    return sol, solver_.stats()
+
+
+@contextmanager
+def _interrupts():
+    """Notice a Ctrl-C (SIGINT) during an IPOPT call. CasADi checks for signals between
+    iterations, catches the KeyboardInterrupt and returns the solve as failed
+    ("NonIpopt_Exception_Thrown"), which would read as an unconverged lap and be retried; the
+    yielded list is non-empty after such an interrupt, so the caller re-raises it. Only the main
+    thread can handle signals; elsewhere this does nothing."""
+    import signal
+    import threading
+
+    hits = []
+    if threading.current_thread() is not threading.main_thread():
+        yield hits
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is signal.SIG_IGN or previous is None:  # Ctrl-C ignored here (or not Python's)
+        yield hits
+        return
+
+    def handler(signum, frame):
+        hits.append(signum)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield hits
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -1,0 +1,354 @@
+"""The minimum-time problem of one track, line and car structure (``LapOCP``), in the order of
+CasADi's race_car.py example after the transcription (``olap.ocp.transcription``: decision
+variables, objective, dynamics, path constraints):
+
+5. boundary conditions and bounds: ``variable_bounds`` (``boundary_conditions``: a closed lap
+   is periodic by its layout, a sprint starts at its given speed);
+6. initial guess: ``initial_guess``;
+7. solve: ``LapOCP.solve`` (IPOPT with a retry, ``olap.ocp.ipopt``);
+8. post-processing: ``to_lap``.
+
+The car decides its own rows, bounds and guess (``vehicle.ocp_node_bounds``,
+``vehicle.ocp_node_guess``); nothing here asks which model it has.
+"""
+from __future__ import annotations
+
+import time as _time
+
+import numpy as np
+
+from ..errors import SolverError, TrackError
+from ..lap import Lap, make_lap
+from ..vehicle import G
+from . import ipopt
+from .layout import SCALES, V_SCALE
+from .nlp import MAP_THREADS, PLANNING, NLPKey, OCPSolution, cached_build
+
+XI_MAX = 1.2  # rad, bound on the heading error
+SIGMA_MIN = 0.1  # lower bound on 1 - n kappa (the curvilinear singularity)
+V_FLOOR = 1.0  # m/s, lowest speed on a free line (ay / v^2 is singular at v = 0)
+SLOWER_TOL = 1e-4  # a converged OCP slower than its QSS warm start by more than this fails
+
+
+def parameter_names(vehicle) -> tuple:
+    """The vehicle parameters that are NLP parameters (re-solve without rebuilding)."""
+    return tuple(vehicle.parameter_names())
+
+
+def energy_scale(vehicle, track) -> float:
+    """Energy unit of the NLP's energy row [J]: m g ds, ds the nominal step (length / nseg)."""
+    return vehicle.mass * G * track.ds
+
+
+def time_scale(track) -> float:
+    """Time unit of the NLP's objective and time row [s]: ds / V_SCALE, ds the nominal step."""
+    return track.ds / V_SCALE
+
+
+class LapOCP:
+    """The minimum-time problem of one track, line and vehicle structure, built once.
+
+    ``solve(vehicle, warm_start)`` solves it for any vehicle the built structure serves
+    (``vehicle.serves``: the same powertrain kind and curves, for a two-track car also the
+    driven wheels and brakes), updating the NLP parameters only. ``planning="budget"`` adds the
+    lap's store energy as a constraint row (``solve(energy_budget=...)``); ``"min_energy"``
+    minimises that energy with the lap time as a row (``solve(time_cap=...)``).
+    """
+
+    def __init__(self, track, vehicle, line: str = "fixed", regularisation: float = 1e-3,
+                 planning: str | None = None, threads: int = MAP_THREADS):
+        if line not in ("fixed", "free"):
+            raise SolverError(f"line = {line!r}: allowed: 'fixed', 'free'")
+        if planning not in PLANNING:
+            raise SolverError(f"planning = {planning!r}: allowed: None, 'budget', 'min_energy'")
+        self.track = track
+        self.vehicle = vehicle
+        self.line = line
+        self.regularisation = float(regularisation)
+        self.planning = planning
+        self.nlp = cached_build(NLPKey.of(track, vehicle, line, self.regularisation, planning,
+                                          threads))
+
+    # ------------------------------------------------------------------ 5.-6.
+    def bounds(self, vehicle, limit: float | None = None):
+        """(lbx, ubx) of ``vehicle`` on this problem (``variable_bounds``)."""
+        return variable_bounds(self.nlp, self.track, vehicle, limit)
+
+    def initial_guess(self, vehicle, lap: Lap, v_max) -> np.ndarray:
+        """x from a lap (``initial_guess``)."""
+        return initial_guess(self.nlp, self.track, vehicle, lap, v_max)
+
+    _bounds = bounds  # old names: tests/test_qss_kernel.py still calls them
+    _initial_guess = initial_guess
+
+    # ------------------------------------------------------------------ 7. solve
+    def solve(self, vehicle=None, warm_start: Lap | None = None, ipopt: dict | None = None,
+              retry: bool = True, energy_budget: float | None = None,
+              time_cap: float | None = None) -> Lap:
+        """Solve. energy_budget [J of store energy] needs ``planning="budget"``; time_cap [s]
+        needs ``planning="min_energy"``. A warm start that is a solution of this same NLP
+        (its ``solution``) is reused as it is, its primal variables only (the multipliers
+        made IPOPT slower: ``warm_start_point``); any other lap is interpolated
+        (``initial_guess``)."""
+        from ..qss import solve_qss
+
+        vehicle = vehicle or self.vehicle
+        if not self.vehicle.serves(vehicle.structure_key()):
+            raise SolverError("this OCP was built for another vehicle structure (powertrain; for "
+                              "a two-track car also the driven wheels, the brakes, and whether "
+                              "a wheel can lift); build a new LapOCP")
+        nlp = self.nlp
+        if energy_budget is not None and nlp.planning != "budget":
+            raise SolverError("energy_budget needs LapOCP(..., planning='budget')")
+        if time_cap is not None and nlp.planning != "min_energy":
+            raise SolverError("time_cap needs LapOCP(..., planning='min_energy')")
+        limit = {"budget": energy_budget, "min_energy": time_cap}.get(nlp.planning)
+        t0 = _time.perf_counter()
+        if warm_start is None:
+            warm_start = solve_qss(self.track, vehicle)
+        lbx, ubx = self.bounds(vehicle, limit)
+        p = nlp.parameters(vehicle)
+        x0 = warm_start_point(self, vehicle, warm_start, lbx, ubx)
+        sol, stats, ok, status, messages = _attempts(nlp, x0, p, lbx, ubx, ipopt, retry)
+        solution = OCPSolution(nlp=nlp, x=np.asarray(sol["x"]).ravel(),
+                               lam_x=np.asarray(sol["lam_x"]).ravel(),
+                               lam_g=np.asarray(sol["lam_g"]).ravel(), p=p, limit=limit)
+        info = planning_info(nlp, self.track, vehicle, solution)
+        return to_lap(self.track, vehicle, solution, ok, status, stats, messages, warm_start,
+                      _time.perf_counter() - t0, info)
+
+
+def _attempts(nlp, x0, p, lbx, ubx, options, retry):
+    """IPOPT with the given options, then (``retry``) once more with an adaptive barrier
+    (``ipopt.RETRY_IPOPT``) if it did not converge. Returns (sol, stats, ok, status, messages:
+    one line per attempt)."""
+    opts = dict(options or {})
+    attempts = [opts] + ([dict(opts, **ipopt.RETRY_IPOPT)] if retry else [])
+    messages = []
+    for k, extra in enumerate(attempts):
+        sol, stats = ipopt.call(nlp, x0, p, lbx, ubx, nlp.lbg, nlp.ubg, extra)
+        status = stats.get("return_status", "unknown")
+        ok = bool(stats.get("success", False))
+        messages.append(f"attempt {k + 1}: {status} after {stats.get('iter_count', 0)} it")
+        if ok:
+            break
+    return sol, stats, ok, status, messages
+
+
+# ---------------------------------------------------------------------- 5. boundary conditions
+def variable_bounds(nlp, track, vehicle, limit=None):
+    """(lbx, ubx) of ``vehicle`` on ``nlp`` (built for ``track``), in the scaled variables:
+    the car's node bounds (``vehicle.ocp_node_bounds``: its speed cap, its grips >= 0, ...),
+    a free line's floor V_FLOOR on v, the controls >= 0, the track limits of a free line
+    (``track_limits``), the boundary conditions and the planning bound (``limit``: the energy
+    budget [J] or the time cap [s] on the last running sum; None: unbounded)."""
+    lay = nlp.layout
+    lbx = np.full(lay.nx, -np.inf)
+    ubx = np.full(lay.nx, np.inf)
+    floor = V_FLOOR if nlp.line == "free" else 0.0
+    start = sprint_start(track, vehicle, floor)
+    mg = vehicle.mass * G
+    for name, (lo, hi) in vehicle.ocp_node_bounds(nlp.line, track.kappa[:lay.M],
+                                                  start).items():
+        scale = SCALES.get(name, mg)
+        lbx[lay[name]], ubx[lay[name]] = np.divide(lo, scale), np.divide(hi, scale)
+    lbx[lay["v"]] = np.maximum(lbx[lay["v"]], floor / V_SCALE)
+    for name in lay.control:  # drive, brake and regenerative forces
+        lbx[lay[name]] = 0.0
+    if nlp.line == "free":
+        track_limits(lay, track, vehicle, lbx, ubx)
+    boundary_conditions(lay, start, lbx, ubx)
+    if nlp.planning is not None:
+        planning_bounds(nlp, track, vehicle, limit, lbx, ubx)
+    return lbx, ubx
+
+
+def sprint_start(track, vehicle, floor):
+    """A sprint's start (v0 [m/s], its lateral force fy0 = m v0^2 kappa0 [N]) with v0 the
+    start speed, at least ``floor``; None on a closed lap."""
+    if track.closed:
+        return None
+    v0 = max(track.start_speed or 0.0, floor)
+    return v0, vehicle.mass * v0 * v0 * track.kappa[0]
+
+
+def boundary_conditions(lay, start, lbx, ubx):
+    """A closed lap is periodic: its last segment ends at node 0 (``Layout.local``), nothing to
+    bound. A sprint starts at its given speed, v_0 = v0 (the car's grips there are bounded by
+    its ``ocp_node_bounds(start=...)``: no segment ends at node 0)."""
+    if start is not None:
+        i0 = lay["v"][0]
+        lbx[i0] = ubx[i0] = start[0] / V_SCALE
+
+
+def track_limits(lay, track, vehicle, lbx, ubx):
+    """A free line's bounds: -w_right + w/2 <= n <= w_left - w/2 (w the car's width),
+    1 - n kappa >= SIGMA_MIN, |xi| <= XI_MAX; a track with no room for the car is a
+    TrackError."""
+    M = lay.M
+    hw = 0.5 * vehicle.width
+    nmax = track.w_left[:M] - hw
+    nmin = -(track.w_right[:M] - hw)
+    k = track.kappa[:M]
+    with np.errstate(divide="ignore"):
+        lim = (1.0 - SIGMA_MIN) / k
+    nmax = np.where(k > 0, np.minimum(nmax, lim), nmax)
+    nmin = np.where(k < 0, np.maximum(nmin, lim), nmin)
+    bad = np.nonzero(nmax <= nmin)[0]
+    if len(bad):
+        i = bad[0]
+        raise TrackError(f"{track.name}: at s = {track.s[i]:.0f} m the track "
+                         f"({track.w_left[i] + track.w_right[i]:.1f} m) leaves no room "
+                         f"for a car {vehicle.width:.2f} m wide")
+    lbx[lay["n"]] = nmin
+    ubx[lay["n"]] = nmax
+    lbx[lay["xi"]] = -XI_MAX
+    ubx[lay["xi"]] = XI_MAX
+
+
+def planning_bounds(nlp, track, vehicle, limit, lbx, ubx):
+    """The running sum starts at q_init = 0; its last value (the lap's store energy, or its
+    time) is at most ``limit`` [J or s] in the NLP's units (unit x nseg)."""
+    lay = nlp.layout
+    lbx[lay["q_init"]] = ubx[lay["q_init"]] = 0.0
+    unit = energy_scale(vehicle, track) if nlp.planning == "budget" else time_scale(track)
+    ubx[lay["q"][-1]] = np.inf if limit is None else limit / (unit * lay.nseg)
+
+
+# ---------------------------------------------------------------------- 6. initial guess
+def warm_start_point(ocp, vehicle, lap, lbx, ubx) -> np.ndarray:
+    """x0 to start IPOPT from, within the bounds: a solution of this same NLP as it is (its
+    primal variables; its multipliers do not come with it: an IPOPT primal-dual warm start,
+    warm_start_init_point with bound pushes of 1e-9 and mu_init 1e-6, halved the iterations
+    of 1 % mass steps but tripled those of 10 % mass, 0.05 cda or 1 cm CoG-height steps,
+    1392 against 859 iterations over Estoril's sweeps and Pareto front), any other lap
+    interpolated by ``initial_guess``, its speeds within their bounds."""
+    sol = lap.solution
+    if sol is not None and sol.nlp is ocp.nlp:
+        x0 = sol.x
+    else:
+        x0 = ocp.initial_guess(vehicle, lap, ubx[ocp.nlp.layout["v"]] * V_SCALE)
+    return np.clip(x0, lbx, ubx)
+
+
+def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
+    """Decision variables from a lap (QSS or OCP), interpolated to this track's nodes, the
+    speeds within their bounds v_max [m/s]: the lap's speeds, drive and brake forces (an
+    electric car's regen share min(fb, P_regen / vm)), a free line's n, xi, ay, the car's node
+    variables (``vehicle.ocp_node_guess``) and the running sum of the guess."""
+    lay, s = nlp.layout, track.s
+    M, nseg = lay.M, lay.nseg
+    x = np.zeros(lay.nx)
+    v = np.interp(s, lap.s, lap.v)
+    v[:M] = np.minimum(v[:M], v_max)
+    x[lay["v"]] = v[:M] / V_SCALE
+    mg = vehicle.mass * G
+    drive = np.interp(s, lap.s, lap.drive)[:nseg]
+    brake = np.interp(s, lap.s, lap.brake)[:nseg]
+    x[lay["fd"]] = drive / mg
+    x[lay["fb"]] = brake / mg
+    if nlp.regen:
+        vm = 0.5 * (v[:-1] + v[1:])[:nseg]
+        x[lay["fr"]] = np.minimum(brake, vehicle.powertrain.regen_power / np.maximum(vm, 1.0)) / mg
+    ay = np.interp(s, lap.s, lap.ay)[:M]
+    if nlp.line == "free":
+        xi = lap.channels.get("xi_rad", np.zeros_like(lap.s))
+        x[lay["n"]] = np.interp(s, lap.s, lap.n)[:M]
+        x[lay["xi"]] = np.interp(s, lap.s, xi)[:M]
+        x[lay["ay"]] = ay / G
+    else:
+        ay = v[:M] ** 2 * track.kappa[:M]
+    for name, value in vehicle.ocp_node_guess(lap, v[:M], ay).items():
+        x[lay[name]] = value / mg
+    if nlp.planning is not None:
+        x[lay["q"]] = running_sum_guess(nlp, track, vehicle, x, v, drive)
+    return x
+
+
+def running_sum_guess(nlp, track, vehicle, x, v, drive) -> np.ndarray:
+    """The running sum q of a guess: the cumulative store energy of its drive (and regen)
+    forces, or its time, per segment at its own length (ds / ds_ref), / nseg."""
+    from ..energy import store_energy
+
+    lay = nlp.layout
+    nseg, mg = lay.nseg, vehicle.mass * G
+    if nlp.planning == "budget":
+        fr = x[lay["fr"]] * mg if nlp.regen else 0.0
+        term = store_energy(vehicle.powertrain, drive, fr) / mg
+    else:
+        term = 2.0 / (v[:-1] + v[1:])[:nseg] * V_SCALE
+    term = term * (np.diff(track.s)[:nseg] / track.ds)  # ds / ds_ref
+    return np.cumsum(term) / nseg
+
+
+# ---------------------------------------------------------------------- 8. post-processing
+def planning_info(nlp, track, vehicle, solution) -> dict:
+    """The lap's ``info`` of the planning mode: with a budget d(lap time)/d(budget) [s/J],
+    the multiplier of the budget bound (``dT_dE``), and the budget; with a time cap the cap."""
+    info = {"planning": nlp.planning}
+    if nlp.planning == "budget":
+        info["dT_dE"] = -solution.lam_x[nlp.layout["q"][-1]] * time_scale(track) / \
+            (energy_scale(vehicle, track) * nlp.layout.nseg)
+        info["energy_budget"] = solution.limit
+    elif nlp.planning == "min_energy":
+        info["time_cap"] = solution.limit
+    return info
+
+
+def to_lap(track, vehicle, solution, ok, status, stats, messages, warm, wall, info) -> Lap:
+    """The Lap of a solve: the speeds (a free line's n, xi, ay) at the nodes, the forces fd,
+    fb (regen) as channels, IPOPT's status and the ``solution`` (unless slower than its QSS
+    warm start: ``_unless_slower_than_qss``)."""
+    nlp, x = solution.nlp, solution.x
+    lay = nlp.layout
+
+    def nodes(a):
+        a = np.asarray(a, float)
+        return np.concatenate([a, a[:1]]) if lay.closed else a
+
+    def segs(a):
+        a = np.asarray(a, float)
+        return np.concatenate([a, a[:1] if lay.closed else a[-1:]])
+
+    v = nodes(x[lay["v"]] * V_SCALE)
+    kw, channels = {}, {}
+    mg = vehicle.mass * G
+    channels["fd_N"] = segs(x[lay["fd"]] * mg)
+    channels["fb_N"] = segs(x[lay["fb"]] * mg)
+    if nlp.regen:
+        channels["regen_N"] = segs(x[lay["fr"]] * mg)
+    if nlp.line == "free":
+        kw = dict(n=nodes(x[lay["n"]]), xi=nodes(x[lay["xi"]]), ay=nodes(x[lay["ay"]] * G))
+        channels["xi_rad"] = kw["xi"]
+    msg = _message(status, messages, ok, warm)
+    info.update(line=nlp.line, build_time=nlp.build_time, attempts=len(messages))
+    lap = make_lap(track, vehicle, v, method="ocp", success=ok, status=status,
+                   message=msg, iterations=int(stats.get("iter_count", 0)),
+                   solve_time=wall, channels=channels, info=info, solution=solution, **kw)
+    return _unless_slower_than_qss(lap, nlp, track, vehicle, warm, status)
+
+
+def _message(status, messages, ok, warm) -> str:
+    """The lap's message: IPOPT's status, each attempt's when there were more, and an
+    infeasible warm start's reason when the solve failed."""
+    msg = f"IPOPT: {status}"
+    if len(messages) > 1:
+        msg += " (" + "; ".join(messages) + ")"
+    if not ok and warm.status == "infeasible":
+        msg = f"{warm.message}; {msg}"
+    return msg
+
+
+def _unless_slower_than_qss(lap, nlp, track, vehicle, warm, status) -> Lap:
+    """The QSS lap is a feasible point of this NLP (on either line): a "converged" minimum-time
+    lap slower than the QSS lap it started from by more than SLOWER_TOL is a false
+    convergence, never a result (status "slower_than_qss")."""
+    if lap.success and nlp.planning is None and warm.method == "qss" and warm.success \
+            and warm.track is track and warm.vehicle == vehicle \
+            and lap.time > warm.time * (1 + SLOWER_TOL):
+        from dataclasses import replace
+
+        lap = replace(lap, success=False, status="slower_than_qss",
+                      message=f"IPOPT reported {status}, but the lap ({lap.time:.3f} s) is "
+                              f"slower than the QSS lap it started from ({warm.time:.3f} s)")
+    return lap

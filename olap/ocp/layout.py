@@ -1,0 +1,168 @@
+"""The NLP's decision variables by name: where each lives in x, what a segment sees of them, and
+the segment's data. Every index array is computed here, once (``Layout``); the transcription
+reads its variables by name (``z0.v``, ``z1.a``, ``u.fd``), never by offset.
+
+x holds, per node k, its scaled state z_k and, per segment k (from node k to node k + 1; on a
+closed lap the last segment ends at node 0), its scaled controls u_k; with planning, u_k ends
+with q_k, the running sum, and one more variable q_init (= 0) closes x. A segment's local
+vector is y = (z0, z1, u, [q_prev]).
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ..lap import segment_grade
+from ..vehicle import G
+
+V_SCALE = 50.0  # m/s: the speed variables are v / V_SCALE
+
+FREE_LINE = ("n", "xi", "ay")  # a free line's node state besides v: n [m], xi [rad], ay / g
+SCALES = {"v": V_SCALE, "n": 1.0, "xi": 1.0, "ay": G}  # any other variable: a force / (m g)
+DATA = ("kappa0", "kappa1", "grade", "ds", "nseg", "ds_ref")  # a segment's data d, in order
+
+
+class Vars(Mapping):
+    """Named values (CasADi expressions or arrays), read as ``z.v`` or ``z["v"]``."""
+
+    __slots__ = ("_values",)
+
+    def __init__(self, values):
+        object.__setattr__(self, "_values", dict(values))
+
+    def __getattr__(self, name):
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __getitem__(self, name):
+        return self._values[name]
+
+    def __iter__(self):
+        return iter(self._values)
+
+    def __len__(self):
+        return len(self._values)
+
+    def __repr__(self):
+        return f"Vars({', '.join(self._values)})"
+
+
+@dataclass(frozen=True)
+class Local:
+    """A segment's local variables by name: its start node z0, its end node z1 (both
+    ``Layout.node``), its controls u (``Layout.segment``) and, with planning, the previous
+    segment's running sum q_prev (else None)."""
+
+    z0: Vars
+    z1: Vars
+    u: Vars
+    q_prev: object = None
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where every decision variable of the NLP lives in x.
+
+    node: the names of a node's variables, in order ("v", a free line's n, xi, ay, then the
+    car's own, ``vehicle.ocp_node_variables``); control: a segment's controls ("fd", "fb",
+    with regeneration "fr"); planning: whether each segment also carries q (the running sum of
+    its energy or time) and x ends with q_init; nseg: segments; closed: a lap (the last segment
+    ends at node 0) or a sprint (nseg + 1 nodes).
+    """
+
+    node: tuple
+    control: tuple
+    planning: bool
+    nseg: int
+    closed: bool
+
+    @classmethod
+    def of(cls, vehicle, line, planning, regen, nseg, closed) -> "Layout":
+        """The layout of a problem: the line's node state, the car's node variables, the
+        controls (``regen``: the regenerative share fr of the braking force)."""
+        node = ("v",) + (FREE_LINE if line == "free" else ()) + \
+            tuple(vehicle.ocp_node_variables(line))
+        return cls(node=node, control=("fd", "fb") + ("fr",) * bool(regen),
+                   planning=planning is not None, nseg=int(nseg), closed=bool(closed))
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def segment(self) -> tuple:
+        """A segment's own variables in x, in order: its controls, then q with planning."""
+        return self.control + ("q",) * self.planning
+
+    @property
+    def nz(self) -> int:
+        return len(self.node)
+
+    @property
+    def nu(self) -> int:
+        return len(self.segment)
+
+    @property
+    def M(self) -> int:
+        """Nodes with variables (a closed lap's last node is its first)."""
+        return self.nseg if self.closed else self.nseg + 1
+
+    @property
+    def nx(self) -> int:
+        return (self.nz + self.nu) * self.nseg + (0 if self.closed else self.nz) + self.planning
+
+    @property
+    def ny(self) -> int:
+        """Size of a segment's local vector y = (z0, z1, u, [q_prev])."""
+        return 2 * self.nz + self.nu + self.planning
+
+    # ------------------------------------------------------------------ where in x
+    @cached_property
+    def index(self) -> dict:
+        """name -> index array into x: node variables over the M nodes, segment variables over
+        the segments, "q_init" the one variable before the first segment's q."""
+        block = self.nz + self.nu
+        node0 = np.arange(self.M) * block
+        seg0 = np.arange(self.nseg) * block + self.nz
+        out = {name: node0 + k for k, name in enumerate(self.node)}
+        out.update({name: seg0 + j for j, name in enumerate(self.segment)})
+        if self.planning:
+            out["q_init"] = np.array([self.nx - 1])
+        return out
+
+    def __getitem__(self, name) -> np.ndarray:
+        return self.index[name]
+
+    def __contains__(self, name) -> bool:
+        return name in self.index
+
+    @cached_property
+    def local(self) -> np.ndarray:
+        """(nseg, ny): where each segment's local variables y live in x."""
+        k = np.arange(self.nseg)
+        block = self.nz + self.nu
+        start, end = k * block, ((k + 1) % self.M) * block
+        cols = [start[:, None] + np.arange(self.nz), end[:, None] + np.arange(self.nz),
+                start[:, None] + self.nz + np.arange(self.nu)]
+        if self.planning:
+            cols.append(np.concatenate([self.index["q_init"], self.index["q"][:-1]])[:, None])
+        return np.concatenate(cols, axis=1)
+
+    def unpack(self, y) -> Local:
+        """The local vector y of a segment (an SX symbol of size ny) by name."""
+        nz, nu = self.nz, self.nu
+        return Local(z0=Vars({n: y[k] for k, n in enumerate(self.node)}),
+                     z1=Vars({n: y[nz + k] for k, n in enumerate(self.node)}),
+                     u=Vars({n: y[2 * nz + j] for j, n in enumerate(self.segment)}),
+                     q_prev=y[2 * nz + nu] if self.planning else None)
+
+
+def segment_data(track) -> np.ndarray:
+    """(len(DATA), nseg) data of the segments: their nodes' curvatures kappa0, kappa1 [1/m],
+    grade [rad], length ds [m], the number of segments nseg, and the nominal step ds_ref =
+    track.ds [m] (length / nseg, the unit of the time and energy terms)."""
+    nseg = track.n_segments
+    return np.vstack([track.kappa[:nseg], track.kappa[1:nseg + 1], segment_grade(track),
+                      np.diff(track.s), np.full(nseg, float(nseg)), np.full(nseg, track.ds)])

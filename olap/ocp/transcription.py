@@ -1,0 +1,247 @@
+"""The transcription: one segment of the minimum-time problem as CasADi SX expressions of its
+local variables, in the order of CasADi's race_car.py example (the problem itself: the
+``olap.ocp`` docstring). Built once per problem shape, mapped over all segments by
+``olap.ocp.assembly``.
+
+1. decision variables: ``segment_variables`` (the local vector y by name, the data d, the
+   vehicle parameters p) and ``segment_state`` (the physical quantities of the segment);
+2. objective: ``lap_time_term``, ``store_energy_term``, ``objective``;
+3. dynamics: ``dynamics``;
+4. path constraints: ``path_constraints`` (the car's own rows, ``vehicle.ocp_path_rows``, the
+   powertrain envelope, regeneration) and ``planning_rows``.
+
+Boundary conditions, the initial guess, the solve and the post-processing are per problem, not
+per segment: ``olap.ocp.lap_ocp``.
+
+A row is added with its bounds in one call: ``rows.add(expr, lo, hi)``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..energy import store_energy
+from ..vehicle import G
+from .layout import DATA, V_SCALE, Local, Vars
+
+REGEN_INCENTIVE = 1e-4  # objective credit per unit of scaled regen force (see ``objective``)
+
+
+class Rows:
+    """Constraint rows of a segment with their bounds, in order: ``rows.add(expr, lo, hi)``
+    (lo <= expr <= hi; -inf or inf for a one-sided row)."""
+
+    def __init__(self):
+        self.exprs, self.lo, self.hi = [], [], []
+
+    def add(self, expr, lo=-math.inf, hi=0.0):
+        self.exprs.append(expr)
+        self.lo.append(float(lo))
+        self.hi.append(float(hi))
+
+    def extend(self, rows):
+        """Rows (expr, lo, hi), e.g. a vehicle's ``ocp_path_rows``."""
+        for expr, lo, hi in rows:
+            self.add(expr, lo, hi)
+
+    @property
+    def g(self):
+        return ca.vertcat(*self.exprs)
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(rows, 2): each row's (lower, upper) bound."""
+        return np.array([self.lo, self.hi], dtype=float).T.reshape(-1, 2)
+
+
+@dataclass(frozen=True)
+class SegmentState:
+    """A segment's physical quantities: its nodes (``Vars``: v [m/s], w = v^2, ay [m/s^2],
+    kappa [1/m], the free line's n [m], xi [rad] and sigma = (1 - n kappa) / cos(xi), and the
+    car's node variables as forces [N]), its controls fd, fb, fr [N] (fr = 0.0 without
+    regeneration), sigma (the mean of its nodes' sigma; 1 on the fixed line), wbar (mean v^2),
+    vbar = sqrt(wbar), its data ds, ds_ref, nseg, grade, and mg [N] of the car."""
+
+    node0: Vars
+    node1: Vars
+    fd: object
+    fb: object
+    fr: object
+    sigma: object
+    wbar: object
+    vbar: object
+    ds: object
+    ds_ref: object
+    nseg: object
+    grade: object
+    mg: object
+
+
+@dataclass(frozen=True)
+class Segment:
+    """The symbolic segment: local variables y, data d, parameters p, the objective term and
+    the constraint rows with their bounds, and the pieces they are built of: the symbolic car
+    (``car``), the physical quantities (``state``), the local variables by name (``local``) and
+    the lap-time and store-energy terms in the NLP's units (``time``, ``energy``)."""
+
+    y: object
+    d: object
+    p: object
+    obj: object
+    g: object
+    bounds: np.ndarray
+    car: object
+    state: SegmentState
+    local: Local
+    time: object
+    energy: object
+
+
+# ---------------------------------------------------------------------- 1. decision variables
+def segment_variables(layout, vehicle):
+    """(y, d, p, local, car): the SX symbols of a segment's local variables (``layout.unpack``
+    names them), its data (``DATA``) and the vehicle parameters (``vehicle.parameter_names()``),
+    and ``vehicle`` with those symbols for its parameters."""
+    y = ca.SX.sym("y", layout.ny)
+    d = ca.SX.sym("d", len(DATA))
+    names = vehicle.parameter_names()
+    p = ca.SX.sym("p", len(names))
+    car = vehicle.with_params({n: p[k] for k, n in enumerate(names)})
+    return y, d, p, layout.unpack(y), car
+
+
+def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
+    """The physical quantities of a segment from its scaled variables: v = V_SCALE z.v, forces
+    = m g z.<name>; a free line's ay = g z.ay and sigma = (1 - n kappa) / cos(xi) per node, the
+    fixed line's ay = v^2 kappa and sigma = 1."""
+    data = Vars({n: d[k] for k, n in enumerate(DATA)})
+    mg = car.mass * G
+    own = [n for n in layout.node if n not in ("v", "n", "xi", "ay")]  # the car's: forces
+
+    def node(z, kappa):
+        v = V_SCALE * z.v
+        out = {"v": v, "kappa": kappa}
+        if line == "free":
+            out.update(n=z.n, xi=z.xi, ay=G * z.ay, sigma=(1.0 - z.n * kappa) / ca.cos(z.xi))
+        else:
+            out.update(ay=v * v * kappa)
+        out["w"] = v * v
+        out.update({n: mg * z[n] for n in own})
+        return Vars(out)
+
+    node0, node1 = node(loc.z0, data.kappa0), node(loc.z1, data.kappa1)
+    sigma = 0.5 * (node0.sigma + node1.sigma) if line == "free" else 1.0
+    wbar = 0.5 * (node0.w + node1.w)
+    return SegmentState(node0=node0, node1=node1, fd=mg * loc.u.fd, fb=mg * loc.u.fb,
+                        fr=mg * loc.u.fr if regen else 0.0, sigma=sigma, wbar=wbar,
+                        vbar=ca.sqrt(wbar), ds=data.ds, ds_ref=data.ds_ref, nseg=data.nseg,
+                        grade=data.grade, mg=mg)
+
+
+# ---------------------------------------------------------------------- 2. objective
+def lap_time_term(st: SegmentState):
+    """The segment's time 2 L / (v0 + v1), L = ds sigma (v^2 linear in distance), in units of
+    ds_ref / V_SCALE so that a node's gradient is O(1) (IPOPT's absolute tolerances then mean
+    the same on every mesh); ds / ds_ref: non-uniform meshes."""
+    return 2.0 * st.sigma / (st.node0.v + st.node1.v) * V_SCALE * (st.ds / st.ds_ref)
+
+
+def store_energy_term(car, st: SegmentState, traction, regen):
+    """The store energy of the segment (``olap.energy.store_energy``) for a traction force
+    ``traction`` and a regenerated braking force ``regen`` [N] over its length L = ds sigma:
+    (traction L / eta - eta_regen regen L) in units of m g ds_ref. The NLP's energy row takes
+    its force variables (fd, fr); the lap's own energy its net force (``net_wheel_forces``)."""
+    return store_energy(car.powertrain, traction * st.sigma, regen * st.sigma) / st.mg * \
+        (st.ds / st.ds_ref)
+
+
+def net_wheel_forces(car, st: SegmentState):
+    """(traction, regen) [N] of the segment's net wheel force F = fd - fb (= M a + kd wbar + c
+    by the dynamics): olap.energy's definition, traction = max(F, 0) and on an electric car
+    regen = min(max(-F, 0), P_regen / vm), vm = (v0 + v1) / 2 (the braking power capped at
+    regen_power); else 0. Non-smooth at F = 0: for the sensitivities of a lap's energy, never
+    a row (the NLP's force variables bound it from above, fd >= max(F, 0), fr <= min(fb,
+    P_regen / vm), with equality where fd fb = 0 and fr is at its cap, as at every optimum
+    where an energy row binds)."""
+    force = st.fd - st.fb
+    regen = 0.0
+    if car.powertrain.kind == "electric":
+        vm = 0.5 * (st.node0.v + st.node1.v)
+        regen = ca.fmin(ca.fmax(-force, 0), car.powertrain.regen_power / vm)
+    return ca.fmax(force, 0), regen
+
+
+def objective(loc: Local, time, energy, planning, reg, line):
+    """The segment's objective term: its time (its store energy with
+    ``planning="min_energy"``); with regeneration a tiny credit REGEN_INCENTIVE fr / (m g) (fr
+    would be free where the budget is slack); on a free line the control-rate regularisation
+    reg (ay1 - ay0)^2 / g^2 (stops trapezoidal ringing)."""
+    obj = energy if planning == "min_energy" else time
+    if "fr" in loc.u:
+        obj -= REGEN_INCENTIVE * loc.u.fr
+    if line == "free" and reg > 0:
+        obj += reg * (loc.z1.ay - loc.z0.ay) ** 2
+    return obj
+
+
+# ---------------------------------------------------------------------- 3. dynamics
+def dynamics(rows: Rows, car, st: SegmentState, line):
+    """Constant acceleration over the segment (v^2 linear in distance), eq. 1:
+    (M (w1 - w0) / (2 ds sigma) - (fd - fb - kd wbar - c)) / (m g) = 0, M = m + m_f; on a free
+    line the trapezoidal n' = sigma sin(xi), xi' = sigma ay / v^2 - kappa."""
+    n0, n1 = st.node0, st.node1
+    kd, c = car.resistance_coeffs(st.grade)
+    rows.add((car.mass_long * (n1.w - n0.w) / (2.0 * st.ds * st.sigma)
+              - (st.fd - st.fb - kd * st.wbar - c)) / st.mg, 0.0, 0.0)
+    if line == "free":
+        dn0, dn1 = n0.sigma * ca.sin(n0.xi), n1.sigma * ca.sin(n1.xi)
+        dxi0 = n0.sigma * n0.ay / n0.w - n0.kappa
+        dxi1 = n1.sigma * n1.ay / n1.w - n1.kappa
+        rows.add(n1.n - n0.n - 0.5 * st.ds * (dn0 + dn1), 0.0, 0.0)
+        rows.add(n1.xi - n0.xi - 0.5 * st.ds * (dxi0 + dxi1), 0.0, 0.0)
+
+
+# ---------------------------------------------------------------------- 4. path constraints
+def path_constraints(rows: Rows, vehicle, car, st: SegmentState, line, regen):
+    """The car's own rows (``vehicle.ocp_path_rows``: its grip at the end node and the
+    trapezoidal grip over the segment), the powertrain envelope at the segment's mean speed
+    vbar (eq. 5, 8b: ``drive_constraints(vbar, fd) <= 0``) and with regeneration
+    fr <= fb, fr (v0 + v1) / 2 <= regen_power."""
+    rows.extend(vehicle.ocp_path_rows(car, st.node0, st.node1, st.fd, st.fb, line))
+    for row in car.drive_constraints(st.vbar, st.fd):
+        rows.add(row, -math.inf, 0.0)
+    if regen:  # regeneration: a share of the braking force
+        rows.add((st.fr - st.fb) / st.mg, -math.inf, 0.0)
+        rows.add((st.fr * 0.5 * (st.node0.v + st.node1.v) - car.powertrain.regen_power)
+                 / (st.mg * V_SCALE), -math.inf, 0.0)
+
+
+def planning_rows(rows: Rows, loc: Local, st: SegmentState, term):
+    """The running sum: (q - q_prev) nseg = this segment's energy (or time) ``term``, so that
+    the last q is the lap's (in units of the term's unit x nseg) and the KKT matrix stays
+    banded."""
+    rows.add((loc.u.q - loc.q_prev) * st.nseg - term, 0.0, 0.0)
+
+
+# ---------------------------------------------------------------------- the segment
+def segment(vehicle, layout, line, reg, planning=None) -> Segment:
+    """One segment of the transcription (sections 1-4). ``vehicle``: the template car (its
+    numbers that are not NLP parameters, and what decides its rows); ``planning``: None
+    (minimum time), "budget" (minimum time, q counts the store energy) or "min_energy"
+    (minimum store energy, q counts the time). The planning row comes last."""
+    regen = "fr" in layout.control
+    y, d, p, loc, car = segment_variables(layout, vehicle)
+    st = segment_state(layout, car, loc, d, line, regen)
+    time = lap_time_term(st)
+    energy = store_energy_term(car, st, st.fd, st.fr)
+    obj = objective(loc, time, energy, planning, reg, line)
+    rows = Rows()
+    dynamics(rows, car, st, line)
+    path_constraints(rows, vehicle, car, st, line, regen)
+    if planning is not None:
+        planning_rows(rows, loc, st, energy if planning == "budget" else time)
+    return Segment(y=y, d=d, p=p, obj=obj, g=rows.g, bounds=rows.bounds, car=car, state=st,
+                   local=loc, time=time, energy=energy)

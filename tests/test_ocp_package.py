@@ -1,0 +1,147 @@
+"""The OCP package (olap/ocp/): one built NLP per problem shape, the typed solver state of a lap
+(``Lap.solution``), gradients of a solved lap, and the OCP asking the car, never its model."""
+import copy
+import pickle
+import re
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import olap
+from olap.energy import energy
+from olap.ocp import LapOCP, energy_scale, solve_ocp
+from olap.ocp.lap_ocp import warm_start_point
+from olap.planning import solve_with_budget
+from olap.problem import Problem
+from olap.sensitivity import gradients, sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+ESTORIL = ROOT / "tracks" / "estoril.toml"
+
+
+@pytest.fixture(scope="module")
+def electric():
+    return Problem.from_toml(ROOT / "problems" / "electric_estoril.toml", ds=5.0)
+
+
+# ---------------------------------------------------------------------- the NLP cache
+def test_one_nlp_across_parameters_and_a_reloaded_track(electric):
+    """The cache key holds the structure only (what the expressions bake in) and the track's
+    geometry: a power change (an NLP parameter) and the same track loaded again share the
+    built NLP (before, the key held the whole powertrain and the track's identity)."""
+    car = electric.vehicle
+    track = olap.Track.from_toml(ESTORIL, ds=5.0)
+    again = olap.Track.from_toml(ESTORIL, ds=5.0)
+    assert again is not track
+    a = LapOCP(track, car)
+    b = LapOCP(again, car.with_params({"powertrain.max_power": 0.8 * car.powertrain.max_power}))
+    assert b.nlp is a.nlp
+    other = olap.Track.from_toml(ESTORIL, ds=4.0)
+    assert LapOCP(other, car).nlp is not a.nlp
+
+
+def test_two_track_chassis_change_shares_the_nlp(electric):
+    tt = olap.TwoTrackVehicle.from_toml(ROOT / "problems" / "vehicles" / "lmp3_two_track.toml")
+    taller = tt.with_params({"chassis.cog_height": 0.31})
+    assert taller.structure_key() == tt.structure_key()
+    assert LapOCP(electric.track, taller).nlp is LapOCP(electric.track, tt).nlp
+
+
+def test_powertrain_constants_are_structure(electric):
+    """An electric motor's reduction is a constant of the NLP (its drive-force row), not a
+    parameter: another gear ratio builds another NLP, and a sweep over it solves each variant
+    with its own (before, the sweep reused the first NLP: the same lap for every ratio)."""
+    tr, car = electric.track, electric.vehicle
+    low = car.with_params({"powertrain.gear_ratio": 0.5 * car.powertrain.gear_ratio})
+    assert low.structure_key() != car.structure_key()
+    ocp = LapOCP(tr, car)
+    assert LapOCP(tr, low).nlp is not ocp.nlp
+    with pytest.raises(olap.SolverError, match="structure"):
+        ocp.solve(low)
+    ratios = [car.powertrain.gear_ratio, low.powertrain.gear_ratio]
+    table = sweep(electric, {"powertrain.gear_ratio": ratios}, method="ocp",
+                  executor=ThreadPoolExecutor(1), chunks=1)
+    direct = solve_ocp(tr, low).time
+    assert table.rows[1]["lap_time_s"] == pytest.approx(direct, rel=1e-6)
+    assert table.rows[1]["lap_time_s"] > table.rows[0]["lap_time_s"] * (1 + 1e-3)
+
+
+# ---------------------------------------------------------------------- the solver state
+def test_lap_solution_is_typed_and_stays_in_its_process(electric):
+    tr, car = electric.track, electric.vehicle
+    ocp = LapOCP(tr, car)
+    lap = ocp.solve(car)
+    sol = lap.solution
+    assert sol.nlp is ocp.nlp and len(sol.x) == ocp.nlp.layout.nx
+    assert sol.lam_g.shape == ocp.nlp.lbg.shape and sol.limit is None
+    assert "_solution" not in lap.info
+    assert copy.deepcopy(lap).solution is sol  # copies share it
+    sent = pickle.loads(pickle.dumps(lap))  # a process pool's round trip: without it
+    assert sent.solution is None and sent.time == lap.time
+    assert olap.solve_qss(tr, car).solution is None
+    # a solution of the same NLP is the warm start as it is (its primal variables)
+    heavy = car.with_params({"mass": car.mass * 1.01})
+    lbx, ubx = ocp.bounds(heavy)
+    assert np.array_equal(warm_start_point(ocp, heavy, lap, lbx, ubx), np.clip(sol.x, lbx, ubx))
+    assert ocp.solve(heavy, warm_start=lap).success
+
+
+# ---------------------------------------------------------------------- gradients of a lap
+def test_gradients_of_a_solved_lap(electric):
+    """``gradients(lap)`` takes a lap LapOCP solved; its energy is olap.energy's of the lap
+    (the net wheel force's traction and regen), as ``gradients(problem)``'s."""
+    ref = gradients(electric, parameters=["mass", "aero.cda"])
+    g = gradients(ref.lap, parameters=["mass", "aero.cda"])
+    assert g.dT == ref.dT and g.dE == ref.dE
+    assert g.energy == pytest.approx(energy(ref.lap).store, rel=1e-9)
+    assert g.time == pytest.approx(ref.lap.time, rel=1e-12)
+    assert gradients(ref.lap).parameters == ref.lap.vehicle.default_gradient_parameters()
+    with pytest.raises(olap.SolverError, match="Lap.solution"):
+        gradients(olap.solve_qss(electric.track, electric.vehicle))
+
+
+def test_gradients_of_a_budget_lap_hold_the_budget(electric):
+    """At a binding energy budget the lap's energy is the budget whatever the car: dE/dp = 0
+    (the NLP's energy row and the sensitivities' energy are one definition, equal at the
+    optimum, and the budget is held as the bound it is; before, the bound was dropped and dE/dp
+    was that of the unconstrained lap). dT/dp is the cost of a parameter at that budget,
+    against differences of budgeted re-solves (0.1 % steps, solved to 1e-10)."""
+    tr, car = electric.track, electric.vehicle
+    budget = 0.9 * energy(solve_ocp(tr, car)).store
+    tight = {"tol": 1e-8}
+    lap = solve_with_budget(tr, car, budget, ipopt=tight)
+    assert lap.success and lap.solution.limit == budget
+    names = ("mass", "aero.cda", "tyre.pdy1")
+    g = gradients(lap, parameters=names)
+    free = gradients(electric, parameters=names)
+    assert g.energy == pytest.approx(budget, rel=1e-6)
+    assert g.energy == pytest.approx(energy(lap).store, rel=1e-6)
+    q = lap.solution.x[lap.solution.nlp.layout["q"][-1]]  # the NLP's own energy row
+    assert q * energy_scale(car, tr) * tr.n_segments == pytest.approx(g.energy, rel=1e-6)
+    ocp = LapOCP(tr, car, planning="budget")
+    for n in names:
+        assert abs(g.dE[n]) < 1e-4 * abs(free.dE[n])
+        v = car.get(n)
+        h = 1e-3 * v
+        up, dn = (ocp.solve(car.with_params({n: v + s * h}), warm_start=lap,
+                            energy_budget=budget, ipopt={"tol": 1e-10}) for s in (1, -1))
+        assert up.success and dn.success
+        assert g.dT[n] == pytest.approx((up.time - dn.time) / (2 * h), rel=0.01)
+    assert g.dT["mass"] > free.dT["mass"]  # mass costs more when the energy is fixed
+
+
+# ---------------------------------------------------------------------- the car decides
+def test_the_ocp_never_asks_for_the_model():
+    """No model checks, no private names from other modules, no import of olap.planning in
+    olap/ocp/ (planning depends on the OCP, one way)."""
+    for path in sorted((ROOT / "olap" / "ocp").glob("*.py")):
+        text = path.read_text()
+        assert not re.search(r'"two_track"|_is_two_track|"model"|\.model\b|"ab" in|'
+                             r'isinstance\([^)]*Vehicle', text), path
+        assert "planning" not in re.findall(r"from \.\.(\w+)", text), path
+        for mod, names in re.findall(r"from (\.[\w.]*) import \(?([^)\n]*)", text):
+            private = [n.strip() for n in names.split(",") if n.strip().startswith("_")
+                       and " as " not in n]
+            assert not private, (path, mod, private)
