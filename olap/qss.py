@@ -38,7 +38,6 @@ import math
 import os
 import time as _time
 import types
-from functools import lru_cache
 
 import numpy as np
 
