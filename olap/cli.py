@@ -42,6 +42,8 @@ def main(argv=None) -> int:
     if not getattr(args, "command", None):
         parser.print_help()
         return EXIT_INPUT
+    stdout = sys.stdout
+    sys.stdout = _PipeSafe(stdout)  # `olap solve | head`: the run still writes its files
     try:
         return args.func(args)
     except BrokenPipeError:  # output piped into head & co.
@@ -54,6 +56,34 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("olap: interrupted", file=sys.stderr)
         return 130
+    finally:
+        sys.stdout = stdout
+
+
+class _PipeSafe:
+    """stdout whose reader may go away (a pipe into head): output is then dropped, and the
+    command goes on to write its result files instead of stopping half way."""
+
+    def __init__(self, stream):
+        self._stream, self._closed = stream, False
+
+    def write(self, text):
+        if not self._closed:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._closed = True
+        return len(text)
+
+    def flush(self):
+        if not self._closed:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._closed = True
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
 def _command(sub, name, help_text, func, ds=True):

@@ -368,8 +368,8 @@ def test_qss_lap_is_a_feasible_warm_start_of_the_ocp(problem):
     qss = solve_qss(tr, car)
     ocp = LapOCP(tr, car, line="fixed")
     nlp = ocp.nlp
-    lbx, ubx = ocp._bounds(car)
-    x0 = ocp._initial_guess(car, qss, ubx[nlp.layout["v"]] * V_SCALE)
+    lbx, ubx = ocp.bounds(car)
+    x0 = ocp.initial_guess(car, qss, ubx[nlp.layout["v"]] * V_SCALE)
     assert np.all(x0 >= lbx) and np.all(x0 <= ubx)  # within the bounds as it is
     par = np.array([float(car.get(n)) for n in nlp.param_names])
     g = np.asarray(ca.Function("g", [nlp.problem["x"], nlp.problem["p"]],

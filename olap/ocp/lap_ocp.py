@@ -78,9 +78,6 @@ class LapOCP:
         """x from a lap (``initial_guess``)."""
         return initial_guess(self.nlp, self.track, vehicle, lap, v_max)
 
-    _bounds = bounds  # old names: tests/test_qss_kernel.py still calls them
-    _initial_guess = initial_guess
-
     # ------------------------------------------------------------------ 7. solve
     def solve(self, vehicle=None, warm_start: Lap | None = None, ipopt: dict | None = None,
               retry: bool = True, energy_budget: float | None = None,
