@@ -562,8 +562,9 @@ def cmd_sweep(args) -> int:
     if note:
         print(f"method: {note}")
     params = dict(_parse_param(p) for p in args.param)
-    for name in params:  # an unknown parameter is an error before connecting to a cluster
-        problem.vehicle.get(name.removeprefix("vehicle."))
+    from .sensitivity import check_parameter_names
+
+    check_parameter_names(problem.vehicle, params)  # before connecting to a cluster
     n_variants = len(design(params, args.design))
     client = None
     if args.scheduler:

@@ -274,8 +274,6 @@ def resolve_method(problem, method=None, line=None, budget=None, allowed=("qss",
                                f"{what} " + " or ".join(m for m in allowed if m != "qss"))
     elif cli_needs:
         method = file_method if file_method in allowed and file_method != "qss" else "ocp"
-        if method not in allowed:
-            method = "ocp"
         if file_method in (None, "qss"):
             note = f"{' and '.join(cli_needs)} selects the OCP"
     else:

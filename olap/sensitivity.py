@@ -911,8 +911,6 @@ def sweep(*args, method: str = "qss", design_kind: str = "grid",
             raise ProblemError(f"sweep {name} = {val!r}: must be a positive integer")
     variants = design(params, design_kind)
     names = list(variants[0]) if variants else [n.removeprefix("vehicle.") for n in params]
-    for n in names:
-        problem.vehicle.get(n)  # an unknown parameter is an error before anything runs
     line = line or problem.solver.get("line", "fixed")
     t0 = _time.perf_counter()
     cols = tuple(names) + ("status", "success", "lap_time_s", "avg_speed_kmh", "top_speed_kmh",
