@@ -94,10 +94,30 @@ class VehicleModel(Protocol):
     def ocp_node_variables(self, line: str) -> tuple:
         """The car's own variables at each node (grips), by name, beyond v (and n, xi, ay)."""
 
-    def ocp_path_rows(self, car, node0, node1, fd, fb, line: str) -> list:
+    def ocp_segment_variables(self, line: str) -> tuple:
+        """The car's own controls per segment, by name, beyond fd, fb (and fr)."""
+
+    def ocp_scales(self, line: str) -> dict:
+        """{name: scale} of the car's own variables that are not forces (the NLP holds
+        value / scale; a force's default is m g)."""
+
+    def ocp_path_rows(self, car, seg, line: str) -> list:
         """The segment's path-constraint rows (expression, lower, upper) of the symbolic ``car``
-        at its start and end nodes (namespaces of the node variables) with drive and brake
-        force fd, fb [N]: the tyres' limits and the segment's force within its nodes' grip."""
+        on segment ``seg`` (``olap.ocp.transcription.SegmentState``: its nodes, namespaces of
+        the node variables, its drive and brake force fd, fb [N], its own controls, length,
+        time, ...): the tyres' limits and the segment's force within its nodes' grip."""
+
+    def ocp_tangential_force(self, car, seg, line: str):
+        """The segment's net tyre force along the path [N], in its dynamics row (eq. 1):
+        fd - fb for a quasi-static car; a dynamic car's also has its tyres' lateral forces'
+        component along the path."""
+
+    def ocp_objective_terms(self, car, seg, line: str):
+        """The car's own terms of the segment's objective (regularisations), or 0.0."""
+
+    def ocp_warm_start(self, track, line: str):
+        """The lap an OCP of this car starts from by default (its QSS lap, or for a dynamic
+        car the optimal lap of its quasi-static twin)."""
 
     def ocp_node_bounds(self, line: str, kappa, start=None) -> dict:
         """Bounds of the node variables: {name: (lower, upper)} arrays, speed bounds included."""

@@ -53,16 +53,42 @@ class PointMassRows:
         ``line``)."""
         return ("a",)
 
-    def ocp_path_rows(self, car, node0, node1, fd, fb, line) -> list:
+    def ocp_segment_variables(self, line) -> tuple:
+        """The car's own segment controls beyond fd, fb: none."""
+        return ()
+
+    def ocp_scales(self, line) -> dict:
+        """Scales of the car's own variables (the NLP holds value / scale): none beyond the
+        default, a force in units of m g."""
+        return {}
+
+    def ocp_tangential_force(self, car, seg, line):
+        """The segment's net tyre force along the path [N] for its dynamics row (eq. 1):
+        fd - fb (the point mass has no other tyre force along its path)."""
+        return seg.fd - seg.fb
+
+    def ocp_objective_terms(self, car, seg, line):
+        """The car's own terms of the segment's objective: none (0.0)."""
+        return 0.0
+
+    def ocp_warm_start(self, track, line):
+        """The lap an OCP of this car starts from by default: its QSS lap (``olap.qss``)."""
+        from .qss import solve_qss
+
+        return solve_qss(track, self)
+
+    def ocp_path_rows(self, car, seg, line) -> list:
         """Rows (expression, lower, upper) of one segment: the friction ellipse at its end
         node bounds the grip a left by the lateral force, (a1 / Fx_max(v1))^2 +
         (m ay1 / Fy_max(v1))^2 <= 1 (eq. 13; with a >= 0 also the pure lateral limit, eq.
         9-10), and the segment's force is within the trapezoidal mean of its nodes' grip,
         (fd + fb - (a0 + a1) / 2) / (m g) <= 0. ``car``: this car with CasADi symbols for its
-        NLP parameters; node0, node1: the nodes' v [m/s], w = v^2, ay [m/s^2], kappa [1/m] and
-        grips [N]; fd, fb: the segment's drive and brake force [N]."""
+        NLP parameters; ``seg`` (``olap.ocp.transcription.SegmentState``): its nodes node0,
+        node1 (v [m/s], w = v^2, ay [m/s^2], kappa [1/m] and grips [N]) and its drive and
+        brake force fd, fb [N]."""
         from .vehicle import G
 
+        node0, node1, fd, fb = seg.node0, seg.node1, seg.fd, seg.fb
         mg = car.mass * G
         return [(car.friction_usage(node1.v, node1.a, car.mass * node1.ay), -math.inf, 1.0),
                 ((fd + fb - 0.5 * (node0.a + node1.a)) / mg, -math.inf, 0.0)]

@@ -21,7 +21,7 @@ from ..errors import SolverError, TrackError
 from ..lap import Lap, make_lap
 from ..vehicle import G
 from . import ipopt
-from .layout import SCALES, V_SCALE
+from .layout import V_SCALE
 from .nlp import MAP_THREADS, PLANNING, NLPKey, OCPSolution, cached_build
 
 XI_MAX = 1.2  # rad, bound on the heading error
@@ -87,7 +87,6 @@ class LapOCP:
         (its ``solution``) is reused as it is, its primal variables only (the multipliers
         made IPOPT slower: ``warm_start_point``); any other lap is interpolated
         (``initial_guess``)."""
-        from ..qss import solve_qss
 
         vehicle = vehicle or self.vehicle
         if not self.vehicle.serves(vehicle.structure_key()):
@@ -102,7 +101,7 @@ class LapOCP:
         limit = {"budget": energy_budget, "min_energy": time_cap}.get(nlp.planning)
         t0 = _time.perf_counter()
         if warm_start is None:
-            warm_start = solve_qss(self.track, vehicle)
+            warm_start = vehicle.ocp_warm_start(self.track, self.line)
         lbx, ubx = self.bounds(vehicle, limit)
         p = nlp.parameters(vehicle)
         x0 = warm_start_point(self, vehicle, warm_start, lbx, ubx)
@@ -147,11 +146,12 @@ def variable_bounds(nlp, track, vehicle, limit=None):
     mg = vehicle.mass * G
     for name, (lo, hi) in vehicle.ocp_node_bounds(nlp.line, track.kappa[:lay.M],
                                                   start).items():
-        scale = SCALES.get(name, mg)
+        scale = lay.scale(name, mg)
         lbx[lay[name]], ubx[lay[name]] = np.divide(lo, scale), np.divide(hi, scale)
     lbx[lay["v"]] = np.maximum(lbx[lay["v"]], floor / V_SCALE)
-    for name in lay.control:  # drive, brake and regenerative forces
-        lbx[lay[name]] = 0.0
+    for name in ("fd", "fb", "fr"):  # drive, brake and regenerative forces
+        if name in lay:
+            lbx[lay[name]] = 0.0
     if nlp.line == "free":
         track_limits(lay, track, vehicle, lbx, ubx)
     boundary_conditions(lay, start, lbx, ubx)
@@ -256,7 +256,7 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
     else:
         ay = v[:M] ** 2 * track.kappa[:M]
     for name, value in vehicle.ocp_node_guess(lap, v[:M], ay).items():
-        x[lay[name]] = value / mg
+        x[lay[name]] = value / lay.scale(name, mg)
     if nlp.planning is not None:
         x[lay["q"]] = running_sum_guess(nlp, track, vehicle, x, v, drive)
     return x

@@ -70,9 +70,11 @@ class Layout:
 
     node: the names of a node's variables, in order ("v", a free line's n, xi, ay, then the
     car's own, ``vehicle.ocp_node_variables``); control: a segment's controls ("fd", "fb",
-    with regeneration "fr"); planning: whether each segment also carries q (the running sum of
-    its energy or time) and x ends with q_init; nseg: segments; closed: a lap (the last segment
-    ends at node 0) or a sprint (nseg + 1 nodes).
+    the car's own, ``vehicle.ocp_segment_variables``, with regeneration "fr"); planning:
+    whether each segment also carries q (the running sum of its energy or time) and x ends
+    with q_init; nseg: segments; closed: a lap (the last segment ends at node 0) or a sprint
+    (nseg + 1 nodes); own_scales: (name, scale) of the car's variables that are not forces
+    (``vehicle.ocp_scales``).
     """
 
     node: tuple
@@ -80,6 +82,7 @@ class Layout:
     planning: bool
     nseg: int
     closed: bool
+    own_scales: tuple = ()
 
     @classmethod
     def of(cls, vehicle, line, planning, regen, nseg, closed) -> "Layout":
@@ -87,8 +90,17 @@ class Layout:
         controls (``regen``: the regenerative share fr of the braking force)."""
         node = ("v",) + (FREE_LINE if line == "free" else ()) + \
             tuple(vehicle.ocp_node_variables(line))
-        return cls(node=node, control=("fd", "fb") + ("fr",) * bool(regen),
-                   planning=planning is not None, nseg=int(nseg), closed=bool(closed))
+        control = ("fd", "fb") + tuple(vehicle.ocp_segment_variables(line)) + \
+            ("fr",) * bool(regen)
+        return cls(node=node, control=control, planning=planning is not None, nseg=int(nseg),
+                   closed=bool(closed), own_scales=tuple(vehicle.ocp_scales(line).items()))
+
+    def scale(self, name, mg):
+        """The scale of variable ``name`` (x holds value / scale): SCALES, the car's own
+        (``own_scales``), else a force's m g [N]."""
+        if name in SCALES:
+            return SCALES[name]
+        return dict(self.own_scales).get(name, mg)
 
     # ------------------------------------------------------------------ sizes
     @property

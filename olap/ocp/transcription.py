@@ -18,7 +18,7 @@ A row is added with its bounds in one call: ``rows.add(expr, lo, hi)``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -61,9 +61,11 @@ class Rows:
 class SegmentState:
     """A segment's physical quantities: its nodes (``Vars``: v [m/s], w = v^2, ay [m/s^2],
     kappa [1/m], the free line's n [m], xi [rad] and sigma = (1 - n kappa) / cos(xi), and the
-    car's node variables as forces [N]), its controls fd, fb, fr [N] (fr = 0.0 without
-    regeneration), sigma (the mean of its nodes' sigma; 1 on the fixed line), wbar (mean v^2),
-    vbar = sqrt(wbar), its data ds, ds_ref, nseg, grade, and mg [N] of the car."""
+    car's node variables in SI units), its controls fd, fb, fr [N] (fr = 0.0 without
+    regeneration), the car's own segment controls (``own``, SI units), sigma (the mean of its
+    nodes' sigma; 1 on the fixed line), wbar (mean v^2), vbar = sqrt(wbar), its tangential
+    acceleration accel = (w1 - w0) / (2 ds sigma) [m/s^2], its time dt = 2 ds sigma / (v0 +
+    v1) [s], its data ds, ds_ref, nseg, grade, and mg [N] of the car."""
 
     node0: Vars
     node1: Vars
@@ -78,6 +80,17 @@ class SegmentState:
     nseg: object
     grade: object
     mg: object
+    own: Vars = field(default_factory=lambda: Vars({}))
+
+    @property
+    def accel(self):
+        """The constant tangential acceleration (w1 - w0) / (2 ds sigma) [m/s^2]."""
+        return (self.node1.w - self.node0.w) / (2.0 * self.ds * self.sigma)
+
+    @property
+    def dt(self):
+        """The segment's time 2 ds sigma / (v0 + v1) [s]."""
+        return 2.0 * self.ds * self.sigma / (self.node0.v + self.node1.v)
 
 
 @dataclass(frozen=True)
@@ -114,12 +127,14 @@ def segment_variables(layout, vehicle):
 
 
 def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
-    """The physical quantities of a segment from its scaled variables: v = V_SCALE z.v, forces
-    = m g z.<name>; a free line's ay = g z.ay and sigma = (1 - n kappa) / cos(xi) per node, the
-    fixed line's ay = v^2 kappa and sigma = 1."""
+    """The physical quantities of a segment from its scaled variables: v = V_SCALE z.v, the
+    car's own variables = scale z.<name> (``Layout.scale``: forces m g z); a free line's ay =
+    g z.ay and sigma = (1 - n kappa) / cos(xi) per node, the fixed line's ay = v^2 kappa and
+    sigma = 1."""
     data = Vars({n: d[k] for k, n in enumerate(DATA)})
     mg = car.mass * G
-    own = [n for n in layout.node if n not in ("v", "n", "xi", "ay")]  # the car's: forces
+    own = [n for n in layout.node if n not in ("v", "n", "xi", "ay")]  # the car's
+    own_u = [n for n in layout.control if n not in ("fd", "fb", "fr")]
 
     def node(z, kappa):
         v = V_SCALE * z.v
@@ -129,7 +144,7 @@ def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
         else:
             out.update(ay=v * v * kappa)
         out["w"] = v * v
-        out.update({n: mg * z[n] for n in own})
+        out.update({n: layout.scale(n, mg) * z[n] for n in own})
         return Vars(out)
 
     node0, node1 = node(loc.z0, data.kappa0), node(loc.z1, data.kappa1)
@@ -138,7 +153,8 @@ def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
     return SegmentState(node0=node0, node1=node1, fd=mg * loc.u.fd, fb=mg * loc.u.fb,
                         fr=mg * loc.u.fr if regen else 0.0, sigma=sigma, wbar=wbar,
                         vbar=ca.sqrt(wbar), ds=data.ds, ds_ref=data.ds_ref, nseg=data.nseg,
-                        grade=data.grade, mg=mg)
+                        grade=data.grade, mg=mg,
+                        own=Vars({n: layout.scale(n, mg) * loc.u[n] for n in own_u}))
 
 
 # ---------------------------------------------------------------------- 2. objective
@@ -174,12 +190,13 @@ def net_wheel_forces(car, st: SegmentState):
     return ca.fmax(force, 0), regen
 
 
-def objective(loc: Local, time, energy, planning, reg, line):
+def objective(loc: Local, time, energy, planning, reg, line, own=0.0):
     """The segment's objective term: its time (its store energy with
     ``planning="min_energy"``); with regeneration a tiny credit REGEN_INCENTIVE fr / (m g) (fr
     would be free where the budget is slack); on a free line the control-rate regularisation
-    reg (ay1 - ay0)^2 / g^2 (stops trapezoidal ringing)."""
-    obj = energy if planning == "min_energy" else time
+    reg (ay1 - ay0)^2 / g^2 (stops trapezoidal ringing); the car's own terms ``own``
+    (``vehicle.ocp_objective_terms``, e.g. a steering-rate regularisation)."""
+    obj = (energy if planning == "min_energy" else time) + own
     if "fr" in loc.u:
         obj -= REGEN_INCENTIVE * loc.u.fr
     if line == "free" and reg > 0:
@@ -188,14 +205,15 @@ def objective(loc: Local, time, energy, planning, reg, line):
 
 
 # ---------------------------------------------------------------------- 3. dynamics
-def dynamics(rows: Rows, car, st: SegmentState, line):
+def dynamics(rows: Rows, vehicle, car, st: SegmentState, line):
     """Constant acceleration over the segment (v^2 linear in distance), eq. 1:
-    (M (w1 - w0) / (2 ds sigma) - (fd - fb - kd wbar - c)) / (m g) = 0, M = m + m_f; on a free
-    line the trapezoidal n' = sigma sin(xi), xi' = sigma ay / v^2 - kappa."""
+    (M (w1 - w0) / (2 ds sigma) - (F - kd wbar - c)) / (m g) = 0, M = m + m_f, F the net tyre
+    force along the path (``vehicle.ocp_tangential_force``: fd - fb for a quasi-static car);
+    on a free line the trapezoidal n' = sigma sin(xi), xi' = sigma ay / v^2 - kappa."""
     n0, n1 = st.node0, st.node1
     kd, c = car.resistance_coeffs(st.grade)
-    rows.add((car.mass_long * (n1.w - n0.w) / (2.0 * st.ds * st.sigma)
-              - (st.fd - st.fb - kd * st.wbar - c)) / st.mg, 0.0, 0.0)
+    force = vehicle.ocp_tangential_force(car, st, line)
+    rows.add((car.mass_long * st.accel - (force - kd * st.wbar - c)) / st.mg, 0.0, 0.0)
     if line == "free":
         dn0, dn1 = n0.sigma * ca.sin(n0.xi), n1.sigma * ca.sin(n1.xi)
         dxi0 = n0.sigma * n0.ay / n0.w - n0.kappa
@@ -210,7 +228,7 @@ def path_constraints(rows: Rows, vehicle, car, st: SegmentState, line, regen):
     trapezoidal grip over the segment), the powertrain envelope at the segment's mean speed
     vbar (eq. 5, 8b: ``drive_constraints(vbar, fd) <= 0``) and with regeneration
     fr <= fb, fr (v0 + v1) / 2 <= regen_power."""
-    rows.extend(vehicle.ocp_path_rows(car, st.node0, st.node1, st.fd, st.fb, line))
+    rows.extend(vehicle.ocp_path_rows(car, st, line))
     for row in car.drive_constraints(st.vbar, st.fd):
         rows.add(row, -math.inf, 0.0)
     if regen:  # regeneration: a share of the braking force
@@ -237,9 +255,10 @@ def segment(vehicle, layout, line, reg, planning=None) -> Segment:
     st = segment_state(layout, car, loc, d, line, regen)
     time = lap_time_term(st)
     energy = store_energy_term(car, st, st.fd, st.fr)
-    obj = objective(loc, time, energy, planning, reg, line)
+    obj = objective(loc, time, energy, planning, reg, line,
+                    vehicle.ocp_objective_terms(car, st, line))
     rows = Rows()
-    dynamics(rows, car, st, line)
+    dynamics(rows, vehicle, car, st, line)
     path_constraints(rows, vehicle, car, st, line, regen)
     if planning is not None:
         planning_rows(rows, loc, st, energy if planning == "budget" else time)

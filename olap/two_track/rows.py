@@ -14,6 +14,7 @@ import numpy as np
 
 from .. import powertrain as _powertrain
 from ..errors import VehicleError
+from ..point_mass_rows import PointMassRows
 from ..vehicle import G
 from .wheels import _mu_x, _mu_y, _wheel_coeffs
 
@@ -104,15 +105,22 @@ class EnvelopeRows:
         ideal = isinstance(self.brake_front_fraction, str)
         return ("abf",) * ideal + ("ab", "a")
 
-    def ocp_path_rows(self, car, node0, node1, fd, fb, line) -> list:
+    ocp_segment_variables = PointMassRows.ocp_segment_variables
+    ocp_scales = PointMassRows.ocp_scales
+    ocp_tangential_force = PointMassRows.ocp_tangential_force
+    ocp_objective_terms = PointMassRows.ocp_objective_terms
+    ocp_warm_start = PointMassRows.ocp_warm_start
+
+    def ocp_path_rows(self, car, seg, line) -> list:
         """Rows (expression, lower, upper) of one segment: the envelope at its end node,
         ``envelope_rows(v1, ay1, a1, ab1, abf1) <= 0`` (every loaded wheel inside its friction
         ellipse under the load transfer, driving at F = a1 and braking at F = -ab1), and the
         segment's forces within the trapezoidal mean of its nodes' grips,
         (fd - (a0 + a1) / 2) / (m g) <= 0 and (fb - (ab0 + ab1) / 2) / (m g) <= 0. ``car``:
         this car with CasADi symbols for its NLP parameters (``self`` decides which rows);
-        node0, node1: the nodes' v [m/s], w = v^2, ay [m/s^2], kappa [1/m] and grips [N]; fd,
-        fb: the segment's drive and brake force [N].
+        ``seg`` (``olap.ocp.transcription.SegmentState``): its nodes node0, node1 (v [m/s],
+        w = v^2, ay [m/s^2], kappa [1/m] and grips [N]) and its drive and brake force fd, fb
+        [N].
 
         The fixed line knows |ay| = v^2 |kappa| (kappa is data): one row for an axle's inner
         wheel, and no rear lateral row (the bounds hold each node's speed at its lateral
@@ -122,6 +130,7 @@ class EnvelopeRows:
         over (spurious feasible points at absurd ay): ``ocp_node_bounds`` keeps ay off them."""
         import casadi as ca
 
+        node0, node1, fd, fb = seg.node0, seg.node1, seg.fd, seg.fb
         mg = car.mass * G
         fixed = line == "fixed"
         ay_abs = node1.w * ca.fabs(node1.kappa) if fixed else None
