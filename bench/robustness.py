@@ -3,8 +3,9 @@ with an honest status, and is a converged fixed-line lap never slower than the Q
 feasible point of the same discretisation)?
 
 For every circuit in ../shared/tracks/*.csv x ds x line: the QSS lap, then
-``olap.solve_ocp(track, car, line=..., warm_start=qss)`` with the bundled LMP3. One row per run,
-and a summary of what did not converge.
+``olap.solve_ocp(track, car, line=...)`` from the car's own warm start (its QSS lap; a dynamic
+car's: its quasi-static twin's optimal lap, whose solve the wall time includes) with the bundled
+LMP3. One row per run, and a summary of what did not converge.
 
     python bench/robustness.py [--tracks Spa Monza] [--ds 5 2] [--lines fixed free]
                                [--vehicle problems/vehicles/lmp3.toml]
@@ -51,7 +52,9 @@ def run(name, path, ds, line, car):
         if not qss.success:
             rec["notes"].append(f"QSS {qss.status}")
         t0 = time.perf_counter()
-        lap = olap.solve_ocp(track, car, line=line, warm_start=qss)
+        # the car's own start: its QSS lap (= qss), a dynamic car's quasi-static twin's OCP
+        warm = car.ocp_warm_start(track, line)
+        lap = olap.solve_ocp(track, car, line=line, warm_start=warm)
         rec["wall"] = time.perf_counter() - t0
     except olap.OlapError as exc:
         rec["status"] = f"{type(exc).__name__}"
@@ -89,7 +92,7 @@ def main(argv=None) -> int:
         print(f"robustness: unknown track(s) {', '.join(unknown)}; allowed: "
               f"{', '.join(paths)}", file=sys.stderr)
         return 2
-    car = load_vehicle(args.vehicle)  # a point mass or a two-track car
+    car = load_vehicle(args.vehicle)  # any vehicle model
     print(f"{len(names)} circuits x ds {args.ds} x {args.lines}, {car.name} "
           f"({Path(args.vehicle).name}), IPOPT defaults of olap.ocp")
     print(_row(HEAD))

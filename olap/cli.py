@@ -377,9 +377,7 @@ def _table(recs: list, budget: float | None = None) -> str:
         ("Top speed (km/h)", lambda r: f"{r['top_speed_kmh']:.1f}"),
         ("Min speed (km/h)", lambda r: f"{r['min_speed_kmh']:.1f}"),
         ("Wheel energy, traction (kWh)", lambda r: f"{r['wheel_energy_kWh']:.3f}"),
-        ("  inertia / aero / rolling / grade (%)", lambda r: " / ".join(
-            f"{round(100 * r['energy_split'][k], 1) + 0.0:.1f}"  # + 0.0: never "-0.0"
-            for k in ("inertia", "aero", "rolling", "grade"))),
+        ("  inertia / aero / rolling / grade (%)", _split_cell),
         ("Wheel energy, net (kWh)", lambda r: f"{r['net_wheel_energy_kWh']:.3f}"),
         (lambda r: f"{'Fuel' if r['store'] == 'fuel' else 'Battery' if r['store'] == 'battery' else 'Store'} energy (kWh)",
          lambda r: f"{r['store_energy_kWh']:.2f}" + (f" ({r['fuel_litres']:.2f} L)"
@@ -422,7 +420,10 @@ def _solve(problem, method, line, budget=None, vehicle=None, qss=None):
         if budget is not None:
             opts["energy_budget"] = budget * 3.6e6
         with progress.ipopt_lines(f"OCP {line} line"):  # a live line on a terminal
-            laps.append(solve_ocp(problem.track, car, line=line, warm_start=qss, **opts))
+            # a quasi-static car starts from its QSS lap; a dynamic one from its own default
+            # (its quasi-static twin's optimal lap: its QSS lap is no point of its OCP)
+            warm = qss if car.qss_feasible_in_ocp else None
+            laps.append(solve_ocp(problem.track, car, line=line, warm_start=warm, **opts))
     return laps
 
 
@@ -450,13 +451,14 @@ def cmd_solve(args) -> int:
     _warn_unused_tuning(problem, method)
     budget = args.budget if args.budget is not None else \
         problem.solver.get("energy_budget_kwh")
+    tiers = []  # the simpler models of the car, simplest first (--compare-models)
     if args.compare_models:
-        pm = problem.vehicle.simpler_model()
-        if pm is None:
-            raise OlapError("--compare-models needs a two-track vehicle (model = \"two_track\") "
-                            "or another model with a simpler one to compare with; this car is "
-                            "the simplest, a point mass")
-        pm_laps = _solve(problem, method, line, budget, vehicle=pm)
+        tiers = simpler_models(problem.vehicle)
+        if not tiers:
+            raise OlapError("--compare-models needs a two-track or dynamic vehicle (model = "
+                            "\"two_track\" or \"dynamic\") or another model with a simpler "
+                            "one to compare with; this car is the simplest, a point mass")
+        tier_laps = [_solve(problem, method, line, budget, vehicle=car) for car in tiers]
     laps = _solve(problem, method, line, budget)
     tr = problem.track
     print(_header(problem))
@@ -474,20 +476,24 @@ def cmd_solve(args) -> int:
         summary["laps"] = {r["method"]: r for r in recs}
     files = {("lap.csv" if len(laps) == 1 else f"lap_{lap.method}.csv"): lap for lap in laps}
     if args.compare_models:
-        pm_problem = problem.with_vehicle(pm)
         summary["compare_models"] = {}
-        for lap_pm, lap_tt in zip(pm_laps, laps):
-            kind = lap_tt.method + (f" {lap_tt.info.get('line')}" if lap_tt.method == "ocp"
-                                    else "")
-            rec_pm, rec_tt = lap_summary(lap_pm, pm_problem), lap_summary(lap_tt, problem)
-            summary["compare_models"][kind] = {"point_mass": rec_pm, "two_track": rec_tt}
-            rec_pm["method"], rec_tt["method"] = "point mass", "two-track"
+        cars = tiers + [problem.vehicle]
+        names = [MODEL_LABELS.get(car.model, car.model) for car in cars]
+        for k, lap in enumerate(laps):
+            kind = lap.method + (f" {lap.info.get('line')}" if lap.method == "ocp" else "")
+            row = [tl[k] for tl in tier_laps] + [lap]
+            recs_k = [lap_summary(x, problem.with_vehicle(car)) for x, car in zip(row, cars)]
+            summary["compare_models"][kind] = {car.model: r for car, r in zip(cars, recs_k)}
+            for r, name in zip(recs_k, names):
+                r["method"] = name
             print()
-            print(f"two-track against its point mass, {kind.upper()}:")
-            print(_table([rec_pm, rec_tt]))
-            print()
-            print(_comparison(lap_pm, lap_tt, tr, labels=("point mass", "two-track")))
-            files[f"lap_point_mass{'' if len(laps) == 1 else '_' + lap_pm.method}.csv"] = lap_pm
+            print(f"{' / '.join(names)}, {kind.upper()}:")
+            print(_table(recs_k))
+            for a in range(len(row) - 1):
+                print()
+                print(_comparison(row[a], row[a + 1], tr, labels=(names[a], names[a + 1])))
+            for x, car in zip(row[:-1], cars[:-1]):
+                files[f"lap_{car.model}{'' if len(laps) == 1 else '_' + x.method}.csv"] = x
     for name, lap in files.items():
         if lap.success:
             lap.to_csv(out / name)
@@ -499,16 +505,17 @@ def cmd_solve(args) -> int:
 
         write_figures(laps, problem, out)
         if args.compare_models:
-            _compare_figures(pm_laps, laps, problem, out)
+            _compare_figures(tier_laps, laps, tiers, problem, out)
     print(f"wrote {out}/")
     if args.report:
         from .report import write_report
 
         shown, labels = list(laps), None
-        if args.compare_models:  # each method's point mass beside its two-track lap
-            shown = [x for pair in zip(pm_laps, laps) for x in pair]
-            labels = [f"{who} {_method_label(lap)}" for lap in laps
-                      for who in ("point mass", "two-track")]
+        if args.compare_models:  # each method's simpler models beside the car's lap
+            cars = tiers + [problem.vehicle]
+            shown = [x for k, lap in enumerate(laps) for x in [tl[k] for tl in tier_laps] + [lap]]
+            labels = [f"{MODEL_LABELS.get(car.model, car.model)} {_method_label(lap)}"
+                      for lap in laps for car in cars]
         write_report(shown, args.report, track=problem.track, labels=labels,
                      title=_header(problem))
         print(f"wrote {args.report}")
@@ -518,13 +525,39 @@ def cmd_solve(args) -> int:
     return 0
 
 
-def _compare_figures(pm_laps, tt_laps, problem, out):
-    """Figures of each method's point-mass and two-track laps together."""
+def _split_cell(r) -> str:
+    """The traction split in %: inertia / aero / rolling / grade, and a dynamic car's tyre
+    (cornering drag) and brakes (braking while driving) terms after a '+'."""
+    def pct(k):
+        return f"{round(100 * r['energy_split'].get(k, 0.0), 1) + 0.0:.1f}"  # never "-0.0"
+
+    cell = " / ".join(pct(k) for k in ("inertia", "aero", "rolling", "grade"))
+    extra = [f"{k} {pct(k)}" for k in ("tyre", "brakes") if k in r["energy_split"]]
+    return cell + (" + " + ", ".join(extra) if extra else "")
+
+
+MODEL_LABELS = {"point_mass": "point mass", "two_track": "two-track", "dynamic": "dynamic"}
+
+
+def simpler_models(vehicle) -> list:
+    """The car's simpler models, simplest first (``simpler_model`` down to the point mass)."""
+    out = []
+    car = vehicle.simpler_model()
+    while car is not None:
+        out.insert(0, car)
+        car = car.simpler_model()
+    return out
+
+
+def _compare_figures(tier_laps, laps, tiers, problem, out):
+    """Figures of each method's laps of every model together."""
     from .plots import write_figures
 
-    for lap_pm, lap_tt in zip(pm_laps, tt_laps):
-        sub = out / ("compare_models" if len(tt_laps) == 1 else f"compare_models_{lap_tt.method}")
-        write_figures([lap_pm, lap_tt], problem, sub, labels=("point mass", "two-track"))
+    cars = tiers + [problem.vehicle]
+    labels = tuple(MODEL_LABELS.get(car.model, car.model) for car in cars)
+    for k, lap in enumerate(laps):
+        sub = out / ("compare_models" if len(laps) == 1 else f"compare_models_{lap.method}")
+        write_figures([tl[k] for tl in tier_laps] + [lap], problem, sub, labels=labels)
 
 
 def _sections(laps) -> str:

@@ -6,6 +6,14 @@ For every segment of a lap (path length L, constant acceleration a, v^2 linear i
         + 1/2 rho cda mean(v^2) L             aero     (eq. 6a)
         + frr (m g cos(zeta) + F_L) L         rolling  (eq. 8c, Fz incl. downforce)
         + m g sin(zeta) L                     grade
+        + F_tyre L                            tyre     (a dynamic car's cornering drag)
+
+The tyre term is the drag of the tyres' slip in corners (the lateral forces' component
+against the path, the steered wheels' turned drive): only a lap of the dynamic car has it
+(its channel ``tyre_drag_N``, from its OCP); the quasi-static models drive without it. A
+dynamic car may also brake while it drives (yaw control): its traction and braking energy are
+then its own drive and brake forces' work (fd L, fb L), and its traction split adds
+``brakes``, the brakes' work on the segments where it drives.
 
 *Traction* energy counts the segments with F > 0 (the paper's 73/25/2 % split is of this);
 *net* energy counts all segments (on a closed lap its inertia term is ~0). Store energy:
@@ -27,7 +35,7 @@ import numpy as np
 from .vehicle import G
 
 KWH = 3.6e6  # J per kWh
-TERMS = ("inertia", "aero", "rolling", "grade")
+TERMS = ("inertia", "aero", "rolling", "grade")  # every lap's; a dynamic car's adds "tyre"
 
 
 @dataclass(frozen=True)
@@ -104,24 +112,46 @@ def lap_segments(lap):
     return v[:-1], v[1:], length, grade, dt
 
 
+def _dynamic_terms(lap, terms, drag, length):
+    """A dynamic car's segments: eq. 1's terms plus ``tyre`` (its tyres' cornering drag times
+    L), and its drive and brake work from its own forces fd L, fb L (channels fd_N, fb_N): it
+    may brake while it drives (its yaw control), which a net force cannot show. A segment with
+    fd > fb is a traction segment; the traction split adds ``brakes``, the drive work the
+    brakes take, min(fd, fb) L over all segments, so that it sums to the drive work. Returns
+    (terms, traction split, drive work, brake work), the work per segment [J]."""
+    fd = np.asarray(lap.channels["fd_N"], float)[:-1]
+    fb = np.asarray(lap.channels["fb_N"], float)[:-1]
+    terms = dict(terms, tyre=np.asarray(drag, float)[:-1] * length)
+    pos = fd > fb
+    t_split = {k: float(terms[k][pos].sum()) for k in terms}
+    t_split["brakes"] = float(np.sum(np.minimum(fd, fb) * length))
+    return terms, t_split, fd * length, fb * length
+
+
 def energy(lap, vehicle=None) -> Energy:
     """Energy of ``lap`` for ``vehicle`` (default: the lap's own vehicle); eq. 1-2, 14-15."""
     vehicle = vehicle or lap.vehicle
     v0, v1, length, grade, dt = lap_segments(lap)
     terms = segment_terms(vehicle, v0, v1, length, grade)
-    work = sum(terms.values())  # F L per segment
-    pos = work > 0
-    traction = float(work[pos].sum())
-    braking = float(-work[~pos].sum())
-    t_split = {k: float(terms[k][pos].sum()) for k in TERMS}
-    n_split = {k: float(terms[k].sum()) for k in TERMS}
+    drag = lap.channels.get("tyre_drag_N")
+    if drag is None:
+        work = sum(terms.values())  # F L per segment
+        pos = work > 0
+        drive, brake = np.maximum(work, 0.0), np.maximum(-work, 0.0)
+        t_split = {k: float(terms[k][pos].sum()) for k in TERMS}
+    else:  # a dynamic car's lap: its tyres' drag, and its own drive and brake forces
+        terms, t_split, drive, brake = _dynamic_terms(lap, terms, drag, length)
+        work = sum(terms.values())
+    traction = float(drive.sum())
+    braking = float(brake.sum())
+    n_split = {k: float(terms[k].sum()) for k in terms}
     pt = vehicle.powertrain
     litres = None
     regen = 0.0
     regen_work = 0.0
     if pt.kind == "electric":
         with np.errstate(divide="ignore", invalid="ignore"):
-            p_brake = np.where(dt > 0, np.maximum(-work, 0.0) / dt, 0.0)
+            p_brake = np.where(dt > 0, brake / dt, 0.0)
         regen_work = float(np.sum(np.minimum(p_brake, pt.regen_power) * dt))
         regen = pt.regen_efficiency * regen_work
     store = float(store_energy(pt, traction, regen_work))

@@ -155,7 +155,7 @@ def segment_path_lengths(track, n=None, xi=None) -> np.ndarray:
 
 def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", success=True,
              status="ok", message="", iterations=0, solve_time=0.0, channels=None,
-             info=None, solution=None) -> Lap:
+             info=None, solution=None, tyre_drag=None) -> Lap:
     """Post-process a speed profile on ``track`` into a Lap.
 
     v: node speeds [m/s] (N + 1). For a free racing line, n (lateral offset [m]), xi (heading
@@ -163,7 +163,8 @@ def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", succe
     state the lap carries (``Lap.solution``). The segment path length is
     ds * mean((1 - n kappa) / cos xi). v^2 is linear in distance over a segment (constant
     acceleration), so the segment time is 2 L / (v_i + v_i+1) and the wheel force
-    F = (m + m_f) a + kd mean(v^2) + c(grade) of eq. 1 is exact for the profile.
+    F = (m + m_f) a + kd mean(v^2) + c(grade) of eq. 1 is exact for the profile; a dynamic
+    car's tyres also drag in corners (``tyre_drag``: per segment [N], added to F).
     """
     v = np.asarray(v, dtype=float)
     seg_len = segment_path_lengths(track, n, xi)
@@ -175,6 +176,8 @@ def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", succe
     a = (v2[1:] - v2[:-1]) / (2.0 * seg_len)
     kd, c = vehicle.resistance_coeffs(segment_grade(track))
     force = vehicle.mass_long * a + kd * 0.5 * (v2[:-1] + v2[1:]) + c
+    if tyre_drag is not None:
+        force = force + np.asarray(tyre_drag, float)
 
     def nodes(seg):
         return np.concatenate([seg, seg[:1] if track.closed else seg[-1:]])

@@ -25,6 +25,7 @@ class VehicleModel(Protocol):
     name: str
     mass: float
     width: float
+    qss_feasible_in_ocp: bool  # the QSS lap is a feasible point of the fixed-line OCP
 
     @property
     def mass_long(self) -> float:
@@ -114,6 +115,10 @@ class VehicleModel(Protocol):
 
     def ocp_objective_terms(self, car, seg, line: str):
         """The car's own terms of the segment's objective (regularisations), or 0.0."""
+
+    def ocp_channels(self, car, seg, line: str) -> dict:
+        """Per-segment channels of an optimal lap ({name: expression of the segment}), e.g. a
+        dynamic car's sideslip and its tyres' cornering drag; {} for a quasi-static car."""
 
     def ocp_warm_start(self, track, line: str):
         """The lap an OCP of this car starts from by default (its QSS lap, or for a dynamic

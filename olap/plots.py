@@ -741,10 +741,12 @@ def energy_split(energies, labels=None, colors=None):
         raise ValueError(f"{len(colors)} colors for {len(energies)} energies")
     fig = _new((12, 5.2))
     axs = fig.subplots(1, 2, sharey=True)
-    x = np.arange(len(TERM_NAMES))
+    names = tuple(TERM_NAMES) + tuple(t for t in ("tyre", "brakes")
+                                      if any(t in e.traction_split for e in energies))
+    x = np.arange(len(names))
     width = 0.8 / len(energies)
-    values = {which: [np.array([(e.traction_split if which == "traction" else e.net_split)[t]
-                                for t in TERM_NAMES]) / 3.6e6 for e in energies]
+    values = {which: [np.array([(e.traction_split if which == "traction" else e.net_split)
+                                .get(t, 0.0) for t in names]) / 3.6e6 for e in energies]
               for which in ("traction", "net")}
     biggest = max(float(np.max(np.abs(v))) for vals in values.values() for v in vals)
     tiny = max(5e-3 * biggest, 1e-9)
@@ -770,7 +772,7 @@ def energy_split(energies, labels=None, colors=None):
                             va="bottom" if up else "top", fontsize=8, annotation_clip=False)
     for ax, title in ((axs[0], "Traction energy at the wheels (F > 0)"),
                       (axs[1], "Net energy at the wheels (all segments)")):
-        ax.set_xticks(x, [t.capitalize() for t in TERM_NAMES])
+        ax.set_xticks(x, [t.capitalize() for t in names])
         ax.axhline(0, color="0.4", lw=0.6)
         ax.set_title(title)
         ax.grid(axis="y", alpha=0.3)

@@ -25,6 +25,10 @@ GRADIENT_PARAMS = ("mass", "aero.cda", "aero.cla", "tyre.frr", "tyre.pdx1", "tyr
 class PointMassRows:
     """The OCP interface of ``Vehicle`` (the methods every vehicle model implements)."""
 
+    # the car's QSS lap is a feasible point of its fixed-line OCP (the same discretisation and
+    # limits): a converged OCP lap slower than it is a false convergence
+    qss_feasible_in_ocp = True
+
     # ------------------------------------------------------------------ the NLP's shape
     def structure_key(self) -> tuple:
         """What the built NLP depends on beyond its parameter values: the model and the
@@ -70,6 +74,10 @@ class PointMassRows:
     def ocp_objective_terms(self, car, seg, line):
         """The car's own terms of the segment's objective: none (0.0)."""
         return 0.0
+
+    def ocp_channels(self, car, seg, line) -> dict:
+        """Per-segment channels of an optimal lap the car adds ({name: expression}): none."""
+        return {}
 
     def ocp_warm_start(self, track, line):
         """The lap an OCP of this car starts from by default: its QSS lap (``olap.qss``)."""

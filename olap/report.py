@@ -623,9 +623,12 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
     if with_energy:
         from bokeh.models import FactorRange
 
-        terms = ("inertia", "aero", "rolling", "grade")
+        terms = ("inertia", "aero", "rolling", "grade") + tuple(
+            t for t in ("tyre", "brakes") if any(t in lap.energy.traction_split
+                                                 for lap, _ in with_energy))
         factors = [(t, lap.label) for t in terms for lap, _ in with_energy]
-        vals = [lap.energy.traction_split[t] / 3.6e6 for t in terms for lap, _ in with_energy]
+        vals = [lap.energy.traction_split.get(t, 0.0) / 3.6e6 for t in terms
+                for lap, _ in with_energy]
         cl = [c for _ in terms for _, c in with_energy]
         p_e = figure(name="energy_split", x_range=FactorRange(*factors), width=380, height=300,
                      title="traction energy at the wheels, split (eq. 1)",

@@ -470,3 +470,4 @@ def _own_model(cls):
 
 register_model("point_mass", Vehicle)
 register_model("two_track", "olap.two_track:TwoTrackVehicle")
+register_model("dynamic", "olap.dynamic:DynamicVehicle")

@@ -43,7 +43,7 @@ def test_every_solver_on_every_model(model, track):
     for line in ("fixed", "free"):
         ocp = olap.solve_ocp(track, car, line=line, warm_start=qss)
         assert ocp.success, ocp.message
-        if line == "fixed":  # the QSS lap is a feasible point of the fixed-line OCP, to the
+        if line == "fixed" and car.qss_feasible_in_ocp:  # the QSS lap is a feasible point of the fixed-line OCP, to the
             # QSS grip tables' interpolation (a two-track car's: ~1e-4 of the load above its
             # exact envelope; the OCP's own false-convergence guard uses the same SLOWER_TOL)
             assert ocp.time <= qss.time * (1 + SLOWER_TOL)

@@ -317,12 +317,34 @@ def to_lap(track, vehicle, solution, ok, status, stats, messages, warm, wall, in
     if nlp.line == "free":
         kw = dict(n=nodes(x[lay["n"]]), xi=nodes(x[lay["xi"]]), ay=nodes(x[lay["ay"]] * G))
         channels["xi_rad"] = kw["xi"]
+    channels.update({k: segs(a) for k, a in segment_channels(nlp, solution).items()})
+    if "tyre_drag_N" in channels:
+        kw["tyre_drag"] = channels["tyre_drag_N"][:-1]
     msg = _message(status, messages, ok, warm)
     info.update(line=nlp.line, build_time=nlp.build_time, attempts=len(messages))
     lap = make_lap(track, vehicle, v, method="ocp", success=ok, status=status,
                    message=msg, iterations=int(stats.get("iter_count", 0)),
                    solve_time=wall, channels=channels, info=info, solution=solution, **kw)
     return _unless_slower_than_qss(lap, nlp, track, vehicle, warm, status)
+
+
+def segment_channels(nlp, solution) -> dict:
+    """The car's per-segment channels (``vehicle.ocp_channels``) at the solution: {name:
+    (nseg,) array}, from one mapped function of the segment built once per NLP."""
+    names = tuple(nlp.segment.channels)
+    if not names:
+        return {}
+    fn = nlp.derived.get("channels")
+    if fn is None:
+        import casadi as ca
+
+        seg = nlp.segment
+        one = ca.Function("segment_channels", [seg.y, seg.d, seg.p],
+                          [ca.vertcat(*(seg.channels[k] for k in names))])
+        fn = nlp.derived["channels"] = one.map(nlp.layout.nseg, "serial")
+    Y = solution.x[nlp.layout.local].T
+    out = np.asarray(fn(Y, nlp.data, solution.p))
+    return {k: out[i] for i, k in enumerate(names)}
 
 
 def _message(status, messages, ok, warm) -> str:
@@ -341,6 +363,7 @@ def _unless_slower_than_qss(lap, nlp, track, vehicle, warm, status) -> Lap:
     lap slower than the QSS lap it started from by more than SLOWER_TOL is a false
     convergence, never a result (status "slower_than_qss")."""
     if lap.success and nlp.planning is None and warm.method == "qss" and warm.success \
+            and vehicle.qss_feasible_in_ocp \
             and warm.track is track and warm.vehicle == vehicle \
             and lap.time > warm.time * (1 + SLOWER_TOL):
         from dataclasses import replace

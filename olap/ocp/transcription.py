@@ -98,7 +98,8 @@ class Segment:
     """The symbolic segment: local variables y, data d, parameters p, the objective term and
     the constraint rows with their bounds, and the pieces they are built of: the symbolic car
     (``car``), the physical quantities (``state``), the local variables by name (``local``) and
-    the lap-time and store-energy terms in the NLP's units (``time``, ``energy``)."""
+    the lap-time and store-energy terms in the NLP's units (``time``, ``energy``) and the car's
+    per-segment channels (``vehicle.ocp_channels``: {name: expression})."""
 
     y: object
     d: object
@@ -111,6 +112,7 @@ class Segment:
     local: Local
     time: object
     energy: object
+    channels: dict = field(default_factory=dict)
 
 
 # ---------------------------------------------------------------------- 1. decision variables
@@ -263,4 +265,5 @@ def segment(vehicle, layout, line, reg, planning=None) -> Segment:
     if planning is not None:
         planning_rows(rows, loc, st, energy if planning == "budget" else time)
     return Segment(y=y, d=d, p=p, obj=obj, g=rows.g, bounds=rows.bounds, car=car, state=st,
-                   local=loc, time=time, energy=energy)
+                   local=loc, time=time, energy=energy,
+                   channels=dict(vehicle.ocp_channels(car, st, line)))

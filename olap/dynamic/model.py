@@ -1,0 +1,238 @@
+"""The dynamic two-track car: its data, its file and its tyre (docs/dynamic.md).
+
+``DynamicVehicle`` is the quasi-static two-track car (``olap.two_track.TwoTrackVehicle``: mass,
+aero with its balance, chassis, reduced-Pacejka peak friction per axle, powertrain, driven
+wheels, differential, brakes) plus what a car with sideslip and yaw needs: the yaw inertia, a
+Magic-Formula shape per axle and the steering's limits. Its OCP rows are in ``rows`` (a mixin);
+its steady state (a QSS) is its quasi-static twin's (``quasi_static``), whose envelope holds the
+same peak friction.
+
+SI units: m, kg, kg m^2, N, rad, rad/s.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from functools import cached_property
+
+import numpy as np
+
+from .._num import is_number, is_symbolic
+from ..errors import VehicleError, check_keys
+from ..two_track.model import TwoTrackVehicle
+from ..vehicle import _number
+from .rows import DynamicRows
+
+SHAPE_KEYS = ("b", "c", "e")
+
+
+def _ops(*xs):
+    """The elementary functions for the arguments: CasADi's for symbols, else numpy's."""
+    if any(is_symbolic(x) for x in xs):
+        import casadi
+
+        return casadi
+    return np
+
+
+@dataclass(frozen=True)
+class MagicFormula:
+    """The shape of the pure-slip lateral Magic Formula of one axle's tyres (Pacejka, "Tyre and
+    Vehicle Dynamics", eq. 4.49): Fy = D sin(C atan(B alpha - E (B alpha - atan(B alpha)))),
+    alpha the slip angle [rad]; the peak D = mu_y(Fz) Fz is the reduced Pacejka peak of the
+    car's tyre at the wheel's load (``olap.tyre``, seed paper eq. 4b), so the dynamic car's
+    tyres peak where the quasi-static car's ellipses end.
+
+    b: stiffness factor [1/rad] (> 0); c: shape factor (> 1, with a peak: C atan of the
+    argument's limit must reach pi/2); e: curvature factor (<= 1). The cornering stiffness is
+    B C D [N/rad]."""
+
+    b: float = 10.0
+    c: float = 1.3
+    e: float = 0.0
+
+    def __post_init__(self):
+        where = getattr(self, "_where", "vehicle.tyre")
+        if is_number(self.b) and not (math.isfinite(self.b) and self.b > 0):
+            raise VehicleError(f"{where}.b = {self.b!r}: must be > 0 (stiffness factor, 1/rad)")
+        if is_number(self.e) and not (math.isfinite(self.e) and self.e <= 1):
+            raise VehicleError(f"{where}.e = {self.e!r}: must be <= 1 (curvature factor)")
+        if is_number(self.c) and not (math.isfinite(self.c) and self.c > 1):
+            raise VehicleError(f"{where}.c = {self.c!r}: must be > 1 (shape factor; the "
+                               f"force must have a peak)")
+        if all(is_number(x) for x in (self.b, self.c, self.e)):
+            top = math.pi / 2 if self.e < 1 else math.atan(math.pi / 2)  # argument's limit
+            if self.c * top < math.pi / 2 * (1 + 1e-9):
+                raise VehicleError(f"{where}.c = {self.c!r}: with e = {self.e!r} the force "
+                                   f"has no peak (needs c > {math.pi / 2 / top:.4g})")
+
+    def argument(self, alpha):
+        """phi = B alpha - E (B alpha - atan(B alpha)), increasing in alpha for E <= 1 (numpy
+        or CasADi)."""
+        m = _ops(alpha, self.b, self.c, self.e)
+        x = self.b * alpha
+        return x - self.e * (x - (m.arctan(x) if m is np else m.atan(x)))
+
+    @property
+    def peak_argument(self):
+        """phi at the peak, tan(pi / (2 C)) (numpy or CasADi)."""
+        m = _ops(self.c)
+        return m.tan(math.pi / (2.0 * self.c))
+
+    def shape(self, alpha):
+        """sin(C atan(B alpha - E (B alpha - atan(B alpha)))): Fy / D, in [-1, 1] (numpy or
+        CasADi)."""
+        m = _ops(alpha, self.b, self.c, self.e)
+        x = self.b * alpha
+        return m.sin(self.c * m.arctan(x - self.e * (x - m.arctan(x)))) if m is np else \
+            m.sin(self.c * m.atan(x - self.e * (x - m.atan(x))))
+
+    @property
+    def peak_slip(self) -> float:
+        """The slip angle of the peak [rad]: C atan(phi) = pi/2, phi = B a - E (B a - atan(B
+        a)), solved by bisection (phi grows monotonically in a for E <= 1)."""
+        target = math.tan(math.pi / (2 * self.c))
+        lo, hi = 0.0, 1.0
+        while self._phi(hi) < target:
+            hi *= 2.0
+        for _ in range(100):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self._phi(mid) < target else (lo, mid)
+        return 0.5 * (lo + hi)
+
+    def _phi(self, alpha):
+        x = self.b * alpha
+        return x - self.e * (x - math.atan(x))
+
+    def slip_of(self, s):
+        """The slip angle [rad] on the rising branch with shape(alpha) = s, |s| < 1, clipped to
+        the peak (numpy; the warm start's inverse)."""
+        s = np.clip(np.asarray(s, float), -1.0, 1.0)
+        ap = self.peak_slip
+        grid = np.linspace(0.0, ap, 400)
+        val = self.shape(grid)
+        return np.sign(s) * np.interp(np.abs(s), val, grid)
+
+
+@dataclass(frozen=True)
+class Steering:
+    """The steering's limits at the front wheels: |delta| <= max_angle [rad], |d delta / dt| <=
+    max_rate [rad/s] (parallel steer: both front wheels at delta)."""
+
+    max_angle: float = 0.35
+    max_rate: float = 1.0
+
+    def __post_init__(self):
+        for key in ("max_angle", "max_rate"):
+            val = getattr(self, key)
+            if is_number(val) and not (math.isfinite(val) and val > 0):
+                raise VehicleError(f"vehicle.steering.{key} = {val!r}: must be a finite number "
+                                   f"> 0 ({'rad' if key == 'max_angle' else 'rad/s'})")
+        if is_number(self.max_angle) and self.max_angle >= 1.2:
+            raise VehicleError(f"vehicle.steering.max_angle = {self.max_angle!r}: must be < 1.2 "
+                               f"rad (a road wheel's lock)")
+
+
+@dataclass(frozen=True)
+class DynamicVehicle(DynamicRows, TwoTrackVehicle):
+    """The dynamic two-track car: a ``TwoTrackVehicle`` plus its yaw inertia [kg m^2], the
+    lateral Magic-Formula shapes of its front and rear tyres (``MagicFormula``) and its
+    steering limits (``Steering``). Model, file and assumptions: docs/dynamic.md."""
+
+    yaw_inertia: float = 1200.0
+    mf_front: MagicFormula = field(default_factory=MagicFormula)
+    mf_rear: MagicFormula = field(default_factory=MagicFormula)
+    steering: Steering = field(default_factory=Steering)
+    model = "dynamic"
+
+    def __post_init__(self):
+        super().__post_init__()
+        val = self.yaw_inertia
+        if is_number(val) and not (math.isfinite(val) and val > 0):
+            raise VehicleError(f"vehicle.chassis.yaw_inertia = {val!r}: must be a finite number "
+                               f"> 0 (kg m^2)")
+
+    @classmethod
+    def _from_table(cls, d: dict) -> "DynamicVehicle":
+        """Build from the ``[vehicle]`` table: a two-track table (docs/two_track.md) plus
+        ``[vehicle.chassis] yaw_inertia`` (required), ``[vehicle.tyre]`` b, c, e (the Magic
+        Formula's shape, shared, or per axle in ``[vehicle.tyre.front|rear]``; defaults
+        ``MagicFormula``'s) and ``[vehicle.steering] max_angle, max_rate``."""
+        d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in d.items()}
+        steer = d.pop("steering", {})
+        if not isinstance(steer, dict):
+            raise VehicleError("vehicle.steering must be a table (max_angle [rad], max_rate "
+                               "[rad/s])")
+        check_keys(steer, [f.name for f in fields(Steering)], "[vehicle.steering]",
+                   VehicleError)
+        steering = Steering(**{k: _number(v, f"vehicle.steering.{k}") for k, v in steer.items()})
+        chassis = d.get("chassis")
+        if not isinstance(chassis, dict) or "yaw_inertia" not in chassis:
+            raise VehicleError("[vehicle.chassis]: missing key 'yaw_inertia' (the dynamic car's "
+                               "yaw moment of inertia, kg m^2)")
+        yaw = _number(chassis.pop("yaw_inertia"), "vehicle.chassis.yaw_inertia")
+        shapes = _shapes(d.get("tyre", {}))
+        base = TwoTrackVehicle._from_table.__func__(TwoTrackVehicle, d)
+        return cls(**{f.name: getattr(base, f.name) for f in fields(TwoTrackVehicle)},
+                   yaw_inertia=yaw, mf_front=shapes[0], mf_rear=shapes[1], steering=steering)
+
+    # ------------------------------------------------------------------ the quasi-static twin
+    @cached_property
+    def quasi_static(self) -> TwoTrackVehicle:
+        """The same car without its dynamics: the quasi-static two-track car (its envelope is
+        the dynamic car's steady state, the tyres' Magic Formula peaking at the ellipse)."""
+        return TwoTrackVehicle(**{f.name: getattr(self, f.name)
+                                  for f in fields(TwoTrackVehicle)})
+
+    def simpler_model(self):
+        """The next simpler model of this car, for model comparisons: its quasi-static
+        two-track twin (``quasi_static``)."""
+        return self.quasi_static
+
+    def qss_grip(self, vmax: float, dv: float = None) -> tuple:
+        """The QSS's grip: the steady state, the quasi-static twin's exact envelope (a
+        quasi-steady-state lap has no transients to drive)."""
+        return self.quasi_static.qss_grip(vmax, dv)
+
+    def file_key(self, name: str) -> str:
+        """The dotted TOML path of parameter ``name`` in a dynamic vehicle file: the two-track
+        car's, and yaw_inertia in [vehicle.chassis], mf_front.X / mf_rear.X in
+        [vehicle.tyre.front|rear], steering.X in [vehicle.steering]."""
+        self.get(name)
+        head, dot, tail = name.partition(".")
+        if name == "yaw_inertia":
+            return "vehicle.chassis.yaw_inertia"
+        if head in ("mf_front", "mf_rear") and dot:
+            return f"vehicle.tyre.{head.removeprefix('mf_')}.{tail}"
+        if head == "steering":
+            return f"vehicle.steering.{tail}"
+        return super().file_key(name)
+
+
+def _shapes(t):
+    """(front, rear) Magic-Formula shapes from [vehicle.tyre] (shared b, c, e) with per-axle
+    overrides in [vehicle.tyre.front|rear]; the keys are taken out of the tables (the
+    two-track parser reads the rest)."""
+    if not isinstance(t, dict):
+        return MagicFormula(), MagicFormula()
+    base = {k: _number(t.pop(k), f"vehicle.tyre.{k}") for k in SHAPE_KEYS if k in t}
+    _checked(base, "vehicle.tyre")
+    out = []
+    for axle in ("front", "rear"):
+        over = t.get(axle, {})
+        vals = dict(base)
+        if isinstance(over, dict):
+            over = dict(over)
+            vals.update({k: _number(over.pop(k), f"vehicle.tyre.{axle}.{k}")
+                         for k in SHAPE_KEYS if k in over})
+            t[axle] = over
+        out.append(_checked(vals, f"vehicle.tyre.{axle}"))
+    return tuple(out)
+
+
+def _checked(vals, where):
+    """A MagicFormula of ``vals`` whose errors name ``where``."""
+    try:
+        return MagicFormula(**vals)
+    except VehicleError as exc:
+        raise VehicleError(str(exc).replace("vehicle.tyre.", f"{where}.", 1)) from None

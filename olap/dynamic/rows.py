@@ -1,0 +1,311 @@
+"""The dynamic car's side of the minimum-time OCP (``olap.ocp``): its node states sideslip beta,
+yaw rate r and steer angle delta, its segment controls, and the rows that make the car a
+dynamic double-track model (docs/dynamic.md, "The OCP").
+
+Every segment is evaluated at its midpoint (the means of its nodes' beta, r, delta, ay and
+speed; its own constant acceleration and forces): the wheel loads from the load transfer of the
+midpoint's accelerations, each wheel's slip angle from the kinematics, its lateral force from
+the Magic Formula (peak: the reduced-Pacejka mu_y Fz of the quasi-static car), its
+longitudinal force from the drive and brake forces as the driveline and brakes share them, each
+wheel inside its friction ellipse, and the three balances: along the path (the transcription's
+dynamics row, with ``ocp_tangential_force``), normal to it, and in yaw, with beta and r
+integrated by the midpoint rule. A mixin of ``olap.dynamic.DynamicVehicle``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import powertrain as _powertrain
+from ..vehicle import G
+from ..two_track.wheels import _cap_y, _mu_x
+
+BETA_MAX = 0.5  # rad: bound on the sideslip (a race car's stays below ~0.15)
+YAW_RATE_MAX = 4.0  # rad/s: bound on the yaw rate
+SCALES = {"beta": 0.1, "r": 1.0, "delta": 0.1, "kb": 1.0}  # the NLP holds value / scale
+STEER_REG = 1e-3  # objective weight of the steering's change per segment, ((d1 - d0) / 0.1)^2
+OVERLAP_REG = 0.1  # objective weight of driving and braking at once, fd fb / (m g)^2
+DYNAMIC_PARAMS = ("yaw_inertia", "mf_front.b", "mf_front.c", "mf_front.e", "mf_rear.b",
+                  "mf_rear.c", "mf_rear.e", "steering.max_rate")
+
+
+class DynamicRows:
+    """The OCP interface of ``DynamicVehicle`` (the methods every vehicle model implements)."""
+
+    # the QSS lap is the steady state's (the quasi-static twin's), not a feasible point of the
+    # dynamic OCP (it has no transients): an optimal lap may be slower than it
+    qss_feasible_in_ocp = False
+
+    # ------------------------------------------------------------------ the NLP's shape
+    def structure_key(self) -> tuple:
+        """What the built NLP depends on beyond its parameter values: the powertrain's
+        constants, the driven wheels, the differential, the brakes (ideal or a fixed balance),
+        whether the aero balance follows the weight, and whether a wheel can lift before its
+        axle slides (its load rows)."""
+        return ("dynamic", _powertrain.structure_key(self.powertrain), self.driven,
+                self._differential, self._ideal_brakes, self.front_downforce_fraction is None,
+                self.quasi_static.slides_before_lift)
+
+    def serves(self, key) -> bool:
+        """Whether an NLP built for this car's structure solves a car of structure ``key``:
+        only the same structure."""
+        return key == self.structure_key()
+
+    def parameter_names(self) -> tuple:
+        """The NLP parameters: the two-track car's (mass, aero, chassis, tyres, balances,
+        powertrain, differential), the yaw inertia, the Magic-Formula shapes and the steering
+        rate limit; the fixed brake balance too (the dynamic car's brakes are not split by
+        capacity)."""
+        names = tuple(super().parameter_names())
+        if not self._ideal_brakes and "brake_front_fraction" not in names:
+            names += ("brake_front_fraction",)
+        return names + DYNAMIC_PARAMS
+
+    def default_gradient_parameters(self) -> tuple:
+        """The two-track car's defaults and the yaw inertia."""
+        return tuple(super().default_gradient_parameters()) + ("yaw_inertia",)
+
+    @property
+    def _ideal_brakes(self) -> bool:
+        return isinstance(self.brake_front_fraction, str)
+
+    @property
+    def _differential(self) -> str:
+        return getattr(self, "differential", "open")
+
+    # ------------------------------------------------------------------ variables
+    def ocp_node_variables(self, line) -> tuple:
+        """The car's own node states: sideslip beta [rad], yaw rate r [rad/s], steer angle
+        delta [rad] (any ``line``)."""
+        return ("beta", "r", "delta")
+
+    def ocp_segment_variables(self, line) -> tuple:
+        """The car's own segment controls: with ideal brakes kb, the front axle's share of the
+        braking force; with a differential that is not open, the left-minus-right drive force
+        of each driven axle, dd_front, dd_rear [N]."""
+        out = ("kb",) * self._ideal_brakes
+        if self._differential != "open":
+            out += tuple(f"dd_{axle}" for axle in self._driven_axles)
+        return out
+
+    def ocp_scales(self, line) -> dict:
+        """beta, delta in units of 0.1 rad, r in rad/s, kb as it is (dd: a force, m g)."""
+        return dict(SCALES)
+
+    @property
+    def _driven_axles(self) -> tuple:
+        return {"rear": ("rear",), "front": ("front",), "all": ("front", "rear")}[self.driven]
+
+    # ------------------------------------------------------------------ the midpoint
+    def _midpoint(self, car, seg, line) -> dict:
+        """The segment's midpoint: speed vm = (v0 + v1) / 2, sideslip, yaw rate, steer angle and
+        lateral acceleration (means of the nodes), the tangential acceleration a, the body-frame
+        accelerations, the four wheels' loads Fz, slip angles, Magic-Formula shapes s = Fy / D
+        and forces, and the body's forces and yaw moment [N, N m]. Wheels in the order front
+        left, front right, rear left, rear right (x forward, y left). Arithmetic and
+        sin/cos/atan only (CasADi)."""
+        import casadi as ca
+
+        n0, n1, u = seg.node0, seg.node1, seg.own
+        vm = 0.5 * (n0.v + n1.v)
+        beta = 0.5 * (n0.beta + n1.beta)
+        r = 0.5 * (n0.r + n1.r)
+        delta = 0.5 * (n0.delta + n1.delta)
+        ay = 0.5 * (n0.ay + n1.ay)
+        a = seg.accel
+        cb, sb = ca.cos(beta), ca.sin(beta)
+        ax_b = a * cb - ay * sb
+        ay_b = a * sb + ay * cb
+        kd, c = car.resistance_coeffs(seg.grade)
+        zf, zr = car.axle_loads(vm, car.mass_long * ax_b + kd * seg.wbar + c)
+        df, dr = car.lateral_transfer(ay_b)
+        ch = car.chassis
+        fz = (0.5 * zf - df, 0.5 * zf + df, 0.5 * zr - dr, 0.5 * zr + dr)
+        xs = (ch.a, ch.a, -ch.b, -ch.b)
+        ys = (0.5 * ch.track_front, -0.5 * ch.track_front, 0.5 * ch.track_rear,
+              -0.5 * ch.track_rear)
+        fx = self._wheel_longitudinal(car, seg.fd, seg.fb, u)
+        cd, sd = ca.cos(delta), ca.sin(delta)
+        out = {"vm": vm, "beta": beta, "r": r, "delta": delta, "ay": ay, "a": a,
+               "fz": fz, "fx": fx, "alpha": [], "s": [], "fy": [], "capx": []}
+        fxb = fyb = mz = 0.0
+        for k in range(4):
+            front = k < 2
+            tyre = car.tyre_front if front else car.tyre_rear
+            mf = car.mf_front if front else car.mf_rear
+            steer = delta if front else 0.0
+            alpha = steer - ca.atan((vm * sb + r * xs[k]) / (vm * cb - r * ys[k]))
+            s = mf.shape(alpha)
+            fy = _cap_y(tyre, fz[k]) * s
+            cs, ss = (cd, sd) if front else (1.0, 0.0)
+            gx = fx[k] * cs - fy * ss  # the wheel's force in the body frame
+            gy = fx[k] * ss + fy * cs
+            fxb, fyb = fxb + gx, fyb + gy
+            mz = mz + xs[k] * gy - ys[k] * gx
+            out["alpha"].append(alpha)
+            out["s"].append(s)
+            out["fy"].append(fy)
+            out["capx"].append(_mu_x(tyre, fz[k]) * fz[k])
+        out.update(fxb=fxb, fyb=fyb, mz=mz, ft=fxb * cb + fyb * sb, fn=-fxb * sb + fyb * cb)
+        return out
+
+    def _wheel_longitudinal(self, car, fd, fb, u):
+        """The four wheels' longitudinal forces [N] (drive > 0) from the segment's drive and
+        brake forces: the drive split equally between the driven axles and, by the
+        differential, between their wheels (open: equally; otherwise by the control dd, left
+        minus right); the brakes by the balance (fixed, or the control kb with ideal brakes),
+        equally between an axle's wheels (one brake pressure per axle)."""
+        axles = self._driven_axles
+        share = fd / len(axles)
+        drive = {"front": (0.0, 0.0), "rear": (0.0, 0.0)}
+        for axle in axles:
+            dd = u[f"dd_{axle}"] if f"dd_{axle}" in u else 0.0
+            drive[axle] = (0.5 * (share + dd), 0.5 * (share - dd))
+        kb = u["kb"] if self._ideal_brakes else car.brake_front_fraction
+        bf, br = 0.5 * kb * fb, 0.5 * (1.0 - kb) * fb
+        return (drive["front"][0] - bf, drive["front"][1] - bf,
+                drive["rear"][0] - br, drive["rear"][1] - br)
+
+    # ------------------------------------------------------------------ rows
+    def ocp_tangential_force(self, car, seg, line):
+        """The tyres' net force along the path at the segment's midpoint [N]: the body force
+        (longitudinal and lateral wheel forces, the front ones turned by the steer angle)
+        projected on the velocity, Fx_b cos(beta) + Fy_b sin(beta). Below fd - fb by the
+        tyres' cornering drag."""
+        return self._midpoint(car, seg, line)["ft"]
+
+    def ocp_path_rows(self, car, seg, line) -> list:
+        """Rows (expression, lower, upper) of one segment, at its midpoint (``_midpoint``):
+
+        * normal balance: (m ay - F_n) / (m g) = 0, F_n the tyres' force normal to the path;
+        * yaw: (I_z (r1 - r0) / dt - M_z) / (m g L) = 0, dt = ds sigma / vm;
+        * sideslip: beta1 - beta0 - dt (ay / vm - r) = 0 (the course turns at ay / v, the body
+          at r);
+        * each wheel inside its friction ellipse, (Fx / (mu_x Fz))^2 + s^2 <= 1 with s = Fy /
+          D the Magic Formula's shape, as (Fx^2 - (mu_x Fz)^2 (1 - s^2)) / (m g)^2 <= 0;
+        * each wheel's slip angle on the Magic Formula's rising branch, |phi(alpha)| <= phi
+          at the peak (beyond it a tyre gives less force and more drag: never faster, and a
+          non-convex region the solver need not search);
+        * wheel loads >= 0 where a wheel could lift before its axle slides;
+        * the steering rate, |delta1 - delta0| <= max_rate dt;
+        * a limited-slip differential's |dd| <= (TBR - 1) / (TBR + 1) x the axle's drive, or
+          <= locking_torque / wheel_radius."""
+        mid = self._midpoint(car, seg, line)
+        mg = car.mass * G
+        ch = car.chassis
+        L = ch.wheelbase
+        n0, n1 = seg.node0, seg.node1
+        dt = seg.ds * seg.sigma / mid["vm"]
+        rows = [((car.mass * mid["ay"] - mid["fn"]) / mg, 0.0, 0.0),
+                ((car.yaw_inertia * (n1.r - n0.r) / dt - mid["mz"]) / (mg * L), 0.0, 0.0),
+                (n1.beta - n0.beta - dt * (mid["ay"] / mid["vm"] - mid["r"]), 0.0, 0.0)]
+        for k in range(4):
+            rows.append(((mid["fx"][k] ** 2 - mid["capx"][k] ** 2 * (1.0 - mid["s"][k] ** 2))
+                         / (mg * mg), -math.inf, 0.0))
+        for k in range(4):  # the rising branch: |phi(alpha)| <= phi at the peak
+            mf = car.mf_front if k < 2 else car.mf_rear
+            rows.append((mf.argument(mid["alpha"][k]) / mf.peak_argument, -1.0, 1.0))
+        if not self.quasi_static.slides_before_lift:
+            rows += [(-mid["fz"][k] / mg, -math.inf, 0.0) for k in range(4)]
+        rate = car.steering.max_rate * dt
+        rows += [(n1.delta - n0.delta - rate, -math.inf, 0.0),
+                 (n0.delta - n1.delta - rate, -math.inf, 0.0)]
+        rows += self._differential_rows(car, seg, mg)
+        return rows
+
+    def _differential_rows(self, car, seg, mg) -> list:
+        """A limited-slip differential's bound on each driven axle's left-minus-right drive
+        force dd, as two rows; none for open (no dd) and locked (dd free)."""
+        if self._differential != "limited_slip":
+            return []
+        rows = []
+        share = seg.fd / len(self._driven_axles)
+        for axle in self._driven_axles:
+            dd = seg.own[f"dd_{axle}"]
+            if getattr(self, "bias_ratio", None) is not None:
+                tbr = car.bias_ratio
+                lim = (tbr - 1.0) / (tbr + 1.0) * share
+            else:
+                lim = car.locking_torque / car.powertrain.wheel_radius
+            rows += [((dd - lim) / mg, -math.inf, 0.0), ((-dd - lim) / mg, -math.inf, 0.0)]
+        return rows
+
+    def ocp_objective_terms(self, car, seg, line):
+        """Two small regularisations: of the steering's change over the segment,
+        STEER_REG ((delta1 - delta0) / 0.1)^2 (the midpoint rule leaves an alternating steer
+        free; this picks the smooth one), and of driving and braking at once, OVERLAP_REG fd
+        fb / (m g)^2: where that changes nothing an interior-point solver returns the middle
+        of the tie, fd and fb both large (burning energy in the brakes); where it helps (a
+        yaw moment from braking while driving) it stays, at a small price."""
+        mg2 = seg.mg * seg.mg
+        return STEER_REG * ((seg.node1.delta - seg.node0.delta) / SCALES["delta"]) ** 2 + \
+            OVERLAP_REG * seg.fd * seg.fb / mg2
+
+    def ocp_channels(self, car, seg, line) -> dict:
+        """Per-segment channels of an optimal lap, at the segment's midpoint: sideslip
+        beta_rad, yaw rate r_radps, steer angle delta_rad, the tyres' cornering drag
+        tyre_drag_N = fd - fb - F_t [N] (the work the energy functional adds as its "tyre"
+        term), the front and rear slip angles (mean of an axle's wheels) and each wheel's
+        friction usage."""
+        mid = self._midpoint(car, seg, line)
+        out = {"beta_rad": mid["beta"], "r_radps": mid["r"], "delta_rad": mid["delta"],
+               "tyre_drag_N": seg.fd - seg.fb - mid["ft"],
+               "alpha_front_rad": 0.5 * (mid["alpha"][0] + mid["alpha"][1]),
+               "alpha_rear_rad": 0.5 * (mid["alpha"][2] + mid["alpha"][3])}
+        for k, pos in enumerate(("fl", "fr", "rl", "rr")):
+            capx = mid["capx"][k]
+            out[f"usage_{pos}"] = (mid["fx"][k] / capx) ** 2 + mid["s"][k] ** 2
+        return out
+
+    # ------------------------------------------------------------------ bounds and guess
+    def ocp_node_bounds(self, line, kappa, start=None) -> dict:
+        """Bounds (lower, upper), SI units: v up to the speed cap; a free line's |ay| <= the
+        quasi-static car's ``ay_bound``; |beta| <= BETA_MAX, |r| <= YAW_RATE_MAX, |delta| <=
+        steering.max_angle; kb in [0, 1]; dd free (its rows bound a limited-slip one)."""
+        out = {"v": (0.0, self.speed_cap), "beta": (-BETA_MAX, BETA_MAX),
+               "r": (-YAW_RATE_MAX, YAW_RATE_MAX),
+               "delta": (-self.steering.max_angle, self.steering.max_angle)}
+        if line == "free":
+            out["ay"] = (-self.quasi_static.ay_bound, self.quasi_static.ay_bound)
+        if self._ideal_brakes:
+            out["kb"] = (0.0, 1.0)
+        return out
+
+    def ocp_node_guess(self, lap, v, ay) -> dict:
+        """The warm start's states from a lap's speeds v [m/s] and lateral accelerations ay
+        [m/s^2] at the nodes: the steady-state yaw rate r = ay / v; each axle's lateral force
+        from the yaw balance (m ay b / L front, m ay a / L rear) and its slip angle from the
+        Magic Formula inverted on its rising branch at the wheels' loads; then beta = b r / v -
+        alpha_rear and delta = alpha_front + beta + a r / v (the bicycle's kinematics). kb: the
+        static front weight share."""
+        v = np.maximum(np.asarray(v, float), 1.0)
+        ay = np.asarray(ay, float)
+        ch = self.chassis
+        lim = self.quasi_static.lateral_limit(v)
+        ay = np.clip(ay, -lim, lim)
+        r = ay / v
+        zf, zr = self.axle_loads(v, 0.0)
+        df, dr = self.lateral_transfer(ay)
+        dfront = _cap_y(self.tyre_front, 0.5 * zf - df) + _cap_y(self.tyre_front, 0.5 * zf + df)
+        drear = _cap_y(self.tyre_rear, 0.5 * zr - dr) + _cap_y(self.tyre_rear, 0.5 * zr + dr)
+        L = ch.wheelbase
+        alpha_f = self.mf_front.slip_of(self.mass * ay * ch.b / L / dfront * 0.999)
+        alpha_r = self.mf_rear.slip_of(self.mass * ay * ch.a / L / drear * 0.999)
+        beta = ch.b * r / v - alpha_r
+        delta = alpha_f + beta + ch.a * r / v
+        out = {"beta": np.clip(beta, -BETA_MAX, BETA_MAX), "r": r,
+               "delta": np.clip(delta, -self.steering.max_angle, self.steering.max_angle)}
+        if self._ideal_brakes:
+            out["kb"] = ch.front_weight_fraction
+        return out
+
+    def ocp_warm_start(self, track, line):
+        """The optimal lap of the quasi-static twin on the same line (``quasi_static``; from
+        its QSS lap), so that the dynamic OCP starts near its optimum; its QSS lap if that
+        solve fails."""
+        from ..ocp import solve_ocp
+
+        twin = self.quasi_static
+        lap = solve_ocp(track, twin, line=line)
+        return lap if lap.success else twin.ocp_warm_start(track, line)
