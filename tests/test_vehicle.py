@@ -176,7 +176,10 @@ def test_every_vehicle_file_loads_as_its_model(path):
     from olap.two_track import TwoTrackVehicle
 
     table = tomllib.loads(path.read_text())["vehicle"]
-    cls = {"point_mass": Vehicle, "two_track": TwoTrackVehicle}[table.get("model", "point_mass")]
+    from olap.vehicle import model_class
+
+    cls = model_class(table.get("model", "point_mass"))
+    assert cls in (Vehicle, TwoTrackVehicle) or issubclass(cls, TwoTrackVehicle)
     car = olap.Vehicle.from_toml(path)
     assert type(car) is cls and car.model == table.get("model", "point_mass")
     assert load_vehicle(path) == car and load_vehicle(str(path)) == car
@@ -193,7 +196,7 @@ def test_a_model_class_insists_on_its_own_model(tmp_path):
     with pytest.raises(VehicleError) as err:
         TwoTrackVehicle.from_toml(point_mass)
     assert str(err.value) == (f"{point_mass}: vehicle.model = 'point_mass': a two-track vehicle "
-                              f"needs model = 'two_track' (allowed: 'point_mass', 'two_track')")
+                              f"needs model = 'two_track' (allowed: 'point_mass', 'two_track', 'dynamic')")
     # no model key: the class's own model is the default
     assert type(TwoTrackVehicle.from_dict(
         {k: v for k, v in _table("lmp3_two_track").items() if k != "model"})) is TwoTrackVehicle
@@ -251,7 +254,7 @@ def test_a_third_model_plugs_in_by_registering(monkeypatch, tmp_path):
     assert type(load_vehicle(ROOT / "problems" / "vehicles" / "lmp3.toml")) is Vehicle
     with pytest.raises(VehicleError) as err:
         load_vehicle({"model": "bicycel"})
-    assert "(did you mean 'bicycle'?); allowed: 'point_mass', 'two_track', 'bicycle'" in \
+    assert "(did you mean 'bicycle'?); allowed: 'point_mass', 'two_track', 'dynamic', 'bicycle'" in \
         str(err.value)
     path.write_text('[vehicle]\nmodel = "bicycle"\nmas = 9.0\n')
     with pytest.raises(VehicleError, match=r"bike.toml: \[vehicle\] \(model = 'bicycle'\): "
