@@ -66,7 +66,8 @@ def run(name, path, ds, line, car):
     # IPOPT's own verdict: olap.ocp turns a converged lap slower than its QSS warm start into
     # success=False, status 'slower_than_qss'; flag it either way
     ipopt_ok = lap.success or lap.status == "slower_than_qss"
-    if ipopt_ok and line == "fixed" and lap.time > qss.time * (1 + SLOWER_TOL):
+    if ipopt_ok and line == "fixed" and car.qss_feasible_in_ocp \
+            and lap.time > qss.time * (1 + SLOWER_TOL):
         rec["notes"].insert(0, "SLOWER THAN QSS")
     return rec
 

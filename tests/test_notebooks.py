@@ -80,7 +80,7 @@ def test_there_are_notebooks():
     names = [p.name for p in NOTEBOOKS]
     assert names == ["01_quickstart.ipynb", "02_paper_study.ipynb",
                      "03_qss_vs_ocp_real_circuit.ipynb", "04_energy_planning.ipynb",
-                     "05_two_track.ipynb"]
+                     "05_two_track.ipynb", "06_model_complexity.ipynb"]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)

@@ -52,7 +52,7 @@ class MagicFormula:
     e: float = 0.0
 
     def __post_init__(self):
-        where = getattr(self, "_where", "vehicle.tyre")
+        where = "vehicle.tyre"  # _checked names the axle
         if is_number(self.b) and not (math.isfinite(self.b) and self.b > 0):
             raise VehicleError(f"{where}.b = {self.b!r}: must be > 0 (stiffness factor, 1/rad)")
         if is_number(self.e) and not (math.isfinite(self.e) and self.e <= 1):

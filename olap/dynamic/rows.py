@@ -26,6 +26,7 @@ YAW_RATE_MAX = 4.0  # rad/s: bound on the yaw rate
 SCALES = {"beta": 0.1, "r": 1.0, "delta": 0.1, "kb": 1.0}  # the NLP holds value / scale
 STEER_REG = 1e-3  # objective weight of the steering's change per segment, ((d1 - d0) / 0.1)^2
 OVERLAP_REG = 0.1  # objective weight of driving and braking at once, fd fb / (m g)^2
+AY_REG = 0.1  # objective weight of the lateral acceleration's change, ((ay1 - ay0) / g)^2
 DYNAMIC_PARAMS = ("yaw_inertia", "mf_front.b", "mf_front.c", "mf_front.e", "mf_rear.b",
                   "mf_rear.c", "mf_rear.e", "steering.max_rate")
 
@@ -232,15 +233,20 @@ class DynamicRows:
         return rows
 
     def ocp_objective_terms(self, car, seg, line):
-        """Two small regularisations: of the steering's change over the segment,
-        STEER_REG ((delta1 - delta0) / 0.1)^2 (the midpoint rule leaves an alternating steer
-        free; this picks the smooth one), and of driving and braking at once, OVERLAP_REG fd
-        fb / (m g)^2: where that changes nothing an interior-point solver returns the middle
-        of the tie, fd and fb both large (burning energy in the brakes); where it helps (a
-        yaw moment from braking while driving) it stays, at a small price."""
+        """Three small regularisations. The midpoint rule sees the nodes' steer angle and
+        lateral acceleration through their means only, which leaves an alternating mode of
+        each free (the node ay's, through the free line's trapezoidal heading, even pays:
+        Berlin 0.4 % faster with ay zigzagging by 60 m/s^2 between nodes): STEER_REG
+        ((delta1 - delta0) / 0.1)^2 and AY_REG ((ay1 - ay0) / g)^2 pick the smooth ones
+        (AY_REG 0.1 against 0.01 changes Berlin's lap by 8e-5 and ends the zigzag). And
+        OVERLAP_REG fd fb / (m g)^2 for driving and braking at once: where that changes
+        nothing an interior-point solver returns the middle of the tie, fd and fb both large
+        (burning energy in the brakes); where it helps (a yaw moment from braking while
+        driving) it stays, at a small price."""
         mg2 = seg.mg * seg.mg
         return STEER_REG * ((seg.node1.delta - seg.node0.delta) / SCALES["delta"]) ** 2 + \
-            OVERLAP_REG * seg.fd * seg.fb / mg2
+            OVERLAP_REG * seg.fd * seg.fb / mg2 + \
+            AY_REG * ((seg.node1.ay - seg.node0.ay) / G) ** 2
 
     def ocp_channels(self, car, seg, line) -> dict:
         """Per-segment channels of an optimal lap, at the segment's midpoint: sideslip
