@@ -59,7 +59,7 @@ def test_cli_compare_models(tmp_path, capsys):
     assert "TWO-TRACK vs POINT MASS: +" in out and "T1 (right)" in out
     # a point-mass problem has nothing to compare with: one-line error, exit 2
     assert main(["solve", "--compare-models", "--out", str(tmp_path)]) == 2
-    assert "needs a two-track vehicle" in capsys.readouterr().err
+    assert "needs a two-track or dynamic vehicle" in capsys.readouterr().err
 
 
 def test_gg_envelope_of_a_two_track_car():

@@ -10,7 +10,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .._num import is_number
+from .._num import is_number, is_symbolic
 from ..errors import VehicleError, check_keys
 from ..powertrain import PowerLimited
 from ..tyre import N_TYRES, Tyre
@@ -18,11 +18,12 @@ from ..vehicle import (MASS_RULES, G, Aero, Vehicle, _number, _sub, check_number
                        parse_powertrain)
 from .envelope import NS, NV, Envelope, _cached_envelope
 from .rows import EnvelopeRows
-from .solve import _first_crossing, _max_force
+from .solve import TOL, _drive_split, _first_crossing, _max_force
 from .wheels import _cap_y, _mu_x, _mu_y, _wheel_coeffs
 
 DRIVEN = ("rear", "front", "all")
-TOL = 1e-9  # slack on the lateral utilisation (the grid's s = 1 sits exactly on the limit)
+DIFFERENTIALS = ("open", "locked", "limited_slip")
+DIFF_KEYS = ("differential", "bias_ratio", "locking_torque")  # in [vehicle.powertrain]
 
 
 # ---------------------------------------------------------------------- data
@@ -64,8 +65,14 @@ class Chassis:
 @dataclass(frozen=True)
 class TwoTrackVehicle(EnvelopeRows):
     """Two-track race car; the fields of ``olap.vehicle.Vehicle`` plus the chassis, a tyre per
-    axle (per tyre, as ``olap.tyre.Tyre``), the driven axle(s), the brake balance and the aero
-    balance. The model, its file schema and its assumptions: docs/two_track.md."""
+    axle (per tyre, as ``olap.tyre.Tyre``), the driven axle(s) and their differential, the
+    brake balance and the aero balance. The model, its file schema and its assumptions:
+    docs/two_track.md.
+
+    differential: "open" (equal drive force left and right), "locked" (any split, both wheels
+    driving) or "limited_slip" with bias_ratio (the torque bias ratio TBR >= 1: a wheel carries
+    at most TBR x the other's force) or locking_torque [N m] (the largest torque difference
+    between an axle's wheels; over the powertrain's wheel_radius, a force difference)."""
 
     name: str = "car"
     mass: float = 1000.0
@@ -79,6 +86,9 @@ class TwoTrackVehicle(EnvelopeRows):
     driven: str = "rear"
     brake_front_fraction: object = "ideal"  # float in [0, 1], or "ideal"
     front_downforce_fraction: object = None  # None: chassis.front_weight_fraction
+    differential: str = "open"  # "open", "locked" or "limited_slip"
+    bias_ratio: object = None  # limited_slip: torque bias ratio >= 1 ...
+    locking_torque: object = None  # ... or the locking torque [N m]
     model = "two_track"
 
     # the dotted-parameter helpers work on any frozen dataclass tree
@@ -102,8 +112,49 @@ class TwoTrackVehicle(EnvelopeRows):
         if is_number(kf) and not (math.isfinite(kf) and 0 <= kf <= 1):
             raise VehicleError(f"vehicle.aero.front_downforce_fraction = {kf!r}: must be in "
                                f"[0, 1]")
+        self._check_differential()
         if self._numeric():
             self._check_grip()
+
+    def _check_differential(self):
+        """The differential's keys (docs/two_track.md, "Differential"): a known kind, a
+        limited-slip one with exactly one of bias_ratio (a number >= 1) and locking_torque (a
+        number >= 0 [N m], with a powertrain that has a wheel_radius), neither for the others.
+        Symbolic (CasADi) values are not checked."""
+        w = "vehicle.powertrain"
+        kind = self.differential
+        if not isinstance(kind, str) or kind not in DIFFERENTIALS:
+            raise VehicleError(f"{w}.differential = {kind!r}: allowed: "
+                               f"{', '.join(repr(k) for k in DIFFERENTIALS)}")
+        given = [k for k in ("bias_ratio", "locking_torque") if getattr(self, k) is not None]
+        if kind != "limited_slip" and given:
+            raise VehicleError(f"{w}.{given[0]} = {getattr(self, given[0])!r}: needs "
+                               f"differential = 'limited_slip' (the car's differential is "
+                               f"{kind!r})")
+        if kind != "limited_slip":
+            return
+        if len(given) != 1:
+            what = ("give one of them, not both" if given else "missing")
+            raise VehicleError(f"{w}.differential = 'limited_slip' needs exactly one of "
+                               f"{w}.bias_ratio (torque bias ratio >= 1) and "
+                               f"{w}.locking_torque (N m): {what}")
+        key = given[0]
+        val = getattr(self, key)
+        rule = ("a finite number >= 1 (the torque bias ratio: the wheel with more grip carries "
+                "at most bias_ratio x the other's drive force)" if key == "bias_ratio" else
+                "a finite number >= 0 (N m: the largest drive torque difference between an "
+                "axle's wheels)")
+        if not (is_number(val) or is_symbolic(val)):
+            raise VehicleError(f"{w}.{key} = {val!r}: must be {rule}")
+        if is_number(val) and not (math.isfinite(val) and val >= (1 if key == "bias_ratio"
+                                                                     else 0)):
+            raise VehicleError(f"{w}.{key} = {val!r}: must be {rule}")
+        if key == "locking_torque" and not hasattr(self.powertrain, "wheel_radius"):
+            raise VehicleError(
+                f"{w}.locking_torque: turning the torque into a force needs the powertrain's "
+                f"wheel_radius, and type = {self.powertrain.kind!r} has none; use "
+                f"{w}.bias_ratio, or a powertrain with a wheel_radius (type = 'electric' or "
+                f"'ice')")
 
     def _numeric(self) -> bool:
         vals = [self.mass, self.aero.cla, self.aero.rho, self.aero_front_fraction]
@@ -112,6 +163,7 @@ class TwoTrackVehicle(EnvelopeRows):
             vals += [getattr(t, f.name) for f in fields(Tyre)]
         if not isinstance(self.brake_front_fraction, str):
             vals.append(self.brake_front_fraction)
+        vals += [x for x in (self.bias_ratio, self.locking_torque) if x is not None]
         return all(is_number(x) for x in vals)
 
     def _check_grip(self):
@@ -185,7 +237,11 @@ class TwoTrackVehicle(EnvelopeRows):
         if not isinstance(driven, str) or driven not in DRIVEN:
             raise VehicleError(f"vehicle.powertrain.driven = {driven!r}: allowed: "
                                f"{', '.join(repr(x) for x in DRIVEN)}")
-        powertrain = parse_powertrain(pt, extra_keys=("driven",))
+        diff = {k: pt.pop(k) for k in DIFF_KEYS if k in pt}
+        for k in ("bias_ratio", "locking_torque"):
+            if k in diff:
+                diff[k] = _number(diff[k], f"vehicle.powertrain.{k}")
+        powertrain = parse_powertrain(pt, extra_keys=("driven",) + DIFF_KEYS)
         # brakes
         br = d.get("brakes", {})
         if not isinstance(br, dict):
@@ -196,7 +252,7 @@ class TwoTrackVehicle(EnvelopeRows):
             bf = _number(bf, "vehicle.brakes.front_fraction")
         return cls(name=name, aero=aero, chassis=chassis, tyre_front=tyre_front,
                    tyre_rear=tyre_rear, powertrain=powertrain, driven=driven,
-                   brake_front_fraction=bf, front_downforce_fraction=kf, **scalars)
+                   brake_front_fraction=bf, front_downforce_fraction=kf, **diff, **scalars)
 
     def to_point_mass(self) -> Vehicle:
         """The equivalent point mass (same mass, aero, powertrain; the tyre: the front/rear
@@ -309,6 +365,7 @@ class TwoTrackVehicle(EnvelopeRows):
         return fz, rf, rr, xcap, ok
 
     def _drive_capacity(self, xcap):
+        """Open differentials: the drive force of the driven wheels, n_driven x the weakest."""
         if self.driven == "rear":
             return 2.0 * np.minimum(xcap[2], xcap[3])
         if self.driven == "front":
@@ -318,27 +375,86 @@ class TwoTrackVehicle(EnvelopeRows):
     def _feasible(self, v, ay, fx):
         """True where the total tyre force fx (drive > 0, brake < 0) is within the envelope."""
         v, ay, fx = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (v, ay, fx)))
-        _, _, _, xcap, ok = self._state(v, ay, np.maximum(fx, 0.0))
-        drive = ok & (self._drive_capacity(xcap) >= fx)
+        drive = self._drive_ok(v, ay, np.maximum(fx, 0.0))
         return np.where(fx >= 0, drive, self._brake_ok(v, ay, np.maximum(-fx, 0.0)))
 
+    def _drive_ok(self, v, ay, drive):
+        """True where a total drive force ``drive`` >= 0 [N] is within the envelope: open
+        differentials, the weakest driven wheel's capacity (``_drive_capacity``); otherwise a
+        split the differential allows that keeps every wheel in its ellipse with the yaw
+        moment balanced (``olap.two_track.solve._drive_split``)."""
+        if self.differential == "open":
+            _, _, _, xcap, ok = self._state(v, ay, drive)
+            return ok & (self._drive_capacity(xcap) >= drive)
+        return _drive_split(self, v, ay, drive)[0]
+
+    # ------------------------------------------------------------------ the differential
+    def _axle_drive(self, drive):
+        """(front, rear) axle drive forces [N] of a total ``drive``: the driven axle takes it
+        all, or half each with all-wheel drive (a 50/50 centre differential). Arithmetic only."""
+        if self.driven == "rear":
+            return 0.0 * drive, drive
+        if self.driven == "front":
+            return drive, 0.0 * drive
+        return 0.5 * drive, 0.5 * drive
+
+    @property
+    def locking_force(self):
+        """A locking-torque differential's largest drive force difference between an axle's
+        wheels, locking_torque / wheel_radius [N] (None for another differential)."""
+        if self.locking_torque is None:
+            return None
+        return self.locking_torque / self.powertrain.wheel_radius
+
+    def _split_bound(self, F):
+        """The largest |x| the differential allows an axle driving with F >= 0 [N], x the
+        right-minus-left drive force: locked F (both wheels drive), a bias ratio TBR
+        (TBR - 1) / (TBR + 1) F (the larger wheel force <= TBR x the smaller), a locking force
+        dF min(dF, F); open 0. numpy."""
+        if self.differential == "open":
+            return 0.0 * F
+        if self.differential == "locked":
+            return F
+        if self.bias_ratio is not None:
+            return (self.bias_ratio - 1.0) / (self.bias_ratio + 1.0) * F
+        return np.minimum(self.locking_force, F)
+
+    def _drive_axles(self, v, ay, drive, split):
+        """Driving with a total ``drive`` [N] and the splits (x_front, x_rear) [N] (each axle's
+        right-minus-left drive force, 0 where not driven): per axle (front, rear) the figures of
+        ``_axle_figures``, its drive force F, its split x and its lateral force Fy from the
+        yaw balance with the split's moment, Delta = -sum (track / 2) x (docs/two_track.md,
+        "Differential"). Arithmetic only (numpy or CasADi)."""
+        axles = self._axle_figures(v, ay, drive)
+        delta = 0.0
+        for ax, F, x in zip(axles, self._axle_drive(drive), split):
+            ax["F"], ax["x"] = F, x
+            delta = delta - 0.5 * ax["track"] * x
+        return self._yaw_balance(axles, ay, delta)
+
+    def drive_split(self, v, fy, drive):
+        """(front, rear): each axle's right-minus-left drive force [N] at (v, fy) with a total
+        drive force ``drive`` [N]: 0 for an open differential or an axle without drive, else
+        the split of the model (docs/two_track.md, "Differential"). numpy."""
+        v, fy, drive = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (v, fy, drive)))
+        if self.differential == "open":
+            return np.zeros_like(drive), np.zeros_like(drive)
+        _, xf, xr = _drive_split(self, v, fy / self.mass, np.maximum(drive, 0.0))
+        return xf, xr
+
     # ------------------------------------------------------------------ braking
-    def _brake_axles(self, v, ay, b_front, b_rear):
-        """Braking with axle forces b_front, b_rear >= 0 [N]. Per axle (front, rear) a dict:
-        load z, lateral transfer d (signed), the wheels' pure capacities X0p, X0m (mu_x Fz Fz
-        at loads z/2 +- d), Y0p, Y0m (mu_y Fz Fz), their sums SX, SY, the braking force B and
-        the lateral force Fy. Each braked wheel takes the axle's force in proportion to its
-        capacity (both wheels reach their limits together), so the heavier wheel brakes harder;
-        the yaw moment of that, Delta = sum (track/2) B (X0p - X0m) / SX, is taken up by the
-        axles' lateral forces: a Fy_f - b Fy_r = Delta, Fy_f + Fy_r = m ay (docs/two_track.md,
-        "Braking" and "Yaw balance"). Arithmetic only (numpy or CasADi)."""
+    def _axle_figures(self, v, ay, fx):
+        """Per axle (front, rear) a dict at total longitudinal tyre force fx [N] (drive > 0):
+        load z, lateral transfer d (signed), track, the wheel coefficients cx = (c0, c1) of
+        mu_x(Fz) Fz = c0 Fz + c1 Fz^2, the wheels' pure capacities X0p, X0m (mu_x Fz Fz at
+        loads z/2 +- d: the right wheel, then the left), Y0p, Y0m (mu_y Fz Fz) and their sums
+        SX, SY. Arithmetic only (numpy or CasADi)."""
         ch = self.chassis
-        zf, zr = self.axle_loads(v, -(b_front + b_rear))
+        zf, zr = self.axle_loads(v, fx)
         df, dr = self.lateral_transfer(ay)
         axles = []
-        delta = 0.0
-        for tyre, z, d, B, track in ((self.tyre_front, zf, df, b_front, ch.track_front),
-                                     (self.tyre_rear, zr, dr, b_rear, ch.track_rear)):
+        for tyre, z, d, track in ((self.tyre_front, zf, df, ch.track_front),
+                                  (self.tyre_rear, zr, dr, ch.track_rear)):
             lp, lm = 0.5 * z + d, 0.5 * z - d
             # the sums and the difference in the quadratic forms c0 Fz + c1 Fz^2 (fewer
             # operations for the OCP's derivatives): X0p + X0m = c0 z + c1 (z^2/2 + 2 d^2),
@@ -346,15 +462,38 @@ class TwoTrackVehicle(EnvelopeRows):
             cx0, cx1 = _wheel_coeffs(tyre.longitudinal_coeffs())
             cy0, cy1 = _wheel_coeffs(tyre.lateral_coeffs())
             sq = 0.5 * z * z + 2.0 * d * d
-            ax = {"z": z, "d": d, "X0p": _mu_x(tyre, lp) * lp, "X0m": _mu_x(tyre, lm) * lm,
-                  "SX": cx0 * z + cx1 * sq, "Y0p": _cap_y(tyre, lp), "Y0m": _cap_y(tyre, lm),
-                  "SY": cy0 * z + cy1 * sq, "B": B}
-            delta = delta + track * B * d * (cx0 + cx1 * z) / ax["SX"]
-            axles.append(ax)
+            axles.append({"z": z, "d": d, "track": track, "cx": (cx0, cx1),
+                          "X0p": _mu_x(tyre, lp) * lp, "X0m": _mu_x(tyre, lm) * lm,
+                          "SX": cx0 * z + cx1 * sq, "Y0p": _cap_y(tyre, lp),
+                          "Y0m": _cap_y(tyre, lm), "SY": cy0 * z + cy1 * sq})
+        return axles
+
+    def _yaw_balance(self, axles, ay, delta):
+        """The axles' lateral forces Fy (set in ``axles``, returned) that balance the yaw
+        moment Delta [N m] of the left/right split of the longitudinal forces: a Fy_f - b Fy_r
+        = Delta, Fy_f + Fy_r = m ay (docs/two_track.md, "Yaw balance")."""
+        ch = self.chassis
         L = ch.wheelbase
         axles[0]["Fy"] = (self.mass * ay * ch.b + delta) / L
         axles[1]["Fy"] = (self.mass * ay * ch.a - delta) / L
         return axles
+
+    def _brake_axles(self, v, ay, b_front, b_rear):
+        """Braking with axle forces b_front, b_rear >= 0 [N]. Per axle (front, rear) the
+        figures of ``_axle_figures`` (load z, lateral transfer d, the wheels' pure capacities
+        X0p, X0m, Y0p, Y0m and their sums SX, SY), the braking force B and the lateral force
+        Fy. Each braked wheel takes the axle's force in proportion to its capacity (both
+        wheels reach their limits together), so the heavier wheel brakes harder; the yaw
+        moment of that, Delta = sum (track/2) B (X0p - X0m) / SX, is taken up by the axles'
+        lateral forces: a Fy_f - b Fy_r = Delta, Fy_f + Fy_r = m ay (docs/two_track.md,
+        "Braking" and "Yaw balance"). Arithmetic only (numpy or CasADi)."""
+        axles = self._axle_figures(v, ay, -(b_front + b_rear))
+        delta = 0.0
+        for ax, B in zip(axles, (b_front, b_rear)):
+            cx0, cx1 = ax["cx"]
+            ax["B"] = B
+            delta = delta + ax["track"] * B * ax["d"] * (cx0 + cx1 * ax["z"]) / ax["SX"]
+        return self._yaw_balance(axles, ay, delta)
 
     def _brake_split_ideal(self, v, ay, brake, iterations=8):
         """Ideal brakes at total braking force ``brake``: the axle forces with both axles at
@@ -401,8 +540,9 @@ class TwoTrackVehicle(EnvelopeRows):
 
     def wheel_forces(self, v, ay, fx):
         """The quasi-static wheel forces at (v, ay) with total longitudinal tyre force fx [N]
-        (drive > 0, braking < 0), shared as the model shares them. Returns a dict of arrays
-        stacked in the order of ``WHEELS``: fx, fy, fz [N], usage (fx/(mu_x fz))^2
+        (drive > 0, braking < 0), shared as the model shares them (driving with a differential
+        that is not open: its split, ``drive_split``, with the yaw balance). Returns a dict of
+        arrays stacked in the order of ``WHEELS``: fx, fy, fz [N], usage (fx/(mu_x fz))^2
         + (fy/(mu_y fz))^2 (<= 1 inside every wheel's ellipse), x, y: wheel positions from the
         CoG [m] (x forward, y left; ay > 0 turns left, so the outer wheels are on the right),
         and yaw_moment [N m] about the CoG."""
@@ -426,6 +566,22 @@ class TwoTrackVehicle(EnvelopeRows):
         fxw = drive * share_d
         mux = np.stack([_mu_x(tf, fzp[0]), _mu_x(tf, fzp[1]), _mu_x(tr, fzp[2]),
                         _mu_x(tr, fzp[3])])
+        if self.differential != "open" and np.any(fx >= 0):  # the differential's split
+            drv, xf, xr = _drive_split(self, v, ay, drive)
+            f_front, f_rear = self._axle_drive(drive)
+            delta = -0.5 * (ch.track_front * xf + ch.track_rear * xr)  # the split's moment
+            fyf, fyr = (ax["Fy"] for ax in self._yaw_balance([{}, {}], ay, delta))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                fyd = np.stack([fyf * capy[0], fyf * capy[1], fyr * capy[2], fyr * capy[3]]) / \
+                    np.stack([capy[0] + capy[1]] * 2 + [capy[2] + capy[3]] * 2)
+                rfd = np.abs(fyf) / (capy[0] + capy[1])
+                rrd = np.abs(fyr) / (capy[2] + capy[3])
+            fxd = 0.5 * np.stack([f_front + xf, f_front - xf, f_rear + xr, f_rear - xr])
+            driving = fx >= 0
+            fxw = np.where(driving, fxd, fxw)
+            fy = np.where(driving, np.nan_to_num(fyd), fy)
+            rf, rr = np.where(driving, rfd, rf), np.where(driving, rrd, rr)
+            ok = np.where(driving, drv, ok)
         if np.any(fx < 0):  # braking: each wheel in proportion to its capacity (_brake_axles)
             bf, br = self._brake_forces(v, ay, brake)
             axles = self._brake_axles(v, ay, bf, br)

@@ -3,8 +3,8 @@ exactly where a drive and a braking force are within the envelope (docs/two_trac
 OCP's rows"), the facts about a car that decide which rows it needs, and the car's side of the
 OCP interface (its NLP parameters and structure, node variables, rows, bounds and warm start;
 ``olap.point_mass_rows`` has the point mass's). A mixin of ``TwoTrackVehicle``: the methods use
-its loads (``axle_loads``, ``lateral_transfer``), its braking model (``_brake_axles``) and its
-envelope grid."""
+its loads (``axle_loads``, ``lateral_transfer``), its braking model (``_brake_axles``), its
+differential's split (``_drive_axles``, ``drive_split``) and its envelope grid."""
 from __future__ import annotations
 
 import math
@@ -43,15 +43,25 @@ class EnvelopeRows:
     # ------------------------------------------------------------------ the NLP's shape
     def structure_key(self) -> tuple:
         """What the built NLP depends on beyond its parameter values: the powertrain's
-        constants (``olap.powertrain.structure_key``), the driven wheels, the brakes ("ideal",
-        all front or all rear, or a fixed balance that is a parameter), whether the aero
-        balance follows the weight, and which rows the car needs (``inner_wheel_limits``,
-        ``slides_before_lift``)."""
+        constants (``olap.powertrain.structure_key``), the driven wheels, the differential
+        (its kind, and for a limited-slip one whether it has a bias ratio or a locking torque,
+        which are parameters), the brakes ("ideal", all front or all rear, or a fixed balance
+        that is a parameter), whether the aero balance follows the weight, and which rows the
+        car needs (``inner_wheel_limits``, ``slides_before_lift``)."""
         bf = self.brake_front_fraction
         brakes = bf if isinstance(bf, str) or bf in (0, 1) else "fixed"
-        return ("two_track", _powertrain.structure_key(self.powertrain), self.driven, brakes,
-                self.front_downforce_fraction is None, self.inner_wheel_limits,
-                self.slides_before_lift)
+        return ("two_track", _powertrain.structure_key(self.powertrain), self.driven,
+                self._differential_key, brakes, self.front_downforce_fraction is None,
+                self.inner_wheel_limits, self.slides_before_lift)
+
+    @property
+    def _differential_key(self):
+        """The differential in the NLP's structure: "open", "locked", or ("limited_slip",
+        "bias_ratio" | "locking_torque")."""
+        if self.differential != "limited_slip":
+            return self.differential
+        return ("limited_slip", "bias_ratio" if self.bias_ratio is not None
+                else "locking_torque")
 
     def serves(self, key) -> bool:
         """Whether an NLP built for this car's structure solves a car of structure ``key``: the
@@ -70,25 +80,30 @@ class EnvelopeRows:
         """The dotted TOML path of parameter ``name`` in a two-track vehicle file
         (docs/two_track.md): a tyre's 'tyre_front.X' is [vehicle.tyre.front] X, the aero
         balance [vehicle.aero] front_downforce_fraction, the brake balance [vehicle.brakes]
-        front_fraction; the rest as named."""
+        front_fraction, a limited-slip differential's bias ratio or locking torque
+        [vehicle.powertrain] bias_ratio, locking_torque; the rest as named."""
         self.get(name)
         head, dot, tail = name.partition(".")
         if head in ("tyre_front", "tyre_rear") and dot:
             return f"vehicle.tyre.{head.removeprefix('tyre_')}.{tail}"
         special = {"front_downforce_fraction": "vehicle.aero.front_downforce_fraction",
-                   "brake_front_fraction": "vehicle.brakes.front_fraction"}
+                   "brake_front_fraction": "vehicle.brakes.front_fraction",
+                   "bias_ratio": "vehicle.powertrain.bias_ratio",
+                   "locking_torque": "vehicle.powertrain.locking_torque"}
         return special.get(name, "vehicle." + name)
 
     def parameter_names(self) -> tuple:
         """The vehicle parameters that are NLP parameters: mass, aero, chassis and both tyres,
-        the aero balance and a fixed brake balance in (0, 1) where the car has them, and the
-        powertrain's (``olap.powertrain``)."""
+        the aero balance, a fixed brake balance in (0, 1) and a limited-slip differential's
+        bias ratio or locking torque where the car has them, and the powertrain's
+        (``olap.powertrain``)."""
         base = PARAMS
         if self.front_downforce_fraction is not None:
             base += ("front_downforce_fraction",)
         bf = self.brake_front_fraction
         if not isinstance(bf, str) and 0 < bf < 1:
             base += ("brake_front_fraction",)
+        base += tuple(k for k in ("bias_ratio", "locking_torque") if getattr(self, k) is not None)
         return base + _powertrain.parameter_names(self.powertrain)
 
     def default_gradient_parameters(self) -> tuple:
@@ -101,15 +116,26 @@ class EnvelopeRows:
     def ocp_node_variables(self, line) -> tuple:
         """The car's own node variables, forces in units of m g, in order: with ideal brakes
         abf, the front axle's part of the braking grip; ab, the braking grip; a, the drive
-        grip (any ``line``)."""
+        grip; with a differential that is not open, split_front and/or split_rear, each driven
+        axle's right-minus-left drive force at the grip a (any ``line``)."""
         ideal = isinstance(self.brake_front_fraction, str)
-        return ("abf",) * ideal + ("ab", "a")
+        return ("abf",) * ideal + ("ab", "a") + self._split_names
 
+    @property
+    def _split_names(self) -> tuple:
+        """The node variables of the differential's split: one per driven axle, none open."""
+        if self.differential == "open":
+            return ()
+        return {"rear": ("split_rear",), "front": ("split_front",),
+                "all": ("split_front", "split_rear")}[self.driven]
+
+    qss_feasible_in_ocp = True  # to the QSS tables' interpolation (SLOWER_TOL)
     ocp_segment_variables = PointMassRows.ocp_segment_variables
     ocp_scales = PointMassRows.ocp_scales
     ocp_tangential_force = PointMassRows.ocp_tangential_force
     ocp_objective_terms = PointMassRows.ocp_objective_terms
     ocp_warm_start = PointMassRows.ocp_warm_start
+    ocp_channels = PointMassRows.ocp_channels
 
     def ocp_path_rows(self, car, seg, line) -> list:
         """Rows (expression, lower, upper) of one segment: the envelope at its end node,
@@ -121,6 +147,9 @@ class EnvelopeRows:
         ``seg`` (``olap.ocp.transcription.SegmentState``): its nodes node0, node1 (v [m/s],
         w = v^2, ay [m/s^2], kappa [1/m] and grips [N]) and its drive and brake force fd, fb
         [N].
+
+        With a differential that is not open, the node's split variables (``_split_names``)
+        enter the rows (``envelope_rows``' ``split``).
 
         The fixed line knows |ay| = v^2 |kappa| (kappa is data): one row for an axle's inner
         wheel, and no rear lateral row (the bounds hold each node's speed at its lateral
@@ -134,9 +163,10 @@ class EnvelopeRows:
         mg = car.mass * G
         fixed = line == "fixed"
         ay_abs = node1.w * ca.fabs(node1.kappa) if fixed else None
+        split = tuple(node1.get(f"split_{axle}", 0.0) for axle in ("front", "rear"))
         env = car.envelope_rows(node1.v, node1.ay, node1.a, node1.ab, node1.get("abf"),
                                 fixed and self.inner_wheel_limits, not self.slides_before_lift,
-                                ay_abs, lateral_row=not fixed)
+                                ay_abs, lateral_row=not fixed, split=split)
         return [(row, -math.inf, 0.0) for row in env] + [
             ((fd - 0.5 * (node0.a + node1.a)) / mg, -math.inf, 0.0),
             ((fb - 0.5 * (node0.ab + node1.ab)) / mg, -math.inf, 0.0)]
@@ -169,7 +199,8 @@ class EnvelopeRows:
         them, and it can sit a hair beyond a node's exact lateral limit, where the exact grips
         are zero (a guess with those took Estoril's fixed line 24 IPOPT iterations instead of
         20). Otherwise the exact grips at |ay| within the lateral limit. With ideal brakes abf
-        = ``brake_split(v, m ay, ab)``."""
+        = ``brake_split(v, m ay, ab)``; with a differential that is not open its split at the
+        grip a (``drive_split``)."""
         if lap.method == "qss" and lap.vehicle == self:
             from .tables import table_grips
 
@@ -182,6 +213,10 @@ class EnvelopeRows:
         out = {"a": a, "ab": ab}
         if isinstance(self.brake_front_fraction, str):
             out["abf"] = self.brake_split(v, self.mass * ay, ab)
+        if self._split_names:
+            xf, xr = self.drive_split(v, self.mass * ay, a)
+            for name in self._split_names:
+                out[name] = xf if name == "split_front" else xr
         return out
 
     def _axles(self, v, ay, fx):
@@ -210,7 +245,7 @@ class EnvelopeRows:
         return (0.25 * drive, 0.25 * drive)
 
     def envelope_rows(self, v, ay, drive, brake, brake_front=None, inner_only=None,
-                      lift_rows=None, ay_abs=None, lateral_row=True):
+                      lift_rows=None, ay_abs=None, lateral_row=True, split=None):
         """The envelope as smooth constraint rows, each <= 0 (the OCP's node grip constraints):
         a drive force ``drive`` >= 0 and a braking force ``brake`` >= 0 [N] are both within the
         envelope at (v, ay) exactly when every row is <= 0. The rows and why they have their
@@ -226,13 +261,19 @@ class EnvelopeRows:
         ``self.inner_wheel_limits``): one row at the inner wheel's load Z/2 - |d| (|d|
         smoothed over INNER_SMOOTH, or ``ay_abs``, an exact |ay|, where the caller has one)
         instead of a row per wheel. ``lift_rows`` (default: not ``self.slides_before_lift``):
-        the inner-wheel load rows. Arithmetic only (numpy or CasADi)."""
+        the inner-wheel load rows.
+
+        A differential that is not open (docs/two_track.md, "Differential"): ``split`` =
+        (x_front, x_rear) [N], each axle's right-minus-left drive force (numpy: default the
+        model's, ``drive_split``); the driven wheels drive with (F +- x) / 2, the yaw balance
+        takes up the split's moment, each driven wheel gets its row (``inner_only`` does not
+        apply) and the differential its rows (``_differential_rows``). Arithmetic only (numpy
+        or CasADi)."""
         mg = self.mass * G
-        if inner_only is None:
+        if inner_only is None and self.differential == "open":  # (not open: both wheels)
             inner_only = self.inner_wheel_limits
         if lift_rows is None:
             lift_rows = not self.slides_before_lift
-        shares_d = self._drive_shares(drive)
         eps = INNER_SMOOTH * mg
         d_abs = None if ay_abs is None else self.lateral_transfer(ay_abs)
 
@@ -246,7 +287,30 @@ class EnvelopeRows:
             r_rear0 = self._axles(v, ay, 0.0)[1][3]
             rows.append(r_rear0 * r_rear0 - 1.0)
         # driving
-        for k, ((z, d, tyre, r), f) in enumerate(zip(self._axles(v, ay, drive), shares_d)):
+        if self.differential == "open":
+            rows += self._open_rows(v, ay, drive, inner_only, lift_rows, absd_of, mg)
+        else:
+            if split is None:
+                split = self.drive_split(v, self.mass * np.asarray(ay, dtype=float), drive)
+            rows += self._split_rows(v, ay, drive, split, lift_rows, absd_of, mg)
+        # braking
+        bf, br = self._brake_forces_symbolic(brake, brake_front)
+        for k, ax in enumerate(self._brake_axles(v, ay, bf, br)):
+            rows.append((ax["B"] / ax["SX"]) ** 2 + (ax["Fy"] / ax["SY"]) ** 2 - 1.0)
+            if lift_rows and k == 1:
+                rows.append((absd_of(k, ax["d"]) - 0.5 * ax["z"]) / mg)
+        if isinstance(self.brake_front_fraction, str):
+            rows.append((brake_front - brake) / mg)
+        return rows
+
+    def _open_rows(self, v, ay, drive, inner_only, lift_rows, absd_of, mg):
+        """The driving rows of open differentials: an axle without drive holds laterally,
+        r^2 - 1 <= 0; each driven wheel (or only the inner one, ``inner_only``), with the
+        equal force f, stays in its ellipse, (f / (mu_x(Fz) Fz))^2 + r^2 - 1 <= 0 (with load
+        rows (f^2 - (mu_x Fz Fz)^2 (1 - r^2)) / (m g)^2 <= 0, and the front load row)."""
+        rows = []
+        for k, ((z, d, tyre, r), f) in enumerate(zip(self._axles(v, ay, drive),
+                                                     self._drive_shares(drive))):
             absd = absd_of(k, d)
             if f is None:
                 rows.append(r * r - 1.0)
@@ -261,15 +325,47 @@ class EnvelopeRows:
                         rows.append((f / cap) ** 2 + r * r - 1.0)
             if lift_rows and k == 0:
                 rows.append((absd - 0.5 * z) / mg)
-        # braking
-        bf, br = self._brake_forces_symbolic(brake, brake_front)
-        for k, ax in enumerate(self._brake_axles(v, ay, bf, br)):
-            rows.append((ax["B"] / ax["SX"]) ** 2 + (ax["Fy"] / ax["SY"]) ** 2 - 1.0)
-            if lift_rows and k == 1:
-                rows.append((absd_of(k, ax["d"]) - 0.5 * ax["z"]) / mg)
-        if isinstance(self.brake_front_fraction, str):
-            rows.append((brake_front - brake) / mg)
         return rows
+
+    def _split_rows(self, v, ay, drive, split, lift_rows, absd_of, mg):
+        """The driving rows of a differential that is not open, with the splits (x_front,
+        x_rear) [N]: an axle without drive holds laterally, r^2 - 1 <= 0; each driven wheel,
+        driving with f = (F +- x) / 2 at load z/2 +- d, stays in its ellipse, (f / (mu_x Fz
+        Fz))^2 + r^2 - 1 <= 0 (with load rows (f^2 - (mu_x Fz Fz)^2 (1 - r^2)) / (m g)^2 <= 0),
+        r = Fy / SY with the lateral forces of the yaw balance (``_drive_axles``); then the
+        differential's rows. The front load row with load rows, as for the open car."""
+        rows = []
+        for k, ax in enumerate(self._drive_axles(v, ay, drive, split)):
+            z, d = ax["z"], ax["d"]
+            r = ax["Fy"] / ax["SY"]
+            if f"split_{('front', 'rear')[k]}" in self._split_names:  # a driven axle
+                cx0, cx1 = ax["cx"]
+                f_right, f_left = 0.5 * (ax["F"] + ax["x"]), 0.5 * (ax["F"] - ax["x"])
+                for load, f in ((0.5 * z + d, f_right), (0.5 * z - d, f_left)):
+                    cap = (cx0 + cx1 * load) * load  # mu_x(Fz) Fz
+                    if lift_rows:  # loads may reach 0: no division by them
+                        rows.append((f * f - cap * cap * (1.0 - r * r)) / (mg * mg))
+                    else:
+                        rows.append((f / cap) ** 2 + r * r - 1.0)
+                rows += self._differential_rows(f_right, f_left, ax["x"], mg)
+            else:
+                rows.append(r * r - 1.0)
+            if lift_rows and k == 0:
+                rows.append((absd_of(k, d) - 0.5 * z) / mg)
+        return rows
+
+    def _differential_rows(self, f_right, f_left, x, mg):
+        """The split's rows, each <= 0, of an axle's wheels driving with f_right, f_left [N]
+        (x = f_right - f_left): locked, both wheels drive (-f / (m g) <= 0); a bias ratio TBR,
+        each wheel at most TBR x the other (f_right - TBR f_left) / (m g) <= 0 and the mirror;
+        a locking force dF, both wheels drive and (+-x - dF) / (m g) <= 0. Linear, smooth."""
+        if self.differential == "locked":
+            return [-f_right / mg, -f_left / mg]
+        if self.bias_ratio is not None:
+            tbr = self.bias_ratio
+            return [(f_right - tbr * f_left) / mg, (f_left - tbr * f_right) / mg]
+        lock = self.locking_force
+        return [-f_right / mg, -f_left / mg, (x - lock) / mg, (-x - lock) / mg]
 
     def _brake_forces_symbolic(self, brake, brake_front=None):
         """Axle braking forces (front, rear) for the rows: the fixed balance, or the given

@@ -1,14 +1,17 @@
 """The exact envelope solve, shared by the car's own limits (``olap.two_track.model``), the
 QSS tables (``tables``) and the B-spline grid (``envelope``): the largest force reached from 0
-(docs/two_track.md, "Consistency: the force solve") and the first speed beyond a lateral
-limit."""
+(docs/two_track.md, "Consistency: the force solve"), the drive split of a differential that is
+not open (docs/two_track.md, "Differential") and the first speed beyond a lateral limit."""
 from __future__ import annotations
 
 import numpy as np
 
-from .wheels import _mu_x
+from ..vehicle import G
+from .wheels import _cap_y, _mu_x
 
 SCAN, BISECT = 24, 34  # scan steps and bisection halvings of the envelope's force solve
+TOL = 1e-9  # slack on the lateral utilisation (the grid's s = 1 sits exactly on the limit)
+GOLDEN = 60  # golden-section steps of the all-wheel-drive split (0.618^60 ~ 3e-13 of its range)
 
 
 def _first_crossing(kappa, ay_limit, grid):
@@ -55,3 +58,141 @@ def _max_force(car, v, ay, sign):
         lo = np.where(ok, mid, lo)
         hi = np.where(ok, hi, mid)
     return lo
+
+
+# ---------------------------------------------------------------------- the differential's split
+def _quadratic_interval(a, b, c):
+    """(lo, hi): the x with a x^2 + b x + c <= 0 (a > 0), vectorised, with the roots in their
+    stable form (q = -(b + sign(b) sqrt(disc)) / 2, roots q / a and c / q); lo > hi where there
+    is none."""
+    disc = b * b - 4.0 * a * c
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    q = -0.5 * (b + np.copysign(sq, b))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1 = q / a
+        r2 = np.where(q != 0.0, c / q, r1)
+    real = disc >= 0.0
+    return (np.where(real, np.minimum(r1, r2), np.inf),
+            np.where(real, np.maximum(r1, r2), -np.inf))
+
+
+def _linear_interval(r0, r1, bound):
+    """(lo, hi): the x with |r0 + r1 x| <= bound (r1 != 0), vectorised."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u, w = (bound - r0) / r1, (-bound - r0) / r1
+    return np.minimum(u, w), np.maximum(u, w)
+
+
+def _drive_split(car, v, ay, fx):
+    """A differential that is not open, driving with the total tyre force fx >= 0 [N]: (ok,
+    x_front, x_rear), ok where some split the differential allows keeps every wheel inside its
+    ellipse and every axle within its lateral limit, with the axles' lateral forces balancing
+    the split's yaw moment (docs/two_track.md, "Differential"); x_axle the right-minus-left
+    drive force of each axle [N] (0 where not driven): the split of the model (at the envelope
+    the only one left, the one that maximises traction). Numpy, vectorised.
+
+    Per driven axle with force F (a driven axle's share of fx) and split x: the wheels drive
+    with (F + x) / 2 (right, the outer one for ay > 0) and (F - x) / 2 (left), each within
+    X0 sqrt(1 - r^2), X0 = mu_x(Fz) Fz; the split's yaw moment -(track / 2) x enters the yaw
+    balance a Fy_f - b Fy_r = Delta, so r is linear in x; the differential allows |x| <= A(F)
+    (``TwoTrackVehicle._split_bound``). One driven axle: each condition is an interval of x
+    (a wheel's ellipse a quadratic in x, a lateral limit linear), and x is the proportional
+    split F (X0_right - X0_left) / (X0_right + X0_left) held within their intersection. Both
+    axles driven: the yaw moment couples them; for each Delta each axle's allowed x is an
+    interval, and the split exists where Delta is within the moments they can make: the margin
+    of that (the smallest of the interval widths and the distances of Delta to the moments'
+    ends, concave in Delta) is maximised by GOLDEN golden-section steps, and each axle takes
+    the same fraction of its interval."""
+    v, ay, fx = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (v, ay, fx)))
+    fz = car.wheel_loads(v, ay, fx)
+    fzp = np.maximum(fz, 0.0)
+    tyres = (car.tyre_front, car.tyre_front, car.tyre_rear, car.tyre_rear)
+    x0 = [np.maximum(_mu_x(t, fzp[k]), 0.0) * fzp[k] for k, t in enumerate(tyres)]
+    sy = (_cap_y(car.tyre_front, fzp[0]) + _cap_y(car.tyre_front, fzp[1]),
+          _cap_y(car.tyre_rear, fzp[2]) + _cap_y(car.tyre_rear, fzp[3]))
+    ch = car.chassis
+    L, R = ch.wheelbase, 1.0 + TOL
+    mg = car.mass * G
+    ok = (fz.min(axis=0) >= -1e-9 * mg) & (sy[0] > 0) & (sy[1] > 0)
+    sy = tuple(np.where(ok, s, 1.0) for s in sy)
+    # lateral forces: Fy_f = (M_f + Delta) / L, Fy_r = (M_r - Delta) / L
+    moment = (car.mass * ay * ch.b, car.mass * ay * ch.a)
+    sign = (1.0, -1.0)
+    track = (ch.track_front, ch.track_rear)
+    driven = {"front": (0,), "rear": (1,), "all": (0, 1)}[car.driven]
+    forces = car._axle_drive(fx)
+    xs = [np.zeros_like(fx), np.zeros_like(fx)]
+    if len(driven) == 1:
+        k = driven[0]
+        o = 1 - k
+        F, A = forces[k], car._split_bound(forces[k])
+        xr, xl = x0[2 * k], x0[2 * k + 1]
+        # r_k = rho0 + rho1 x, r_o = sig0 + sig1 x (Delta = -(track_k / 2) x)
+        rho0 = moment[k] / (L * sy[k])
+        rho1 = -sign[k] * 0.5 * track[k] / (L * sy[k])
+        sig0 = moment[o] / (L * sy[o])
+        sig1 = -sign[o] * 0.5 * track[k] / (L * sy[o])
+        lo, hi = -A, A
+        for cap, side in ((xr, 1.0), (xl, -1.0)):  # ((F +- x) / 2)^2 + cap^2 (r / R)^2 <= cap^2
+            w = cap * cap / (R * R)
+            qlo, qhi = _quadratic_interval(0.25 + w * rho1 * rho1,
+                                           side * 0.5 * F + 2.0 * w * rho0 * rho1,
+                                           0.25 * F * F + w * rho0 * rho0 - cap * cap)
+            lo, hi = np.maximum(lo, qlo), np.minimum(hi, qhi)
+        for r0, r1 in ((rho0, rho1), (sig0, sig1)):  # |r| <= R on both axles
+            llo, lhi = _linear_interval(r0, r1, R)
+            lo, hi = np.maximum(lo, llo), np.minimum(hi, lhi)
+        ok &= lo <= hi
+        with np.errstate(divide="ignore", invalid="ignore"):
+            prop = np.where(xr + xl > 0, F * (xr - xl) / (xr + xl), 0.0)
+            # beyond the envelope (a guess's grip): the middle of the crossed ends, allowed
+            xs[k] = np.clip(np.where(ok, np.clip(prop, lo, np.maximum(lo, hi)),
+                                     np.nan_to_num(0.5 * (lo + hi))), -A, A)
+        return ok, xs[0], xs[1]
+    # all-wheel drive: the yaw moment Delta couples the axles
+    bounds = [car._split_bound(forces[k]) for k in (0, 1)]
+    dlo = -0.5 * (track[0] * bounds[0] + track[1] * bounds[1])
+    dhi = -dlo
+    for k in (0, 1):  # |r_k(Delta)| <= R
+        e1 = sign[k] * (R * L * sy[k] - moment[k])
+        e2 = sign[k] * (-R * L * sy[k] - moment[k])
+        dlo, dhi = np.maximum(dlo, np.minimum(e1, e2)), np.minimum(dhi, np.maximum(e1, e2))
+    scale = 2.0 / (track[0] + track[1])
+
+    def intervals(delta):
+        out = []
+        for k in (0, 1):
+            r = (moment[k] + sign[k] * delta) / (L * sy[k] * R)
+            c = np.sqrt(np.maximum(1.0 - r * r, 0.0))
+            F, A = forces[k], bounds[k]
+            out.append((np.maximum(F - 2.0 * x0[2 * k + 1] * c, -A),
+                        np.minimum(2.0 * x0[2 * k] * c - F, A)))
+        return out
+
+    def margin(delta):
+        (lf, hf), (lr, hr) = intervals(delta)
+        top = -0.5 * (track[0] * lf + track[1] * lr) - delta  # Delta <= the largest moment
+        bot = delta + 0.5 * (track[0] * hf + track[1] * hr)  # and >= the smallest
+        return np.minimum(np.minimum(hf - lf, hr - lr), scale * np.minimum(top, bot))
+
+    g = 0.5 * (np.sqrt(5.0) - 1.0)
+    a, b = dlo, np.maximum(dhi, dlo)
+    c, d = b - g * (b - a), a + g * (b - a)
+    mc, md = margin(c), margin(d)
+    for _ in range(GOLDEN):
+        left = mc >= md  # the maximum is in [a, d]
+        a, b = np.where(left, a, c), np.where(left, d, b)
+        c_new, d_new = b - g * (b - a), a + g * (b - a)
+        # the kept interior point moves to the other side; one new evaluation
+        mp = margin(np.where(left, c_new, d_new))
+        c, d = np.where(left, c_new, d), np.where(left, c, d_new)
+        mc, md = np.where(left, mp, md), np.where(left, mc, mp)
+    delta = np.where(mc >= md, c, d)
+    ok &= (dlo <= dhi) & (margin(delta) >= -1e-9 * mg)
+    (lf, hf), (lr, hr) = intervals(delta)
+    span = track[0] * (hf - lf) + track[1] * (hr - lr)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = np.where(span > 0, (-2.0 * delta - track[0] * lf - track[1] * lr) / span, 0.5)
+    lam = np.clip(np.nan_to_num(lam, nan=0.5), 0.0, 1.0)
+    return (ok, np.clip(lf + lam * (hf - lf), -bounds[0], bounds[0]),
+            np.clip(lr + lam * (hr - lr), -bounds[1], bounds[1]))

@@ -26,8 +26,11 @@ def qss_tables(car: TwoTrackVehicle, v_max: float, dv: float = 0.4, nt: int = 16
     lateral limit), XD, XB (nv, nt) [N]: the drive / brake force capacities, each solved
     exactly at its table point (the force solve of ``build_envelope``, ``_max_force``, to the
     last bit: ``table_force``). Bilinear in t is accurate up to the limit (docs/two_track.md);
-    ~1e-4 of the normal load from the OCP's rows on the bundled cars. 0.1-0.5 s per car;
-    the solver caches them, in the process and on disk (``kernel_tables``)."""
+    ~1e-4 of the normal load from the OCP's rows on the bundled cars. 0.1-0.5 s per car
+    (a few seconds with all-wheel drive and a differential that is not open: its split is a
+    golden-section search, ``olap.two_track.solve._drive_split``); the solver caches them, in
+    the process and on disk (``kernel_tables``: keyed on every field of the car, its
+    differential's too)."""
     v = np.arange(0.0, float(v_max) + 2 * dv, dv)
     t = np.linspace(0.0, 1.0, nt)
     aymax = car.lateral_limit(v)
@@ -58,8 +61,7 @@ def table_force(car: TwoTrackVehicle, v, ay, sign):
 
     def feasible(i, f):  # the side of car._feasible(v, ay, sign f) that f > 0 selects
         if sign > 0:
-            _, _, _, xcap, ok = car._state(v[i], ay[i], f)
-            return ok & (car._drive_capacity(xcap) >= f)
+            return car._drive_ok(v[i], ay[i], f)
         return car._brake_ok(v[i], ay[i], f)
 
     lo = np.zeros_like(fz)
