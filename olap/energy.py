@@ -133,7 +133,7 @@ def energy(lap, vehicle=None) -> Energy:
     vehicle = vehicle or lap.vehicle
     v0, v1, length, grade, dt = lap_segments(lap)
     terms = segment_terms(vehicle, v0, v1, length, grade)
-    drag = lap.channels.get("tyre_drag_N")
+    drag = (getattr(lap, "channels", None) or {}).get("tyre_drag_N")
     if drag is None:
         work = sum(terms.values())  # F L per segment
         pos = work > 0

@@ -251,3 +251,23 @@ def test_energy_budget_is_met(fs_laps):
     assert budgeted.success, budgeted.message
     assert olap.energy(budgeted).store == pytest.approx(0.9 * need, rel=1e-3)
     assert budgeted.time > lap.time
+
+
+@pytest.mark.parametrize("diff", [{"differential": "locked"},
+                                  {"differential": "limited_slip", "bias_ratio": 2.0}])
+def test_differential_on_the_dynamic_car(diff):
+    """A dynamic car with a locked or limited-slip differential: the left-minus-right drive of
+    its driven axle is a control (dd_rear), bounded by the bias ratio's rows; the lap
+    converges and is not slower than with the open differential (the open split, dd = 0, is
+    one it may choose; 1e-3 for IPOPT's tolerance on a non-convex problem)."""
+    import dataclasses
+
+    track = olap.Track.from_toml(ROOT / "tracks" / "estoril.toml", ds=10.0)
+    car = load_vehicle(VEHICLES / "lmp3_dynamic.toml")
+    other = dataclasses.replace(car, **diff)
+    assert "dd_rear" in other.ocp_segment_variables("free")
+    assert other.structure_key() != car.structure_key()
+    open_lap = olap.solve_ocp(track, car, line="free")
+    lap = olap.solve_ocp(track, other, line="free")
+    assert open_lap.success and lap.success, lap.message
+    assert lap.time <= open_lap.time * (1 + 1e-3)
