@@ -271,3 +271,26 @@ def test_differential_on_the_dynamic_car(diff):
     lap = olap.solve_ocp(track, other, line="free")
     assert open_lap.success and lap.success, lap.message
     assert lap.time <= open_lap.time * (1 + 1e-3)
+
+
+def test_cli_compare_models_runs_all_three_tiers(tmp_path, capsys):
+    """``olap solve --compare-models`` on a dynamic car: its two simpler models beside it, a
+    table of the three and a comparison of each adjacent pair, each tier's lap CSV, and the
+    summary's per-model records."""
+    import json
+
+    from olap.cli import main
+
+    problem = ROOT / "problems" / "lmp3_estoril_two_track.toml"  # its track, the dynamic LMP3
+    args = ["solve", str(problem), "--ds", "8", "--method", "ocp", "--line", "free",
+            "--vehicle", str(VEHICLES / "lmp3_dynamic.toml"), "--compare-models",
+            "--out", str(tmp_path)]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "point mass / two-track / dynamic, OCP FREE:" in out
+    assert "TWO-TRACK vs POINT MASS" in out and "DYNAMIC vs TWO-TRACK" in out
+    assert "tyre" in out  # the dynamic car's split
+    for name in ("lap.csv", "lap_point_mass.csv", "lap_two_track.csv"):
+        assert (tmp_path / name).is_file()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["compare_models"]["ocp free"]) == {"point_mass", "two_track", "dynamic"}
