@@ -106,6 +106,14 @@ class DynamicRows:
         and forces, and the body's forces and yaw moment [N, N m]. Wheels in the order front
         left, front right, rear left, rear right (x forward, y left). Arithmetic and
         sin/cos/atan only (CasADi)."""
+        cached = seg.__dict__.get("_dynamic_midpoint")
+        if cached is not None and cached[0] is car:
+            return cached[1]
+        out = self._midpoint_of(car, seg)
+        object.__setattr__(seg, "_dynamic_midpoint", (car, out))  # one graph per segment
+        return out
+
+    def _midpoint_of(self, car, seg) -> dict:
         import casadi as ca
 
         n0, n1, u = seg.node0, seg.node1, seg.own
@@ -244,9 +252,11 @@ class DynamicRows:
         (burning energy in the brakes); where it helps (a yaw moment from braking while
         driving) it stays, at a small price."""
         mg2 = seg.mg * seg.mg
-        return STEER_REG * ((seg.node1.delta - seg.node0.delta) / SCALES["delta"]) ** 2 + \
-            OVERLAP_REG * seg.fd * seg.fb / mg2 + \
-            AY_REG * ((seg.node1.ay - seg.node0.ay) / G) ** 2
+        out = STEER_REG * ((seg.node1.delta - seg.node0.delta) / SCALES["delta"]) ** 2 + \
+            OVERLAP_REG * seg.fd * seg.fb / mg2
+        if line == "free":  # (the fixed line's ay = v^2 kappa is no free variable)
+            out = out + AY_REG * ((seg.node1.ay - seg.node0.ay) / G) ** 2
+        return out
 
     def ocp_channels(self, car, seg, line) -> dict:
         """Per-segment channels of an optimal lap, at the segment's midpoint: sideslip
