@@ -39,10 +39,13 @@ def test_file_reads_the_dynamic_keys(lmp3):
     assert (lmp3.mf_front.b, lmp3.mf_rear.b) == (10.0, 11.0)
     twin = lmp3.quasi_static
     assert type(twin) is TwoTrackVehicle
-    assert twin == load_vehicle(VEHICLES / "lmp3_two_track.toml").with_params(
-        {"name": twin.name}) or twin.mass == lmp3.mass
+    import dataclasses
+
+    two_track = load_vehicle(VEHICLES / "lmp3_two_track.toml")  # the same figures, by design
+    assert dataclasses.replace(twin, name=two_track.name) == two_track
     assert lmp3.simpler_model() is twin
-    assert lmp3.file_key("yaw_inertia") == "vehicle.chassis.yaw_inertia"
+    assert lmp3.file_key("chassis.yaw_inertia") == "vehicle.chassis.yaw_inertia"
+    assert lmp3.with_params({"vehicle.chassis.yaw_inertia": 900.0}).yaw_inertia == 900.0
     assert lmp3.file_key("mf_rear.c") == "vehicle.tyre.rear.c"
     assert lmp3.file_key("steering.max_rate") == "vehicle.steering.max_rate"
 

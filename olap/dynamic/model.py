@@ -19,8 +19,8 @@ import numpy as np
 
 from .._num import is_number, is_symbolic
 from ..errors import VehicleError, check_keys
-from ..two_track.model import TwoTrackVehicle
-from ..vehicle import _number
+from ..two_track.model import Chassis, TwoTrackVehicle
+from ..vehicle import _number, check_numbers
 from .rows import DynamicRows
 
 SHAPE_KEYS = ("b", "c", "e")
@@ -134,23 +134,35 @@ class Steering:
 
 
 @dataclass(frozen=True)
-class DynamicVehicle(DynamicRows, TwoTrackVehicle):
-    """The dynamic two-track car: a ``TwoTrackVehicle`` plus its yaw inertia [kg m^2], the
-    lateral Magic-Formula shapes of its front and rear tyres (``MagicFormula``) and its
-    steering limits (``Steering``). Model, file and assumptions: docs/dynamic.md."""
+class DynamicChassis(Chassis):
+    """The two-track chassis (``olap.two_track.Chassis``) and the yaw moment of inertia about
+    the CoG, yaw_inertia [kg m^2]."""
 
     yaw_inertia: float = 1200.0
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_numbers(self, "vehicle.chassis",
+                      (("yaw_inertia", "a finite number > 0 (kg m^2)", lambda x: x > 0),))
+
+
+@dataclass(frozen=True)
+class DynamicVehicle(DynamicRows, TwoTrackVehicle):
+    """The dynamic two-track car: a ``TwoTrackVehicle`` whose chassis also has its yaw inertia
+    (``DynamicChassis``), plus the lateral Magic-Formula shapes of its front and rear tyres
+    (``MagicFormula``) and its steering limits (``Steering``). Model, file and assumptions:
+    docs/dynamic.md."""
+
+    chassis: DynamicChassis = field(default_factory=DynamicChassis)
     mf_front: MagicFormula = field(default_factory=MagicFormula)
     mf_rear: MagicFormula = field(default_factory=MagicFormula)
     steering: Steering = field(default_factory=Steering)
     model = "dynamic"
 
-    def __post_init__(self):
-        super().__post_init__()
-        val = self.yaw_inertia
-        if is_number(val) and not (math.isfinite(val) and val > 0):
-            raise VehicleError(f"vehicle.chassis.yaw_inertia = {val!r}: must be a finite number "
-                               f"> 0 (kg m^2)")
+    @property
+    def yaw_inertia(self):
+        """The yaw moment of inertia about the CoG [kg m^2] (``chassis.yaw_inertia``)."""
+        return self.chassis.yaw_inertia
 
     @classmethod
     def _from_table(cls, d: dict) -> "DynamicVehicle":
@@ -173,16 +185,21 @@ class DynamicVehicle(DynamicRows, TwoTrackVehicle):
         yaw = _number(chassis.pop("yaw_inertia"), "vehicle.chassis.yaw_inertia")
         shapes = _shapes(d.get("tyre", {}))
         base = TwoTrackVehicle._from_table.__func__(TwoTrackVehicle, d)
-        return cls(**{f.name: getattr(base, f.name) for f in fields(TwoTrackVehicle)},
-                   yaw_inertia=yaw, mf_front=shapes[0], mf_rear=shapes[1], steering=steering)
+        chassis = DynamicChassis(**{f.name: getattr(base.chassis, f.name)
+                                    for f in fields(Chassis)}, yaw_inertia=yaw)
+        shared = {f.name: getattr(base, f.name) for f in fields(TwoTrackVehicle)}
+        return cls(**dict(shared, chassis=chassis), mf_front=shapes[0], mf_rear=shapes[1],
+                   steering=steering)
 
     # ------------------------------------------------------------------ the quasi-static twin
     @cached_property
     def quasi_static(self) -> TwoTrackVehicle:
         """The same car without its dynamics: the quasi-static two-track car (its envelope is
         the dynamic car's steady state, the tyres' Magic Formula peaking at the ellipse)."""
-        return TwoTrackVehicle(**{f.name: getattr(self, f.name)
-                                  for f in fields(TwoTrackVehicle)})
+        shared = {f.name: getattr(self, f.name) for f in fields(TwoTrackVehicle)}
+        shared["chassis"] = Chassis(**{f.name: getattr(self.chassis, f.name)
+                                       for f in fields(Chassis)})
+        return TwoTrackVehicle(**shared)
 
     def simpler_model(self):
         """The next simpler model of this car, for model comparisons: its quasi-static
@@ -196,12 +213,10 @@ class DynamicVehicle(DynamicRows, TwoTrackVehicle):
 
     def file_key(self, name: str) -> str:
         """The dotted TOML path of parameter ``name`` in a dynamic vehicle file: the two-track
-        car's, and yaw_inertia in [vehicle.chassis], mf_front.X / mf_rear.X in
-        [vehicle.tyre.front|rear], steering.X in [vehicle.steering]."""
+        car's (chassis.yaw_inertia is [vehicle.chassis] yaw_inertia), mf_front.X / mf_rear.X
+        in [vehicle.tyre.front|rear], steering.X in [vehicle.steering]."""
         self.get(name)
         head, dot, tail = name.partition(".")
-        if name == "yaw_inertia":
-            return "vehicle.chassis.yaw_inertia"
         if head in ("mf_front", "mf_rear") and dot:
             return f"vehicle.tyre.{head.removeprefix('mf_')}.{tail}"
         if head == "steering":

@@ -27,7 +27,7 @@ SCALES = {"beta": 0.1, "r": 1.0, "delta": 0.1, "kb": 1.0}  # the NLP holds value
 STEER_REG = 1e-3  # objective weight of the steering's change per segment, ((d1 - d0) / 0.1)^2
 OVERLAP_REG = 0.1  # objective weight of driving and braking at once, fd fb / (m g)^2
 AY_REG = 0.1  # objective weight of the lateral acceleration's change, ((ay1 - ay0) / g)^2
-DYNAMIC_PARAMS = ("yaw_inertia", "mf_front.b", "mf_front.c", "mf_front.e", "mf_rear.b",
+DYNAMIC_PARAMS = ("chassis.yaw_inertia", "mf_front.b", "mf_front.c", "mf_front.e", "mf_rear.b",
                   "mf_rear.c", "mf_rear.e", "steering.max_rate")
 
 
@@ -65,7 +65,7 @@ class DynamicRows:
 
     def default_gradient_parameters(self) -> tuple:
         """The two-track car's defaults and the yaw inertia."""
-        return tuple(super().default_gradient_parameters()) + ("yaw_inertia",)
+        return tuple(super().default_gradient_parameters()) + ("chassis.yaw_inertia",)
 
     @property
     def _ideal_brakes(self) -> bool:
