@@ -6,8 +6,8 @@ friction ellipse, yaw inertia and steering limits. Model, file and assumptions: 
 * ``rows``: the OCP interface (``DynamicRows``, a mixin of the car): states, controls, rows at
   each segment's midpoint, bounds, warm start.
 """
-from .model import DynamicVehicle, MagicFormula, Steering
+from .model import DynamicChassis, DynamicVehicle, MagicFormula, Steering
 from .rows import BETA_MAX, STEER_REG, YAW_RATE_MAX
 
-__all__ = ["BETA_MAX", "STEER_REG", "YAW_RATE_MAX", "DynamicVehicle", "MagicFormula",
-           "Steering"]
+__all__ = ["BETA_MAX", "STEER_REG", "YAW_RATE_MAX", "DynamicChassis", "DynamicVehicle",
+           "MagicFormula", "Steering"]
