@@ -120,6 +120,10 @@ class VehicleModel(Protocol):
         """Per-segment channels of an optimal lap ({name: expression of the segment}), e.g. a
         dynamic car's sideslip and its tyres' cornering drag; {} for a quasi-static car."""
 
+    def ocp_failure_hint(self, track, line: str):
+        """Why an OCP of this car on ``track`` may have failed (a line beyond its limits), or
+        None: added to a failed lap's message."""
+
     def ocp_warm_start(self, track, line: str):
         """The lap an OCP of this car starts from by default (its QSS lap, or for a dynamic
         car the optimal lap of its quasi-static twin)."""

@@ -79,6 +79,11 @@ class PointMassRows:
         """Per-segment channels of an optimal lap the car adds ({name: expression}): none."""
         return {}
 
+    def ocp_failure_hint(self, track, line):
+        """Why an OCP of this car on ``track`` may have failed, when the car can tell (a line
+        beyond its limits), for the lap's message; else None."""
+        return None
+
     def ocp_warm_start(self, track, line):
         """The lap an OCP of this car starts from by default: its QSS lap (``olap.qss``)."""
         from .qss import solve_qss

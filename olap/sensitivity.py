@@ -43,7 +43,15 @@ from .powertrain import POWER_PARAMETER
 POWER_PARAM = POWER_PARAMETER  # "power" in gradients and sweeps: the car's power parameter
 ACTIVE_TOL = 1e-6  # a constraint or bound met to this (scaled) slack counts as active
 KKT_REG = 1e-8  # primal-dual regularisation of the KKT matrix (degenerate active sets)
-GRADIENT_TOL = 1e-8  # IPOPT tolerance of the solve the gradients are taken at
+# IPOPT tolerance of the solve the gradients are taken at: None, the OCP's own (1e-6). The
+# active set is told by slack AND multiplier (``_active_set``), which holds at 1e-6: against
+# central differences of 1e-10 re-solves (0.1 % steps) the largest relative error of dT, dE
+# over the parameters was, Estoril 5 m (electric, 5 parameters): 1e-6 tol 7.8e-6 (slack
+# alone: 1.8, i.e. wrong), 1e-8 tol 1.7e-6; Spa 2 m (electric prototype, 9 parameters): 1e-6
+# tol the same figures as a 1e-10 solve to 1e-5 (slack alone at 1e-8: up to 1.3, wrong too).
+# So one solve at the default tolerance, the caller's lap reusable as it is: bench_planning
+# gradients 1.38 -> see bench/bench_planning.py's figures in olap/ocp/ipopt.py's notes.
+GRADIENT_TOL = None
 
 
 # ============================================================================ gradients
@@ -97,12 +105,22 @@ def _sensitivity_functions(nlp):
     E = store_energy_term(car, st, *net_wheel_forces(car, st)) * (st.mg * st.ds_ref)  # [J]
     lam = ca.SX.sym("lam", seg.g.numel())
     lag = seg.obj + ca.dot(lam, seg.g)
+    wy = ca.SX.sym("wy", y.numel())
+    wg = ca.SX.sym("wg", seg.g.numel())
+    nseg = nlp.layout.nseg
+    # mapped once per NLP (mapping costs ~15 ms a function on Spa at 2 m)
     fns = {
         "terms": ca.Function("sens_terms", [y, d, p],
-                             [E, T, ca.gradient(E, y), ca.gradient(T, y), ca.gradient(E, p)]),
+                             [E, T, ca.gradient(E, y), ca.gradient(T, y), ca.gradient(E, p)]
+                             ).map(nseg, "serial"),
         "mixed": ca.Function("sens_mixed", [y, d, p, lam],
                              [ca.vec(ca.densify(ca.jacobian(ca.gradient(lag, y), p))),
-                              ca.vec(ca.densify(ca.jacobian(seg.g, p)))]),
+                              ca.vec(ca.densify(ca.jacobian(seg.g, p)))]).map(nseg, "serial"),
+        # w_y^T L_yp + w_g^T g_p of a segment: the adjoint's product with the mixed blocks,
+        # without forming them (np numbers a segment instead of (ny + ng) np)
+        "contract": ca.Function("sens_contract", [y, d, p, lam, wy, wg],
+                                [ca.gradient(ca.dot(wy, ca.gradient(lag, y))
+                                             + ca.dot(wg, seg.g), p)]).map(nseg, "serial"),
     }
     nlp.derived["sensitivity"] = fns
     return fns
@@ -171,28 +189,61 @@ class _SegmentTerms:
     Gp: np.ndarray
 
 
-def _segment_terms(sol) -> _SegmentTerms:
+def _segment_terms(sol, mixed=True) -> _SegmentTerms:
     """``_sensitivity_functions`` mapped over the segments at the solution ``sol`` and
-    scatter-added onto x (as the NLP's own assembly)."""
+    scatter-added onto x (as the NLP's own assembly); ``mixed=False``: without L_xp and g_p
+    (None; ``lap_gradients`` contracts them with its adjoints instead: ``_contract``)."""
     nlp, x, pval = sol.nlp, sol.x, sol.p
     fns = _sensitivity_functions(nlp)
     lay = nlp.layout
     nseg, local, nx = lay.nseg, lay.local, lay.nx
     ny, npar, ng = local.shape[1], len(pval), nlp.segment.g.numel()
     Y = x[local].T  # (ny, nseg)
-    D = np.asarray(nlp.data)
-    E_k, T_k, gE, gT, gEp = (np.asarray(a) for a in fns["terms"].map(nseg)(Y, D, pval))
-    Lyp, gp = (np.asarray(a) for a in fns["mixed"].map(nseg)(Y, D, pval,
-                                                               sol.lam_g.reshape(nseg, ng).T))
+    D = _data(nlp)
+    E_k, T_k, gE, gT, gEp = (_dense(a) for a in fns["terms"](Y, D, pval))
     gradE, gradT = np.zeros(nx), np.zeros(nx)
     np.add.at(gradE, local.ravel(), gE.T.ravel())
     np.add.at(gradT, local.ravel(), gT.T.ravel())
+    if not mixed:
+        return _SegmentTerms(T=float(T_k.sum()), E=float(E_k.sum()), gradT=gradT, gradE=gradE,
+                             dEdp=gEp.sum(axis=1), Lxp=None, Gp=None)
+    Lyp, gp = (_dense(a) for a in fns["mixed"](Y, D, pval, sol.lam_g.reshape(nseg, ng).T))
     Lxp = np.zeros((nx, npar))
     blocks = Lyp.T.reshape(nseg, npar, ny).transpose(0, 2, 1)  # (nseg, ny, np)
     np.add.at(Lxp, local.ravel(), blocks.reshape(nseg * ny, npar))
     Gp = gp.T.reshape(nseg, npar, ng).transpose(0, 2, 1).reshape(nseg * ng, npar)
     return _SegmentTerms(T=float(T_k.sum()), E=float(E_k.sum()), gradT=gradT, gradE=gradE,
                          dEdp=gEp.sum(axis=1), Lxp=Lxp, Gp=Gp)
+
+
+def _dense(m) -> np.ndarray:
+    """A dense DM as a numpy array (its nonzeros in column-major order: faster than
+    ``np.asarray``, which goes through Python floats element by element)."""
+    return np.asarray(m.nonzeros()).reshape(m.shape, order="F") if m.is_dense() else \
+        np.asarray(m)
+
+
+def _data(nlp) -> np.ndarray:
+    d = nlp.derived.get("data_array")
+    if d is None:
+        d = nlp.derived["data_array"] = np.asarray(nlp.data)
+    return d
+
+
+def _contract(sol, wx, wrows) -> np.ndarray:
+    """sum over the segments of w_y^T L_yp + w_g^T g_p for weights ``wx`` on x (nx, k) and
+    ``wrows`` on the rows (rows, k): (k, np), i.e. wx^T L_xp + wrows^T G_p."""
+    nlp = sol.nlp
+    fns = _sensitivity_functions(nlp)
+    lay = nlp.layout
+    nseg, local = lay.nseg, lay.local
+    ng = nlp.segment.g.numel()
+    Y, D, lam = sol.x[local].T, _data(nlp), sol.lam_g.reshape(nseg, ng).T
+    out = []
+    for j in range(wx.shape[1]):
+        c = fns["contract"](Y, D, sol.p, lam, wx[local, j].T, wrows[:, j].reshape(nseg, ng).T)
+        out.append(_dense(c).sum(axis=1))
+    return np.array(out)
 
 
 def _kkt_blocks(sol):
@@ -207,16 +258,21 @@ def _kkt_blocks(sol):
     return H, _csc(J), np.asarray(g).ravel()
 
 
-def _active_set(nlp, x, g, J, lbx, ubx):
-    """(rows, free, fixed): the active rows (equalities, and inequalities met to ACTIVE_TOL,
-    IPOPT leaving slack ~ mu / multiplier ~ 1e-8 on active ones while inactive ones keep slack
-    >> 1e-6 but may carry multipliers ~ mu / slack, so the multipliers alone would not tell),
-    the variables off their bounds and those held at one. Active rows that only involve held
-    variables (e.g. fd + fb <= grip with all four at zero) constrain nothing that moves: left
-    out."""
+def _active_set(nlp, x, g, J, lbx, ubx, lam_x, lam_g):
+    """(rows, free, fixed): the active rows (equalities, and inequalities met to ACTIVE_TOL or
+    whose multiplier exceeds their slack), the variables off their bounds and those held at
+    one (the same test). IPOPT ends with slack x multiplier ~ mu on every inequality: an active
+    one keeps a slack mu / multiplier that may be far above 1e-6 at tol 1e-6 (mu ~ 1e-7, a
+    multiplier of 1e-3 leaves 1e-4), an inactive one a multiplier mu / slack; so the larger
+    of the two tells which (ambiguous only where both are below sqrt(mu), a nearly degenerate
+    constraint, either choice within the solve's tolerance). The slack test alone misread
+    Spa at 2 m even at tol 1e-8 (gradients off by up to 130 %). Active rows that only
+    involve held variables (e.g. fd + fb <= grip with all four at zero) constrain nothing
+    that moves: left out."""
     eq = nlp.lbg == nlp.ubg
-    rows = np.nonzero(eq | _met(g, nlp.lbg) | _met(g, nlp.ubg))[0]
-    bound = _met(x, lbx) | _met(x, ubx)
+    rows = np.nonzero(eq | _met(g, nlp.lbg) | _met(g, nlp.ubg) |
+                      _held(g, nlp.lbg, nlp.ubg, lam_g))[0]
+    bound = _met(x, lbx) | _met(x, ubx) | _held(x, lbx, ubx, lam_x)
     free, fixed = np.nonzero(~bound)[0], np.nonzero(bound)[0]
     moving = np.asarray(abs(J[rows][:, free]).sum(axis=1)).ravel() > 0
     return rows[moving], free, fixed
@@ -273,16 +329,22 @@ def lap_gradients(lap, parameters=None) -> Gradients:
     nlp, vehicle, track = sol.nlp, lap.vehicle, lap.track
     names = list(nlp.param_names)
     parameters = resolve_parameters(vehicle, parameters) if parameters else tuple(names)
-    terms = _segment_terms(sol)
+    terms = _segment_terms(sol, mixed=False)
     H, J, g = _kkt_blocks(sol)
     lbx, ubx = _solved_bounds(sol, track, vehicle)
-    rows, free, fixed = _active_set(nlp, sol.x, g, J, lbx, ubx)
+    rows, free, fixed = _active_set(nlp, sol.x, g, J, lbx, ubx, sol.lam_x, sol.lam_g)
     dxB = _bound_derivatives(sol, track, vehicle, fixed, lbx, ubx)
     adj = _adjoint(H, J, rows, free, np.column_stack([terms.gradT[free], terms.gradE[free]]))
-    R = np.vstack([terms.Lxp[free] + H[free][:, fixed] @ dxB,
-                   terms.Gp[rows] + J[rows][:, fixed] @ dxB])  # (nF + nA, np)
-    dT = terms.gradT[fixed] @ dxB - adj[:, 0] @ R
-    dE = terms.dEdp + terms.gradE[fixed] @ dxB - adj[:, 1] @ R
+    # adj . R, R = (L_xp + H_FB dx_B/dp, g_p + J_AB dx_B/dp) on the free variables and the
+    # active rows: the L_xp, g_p part contracted segment by segment (``_contract``)
+    wx = np.zeros((len(sol.x), 2))
+    wx[free] = adj[: len(free)]
+    wr = np.zeros((len(sol.lam_g), 2))
+    wr[rows] = adj[len(free):]
+    adjR = _contract(sol, wx, wr) + adj.T @ np.vstack([H[free][:, fixed] @ dxB,
+                                                       J[rows][:, fixed] @ dxB])  # (2, np)
+    dT = terms.gradT[fixed] @ dxB - adjR[0]
+    dE = terms.dEdp + terms.gradE[fixed] @ dxB - adjR[1]
     idx = [names.index(n) for n in parameters]
     return Gradients(parameters=parameters,
                      values={n: float(sol.p[i]) for n, i in zip(parameters, idx)},
@@ -324,7 +386,7 @@ def lap_sensitivity(lap, parameters) -> LapSensitivity:
     terms = _segment_terms(sol)
     H, J, g = _kkt_blocks(sol)
     lbx, ubx = _solved_bounds(sol, track, vehicle)
-    rows, free, fixed = _active_set(nlp, sol.x, g, J, lbx, ubx)
+    rows, free, fixed = _active_set(nlp, sol.x, g, J, lbx, ubx, sol.lam_x, sol.lam_g)
     dxB = _bound_derivatives(sol, track, vehicle, fixed, lbx, ubx)
     R = np.vstack([terms.Lxp[free] + H[free][:, fixed] @ dxB,
                    terms.Gp[rows] + J[rows][:, fixed] @ dxB])
@@ -366,6 +428,15 @@ def _solved_bounds(sol, track, vehicle):
     return variable_bounds(sol.nlp, track, vehicle, sol.limit)
 
 
+def _held(values, lo, hi, lam):
+    """Where the multiplier ``lam`` (CasADi's sign: > 0 at an upper bound, < 0 at a lower)
+    exceeds the slack to the bound it pushes against (finite bounds only)."""
+    with np.errstate(invalid="ignore"):
+        up = (lam > 0) & np.isfinite(hi) & (lam > np.abs(hi - values))
+        down = (lam < 0) & np.isfinite(lo) & (-lam > np.abs(values - lo))
+    return up | down
+
+
 def _met(values, bounds):
     """Where ``values`` meet finite ``bounds`` to ACTIVE_TOL (relative)."""
     finite = np.isfinite(bounds)
@@ -392,8 +463,8 @@ def gradients(*args, parameters=None, line: str | None = None, warm_start=None,
 
     ``gradients(lap, ...)``: those of a lap ``LapOCP.solve`` returned (its ``solution``), as it
     was solved: an energy budget or a time cap is held (dT/dp at a fixed budget). The active
-    set is read off the solution: solve it tightly (``ipopt={"tol": 1e-8}``, as the solve here;
-    a 1e-6 solve leaves slacks that blur active and inactive constraints).
+    set is read off the solution by slack and multiplier: a lap solved at the OCP's default
+    tolerance (1e-6) serves, as the solve here (``GRADIENT_TOL``).
     ``progress(step)``: called with "solve" and "sensitivities" as each step ends."""
     from .lap import Lap
     from .ocp import LapOCP
@@ -413,9 +484,10 @@ def gradients(*args, parameters=None, line: str | None = None, warm_start=None,
     parameters = resolve_parameters(car, parameters)  # before the solve, not after
     line = line or problem.solver.get("line", "fixed")
     ocp = LapOCP(problem.track, car, line=line)
-    # the active set is read off the solution: solve it tightly (a 1e-6 solve leaves slacks
-    # that blur active and inactive constraints)
-    lap = ocp.solve(car, warm_start=warm_start, ipopt=dict({"tol": GRADIENT_TOL}, **(ipopt or {})))
+    # the active set is told by slack and multiplier (``_active_set``): the OCP's own
+    # tolerance serves (GRADIENT_TOL None), one solve as ``solve_ocp`` would do
+    tight = {} if GRADIENT_TOL is None else {"tol": GRADIENT_TOL}
+    lap = ocp.solve(car, warm_start=warm_start, ipopt=dict(tight, **(ipopt or {})))
     if not lap.success:
         raise SolverError(f"the OCP did not converge: {lap.message}")
     if progress:

@@ -297,3 +297,14 @@ def test_cli_compare_models_runs_all_three_tiers(tmp_path, capsys):
         assert (tmp_path / name).is_file()
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary["compare_models"]["ocp free"]) == {"point_mass", "two_track", "dynamic"}
+
+
+def test_a_line_beyond_the_steering_lock_is_named(lmp3):
+    """A fixed line tighter than the steering allows (atan(L / R) > max_angle) is named in a
+    failed lap's message; the free line and wide radii have no hint."""
+    tight = olap.Track.circle(4.0, ds=0.5, width=20.0)
+    hint = lmp3.ocp_failure_hint(tight, "fixed")
+    assert "4.0 m" in hint and "steering.max_angle = 0.35" in hint
+    assert lmp3.ocp_failure_hint(tight, "free") is None
+    assert lmp3.ocp_failure_hint(olap.Track.circle(50.0, ds=2.0), "fixed") is None
+    assert lmp3.quasi_static.ocp_failure_hint(tight, "fixed") is None

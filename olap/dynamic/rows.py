@@ -316,6 +316,21 @@ class DynamicRows:
             out["kb"] = ch.front_weight_fraction
         return out
 
+    def ocp_failure_hint(self, track, line):
+        """On the fixed line: the centre line's tightest radius R where its kinematic steer
+        angle atan(L / R) exceeds the steering's lock (the car cannot follow that line), else
+        None."""
+        if line != "fixed":
+            return None
+        k = np.abs(np.asarray(track.kappa, float))
+        i = int(np.argmax(k))
+        need = math.atan(self.chassis.wheelbase * k[i])
+        if need <= self.steering.max_angle:
+            return None
+        return (f"the centre line's tightest radius, {1 / k[i]:.1f} m at s = {track.s[i]:.0f} "
+                f"m, needs a steer angle of ~{need:.2f} rad (atan(L / R)), beyond "
+                f"steering.max_angle = {self.steering.max_angle:g} rad: drive the free line")
+
     def ocp_warm_start(self, track, line):
         """The optimal lap of the quasi-static twin on the same line (``quasi_static``; from
         its QSS lap), so that the dynamic OCP starts near its optimum; its QSS lap if that

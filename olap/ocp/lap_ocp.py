@@ -321,6 +321,9 @@ def to_lap(track, vehicle, solution, ok, status, stats, messages, warm, wall, in
     if "tyre_drag_N" in channels:
         kw["tyre_drag"] = channels["tyre_drag_N"][:-1]
     msg = _message(status, messages, ok, warm)
+    if not ok:
+        hint = vehicle.ocp_failure_hint(track, nlp.line)
+        msg = f"{msg}; {hint}" if hint else msg
     info.update(line=nlp.line, build_time=nlp.build_time, attempts=len(messages))
     lap = make_lap(track, vehicle, v, method="ocp", success=ok, status=status,
                    message=msg, iterations=int(stats.get("iter_count", 0)),

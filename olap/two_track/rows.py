@@ -136,6 +136,7 @@ class EnvelopeRows:
     ocp_objective_terms = PointMassRows.ocp_objective_terms
     ocp_warm_start = PointMassRows.ocp_warm_start
     ocp_channels = PointMassRows.ocp_channels
+    ocp_failure_hint = PointMassRows.ocp_failure_hint
 
     def ocp_path_rows(self, car, seg, line) -> list:
         """Rows (expression, lower, upper) of one segment: the envelope at its end node,
