@@ -2,8 +2,17 @@
 Pareto front (100 ... 80 % of the unconstrained energy) and `gradients` against one solve.
 
     python bench/bench_planning.py [--ds 2] [--vehicle problems/vehicles/electric_prototype.toml]
+                                   [--repeat 3] [--workers N]
+
+Each figure is the minimum of ``--repeat`` runs (the median beside it): the front from scratch
+(QSS, the unconstrained OCP, the budgets; its NLPs are built by its first run, later runs of
+this process reuse them unless they run in worker processes), one OCP solve from the QSS lap,
+and ``gradients`` of the default parameters (its solve from the QSS lap and the sensitivities;
+the first run also builds the sensitivity functions, given apart). Timings on a shared 2-core
+machine vary by tens of per cent: compare minima.
 """
 import argparse
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -18,34 +27,48 @@ ROOT = Path(__file__).resolve().parents[1]
 SPA = ROOT.parent / "shared" / "tracks" / "Spa.csv"
 
 
+def timed(fn, repeat):
+    """(last result, wall times [s])."""
+    walls, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        walls.append(time.perf_counter() - t0)
+    return out, walls
+
+
+def fmt(walls):
+    return f"{min(walls):.2f} s (median {statistics.median(walls):.2f}, first {walls[0]:.2f})"
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--ds", type=float, default=2.0)
     ap.add_argument("--vehicle", default=str(ROOT / "problems" / "vehicles" /
                                              "electric_prototype.toml"))
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--workers", type=int, default=None,
+                    help="Pareto worker processes (default: olap.planning's choice)")
     args = ap.parse_args()
     if not SPA.exists():
         sys.exit(f"bench_planning: {SPA} not found (needs ../shared/tracks)")
     car = olap.Vehicle.from_toml(args.vehicle)
     tr = olap.Track.from_csv(SPA, ds=args.ds)
-    t0 = time.perf_counter()
-    front = pareto(tr, car)
-    wall = time.perf_counter() - t0
-    print(f"Pareto front, Spa, ds = {args.ds} m, {car.name}: {wall:.2f} s for "
-          f"{len(front.points)} points (incl. QSS and the unconstrained OCP)")
+    front, walls = timed(lambda: pareto(tr, car, workers=args.workers), args.repeat)
+    its = [pt.lap.iterations for pt in front.points]
+    print(f"Pareto front, Spa, ds = {args.ds} m, {car.name}: {fmt(walls)} for "
+          f"{len(front.points)} points (incl. QSS and the unconstrained OCP; iterations "
+          f"{front.unconstrained.iterations} unconstrained, {its[1:]} budgets)")
     print(front.table())
     qss = olap.solve_qss(tr, car)
     ocp = LapOCP(tr, car)
-    t0 = time.perf_counter()
-    lap = ocp.solve(car, warm_start=qss)
-    t_one = time.perf_counter() - t0
+    lap, w_one = timed(lambda: ocp.solve(car, warm_start=qss), args.repeat)
     pb = Problem(name="spa", track=tr, vehicle=car)
-    t0 = time.perf_counter()
-    g = gradients(pb, warm_start=qss)
-    t_grad = time.perf_counter() - t0
-    print(f"\none OCP solve {t_one:.2f} s ({lap.iterations} it); gradients of "
-          f"{len(g.parameters)} parameters {t_grad:.2f} s ({g.lap.iterations} it + "
-          f"{g.wall_time:.2f} s sensitivities): {t_grad / t_one:.2f} x")
+    g, w_grad = timed(lambda: gradients(pb, warm_start=qss), args.repeat)
+    print(f"\none OCP solve {fmt(w_one)} ({lap.iterations} it); gradients of "
+          f"{len(g.parameters)} parameters {fmt(w_grad)} ({g.lap.iterations} it + "
+          f"{g.wall_time:.2f} s sensitivities): {min(w_grad) / min(w_one):.2f} x "
+          f"(first {w_grad[0] / min(w_one):.2f} x)")
     print(g.table())
 
 

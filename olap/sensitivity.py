@@ -49,8 +49,9 @@ KKT_REG = 1e-8  # primal-dual regularisation of the KKT matrix (degenerate activ
 # over the parameters was, Estoril 5 m (electric, 5 parameters): 1e-6 tol 7.8e-6 (slack
 # alone: 1.8, i.e. wrong), 1e-8 tol 1.7e-6; Spa 2 m (electric prototype, 9 parameters): 1e-6
 # tol the same figures as a 1e-10 solve to 1e-5 (slack alone at 1e-8: up to 1.3, wrong too).
-# So one solve at the default tolerance, the caller's lap reusable as it is: bench_planning
-# gradients 1.38 -> see bench/bench_planning.py's figures in olap/ocp/ipopt.py's notes.
+# So one solve at the default tolerance, and the caller's lap (``gradients(lap)``) serves as
+# it is: bench/bench_planning.py (Spa 2 m, min of 3) gradients 1.40-1.44 x one solve (25 it at
+# 1e-8 + 0.14 s) -> 1.15 x (21 it + 0.07 s, the sensitivities contracted: ``_contract``).
 GRADIENT_TOL = None
 
 
@@ -105,25 +106,34 @@ def _sensitivity_functions(nlp):
     E = store_energy_term(car, st, *net_wheel_forces(car, st)) * (st.mg * st.ds_ref)  # [J]
     lam = ca.SX.sym("lam", seg.g.numel())
     lag = seg.obj + ca.dot(lam, seg.g)
-    wy = ca.SX.sym("wy", y.numel())
-    wg = ca.SX.sym("wg", seg.g.numel())
-    nseg = nlp.layout.nseg
-    # mapped once per NLP (mapping costs ~15 ms a function on Spa at 2 m)
+    wy = ca.SX.sym("wy", y.numel(), 2)
+    wg = ca.SX.sym("wg", seg.g.numel(), 2)
+    grad_lag = ca.gradient(lag, y)
     fns = {
-        "terms": ca.Function("sens_terms", [y, d, p],
-                             [E, T, ca.gradient(E, y), ca.gradient(T, y), ca.gradient(E, p)]
-                             ).map(nseg, "serial"),
-        "mixed": ca.Function("sens_mixed", [y, d, p, lam],
-                             [ca.vec(ca.densify(ca.jacobian(ca.gradient(lag, y), p))),
-                              ca.vec(ca.densify(ca.jacobian(seg.g, p)))]).map(nseg, "serial"),
-        # w_y^T L_yp + w_g^T g_p of a segment: the adjoint's product with the mixed blocks,
-        # without forming them (np numbers a segment instead of (ny + ng) np)
-        "contract": ca.Function("sens_contract", [y, d, p, lam, wy, wg],
-                                [ca.gradient(ca.dot(wy, ca.gradient(lag, y))
-                                             + ca.dot(wg, seg.g), p)]).map(nseg, "serial"),
+        "terms": lambda: ca.Function("sens_terms", [y, d, p], [E, T, ca.gradient(E, y),
+                                                               ca.gradient(T, y),
+                                                               ca.gradient(E, p)]),
+        "mixed": lambda: ca.Function("sens_mixed", [y, d, p, lam],
+                                     [ca.vec(ca.densify(ca.jacobian(grad_lag, p))),
+                                      ca.vec(ca.densify(ca.jacobian(seg.g, p)))]),
+        # w_y^T L_yp + w_g^T g_p of a segment for two weights (the columns of wy, wg): the
+        # adjoints' products with the mixed blocks without forming them (2 np numbers a
+        # segment instead of (ny + ng) np; Spa 2 m, 9 parameters: lap_gradients 0.14 -> 0.08 s)
+        "contract": lambda: ca.Function("sens_contract", [y, d, p, lam, wy, wg], [ca.vec(
+            ca.jacobian(ca.vertcat(*(ca.dot(wy[:, k], grad_lag) + ca.dot(wg[:, k], seg.g)
+                                     for k in range(2))), p))]),
     }
     nlp.derived["sensitivity"] = fns
     return fns
+
+
+def _mapped(nlp, name):
+    """The sensitivity function ``name`` mapped over the NLP's segments, built (and mapped:
+    ~10 ms a function on Spa at 2 m) on first use, once per NLP."""
+    cache = nlp.derived.setdefault("sensitivity_mapped", {})
+    if name not in cache:
+        cache[name] = _sensitivity_functions(nlp)[name]().map(nlp.layout.nseg, "serial")
+    return cache[name]
 
 
 def check_parameter_names(vehicle, names) -> None:
@@ -194,20 +204,20 @@ def _segment_terms(sol, mixed=True) -> _SegmentTerms:
     scatter-added onto x (as the NLP's own assembly); ``mixed=False``: without L_xp and g_p
     (None; ``lap_gradients`` contracts them with its adjoints instead: ``_contract``)."""
     nlp, x, pval = sol.nlp, sol.x, sol.p
-    fns = _sensitivity_functions(nlp)
     lay = nlp.layout
     nseg, local, nx = lay.nseg, lay.local, lay.nx
     ny, npar, ng = local.shape[1], len(pval), nlp.segment.g.numel()
     Y = x[local].T  # (ny, nseg)
     D = _data(nlp)
-    E_k, T_k, gE, gT, gEp = (_dense(a) for a in fns["terms"](Y, D, pval))
+    E_k, T_k, gE, gT, gEp = (_dense(a) for a in _mapped(nlp, "terms")(Y, D, pval))
     gradE, gradT = np.zeros(nx), np.zeros(nx)
     np.add.at(gradE, local.ravel(), gE.T.ravel())
     np.add.at(gradT, local.ravel(), gT.T.ravel())
     if not mixed:
         return _SegmentTerms(T=float(T_k.sum()), E=float(E_k.sum()), gradT=gradT, gradE=gradE,
                              dEdp=gEp.sum(axis=1), Lxp=None, Gp=None)
-    Lyp, gp = (_dense(a) for a in fns["mixed"](Y, D, pval, sol.lam_g.reshape(nseg, ng).T))
+    lam = sol.lam_g.reshape(nseg, ng).T
+    Lyp, gp = (_dense(a) for a in _mapped(nlp, "mixed")(Y, D, pval, lam))
     Lxp = np.zeros((nx, npar))
     blocks = Lyp.T.reshape(nseg, npar, ny).transpose(0, 2, 1)  # (nseg, ny, np)
     np.add.at(Lxp, local.ravel(), blocks.reshape(nseg * ny, npar))
@@ -231,19 +241,17 @@ def _data(nlp) -> np.ndarray:
 
 
 def _contract(sol, wx, wrows) -> np.ndarray:
-    """sum over the segments of w_y^T L_yp + w_g^T g_p for weights ``wx`` on x (nx, k) and
-    ``wrows`` on the rows (rows, k): (k, np), i.e. wx^T L_xp + wrows^T G_p."""
+    """sum over the segments of w_y^T L_yp + w_g^T g_p for weights ``wx`` on x (nx, 2) and
+    ``wrows`` on the rows (rows, 2): (2, np), i.e. wx^T L_xp + wrows^T G_p."""
     nlp = sol.nlp
-    fns = _sensitivity_functions(nlp)
     lay = nlp.layout
     nseg, local = lay.nseg, lay.local
-    ng = nlp.segment.g.numel()
+    ng, npar = nlp.segment.g.numel(), len(sol.p)
     Y, D, lam = sol.x[local].T, _data(nlp), sol.lam_g.reshape(nseg, ng).T
-    out = []
-    for j in range(wx.shape[1]):
-        c = fns["contract"](Y, D, sol.p, lam, wx[local, j].T, wrows[:, j].reshape(nseg, ng).T)
-        out.append(_dense(c).sum(axis=1))
-    return np.array(out)
+    WY = wx[local].transpose(1, 2, 0).reshape(-1, 2 * nseg, order="F")  # (ny, 2 nseg)
+    WG = wrows.reshape(nseg, ng, 2).transpose(1, 2, 0).reshape(-1, 2 * nseg, order="F")
+    c = _dense(_mapped(nlp, "contract")(Y, D, sol.p, lam, WY, WG))  # (2 np, nseg)
+    return c.sum(axis=1).reshape(npar, 2).T
 
 
 def _kkt_blocks(sol):

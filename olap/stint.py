@@ -566,7 +566,7 @@ class _LapModel:
         E, g = self.E, self.g
         if target <= g[0]:
             return float(np.interp(target, g[::-1], E[::-1]))
-        slope = (g[1] - g[0]) / (E[1] - E[0]) if len(E) > 1 else -1.0
+        slope = (g[1] - g[0]) / (E[1] - E[0]) if len(E) > 1 and E[1] != E[0] else -1.0
         if not slope < 0:
             slope = -g[0] / E[0] if g[0] > 0 else -1.0 / E[-1]
         return float(max(E[0] + (target - g[0]) / slope, 1e-9 * self.e_free))

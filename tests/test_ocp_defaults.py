@@ -60,3 +60,26 @@ def test_the_segment_functions_run_serially_by_default(short_track, lmp3):
     l2 = two.solve(lmp3, warm_start=qss)
     assert l1.iterations == l2.iterations
     np.testing.assert_allclose(l1.solution.x, l2.solution.x, rtol=0, atol=1e-12)
+
+
+def test_the_retry_keeps_ipopts_barrier_stop_test():
+    """The fixed line leaves its barrier problems at 300 mu (LINE_IPOPT); the retry, an
+    adaptive barrier, keeps IPOPT's own factor on both lines (the retry of before)."""
+    assert ocp_ipopt.LINE_IPOPT["fixed"]["barrier_tol_factor"] == 300.0
+    for line in ("fixed", "free"):
+        retry = {**ocp_ipopt.LINE_IPOPT[line], **ocp_ipopt.RETRY_IPOPT}
+        assert retry["barrier_tol_factor"] == 10.0 and retry["mu_strategy"] == "adaptive"
+
+
+def test_planning_nlps_keep_ipopts_barrier_stop_test(short_track, lmp3):
+    """A budget NLP solves with PLANNING_IPOPT over its line's defaults (a variant, built
+    once): IPOPT's own barrier_tol_factor, the fixed line's 300 left to the minimum-time NLP."""
+    ocp = LapOCP(short_track, lmp3, line="fixed", planning="budget")
+    nlp = ocp.nlp
+    qss = olap.solve_qss(short_track, lmp3)
+    a = ocp.solve(lmp3, warm_start=qss, energy_budget=1e12)
+    b = ocp.solve(lmp3, warm_start=qss, energy_budget=1e12)
+    assert a.success and a.iterations == b.iterations
+    keys = [dict(k) for k in nlp.variants]
+    assert len(keys) == 1 and keys[0]["barrier_tol_factor"] == 10.0
+    assert keys[0]["mu_init"] == ocp_ipopt.LINE_IPOPT["fixed"]["mu_init"]

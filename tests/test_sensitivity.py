@@ -44,6 +44,40 @@ def test_gradients_match_central_differences(electric, grads, name):
     assert grads.dE[name] == pytest.approx(dE, rel=0.01)
 
 
+def test_gradients_take_one_solve_at_the_default_tolerance(electric, grads):
+    """gradients(problem) solves the OCP once, as LapOCP.solve does by default (no tighter
+    second solve): the active set is told by slack and multiplier (_active_set), so a lap
+    solved to IPOPT's 1e-6 gives the gradients of one solved to 1e-10."""
+    from olap.sensitivity import GRADIENT_TOL, lap_gradients
+
+    assert GRADIENT_TOL is None
+    car = electric.vehicle
+    ocp = LapOCP(electric.track, car)
+    lap = ocp.solve(car)
+    assert grads.lap.iterations == lap.iterations and grads.lap.info["attempts"] == 1
+    np.testing.assert_array_equal(grads.lap.solution.x, lap.solution.x)
+    tight = lap_gradients(ocp.solve(car, warm_start=lap, ipopt={"tol": 1e-10}),
+                          grads.parameters)
+    for n in grads.parameters:
+        assert grads.dT[n] == pytest.approx(tight.dT[n], rel=1e-4), n
+        assert grads.dE[n] == pytest.approx(tight.dE[n], rel=1e-4), n
+
+
+def test_active_set_reads_multipliers_beyond_the_slack():
+    """A bound whose slack exceeds ACTIVE_TOL but whose multiplier exceeds the slack is held
+    (IPOPT's slack x multiplier ~ mu); one with a smaller multiplier is free; the sign says
+    which side; infinite bounds are never held."""
+    from olap.sensitivity import _held
+
+    x = np.array([1.0 - 1e-4, 1.0 - 1e-4, 1e-4, 0.5, 2.0])
+    lo = np.array([0.0, 0.0, 0.0, 0.0, -np.inf])
+    hi = np.array([1.0, 1.0, 1.0, 1.0, np.inf])
+    lam = np.array([1e-3, 1e-5, -1e-3, 1e-3, 5.0])  # > 0: pushes against the upper bound
+    np.testing.assert_array_equal(_held(x, lo, hi, lam), [True, False, True, False, False])
+    # the sign must match the side: a multiplier towards the far bound holds nothing
+    np.testing.assert_array_equal(_held(x[:1], lo[:1], hi[:1], -lam[:1]), [False])
+
+
 def test_gradient_signs_and_elasticities(grads):
     # heavier and draggier: slower; more grip, downforce or power: faster
     assert grads.dT["mass"] > 0 and grads.dT["aero.cda"] > 0

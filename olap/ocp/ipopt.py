@@ -20,18 +20,47 @@ DEFAULT_IPOPT = {
     # iteration (Spa, 2 m, callgrind: fixed line -14 %, free line -9.5 % of the instructions
     # of a solve; the same iterations and laps)
     "min_refinement_steps": 0,
+    # MUMPS's working space: 100 % above its own estimate instead of IPOPT's 1000 %. The
+    # 11x workspace was allocated and touched at every factorisation (page faults: wall above
+    # CPU); the same iterations and laps, bit for bit (Spa, 2 m, 310 kW LMP3, min of 3: fixed
+    # line solve 0.39-0.40 -> 0.36 s, free line 1.83-1.87 -> 1.61 s; 10 and 50 % the same
+    # figures). Should MUMPS need more, IPOPT raises it and factorises again (its -9 retry).
+    "mumps_mem_percent": 100,
     "max_iter": 500,
     "tol": 1e-6,
     "acceptable_tol": 1e-4,
     "print_level": 0,
     "sb": "yes",
 }
-RETRY_IPOPT = {"mu_strategy": "adaptive", "mu_init": 1e-1}  # the second attempt's barrier
+# the second attempt's barrier (its barrier_tol_factor IPOPT's own: the retry is the attempt
+# of before the fixed line's 300 below, unchanged)
+RETRY_IPOPT = {"mu_strategy": "adaptive", "mu_init": 1e-1, "barrier_tol_factor": 10.0}
 # per line, over DEFAULT_IPOPT: the fixed line starts from a QSS lap within ~0.1 % of its
 # optimum, where a lower first barrier saves iterations (Spa, Monza, Norisring, Budapest,
 # Suzuka, Sakhir at 2 m, three cars: 18 against 19 iterations on average, none more than one
-# worse; on the free line, whose line the QSS does not know, it costs: Spa 47 against 38)
-LINE_IPOPT = {"fixed": {"mu_init": 1e-3}, "free": {}}
+# worse; on the free line, whose line the QSS does not know, it costs: Spa 47 against 38).
+# Fixed line, barrier_tol_factor 300 (IPOPT's 10): each barrier problem is left once its error
+# is below 300 mu, the next mu sooner; from the near-optimal QSS start the early barrier
+# problems need not be solved tightly (the last one is, to tol). Spa, Monza, Norisring,
+# Budapest, Suzuka, Sakhir at 2 m, LMP3 with 310 kW: 102 -> 90 iterations (none worse; Spa
+# 20 -> 17: solve 0.51 -> 0.44 s, min of 3); electric prototype, 4 of them: 71 -> 59;
+# two-track LMP3, 3 of them: 54 -> 48; laps within 4e-7 of the default's. 100: 94, 1000: 87
+# (Spa 18); on the free line it costs (Spa 39 -> 40 at 100, 65 at 1000).
+# bench/robustness.py (LMP3, 25 circuits x ds 5, 2 m x both lines; 100 of 100 converged
+# before and after): fixed line 849 -> 755 iterations, no lap changed (to the ms shown).
+# Free line: no change. mu_init 3e-2 saved iterations (six circuits at 2 m, 310 kW: 214 ->
+# 201, Spa 39 -> 34, solve 1.92 -> 1.62 s) but lands Montreal at 5 m (LMP3) in another local
+# optimum, 94.570 against 94.551 s; so do 2e-2, 5e-2 and 1e-1: the free line's lap depends on
+# the barrier path, and the default keeps today's laps.
+LINE_IPOPT = {"fixed": {"mu_init": 1e-3, "barrier_tol_factor": 300.0}, "free": {}}
+# over those for a planning NLP (an energy budget or a time cap; ``call``): IPOPT's own barrier
+# stop test. From the previous budget's lap the 300 saved nothing (Spa 2 m, electric
+# prototype, the four budgets of the Pareto front: 138 against 139 iterations), and it moves
+# the laps at a budget within IPOPT's bound relaxation (1e-8): a lap of tests/test_stint.py
+# then ends 1e-8 above its budget and the equal-energy baseline's budgets differ by 1e-8
+# (the test asks 1e-9; at 100 it passes but two budgets' energies coincide, a divide by zero
+# in stint's slopes). A variant solver, built once per planning NLP (~12 ms on Spa at 2 m).
+PLANNING_IPOPT = {"barrier_tol_factor": 10.0}
 
 
 @lru_cache(maxsize=1)
@@ -73,12 +102,14 @@ def call(nlp, x0, p, lbx, ubx, lbg, ubg, ipopt_opts, **multipliers):
     solver variant built (once) from the same symbolic problem. ``multipliers``: lam_x0,
     lam_g0 to start from (none by default: ``olap.ocp.lap_ocp.warm_start_point``). Returns
     (solution dict, stats). The options are over the NLP's own defaults
-    (``nlp.ipopt_defaults``: ``LINE_IPOPT`` of its line), which its solver was built with."""
+    (``nlp.ipopt_defaults``: ``LINE_IPOPT`` of its line), which its solver was built with,
+    and for a planning NLP ``PLANNING_IPOPT`` over them (a variant)."""
     solver_ = nlp.solver
     if ipopt_opts and not isinstance(ipopt_opts, dict):
         raise SolverError(f"ipopt options must be a table of IPOPT options, got "
                           f"{ipopt_opts!r}")
-    ipopt_opts = {**nlp.ipopt_defaults, **(ipopt_opts or {})}
+    planning = PLANNING_IPOPT if getattr(nlp, "planning", None) is not None else {}
+    ipopt_opts = {**nlp.ipopt_defaults, **planning, **(ipopt_opts or {})}
     if ipopt_opts != nlp.ipopt_defaults:
         key = tuple(sorted(ipopt_opts.items()))
         if key not in nlp.variants:
