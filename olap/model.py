@@ -1,9 +1,10 @@
 """The vehicle-model interface: everything a solver or an analysis may ask of a car.
 
-The point mass (``olap.vehicle.Vehicle``, the seed paper's model) and the quasi-static two-track
-car (``olap.two_track.TwoTrackVehicle``) implement all of it; the QSS, the OCP, energy,
-planning, sensitivity and plots use it without asking which model they have. A new model (a
-dynamic car is planned) implements it, registers with the one loader
+The point mass (``olap.vehicle.Vehicle``, the seed paper's model), the quasi-static two-track
+car (``olap.two_track.TwoTrackVehicle``) and the dynamic two-track car
+(``olap.dynamic.DynamicVehicle``) implement all of it; the QSS, the OCP, energy, planning,
+sensitivity and plots use it without asking which model they have. A new model implements it,
+registers with the one loader
 (``olap.vehicle.register_model``) and is then driven by every solver
 (``tests/test_model_interface.py``). See docs/architecture.md.
 

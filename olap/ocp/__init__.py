@@ -7,7 +7,8 @@ The problem, in the spatial domain (arc length s of the centre line as independe
     controls    fd, fb >= 0 (tyre drive / brake force, constant per segment); free line ay
                 (at the nodes); with energy planning on an electric car also fr (the
                 regenerative share of fb)
-    dynamics    M (v_i+1^2 - v_i^2) / (2 ds sigma_i) = fd_i - fb_i - kd vbar_i^2 - c_i
+    dynamics    M (v_i+1^2 - v_i^2) / (2 ds sigma_i) = F_i - kd vbar_i^2 - c_i, F_i = fd_i - fb_i
+                (a dynamic car's tyre force along the path: ``ocp_tangential_force``)
                 n'  = sigma sin(xi),  xi' = sigma ay / v^2 - kappa        (trapezoidal)
                 sigma = (1 - n kappa) / cos(xi), per segment the mean of its two nodes
     path        node:    (a_i / Fx_max(v_i))^2 + (m ay_i / Fy_max(v_i))^2 <= 1, a_i >= 0
@@ -43,10 +44,13 @@ mapped over all segments (``Function.map``), with the global gradient, Jacobian 
 assembled from the mapped blocks by constant sparse index maps. Vehicle parameters are NLP
 parameters, so ``LapOCP.solve(vehicle=...)`` re-solves a changed car without rebuilding.
 
-The car decides its own part: its node variables, rows, bounds, guess, NLP parameters and
-structure (``ocp_node_variables``, ``ocp_path_rows``, ``ocp_node_bounds``, ``ocp_node_guess``,
-``parameter_names``, ``structure_key``, ``serves``: ``olap.point_mass_rows`` for the point
-mass, ``olap.two_track.rows`` for the two-track car). The modules:
+The car decides its own part: its node variables and segment controls, rows, tangential
+force, objective terms, channels, bounds, guess, warm start, NLP parameters and structure
+(``ocp_node_variables``, ``ocp_segment_variables``, ``ocp_scales``, ``ocp_path_rows``,
+``ocp_tangential_force``, ``ocp_objective_terms``, ``ocp_channels``, ``ocp_node_bounds``,
+``ocp_node_guess``, ``ocp_warm_start``, ``parameter_names``, ``structure_key``, ``serves``:
+``olap.point_mass_rows`` for the point mass, ``olap.two_track.rows`` for the two-track car,
+``olap.dynamic.rows`` for the dynamic car, whose rows sit at each segment's midpoint). The modules:
 
 * ``layout``: the decision variables by name (``Layout``), the segment's data;
 * ``transcription``: one segment: decision variables, objective, dynamics, path constraints;
