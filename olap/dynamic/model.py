@@ -83,9 +83,8 @@ class MagicFormula:
         """sin(C atan(B alpha - E (B alpha - atan(B alpha)))): Fy / D, in [-1, 1] (numpy or
         CasADi)."""
         m = _ops(alpha, self.b, self.c, self.e)
-        x = self.b * alpha
-        return m.sin(self.c * m.arctan(x - self.e * (x - m.arctan(x)))) if m is np else \
-            m.sin(self.c * m.atan(x - self.e * (x - m.atan(x))))
+        phi = self.argument(alpha)
+        return m.sin(self.c * (m.arctan(phi) if m is np else m.atan(phi)))
 
     @property
     def peak_slip(self) -> float:

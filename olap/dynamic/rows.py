@@ -45,7 +45,7 @@ class DynamicRows:
         whether the aero balance follows the weight, and whether a wheel can lift before its
         axle slides (its load rows)."""
         return ("dynamic", _powertrain.structure_key(self.powertrain), self.driven,
-                self._differential, self._ideal_brakes, self.front_downforce_fraction is None,
+                self.differential, self._ideal_brakes, self.front_downforce_fraction is None,
                 self.quasi_static.slides_before_lift)
 
     def serves(self, key) -> bool:
@@ -71,10 +71,6 @@ class DynamicRows:
     def _ideal_brakes(self) -> bool:
         return isinstance(self.brake_front_fraction, str)
 
-    @property
-    def _differential(self) -> str:
-        return getattr(self, "differential", "open")
-
     # ------------------------------------------------------------------ variables
     def ocp_node_variables(self, line) -> tuple:
         """The car's own node states: sideslip beta [rad], yaw rate r [rad/s], steer angle
@@ -86,7 +82,7 @@ class DynamicRows:
         braking force; with a differential that is not open, the left-minus-right drive force
         of each driven axle, dd_front, dd_rear [N]."""
         out = ("kb",) * self._ideal_brakes
-        if self._differential != "open":
+        if self.differential != "open":
             out += tuple(f"dd_{axle}" for axle in self._driven_axles)
         return out
 
@@ -205,7 +201,7 @@ class DynamicRows:
         ch = car.chassis
         L = ch.wheelbase
         n0, n1 = seg.node0, seg.node1
-        dt = seg.ds * seg.sigma / mid["vm"]
+        dt = seg.dt  # ds sigma / vm
         rows = [((car.mass * mid["ay"] - mid["fn"]) / mg, 0.0, 0.0),
                 ((car.yaw_inertia * (n1.r - n0.r) / dt - mid["mz"]) / (mg * L), 0.0, 0.0),
                 (n1.beta - n0.beta - dt * (mid["ay"] / mid["vm"] - mid["r"]), 0.0, 0.0)]
@@ -226,17 +222,17 @@ class DynamicRows:
     def _differential_rows(self, car, seg, mg) -> list:
         """A limited-slip differential's bound on each driven axle's left-minus-right drive
         force dd, as two rows; none for open (no dd) and locked (dd free)."""
-        if self._differential != "limited_slip":
+        if self.differential != "limited_slip":
             return []
         rows = []
         share = seg.fd / len(self._driven_axles)
         for axle in self._driven_axles:
             dd = seg.own[f"dd_{axle}"]
-            if getattr(self, "bias_ratio", None) is not None:
+            if self.bias_ratio is not None:
                 tbr = car.bias_ratio
                 lim = (tbr - 1.0) / (tbr + 1.0) * share
             else:
-                lim = car.locking_torque / car.powertrain.wheel_radius
+                lim = car.locking_force
             rows += [((dd - lim) / mg, -math.inf, 0.0), ((-dd - lim) / mg, -math.inf, 0.0)]
         return rows
 
