@@ -14,7 +14,9 @@ build apart). ``--scaling``: Spa at ds = 8, 4, 2, 1, 0.5 m for both lines and bo
 per iteration and node, and IPOPT's own CPU split between the linear solver (MUMPS) and the
 function evaluations; a cost that grows linearly with the nodes keeps the last columns flat.
 Timings on a shared 2-core machine vary by tens of per cent: compare minima, and IPOPT's CPU
-times, which other processes disturb less than the wall clock.
+times, which other processes disturb less than the wall clock. ``OLAP_NATIVE=0`` times CasADi's
+virtual machine instead of the compiled segment functions (olap.ocp.native; the first solve of
+a problem shape the machine has not seen compiles them, ~0.5-2 s, in its build time).
 """
 import argparse
 import dataclasses
@@ -66,8 +68,19 @@ def timed_solve(ocp, car, warm, stats=False):
     return lap, wall, cpu
 
 
+def native_line():
+    """Which code evaluates the segment functions (olap.ocp.native; OLAP_NATIVE=0: the
+    virtual machine, the reference)."""
+    from olap.ocp import native
+
+    if native.enabled():
+        return f"segment functions: native code ({native.compiler()[1] or native.compiler()[0]})"
+    return "segment functions: CasADi's SX virtual machine"
+
+
 def table(args):
     car = load_car(args.vehicle, args.power)
+    print(native_line())
     print(f"car: {car.name}" + (f" with a {args.power:g} kW power-limited powertrain"
                                 if args.power else "") + f"; {args.threads} thread(s)")
     print(f"{'track':<12}{'ds':>4}{'line':>7}{'nodes':>7}{'iter':>6}{'build s':>9}"
@@ -94,6 +107,7 @@ def table(args):
 
 
 def scaling(args):
+    print(native_line())
     spa = TRACKS / "Spa.csv"
     print("Spa; build and solve wall [s], IPOPT CPU [s]: total, linear solver, functions; "
           "per iteration [ms] and per iteration and node [us]")

@@ -82,9 +82,10 @@ def pareto(track, vehicle, *, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8
     if workers is None:
         workers = min(2, n_cpu) if (budgets is None and len(fractions) > 3) or \
             (budgets is not None and len(budgets) > 3) else 1
-    if workers > 1:  # start the workers now: their start-up overlaps the unconstrained solve
-        pool = ProcessPoolExecutor(max_workers=workers)
-        warmups = [pool.submit(_warm_up) for _ in range(workers)]
+    if workers > 1:  # start the workers now: their start-up and their NLP's build overlap
+        pool = ProcessPoolExecutor(max_workers=workers)  # the unconstrained solve
+        warmups = [pool.submit(_warm_up, track, vehicle, line, regularisation)
+                   for _ in range(workers)]
     try:
         qss = solve_qss(track, vehicle)
         free = LapOCP(track, vehicle, line=line, regularisation=regularisation).solve(
@@ -140,11 +141,11 @@ def _stop(pool):
             proc.terminate()
 
 
-def _warm_up():
-    """Import what a worker needs (CasADi and the OCP's transcription; the numba kernel came
-    with olap.qss) before the work arrives."""
-    from .ocp import assembly, transcription  # noqa: F401
-
+def _warm_up(track, vehicle, line, regularisation):
+    """Build the budget NLP a worker solves on (kept by olap.ocp's cache of built NLPs in the
+    worker's process) before the work arrives, while the main process solves the unconstrained
+    lap."""
+    planner(track, vehicle, line, regularisation, threads=1).nlp
     return os.getpid()
 
 

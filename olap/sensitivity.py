@@ -129,10 +129,16 @@ def _sensitivity_functions(nlp):
 
 def _mapped(nlp, name):
     """The sensitivity function ``name`` mapped over the NLP's segments, built (and mapped:
-    ~10 ms a function on Spa at 2 m) on first use, once per NLP."""
+    ~10 ms a function on Spa at 2 m) on first use, once per NLP; as native code when the NLP's
+    own functions are (``olap.ocp.native``)."""
+    from .ocp import native
+
     cache = nlp.derived.setdefault("sensitivity_mapped", {})
     if name not in cache:
-        cache[name] = _sensitivity_functions(nlp)[name]().map(nlp.layout.nseg, "serial")
+        fn = _sensitivity_functions(nlp)[name]()
+        if nlp.native:
+            fn = native.functions({name: fn})[name]
+        cache[name] = fn.map(nlp.layout.nseg, "serial")
     return cache[name]
 
 

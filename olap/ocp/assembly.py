@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from . import native
 from .nlp import MAP_THREADS
 
 
@@ -47,11 +48,16 @@ def segment_functions(seg):
     return fns, jac.sparsity().get_triplet(), hess.sparsity().get_triplet()
 
 
-def assemble(seg, local, data, nx, threads=MAP_THREADS) -> Assembled:
+def assemble(seg, local, data, nx, threads=MAP_THREADS, compiled=False) -> Assembled:
     """The global NLP of ``seg`` mapped over the segments: ``local`` (nseg, ny), where each
     segment's local variables live in x (``Layout.local``); ``data`` (len(DATA), nseg) DM, the
-    segments' data; nx the number of variables."""
+    segments' data; nx the number of variables. ``compiled``: the derivatives IPOPT calls
+    (objective gradient, constraint Jacobian, Lagrangian Hessian) as native code
+    (``olap.ocp.native``); the problem's f and g stay SX, which CasADi differentiates when it
+    builds the solver."""
     fns, jac_triplet, hess_triplet = segment_functions(seg)
+    if compiled:
+        fns.update(native.functions({k: fns[k] for k in ("f_grad", "g_jac", "hess")}))
     nseg, ny = local.shape
     ng = seg.g.numel()
     X = ca.MX.sym("x", nx)
@@ -98,8 +104,7 @@ def _jacobian(jac_seg, triplet, local, ng, nx):
     jr, jc = (np.asarray(t) for t in triplet)
     rows = (np.arange(nseg)[:, None] * ng + jr[None, :]).ravel()
     sp, idx = _unique_entries(ng * nseg, nx, rows, local[:, jc].ravel())
-    A = _scatter(idx, np.arange(len(idx)), sp.nnz(), len(idx))
-    return ca.MX(sp, ca.mtimes(A, ca.vec(jac_seg)))
+    return ca.MX(sp, ca.vec(jac_seg)[np.argsort(idx).tolist()])  # a permutation: a gather
 
 
 def _hessian(hess_seg, triplet, local, nx):

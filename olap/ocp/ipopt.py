@@ -60,7 +60,16 @@ LINE_IPOPT = {"fixed": {"mu_init": 1e-3, "barrier_tol_factor": 300.0}, "free": {
 # then ends 1e-8 above its budget and the equal-energy baseline's budgets differ by 1e-8
 # (the test asks 1e-9; at 100 it passes but two budgets' energies coincide, a divide by zero
 # in stint's slopes). A variant solver, built once per planning NLP (~12 ms on Spa at 2 m).
-PLANNING_IPOPT = {"barrier_tol_factor": 10.0}
+# From the previous budget's lap (or the unconstrained one), which breaks the new budget:
+# mu_init 1e-2 with bound pushes of 0.1 (IPOPT's 1e-2) moves the start further inside the
+# bounds, and the constraint multipliers take the bound multipliers' step (alpha_for_y
+# "bound-mult"; IPOPT's "primal", whose short early steps left them behind). Electric
+# prototype, fixed line, the Pareto front's four budgets in its two chains: Spa 147 -> 124
+# iterations, Monza 110 -> 93, Budapest 93 -> 79, Norisring 92 -> 77; the LMP3 on Spa 105 ->
+# 91; free line at 5 m, Spa 112 -> 98, Budapest 108 -> 93; the same laps (within 3e-7). Each
+# alone saved less (bound-mult 147 -> 140, with mu_init 1e-2 130).
+PLANNING_IPOPT = {"barrier_tol_factor": 10.0, "mu_init": 1e-2, "alpha_for_y": "bound-mult",
+                  "bound_push": 0.1, "bound_frac": 0.1}
 
 
 @lru_cache(maxsize=1)

@@ -14,7 +14,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import ipopt
+from . import ipopt, native
 from .layout import Layout, segment_data
 
 PLANNING = (None, "budget", "min_energy")  # what the running sum q counts
@@ -44,6 +44,7 @@ class NLP:
     variants: dict = field(default_factory=dict)  # solvers with other IPOPT options
     ipopt_defaults: dict = field(default_factory=dict)  # the options ``solver`` was built with
     derived: dict = field(default_factory=dict)  # functions other modules derive, built once
+    native: bool = False  # its segment derivatives run as native code (olap.ocp.native)
 
     @property
     def closed(self) -> bool:
@@ -108,6 +109,7 @@ class NLPKey:
     regularisation: float
     planning: str | None
     threads: int
+    native: bool  # compiled segment functions (olap.ocp.native) or CasADi's virtual machine
     track: object = field(compare=False, repr=False)
     vehicle: object = field(compare=False, repr=False)
 
@@ -115,7 +117,8 @@ class NLPKey:
     def of(cls, track, vehicle, line, regularisation, planning, threads=MAP_THREADS):
         return cls(track_id=track_fingerprint(track), line=line,
                    structure=vehicle.structure_key(), regularisation=float(regularisation),
-                   planning=planning, threads=int(threads), track=track, vehicle=vehicle)
+                   planning=planning, threads=int(threads), native=native.enabled(),
+                   track=track, vehicle=vehicle)
 
 
 def build(key: NLPKey) -> NLP:
@@ -134,13 +137,14 @@ def build(key: NLPKey) -> NLP:
     layout = Layout.of(vehicle, key.line, key.planning, regen, track.n_segments, track.closed)
     seg = segment(vehicle, layout, key.line, key.regularisation, key.planning)
     data = ca.DM(segment_data(track))
-    asm = assemble(seg, layout.local, data, layout.nx, key.threads)
+    asm = assemble(seg, layout.local, data, layout.nx, key.threads, key.native)
     defaults = dict(ipopt.LINE_IPOPT[key.line])
     return NLP(solver=ipopt.solver(asm.problem, asm.derivatives, defaults), problem=asm.problem,
                ipopt_defaults=defaults,
                derivatives=asm.derivatives, lbg=asm.lbg, ubg=asm.ubg, layout=layout,
                line=key.line, planning=key.planning, param_names=vehicle.parameter_names(),
-               build_time=_time.perf_counter() - t0, segment=seg, vehicle=vehicle, data=data)
+               build_time=_time.perf_counter() - t0, segment=seg, vehicle=vehicle, data=data,
+               native=key.native)
 
 
 cached_build = lru_cache(maxsize=16)(build)  # by NLPKey: a parameter change reuses the NLP
