@@ -73,7 +73,8 @@ def test_the_retry_keeps_ipopts_barrier_stop_test():
 
 def test_planning_nlps_keep_ipopts_barrier_stop_test(short_track, lmp3):
     """A budget NLP solves with PLANNING_IPOPT over its line's defaults (a variant, built
-    once): IPOPT's own barrier_tol_factor, the fixed line's 300 left to the minimum-time NLP."""
+    once): IPOPT's own barrier_tol_factor, the fixed line's 300 left to the minimum-time NLP,
+    and the planning start (mu_init, bound pushes, alpha_for_y) over the line's."""
     ocp = LapOCP(short_track, lmp3, line="fixed", planning="budget")
     nlp = ocp.nlp
     qss = olap.solve_qss(short_track, lmp3)
@@ -82,4 +83,6 @@ def test_planning_nlps_keep_ipopts_barrier_stop_test(short_track, lmp3):
     assert a.success and a.iterations == b.iterations
     keys = [dict(k) for k in nlp.variants]
     assert len(keys) == 1 and keys[0]["barrier_tol_factor"] == 10.0
-    assert keys[0]["mu_init"] == ocp_ipopt.LINE_IPOPT["fixed"]["mu_init"]
+    assert keys[0] == {**ocp_ipopt.LINE_IPOPT["fixed"], **ocp_ipopt.PLANNING_IPOPT}
+    assert keys[0]["mu_init"] == ocp_ipopt.PLANNING_IPOPT["mu_init"] != \
+        ocp_ipopt.LINE_IPOPT["fixed"]["mu_init"]
