@@ -2,7 +2,8 @@
 the machine's C compiler and loaded in their place, so that IPOPT's function evaluations run
 compiled code instead of CasADi's SX virtual machine (the same arithmetic: the laps agree to
 the last bits; Spa at 2 m, point mass, free line: 0.47 -> 0.25 s of a solve's evaluations; the
-two-track car 1.11 -> 0.30 s; ``bench/bench_ocp.py --native``).
+two-track car 1.11 -> 0.30 s; ``bench/bench_ocp.py``, with ``OLAP_NATIVE=0`` for the virtual
+machine).
 
 The C source of a segment (CasADi's code generator) does not depend on the track, only on the
 car's structure, the line and the planning mode: it is compiled once and kept in the cache
@@ -139,28 +140,27 @@ def _private_folder() -> Path:
 
 
 def _compile(cc, source, path: Path):
-    """Compile ``source`` into the library ``path``, atomically (a temporary file beside it,
-    renamed: a concurrent process sees no library or a whole one)."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".so", dir=path.parent)
-    os.close(fd)
-    src = Path(tmp).with_suffix(".c")
+    """Compile ``source`` into the library ``path``, atomically (``olap._io.atomic_path``: a
+    concurrent process sees no library or a whole one)."""
+    from .._io import atomic_path
+    from ..errors import OlapError
+
     try:
-        src.write_text(source)
-        try:
-            run = subprocess.run([cc, *FLAGS, "-o", tmp, str(src), "-lm"],
-                                 capture_output=True, text=True, timeout=600)
-        except (OSError, subprocess.SubprocessError) as exc:
-            raise _Failure(f"{cc}: {exc}") from None
-        if run.returncode != 0:
-            detail = (run.stderr.strip().splitlines() or ["no message"])[-1]
-            raise _Failure(f"{cc} failed on the segment code ({detail})")
-        os.replace(tmp, path)
-    finally:
-        for leftover in (tmp, src):
+        with atomic_path(path, suffix=".so") as tmp:
+            src = tmp.with_suffix(".c")
             try:
-                os.unlink(leftover)
-            except FileNotFoundError:
-                pass
+                src.write_text(source)
+                run = subprocess.run([cc, *FLAGS, "-o", str(tmp), str(src), "-lm"],
+                                     capture_output=True, text=True, timeout=600)
+            except (OSError, subprocess.SubprocessError) as exc:
+                raise _Failure(f"{cc}: {exc}") from None
+            finally:
+                src.unlink(missing_ok=True)
+            if run.returncode != 0:
+                detail = (run.stderr.strip().splitlines() or ["no message"])[-1]
+                raise _Failure(f"{cc} failed on the segment code ({detail})")
+    except OlapError as exc:  # the cache folder cannot be written after all
+        raise _Failure(str(exc)) from None
 
 
 def _warn(message):
