@@ -149,7 +149,7 @@ def variable_bounds(nlp, track, vehicle, limit=None):
         scale = lay.scale(name, mg)
         lbx[lay[name]], ubx[lay[name]] = np.divide(lo, scale), np.divide(hi, scale)
     lbx[lay["v"]] = np.maximum(lbx[lay["v"]], floor / V_SCALE)
-    for name in ("fd", "fb", "fr"):  # drive, brake and regenerative forces
+    for name in ("fd", "fb", "fbm", "fr"):  # drive and braking forces (BRAKE_SHARES)
         if name in lay:
             lbx[lay[name]] = 0.0
     if nlp.line == "free":
@@ -243,10 +243,13 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
     drive = np.interp(s, lap.s, lap.drive)[:nseg]
     brake = np.interp(s, lap.s, lap.brake)[:nseg]
     x[lay["fd"]] = drive / mg
-    x[lay["fb"]] = brake / mg
-    if nlp.regen:
+    if nlp.regen:  # the braking force's shares (BRAKE_SHARES)
         vm = 0.5 * (v[:-1] + v[1:])[:nseg]
-        x[lay["fr"]] = np.minimum(brake, vehicle.powertrain.regen_power / np.maximum(vm, 1.0)) / mg
+        regen = np.minimum(brake, vehicle.powertrain.regen_power / np.maximum(vm, 1.0))
+        x[lay["fr"]] = regen / mg
+        x[lay["fbm"]] = (brake - regen) / mg
+    else:
+        x[lay["fb"]] = brake / mg
     ay = np.interp(s, lap.s, lap.ay)[:M]
     if nlp.line == "free":
         xi = lap.channels.get("xi_rad", np.zeros_like(lap.s))
@@ -311,9 +314,11 @@ def to_lap(track, vehicle, solution, ok, status, stats, messages, warm, wall, in
     kw, channels = {}, {}
     mg = vehicle.mass * G
     channels["fd_N"] = segs(x[lay["fd"]] * mg)
-    channels["fb_N"] = segs(x[lay["fb"]] * mg)
-    if nlp.regen:
+    if nlp.regen:  # the braking force fb = fbm + fr (BRAKE_SHARES)
+        channels["fb_N"] = segs((x[lay["fbm"]] + x[lay["fr"]]) * mg)
         channels["regen_N"] = segs(x[lay["fr"]] * mg)
+    else:
+        channels["fb_N"] = segs(x[lay["fb"]] * mg)
     if nlp.line == "free":
         kw = dict(n=nodes(x[lay["n"]]), xi=nodes(x[lay["xi"]]), ay=nodes(x[lay["ay"]] * G))
         channels["xi_rad"] = kw["xi"]

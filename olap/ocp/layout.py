@@ -22,6 +22,11 @@ V_SCALE = 50.0  # m/s: the speed variables are v / V_SCALE
 
 FREE_LINE = ("n", "xi", "ay")  # a free line's node state besides v: n [m], xi [rad], ay / g
 SCALES = {"v": V_SCALE, "n": 1.0, "xi": 1.0, "ay": G}  # any other variable: a force / (m g)
+# with regeneration the braking force fb = fbm + fr [N]: its mechanical (friction brake) share
+# fbm and its regenerative share fr, both >= 0, so that fr <= fb is two bounds, not a row (the
+# row's slack and multiplier cost IPOPT iterations: Spa 2 m, electric prototype, the Pareto
+# front's four budgets in two chains 124 -> 113 iterations, the same laps)
+BRAKE_SHARES = ("fbm", "fr")
 DATA = ("kappa0", "kappa1", "grade", "ds", "nseg", "ds_ref")  # a segment's data d, in order
 
 
@@ -69,8 +74,10 @@ class Layout:
     """Where every decision variable of the NLP lives in x.
 
     node: the names of a node's variables, in order ("v", a free line's n, xi, ay, then the
-    car's own, ``vehicle.ocp_node_variables``); control: a segment's controls ("fd", "fb",
-    the car's own, ``vehicle.ocp_segment_variables``, with regeneration "fr"); planning:
+    car's own, ``vehicle.ocp_node_variables``); control: a segment's controls ("fd", the
+    braking force "fb", the car's own, ``vehicle.ocp_segment_variables``; with regeneration
+    the braking force in two shares, ``BRAKE_SHARES``: "fbm" then, after the car's own,
+    "fr"); planning:
     whether each segment also carries q (the running sum of its energy or time) and x ends
     with q_init; nseg: segments; closed: a lap (the last segment ends at node 0) or a sprint
     (nseg + 1 nodes); own_scales: (name, scale) of the car's variables that are not forces
@@ -90,8 +97,8 @@ class Layout:
         controls (``regen``: the regenerative share fr of the braking force)."""
         node = ("v",) + (FREE_LINE if line == "free" else ()) + \
             tuple(vehicle.ocp_node_variables(line))
-        control = ("fd", "fb") + tuple(vehicle.ocp_segment_variables(line)) + \
-            ("fr",) * bool(regen)
+        control = ("fd", "fbm" if regen else "fb") + \
+            tuple(vehicle.ocp_segment_variables(line)) + ("fr",) * bool(regen)
         return cls(node=node, control=control, planning=planning is not None, nseg=int(nseg),
                    closed=bool(closed), own_scales=tuple(vehicle.ocp_scales(line).items()))
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..energy import store_energy
 from ..vehicle import G
-from .layout import DATA, V_SCALE, Local, Vars
+from .layout import BRAKE_SHARES, DATA, V_SCALE, Local, Vars
 
 REGEN_INCENTIVE = 1e-4  # objective credit per unit of scaled regen force (see ``objective``)
 
@@ -61,8 +61,8 @@ class Rows:
 class SegmentState:
     """A segment's physical quantities: its nodes (``Vars``: v [m/s], w = v^2, ay [m/s^2],
     kappa [1/m], the free line's n [m], xi [rad] and sigma = (1 - n kappa) / cos(xi), and the
-    car's node variables in SI units), its controls fd, fb, fr [N] (fr = 0.0 without
-    regeneration), the car's own segment controls (``own``, SI units), sigma (the mean of its
+    car's node variables in SI units), its drive and braking forces fd, fb [N] and fb's
+    regenerative share fr [N] (fr = 0.0 without regeneration; with it fb = fbm + fr), the car's own segment controls (``own``, SI units), sigma (the mean of its
     nodes' sigma; 1 on the fixed line), wbar (mean v^2), vbar = sqrt(wbar), its tangential
     acceleration accel = (w1 - w0) / (2 ds sigma) [m/s^2], its time dt = 2 ds sigma / (v0 +
     v1) [s], its data ds, ds_ref, nseg, grade, and mg [N] of the car."""
@@ -136,7 +136,7 @@ def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
     data = Vars({n: d[k] for k, n in enumerate(DATA)})
     mg = car.mass * G
     own = [n for n in layout.node if n not in ("v", "n", "xi", "ay")]  # the car's
-    own_u = [n for n in layout.control if n not in ("fd", "fb", "fr")]
+    own_u = [n for n in layout.control if n not in ("fd", "fb") + BRAKE_SHARES]
 
     def node(z, kappa):
         v = V_SCALE * z.v
@@ -152,7 +152,8 @@ def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
     node0, node1 = node(loc.z0, data.kappa0), node(loc.z1, data.kappa1)
     sigma = 0.5 * (node0.sigma + node1.sigma) if line == "free" else 1.0
     wbar = 0.5 * (node0.w + node1.w)
-    return SegmentState(node0=node0, node1=node1, fd=mg * loc.u.fd, fb=mg * loc.u.fb,
+    fb = mg * (loc.u.fbm + loc.u.fr) if regen else mg * loc.u.fb  # BRAKE_SHARES
+    return SegmentState(node0=node0, node1=node1, fd=mg * loc.u.fd, fb=fb,
                         fr=mg * loc.u.fr if regen else 0.0, sigma=sigma, wbar=wbar,
                         vbar=ca.sqrt(wbar), ds=data.ds, ds_ref=data.ds_ref, nseg=data.nseg,
                         grade=data.grade, mg=mg,
@@ -229,12 +230,12 @@ def path_constraints(rows: Rows, vehicle, car, st: SegmentState, line, regen):
     """The car's own rows (``vehicle.ocp_path_rows``: its grip at the end node and the
     trapezoidal grip over the segment), the powertrain envelope at the segment's mean speed
     vbar (eq. 5, 8b: ``drive_constraints(vbar, fd) <= 0``) and with regeneration
-    fr <= fb, fr (v0 + v1) / 2 <= regen_power."""
+    fr (v0 + v1) / 2 <= regen_power (fr <= fb holds by the bounds of the braking force's
+    shares, fb = fbm + fr: ``layout.BRAKE_SHARES``)."""
     rows.extend(vehicle.ocp_path_rows(car, st, line))
     for row in car.drive_constraints(st.vbar, st.fd):
         rows.add(row, -math.inf, 0.0)
-    if regen:  # regeneration: a share of the braking force
-        rows.add((st.fr - st.fb) / st.mg, -math.inf, 0.0)
+    if regen:  # regeneration: a share of the braking force, within the regen power
         rows.add((st.fr * 0.5 * (st.node0.v + st.node1.v) - car.powertrain.regen_power)
                  / (st.mg * V_SCALE), -math.inf, 0.0)
 
