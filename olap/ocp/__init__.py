@@ -57,7 +57,7 @@ force, objective terms, channels, bounds, guess, warm start, NLP parameters and 
 * ``lap_ocp``: ``LapOCP``: boundary conditions and bounds, initial guess, solve,
   post-processing;
 * ``nlp``: the built NLP, its cache, ``OCPSolution`` (``Lap.solution``);
-* ``assembly``: the mapped sparse assembly; ``native``: its segment derivatives compiled by
+* ``assembly``: the mapped sparse assembly; ``native``: its segment functions compiled by
   the machine's C compiler and cached on disk; ``ipopt``: the IPOPT plumbing;
 * ``budget``: the budgeted solve and the minimum-energy lap; ``solve``: ``solve_ocp``.
 """

@@ -30,7 +30,11 @@ from pathlib import Path
 NATIVE_ENV = "OLAP_NATIVE"
 # -O2: once per shape, cached (a free line's derivatives, gcc 12: point mass 0.41 s, two-track
 # 0.92 s, dynamic 1.69 s; -O1 0.36, 0.72, 1.27 s and a few per cent slower to run)
-FLAGS = ("-O2", "-fPIC", "-shared")
+FLAGS = ("-O2",)
+# the adjoints of f and g, which CasADi needs to build the solver (its nlp_grad) but the solve
+# never calls: unoptimised, compiled beside the rest (two-track car, free line: 0.09 s at -O0
+# against 0.22 s at -O2)
+ADJOINT_FLAGS = ("-O0",)
 _OFF = ("0", "off", "no", "false", "none")
 _warned: set = set()
 
@@ -62,18 +66,21 @@ def compiler():
     return _compiler(os.environ.get("CC") or None)
 
 
-def functions(fns: dict) -> dict:
+def functions(fns: dict, differentiable=()) -> dict:
     """``fns`` ({key: SX Function}) as native Functions of the same names, inputs and outputs
     (``casadi.external`` of one compiled library); ``fns`` itself when native code is off or
     cannot be had (warned once per reason). A cached library that does not load (damaged) is
-    compiled again."""
+    compiled again. ``differentiable``: keys of the functions CasADi may differentiate by
+    reverse mode (the problem's f and g, which it does when it builds the solver): their
+    adjoints go into the library too, where ``casadi.external`` finds them by name
+    ("adj1_<name>")."""
     if not enabled():
         return fns
     import casadi as ca
 
     for attempt in (0, 1):
         try:
-            library = _library(fns)
+            library = _library(fns, differentiable)
         except _Failure as exc:
             _warn(str(exc))
             return fns
@@ -91,28 +98,36 @@ class _Failure(Exception):
     pass
 
 
-def _source(fns: dict) -> str:
+def _sources(fns: dict, differentiable=()) -> tuple:
+    """C sources (CasADi's code generator) of ``fns`` and of the adjoints of the functions
+    ``differentiable`` names: two translation units with their own prefixes, compiled apart
+    (``_compile``)."""
     import casadi as ca
 
-    gen = ca.CodeGenerator("olap_segment", {"with_header": False})
+    main = ca.CodeGenerator("olap_segment", {"with_header": False})
     for f in fns.values():
-        gen.add(f)
-    return gen.dump()
+        main.add(f)
+    adjoints = ca.CodeGenerator("olap_segment_adj", {"with_header": False})
+    for key in differentiable:
+        adjoints.add(fns[key].reverse(1))  # named adj1_<name>: casadi.external's convention
+    return main.dump(), (adjoints.dump() if differentiable else None)
 
 
-def _library(fns: dict) -> Path:
-    """The compiled library of ``fns``: from the cache folder, else compiled into it."""
+def _library(fns: dict, differentiable=()) -> Path:
+    """The compiled library of ``fns`` (with the adjoints of ``differentiable``): from the
+    cache folder, else compiled into it."""
     import casadi as ca
 
-    source = _source(fns)
+    sources = _sources(fns, differentiable)
     cc, version = compiler()
     digest = hashlib.blake2b(digest_size=20)
-    for part in (source, cc, version, " ".join(FLAGS), ca.__version__):
+    for part in (*(src or "" for src in sources), cc, version, " ".join(FLAGS),
+                 " ".join(ADJOINT_FLAGS), ca.__version__):
         digest.update(part.encode())
         digest.update(b"\0")
     path = _folder() / f"segment-{digest.hexdigest()}.so"
     if not path.is_file():
-        _compile(cc, source, path)
+        _compile(cc, sources, path)
     return path
 
 
@@ -139,25 +154,39 @@ def _private_folder() -> Path:
     return folder
 
 
-def _compile(cc, source, path: Path):
-    """Compile ``source`` into the library ``path``, atomically (``olap._io.atomic_path``: a
-    concurrent process sees no library or a whole one)."""
+def _compile(cc, sources, path: Path):
+    """Compile ``sources`` (the functions' C at FLAGS, their adjoints', if any, at
+    ADJOINT_FLAGS, both at once) and link them into the library ``path``, atomically
+    (``olap._io.atomic_path``: a concurrent process sees no library or a whole one)."""
     from .._io import atomic_path
     from ..errors import OlapError
 
+    units = [(src, flags) for src, flags in zip(sources, (FLAGS, ADJOINT_FLAGS)) if src]
     try:
         with atomic_path(path, suffix=".so") as tmp:
-            src = tmp.with_suffix(".c")
+            files = [tmp.with_suffix(f".{k}.c") for k in range(len(units))]
+            objects = [f.with_suffix(".o") for f in files]
             try:
-                src.write_text(source)
-                run = subprocess.run([cc, *FLAGS, "-o", str(tmp), str(src), "-lm"],
-                                     capture_output=True, text=True, timeout=600)
+                for f, (src, _) in zip(files, units):
+                    f.write_text(src)
+                jobs = [subprocess.Popen([cc, *flags, "-fPIC", "-c", "-o", str(o), str(f)],
+                                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                         text=True)
+                        for f, o, (_, flags) in zip(files, objects, units)]
+                errors = [job.communicate(timeout=600)[1] for job in jobs]
+                failed = [e for job, e in zip(jobs, errors) if job.returncode != 0]
+                if not failed:
+                    link = subprocess.run([cc, "-shared", "-o", str(tmp), *map(str, objects),
+                                           "-lm"], capture_output=True, text=True, timeout=600)
+                    if link.returncode != 0:
+                        failed = [link.stderr]
             except (OSError, subprocess.SubprocessError) as exc:
                 raise _Failure(f"{cc}: {exc}") from None
             finally:
-                src.unlink(missing_ok=True)
-            if run.returncode != 0:
-                detail = (run.stderr.strip().splitlines() or ["no message"])[-1]
+                for f in (*files, *objects):
+                    f.unlink(missing_ok=True)
+            if failed:
+                detail = (failed[0].strip().splitlines() or ["no message"])[-1]
                 raise _Failure(f"{cc} failed on the segment code ({detail})")
     except OlapError as exc:  # the cache folder cannot be written after all
         raise _Failure(str(exc)) from None
