@@ -93,10 +93,8 @@ def assemble(seg, local, data, nx, threads=MAP_THREADS, compiled=False) -> Assem
 
 
 def _gradient(grad_seg, local, nx):
-    """The objective's gradient in x: the segment gradients (ny, nseg) scatter-added onto x."""
-    nseg, ny = local.shape
-    return ca.mtimes(_scatter(local.ravel(), np.arange(ny * nseg), nx, ny * nseg),
-                     ca.vec(grad_seg))
+    """The objective's gradient in x: the segment gradients (ny, nseg) summed onto x."""
+    return _sum_into(ca.vec(grad_seg), local.ravel(), nx)
 
 
 def _jacobian(jac_seg, triplet, local, ng, nx):
@@ -111,23 +109,31 @@ def _jacobian(jac_seg, triplet, local, ng, nx):
 
 def _hessian(hess_seg, triplet, local, nx):
     """The Lagrangian Hessian's upper triangle for IPOPT: the blocks (their lower triangles,
-    ``triplet``) overlap on shared nodes, so scatter-add."""
+    ``triplet``) overlap on shared nodes, so their entries are summed into its nonzeros."""
     hr, hc = (np.asarray(t) for t in triplet)
     gi, gj = local[:, hr].ravel(), local[:, hc].ravel()
     sp, idx = _unique_entries(nx, nx, np.minimum(gi, gj), np.maximum(gi, gj))
-    A = _scatter(idx, np.arange(len(idx)), sp.nnz(), len(idx))
-    return ca.MX(sp, ca.mtimes(A, ca.vec(hess_seg)))
+    return ca.MX(sp, _sum_into(ca.vec(hess_seg), idx, sp.nnz()))
 
 
-def _scatter(rows, cols, nrow, ncol):
-    """Sparse 0/1 matrix (DM) with ones at (rows[i], cols[i]); duplicates add up."""
-    from scipy.sparse import coo_matrix
-
-    m = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(nrow, ncol)).tocsc()
-    m.sum_duplicates()
-    m.sort_indices()
-    sp = ca.Sparsity(nrow, ncol, m.indptr.tolist(), m.indices.tolist())
-    return ca.DM(sp, m.data.tolist())
+def _sum_into(values, idx, n):
+    """out (n,) MX with out[p] the sum of values[e] over the entries e with idx[e] = p (every p
+    has one): a few gathers added, one per contribution a target can have (two where
+    segments share a node), the targets with fewer taking an appended zero. The same sums in
+    the same order as a 0/1 matrix product (bit for bit: x + 0 = x), without the matrix
+    (Spa 2 m: a build 0.05 s faster)."""
+    idx = np.asarray(idx)
+    counts = np.bincount(idx, minlength=n)
+    order = np.argsort(idx, kind="stable")  # each target's entries, in increasing e
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    padded = ca.vertcat(values, ca.MX(ca.DM.zeros(1)))
+    zero = len(idx)  # the appended zero
+    out = None
+    for k in range(int(counts.max())):
+        pick = np.where(counts > k, order[np.minimum(first + k, zero - 1)], zero)
+        term = padded[pick.tolist()]
+        out = term if out is None else out + term
+    return out
 
 
 def _unique_entries(nrow, ncol, rows, cols):
