@@ -5,8 +5,8 @@ The problem, in the spatial domain (arc length s of the centre line as independe
     minimise    T = sum_i 2 ds sigma_i / (v_i + v_i+1)                     (lap time)
     states      v (speed); free line also n (lateral offset), xi (heading error)
     controls    fd, fb >= 0 (tyre drive / brake force, constant per segment); free line ay
-                (at the nodes); with energy planning on an electric car also fr (the
-                regenerative share of fb)
+                (at the nodes); with energy planning on an electric car fb = fbm + fr,
+                its mechanical and regenerative shares, both >= 0
     dynamics    M (v_i+1^2 - v_i^2) / (2 ds sigma_i) = F_i - kd vbar_i^2 - c_i, F_i = fd_i - fb_i
                 (a dynamic car's tyre force along the path: ``ocp_tangential_force``)
                 n'  = sigma sin(xi),  xi' = sigma ay / v^2 - kappa        (trapezoidal)
@@ -17,7 +17,7 @@ The problem, in the spatial domain (arc length s of the centre line as independe
                          powertrain envelope at vbar (eq. 5, 8b)
                 bounds:  -w_right + w/2 <= n <= w_left - w/2, 1 - n kappa >= 0.1
     boundary    closed lap: periodic; sprint: v_0 = start speed
-    planning    E = sum_i (fd_i L_i / eta - eta_regen fr_i L_i) <= budget, fr <= fb,
+    planning    E = sum_i (fd_i L_i / eta - eta_regen fr_i L_i) <= budget, 0 <= fr <= fb,
                 fr (v_i + v_i+1)/2 <= regen_power; or minimise E with T <= cap
                 (``planning="min_energy"``). E is olap.energy's store energy evaluated on the
                 force variables: its smooth upper bound (fd >= max(fd - fb, 0)), equal to it

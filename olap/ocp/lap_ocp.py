@@ -230,8 +230,9 @@ def warm_start_point(ocp, vehicle, lap, lbx, ubx) -> np.ndarray:
 
 def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
     """Decision variables from a lap (QSS or OCP), interpolated to this track's nodes, the
-    speeds within their bounds v_max [m/s]: the lap's speeds, drive and brake forces (an
-    electric car's regen share min(fb, P_regen / vm)), a free line's n, xi, ay, the car's node
+    speeds within their bounds v_max [m/s]: the lap's speeds, drive and brake forces (with
+    regeneration the braking force's shares: regenerative min(fb, P_regen / vm), mechanical
+    the rest), a free line's n, xi, ay, the car's node
     variables (``vehicle.ocp_node_guess``) and the running sum of the guess."""
     lay, s = nlp.layout, track.s
     M, nseg = lay.M, lay.nseg

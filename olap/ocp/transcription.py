@@ -62,8 +62,9 @@ class SegmentState:
     """A segment's physical quantities: its nodes (``Vars``: v [m/s], w = v^2, ay [m/s^2],
     kappa [1/m], the free line's n [m], xi [rad] and sigma = (1 - n kappa) / cos(xi), and the
     car's node variables in SI units), its drive and braking forces fd, fb [N] and fb's
-    regenerative share fr [N] (fr = 0.0 without regeneration; with it fb = fbm + fr), the car's own segment controls (``own``, SI units), sigma (the mean of its
-    nodes' sigma; 1 on the fixed line), wbar (mean v^2), vbar = sqrt(wbar), its tangential
+    regenerative share fr [N] (fr = 0.0 without regeneration; with it fb = fbm + fr), the
+    car's own segment controls (``own``, SI units), sigma (the mean of its nodes' sigma; 1 on
+    the fixed line), wbar (mean v^2), vbar = sqrt(wbar), its tangential
     acceleration accel = (w1 - w0) / (2 ds sigma) [m/s^2], its time dt = 2 ds sigma / (v0 +
     v1) [s], its data ds, ds_ref, nseg, grade, and mg [N] of the car."""
 
