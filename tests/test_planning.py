@@ -35,6 +35,21 @@ def test_energy_of_solved_laps_meets_the_budget(front, electric):
         assert e == pytest.approx(pt.budget, rel=1e-3)
 
 
+def test_regeneration_is_a_share_of_the_braking_force_within_its_power(front, electric):
+    # the NLP's braking force is two shares, fb = fbm + fr, both >= 0 (olap.ocp.layout's
+    # BRAKE_SHARES): 0 <= regen <= brake per segment, and regen (v0 + v1) / 2 <= regen_power.
+    # IPOPT relaxes bounds by 1e-8 of their size: 1e-6 N and 1e-6 of the power allowed
+    _, car = electric
+    cap = car.powertrain.regen_power
+    for pt in front.points[1:]:
+        lap = pt.lap
+        regen, brake = lap.channels["regen_N"][:-1], lap.channels["fb_N"][:-1]
+        vm = 0.5 * (lap.v[:-1] + lap.v[1:])
+        assert regen.min() >= -1e-6 and (brake - regen).min() >= -1e-6
+        assert (regen * vm).max() <= cap * (1 + 1e-6)
+        assert regen.max() > 0.1 * brake.max()  # it does regenerate under braking
+
+
 def test_lap_time_monotone_in_budget_and_marginal_value(front):
     times = [pt.time for pt in front.points]  # budgets descending
     assert all(b >= a - 1e-6 for a, b in zip(times, times[1:]))
