@@ -51,7 +51,12 @@ RETRY_IPOPT = {"mu_strategy": "adaptive", "mu_init": 1e-1, "barrier_tol_factor":
 # Free line: no change. mu_init 3e-2 saved iterations (six circuits at 2 m, 310 kW: 214 ->
 # 201, Spa 39 -> 34, solve 1.92 -> 1.62 s) but lands Montreal at 5 m (LMP3) in another local
 # optimum, 94.570 against 94.551 s; so do 2e-2, 5e-2 and 1e-1: the free line's lap depends on
-# the barrier path, and the default keeps today's laps.
+# the barrier path, and the default keeps today's laps. So does a bound on the point mass's
+# ay (1.1-10 x its largest lateral limit, never reached; IPOPT's first steps reach 15 g on
+# Spa's straights, where the friction row's linearisation hardly holds ay): 1823 -> 1679
+# iterations over bench/robustness.py's 50 free-line runs (Spa 2 m 39 -> 33), but Montreal at
+# 5 m lands in a slower optimum at its hairpin (94.570 s, a 7 m/s apex) and Shanghai at 2 m
+# +3e-6, whatever the bound and mu_init.
 LINE_IPOPT = {"fixed": {"mu_init": 1e-3, "barrier_tol_factor": 300.0}, "free": {}}
 # over those for a planning NLP (an energy budget or a time cap; ``call``): IPOPT's own barrier
 # stop test. From the previous budget's lap the 300 saved nothing (Spa 2 m, electric
