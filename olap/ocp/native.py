@@ -166,13 +166,14 @@ def _compile(cc, sources, path: Path):
         with atomic_path(path, suffix=".so") as tmp:
             files = [tmp.with_suffix(f".{k}.c") for k in range(len(units))]
             objects = [f.with_suffix(".o") for f in files]
+            jobs = []
             try:
                 for f, (src, _) in zip(files, units):
                     f.write_text(src)
-                jobs = [subprocess.Popen([cc, *flags, "-fPIC", "-c", "-o", str(o), str(f)],
-                                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                         text=True)
-                        for f, o, (_, flags) in zip(files, objects, units)]
+                for f, o, (_, flags) in zip(files, objects, units):
+                    jobs.append(subprocess.Popen([cc, *flags, "-fPIC", "-c", "-o", str(o),
+                                                  str(f)], stdout=subprocess.DEVNULL,
+                                                 stderr=subprocess.PIPE, text=True))
                 errors = [job.communicate(timeout=600)[1] for job in jobs]
                 failed = [e for job, e in zip(jobs, errors) if job.returncode != 0]
                 if not failed:
@@ -183,6 +184,10 @@ def _compile(cc, sources, path: Path):
             except (OSError, subprocess.SubprocessError) as exc:
                 raise _Failure(f"{cc}: {exc}") from None
             finally:
+                for job in jobs:  # a timeout or a Ctrl-C leaves no compiler running
+                    if job.poll() is None:
+                        job.kill()
+                        job.wait()
                 for f in (*files, *objects):
                     f.unlink(missing_ok=True)
             if failed:
