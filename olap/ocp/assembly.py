@@ -99,12 +99,13 @@ def _gradient(grad_seg, local, nx):
 
 def _jacobian(jac_seg, triplet, local, ng, nx):
     """The constraint Jacobian (ng nseg, nx): every block entry (its local sparsity
-    ``triplet``) has its own place; only the CCS order differs."""
+    ``triplet``) has its own place (``_sum_into`` is then one gather); only the CCS order
+    differs."""
     nseg = local.shape[0]
     jr, jc = (np.asarray(t) for t in triplet)
     rows = (np.arange(nseg)[:, None] * ng + jr[None, :]).ravel()
     sp, idx = _unique_entries(ng * nseg, nx, rows, local[:, jc].ravel())
-    return ca.MX(sp, ca.vec(jac_seg)[np.argsort(idx).tolist()])  # a permutation: a gather
+    return ca.MX(sp, _sum_into(ca.vec(jac_seg), idx, sp.nnz()))
 
 
 def _hessian(hess_seg, triplet, local, nx):
@@ -119,12 +120,15 @@ def _hessian(hess_seg, triplet, local, nx):
 def _sum_into(values, idx, n):
     """out (n,) MX with out[p] the sum of values[e] over the entries e with idx[e] = p (every p
     has one): a few gathers added, one per contribution a target can have (two where
-    segments share a node), the targets with fewer taking an appended zero. The same sums in
-    the same order as a 0/1 matrix product (bit for bit: x + 0 = x), without the matrix
-    (Spa 2 m: a build 0.05 s faster)."""
+    segments share a node; one, a permutation, where none do), the targets with fewer taking
+    an appended zero. The same sums in the same order as a 0/1 matrix product (bit for bit:
+    x + 0 = x), without the matrix (Spa 2 m, callgrind: 0.3-0.5 % of a solve's
+    instructions)."""
     idx = np.asarray(idx)
     counts = np.bincount(idx, minlength=n)
     order = np.argsort(idx, kind="stable")  # each target's entries, in increasing e
+    if counts.min() == counts.max() == 1:
+        return values[order.tolist()]
     first = np.concatenate([[0], np.cumsum(counts)[:-1]])
     padded = ca.vertcat(values, ca.MX(ca.DM.zeros(1)))
     zero = len(idx)  # the appended zero

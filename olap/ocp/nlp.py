@@ -44,7 +44,7 @@ class NLP:
     variants: dict = field(default_factory=dict)  # solvers with other IPOPT options
     ipopt_defaults: dict = field(default_factory=dict)  # the options ``solver`` was built with
     derived: dict = field(default_factory=dict)  # functions other modules derive, built once
-    native: bool = False  # its segment derivatives run as native code (olap.ocp.native)
+    native: bool = False  # its segment functions run as native code (olap.ocp.native)
 
     @property
     def closed(self) -> bool:
