@@ -140,9 +140,12 @@ def test_cli_interrupt_exits_130_and_keeps_earlier_results(tmp_path):
     out.mkdir()
     (out / "summary.json").write_text("{\"earlier\": true}\n")
     (out / "lap.csv").write_text("s_m\n0\n")
+    # a solve that cannot end before the interrupt: tol 1e-14 is out of reach, and without
+    # IPOPT's "acceptable" stop (15 iterations within 1e-4) it runs to max_iter (the run
+    # otherwise stopped acceptable after 75 iterations in ~7 s, sometimes inside the 6 s below)
     cmd = [sys.executable, "-m", "olap.cli", "solve", "--method", "ocp", "--line", "free",
            "--ds", "1", "--set", "solver.tol=1e-14", "--set", "solver.max_iter=3000",
-           "--out", str(out)]
+           "--set", "solver.ipopt.acceptable_iter=0", "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         # the interrupt lands in the QSS, the build or IPOPT: each must stop the run
