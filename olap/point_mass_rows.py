@@ -28,6 +28,9 @@ class PointMassRows:
     # the car's QSS lap is a feasible point of its fixed-line OCP (the same discretisation and
     # limits): a converged OCP lap slower than it is a false convergence
     qss_feasible_in_ocp = True
+    # its tangential force is fd - fb and its rows bound them from above: a minimum-time NLP
+    # carries its net force alone (``olap.ocp.layout.Layout.net``)
+    ocp_net_force = True
 
     # ------------------------------------------------------------------ the NLP's shape
     def structure_key(self) -> tuple:
@@ -95,16 +98,19 @@ class PointMassRows:
         node bounds the grip a left by the lateral force, (a1 / Fx_max(v1))^2 +
         (m ay1 / Fy_max(v1))^2 <= 1 (eq. 13; with a >= 0 also the pure lateral limit, eq.
         9-10), and the segment's force is within the trapezoidal mean of its nodes' grip,
-        (fd + fb - (a0 + a1) / 2) / (m g) <= 0. ``car``: this car with CasADi symbols for its
-        NLP parameters; ``seg`` (``olap.ocp.transcription.SegmentState``): its nodes node0,
+        (fd + fb - (a0 + a1) / 2) / (m g) <= 0; with its net force F alone (``seg.net``)
+        |F| <= (a0 + a1) / 2, two rows. ``car``: this car with CasADi symbols for its NLP
+        parameters; ``seg`` (``olap.ocp.transcription.SegmentState``): its nodes node0,
         node1 (v [m/s], w = v^2, ay [m/s^2], kappa [1/m] and grips [N]) and its drive and
-        brake force fd, fb [N]."""
+        brake force fd, fb [N] (``seg.drive``, ``seg.brake``: F and -F with the net force)."""
         from .vehicle import G
 
-        node0, node1, fd, fb = seg.node0, seg.node1, seg.fd, seg.fb
+        node0, node1 = seg.node0, seg.node1
         mg = car.mass * G
-        return [(car.friction_usage(node1.v, node1.a, car.mass * node1.ay), -math.inf, 1.0),
-                ((fd + fb - 0.5 * (node0.a + node1.a)) / mg, -math.inf, 0.0)]
+        grip = 0.5 * (node0.a + node1.a)
+        forces = (seg.drive, seg.brake) if seg.net else (seg.fd + seg.fb,)
+        return [(car.friction_usage(node1.v, node1.a, car.mass * node1.ay), -math.inf, 1.0)] + \
+            [((f - grip) / mg, -math.inf, 0.0) for f in forces]
 
     def ocp_node_bounds(self, line, kappa, start=None) -> dict:
         """Bounds (lower, upper) of the node variables over the nodes of curvature ``kappa``

@@ -11,6 +11,7 @@ import pytest
 
 import olap
 from olap.energy import energy
+from olap.lap import segment_grade
 from olap.ocp import LapOCP, energy_scale, solve_ocp
 from olap.ocp.lap_ocp import warm_start_point
 from olap.planning import solve_with_budget
@@ -133,6 +134,32 @@ def test_gradients_of_a_budget_lap_hold_the_budget(electric):
 
 
 # ---------------------------------------------------------------------- the car decides
+@pytest.mark.parametrize("vehicle", ["lmp3.toml", "lmp3_two_track.toml"])
+def test_a_minimum_time_nlp_carries_the_net_force_alone(vehicle):
+    """A quasi-static car's minimum-time NLP has no force variables (olap.ocp.layout
+    Layout.net): its net force is the one the dynamics ask. The planning NLP keeps fd and fb;
+    with no budget it is the same problem, and both give the same lap (IPOPT's tol 1e-6 on
+    the scaled objective: measured 2e-7 apart). The lap's force channels are the net force's
+    parts: never both, and fd - fb = M (v1^2 - v0^2) / (2 ds) + kd vbar^2 + c on every
+    segment (eq. 1, with its grade; to 1e-9 of m g, round-off)."""
+    car = olap.load_vehicle(ROOT / "problems" / "vehicles" / vehicle)
+    track = olap.Track.from_toml(ESTORIL, ds=5.0)
+    net = LapOCP(track, car)
+    split = LapOCP(track, car, planning="budget")
+    assert net.nlp.layout.net and not {"fd", "fb"} & set(net.nlp.layout.control)
+    assert not split.nlp.layout.net and {"fd", "fb"} <= set(split.nlp.layout.control)
+    lap, ref = net.solve(car), split.solve(car)
+    assert lap.success and ref.success, (lap.message, ref.message)
+    assert lap.time == pytest.approx(ref.time, rel=1e-6)
+    fd, fb = lap.channels["fd_N"][:-1], lap.channels["fb_N"][:-1]
+    assert fd.min() >= 0 and fb.min() >= 0 and np.minimum(fd, fb).max() == 0
+    assert fd.max() > 0.3 * car.mass * 9.81 and fb.max() > 0.3 * car.mass * 9.81
+    w = lap.v ** 2
+    kd, c = car.resistance_coeffs(segment_grade(track))
+    asked = car.mass_long * np.diff(w) / (2 * np.diff(track.s)) + kd * 0.5 * (w[1:] + w[:-1]) + c
+    assert np.abs(fd - fb - asked).max() < 1e-9 * car.mass * 9.81
+
+
 def test_the_ocp_never_asks_for_the_model():
     """No model checks, no private names from other modules, no import of olap.planning in
     olap/ocp/ (planning depends on the OCP, one way)."""

@@ -37,6 +37,9 @@ class DynamicRows:
     # the QSS lap is the steady state's (the quasi-static twin's), not a feasible point of the
     # dynamic OCP (it has no transients): an optimal lap may be slower than it
     qss_feasible_in_ocp = False
+    # it may brake while it drives (its yaw control), and its tangential force is not fd - fb:
+    # its NLP carries both force variables (``olap.ocp.layout.Layout.net``)
+    ocp_net_force = False
 
     # ------------------------------------------------------------------ the NLP's shape
     def structure_key(self) -> tuple:

@@ -6,7 +6,10 @@ The problem, in the spatial domain (arc length s of the centre line as independe
     states      v (speed); free line also n (lateral offset), xi (heading error)
     controls    fd, fb >= 0 (tyre drive / brake force, constant per segment); free line ay
                 (at the nodes); with energy planning on an electric car fb = fbm + fr,
-                its mechanical and regenerative shares, both >= 0
+                its mechanical and regenerative shares, both >= 0. A quasi-static car's
+                minimum-time problem (no planning) carries no force controls: its net force
+                F = fd - fb is the one the dynamics ask, and the rows bound F (drive) and -F
+                (brake), so fd + fb <= grip reads |F| <= grip (``layout.Layout.net``)
     dynamics    M (v_i+1^2 - v_i^2) / (2 ds sigma_i) = F_i - kd vbar_i^2 - c_i, F_i = fd_i - fb_i
                 (a dynamic car's tyre force along the path: ``ocp_tangential_force``)
                 n'  = sigma sin(xi),  xi' = sigma ay / v^2 - kappa        (trapezoidal)

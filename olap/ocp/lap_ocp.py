@@ -232,7 +232,7 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
     """Decision variables from a lap (QSS or OCP), interpolated to this track's nodes, the
     speeds within their bounds v_max [m/s]: the lap's speeds, drive and brake forces (with
     regeneration the braking force's shares: regenerative min(fb, P_regen / vm), mechanical
-    the rest), a free line's n, xi, ay, the car's node
+    the rest; a net-force layout has none), a free line's n, xi, ay, the car's node
     variables (``vehicle.ocp_node_guess``) and the running sum of the guess."""
     lay, s = nlp.layout, track.s
     M, nseg = lay.M, lay.nseg
@@ -243,13 +243,14 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
     mg = vehicle.mass * G
     drive = np.interp(s, lap.s, lap.drive)[:nseg]
     brake = np.interp(s, lap.s, lap.brake)[:nseg]
-    x[lay["fd"]] = drive / mg
+    if "fd" in lay:  # (a net-force layout has no force variables: the speeds decide F)
+        x[lay["fd"]] = drive / mg
     if nlp.regen:  # the braking force's shares (BRAKE_SHARES)
         vm = 0.5 * (v[:-1] + v[1:])[:nseg]
         regen = np.minimum(brake, vehicle.powertrain.regen_power / np.maximum(vm, 1.0))
         x[lay["fr"]] = regen / mg
         x[lay["fbm"]] = (brake - regen) / mg
-    else:
+    elif "fb" in lay:
         x[lay["fb"]] = brake / mg
     ay = np.interp(s, lap.s, lap.ay)[:M]
     if nlp.line == "free":
@@ -298,7 +299,7 @@ def planning_info(nlp, track, vehicle, solution) -> dict:
 
 def to_lap(track, vehicle, solution, ok, status, stats, messages, warm, wall, info) -> Lap:
     """The Lap of a solve: the speeds (a free line's n, xi, ay) at the nodes, the forces fd,
-    fb (regen) as channels, IPOPT's status and the ``solution`` (unless slower than its QSS
+    fb (regen) as channels (a net-force layout's from its segment channels), IPOPT's status and the ``solution`` (unless slower than its QSS
     warm start: ``_unless_slower_than_qss``)."""
     nlp, x = solution.nlp, solution.x
     lay = nlp.layout
@@ -314,11 +315,12 @@ def to_lap(track, vehicle, solution, ok, status, stats, messages, warm, wall, in
     v = nodes(x[lay["v"]] * V_SCALE)
     kw, channels = {}, {}
     mg = vehicle.mass * G
-    channels["fd_N"] = segs(x[lay["fd"]] * mg)
+    if "fd" in lay:  # (a net-force layout's forces are segment channels: max(+-F, 0))
+        channels["fd_N"] = segs(x[lay["fd"]] * mg)
     if nlp.regen:  # the braking force fb = fbm + fr (BRAKE_SHARES)
         channels["fb_N"] = segs((x[lay["fbm"]] + x[lay["fr"]]) * mg)
         channels["regen_N"] = segs(x[lay["fr"]] * mg)
-    else:
+    elif "fb" in lay:
         channels["fb_N"] = segs(x[lay["fb"]] * mg)
     if nlp.line == "free":
         kw = dict(n=nodes(x[lay["n"]]), xi=nodes(x[lay["xi"]]), ay=nodes(x[lay["ay"]] * G))

@@ -81,7 +81,8 @@ class Layout:
     whether each segment also carries q (the running sum of its energy or time) and x ends
     with q_init; nseg: segments; closed: a lap (the last segment ends at node 0) or a sprint
     (nseg + 1 nodes); own_scales: (name, scale) of the car's variables that are not forces
-    (``vehicle.ocp_scales``).
+    (``vehicle.ocp_scales``); net: the segments carry no force variables, their net force is
+    the one the dynamics ask (control holds only the car's own).
     """
 
     node: tuple
@@ -91,16 +92,30 @@ class Layout:
     closed: bool
     own_scales: tuple = ()
 
+    # A minimum-time problem of a car whose tangential force is fd - fb and whose rows bound the
+    # drive and braking forces from above (``vehicle.ocp_net_force``: the quasi-static cars) needs
+    # no force variables: the segment's net force F = fd - fb is the one its dynamics ask (eq. 1
+    # solved for F) and its rows bound F (as fd) and -F (as fb), so the dynamics are no row. The
+    # same feasible speeds (a drive and a braking force at once never widens what F can be) and
+    # the same laps; per node 3 fewer variables and rows in the KKT system and 1 more inequality
+    # (the point mass's |F| within its grip is two rows): Spa at 2 m, 310 kW LMP3, point mass
+    # fixed line 11 -> 10 and free line 16 -> 15 rows and columns a node, two-track fixed line
+    # 20 -> 17. Planning keeps fd and fb: the store energy takes the drive force (fd >= max(F, 0)).
+    net: bool = False
+
     @classmethod
     def of(cls, vehicle, line, planning, regen, nseg, closed) -> "Layout":
         """The layout of a problem: the line's node state, the car's node variables, the
-        controls (``regen``: the regenerative share fr of the braking force)."""
+        controls (``regen``: the regenerative share fr of the braking force; a minimum-time
+        problem of a car with ``ocp_net_force``: no force variables, ``net``)."""
         node = ("v",) + (FREE_LINE if line == "free" else ()) + \
             tuple(vehicle.ocp_node_variables(line))
-        control = ("fd", "fbm" if regen else "fb") + \
-            tuple(vehicle.ocp_segment_variables(line)) + ("fr",) * bool(regen)
+        net = planning is None and bool(vehicle.ocp_net_force)
+        forces = () if net else ("fd", "fbm" if regen else "fb")
+        control = forces + tuple(vehicle.ocp_segment_variables(line)) + ("fr",) * bool(regen)
         return cls(node=node, control=control, planning=planning is not None, nseg=int(nseg),
-                   closed=bool(closed), own_scales=tuple(vehicle.ocp_scales(line).items()))
+                   closed=bool(closed), own_scales=tuple(vehicle.ocp_scales(line).items()),
+                   net=net)
 
     def scale(self, name, mg):
         """The scale of variable ``name`` (x holds value / scale): SCALES, the car's own

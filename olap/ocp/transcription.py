@@ -18,7 +18,7 @@ A row is added with its bounds in one call: ``rows.add(expr, lo, hi)``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -66,7 +66,10 @@ class SegmentState:
     car's own segment controls (``own``, SI units), sigma (the mean of its nodes' sigma; 1 on
     the fixed line), wbar (mean v^2), vbar = sqrt(wbar), its tangential
     acceleration accel = (w1 - w0) / (2 ds sigma) [m/s^2], its time dt = 2 ds sigma / (v0 +
-    v1) [s], its data ds, ds_ref, nseg, grade, and mg [N] of the car."""
+    v1) [s], its data ds, ds_ref, nseg, grade, and mg [N] of the car.
+
+    In a net-force layout (``Layout.net``) fd and fb are None and ``force`` is the net force
+    the dynamics ask; the rows bound ``drive`` (F there, fd else) and ``brake`` (-F, fb)."""
 
     node0: Vars
     node1: Vars
@@ -82,6 +85,28 @@ class SegmentState:
     grade: object
     mg: object
     own: Vars = field(default_factory=lambda: Vars({}))
+    net_force: object = None  # a net-force layout's F [N] (``Layout.net``), else None
+
+    @property
+    def net(self) -> bool:
+        """Whether the segment's only force is its net force (``Layout.net``)."""
+        return self.net_force is not None
+
+    @property
+    def force(self):
+        """The net wheel force F = fd - fb [N] (a net-force layout: the dynamics' F)."""
+        return self.net_force if self.net else self.fd - self.fb
+
+    @property
+    def drive(self):
+        """The drive force the rows bound [N]: fd, or in a net-force layout F (a row drive <=
+        limit then holds only where F > 0, as fd <= limit with fd = max(F, 0))."""
+        return self.net_force if self.net else self.fd
+
+    @property
+    def brake(self):
+        """The braking force the rows bound [N]: fb, or in a net-force layout -F."""
+        return -self.net_force if self.net else self.fb
 
     @property
     def accel(self):
@@ -99,8 +124,9 @@ class Segment:
     """The symbolic segment: local variables y, data d, parameters p, the objective term and
     the constraint rows with their bounds, and the pieces they are built of: the symbolic car
     (``car``), the physical quantities (``state``), the local variables by name (``local``) and
-    the lap-time and store-energy terms in the NLP's units (``time``, ``energy``) and the car's
-    per-segment channels (``vehicle.ocp_channels``: {name: expression})."""
+    the lap-time and store-energy terms in the NLP's units (``time``, ``energy``; a net-force
+    layout has no energy term) and the per-segment channels of the lap ({name: expression}:
+    the car's, ``vehicle.ocp_channels``, and a net-force layout's fd_N, fb_N)."""
 
     y: object
     d: object
@@ -153,12 +179,25 @@ def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
     node0, node1 = node(loc.z0, data.kappa0), node(loc.z1, data.kappa1)
     sigma = 0.5 * (node0.sigma + node1.sigma) if line == "free" else 1.0
     wbar = 0.5 * (node0.w + node1.w)
-    fb = mg * (loc.u.fbm + loc.u.fr) if regen else mg * loc.u.fb  # BRAKE_SHARES
-    return SegmentState(node0=node0, node1=node1, fd=mg * loc.u.fd, fb=fb,
-                        fr=mg * loc.u.fr if regen else 0.0, sigma=sigma, wbar=wbar,
-                        vbar=ca.sqrt(wbar), ds=data.ds, ds_ref=data.ds_ref, nseg=data.nseg,
-                        grade=data.grade, mg=mg,
-                        own=Vars({n: layout.scale(n, mg) * loc.u[n] for n in own_u}))
+    fd = fb = None
+    if not layout.net:
+        fd = mg * loc.u.fd
+        fb = mg * (loc.u.fbm + loc.u.fr) if regen else mg * loc.u.fb  # BRAKE_SHARES
+    st = SegmentState(node0=node0, node1=node1, fd=fd, fb=fb,
+                      fr=mg * loc.u.fr if regen else 0.0, sigma=sigma, wbar=wbar,
+                      vbar=ca.sqrt(wbar), ds=data.ds, ds_ref=data.ds_ref, nseg=data.nseg,
+                      grade=data.grade, mg=mg,
+                      own=Vars({n: layout.scale(n, mg) * loc.u[n] for n in own_u}))
+    if layout.net:  # the force the dynamics ask (eq. 1), no variable
+        st = replace(st, net_force=net_force_of(car, st.accel, st.wbar, st.grade))
+    return st
+
+
+def net_force_of(car, accel, wbar, grade):
+    """The net force [N] a segment's tangential acceleration ``accel`` [m/s^2] at mean v^2
+    ``wbar`` [m^2/s^2] on ``grade`` [rad] asks, eq. 1 solved for F: M accel + kd wbar + c."""
+    kd, c = car.resistance_coeffs(grade)
+    return car.mass_long * accel + kd * wbar + c
 
 
 # ---------------------------------------------------------------------- 2. objective
@@ -186,7 +225,7 @@ def net_wheel_forces(car, st: SegmentState):
     a row (the NLP's force variables bound it from above, fd >= max(F, 0), fr <= min(fb,
     P_regen / vm), with equality where fd fb = 0 and fr is at its cap, as at every optimum
     where an energy row binds)."""
-    force = st.fd - st.fb
+    force = st.force
     regen = 0.0
     if car.powertrain.kind == "electric":
         vm = 0.5 * (st.node0.v + st.node1.v)
@@ -212,12 +251,13 @@ def objective(loc: Local, time, energy, planning, reg, line, own=0.0):
 def dynamics(rows: Rows, vehicle, car, st: SegmentState, line):
     """Constant acceleration over the segment (v^2 linear in distance), eq. 1:
     (M (w1 - w0) / (2 ds sigma) - (F - kd wbar - c)) / (m g) = 0, M = m + m_f, F the net tyre
-    force along the path (``vehicle.ocp_tangential_force``: fd - fb for a quasi-static car);
-    on a free line the trapezoidal n' = sigma sin(xi), xi' = sigma ay / v^2 - kappa."""
+    force along the path (``vehicle.ocp_tangential_force``: fd - fb for a quasi-static car;
+    a net-force layout has no row: F is the force this asks, ``net_force_of``); on a free
+    line the trapezoidal n' = sigma sin(xi), xi' = sigma ay / v^2 - kappa."""
     n0, n1 = st.node0, st.node1
-    kd, c = car.resistance_coeffs(st.grade)
-    force = vehicle.ocp_tangential_force(car, st, line)
-    rows.add((car.mass_long * st.accel - (force - kd * st.wbar - c)) / st.mg, 0.0, 0.0)
+    if not st.net:
+        force = vehicle.ocp_tangential_force(car, st, line)
+        rows.add((net_force_of(car, st.accel, st.wbar, st.grade) - force) / st.mg, 0.0, 0.0)
     if line == "free":
         dn0, dn1 = n0.sigma * ca.sin(n0.xi), n1.sigma * ca.sin(n1.xi)
         dxi0 = n0.sigma * n0.ay / n0.w - n0.kappa
@@ -234,7 +274,7 @@ def path_constraints(rows: Rows, vehicle, car, st: SegmentState, line, regen):
     fr (v0 + v1) / 2 <= regen_power (fr <= fb holds by the bounds of the braking force's
     shares, fb = fbm + fr: ``layout.BRAKE_SHARES``)."""
     rows.extend(vehicle.ocp_path_rows(car, st, line))
-    for row in car.drive_constraints(st.vbar, st.fd):
+    for row in car.drive_constraints(st.vbar, st.drive):
         rows.add(row, -math.inf, 0.0)
     if regen:  # regeneration: a share of the braking force, within the regen power
         rows.add((st.fr * 0.5 * (st.node0.v + st.node1.v) - car.powertrain.regen_power)
@@ -258,7 +298,7 @@ def segment(vehicle, layout, line, reg, planning=None) -> Segment:
     y, d, p, loc, car = segment_variables(layout, vehicle)
     st = segment_state(layout, car, loc, d, line, regen)
     time = lap_time_term(st)
-    energy = store_energy_term(car, st, st.fd, st.fr)
+    energy = None if layout.net else store_energy_term(car, st, st.fd, st.fr)
     obj = objective(loc, time, energy, planning, reg, line,
                     vehicle.ocp_objective_terms(car, st, line))
     rows = Rows()
@@ -266,6 +306,8 @@ def segment(vehicle, layout, line, reg, planning=None) -> Segment:
     path_constraints(rows, vehicle, car, st, line, regen)
     if planning is not None:
         planning_rows(rows, loc, st, energy if planning == "budget" else time)
+    channels = dict(vehicle.ocp_channels(car, st, line))
+    if st.net:  # the lap's drive and braking force channels from its net force
+        channels.update(fd_N=ca.fmax(st.force, 0.0), fb_N=ca.fmax(-st.force, 0.0))
     return Segment(y=y, d=d, p=p, obj=obj, g=rows.g, bounds=rows.bounds, car=car, state=st,
-                   local=loc, time=time, energy=energy,
-                   channels=dict(vehicle.ocp_channels(car, st, line)))
+                   local=loc, time=time, energy=energy, channels=channels)

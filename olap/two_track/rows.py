@@ -130,6 +130,7 @@ class EnvelopeRows:
                 "all": ("split_front", "split_rear")}[self.driven]
 
     qss_feasible_in_ocp = True  # to the QSS tables' interpolation (SLOWER_TOL)
+    ocp_net_force = PointMassRows.ocp_net_force  # its rows bound drive and brake from above
     ocp_segment_variables = PointMassRows.ocp_segment_variables
     ocp_scales = PointMassRows.ocp_scales
     ocp_tangential_force = PointMassRows.ocp_tangential_force
@@ -146,8 +147,8 @@ class EnvelopeRows:
         (fd - (a0 + a1) / 2) / (m g) <= 0 and (fb - (ab0 + ab1) / 2) / (m g) <= 0. ``car``:
         this car with CasADi symbols for its NLP parameters (``self`` decides which rows);
         ``seg`` (``olap.ocp.transcription.SegmentState``): its nodes node0, node1 (v [m/s],
-        w = v^2, ay [m/s^2], kappa [1/m] and grips [N]) and its drive and brake force fd, fb
-        [N].
+        w = v^2, ay [m/s^2], kappa [1/m] and grips [N]) and the drive and brake force its rows
+        bound, ``seg.drive``, ``seg.brake`` [N] (fd, fb; F and -F with the net force alone).
 
         With a differential that is not open, the node's split variables (``_split_names``)
         enter the rows (``envelope_rows``' ``split``).
@@ -160,7 +161,7 @@ class EnvelopeRows:
         over (spurious feasible points at absurd ay): ``ocp_node_bounds`` keeps ay off them."""
         import casadi as ca
 
-        node0, node1, fd, fb = seg.node0, seg.node1, seg.fd, seg.fb
+        node0, node1 = seg.node0, seg.node1
         mg = car.mass * G
         fixed = line == "fixed"
         ay_abs = node1.w * ca.fabs(node1.kappa) if fixed else None
@@ -169,8 +170,8 @@ class EnvelopeRows:
                                 fixed and self.inner_wheel_limits, not self.slides_before_lift,
                                 ay_abs, lateral_row=not fixed, split=split)
         return [(row, -math.inf, 0.0) for row in env] + [
-            ((fd - 0.5 * (node0.a + node1.a)) / mg, -math.inf, 0.0),
-            ((fb - 0.5 * (node0.ab + node1.ab)) / mg, -math.inf, 0.0)]
+            ((seg.drive - 0.5 * (node0.a + node1.a)) / mg, -math.inf, 0.0),
+            ((seg.brake - 0.5 * (node0.ab + node1.ab)) / mg, -math.inf, 0.0)]
 
     def ocp_node_bounds(self, line, kappa, start=None) -> dict:
         """Bounds (lower, upper) of the node variables over the nodes of curvature ``kappa``
