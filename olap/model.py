@@ -28,7 +28,7 @@ class VehicleModel(Protocol):
     width: float
     qss_feasible_in_ocp: bool  # the QSS lap is a feasible point of the fixed-line OCP
     # its tangential force is fd - fb and its rows bound seg.drive and seg.brake from above:
-    # a minimum-time NLP carries only the net force (olap.ocp.layout.Layout.net)
+    # a fixed-line minimum-time NLP carries only the net force (olap.ocp.layout.Layout.net)
     ocp_net_force: bool
 
     @property

@@ -28,8 +28,8 @@ class PointMassRows:
     # the car's QSS lap is a feasible point of its fixed-line OCP (the same discretisation and
     # limits): a converged OCP lap slower than it is a false convergence
     qss_feasible_in_ocp = True
-    # its tangential force is fd - fb and its rows bound them from above: a minimum-time NLP
-    # carries its net force alone (``olap.ocp.layout.Layout.net``)
+    # its tangential force is fd - fb and its rows bound them from above: a fixed-line
+    # minimum-time NLP carries its net force alone (``olap.ocp.layout.Layout.net``)
     ocp_net_force = True
 
     # ------------------------------------------------------------------ the NLP's shape

@@ -492,8 +492,9 @@ def test_qss_lap_is_feasible_in_the_ocp(fs, sprint1, name, line):
     the NLP's rows about as well as the open car's guess does. Measured on this
     standing-start sprint: the open and TBR cars' worst row is a segment's net force beyond
     its nodes' grip where the QSS's forward and reverse passes meet, 0.0099 on the fixed line
-    (1e-4 on the free one); the locked car's, 0.0117, a lightly loaded driven wheel's row in
-    units of that wheel's own capacity (the envelope above, in units of m g, 1.1e-4). A bad
+    (0.05 on the free one, a dynamics row, the same for the three cars); the locked car's,
+    0.0117, a lightly loaded driven wheel's row in units of that wheel's own capacity (the
+    envelope above, in units of m g, 1.1e-4). A bad
     split guess leaves rows of order 0.1-1: 20 % over the open car's worst is the margin."""
     car = variants(fs)[name]
     worst, env = _guess_violation(sprint1, car, line)

@@ -136,8 +136,9 @@ def test_gradients_of_a_budget_lap_hold_the_budget(electric):
 # ---------------------------------------------------------------------- the car decides
 @pytest.mark.parametrize("vehicle", ["lmp3.toml", "lmp3_two_track.toml"])
 def test_a_minimum_time_nlp_carries_the_net_force_alone(vehicle):
-    """A quasi-static car's minimum-time NLP has no force variables (olap.ocp.layout
-    Layout.net): its net force is the one the dynamics ask. The planning NLP keeps fd and fb;
+    """A quasi-static car's fixed-line minimum-time NLP has no force variables (olap.ocp.layout
+    Layout.net): its net force is the one the dynamics ask. The free line's (whose net force
+    couples both nodes' n and xi) and the planning NLP keep fd and fb;
     with no budget it is the same problem, and both give the same lap (IPOPT's tol 1e-6 on
     the scaled objective: measured 2e-7 apart). The lap's force channels are the net force's
     parts: never both, and fd - fb = M (v1^2 - v0^2) / (2 ds) + kd vbar^2 + c on every
@@ -148,6 +149,7 @@ def test_a_minimum_time_nlp_carries_the_net_force_alone(vehicle):
     split = LapOCP(track, car, planning="budget")
     assert net.nlp.layout.net and not {"fd", "fb"} & set(net.nlp.layout.control)
     assert not split.nlp.layout.net and {"fd", "fb"} <= set(split.nlp.layout.control)
+    assert not LapOCP(track, car, line="free").nlp.layout.net
     lap, ref = net.solve(car), split.solve(car)
     assert lap.success and ref.success, (lap.message, ref.message)
     assert lap.time == pytest.approx(ref.time, rel=1e-6)

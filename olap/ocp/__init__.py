@@ -7,7 +7,7 @@ The problem, in the spatial domain (arc length s of the centre line as independe
     controls    fd, fb >= 0 (tyre drive / brake force, constant per segment); free line ay
                 (at the nodes); with energy planning on an electric car fb = fbm + fr,
                 its mechanical and regenerative shares, both >= 0. A quasi-static car's
-                minimum-time problem (no planning) carries no force controls: its net force
+                fixed-line minimum-time problem carries no force controls: its net force
                 F = fd - fb is the one the dynamics ask, and the rows bound F (drive) and -F
                 (brake), so fd + fb <= grip reads |F| <= grip (``layout.Layout.net``)
     dynamics    M (v_i+1^2 - v_i^2) / (2 ds sigma_i) = F_i - kd vbar_i^2 - c_i, F_i = fd_i - fb_i

@@ -53,13 +53,12 @@ def assemble(seg, local, data, nx, threads=MAP_THREADS, compiled=False) -> Assem
     segment's local variables live in x (``Layout.local``); ``data`` (len(DATA), nseg) DM, the
     segments' data; nx the number of variables. ``compiled``: every segment function IPOPT
     calls (objective, rows, objective gradient, constraint Jacobian, Lagrangian Hessian) as
-    native code (``olap.ocp.native``), with the adjoints of the objective and the rows, which
-    CasADi differentiates when it builds the solver (Spa 2 m, LMP3: compiling f and g too cut
-    a solve's instructions by 3.0 % on the fixed line and 2.3 % on the free line, callgrind;
-    the same iterations and laps)."""
+    native code (``olap.ocp.native``; Spa 2 m, LMP3: compiling f and g too cut a solve's
+    instructions by 3.0 % on the fixed line and 2.3 % on the free line, callgrind; the same
+    iterations and laps)."""
     fns, jac_triplet, hess_triplet = segment_functions(seg)
     if compiled:
-        fns = native.functions(fns, differentiable=("f", "g"))
+        fns = native.functions(fns)
     nseg, ny = local.shape
     ng = seg.g.numel()
     X = ca.MX.sym("x", nx)

@@ -57,7 +57,17 @@ RETRY_IPOPT = {"mu_strategy": "adaptive", "mu_init": 1e-1, "barrier_tol_factor":
 # iterations over bench/robustness.py's 50 free-line runs (Spa 2 m 39 -> 33), but Montreal at
 # 5 m lands in a slower optimum at its hairpin (94.570 s, a 7 m/s apex) and Shanghai at 2 m
 # +3e-6, whatever the bound and mu_init.
-LINE_IPOPT = {"fixed": {"mu_init": 1e-3, "barrier_tol_factor": 300.0}, "free": {}}
+# Fixed line, bound pushes of 1e-4 (IPOPT's 1e-2): the QSS start holds many speeds at their
+# apex bounds and grips at 0; IPOPT's push moves each into the interior by 1e-2 of its scale,
+# ~0.5 m/s at an apex, which puts the force rows (the dynamics) out by up to ~2-4 m g there,
+# iterations of short steps to win back. With the net force alone (``layout.Layout.net``),
+# bench/robustness.py's circuits, fixed line, 25 x ds 5, 2 m: LMP3 710 -> 717 iterations
+# (755 before the net force), two-track LMP3 883 -> 778 (837); laps within 3.7e-7 of before
+# the net force. Spa 2 m, 310 kW LMP3: point mass 17 -> 17, two-track 20 -> 16. 1e-3 saved as
+# many (706, 781) but left the two-track car on Estoril at 5 m where the gradients misread
+# the active set (tests/test_two_track_solvers: dT/d cog_height 0.343 against 0.486).
+LINE_IPOPT = {"fixed": {"mu_init": 1e-3, "barrier_tol_factor": 300.0, "bound_push": 1e-4,
+                        "bound_frac": 1e-4}, "free": {}}
 # over those for a planning NLP (an energy budget or a time cap; ``call``): IPOPT's own barrier
 # stop test. From the previous budget's lap the 300 saved nothing (Spa 2 m, electric
 # prototype, the four budgets of the Pareto front: 138 against 139 iterations), and it moves
@@ -75,6 +85,14 @@ LINE_IPOPT = {"fixed": {"mu_init": 1e-3, "barrier_tol_factor": 300.0}, "free": {
 # alone saved less (bound-mult 147 -> 140, with mu_init 1e-2 130).
 PLANNING_IPOPT = {"barrier_tol_factor": 10.0, "mu_init": 1e-2, "alpha_for_y": "bound-mult",
                   "bound_push": 0.1, "bound_frac": 0.1}
+
+
+# CasADi's own options of the solver: no gradient of the Lagrangian in p (lam_p, which nothing
+# here reads) and so no 'nlp_grad' function, the reverse-mode derivative of f and g that
+# nlpsol otherwise builds when it is created (the solve never calls it): creating the solver
+# of a two-track car's fixed line on Spa at 2 m 45 -> 2 ms in a fresh process, and the native
+# code needs no adjoints of f and g (olap.ocp.native)
+NLPSOL_OPTIONS = {"calc_lam_p": False, "no_nlp_grad": True}
 
 
 @lru_cache(maxsize=1)
@@ -108,7 +126,7 @@ def solver(problem, derivatives, options, callback=None):
     extra = {} if callback is None else {"iteration_callback": callback}
     return ca.nlpsol("lap_ocp", "ipopt", problem,
                      {"ipopt": dict(DEFAULT_IPOPT, **options), "print_time": False,
-                      "error_on_fail": False, **derivatives, **extra})
+                      "error_on_fail": False, **NLPSOL_OPTIONS, **derivatives, **extra})
 
 
 def call(nlp, x0, p, lbx, ubx, lbg, ubg, ipopt_opts, **multipliers):

@@ -92,25 +92,30 @@ class Layout:
     closed: bool
     own_scales: tuple = ()
 
-    # A minimum-time problem of a car whose tangential force is fd - fb and whose rows bound the
-    # drive and braking forces from above (``vehicle.ocp_net_force``: the quasi-static cars) needs
-    # no force variables: the segment's net force F = fd - fb is the one its dynamics ask (eq. 1
-    # solved for F) and its rows bound F (as fd) and -F (as fb), so the dynamics are no row. The
-    # same feasible speeds (a drive and a braking force at once never widens what F can be) and
-    # the same laps; per node 3 fewer variables and rows in the KKT system and 1 more inequality
-    # (the point mass's |F| within its grip is two rows): Spa at 2 m, 310 kW LMP3, point mass
-    # fixed line 11 -> 10 and free line 16 -> 15 rows and columns a node, two-track fixed line
-    # 20 -> 17. Planning keeps fd and fb: the store energy takes the drive force (fd >= max(F, 0)).
+    # A fixed-line minimum-time problem of a car whose tangential force is fd - fb and whose rows
+    # bound the drive and braking forces from above (``vehicle.ocp_net_force``: the quasi-static
+    # cars) needs no force variables: the segment's net force F = fd - fb is the one its
+    # dynamics ask (eq. 1 solved for F) and its rows bound F (as fd) and -F (as fb), so the
+    # dynamics are no row. The same feasible speeds (a drive and a braking force at once never
+    # widens what F can be) and the same laps (bench/robustness.py's 50 fixed-line runs of
+    # either car within 4e-7); the KKT system loses 3 rows and columns a node and gains 2 (the
+    # point mass's |F| within its grip is two rows): point mass 11 -> 10, two-track 20 -> 17.
+    # Spa 2 m, 310 kW LMP3, callgrind, IPOPT's call: two-track 355 -> 282 M instructions an
+    # iteration, the point mass the same (its factorisation fills more: 96 -> 104 M, its
+    # back-solves less). On a free line F depends on both nodes' n and xi (through sigma), so
+    # each of its rows couples the whole segment: more work an iteration (point mass 380 -> 399
+    # M, two-track 611 -> 622 M), and it keeps fd and fb, as planning does (the store energy
+    # takes the drive force, fd >= max(F, 0)).
     net: bool = False
 
     @classmethod
     def of(cls, vehicle, line, planning, regen, nseg, closed) -> "Layout":
         """The layout of a problem: the line's node state, the car's node variables, the
-        controls (``regen``: the regenerative share fr of the braking force; a minimum-time
-        problem of a car with ``ocp_net_force``: no force variables, ``net``)."""
+        controls (``regen``: the regenerative share fr of the braking force; a fixed-line
+        minimum-time problem of a car with ``ocp_net_force``: no force variables, ``net``)."""
         node = ("v",) + (FREE_LINE if line == "free" else ()) + \
             tuple(vehicle.ocp_node_variables(line))
-        net = planning is None and bool(vehicle.ocp_net_force)
+        net = planning is None and line == "fixed" and bool(vehicle.ocp_net_force)
         forces = () if net else ("fd", "fbm" if regen else "fb")
         control = forces + tuple(vehicle.ocp_segment_variables(line)) + ("fr",) * bool(regen)
         return cls(node=node, control=control, planning=planning is not None, nseg=int(nseg),

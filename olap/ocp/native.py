@@ -31,10 +31,6 @@ NATIVE_ENV = "OLAP_NATIVE"
 # -O2: once per shape, cached (a free line's derivatives, gcc 12: point mass 0.41 s, two-track
 # 0.92 s, dynamic 1.69 s; -O1 0.36, 0.72, 1.27 s and a few per cent slower to run)
 FLAGS = ("-O2",)
-# the adjoints of f and g, which CasADi needs to build the solver (its nlp_grad) but the solve
-# never calls: unoptimised, compiled beside the rest (two-track car, free line: 0.09 s at -O0
-# against 0.22 s at -O2)
-ADJOINT_FLAGS = ("-O0",)
 _OFF = ("0", "off", "no", "false", "none")
 _warned: set = set()
 
@@ -66,21 +62,19 @@ def compiler():
     return _compiler(os.environ.get("CC") or None)
 
 
-def functions(fns: dict, differentiable=()) -> dict:
+def functions(fns: dict) -> dict:
     """``fns`` ({key: SX Function}) as native Functions of the same names, inputs and outputs
-    (``casadi.external`` of one compiled library); ``fns`` itself when native code is off or
-    cannot be had (warned once per reason). A cached library that does not load (damaged) is
-    compiled again. ``differentiable``: keys of the functions CasADi may differentiate by
-    reverse mode (the problem's f and g, which it does when it builds the solver): their
-    adjoints go into the library too, where ``casadi.external`` finds them by name
-    ("adj1_<name>")."""
+    (``casadi.external`` of one compiled library, which holds no derivatives of them: CasADi
+    must not differentiate these, ``olap.ocp.ipopt.solver``); ``fns`` itself when native code
+    is off or cannot be had (warned once per reason). A cached library that does not load
+    (damaged) is compiled again."""
     if not enabled():
         return fns
     import casadi as ca
 
     for attempt in (0, 1):
         try:
-            library = _library(fns, differentiable)
+            library = _library(fns)
         except _Failure as exc:
             _warn(str(exc))
             return fns
@@ -98,36 +92,29 @@ class _Failure(Exception):
     pass
 
 
-def _sources(fns: dict, differentiable=()) -> tuple:
-    """C sources (CasADi's code generator) of ``fns`` and of the adjoints of the functions
-    ``differentiable`` names: two translation units with their own prefixes, compiled apart
-    (``_compile``)."""
+def _source(fns: dict) -> str:
+    """The C source (CasADi's code generator) of ``fns``, one translation unit."""
     import casadi as ca
 
-    main = ca.CodeGenerator("olap_segment", {"with_header": False})
+    gen = ca.CodeGenerator("olap_segment", {"with_header": False})
     for f in fns.values():
-        main.add(f)
-    adjoints = ca.CodeGenerator("olap_segment_adj", {"with_header": False})
-    for key in differentiable:
-        adjoints.add(fns[key].reverse(1))  # named adj1_<name>: casadi.external's convention
-    return main.dump(), (adjoints.dump() if differentiable else None)
+        gen.add(f)
+    return gen.dump()
 
 
-def _library(fns: dict, differentiable=()) -> Path:
-    """The compiled library of ``fns`` (with the adjoints of ``differentiable``): from the
-    cache folder, else compiled into it."""
+def _library(fns: dict) -> Path:
+    """The compiled library of ``fns``: from the cache folder, else compiled into it."""
     import casadi as ca
 
-    sources = _sources(fns, differentiable)
+    source = _source(fns)
     cc, version = compiler()
     digest = hashlib.blake2b(digest_size=20)
-    for part in (*(src or "" for src in sources), cc, version, " ".join(FLAGS),
-                 " ".join(ADJOINT_FLAGS), ca.__version__):
+    for part in (source, cc, version, " ".join(FLAGS), ca.__version__):
         digest.update(part.encode())
         digest.update(b"\0")
     path = _folder() / f"segment-{digest.hexdigest()}.so"
     if not path.is_file():
-        _compile(cc, sources, path)
+        _compile(cc, source, path)
     return path
 
 
@@ -154,14 +141,13 @@ def _private_folder() -> Path:
     return folder
 
 
-def _compile(cc, sources, path: Path):
-    """Compile ``sources`` (the functions' C at FLAGS, their adjoints', if any, at
-    ADJOINT_FLAGS, both at once) and link them into the library ``path``, atomically
+def _compile(cc, source, path: Path):
+    """Compile ``source`` at FLAGS and link it into the library ``path``, atomically
     (``olap._io.atomic_path``: a concurrent process sees no library or a whole one)."""
     from .._io import atomic_path
     from ..errors import OlapError
 
-    units = [(src, flags) for src, flags in zip(sources, (FLAGS, ADJOINT_FLAGS)) if src]
+    units = [(source, FLAGS)]
     try:
         with atomic_path(path, suffix=".so") as tmp:
             files = [tmp.with_suffix(f".{k}.c") for k in range(len(units))]

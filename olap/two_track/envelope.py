@@ -193,6 +193,28 @@ def build_envelope(car: TwoTrackVehicle, nv: int = NV, ns: int = NS,
                     build_time=_time.perf_counter() - t0)
 
 
+# what the envelope's arrays depend on besides the car and the grid (its disk cache's key)
+ENVELOPE_MODULES = ("olap.two_track.envelope", "olap.two_track.solve", "olap.two_track.model",
+                    "olap.two_track.wheels", "olap.tyre", "olap.vehicle")
+_ARRAYS = ("v_grid", "s_grid", "ay_max", "fx_drive_max", "fx_brake_max", "v_lat", "ay_lat",
+           "weight", "k_aero")
+
+
 @lru_cache(maxsize=32)
 def _cached_envelope(car, nv, ns):
-    return build_envelope(car, nv, ns)
+    """``build_envelope(car, nv, ns)`` once: in the process by the car, and on disk
+    (``olap._cache``) by a hash of the car's figures, the grid and the code of
+    ENVELOPE_MODULES. A fresh process's first two-track OCP asks for it (its structure,
+    ``inner_wheel_limits``): 70 ms to solve on the LMP3, ~1 ms to read."""
+    from .. import _cache
+
+    key = _cache.key("two_track.envelope", car, int(nv), int(ns),
+                     _cache.source_digest(*ENVELOPE_MODULES))
+
+    def compute():
+        env = build_envelope(car, nv, ns)
+        return {n: np.asarray(getattr(env, n), dtype=float) for n in _ARRAYS}
+
+    a = _cache.cached("envelope", key, _ARRAYS, compute)
+    return Envelope(**{n: np.ascontiguousarray(a[n]) for n in _ARRAYS[:-2]},
+                    weight=float(a["weight"]), k_aero=float(a["k_aero"]))
