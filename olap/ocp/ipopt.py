@@ -66,8 +66,14 @@ RETRY_IPOPT = {"mu_strategy": "adaptive", "mu_init": 1e-1, "barrier_tol_factor":
 # the net force. Spa 2 m, 310 kW LMP3: point mass 17 -> 17, two-track 20 -> 16. 1e-3 saved as
 # many (706, 781) but left the two-track car on Estoril at 5 m where the gradients misread
 # the active set (tests/test_two_track_solvers: dT/d cog_height 0.343 against 0.486).
+# Free line, first_hessian_perturbation 1 (IPOPT's 1e-4): its Hessian is indefinite on the
+# first iterations, and the first inertia correction lands at 1 (Spa, 2 m: IPOPT's ramp 1e-4,
+# 1e-2, 1 cost two more factorisations, the same steps after): Spa 2 m, 310 kW LMP3, the same
+# 39 iterations and lap to every digit, 14.81 -> 14.38 G instructions (callgrind, IPOPT's
+# call). bench/robustness.py's 50 free-line runs: LMP3 1823 -> 1831 iterations (7 circuits
+# take other steps), two-track LMP3 1918 -> 1839; every lap within 2.4e-7.
 LINE_IPOPT = {"fixed": {"mu_init": 1e-3, "barrier_tol_factor": 300.0, "bound_push": 1e-4,
-                        "bound_frac": 1e-4}, "free": {}}
+                        "bound_frac": 1e-4}, "free": {"first_hessian_perturbation": 1.0}}
 # over those for a planning NLP (an energy budget or a time cap; ``call``): IPOPT's own barrier
 # stop test. From the previous budget's lap the 300 saved nothing (Spa 2 m, electric
 # prototype, the four budgets of the Pareto front: 138 against 139 iterations), and it moves
