@@ -126,6 +126,9 @@ def test_interrupt_in_ipopt_raises_keyboard_interrupt(estoril5):
     p = estoril5.with_ds(2.0)
     ocp = LapOCP(p.track, p.vehicle, line="free")
     warm = olap.solve_qss(p.track, p.vehicle)
+    # Python's own Ctrl-C handler, whatever this process inherited: a test run started in the
+    # background of a non-interactive shell ignores SIGINT, which olap rightly leaves alone
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
     try:
@@ -133,6 +136,7 @@ def test_interrupt_in_ipopt_raises_keyboard_interrupt(estoril5):
             ocp.solve(p.vehicle, warm_start=warm, ipopt={"tol": 1e-14, "max_iter": 3000})
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_cli_interrupt_exits_130_and_keeps_earlier_results(tmp_path):
@@ -146,7 +150,10 @@ def test_cli_interrupt_exits_130_and_keeps_earlier_results(tmp_path):
     cmd = [sys.executable, "-m", "olap.cli", "solve", "--method", "ocp", "--line", "free",
            "--ds", "1", "--set", "solver.tol=1e-14", "--set", "solver.max_iter=3000",
            "--set", "solver.ipopt.acceptable_iter=0", "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # the child with Ctrl-C's default disposition, as a terminal gives it (a test run started
+    # in the background of a non-interactive shell would hand it an ignored SIGINT)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         # the interrupt lands in the QSS, the build or IPOPT: each must stop the run
         proc.wait(timeout=6)
