@@ -299,8 +299,8 @@ def planning_info(nlp, track, vehicle, solution) -> dict:
 
 def to_lap(track, vehicle, solution, ok, status, stats, messages, warm, wall, info) -> Lap:
     """The Lap of a solve: the speeds (a free line's n, xi, ay) at the nodes, the forces fd,
-    fb (regen) as channels (a net-force layout's from its segment channels), IPOPT's status and the ``solution`` (unless slower than its QSS
-    warm start: ``_unless_slower_than_qss``)."""
+    fb (regen) as channels (a net-force layout's from its segment channels), IPOPT's status
+    and the ``solution`` (unless slower than its QSS warm start: ``_unless_slower_than_qss``)."""
     nlp, x = solution.nlp, solution.x
     lay = nlp.layout
 

@@ -30,7 +30,7 @@ from pathlib import Path
 NATIVE_ENV = "OLAP_NATIVE"
 # -O2: once per shape, cached (a free line's derivatives, gcc 12: point mass 0.41 s, two-track
 # 0.92 s, dynamic 1.69 s; -O1 0.36, 0.72, 1.27 s and a few per cent slower to run)
-FLAGS = ("-O2",)
+FLAGS = ("-O2", "-fPIC", "-shared")
 _OFF = ("0", "off", "no", "false", "none")
 _warned: set = set()
 
@@ -142,42 +142,25 @@ def _private_folder() -> Path:
 
 
 def _compile(cc, source, path: Path):
-    """Compile ``source`` at FLAGS and link it into the library ``path``, atomically
-    (``olap._io.atomic_path``: a concurrent process sees no library or a whole one)."""
+    """Compile ``source`` into the library ``path``, atomically (``olap._io.atomic_path``: a
+    concurrent process sees no library or a whole one). A timeout or a Ctrl-C kills the
+    compiler (``subprocess.run``) and leaves no file."""
     from .._io import atomic_path
     from ..errors import OlapError
 
-    units = [(source, FLAGS)]
     try:
         with atomic_path(path, suffix=".so") as tmp:
-            files = [tmp.with_suffix(f".{k}.c") for k in range(len(units))]
-            objects = [f.with_suffix(".o") for f in files]
-            jobs = []
+            src = tmp.with_suffix(".c")
             try:
-                for f, (src, _) in zip(files, units):
-                    f.write_text(src)
-                for f, o, (_, flags) in zip(files, objects, units):
-                    jobs.append(subprocess.Popen([cc, *flags, "-fPIC", "-c", "-o", str(o),
-                                                  str(f)], stdout=subprocess.DEVNULL,
-                                                 stderr=subprocess.PIPE, text=True))
-                errors = [job.communicate(timeout=600)[1] for job in jobs]
-                failed = [e for job, e in zip(jobs, errors) if job.returncode != 0]
-                if not failed:
-                    link = subprocess.run([cc, "-shared", "-o", str(tmp), *map(str, objects),
-                                           "-lm"], capture_output=True, text=True, timeout=600)
-                    if link.returncode != 0:
-                        failed = [link.stderr]
+                src.write_text(source)
+                run = subprocess.run([cc, *FLAGS, "-o", str(tmp), str(src), "-lm"],
+                                     capture_output=True, text=True, timeout=600)
             except (OSError, subprocess.SubprocessError) as exc:
                 raise _Failure(f"{cc}: {exc}") from None
             finally:
-                for job in jobs:  # a timeout or a Ctrl-C leaves no compiler running
-                    if job.poll() is None:
-                        job.kill()
-                        job.wait()
-                for f in (*files, *objects):
-                    f.unlink(missing_ok=True)
-            if failed:
-                detail = (failed[0].strip().splitlines() or ["no message"])[-1]
+                src.unlink(missing_ok=True)
+            if run.returncode != 0:
+                detail = (run.stderr.strip().splitlines() or ["no message"])[-1]
                 raise _Failure(f"{cc} failed on the segment code ({detail})")
     except OlapError as exc:  # the cache folder cannot be written after all
         raise _Failure(str(exc)) from None

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..errors import VehicleError
 from ..vehicle import G
-from .solve import _first_crossing, _max_force
+from .solve import SOLVE_MODULES, _first_crossing, _max_force
 
 if TYPE_CHECKING:
     from .model import TwoTrackVehicle
@@ -194,8 +194,7 @@ def build_envelope(car: TwoTrackVehicle, nv: int = NV, ns: int = NS,
 
 
 # what the envelope's arrays depend on besides the car and the grid (its disk cache's key)
-ENVELOPE_MODULES = ("olap.two_track.envelope", "olap.two_track.solve", "olap.two_track.model",
-                    "olap.two_track.wheels", "olap.tyre", "olap.vehicle")
+ENVELOPE_MODULES = ("olap.two_track.envelope",) + SOLVE_MODULES
 _ARRAYS = ("v_grid", "s_grid", "ay_max", "fx_drive_max", "fx_brake_max", "v_lat", "ay_lat",
            "weight", "k_aero")
 

@@ -10,6 +10,9 @@ from ..vehicle import G
 from .wheels import _cap_y, _mu_x
 
 SCAN, BISECT = 24, 34  # scan steps and bisection halvings of the envelope's force solve
+# the modules the exact envelope solves run: a cache of what they compute keys on their code
+SOLVE_MODULES = ("olap.two_track.solve", "olap.two_track.model", "olap.two_track.wheels",
+                 "olap.tyre", "olap.vehicle")
 TOL = 1e-9  # slack on the lateral utilisation (the grid's s = 1 sits exactly on the limit)
 GOLDEN = 60  # golden-section steps of the all-wheel-drive split (0.618^60 ~ 3e-13 of its range)
 

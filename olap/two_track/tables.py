@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .envelope import s_of_t
-from .solve import BISECT, SCAN
+from .solve import BISECT, SCAN, SOLVE_MODULES
 from .wheels import _mu_x
 
 if TYPE_CHECKING:
@@ -175,8 +175,7 @@ def table_grip_d(w, kappa, dv, dt, AY, X):
     return val, (hi - lo) * dfdv * dvdw + dval_dy * 0.5 / sq * dsdw / dt
 
 
-TABLE_MODULES = ("olap.two_track.tables", "olap.two_track.solve", "olap.two_track.model",
-                 "olap.two_track.wheels", "olap.tyre", "olap.vehicle")  # what the tables run
+TABLE_MODULES = ("olap.two_track.tables",) + SOLVE_MODULES  # what the tables run
 
 
 @lru_cache(maxsize=16)
