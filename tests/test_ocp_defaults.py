@@ -3,6 +3,8 @@ with them, a user's option overrides them (a variant solver, built once), and an
 to a default changes nothing."""
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -86,3 +88,55 @@ def test_planning_nlps_keep_ipopts_barrier_stop_test(short_track, lmp3):
     assert keys[0] == {**ocp_ipopt.LINE_IPOPT["fixed"], **ocp_ipopt.PLANNING_IPOPT}
     assert keys[0]["mu_init"] == ocp_ipopt.PLANNING_IPOPT["mu_init"] != \
         ocp_ipopt.LINE_IPOPT["fixed"]["mu_init"]
+
+
+def _page_faults_of_a_reallocation(nbytes):
+    """Minor page faults while C's malloc allocates and fills ``nbytes`` a second time, the
+    first such block freed just before (as MUMPS does at every factorisation; numpy is no
+    probe: it asks for huge pages)."""
+    import ctypes
+    import resource
+
+    libc = ctypes.CDLL(None)
+    libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, (ctypes.c_size_t,)
+    libc.free.argtypes = (ctypes.c_void_p,)
+
+    def fill_and_free():
+        block = libc.malloc(nbytes)
+        ctypes.memset(block, 1, nbytes)
+        libc.free(block)
+
+    fill_and_free()
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    fill_and_free()
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc: Linux")
+def test_freed_workspace_is_reused_by_the_next_factorisation(short_track, lmp3):
+    """Building a solver lets glibc keep freed memory (``ipopt._reuse_freed_memory``): a
+    48 MiB block (above glibc's own 32 MiB dynamic mmap threshold, as MUMPS's workspace of a
+    two-track free line at Spa 2 m is) allocated again after its free costs no fresh pages.
+    Without the setting every one of its 12,288 pages faults again (measured: 12,289)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None).gnu_get_libc_version
+    except AttributeError:
+        pytest.skip("not glibc")
+    if not ocp_ipopt._reuse_freed_memory.__wrapped__():  # (no side effect: set it again)
+        pytest.skip("malloc configured by the environment")
+    LapOCP(short_track, lmp3, line="fixed")  # builds a solver: the setting applies
+    assert ocp_ipopt._reuse_freed_memory() is True
+    assert _page_faults_of_a_reallocation(48 << 20) < 1000  # a 12,288-page block
+
+
+def test_a_users_malloc_settings_are_left_alone(monkeypatch):
+    """With malloc configured by the user (an environment variable or a glibc.malloc tunable)
+    olap does not touch it."""
+    setting = ocp_ipopt._reuse_freed_memory.__wrapped__
+    for name, value in (("MALLOC_MMAP_THRESHOLD_", "131072"), ("MALLOC_TRIM_THRESHOLD_", "0"),
+                        ("GLIBC_TUNABLES", "glibc.malloc.trim_threshold=0")):
+        with monkeypatch.context() as m:
+            m.setenv(name, value)
+            assert setting() is False

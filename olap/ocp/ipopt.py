@@ -123,12 +123,50 @@ def _single_thread_blas() -> bool:
     return True
 
 
+# glibc's malloc: blocks up to this size come from the heap, and freed memory stays with the
+# process until this much lies free at the heap's top (glibc's own dynamic thresholds stop at
+# 32 and 64 MiB)
+MALLOC_MMAP_THRESHOLD = 1 << 30  # bytes
+MALLOC_TRIM_THRESHOLD = 1 << 30  # bytes
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt's parameters (<malloc.h>)
+
+
+@lru_cache(maxsize=1)
+def _reuse_freed_memory() -> bool:
+    """Let glibc's malloc keep MUMPS's working space between factorisations. MUMPS allocates its
+    workspace at every factorisation and frees it after; above glibc's largest dynamic mmap
+    threshold (32 MiB) each allocation is a fresh mmap, every page of it a page fault, and the
+    kernel zeroes it again. Spa, 2 m, the two-track LMP3's free line (a 56 MiB workspace):
+    ~190,000 page faults and 0.35-0.45 s of system time a solve, 2.35-2.41 -> 2.01-2.02 s
+    (min of 4); at 1 m, point mass 3.72 -> 2.93 s, two-track car 5.26 -> 4.76 s; the same
+    iterations and laps. Below 32 MiB glibc already reuses the memory (nothing changes
+    there). Process-wide, set once (MALLOC_MMAP_THRESHOLD, MALLOC_TRIM_THRESHOLD); left alone
+    where the user configured malloc (MALLOC_MMAP_THRESHOLD_, MALLOC_TRIM_THRESHOLD_ or a
+    glibc.malloc tunable in GLIBC_TUNABLES) or the C library is not glibc. True if applied."""
+    import ctypes
+    import os
+
+    if any(k in os.environ for k in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")) \
+            or "glibc.malloc" in os.environ.get("GLIBC_TUNABLES", ""):
+        return False
+    try:
+        libc = ctypes.CDLL(None)
+        libc.gnu_get_libc_version  # glibc's, and with it glibc's mallopt parameters
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    return bool(mallopt(_M_MMAP_THRESHOLD, MALLOC_MMAP_THRESHOLD)
+                and mallopt(_M_TRIM_THRESHOLD, MALLOC_TRIM_THRESHOLD))
+
+
 def solver(problem, derivatives, options, callback=None):
     """An IPOPT solver of ``problem`` with its exact ``derivatives`` and ``options`` over
     DEFAULT_IPOPT; ``callback``: CasADi's iteration_callback (``olap.progress``)."""
     import casadi as ca
 
     _single_thread_blas()
+    _reuse_freed_memory()
     extra = {} if callback is None else {"iteration_callback": callback}
     return ca.nlpsol("lap_ocp", "ipopt", problem,
                      {"ipopt": dict(DEFAULT_IPOPT, **options), "print_time": False,
