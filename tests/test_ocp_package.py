@@ -174,3 +174,35 @@ def test_the_ocp_never_asks_for_the_model():
             private = [n.strip() for n in names.split(",") if n.strip().startswith("_")
                        and " as " not in n]
             assert not private, (path, mod, private)
+
+
+# ---------------------------------------------------------------------- the assembly
+@pytest.mark.parametrize("line", ["fixed", "free"])
+def test_chunked_segment_calls_give_the_nlp_of_one_call_a_segment(line, monkeypatch):
+    """The mapped segment functions evaluate CHUNK segments a call (olap.ocp.assembly), the
+    last nseg % CHUNK one by one. At a solved lap's x, p and multipliers the NLP's f, g, grad
+    f, Jacobian and Hessian are bit for bit those of one call a segment (CHUNK = 1) and of
+    the remainder alone (CHUNK > nseg): the same arithmetic, each segment in its own column."""
+    from olap.ocp import assembly
+
+    car = olap.load_vehicle(ROOT / "problems" / "vehicles" / "lmp3_two_track.toml")
+    track = olap.Track.from_toml(ESTORIL, ds=8.0)
+    lap = LapOCP(track, car, line=line).solve(car)
+    assert lap.success, lap.message
+    sol, nlp = lap.solution, lap.solution.nlp
+    nseg = nlp.layout.nseg
+    assert nseg % assembly.CHUNK not in (0, nseg)  # both parts are exercised
+
+    def values(chunk):
+        monkeypatch.setattr(assembly, "CHUNK", chunk)
+        asm = assembly.assemble(nlp.segment, nlp.layout.local, nlp.data, nlp.layout.nx)
+        d = asm.derivatives
+        out = [*d["grad_f"](sol.x, sol.p), *d["jac_g"](sol.x, sol.p),
+               d["hess_lag"](sol.x, sol.p, 1.0, sol.lam_g)]
+        return [m.sparse() for m in out]  # scipy CSC, the NLP's sparsity
+
+    chunked = values(assembly.CHUNK)
+    for reference in (values(1), values(nseg + 1)):
+        for a, b in zip(chunked, reference):
+            assert a.shape == b.shape and (a != b).nnz == 0
+            np.testing.assert_array_equal(a.indices, b.indices)

@@ -1,7 +1,7 @@
 """The NLP from one segment: the segment function and its exact derivatives (SX, cse), mapped
-over all segments (``Function.map``, on ``threads`` threads), with the global gradient,
-constraint Jacobian and Lagrangian Hessian assembled from the mapped blocks by constant sparse
-index maps. Building therefore costs the same on any mesh, and evaluation runs compiled SX code
+over all segments (``Function.map``, CHUNK segments a call, on ``threads`` threads), with the
+global gradient, constraint Jacobian and Lagrangian Hessian assembled from the mapped blocks by
+constant sparse index maps. Building therefore costs the same on any mesh, and evaluation runs compiled SX code
 per segment. No physics here: the segment is ``olap.ocp.transcription``'s.
 """
 from __future__ import annotations
@@ -13,6 +13,10 @@ import numpy as np
 
 from . import native
 from .nlp import MAP_THREADS
+
+# segments a native call evaluates (``chunked``): CasADi's map pays its per-call overhead (a
+# memory checkout behind a mutex, the arguments' pointers) once for CHUNK segments
+CHUNK = 32
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,15 @@ def segment_functions(seg):
     return fns, jac.sparsity().get_triplet(), hess.sparsity().get_triplet()
 
 
+def chunked(fns):
+    """Each segment function of ``fns`` over CHUNK consecutive segments, one call (a serial
+    ``Function.map`` whose parameters p, and the Hessian's sigma, are shared): named
+    "<name>_chunk", inputs and outputs CHUNK columns wide."""
+    shared = {"hess": [2, 3]}  # (y, d, p, sigma, lam); the others (y, d, p)
+    return {f"{k}_chunk": f.map(f"{f.name()}_x{CHUNK}", "serial", CHUNK, shared.get(k, [2]), [])
+            for k, f in fns.items()}
+
+
 def assemble(seg, local, data, nx, threads=MAP_THREADS, compiled=False) -> Assembled:
     """The global NLP of ``seg`` mapped over the segments: ``local`` (nseg, ny), where each
     segment's local variables live in x (``Layout.local``); ``data`` (len(DATA), nseg) DM, the
@@ -57,6 +70,7 @@ def assemble(seg, local, data, nx, threads=MAP_THREADS, compiled=False) -> Assem
     instructions by 3.0 % on the fixed line and 2.3 % on the free line, callgrind; the same
     iterations and laps)."""
     fns, jac_triplet, hess_triplet = segment_functions(seg)
+    fns.update(chunked(fns))
     if compiled:
         fns = native.functions(fns)
     nseg, ny = local.shape
@@ -67,10 +81,21 @@ def assemble(seg, local, data, nx, threads=MAP_THREADS, compiled=False) -> Assem
     lam_g = ca.MX.sym("lam_g", ng * nseg)
     Y = ca.reshape(X[local.ravel().tolist()], ny, nseg)
 
-    def mapped(name, *args):  # the segment function over all segments, on ``threads`` cores
-        if threads > 1:
-            return fns[name].map(nseg, "thread", threads)(*args)
-        return fns[name].map(nseg, "serial")(*args)
+    def mapped(name, *args):
+        """The segment function over all segments, on ``threads`` cores: CHUNK segments a call
+        (``chunked``), the last nseg % CHUNK one by one; the outputs side by side as one
+        segment a column. ``args``: (rows, nseg) matrices, or one column for all (p, sigma)."""
+        q, r = divmod(nseg, CHUNK)
+        parts = []
+        for fn, count, cols in ((fns[f"{name}_chunk"], q, slice(0, q * CHUNK)),
+                                (fns[name], r, slice(q * CHUNK, nseg))):
+            if count:
+                many = (fn.map(count, "thread", threads) if threads > 1
+                        else fn.map(count, "serial"))
+                parts.append(many(*(a[:, cols] if a.size2() == nseg else a for a in args)))
+        outs = [ca.horzcat(*(part[k] if isinstance(part, (list, tuple)) else part
+                             for part in parts)) for k in range(fns[name].n_out())]
+        return outs[0] if len(outs) == 1 else outs
 
     f_seg, grad_seg = mapped("f_grad", Y, data, P)
     g_seg, jac_seg = mapped("g_jac", Y, data, P)
