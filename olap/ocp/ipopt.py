@@ -124,10 +124,11 @@ def _single_thread_blas() -> bool:
 
 
 # glibc's malloc: blocks up to this size come from the heap, and freed memory stays with the
-# process until this much lies free at the heap's top (glibc's own dynamic thresholds stop at
-# 32 and 64 MiB)
-MALLOC_MMAP_THRESHOLD = 1 << 30  # bytes
-MALLOC_TRIM_THRESHOLD = 1 << 30  # bytes
+# process until this much lies free at the heap's top: glibc's own rule (trim at twice the
+# mmap threshold) with its dynamic thresholds' 32 and 64 MiB raised to cover a two-track free
+# line's workspace at 0.5 m on Spa (~220 MiB); a larger one is mapped afresh, as before
+MALLOC_MMAP_THRESHOLD = 256 << 20  # bytes
+MALLOC_TRIM_THRESHOLD = 512 << 20  # bytes
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt's parameters (<malloc.h>)
 
 
@@ -140,7 +141,8 @@ def _reuse_freed_memory() -> bool:
     ~190,000 page faults and 0.35-0.45 s of system time a solve, 2.35-2.41 -> 2.01-2.02 s
     (min of 4); at 1 m, point mass 3.72 -> 2.93 s, two-track car 5.26 -> 4.76 s; the same
     iterations and laps. Below 32 MiB glibc already reuses the memory (nothing changes
-    there). Process-wide, set once (MALLOC_MMAP_THRESHOLD, MALLOC_TRIM_THRESHOLD); left alone
+    there). The price: up to MALLOC_TRIM_THRESHOLD of freed memory stays with the process.
+    Process-wide, set once (MALLOC_MMAP_THRESHOLD, MALLOC_TRIM_THRESHOLD); left alone
     where the user configured malloc (MALLOC_MMAP_THRESHOLD_, MALLOC_TRIM_THRESHOLD_ or a
     glibc.malloc tunable in GLIBC_TUNABLES) or the C library is not glibc. True if applied."""
     import ctypes
