@@ -144,10 +144,14 @@ def _reuse_freed_memory() -> bool:
     there). The price: up to MALLOC_TRIM_THRESHOLD of freed memory stays with the process.
     Process-wide, set once (MALLOC_MMAP_THRESHOLD, MALLOC_TRIM_THRESHOLD); left alone
     where the user configured malloc (MALLOC_MMAP_THRESHOLD_, MALLOC_TRIM_THRESHOLD_ or a
-    glibc.malloc tunable in GLIBC_TUNABLES) or the C library is not glibc. True if applied."""
+    glibc.malloc tunable in GLIBC_TUNABLES) or the C library is not glibc (Linux only). True if
+    applied."""
     import ctypes
     import os
+    import sys
 
+    if not sys.platform.startswith("linux"):
+        return False
     if any(k in os.environ for k in ("MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_")) \
             or "glibc.malloc" in os.environ.get("GLIBC_TUNABLES", ""):
         return False
