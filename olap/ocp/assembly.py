@@ -1,8 +1,8 @@
 """The NLP from one segment: the segment function and its exact derivatives (SX, cse), mapped
 over all segments (``Function.map``, CHUNK segments a call, on ``threads`` threads), with the
 global gradient, constraint Jacobian and Lagrangian Hessian assembled from the mapped blocks by
-constant sparse index maps. Building therefore costs the same on any mesh, and evaluation runs compiled SX code
-per segment. No physics here: the segment is ``olap.ocp.transcription``'s.
+constant sparse index maps. Building therefore costs the same on any mesh, and evaluation runs
+compiled SX code per segment. No physics here: the segment is ``olap.ocp.transcription``'s.
 """
 from __future__ import annotations
 
