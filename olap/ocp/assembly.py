@@ -92,9 +92,8 @@ def assemble(seg, local, data, nx, threads=MAP_THREADS, compiled=False) -> Assem
             if count:
                 many = (fn.map(count, "thread", threads) if threads > 1
                         else fn.map(count, "serial"))
-                parts.append(many(*(a[:, cols] if a.size2() == nseg else a for a in args)))
-        outs = [ca.horzcat(*(part[k] if isinstance(part, (list, tuple)) else part
-                             for part in parts)) for k in range(fns[name].n_out())]
+                parts.append(many.call([a[:, cols] if a.size2() == nseg else a for a in args]))
+        outs = [ca.horzcat(*column) for column in zip(*parts)]
         return outs[0] if len(outs) == 1 else outs
 
     f_seg, grad_seg = mapped("f_grad", Y, data, P)
