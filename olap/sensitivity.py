@@ -92,7 +92,8 @@ def _sensitivity_functions(nlp):
     and the store-energy term of the planning row, in s and J, the energy evaluated on the
     segment's net wheel force (``net_wheel_forces``: olap.energy's definition, the lap's own
     energy); with their gradients, the mixed second derivatives of the Lagrangian (d/dp of
-    its gradient in y) and the parameter Jacobian of the constraints."""
+    its gradient in y) and the parameter Jacobian of the constraints. Every output dense
+    (``_evaluate`` reads their nonzeros as the numbers)."""
     if "sensitivity" in nlp.derived:
         return nlp.derived["sensitivity"]
     import casadi as ca
@@ -110,9 +111,9 @@ def _sensitivity_functions(nlp):
     wg = ca.SX.sym("wg", seg.g.numel(), 2)
     grad_lag = ca.gradient(lag, y)
     fns = {
-        "terms": lambda: ca.Function("sens_terms", [y, d, p], [E, T, ca.gradient(E, y),
-                                                               ca.gradient(T, y),
-                                                               ca.gradient(E, p)]),
+        "terms": lambda: ca.Function("sens_terms", [y, d, p], [
+            ca.densify(e) for e in (E, T, ca.gradient(E, y), ca.gradient(T, y),
+                                    ca.gradient(E, p))]),
         "mixed": lambda: ca.Function("sens_mixed", [y, d, p, lam],
                                      [ca.vec(ca.densify(ca.jacobian(grad_lag, p))),
                                       ca.vec(ca.densify(ca.jacobian(seg.g, p)))]),
@@ -120,17 +121,25 @@ def _sensitivity_functions(nlp):
         # adjoints' products with the mixed blocks without forming them (2 np numbers a
         # segment instead of (ny + ng) np; Spa 2 m, 9 parameters: lap_gradients 0.14 -> 0.08 s)
         "contract": lambda: ca.Function("sens_contract", [y, d, p, lam, wy, wg], [ca.vec(
-            ca.jacobian(ca.vertcat(*(ca.dot(wy[:, k], grad_lag) + ca.dot(wg[:, k], seg.g)
-                                     for k in range(2))), p))]),
+            ca.densify(ca.jacobian(ca.vertcat(*(ca.dot(wy[:, k], grad_lag) +
+                                                ca.dot(wg[:, k], seg.g) for k in range(2))),
+                                   p)))]),
     }
     nlp.derived["sensitivity"] = fns
     return fns
 
 
+# per sensitivity function: the inputs every segment shares (p) and the outputs wanted summed
+# over the segments (the lap's E and T, dE/dp, the contraction), which the map adds up itself
+_SHARED_IN = [2]
+_SUMMED_OUT = {"terms": [0, 1, 4], "mixed": [], "contract": [0]}
+
+
 def _mapped(nlp, name):
-    """The sensitivity function ``name`` mapped over the NLP's segments, built (and mapped:
-    ~10 ms a function on Spa at 2 m) on first use, once per NLP; as native code when the NLP's
-    own functions are (``olap.ocp.native``)."""
+    """The sensitivity function ``name`` mapped over the NLP's segments (p shared, the outputs
+    of ``_SUMMED_OUT`` summed over them), built (and mapped: ~10 ms a function on Spa at 2 m)
+    on first use, once per NLP; as native code when the NLP's own functions are
+    (``olap.ocp.native``)."""
     from .ocp import native
 
     cache = nlp.derived.setdefault("sensitivity_mapped", {})
@@ -138,8 +147,47 @@ def _mapped(nlp, name):
         fn = _sensitivity_functions(nlp)[name]()
         if nlp.native:
             fn = native.functions({name: fn})[name]
-        cache[name] = fn.map(nlp.layout.nseg, "serial")
+        cache[name] = fn.map(f"{name}_lap", "serial", nlp.layout.nseg, _SHARED_IN,
+                             _SUMMED_OUT[name])
     return cache[name]
+
+
+def _evaluate(fn, *args) -> list:
+    """The outputs of the CasADi Function ``fn`` at the numbers ``args`` (one dense array an
+    input, column-major as CasADi stores it), each as a numpy array of its nonzeros in
+    CasADi's column-major order; evaluated into numpy's memory (``Function.buffer``), without
+    the DM conversions of a call, which cost more than the evaluation (Spa 2 m, electric
+    prototype: the Lagrangian Hessian 3.5 -> 0.4 ms, the constraint Jacobian 4.9 -> 0.3 ms)."""
+    buf, run = fn.buffer()
+    inputs = []
+    for i, a in enumerate(args):
+        a = np.ascontiguousarray(np.asarray(a, dtype=float).ravel(order="F"))
+        if a.size != fn.nnz_in(i):
+            raise ValueError(f"{fn.name()}: input {fn.name_in(i)} has {a.size} numbers, "
+                             f"needs {fn.nnz_in(i)}")
+        inputs.append(a)  # kept alive until run()
+        buf.set_arg(i, memoryview(a))
+    outs = [np.empty(fn.nnz_out(i)) for i in range(fn.n_out())]
+    for i, out in enumerate(outs):
+        buf.set_res(i, memoryview(out))
+    run()
+    return outs
+
+
+def _sparse_out(nlp, fn_name, i, values):
+    """Output ``i`` of the NLP's derivative Function ``fn_name`` as a scipy CSC matrix from its
+    nonzeros ``values`` (``_evaluate``); the sparsity, the same at every point, is read once
+    per NLP."""
+    import scipy.sparse as sp
+
+    cache = nlp.derived.setdefault("sensitivity_sparsity", {})
+    key = (fn_name, i)
+    if key not in cache:
+        s = nlp.derivatives[fn_name].sparsity_out(i)
+        cache[key] = (np.asarray(s.row(), dtype=np.int64),
+                      np.asarray(s.colind(), dtype=np.int64), s.shape)
+    row, colind, shape = cache[key]
+    return sp.csc_matrix((values, row, colind), shape=shape)
 
 
 def check_parameter_names(vehicle, names) -> None:
@@ -215,28 +263,20 @@ def _segment_terms(sol, mixed=True) -> _SegmentTerms:
     ny, npar, ng = local.shape[1], len(pval), nlp.segment.g.numel()
     Y = x[local].T  # (ny, nseg)
     D = _data(nlp)
-    E_k, T_k, gE, gT, gEp = (_dense(a) for a in _mapped(nlp, "terms")(Y, D, pval))
-    gradE, gradT = np.zeros(nx), np.zeros(nx)
-    np.add.at(gradE, local.ravel(), gE.T.ravel())
-    np.add.at(gradT, local.ravel(), gT.T.ravel())
+    E, T, gE, gT, dEdp = _evaluate(_mapped(nlp, "terms"), Y, D, pval)
+    idx = local.ravel()  # segment k's entry j of y is x[local[k, j]]: (ny, nseg) column-major
+    gradE = np.bincount(idx, weights=gE.reshape(nseg, ny).ravel(), minlength=nx)
+    gradT = np.bincount(idx, weights=gT.reshape(nseg, ny).ravel(), minlength=nx)
+    terms = dict(T=float(T[0]), E=float(E[0]), gradT=gradT, gradE=gradE, dEdp=dEdp)
     if not mixed:
-        return _SegmentTerms(T=float(T_k.sum()), E=float(E_k.sum()), gradT=gradT, gradE=gradE,
-                             dEdp=gEp.sum(axis=1), Lxp=None, Gp=None)
+        return _SegmentTerms(**terms, Lxp=None, Gp=None)
     lam = sol.lam_g.reshape(nseg, ng).T
-    Lyp, gp = (_dense(a) for a in _mapped(nlp, "mixed")(Y, D, pval, lam))
+    Lyp, gp = _evaluate(_mapped(nlp, "mixed"), Y, D, pval, lam)
     Lxp = np.zeros((nx, npar))
-    blocks = Lyp.T.reshape(nseg, npar, ny).transpose(0, 2, 1)  # (nseg, ny, np)
-    np.add.at(Lxp, local.ravel(), blocks.reshape(nseg * ny, npar))
-    Gp = gp.T.reshape(nseg, npar, ng).transpose(0, 2, 1).reshape(nseg * ng, npar)
-    return _SegmentTerms(T=float(T_k.sum()), E=float(E_k.sum()), gradT=gradT, gradE=gradE,
-                         dEdp=gEp.sum(axis=1), Lxp=Lxp, Gp=Gp)
-
-
-def _dense(m) -> np.ndarray:
-    """A dense DM as a numpy array (its nonzeros in column-major order: faster than
-    ``np.asarray``, which goes through Python floats element by element)."""
-    return np.asarray(m.nonzeros()).reshape(m.shape, order="F") if m.is_dense() else \
-        np.asarray(m)
+    blocks = Lyp.reshape(nseg, npar, ny).transpose(0, 2, 1)  # (nseg, ny, np)
+    np.add.at(Lxp, idx, blocks.reshape(nseg * ny, npar))
+    Gp = gp.reshape(nseg, npar, ng).transpose(0, 2, 1).reshape(nseg * ng, npar)
+    return _SegmentTerms(**terms, Lxp=Lxp, Gp=Gp)
 
 
 def _data(nlp) -> np.ndarray:
@@ -256,8 +296,8 @@ def _contract(sol, wx, wrows) -> np.ndarray:
     Y, D, lam = sol.x[local].T, _data(nlp), sol.lam_g.reshape(nseg, ng).T
     WY = wx[local].transpose(1, 2, 0).reshape(-1, 2 * nseg, order="F")  # (ny, 2 nseg)
     WG = wrows.reshape(nseg, ng, 2).transpose(1, 2, 0).reshape(-1, 2 * nseg, order="F")
-    c = _dense(_mapped(nlp, "contract")(Y, D, sol.p, lam, WY, WG))  # (2 np, nseg)
-    return c.sum(axis=1).reshape(npar, 2).T
+    c = _evaluate(_mapped(nlp, "contract"), Y, D, sol.p, lam, WY, WG)[0]  # (2 np,), summed
+    return c.reshape(npar, 2).T
 
 
 def _kkt_blocks(sol):
@@ -265,11 +305,13 @@ def _kkt_blocks(sol):
     the solution."""
     import scipy.sparse as sp
 
-    d = sol.nlp.derivatives
-    H = _csc(d["hess_lag"](sol.x, sol.p, 1.0, sol.lam_g))
+    nlp = sol.nlp
+    d = nlp.derivatives
+    H = _sparse_out(nlp, "hess_lag", 0, _evaluate(d["hess_lag"], sol.x, sol.p, 1.0,
+                                                  sol.lam_g)[0])
     H = (H + H.T - sp.diags(H.diagonal())).tocsc()
-    g, J = d["jac_g"](sol.x, sol.p)
-    return H, _csc(J), np.asarray(g).ravel()
+    g, jac = _evaluate(d["jac_g"], sol.x, sol.p)
+    return H, _sparse_out(nlp, "jac_g", 1, jac), g
 
 
 def _active_set(nlp, x, g, J, lbx, ubx, lam_x, lam_g):
@@ -458,14 +500,6 @@ def _met(values, bounds):
     out[finite] = np.abs(values[finite] - bounds[finite]) <= ACTIVE_TOL * (1 + np.abs(
         bounds[finite]))
     return out
-
-
-def _csc(m):
-    import scipy.sparse as sp
-
-    m = m.tocsc() if hasattr(m, "tocsc") else m
-    a = m.sparse() if hasattr(m, "sparse") else m
-    return sp.csc_matrix(a)
 
 
 def gradients(*args, parameters=None, line: str | None = None, warm_start=None,
