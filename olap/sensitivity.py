@@ -11,7 +11,9 @@ lap (seed paper sections 3.3-3.4, done properly).
 * ``gradients(problem, parameters)``: dT/dp and dE/dp of the minimum-time lap from one solve
   (or ``gradients(lap)`` of a solved OCP lap, e.g. one under an energy budget, which holds
   the budget): parametric sensitivity of the NLP's KKT conditions (an adjoint solve with the
-  KKT matrix at the optimum, active constraints and bounds held), plus elasticities.
+  KKT matrix at the optimum, active constraints and bounds held), plus elasticities. The
+  active set is checked before it is held, and the solve refined where it is contradicted
+  (``CONSISTENT``).
 """
 from __future__ import annotations
 
@@ -37,7 +39,7 @@ import numpy as np
 from . import progress as _progress
 from ._io import write_text_atomic
 from .energy import KWH, TERMS, energy
-from .errors import OlapError, ProblemError, SolverError
+from .errors import OlapError, OlapWarning, ProblemError, SolverError
 from .powertrain import POWER_PARAMETER
 
 POWER_PARAM = POWER_PARAMETER  # "power" in gradients and sweeps: the car's power parameter
@@ -53,6 +55,27 @@ KKT_REG = 1e-8  # primal-dual regularisation of the KKT matrix (degenerate activ
 # it is: bench/bench_planning.py (Spa 2 m, min of 3) gradients 1.40-1.44 x one solve (25 it at
 # 1e-8 + 0.14 s) -> 1.15 x (21 it + 0.07 s, the sensitivities contracted: ``_contract``).
 GRADIENT_TOL = None
+# The active set read off a solve (``_active_set``) is checked before it is used: one Newton
+# step onto it, from the factorisation the adjoints use, must keep every active row's and held
+# bound's multiplier of its sign and every other row and variable within its bounds, to
+# CONSISTENT (``_contradicted``). Where it does not, the solve is refined (REFINE_IPOPT) and
+# the gradients are taken there. LMP3, Estoril at 5 m, free line, against central differences
+# of 1e-11 re-solves: dE/dp read off the solve's own end point was wrong by up to 14x (tyre
+# pdy2 -7.92e5 against -5.77e4 J, pdy1 -4.11e6 against -1.007e6, cda 7.82e6 against 9.27e6;
+# dT within 2e-4), after two refining iterations right to 1e-3 (dT to 1e-6); the two-track
+# LMP3 there, fixed line, solved with bound pushes of 1e-3: dT/d cog_height 0.343 against
+# 0.486 s/m, refined 0.486. Fixed lines at IPOPT's end point mostly pass (Spa 2 m, electric
+# prototype: no refining, the sensitivities 27 ms). A constraint still contradicted after
+# refining is at its switch point; where its side changes a derivative by more than AGREE in
+# elasticity (% per %) of T or E, that parameter's derivative is one-sided.
+CONSISTENT = 1e-7
+AGREE = 1e-4
+# the refinement: IPOPT from the solution's own primal-dual point at mu 1e-9 (nothing pushed
+# off its bounds), to 1e-10; 2-4 iterations where it is needed
+REFINE_IPOPT = {"tol": 1e-10, "max_iter": 50, "warm_start_init_point": "yes", "mu_init": 1e-9,
+                "warm_start_bound_push": 1e-12, "warm_start_bound_frac": 1e-12,
+                "warm_start_slack_bound_push": 1e-12, "warm_start_slack_bound_frac": 1e-12,
+                "warm_start_mult_bound_push": 1e-12}
 
 
 # ============================================================================ gradients
@@ -69,6 +92,10 @@ class Gradients:
     energy: float
     lap: object
     wall_time: float
+    # the parameters whose dT/dp or dE/dp depends on which side of a constraint the lap lies
+    # (a constraint at its switch point, even after refining the solve: a kink of T(p) or E(p),
+    # the derivative one-sided); a warning names them
+    one_sided: tuple = ()
 
     def elasticity(self, name, of="time"):
         base = self.time if of == "time" else self.energy
@@ -82,7 +109,8 @@ class Gradients:
         for n in self.parameters:
             lines.append(f"{n:<{w}}{self.values[n]:>12.5g}{self.dT[n]:>13.5g}"
                          f"{self.elasticity(n):>10.4f}{self.dE[n] / KWH:>14.5g}"
-                         f"{self.elasticity(n, 'energy'):>10.4f}")
+                         f"{self.elasticity(n, 'energy'):>10.4f}"
+                         + ("  one-sided" if n in self.one_sided else ""))
         return "\n".join(lines)
 
 
@@ -320,44 +348,59 @@ def _active_set(nlp, x, g, J, lbx, ubx, lam_x, lam_g):
     one (the same test). IPOPT ends with slack x multiplier ~ mu on every inequality: an active
     one keeps a slack mu / multiplier that may be far above 1e-6 at tol 1e-6 (mu ~ 1e-7, a
     multiplier of 1e-3 leaves 1e-4), an inactive one a multiplier mu / slack; so the larger
-    of the two tells which (ambiguous only where both are below sqrt(mu), a nearly degenerate
-    constraint, either choice within the solve's tolerance). The slack test alone misread
-    Spa at 2 m even at tol 1e-8 (gradients off by up to 130 %). Active rows that only
-    involve held variables (e.g. fd + fb <= grip with all four at zero) constrain nothing
-    that moves: left out."""
+    of the two tells which, where the solve has settled (``_contradicted`` checks that). The
+    slack test alone misread Spa at 2 m even at tol 1e-8 (gradients off by up to 130 %)."""
+    active, held = _classify(nlp, x, g, lbx, ubx, lam_x, lam_g)
+    return _sides(J, active, held)
+
+
+def _classify(nlp, x, g, lbx, ubx, lam_x, lam_g):
+    """(active, held) masks: the rows counted active and the variables counted held at a bound
+    (``_active_set``'s test)."""
     eq = nlp.lbg == nlp.ubg
-    rows = np.nonzero(eq | _met(g, nlp.lbg) | _met(g, nlp.ubg) |
-                      _held(g, nlp.lbg, nlp.ubg, lam_g))[0]
-    bound = _met(x, lbx) | _met(x, ubx) | _held(x, lbx, ubx, lam_x)
-    free, fixed = np.nonzero(~bound)[0], np.nonzero(bound)[0]
+    active = eq | _met(g, nlp.lbg) | _met(g, nlp.ubg) | _held(g, nlp.lbg, nlp.ubg, lam_g)
+    held = _met(x, lbx) | _met(x, ubx) | _held(x, lbx, ubx, lam_x)
+    return active, held
+
+
+def _sides(J, active, held):
+    """(rows, free, fixed) index arrays of the masks of active rows and held variables. Active
+    rows that only involve held variables (e.g. fd + fb <= grip with all four at zero)
+    constrain nothing that moves: left out."""
+    rows = np.nonzero(active)[0]
+    free, fixed = np.nonzero(~held)[0], np.nonzero(held)[0]
     moving = np.asarray(abs(J[rows][:, free]).sum(axis=1)).ravel() > 0
     return rows[moving], free, fixed
 
 
-def _bound_derivatives(sol, track, vehicle, fixed, lbx, ubx):
-    """d(held bound)/dp (len(fixed), np) by a 1e-6 relative step: the bounds that move with
+def _bound_derivatives(sol, track, vehicle, lbx, ubx):
+    """(d lbx/dp, d ubx/dp), each (nx, np), by a 1e-6 relative step: the bounds that move with
     the parameters (the speed cap, a sprint's start grip, an energy budget in units of m g ds).
     Forward (p >= 0 stays so); backward where p + h leaves the parameter's domain (an
     efficiency of 1)."""
     from .ocp import variable_bounds
 
-    nlp, x, pval = sol.nlp, sol.x, sol.p
-    dxB = np.zeros((len(fixed), len(pval)))
-    upper = np.abs(x[fixed] - ubx[fixed]) <= np.abs(x[fixed] - lbx[fixed])
-    b1 = np.where(upper, ubx[fixed], lbx[fixed])
+    nlp, pval = sol.nlp, sol.p
+    out = np.zeros((2, len(sol.x), len(pval)))
     for j, n in enumerate(nlp.param_names):
         h = 1e-6 * max(abs(pval[j]), 1e-3)
         try:
-            lo2, hi2 = variable_bounds(nlp, track, vehicle.with_params({n: pval[j] + h}),
-                                       sol.limit)
+            moved = variable_bounds(nlp, track, vehicle.with_params({n: pval[j] + h}),
+                                    sol.limit)
         except OlapError:
             h = -h
-            lo2, hi2 = variable_bounds(nlp, track, vehicle.with_params({n: pval[j] + h}),
-                                       sol.limit)
-        b2 = np.where(upper, hi2[fixed], lo2[fixed])
-        with np.errstate(invalid="ignore"):
-            dxB[:, j] = np.nan_to_num((b2 - b1) / h, posinf=0.0, neginf=0.0)
-    return dxB
+            moved = variable_bounds(nlp, track, vehicle.with_params({n: pval[j] + h}),
+                                    sol.limit)
+        for k, (b1, b2) in enumerate(zip((lbx, ubx), moved)):
+            with np.errstate(invalid="ignore"):
+                out[k, :, j] = np.nan_to_num((b2 - b1) / h, posinf=0.0, neginf=0.0)
+    return out[0], out[1]
+
+
+def _held_bound_derivatives(x, lbx, ubx, dbounds, fixed):
+    """d(held bound)/dp (len(fixed), np): of each held variable's nearer bound."""
+    upper = np.abs(x[fixed] - ubx[fixed]) <= np.abs(x[fixed] - lbx[fixed])
+    return np.where(upper[:, None], dbounds[1][fixed], dbounds[0][fixed])
 
 
 def _adjoint(H, J, rows, free, rhs):
@@ -375,7 +418,9 @@ def lap_gradients(lap, parameters=None) -> Gradients:
     the module doc. With the active set held, x*(p) moves by dx_F = -K^-1 (R_F, R_A) and
     dT/dp = grad_T_B dx_B/dp - adj_T . R, R = (L_xp + H_FB dx_B/dp, g_p + J_AB dx_B/dp); E
     the same plus its direct dependence on p. An energy budget or time cap of the lap's
-    solve is held as the bound it is."""
+    solve is held as the bound it is. A solve whose active set is contradicted
+    (``_contradicted``) is refined first (``_settled``); parameters whose derivatives still
+    depend on the side of a constraint are ``one_sided`` (and warned of)."""
     t0 = _time.perf_counter()
     sol = getattr(lap, "solution", None)
     if sol is None or not lap.success:
@@ -385,12 +430,95 @@ def lap_gradients(lap, parameters=None) -> Gradients:
     nlp, vehicle, track = sol.nlp, lap.vehicle, lap.track
     names = list(nlp.param_names)
     parameters = resolve_parameters(vehicle, parameters) if parameters else tuple(names)
-    terms = _segment_terms(sol, mixed=False)
-    H, J, g = _kkt_blocks(sol)
+    idx = [names.index(n) for n in parameters]
     lbx, ubx = _solved_bounds(sol, track, vehicle)
-    rows, free, fixed = _active_set(nlp, sol.x, g, J, lbx, ubx, sol.lam_x, sol.lam_g)
-    dxB = _bound_derivatives(sol, track, vehicle, fixed, lbx, ubx)
-    adj = _adjoint(H, J, rows, free, np.column_stack([terms.gradT[free], terms.gradE[free]]))
+    dbounds = _bound_derivatives(sol, track, vehicle, lbx, ubx)
+    dT, dE, terms, differ = _settled(sol, lbx, ubx, dbounds, idx)
+    one_sided = tuple(n for n, bad in zip(parameters, differ) if bad)
+    if one_sided:
+        import warnings
+
+        warnings.warn(f"gradients: {', '.join(one_sided)}: the derivative is one-sided "
+                      f"(a constraint of the optimal lap is at its switch point: T(p) or E(p) "
+                      f"has a kink there); the figure is one side's", OlapWarning, stacklevel=2)
+    return Gradients(parameters=parameters,
+                     values={n: float(sol.p[i]) for n, i in zip(parameters, idx)},
+                     dT={n: float(dT[i]) for n, i in zip(parameters, idx)},
+                     dE={n: float(dE[i]) for n, i in zip(parameters, idx)},
+                     time=terms.T, energy=terms.E, lap=lap,
+                     wall_time=_time.perf_counter() - t0, one_sided=one_sided)
+
+
+def _settled(sol, lbx, ubx, dbounds, idx):
+    """(dT, dE, terms, differ) at ``sol``, or at its refined solve (``_refined``) where the
+    active set its slacks and multipliers tell is not the optimum's (``_contradicted``): dT,
+    dE (np,); ``differ``: for each parameter of ``idx``, whether its derivatives still depend
+    on the side of the contradicted constraints after refining (beyond AGREE in elasticity)."""
+    for attempt in range(2):
+        terms = _segment_terms(sol, mixed=False)
+        H, J, g = _kkt_blocks(sol)
+        active, held = _classify(sol.nlp, sol.x, g, lbx, ubx, sol.lam_x, sol.lam_g)
+        dT, dE, bad_rows, bad_vars = _adjoint_derivatives(sol, terms, H, J, g, lbx, ubx,
+                                                          dbounds, active, held)
+        if not (bad_rows.any() or bad_vars.any()):
+            return dT, dE, terms, np.zeros(len(idx), dtype=bool)
+        refined = _refined(sol, lbx, ubx) if attempt == 0 else None
+        if refined is None:
+            break
+        sol = refined
+    dT2, dE2, _, _ = _adjoint_derivatives(sol, terms, H, J, g, lbx, ubx, dbounds,
+                                          active ^ bad_rows, held ^ bad_vars)
+    p = np.abs(sol.p[idx])
+    differ = (np.abs(dT[idx] - dT2[idx]) * p > AGREE * abs(terms.T)) | \
+        (np.abs(dE[idx] - dE2[idx]) * p > AGREE * abs(terms.E))
+    return dT, dE, terms, differ
+
+
+def _confirmed(sol, lbx, ubx):
+    """``sol``, or its refined solve (``_refined``) where the Newton step onto the active set
+    its slacks and multipliers tell contradicts that set (``_contradicted``)."""
+    H, J, g = _kkt_blocks(sol)
+    active, held = _classify(sol.nlp, sol.x, g, lbx, ubx, sol.lam_x, sol.lam_g)
+    rows, free, fixed = _sides(J, active, held)
+    grad = _objective_gradient(sol)
+    step = _kkt_solve(H, J, rows, free, _polish_rhs(sol, grad, H, J, g, lbx, ubx, rows, free,
+                                                    fixed)[:, None])[:, 0]
+    bad_rows, bad_vars = _contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows, free,
+                                       fixed, step)
+    if bad_rows.any() or bad_vars.any():
+        return _refined(sol, lbx, ubx) or sol
+    return sol
+
+
+def _refined(sol, lbx, ubx):
+    """The solution of ``sol``'s NLP refined from its own primal-dual point (REFINE_IPOPT), or
+    None where IPOPT does not converge."""
+    from .ocp import ipopt
+    from .ocp.nlp import OCPSolution
+
+    nlp = sol.nlp
+    r, stats = ipopt.call(nlp, sol.x, sol.p, lbx, ubx, nlp.lbg, nlp.ubg, REFINE_IPOPT,
+                          lam_x0=sol.lam_x, lam_g0=sol.lam_g)
+    if not stats.get("success", False):
+        return None
+    return OCPSolution(nlp=nlp, x=np.asarray(r["x"]).ravel(),
+                       lam_x=np.asarray(r["lam_x"]).ravel(),
+                       lam_g=np.asarray(r["lam_g"]).ravel(), p=sol.p, limit=sol.limit)
+
+
+def _adjoint_derivatives(sol, terms, H, J, g, lbx, ubx, dbounds, active, held):
+    """(dT, dE, bad_rows, bad_vars): dT, dE (np,) with the masks of active rows and held
+    variables ``active``, ``held`` (``lap_gradients``' formula), and the masks of the
+    constraints that set contradicts (``_contradicted``, from the same factorisation)."""
+    rows, free, fixed = _sides(J, active, held)
+    dxB = _held_bound_derivatives(sol.x, lbx, ubx, dbounds, fixed)
+    grad = _objective_gradient(sol)
+    polish = _polish_rhs(sol, grad, H, J, g, lbx, ubx, rows, free, fixed)
+    rhs = np.zeros((len(free) + len(rows), 3))
+    rhs[: len(free), 0], rhs[: len(free), 1] = terms.gradT[free], terms.gradE[free]
+    rhs[:, 2] = polish
+    z = _kkt_solve(H, J, rows, free, rhs)
+    adj = z[:, :2]
     # adj . R, R = (L_xp + H_FB dx_B/dp, g_p + J_AB dx_B/dp) on the free variables and the
     # active rows: the L_xp, g_p part contracted segment by segment (``_contract``)
     wx = np.zeros((len(sol.x), 2))
@@ -401,13 +529,76 @@ def lap_gradients(lap, parameters=None) -> Gradients:
                                                        J[rows][:, fixed] @ dxB])  # (2, np)
     dT = terms.gradT[fixed] @ dxB - adjR[0]
     dE = terms.dEdp + terms.gradE[fixed] @ dxB - adjR[1]
-    idx = [names.index(n) for n in parameters]
-    return Gradients(parameters=parameters,
-                     values={n: float(sol.p[i]) for n, i in zip(parameters, idx)},
-                     dT={n: float(dT[i]) for n, i in zip(parameters, idx)},
-                     dE={n: float(dE[i]) for n, i in zip(parameters, idx)},
-                     time=terms.T, energy=terms.E, lap=lap,
-                     wall_time=_time.perf_counter() - t0)
+    bad_rows, bad_vars = _contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows,
+                                       free, fixed, z[:, 2])
+    return dT, dE, bad_rows, bad_vars
+
+
+def _toward(values, lo, hi, lam):
+    """Whether each constraint's active side is its upper bound: where the multiplier pushes
+    (CasADi's sign: > 0 upper), else the nearer finite bound."""
+    with np.errstate(invalid="ignore"):
+        nearer = np.abs(hi - values) <= np.abs(values - lo)
+    return np.where(lam > 0, True, np.where(lam < 0, False, nearer))
+
+
+def _bound_values(values, lo, hi, lam):
+    """The bound each constraint is active at (``_toward``)."""
+    return np.where(_toward(values, lo, hi, lam), hi, lo)
+
+
+def _objective_gradient(sol) -> np.ndarray:
+    """The NLP objective's gradient (nx,) at the solution."""
+    nlp = sol.nlp
+    return _sparse_out(nlp, "grad_f", 1, _evaluate(nlp.derivatives["grad_f"], sol.x,
+                                                   sol.p)[1]).toarray().ravel()
+
+
+def _polish_rhs(sol, grad, H, J, g, lbx, ubx, rows, free, fixed):
+    """The right-hand side of the Newton step onto the active set (``_contradicted``): the
+    free variables' stationarity -(grad f + H_FB dx_B) and the active rows' distance to their
+    bounds (b_A - g_A - J_AB dx_B), dx_B the held variables' distance to their bounds; ``grad``
+    the objective's gradient (``_objective_gradient``)."""
+    nlp = sol.nlp
+    dxB = _bound_values(sol.x, lbx, ubx, sol.lam_x)[fixed] - sol.x[fixed]
+    bA = _bound_values(g, nlp.lbg, nlp.ubg, sol.lam_g)[rows]
+    return np.concatenate([-grad[free] - H[free][:, fixed] @ dxB,
+                           bA - g[rows] - J[rows][:, fixed] @ dxB])
+
+
+def _contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows, free, fixed, step):
+    """Masks (rows, variables) of the constraints whose side the Newton step onto the active
+    set contradicts: one step (dx_F, lambda_A) of the KKT conditions with the active rows at
+    their bounds and the held variables at theirs, from the same factorisation as the
+    adjoints. A consistent active set leaves every active row's and held bound's new
+    multiplier of its sign and every other row and variable within its bounds (to CONSISTENT);
+    a row or bound that breaks this is on the other side at the optimum."""
+    nlp = sol.nlp
+    nF = len(free)
+    dx = np.zeros(len(sol.x))
+    dx[free] = step[:nF]
+    dx[fixed] = _bound_values(sol.x, lbx, ubx, sol.lam_x)[fixed] - sol.x[fixed]
+    lam_g = np.zeros(len(g))
+    lam_g[rows] = step[nF:]
+    lam_x = -(grad + H @ dx + J.T @ lam_g)  # the bound multipliers (zero where free)
+    eq = nlp.lbg == nlp.ubg
+    up_g, up_x = _toward(g, nlp.lbg, nlp.ubg, sol.lam_g), _toward(sol.x, lbx, ubx, sol.lam_x)
+    sign_g = np.where(up_g, lam_g, -lam_g)
+    sign_x = np.where(up_x, lam_x, -lam_x)
+    g_new, x_new = g + J @ dx, sol.x + dx
+    tol_g = CONSISTENT * (1 + np.abs(np.where(np.isfinite(nlp.ubg), nlp.ubg, 0)))
+    tol_x = CONSISTENT * (1 + np.abs(np.where(np.isfinite(ubx), ubx, 0)))
+    in_rows = np.zeros(len(g), dtype=bool)
+    in_rows[rows] = True
+    # an active row of held variables only (left out of the step, ``_sides``) shares their
+    # bound multipliers in a way the step does not know: their signs are not tested
+    shared = np.zeros(len(sol.x), dtype=bool)
+    shared[J[np.nonzero(active & ~in_rows)[0]].tocsr().indices] = True
+    bad_rows = (in_rows & ~eq & (sign_g < -CONSISTENT)) | \
+        (~active & ((g_new > nlp.ubg + tol_g) | (g_new < nlp.lbg - tol_g)))
+    bad_vars = (held & ~shared & (lbx != ubx) & (sign_x < -CONSISTENT)) | \
+        (~held & ((x_new > ubx + tol_x) | (x_new < lbx - tol_x)))
+    return bad_rows, bad_vars
 
 
 @dataclass(frozen=True)
@@ -429,7 +620,8 @@ def lap_sensitivity(lap, parameters) -> LapSensitivity:
     """The first-order change of the whole optimal lap with ``parameters`` (the parametric
     sensitivity dx*/dp of the NLP's KKT conditions, Fiacco 1976; here
     dx_F = -K^-1 (L_xp + H_FB dx_B/dp; g_p + J_AB dx_B/dp), dx_B from the moving bounds), for
-    Jacobians of fits to a measured lap. dT and dE agree with ``lap_gradients``' adjoints."""
+    Jacobians of fits to a measured lap. dT and dE agree with ``lap_gradients``' adjoints; as
+    there, a solve whose active set is contradicted is refined first (``_confirmed``)."""
     from .ocp.layout import V_SCALE
 
     sol = getattr(lap, "solution", None)
@@ -439,11 +631,13 @@ def lap_sensitivity(lap, parameters) -> LapSensitivity:
     nlp, vehicle, track = sol.nlp, lap.vehicle, lap.track
     names = list(nlp.param_names)
     parameters = resolve_parameters(vehicle, parameters)
+    lbx, ubx = _solved_bounds(sol, track, vehicle)
+    sol = _confirmed(sol, lbx, ubx)
     terms = _segment_terms(sol)
     H, J, g = _kkt_blocks(sol)
-    lbx, ubx = _solved_bounds(sol, track, vehicle)
     rows, free, fixed = _active_set(nlp, sol.x, g, J, lbx, ubx, sol.lam_x, sol.lam_g)
-    dxB = _bound_derivatives(sol, track, vehicle, fixed, lbx, ubx)
+    dxB = _held_bound_derivatives(sol.x, lbx, ubx, _bound_derivatives(sol, track, vehicle, lbx,
+                                                                     ubx), fixed)
     R = np.vstack([terms.Lxp[free] + H[free][:, fixed] @ dxB,
                    terms.Gp[rows] + J[rows][:, fixed] @ dxB])
     step = _kkt_solve(H, J, rows, free, -R)

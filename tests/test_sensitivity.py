@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from olap.energy import energy
+from olap.errors import OlapWarning
 from olap.ocp import LapOCP
 from olap.problem import Problem
 from olap.sensitivity import design, gradients, sweep
@@ -76,6 +77,80 @@ def test_active_set_reads_multipliers_beyond_the_slack():
     np.testing.assert_array_equal(_held(x, lo, hi, lam), [True, False, True, False, False])
     # the sign must match the side: a multiplier towards the far bound holds nothing
     np.testing.assert_array_equal(_held(x[:1], lo[:1], hi[:1], -lam[:1]), [False])
+
+
+@pytest.fixture(scope="module")
+def lmp3_free():
+    problem = Problem.from_toml(ROOT / "problems" / "lmp3_estoril.toml", ds=5.0)
+    names = ["mass", "aero.cda", "tyre.pdy1", "tyre.pdy2"]
+    return problem, gradients(problem, parameters=names, line="free")
+
+
+@pytest.mark.parametrize("name", ["mass", "aero.cda", "tyre.pdy1", "tyre.pdy2"])
+def test_free_line_gradients_match_central_differences(lmp3_free, name):
+    """The free line's dT/dp and dE/dp against central differences of re-solves to 1e-11 at
+    a 1e-5 relative step (measured: the differences at 1e-5 and 1e-4 agree to 1e-3 in dE, 1e-6
+    in dT). The active set read off IPOPT's end point at its 1e-6 is contradicted here, and
+    the gradients taken there had dE/d pdy2 -7.92e5 against -5.77e4 J (pdy1 -4.11e6 against
+    -1.007e6); the refined solve's are within 1e-3 (dE) and 1e-5 (dT)."""
+    problem, g = lmp3_free
+    car = problem.vehicle
+    ocp = LapOCP(problem.track, car, line="free")
+    v = car.get(name)
+    h = 1e-5 * abs(v)
+    tight = {"tol": 1e-11}
+    up = ocp.solve(car.with_params({name: v + h}), warm_start=g.lap, ipopt=tight)
+    dn = ocp.solve(car.with_params({name: v - h}), warm_start=g.lap, ipopt=tight)
+    assert up.success and dn.success
+    dT = (up.time - dn.time) / (2 * h)
+    dE = (energy(up, up.vehicle).store - energy(dn, dn.vehicle).store) / (2 * h)
+    assert g.dT[name] == pytest.approx(dT, rel=1e-5)
+    assert g.dE[name] == pytest.approx(dE, rel=1e-3)
+    assert g.one_sided == ()
+
+
+def test_a_solve_whose_active_set_is_contradicted_is_refined(monkeypatch):
+    """A lap solved with bound pushes of 1e-3 (two-track LMP3, Estoril 5 m, fixed line) ends
+    with constraints whose slack and multiplier both sit near sqrt(mu): read off as they are,
+    dT/d cog_height was 0.343 against 0.486 s/m. The Newton step onto that active set
+    contradicts it, the solve is refined, and the gradients are the default solve's."""
+    import olap.sensitivity as sens
+
+    problem = Problem.from_toml(ROOT / "problems" / "lmp3_estoril_two_track.toml", ds=5.0)
+    car = problem.vehicle
+    names = ("chassis.cog_height", "chassis.roll_stiffness_front_fraction", "tyre_rear.pdy1")
+    ocp = LapOCP(problem.track, car)
+    ref = sens.lap_gradients(ocp.solve(car), names)  # dE/d roll split -797741 J: the central
+    # difference of 1e-11 re-solves at 1e-6 (-797741), 1e-5 and 1e-4 (-797741)
+    refined = []
+    real = sens._refined
+    monkeypatch.setattr(sens, "_refined", lambda *a: refined.append(1) or real(*a))
+    loose = ocp.solve(car, ipopt={"bound_push": 1e-3, "bound_frac": 1e-3})
+    g = sens.lap_gradients(loose, names)
+    assert refined
+    for n in names:
+        assert g.dT[n] == pytest.approx(ref.dT[n], rel=1e-4), n
+        assert g.dE[n] == pytest.approx(ref.dE[n], rel=1e-3), n
+
+
+def test_a_one_sided_derivative_is_named_and_warned(electric, grads, monkeypatch):
+    """Where a derivative still depends on the side of a constraint after refining, the
+    parameter is in ``one_sided``, a warning names it and the table marks it."""
+    import olap.sensitivity as sens
+
+    real = sens._settled
+
+    def kinked(*args):
+        dT, dE, terms, differ = real(*args)
+        return dT, dE, terms, np.arange(len(differ)) == 1
+
+    monkeypatch.setattr(sens, "_settled", kinked)
+    with pytest.warns(OlapWarning, match="aero.cda: the derivative is one-sided"):
+        g = sens.lap_gradients(grads.lap, ["mass", "aero.cda"])
+    assert g.one_sided == ("aero.cda",)
+    assert g.dT["aero.cda"] == grads.dT["aero.cda"]
+    rows = g.table().splitlines()
+    assert rows[2].endswith("one-sided") and not rows[1].endswith("one-sided")
 
 
 def test_gradient_signs_and_elasticities(grads):
