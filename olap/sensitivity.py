@@ -62,7 +62,7 @@ GRADIENT_TOL = None
 # the gradients are taken there. LMP3, Estoril at 5 m, free line, against central differences
 # of 1e-11 re-solves: dE/dp read off the solve's own end point was wrong by up to 14x (tyre
 # pdy2 -7.92e5 against -5.77e4 J, pdy1 -4.11e6 against -1.007e6, cda 7.82e6 against 9.27e6;
-# dT within 2e-4), after two refining iterations right to 1e-3 (dT to 1e-6); the two-track
+# dT within 2e-4), after six refining iterations right to 1e-3 (dT to 1e-6); the two-track
 # LMP3 there, fixed line, solved with bound pushes of 1e-3: dT/d cog_height 0.343 against
 # 0.486 s/m, refined 0.486. Fixed lines at IPOPT's end point mostly pass (Spa 2 m, electric
 # prototype: no refining, the sensitivities 27 ms). A constraint still contradicted after
@@ -70,9 +70,11 @@ GRADIENT_TOL = None
 # elasticity (% per %) of T or E, that parameter's derivative is one-sided.
 CONSISTENT = 1e-7
 AGREE = 1e-4
-# the refinement: IPOPT from the solution's own primal-dual point at mu 1e-9 (nothing pushed
-# off its bounds), to 1e-10; 2-4 iterations where it is needed
-REFINE_IPOPT = {"tol": 1e-10, "max_iter": 50, "warm_start_init_point": "yes", "mu_init": 1e-9,
+# the refinement: IPOPT from the solution's own primal-dual point at mu 1e-8 (nothing pushed
+# off its bounds), to 1e-9. Refining iterations (LMP3 Estoril free line 5 / 2 m, electric
+# car's free line there at 2 m, two-track LMP3 fixed line at 5 m): 6, 7, 7, 1 (mu 1e-9 to
+# 1e-10: 7, 8, 8, 2, the same figures to 7e-8 in elasticity; to 1e-8: 3, 4, 4, 1, but 1.2e-4)
+REFINE_IPOPT = {"tol": 1e-9, "max_iter": 50, "warm_start_init_point": "yes", "mu_init": 1e-8,
                 "warm_start_bound_push": 1e-12, "warm_start_bound_frac": 1e-12,
                 "warm_start_slack_bound_push": 1e-12, "warm_start_slack_bound_frac": 1e-12,
                 "warm_start_mult_bound_push": 1e-12}
