@@ -46,7 +46,7 @@ POWER_PARAM = POWER_PARAMETER  # "power" in gradients and sweeps: the car's powe
 ACTIVE_TOL = 1e-6  # a constraint or bound met to this (scaled) slack counts as active
 KKT_REG = 1e-8  # primal-dual regularisation of the KKT matrix (degenerate active sets)
 # IPOPT tolerance of the solve the gradients are taken at: None, the OCP's own (1e-6). The
-# active set is told by slack AND multiplier (``_active_set``), which holds at 1e-6: against
+# active set is told by slack AND multiplier (``_classify``), which holds at 1e-6: against
 # central differences of 1e-10 re-solves (0.1 % steps) the largest relative error of dT, dE
 # over the parameters was, Estoril 5 m (electric, 5 parameters): 1e-6 tol 7.8e-6 (slack
 # alone: 1.8, i.e. wrong), 1e-8 tol 1.7e-6; Spa 2 m (electric prototype, 9 parameters): 1e-6
@@ -55,19 +55,20 @@ KKT_REG = 1e-8  # primal-dual regularisation of the KKT matrix (degenerate activ
 # it is: bench/bench_planning.py (Spa 2 m, min of 3) gradients 1.40-1.44 x one solve (25 it at
 # 1e-8 + 0.14 s) -> 1.15 x (21 it + 0.07 s, the sensitivities contracted: ``_contract``).
 GRADIENT_TOL = None
-# The active set read off a solve (``_active_set``) is checked before it is used: one Newton
+# The active set read off a solve (``_classify``) is checked before it is used: one Newton
 # step onto it, from the factorisation the adjoints use, must keep every active row's and held
 # bound's multiplier of its sign and every other row and variable within its bounds, to
-# CONSISTENT (``_contradicted``). Where it does not, the solve is refined (REFINE_IPOPT) and
-# the gradients are taken there. LMP3, Estoril at 5 m, free line, against central differences
+# CONSISTENT (``_contradicted``). Where it does not, the contradicted constraints are put on
+# their other side; where that set is contradicted too, the solve is refined (REFINE_IPOPT)
+# and the same is done there (``_settled``). LMP3, Estoril at 5 m, free line, against central differences
 # of 1e-11 re-solves: dE/dp read off the solve's own end point was wrong by up to 14x (tyre
 # pdy2 -7.92e5 against -5.77e4 J, pdy1 -4.11e6 against -1.007e6, cda 7.82e6 against 9.27e6;
 # dT within 2e-4), after six refining iterations right to 1e-3 (dT to 1e-6); the two-track
 # LMP3 there, fixed line, solved with bound pushes of 1e-3: dT/d cog_height 0.343 against
 # 0.486 s/m, refined 0.486. Fixed lines at IPOPT's end point mostly pass (Spa 2 m, electric
-# prototype: no refining, the sensitivities 27 ms). A constraint still contradicted after
-# refining is at its switch point; where its side changes a derivative by more than AGREE in
-# elasticity (% per %) of T or E, that parameter's derivative is one-sided.
+# prototype: no refining, the sensitivities 27 ms). Where neither set holds after refining, a
+# constraint is at its switch point; where its side changes a derivative by more than AGREE
+# in elasticity (% per %) of T or E, that parameter's derivative is one-sided.
 CONSISTENT = 1e-7
 AGREE = 1e-4
 # the refinement: IPOPT from the solution's own primal-dual point at mu 1e-8 (nothing pushed
@@ -344,21 +345,14 @@ def _kkt_blocks(sol):
     return H, _sparse_out(nlp, "jac_g", 1, jac), g
 
 
-def _active_set(nlp, x, g, J, lbx, ubx, lam_x, lam_g):
-    """(rows, free, fixed): the active rows (equalities, and inequalities met to ACTIVE_TOL or
-    whose multiplier exceeds their slack), the variables off their bounds and those held at
-    one (the same test). IPOPT ends with slack x multiplier ~ mu on every inequality: an active
-    one keeps a slack mu / multiplier that may be far above 1e-6 at tol 1e-6 (mu ~ 1e-7, a
-    multiplier of 1e-3 leaves 1e-4), an inactive one a multiplier mu / slack; so the larger
-    of the two tells which, where the solve has settled (``_contradicted`` checks that). The
-    slack test alone misread Spa at 2 m even at tol 1e-8 (gradients off by up to 130 %)."""
-    active, held = _classify(nlp, x, g, lbx, ubx, lam_x, lam_g)
-    return _sides(J, active, held)
-
-
 def _classify(nlp, x, g, lbx, ubx, lam_x, lam_g):
-    """(active, held) masks: the rows counted active and the variables counted held at a bound
-    (``_active_set``'s test)."""
+    """(active, held) masks: the active rows (equalities, and inequalities met to ACTIVE_TOL
+    or whose multiplier exceeds their slack) and the variables held at a bound (the same
+    test). IPOPT ends with slack x multiplier ~ mu on every inequality: an active one keeps a
+    slack mu / multiplier that may be far above 1e-6 at tol 1e-6 (mu ~ 1e-7, a multiplier of
+    1e-3 leaves 1e-4), an inactive one a multiplier mu / slack; so the larger of the two tells
+    which, where the solve has settled (``_contradicted`` checks that). The slack test alone
+    misread Spa at 2 m even at tol 1e-8 (gradients off by up to 130 %)."""
     eq = nlp.lbg == nlp.ubg
     active = eq | _met(g, nlp.lbg) | _met(g, nlp.ubg) | _held(g, nlp.lbg, nlp.ubg, lam_g)
     held = _met(x, lbx) | _met(x, ubx) | _held(x, lbx, ubx, lam_x)
@@ -452,44 +446,85 @@ def lap_gradients(lap, parameters=None) -> Gradients:
 
 
 def _settled(sol, lbx, ubx, dbounds, idx):
-    """(dT, dE, terms, differ) at ``sol``, or at its refined solve (``_refined``) where the
-    active set its slacks and multipliers tell is not the optimum's (``_contradicted``): dT,
-    dE (np,); ``differ``: for each parameter of ``idx``, whether its derivatives still depend
-    on the side of the contradicted constraints after refining (beyond AGREE in elasticity)."""
+    """(dT, dE, terms, differ) on an active set the Newton step onto it does not contradict
+    (``_settle``). dT, dE (np,); ``differ``: where no set holds even after refining, for each
+    parameter of ``idx`` whether its derivatives on the set read off and on the last one tried
+    disagree (beyond AGREE in elasticity); else all False."""
+    terms = {}
+
+    def evaluate(sol, H, J, g, active, held):
+        if id(sol) not in terms:
+            terms[id(sol)] = _segment_terms(sol, mixed=False)
+        t = terms[id(sol)]
+        dT, dE, bad_rows, bad_vars = _adjoint_derivatives(sol, t, H, J, g, lbx, ubx, dbounds,
+                                                          active, held)
+        return (dT, dE, t), bad_rows, bad_vars
+
+    sol, (dT, dE, t), last = _settle(sol, lbx, ubx, evaluate)
+    differ = np.zeros(len(idx), dtype=bool)
+    if last is not None:
+        dT2, dE2, _ = last
+        p = np.abs(sol.p[idx])
+        differ = (np.abs(dT[idx] - dT2[idx]) * p > AGREE * abs(t.T)) | \
+            (np.abs(dE[idx] - dE2[idx]) * p > AGREE * abs(t.E))
+    return dT, dE, t, differ
+
+
+FLIPS = 3  # contradicted constraints put on their other side, at most this many times a solve
+# and only where at most this many are contradicted (the two-track car's fixed lines at 5 m:
+# 1-7 at its apexes; an unsettled free line at IPOPT's end point: 14-88, refined instead)
+FLIP_AT_MOST = 16
+
+
+def _settle(sol, lbx, ubx, evaluate):
+    """(sol, out, last): ``evaluate(sol, H, J, g, active, held)`` -> (out, bad_rows,
+    bad_vars) on the active set read off ``sol`` (``_classify``); where the Newton step
+    contradicts it (``_contradicted``: bad_rows, bad_vars), on that set with the contradicted
+    constraints on their other side, up to FLIPS times where at most FLIP_AT_MOST are
+    (dependent constraints, e.g. a speed
+    bound and a grip row at an apex, share a multiplier the step may split with a wrong sign:
+    one flip puts both free, the next puts the row back); then the same at the refined solve
+    (``_refined``). ``last`` is None where a set held, else the last set's ``out`` (``out``
+    then the read-off set's)."""
     for attempt in range(2):
-        terms = _segment_terms(sol, mixed=False)
         H, J, g = _kkt_blocks(sol)
         active, held = _classify(sol.nlp, sol.x, g, lbx, ubx, sol.lam_x, sol.lam_g)
-        dT, dE, bad_rows, bad_vars = _adjoint_derivatives(sol, terms, H, J, g, lbx, ubx,
-                                                          dbounds, active, held)
-        if not (bad_rows.any() or bad_vars.any()):
-            return dT, dE, terms, np.zeros(len(idx), dtype=bool)
+        outs = []
+        for _ in range(FLIPS + 1):
+            out, bad_rows, bad_vars = evaluate(sol, H, J, g, active, held)
+            outs.append(out)
+            bad = int(bad_rows.sum() + bad_vars.sum())
+            if not bad:
+                return sol, out, None
+            if bad > FLIP_AT_MOST:  # an unsettled solve: refine it rather than guess
+                break
+            active, held = active ^ bad_rows, held ^ bad_vars
         refined = _refined(sol, lbx, ubx) if attempt == 0 else None
         if refined is None:
             break
         sol = refined
-    dT2, dE2, _, _ = _adjoint_derivatives(sol, terms, H, J, g, lbx, ubx, dbounds,
-                                          active ^ bad_rows, held ^ bad_vars)
-    p = np.abs(sol.p[idx])
-    differ = (np.abs(dT[idx] - dT2[idx]) * p > AGREE * abs(terms.T)) | \
-        (np.abs(dE[idx] - dE2[idx]) * p > AGREE * abs(terms.E))
-    return dT, dE, terms, differ
+    return sol, outs[0], outs[-1]
 
 
 def _confirmed(sol, lbx, ubx):
-    """``sol``, or its refined solve (``_refined``) where the Newton step onto the active set
-    its slacks and multipliers tell contradicts that set (``_contradicted``)."""
-    H, J, g = _kkt_blocks(sol)
-    active, held = _classify(sol.nlp, sol.x, g, lbx, ubx, sol.lam_x, sol.lam_g)
+    """(sol, active, held): ``sol`` or its refined solve, and the masks of its active rows and
+    held variables, on a set the Newton step onto it does not contradict where one is found
+    (``_settle``)."""
+
+    def evaluate(sol, H, J, g, active, held):
+        return (active, held), *_check(sol, H, J, g, lbx, ubx, active, held)
+
+    sol, (active, held), _ = _settle(sol, lbx, ubx, evaluate)
+    return sol, active, held
+
+
+def _check(sol, H, J, g, lbx, ubx, active, held):
+    """``_contradicted`` of the active set (``active``, ``held``) from its own factorisation."""
     rows, free, fixed = _sides(J, active, held)
     grad = _objective_gradient(sol)
     step = _kkt_solve(H, J, rows, free, _polish_rhs(sol, grad, H, J, g, lbx, ubx, rows, free,
                                                     fixed)[:, None])[:, 0]
-    bad_rows, bad_vars = _contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows, free,
-                                       fixed, step)
-    if bad_rows.any() or bad_vars.any():
-        return _refined(sol, lbx, ubx) or sol
-    return sol
+    return _contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows, free, fixed, step)
 
 
 def _refined(sol, lbx, ubx):
@@ -634,10 +669,10 @@ def lap_sensitivity(lap, parameters) -> LapSensitivity:
     names = list(nlp.param_names)
     parameters = resolve_parameters(vehicle, parameters)
     lbx, ubx = _solved_bounds(sol, track, vehicle)
-    sol = _confirmed(sol, lbx, ubx)
+    sol, active, held = _confirmed(sol, lbx, ubx)
     terms = _segment_terms(sol)
     H, J, g = _kkt_blocks(sol)
-    rows, free, fixed = _active_set(nlp, sol.x, g, J, lbx, ubx, sol.lam_x, sol.lam_g)
+    rows, free, fixed = _sides(J, active, held)
     dxB = _held_bound_derivatives(sol.x, lbx, ubx, _bound_derivatives(sol, track, vehicle, lbx,
                                                                      ubx), fixed)
     R = np.vstack([terms.Lxp[free] + H[free][:, fixed] @ dxB,
@@ -728,7 +763,7 @@ def gradients(*args, parameters=None, line: str | None = None, warm_start=None,
     parameters = resolve_parameters(car, parameters)  # before the solve, not after
     line = line or problem.solver.get("line", "fixed")
     ocp = LapOCP(problem.track, car, line=line)
-    # the active set is told by slack and multiplier (``_active_set``): the OCP's own
+    # the active set is told by slack and multiplier (``_classify``): the OCP's own
     # tolerance serves (GRADIENT_TOL None), one solve as ``solve_ocp`` would do
     tight = {} if GRADIENT_TOL is None else {"tol": GRADIENT_TOL}
     lap = ocp.solve(car, warm_start=warm_start, ipopt=dict(tight, **(ipopt or {})))

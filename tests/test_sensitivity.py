@@ -47,7 +47,7 @@ def test_gradients_match_central_differences(electric, grads, name):
 
 def test_gradients_take_one_solve_at_the_default_tolerance(electric, grads):
     """gradients(problem) solves the OCP once, as LapOCP.solve does by default (no tighter
-    second solve): the active set is told by slack and multiplier (_active_set), so a lap
+    second solve): the active set is told by slack and multiplier (_classify), so a lap
     solved to IPOPT's 1e-6 gives the gradients of one solved to 1e-10."""
     from olap.sensitivity import GRADIENT_TOL, lap_gradients
 
