@@ -394,8 +394,8 @@ def _bound_derivatives(sol, track, vehicle, lbx, ubx):
 
 
 def _held_bound_derivatives(x, lbx, ubx, dbounds, fixed):
-    """d(held bound)/dp (len(fixed), np): of each held variable's nearer bound."""
-    upper = np.abs(x[fixed] - ubx[fixed]) <= np.abs(x[fixed] - lbx[fixed])
+    """d(held bound)/dp (len(fixed), np): of each held variable's nearer bound (``_toward``)."""
+    upper = _toward(x[fixed], lbx[fixed], ubx[fixed])
     return np.where(upper[:, None], dbounds[1][fixed], dbounds[0][fixed])
 
 
@@ -571,17 +571,16 @@ def _adjoint_derivatives(sol, terms, H, J, g, lbx, ubx, dbounds, active, held):
     return dT, dE, bad_rows, bad_vars
 
 
-def _toward(values, lo, hi, lam):
-    """Whether each constraint's active side is its upper bound: where the multiplier pushes
-    (CasADi's sign: > 0 upper), else the nearer finite bound."""
+def _toward(values, lo, hi):
+    """Whether each constraint's side is its upper bound: the nearer finite bound (also of a
+    constraint a flip put on a bound: the one the Newton step crossed)."""
     with np.errstate(invalid="ignore"):
-        nearer = np.abs(hi - values) <= np.abs(values - lo)
-    return np.where(lam > 0, True, np.where(lam < 0, False, nearer))
+        return np.abs(hi - values) <= np.abs(values - lo)
 
 
-def _bound_values(values, lo, hi, lam):
-    """The bound each constraint is active at (``_toward``)."""
-    return np.where(_toward(values, lo, hi, lam), hi, lo)
+def _bound_values(values, lo, hi):
+    """The bound each constraint is held at (``_toward``)."""
+    return np.where(_toward(values, lo, hi), hi, lo)
 
 
 def _objective_gradient(sol) -> np.ndarray:
@@ -597,8 +596,8 @@ def _polish_rhs(sol, grad, H, J, g, lbx, ubx, rows, free, fixed):
     bounds (b_A - g_A - J_AB dx_B), dx_B the held variables' distance to their bounds; ``grad``
     the objective's gradient (``_objective_gradient``)."""
     nlp = sol.nlp
-    dxB = _bound_values(sol.x, lbx, ubx, sol.lam_x)[fixed] - sol.x[fixed]
-    bA = _bound_values(g, nlp.lbg, nlp.ubg, sol.lam_g)[rows]
+    dxB = _bound_values(sol.x, lbx, ubx)[fixed] - sol.x[fixed]
+    bA = _bound_values(g, nlp.lbg, nlp.ubg)[rows]
     return np.concatenate([-grad[free] - H[free][:, fixed] @ dxB,
                            bA - g[rows] - J[rows][:, fixed] @ dxB])
 
@@ -614,12 +613,12 @@ def _contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows, free, fixed,
     nF = len(free)
     dx = np.zeros(len(sol.x))
     dx[free] = step[:nF]
-    dx[fixed] = _bound_values(sol.x, lbx, ubx, sol.lam_x)[fixed] - sol.x[fixed]
+    dx[fixed] = _bound_values(sol.x, lbx, ubx)[fixed] - sol.x[fixed]
     lam_g = np.zeros(len(g))
     lam_g[rows] = step[nF:]
     lam_x = -(grad + H @ dx + J.T @ lam_g)  # the bound multipliers (zero where free)
     eq = nlp.lbg == nlp.ubg
-    up_g, up_x = _toward(g, nlp.lbg, nlp.ubg, sol.lam_g), _toward(sol.x, lbx, ubx, sol.lam_x)
+    up_g, up_x = _toward(g, nlp.lbg, nlp.ubg), _toward(sol.x, lbx, ubx)
     sign_g = np.where(up_g, lam_g, -lam_g)
     sign_x = np.where(up_x, lam_x, -lam_x)
     g_new, x_new = g + J @ dx, sol.x + dx
