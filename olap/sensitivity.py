@@ -399,16 +399,6 @@ def _held_bound_derivatives(x, lbx, ubx, dbounds, fixed):
     return np.where(upper[:, None], dbounds[1][fixed], dbounds[0][fixed])
 
 
-def _adjoint(H, J, rows, free, rhs):
-    """Solve the KKT system of the free variables and the active rows,
-    [[H_FF + r I, J_AF^T], [J_AF, -r I]] adj = [rhs; 0], r = KKT_REG (degenerate active sets,
-    dependent constraints at apexes, make it singular; the tiny primal-dual regularisation
-    picks the least-change solution)."""
-    full = np.zeros((len(free) + len(rows), rhs.shape[1]))
-    full[: len(free)] = rhs
-    return _kkt_solve(H, J, rows, free, full)
-
-
 def lap_gradients(lap, parameters=None) -> Gradients:
     """dT/dp and dE/dp at the optimum ``lap`` (a converged OCP lap with its ``solution``); see
     the module doc. With the active set held, x*(p) moves by dx_F = -K^-1 (R_F, R_A) and
@@ -696,8 +686,10 @@ def lap_sensitivity(lap, parameters) -> LapSensitivity:
 
 
 def _kkt_solve(H, J, rows, free, rhs):
-    """Solve [[H_FF + r I, J_AF^T], [J_AF, -r I]] z = rhs (rhs: free rows then active rows),
-    r = KKT_REG as in ``_adjoint``."""
+    """Solve the KKT system of the free variables and the active rows,
+    [[H_FF + r I, J_AF^T], [J_AF, -r I]] z = rhs (rhs: free rows then active rows, one column
+    a right-hand side), r = KKT_REG (degenerate active sets, dependent constraints at apexes,
+    make it singular; the tiny primal-dual regularisation picks the least-change solution)."""
     import scipy.sparse as sp
     from scipy.sparse.linalg import splu
 
