@@ -99,6 +99,9 @@ class Gradients:
     # (a constraint at its switch point, even after refining the solve: a kink of T(p) or E(p),
     # the derivative one-sided); a warning names them
     one_sided: tuple = ()
+    # whether the solve was refined before the adjoints (its active set was contradicted:
+    # ``olap.sensitivity.CONSISTENT``)
+    refined: bool = False
 
     def elasticity(self, name, of="time"):
         base = self.time if of == "time" else self.energy
@@ -419,7 +422,7 @@ def lap_gradients(lap, parameters=None) -> Gradients:
     idx = [names.index(n) for n in parameters]
     lbx, ubx = _solved_bounds(sol, track, vehicle)
     dbounds = _bound_derivatives(sol, track, vehicle, lbx, ubx)
-    dT, dE, terms, differ = _settled(sol, lbx, ubx, dbounds, idx)
+    dT, dE, terms, differ, refined = _settled(sol, lbx, ubx, dbounds, idx)
     one_sided = tuple(n for n, bad in zip(parameters, differ) if bad)
     if one_sided:
         import warnings
@@ -432,14 +435,16 @@ def lap_gradients(lap, parameters=None) -> Gradients:
                      dT={n: float(dT[i]) for n, i in zip(parameters, idx)},
                      dE={n: float(dE[i]) for n, i in zip(parameters, idx)},
                      time=terms.T, energy=terms.E, lap=lap,
-                     wall_time=_time.perf_counter() - t0, one_sided=one_sided)
+                     wall_time=_time.perf_counter() - t0, one_sided=one_sided,
+                     refined=refined)
 
 
 def _settled(sol, lbx, ubx, dbounds, idx):
-    """(dT, dE, terms, differ) on an active set the Newton step onto it does not contradict
-    (``_settle``). dT, dE (np,); ``differ``: where no set holds even after refining, for each
-    parameter of ``idx`` whether its derivatives on the set read off and on the last one tried
-    disagree (beyond AGREE in elasticity); else all False."""
+    """(dT, dE, terms, differ, refined) on an active set the Newton step onto it does not
+    contradict (``_settle``). dT, dE (np,); ``differ``: where no set holds even after refining,
+    for each parameter of ``idx`` whether its derivatives on the set read off and on the last
+    one tried disagree (beyond AGREE in elasticity); else all False; ``refined``: whether they
+    are taken at the refined solve."""
     terms = {}
 
     def evaluate(sol, H, J, g, active, held):
@@ -450,14 +455,14 @@ def _settled(sol, lbx, ubx, dbounds, idx):
                                                           active, held)
         return (dT, dE, t), bad_rows, bad_vars
 
-    sol, (dT, dE, t), last = _settle(sol, lbx, ubx, evaluate)
+    settled, (dT, dE, t), last = _settle(sol, lbx, ubx, evaluate)
     differ = np.zeros(len(idx), dtype=bool)
     if last is not None:
         dT2, dE2, _ = last
         p = np.abs(sol.p[idx])
         differ = (np.abs(dT[idx] - dT2[idx]) * p > AGREE * abs(t.T)) | \
             (np.abs(dE[idx] - dE2[idx]) * p > AGREE * abs(t.E))
-    return dT, dE, t, differ
+    return dT, dE, t, differ, settled is not sol
 
 
 FLIPS = 3  # contradicted constraints put on their other side, at most this many times a solve

@@ -127,7 +127,7 @@ def test_a_solve_whose_active_set_is_contradicted_is_refined(monkeypatch):
     monkeypatch.setattr(sens, "_refined", lambda *a: refined.append(1) or real(*a))
     loose = ocp.solve(car, ipopt={"bound_push": 1e-3, "bound_frac": 1e-3})
     g = sens.lap_gradients(loose, names)
-    assert refined
+    assert refined and g.refined
     for n in names:
         assert g.dT[n] == pytest.approx(ref.dT[n], rel=1e-4), n
         assert g.dE[n] == pytest.approx(ref.dE[n], rel=1e-3), n
@@ -141,8 +141,8 @@ def test_a_one_sided_derivative_is_named_and_warned(electric, grads, monkeypatch
     real = sens._settled
 
     def kinked(*args):
-        dT, dE, terms, differ = real(*args)
-        return dT, dE, terms, np.arange(len(differ)) == 1
+        dT, dE, terms, differ, refined = real(*args)
+        return dT, dE, terms, np.arange(len(differ)) == 1, refined
 
     monkeypatch.setattr(sens, "_settled", kinked)
     with pytest.warns(OlapWarning, match="aero.cda: the derivative is one-sided"):
