@@ -31,6 +31,7 @@ def main():
     ap.add_argument("--ds", type=float, default=5.0)
     ap.add_argument("--lines", nargs="+", default=["fixed", "free"], choices=["fixed", "free"])
     ap.add_argument("--tracks", nargs="+", default=None)
+    ap.add_argument("--repeat", type=int, default=2)
     args = ap.parse_args()
     if not TRACKS.is_dir():
         sys.exit(f"bench_gradients: {TRACKS} not found (needs ../shared/tracks)")
@@ -47,13 +48,17 @@ def main():
             track = olap.Track.from_csv(TRACKS / f"{name}.csv", ds=args.ds)
         problem = Problem(name=name, track=track, vehicle=car)
         for line in args.lines:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                g = gradients(problem, line=line)
-            solve = g.lap.solve_time
-            ratio = (solve + g.wall_time) / solve
-            summary[line].append((g.refined, bool(g.one_sided), g.wall_time, ratio))
-            print(f"{name:<16}{line:>6}{g.lap.iterations:>6d}{solve:>9.2f}{g.wall_time:>8.3f}"
+            runs = []
+            for _ in range(max(1, args.repeat)):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    runs.append(gradients(problem, line=line))
+            g = runs[-1]
+            solve = min(r.lap.solve_time for r in runs)
+            sens = min(r.wall_time for r in runs)
+            ratio = (solve + sens) / solve
+            summary[line].append((g.refined, bool(g.one_sided), sens, ratio))
+            print(f"{name:<16}{line:>6}{g.lap.iterations:>6d}{solve:>9.2f}{sens:>8.3f}"
                   f"{ratio:>9.2f}{'yes' if g.refined else 'no':>9}  "
                   f"{', '.join(g.one_sided) or '-'}", flush=True)
     for line, rows in summary.items():

@@ -60,15 +60,16 @@ GRADIENT_TOL = None
 # bound's multiplier of its sign and every other row and variable within its bounds, to
 # CONSISTENT (``_contradicted``). Where it does not, the contradicted constraints are put on
 # their other side; where that set is contradicted too, the solve is refined (REFINE_IPOPT)
-# and the same is done there (``_settled``). LMP3, Estoril at 5 m, free line, against central differences
-# of 1e-11 re-solves: dE/dp read off the solve's own end point was wrong by up to 14x (tyre
-# pdy2 -7.92e5 against -5.77e4 J, pdy1 -4.11e6 against -1.007e6, cda 7.82e6 against 9.27e6;
-# dT within 2e-4), after six refining iterations right to 1e-3 (dT to 1e-6); the two-track
-# LMP3 there, fixed line, solved with bound pushes of 1e-3: dT/d cog_height 0.343 against
-# 0.486 s/m, refined 0.486. Fixed lines at IPOPT's end point mostly pass (Spa 2 m, electric
-# prototype: no refining, the sensitivities 27 ms). Where neither set holds after refining, a
-# constraint is at its switch point; where its side changes a derivative by more than AGREE
-# in elasticity (% per %) of T or E, that parameter's derivative is one-sided.
+# and the same is done there (``_settle``). LMP3, Estoril at 5 m, free line, against central
+# differences of 1e-11 re-solves: dE/dp read off the solve's own end point was wrong by up
+# to 14x (tyre pdy2 -7.92e5 against -5.77e4 J, pdy1 -4.11e6 against -1.007e6, cda 7.82e6
+# against 9.27e6; dT within 2e-4), after six refining iterations right to 1e-3 (dT to
+# 1e-6); the two-track LMP3 there, fixed line, solved with bound pushes of 1e-3: dT/d
+# cog_height 0.343 against 0.486 s/m, refined 0.486. Fixed lines at IPOPT's end point mostly
+# pass (Spa 2 m, electric prototype: no refining, the sensitivities 27 ms). Where neither set
+# holds after refining, a constraint is at its switch point; where its side changes a
+# derivative by more than AGREE in elasticity (% per %) of T or E, that parameter's
+# derivative is one-sided.
 CONSISTENT = 1e-7
 AGREE = 1e-4
 # the refinement: IPOPT from the solution's own primal-dual point at mu 1e-8 (nothing pushed
@@ -451,9 +452,8 @@ def _settled(sol, lbx, ubx, dbounds, idx):
         if id(sol) not in terms:
             terms[id(sol)] = _segment_terms(sol, mixed=False)
         t = terms[id(sol)]
-        dT, dE, bad_rows, bad_vars = _adjoint_derivatives(sol, t, H, J, g, lbx, ubx, dbounds,
-                                                          active, held)
-        return (dT, dE, t), bad_rows, bad_vars
+        dT, dE, *bad = _adjoint_derivatives(sol, t, H, J, g, lbx, ubx, dbounds, active, held)
+        return (dT, dE, t), *bad
 
     settled, (dT, dE, t), last = _settle(sol, lbx, ubx, evaluate)
     differ = np.zeros(len(idx), dtype=bool)
@@ -466,17 +466,19 @@ def _settled(sol, lbx, ubx, dbounds, idx):
 
 
 FLIPS = 3  # contradicted constraints put on their other side, at most this many times a solve
-# and only where at most this many are contradicted (the two-track car's fixed lines at 5 m:
-# 1-7 at its apexes; an unsettled free line at IPOPT's end point: 14-88, refined instead)
+# and, where the Newton step crosses a bound (an unsettled solve: a free line at IPOPT's end
+# point, 14-88 contradicted, refined instead), only where at most this many are. Where only
+# multipliers have the wrong sign (dependent constraints at apexes: the two-track car's fixed
+# lines at 5 m, 2-30), any number: its refined solves 14 -> 7 of 25, the figures within
+# 3.3e-6 in elasticity of a refined solve's
 FLIP_AT_MOST = 16
 
 
 def _settle(sol, lbx, ubx, evaluate):
     """(sol, out, last): ``evaluate(sol, H, J, g, active, held)`` -> (out, bad_rows,
-    bad_vars) on the active set read off ``sol`` (``_classify``); where the Newton step
-    contradicts it (``_contradicted``: bad_rows, bad_vars), on that set with the contradicted
-    constraints on their other side, up to FLIPS times where at most FLIP_AT_MOST are
-    (dependent constraints, e.g. a speed
+    bad_vars, crossed) on the active set read off ``sol`` (``_classify``); where the Newton
+    step contradicts it (``_contradicted``), on that set with the contradicted constraints on
+    their other side, up to FLIPS times (FLIP_AT_MOST; dependent constraints, e.g. a speed
     bound and a grip row at an apex, share a multiplier the step may split with a wrong sign:
     one flip puts both free, the next puts the row back); then the same at the refined solve
     (``_refined``). ``last`` is None where a set held, else the last set's ``out`` (``out``
@@ -486,12 +488,12 @@ def _settle(sol, lbx, ubx, evaluate):
         active, held = _classify(sol.nlp, sol.x, g, lbx, ubx, sol.lam_x, sol.lam_g)
         outs = []
         for _ in range(FLIPS + 1):
-            out, bad_rows, bad_vars = evaluate(sol, H, J, g, active, held)
+            out, bad_rows, bad_vars, crossed = evaluate(sol, H, J, g, active, held)
             outs.append(out)
             bad = int(bad_rows.sum() + bad_vars.sum())
             if not bad:
                 return sol, out, None
-            if bad > FLIP_AT_MOST:  # an unsettled solve: refine it rather than guess
+            if crossed and bad > FLIP_AT_MOST:  # an unsettled solve: refine it, not guess
                 break
             active, held = active ^ bad_rows, held ^ bad_vars
         refined = _refined(sol, lbx, ubx) if attempt == 0 else None
@@ -539,9 +541,9 @@ def _refined(sol, lbx, ubx):
 
 
 def _adjoint_derivatives(sol, terms, H, J, g, lbx, ubx, dbounds, active, held):
-    """(dT, dE, bad_rows, bad_vars): dT, dE (np,) with the masks of active rows and held
-    variables ``active``, ``held`` (``lap_gradients``' formula), and the masks of the
-    constraints that set contradicts (``_contradicted``, from the same factorisation)."""
+    """(dT, dE, bad_rows, bad_vars, crossed): dT, dE (np,) with the masks of active rows and
+    held variables ``active``, ``held`` (``lap_gradients``' formula), and what the Newton step
+    onto that set contradicts (``_contradicted``, from the same factorisation)."""
     rows, free, fixed = _sides(J, active, held)
     dxB = _held_bound_derivatives(sol.x, lbx, ubx, dbounds, fixed)
     grad = _objective_gradient(sol)
@@ -561,9 +563,8 @@ def _adjoint_derivatives(sol, terms, H, J, g, lbx, ubx, dbounds, active, held):
                                                        J[rows][:, fixed] @ dxB])  # (2, np)
     dT = terms.gradT[fixed] @ dxB - adjR[0]
     dE = terms.dEdp + terms.gradE[fixed] @ dxB - adjR[1]
-    bad_rows, bad_vars = _contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows,
-                                       free, fixed, z[:, 2])
-    return dT, dE, bad_rows, bad_vars
+    return (dT, dE, *_contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows, free,
+                                   fixed, z[:, 2]))
 
 
 def _toward(values, lo, hi):
@@ -598,8 +599,9 @@ def _polish_rhs(sol, grad, H, J, g, lbx, ubx, rows, free, fixed):
 
 
 def _contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows, free, fixed, step):
-    """Masks (rows, variables) of the constraints whose side the Newton step onto the active
-    set contradicts: one step (dx_F, lambda_A) of the KKT conditions with the active rows at
+    """(bad_rows, bad_vars, crossed): masks of the constraints whose side the Newton step onto
+    the active set contradicts, and whether the step crossed a bound (else only multipliers
+    have the wrong sign): one step (dx_F, lambda_A) of the KKT conditions with the active rows at
     their bounds and the held variables at theirs, from the same factorisation as the
     adjoints. A consistent active set leaves every active row's and held bound's new
     multiplier of its sign and every other row and variable within its bounds (to CONSISTENT);
@@ -625,11 +627,11 @@ def _contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows, free, fixed,
     # bound multipliers in a way the step does not know: their signs are not tested
     shared = np.zeros(len(sol.x), dtype=bool)
     shared[J[np.nonzero(active & ~in_rows)[0]].tocsr().indices] = True
-    bad_rows = (in_rows & ~eq & (sign_g < -CONSISTENT)) | \
-        (~active & ((g_new > nlp.ubg + tol_g) | (g_new < nlp.lbg - tol_g)))
-    bad_vars = (held & ~shared & (lbx != ubx) & (sign_x < -CONSISTENT)) | \
-        (~held & ((x_new > ubx + tol_x) | (x_new < lbx - tol_x)))
-    return bad_rows, bad_vars
+    crossed_g = ~active & ((g_new > nlp.ubg + tol_g) | (g_new < nlp.lbg - tol_g))
+    crossed_x = ~held & ((x_new > ubx + tol_x) | (x_new < lbx - tol_x))
+    bad_rows = (in_rows & ~eq & (sign_g < -CONSISTENT)) | crossed_g
+    bad_vars = (held & ~shared & (lbx != ubx) & (sign_x < -CONSISTENT)) | crossed_x
+    return bad_rows, bad_vars, bool(crossed_g.any() or crossed_x.any())
 
 
 @dataclass(frozen=True)
