@@ -469,7 +469,7 @@ FLIPS = 3  # contradicted constraints put on their other side, at most this many
 # and, where the Newton step crosses a bound (an unsettled solve: a free line at IPOPT's end
 # point, 14-88 contradicted, refined instead), only where at most this many are. Where only
 # multipliers have the wrong sign (dependent constraints at apexes: the two-track car's fixed
-# lines at 5 m, 2-30), any number: its refined solves 14 -> 7 of 25, the figures within
+# lines at 5 m, 2-30), any number: its refined solves 14 -> 10 of 25, the figures within
 # 3.3e-6 in elasticity of a refined solve's
 FLIP_AT_MOST = 16
 
