@@ -443,9 +443,9 @@ def lap_gradients(lap, parameters=None) -> Gradients:
 def _settled(sol, lbx, ubx, dbounds, idx):
     """(dT, dE, terms, differ, refined) on an active set the Newton step onto it does not
     contradict (``_settle``). dT, dE (np,); ``differ``: where no set holds even after refining,
-    for each parameter of ``idx`` whether its derivatives on the set read off and on the last
-    one tried disagree (beyond AGREE in elasticity); else all False; ``refined``: whether they
-    are taken at the refined solve."""
+    for each parameter of ``idx`` whether its derivatives on the set read off and on that set
+    with its contradicted constraints on their other side disagree (beyond AGREE in
+    elasticity); else all False; ``refined``: whether they are taken at the refined solve."""
     terms = {}
 
     def evaluate(sol, H, J, g, active, held):
@@ -481,26 +481,30 @@ def _settle(sol, lbx, ubx, evaluate):
     their other side, up to FLIPS times (FLIP_AT_MOST; dependent constraints, e.g. a speed
     bound and a grip row at an apex, share a multiplier the step may split with a wrong sign:
     one flip puts both free, the next puts the row back); then the same at the refined solve
-    (``_refined``). ``last`` is None where a set held, else the last set's ``out`` (``out``
-    then the read-off set's)."""
+    (``_refined``); flipping stops where it contradicts as many constraints as before.
+    ``last`` is None where a set held (or no flip was tried), else the ``out`` of the set with
+    the first contradicted constraints flipped (``out`` then the read-off set's)."""
     for attempt in range(2):
         H, J, g = _kkt_blocks(sol)
         active, held = _classify(sol.nlp, sol.x, g, lbx, ubx, sol.lam_x, sol.lam_g)
-        outs = []
+        outs, before = [], None
         for _ in range(FLIPS + 1):
             out, bad_rows, bad_vars, crossed = evaluate(sol, H, J, g, active, held)
-            outs.append(out)
             bad = int(bad_rows.sum() + bad_vars.sum())
             if not bad:
                 return sol, out, None
+            if before is not None and bad >= before:  # flipping spreads: not a cure
+                break
+            outs.append(out)
             if crossed and bad > FLIP_AT_MOST:  # an unsettled solve: refine it, not guess
                 break
+            before = bad
             active, held = active ^ bad_rows, held ^ bad_vars
         refined = _refined(sol, lbx, ubx) if attempt == 0 else None
         if refined is None:
             break
         sol = refined
-    return sol, outs[0], outs[-1]
+    return sol, outs[0], outs[1] if len(outs) > 1 else None
 
 
 def _confirmed(sol, lbx, ubx):
