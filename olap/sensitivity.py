@@ -474,21 +474,22 @@ FLIPS = 3  # contradicted constraints put on their other side, at most this many
 FLIP_AT_MOST = 16
 
 
-def _settle(sol, lbx, ubx, evaluate):
+def _settle(sol, lbx, ubx, evaluate, flips_refined=FLIPS):
     """(sol, out, last): ``evaluate(sol, H, J, g, active, held)`` -> (out, bad_rows,
     bad_vars, crossed) on the active set read off ``sol`` (``_classify``); where the Newton
     step contradicts it (``_contradicted``), on that set with the contradicted constraints on
     their other side, up to FLIPS times (FLIP_AT_MOST; dependent constraints, e.g. a speed
     bound and a grip row at an apex, share a multiplier the step may split with a wrong sign:
     one flip puts both free, the next puts the row back); then the same at the refined solve
-    (``_refined``); flipping stops where it contradicts as many constraints as before.
+    (``_refined``; ``flips_refined`` flips there); flipping stops where it contradicts as
+    many constraints as before.
     ``last`` is None where a set held (or no flip was tried), else the ``out`` of the set with
     the first contradicted constraints flipped (``out`` then the read-off set's)."""
     for attempt in range(2):
         H, J, g = _kkt_blocks(sol)
         active, held = _classify(sol.nlp, sol.x, g, lbx, ubx, sol.lam_x, sol.lam_g)
         outs, before = [], None
-        for _ in range(FLIPS + 1):
+        for _ in range((FLIPS if attempt == 0 else flips_refined) + 1):
             out, bad_rows, bad_vars, crossed = evaluate(sol, H, J, g, active, held)
             bad = int(bad_rows.sum() + bad_vars.sum())
             if not bad:
@@ -515,7 +516,9 @@ def _confirmed(sol, lbx, ubx):
     def evaluate(sol, H, J, g, active, held):
         return (active, held), *_check(sol, H, J, g, lbx, ubx, active, held)
 
-    sol, (active, held), _ = _settle(sol, lbx, ubx, evaluate)
+    # a fit asks for many: no flips at a refined solve (each a factorisation; a set still
+    # contradicted there is degenerate, its multipliers split, the step the same)
+    sol, (active, held), _ = _settle(sol, lbx, ubx, evaluate, flips_refined=0)
     return sol, active, held
 
 
