@@ -509,26 +509,37 @@ def _settle(sol, lbx, ubx, evaluate, flips_refined=FLIPS):
 
 
 def _confirmed(sol, lbx, ubx):
-    """(sol, active, held): ``sol`` or its refined solve, and the masks of its active rows and
-    held variables, on a set the Newton step onto it does not contradict where one is found
-    (``_settle``)."""
+    """(sol, H, J, g, active, held): ``sol`` or its refined solve, its KKT blocks
+    (``_kkt_blocks``) and the masks of its active rows and held variables, on a set the Newton
+    step onto it does not contradict where one is found (``_settle``)."""
 
     def evaluate(sol, H, J, g, active, held):
-        return (active, held), *_check(sol, H, J, g, lbx, ubx, active, held)
+        return (H, J, g, active, held), *_checked_solve(sol, H, J, g, lbx, ubx, active,
+                                                        held)[4:]
 
     # a fit asks for many: no flips at a refined solve (each a factorisation; a set still
     # contradicted there is degenerate, its multipliers split, the step the same)
-    sol, (active, held), _ = _settle(sol, lbx, ubx, evaluate, flips_refined=0)
-    return sol, active, held
+    sol, out, _ = _settle(sol, lbx, ubx, evaluate, flips_refined=0)
+    return (sol, *out)
 
 
-def _check(sol, H, J, g, lbx, ubx, active, held):
-    """``_contradicted`` of the active set (``active``, ``held``) from its own factorisation."""
+def _checked_solve(sol, H, J, g, lbx, ubx, active, held, rhs_x=None):
+    """(rows, free, fixed, z, bad_rows, bad_vars, crossed): the KKT system of the active set
+    (``active``, ``held``; ``_sides``) solved for the columns ``rhs_x`` (nx, k) on the free
+    variables (the active rows' part zero; None: none) and, in the same factorisation, for the
+    Newton step onto the set (``_polish_rhs``), z holding the former; and what that step
+    contradicts (``_contradicted``)."""
     rows, free, fixed = _sides(J, active, held)
     grad = _objective_gradient(sol)
-    step = _kkt_solve(H, J, rows, free, _polish_rhs(sol, grad, H, J, g, lbx, ubx, rows, free,
-                                                    fixed)[:, None])[:, 0]
-    return _contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows, free, fixed, step)
+    k = 0 if rhs_x is None else rhs_x.shape[1]
+    rhs = np.zeros((len(free) + len(rows), k + 1))
+    if k:
+        rhs[: len(free), :k] = rhs_x[free]
+    rhs[:, k] = _polish_rhs(sol, grad, H, J, g, lbx, ubx, rows, free, fixed)
+    z = _kkt_solve(H, J, rows, free, rhs)
+    return (rows, free, fixed, z[:, :k],
+            *_contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows, free, fixed,
+                           z[:, k]))
 
 
 def _refined(sol, lbx, ubx):
@@ -551,15 +562,9 @@ def _adjoint_derivatives(sol, terms, H, J, g, lbx, ubx, dbounds, active, held):
     """(dT, dE, bad_rows, bad_vars, crossed): dT, dE (np,) with the masks of active rows and
     held variables ``active``, ``held`` (``lap_gradients``' formula), and what the Newton step
     onto that set contradicts (``_contradicted``, from the same factorisation)."""
-    rows, free, fixed = _sides(J, active, held)
+    rows, free, fixed, adj, *contradicted = _checked_solve(
+        sol, H, J, g, lbx, ubx, active, held, np.column_stack([terms.gradT, terms.gradE]))
     dxB = _held_bound_derivatives(sol.x, lbx, ubx, dbounds, fixed)
-    grad = _objective_gradient(sol)
-    polish = _polish_rhs(sol, grad, H, J, g, lbx, ubx, rows, free, fixed)
-    rhs = np.zeros((len(free) + len(rows), 3))
-    rhs[: len(free), 0], rhs[: len(free), 1] = terms.gradT[free], terms.gradE[free]
-    rhs[:, 2] = polish
-    z = _kkt_solve(H, J, rows, free, rhs)
-    adj = z[:, :2]
     # adj . R, R = (L_xp + H_FB dx_B/dp, g_p + J_AB dx_B/dp) on the free variables and the
     # active rows: the L_xp, g_p part contracted segment by segment (``_contract``)
     wx = np.zeros((len(sol.x), 2))
@@ -570,8 +575,7 @@ def _adjoint_derivatives(sol, terms, H, J, g, lbx, ubx, dbounds, active, held):
                                                        J[rows][:, fixed] @ dxB])  # (2, np)
     dT = terms.gradT[fixed] @ dxB - adjR[0]
     dE = terms.dEdp + terms.gradE[fixed] @ dxB - adjR[1]
-    return (dT, dE, *_contradicted(sol, grad, H, J, g, lbx, ubx, active, held, rows, free,
-                                   fixed, z[:, 2]))
+    return (dT, dE, *contradicted)
 
 
 def _toward(values, lo, hi):
@@ -672,9 +676,8 @@ def lap_sensitivity(lap, parameters) -> LapSensitivity:
     names = list(nlp.param_names)
     parameters = resolve_parameters(vehicle, parameters)
     lbx, ubx = _solved_bounds(sol, track, vehicle)
-    sol, active, held = _confirmed(sol, lbx, ubx)
+    sol, H, J, g, active, held = _confirmed(sol, lbx, ubx)
     terms = _segment_terms(sol)
-    H, J, g = _kkt_blocks(sol)
     rows, free, fixed = _sides(J, active, held)
     dxB = _held_bound_derivatives(sol.x, lbx, ubx, _bound_derivatives(sol, track, vehicle, lbx,
                                                                      ubx), fixed)
