@@ -37,11 +37,12 @@ _LAZY = {
     "gradients": ("sensitivity", "gradients"),
     "check_mesh": ("mesh", "check_mesh"),
     "fit": ("calibration", "fit"),
+    "align": ("alignment", "align"),
     "FitResult": ("calibration", "FitResult"),
 }
 
 
-_MODULES = ("calibration", "cli", "energy", "errors", "lap", "measured", "mesh", "model", "ocp", "planning",
+_MODULES = ("alignment", "calibration", "cli", "energy", "errors", "lap", "measured", "mesh", "model", "ocp", "planning",
             "plots", "powertrain", "problem", "progress", "qss", "report", "sensitivity", "stint",
             "track", "tracks", "two_track", "tyre", "vehicle")
 # olap.stint is a module that is also callable: olap.stint(track, vehicle, laps=..., ...) plans a

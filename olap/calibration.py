@@ -13,11 +13,17 @@ ratio of each parameter to its starting value, so every unknown is of order one.
 (``targets``):
 
 * ``speed`` (also ``ax``, ``ay``): the measured trace, one residual per measured sample, against
-  the simulated one at the same position. Positions are aligned by distance fraction: the
-  measured distance is scaled to the simulated lap's own path length (a logger's wheel-speed or
-  GPS distance is a few tenths of a percent off, and a free line is shorter than the centre
-  line), and with ``align="shift"`` the start offset of the log (a beacon away from the track's
-  s = 0) is found once, by circular cross-correlation of the speed traces at the start point.
+  the simulated one at the same place. The place of each sample is the log's alignment to the
+  simulated lap (``olap.alignment``: the start offset of its beacon along the track, its
+  direction, and its distance scale error, found by cross-correlating the speed and curvature
+  traces over every offset, both directions and a +-2.5 % range of scales) against the starting
+  car's lap, then refined with the car: its shift [m] and scale [per mille] are unknowns of the
+  least squares beside the car's parameters (``ALIGN_UNITS``, within +-``ALIGN_BOUND``), so the
+  samples sit where the fitted car's lap puts them, and the car's standard errors include what
+  the alignment leaves uncertain (``FitResult.alignment_errors``: the shift's and the scale's).
+  A braking zone's speed changes by ~3 km/h per metre: an alignment 0.4 m off moves a fitted
+  drag area by several standard errors. A log that runs the other way round to the track is
+  fitted on the track reversed.
 * ``time`` (lap time), ``top_speed``, ``min_speeds`` (the measured trace's corner minima, each
   against the simulated minimum in the same corner), ``energy`` (store energy per lap: fuel
   litres times the fuel's energy density, or battery kWh). A fit to summary figures only (a
@@ -32,21 +38,48 @@ smooth in the parameters and costs milliseconds); the OCP from the parametric se
 its KKT conditions (``olap.sensitivity.lap_sensitivity``: one factorisation per iteration
 instead of one solve per parameter).
 
+Line (``line``): the line the car drove. A fit to a real lap uses the free racing line by default
+(the OCP, ``line="free"``), or the log's own GPS line (``line="gps"``: the track rebuilt from the
+lap's GPS trace, ``MeasuredLap.gps_track``, driven as a fixed line by the QSS, or the OCP with
+``method="ocp"``). A centre-line fit (``method="qss"`` on a track's centre line, or
+``line="fixed"``) is done only when asked for, with an ``OlapWarning``: a centre line is no
+racing line (longer, tighter corners: the bundled LMP3 laps Estoril's centre line ~12 % slower than
+its free line) and the fit makes up for it with too much grip. A track that is itself a GPS line
+(``Track.from_gps``) is the driven line: no warning.
+
+Goodness of fit (after every fit, ``FitResult.goodness``): the chi-square of the weighted
+residuals, chi2 = |r|^2, with m - n degrees of freedom, and its reduced value chi2 / (m - n),
+which is ~1 when the residuals are the stated noise; each trace's RMS over its sigma. Residuals of
+a trace are correlated along the lap (a model error spans a braking zone, not a sample), so the
+test's spread is taken from the effective sample count n_eff = n / (1 + 2 sum_k rho_k) of each
+trace (rho_k its residuals' autocorrelation at lag k, summed up to the first lag where it turns
+negative: Geyer's initial positive sequence, Geyer 1992, Stat. Sci. 7). A fit is a **misfit**
+(``success=False``, ``status="misfit"``) when its residuals are ``MISFIT_RATIO`` = 2 times the
+stated noise or more, and that excess is beyond the chance of n_eff samples: a reduced
+chi-square or a trace's (RMS / sigma)^2 above MISFIT_RATIO^2 = 4 and above 1 + 3 sqrt(2 /
+n_eff) (3 standard deviations of a chi-square's mean over n_eff independent samples), or a
+single figure (lap time, top speed, energy) more than ``MISFIT_FIGURE`` = 5 sigma away. Its
+message gives the figures and the likely causes: the log not aligned to the track, the wrong
+line, a model too simple for the car, or noise larger than stated (``sigma``). A misfit's
+parameters are identified by nothing.
+
 Uncertainty (Bates & Watts, Nonlinear Regression Analysis, ch. 2): the covariance of theta is
 s^2 (J^T J)^-1 with J the weighted Jacobian at the optimum and s^2 = |r|^2 / (m - n) the
 residual variance (m residuals, n parameters; s^2 = 1 when m = n), hence standard errors and
 the correlation matrix. A parameter the data cannot identify is flagged: |correlation| >
 ``CORRELATION_LIMIT`` with another, a near-singular J^T J (its condition number, of the
 column-scaled J, above ``CONDITION_LIMIT``), a relative standard error above
-``REL_ERROR_LIMIT``, or a value at its bound. Residuals of a speed trace are correlated in
-distance, so these errors are lower bounds on the true ones.
+``REL_ERROR_LIMIT``, or a value at its bound (least_squares' active bound, or within
+``BOUND_TOLERANCE`` of it). Residuals of a speed trace are correlated in distance, so these errors
+are lower bounds on the true ones: ``goodness["n_eff"]`` says by how much (the errors of n_eff
+independent samples are sqrt(m / n_eff) times larger).
 """
 from __future__ import annotations
 
 import math
 import re
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -75,6 +108,17 @@ PENALTY = 1e3  # residual scale where the car cannot lap (a failed solve): the t
 # spend evaluations on steps the data cannot tell apart
 XTOL, FTOL, GTOL = 1e-6, 1e-6, 1e-8
 OCP_TOL = 1e-8  # the sensitivities read the active set off the solution: solve it tightly
+BOUND_TOLERANCE = 1e-4  # of theta's range: a value this close to a bound is at it
+MISFIT_RATIO = 2.0  # residuals this many times the stated noise (RMS) are a misfit ...
+MISFIT_SIGNIFICANCE = 3.0  # ... when the excess is this many standard deviations of chance
+MISFIT_FIGURE = 5.0  # a single figure this many sigma away is a misfit
+# the alignment's unknowns fitted with the car, counted from the first alignment in these units
+# (metres of shift, per mille of scale: of the order of the car's theta), within +-ALIGN_BOUND
+ALIGN_UNITS = {"shift": 1.0, "scale": 1e-3}
+ALIGN_BOUND = 25.0  # units: +-25 m, +-2.5 %
+ALIGN_STEP = 1e-3  # units: the forward-difference step of the alignment's columns (1 mm, 1e-6)
+LINES = ("free", "fixed", "gps")
+LINE_NAMES = {"free": "free line", "fixed": "centre line", "gps": "GPS line"}
 MIN_PROMINENCE = 15.0 / 3.6  # m/s: a corner minimum of the measured speed trace stands out by this
 FIT_MARKER = "# --- olap fit"
 
@@ -91,7 +135,13 @@ class FitResult:
     vehicle, lap: the fitted car and its lap; initial_lap; measured; residuals: kind -> (sim -
     measured) in SI at the optimum; sections: residual statistics of the speed trace by corner
     and straight; figures: kind -> (measured, initial, fitted) in SI; cost (1/2 sum of the
-    squared weighted residuals), nfev, njev, wall_time, method, line, shift [m]."""
+    squared weighted residuals), nfev, njev, wall_time, method, line ("free", "fixed": the
+    track's centre line, or "gps": the log's GPS line); the log's alignment: shift [m] (the
+    track's s at the log's first sample, on the track as given), scale (distance along the line
+    per metre logged), reversed (the log runs the other way round: the fit drove the track
+    reversed, ``track``), alignment (``olap.alignment.Alignment`` on the fitted lap's line, or
+    None for figures); goodness: the goodness-of-fit test (chi2, dof, reduced_chi2, n_eff,
+    noise_ratio: kind -> RMS / sigma, figure_sigmas: kind -> |residual| / sigma, misfit)."""
 
     success: bool
     status: str
@@ -126,20 +176,32 @@ class FitResult:
     predictions: dict = field(default_factory=dict)  # kind -> (measured, fitted): figures the
     #                                                 measured lap has that were not fitted
     trace_s: np.ndarray | None = None  # centre-line s [m] of each measured sample (fitted lap)
+    scale: float = 1.0
+    reversed: bool = False
+    alignment: object = None
+    goodness: dict = field(default_factory=dict)
+    track: object = None
+    alignment_errors: dict = field(default_factory=dict)  # "shift" [m], "scale": std errors
+
+    @property
+    def line_name(self) -> str:
+        """'QSS, centre line', 'OCP, free line', 'QSS, GPS line'..."""
+        return f"{self.method.upper()}, {LINE_NAMES.get(self.line, self.line)}"
 
     def table(self) -> str:
-        """The fitted values with their standard errors and the residuals, as text."""
+        """The fitted values with their standard errors, the alignment, the goodness of fit and
+        the residuals, as text."""
         w = max([12] + [len(n) + 2 for n in self.parameters])
-        out = [f"fit: {self.status} ({self.message}); {self.method.upper()}"
-               + (f" {self.line} line" if self.method == "ocp" else "")
-               + f", {self.nfev} evaluations, {self.wall_time:.1f} s",
+        misfit = self.goodness.get("misfit", False)
+        out = [f"fit: {self.status} ({self.message if not misfit else 'see below'}); "
+               f"{self.line_name}, {self.nfev} evaluations, {self.wall_time:.1f} s",
                f"{'parameter':<{w}}{'initial':>12}{'fitted':>12}{'std err':>11}{'change':>9}"
                f"  identified"]
         for n in self.parameters:
             p0, p, se = self.initial[n], self.values[n], self.std_errors[n]
             ch = (p / p0 - 1) * 100 if p0 else float("nan")
             out.append(f"{n:<{w}}{p0:>12.5g}{p:>12.5g}{se:>11.2g}{ch:>8.2f}%  "
-                       f"{'yes' if self.identifiable[n] else 'NO'}")
+                       f"{_identified_word(self, n)}")
         if len(self.parameters) > 1:
             out.append("correlation: " + "; ".join(
                 f"{a}/{b} {self.correlation[i, j]:+.2f}"
@@ -154,10 +216,18 @@ class FitResult:
             out.append(f"{kind:<12}{m * k:>12.4g}{'':>12}{b * k:>12.4g}  {UNITS[kind]} "
                        f"(not fitted: {(b / m - 1) * 100:+.1f} %)")
         for kind, rms, bias, n in self._trace_stats():
-            out.append(f"{kind} trace: RMS {rms:.3g} {UNITS[kind]}, bias {bias:+.3g} over {n} "
-                       f"samples" + (f" (start shifted {self.shift:.1f} m)" if self.shift else ""))
+            out.append(f"{kind} trace: RMS {rms:.3g} {UNITS[kind]} = {rms / (self.sigma[kind] * SHOW[kind]):.2f} "
+                       f"sigma, bias {bias:+.3g} over {n} samples")
+        if self.alignment is not None:
+            out.append(f"alignment: shift {self.shift:.1f} m, scale {self.scale:.4f}, reversed "
+                       f"{'yes' if self.reversed else 'no'} ({self.alignment.mode}; r = "
+                       f"{self.alignment.quality:.3f})")
+        if self.goodness:
+            out.append("goodness of fit: " + goodness_line(self.goodness))
         for w_ in self.warnings:
             out.append(f"warning: {w_}")
+        if misfit:
+            out.append(f"misfit: {self.message}")
         return "\n".join(out)
 
     def _trace_stats(self):
@@ -166,6 +236,13 @@ class FitResult:
             if kind in self.residuals:
                 r = self.residuals[kind] * SHOW[kind]
                 yield kind, float(np.sqrt(np.mean(r * r))), float(np.mean(r)), len(r)
+
+    def _at_bound(self, name) -> bool:
+        lo, hi = self.bounds.get(name, (None, None))
+        if lo is None:
+            return False
+        p, span = self.values[name], abs(hi - lo)
+        return bool(p <= lo + BOUND_TOLERANCE * span or p >= hi - BOUND_TOLERANCE * span)
 
     def sections_table(self) -> str:
         """Speed residual (sim - measured) by corner and straight, km/h."""
@@ -187,6 +264,7 @@ class FitResult:
             "parameters": {n: {"initial": self.initial[n], "value": self.values[n],
                                "std_error": self.std_errors[n],
                                "identifiable": self.identifiable[n],
+                               "at_bound": self._at_bound(n),
                                "members": list(self.groups[n]),
                                "bounds": list(self.bounds.get(n, (None, None)))}
                            for n in self.parameters},
@@ -200,19 +278,22 @@ class FitResult:
             "sections": list(self.sections), "sigma": dict(self.sigma),
             "cost": self.cost, "initial_cost": self.initial_cost, "nfev": self.nfev,
             "njev": self.njev, "wall_time": self.wall_time, "shift_m": self.shift,
+            "scale": self.scale, "reversed": self.reversed,
+            "alignment": None if self.alignment is None else self.alignment.as_dict(),
+            "goodness": dict(self.goodness), "line_name": self.line_name,
         }
 
     def record(self) -> str:
         """The fit as TOML comment lines, for the fitted vehicle file."""
         lines = [f"{FIT_MARKER}: what was fitted, to what, and the residuals",
-                 f"# method: {self.method}" + (f", {self.line} line" if self.method == "ocp"
-                                                else "")
+                 f"# method: {self.method}, {LINE_NAMES.get(self.line, self.line)}"
                  + f"; measured: {getattr(self.measured, 'name', 'measured')}; targets: "
                  + ", ".join(self.targets) + f"; status: {self.status}"]
         for n in self.parameters:
             lines.append(f"#   {n}: {self.initial[n]:.6g} -> {self.values[n]:.6g} "
                          f"(std error {self.std_errors[n]:.2g}"
-                         + ("" if self.identifiable[n] else ", NOT identified") + ")")
+                         + ("" if self.identifiable[n] else ", NOT identified")
+                         + (", at its bound" if self._at_bound(n) else "") + ")")
         for kind, (m, _a, b) in self.figures.items():
             k = SHOW[kind]
             lines.append(f"#   {kind}: measured {m * k:.5g}, fitted {b * k:.5g} {UNITS[kind]} "
@@ -223,6 +304,11 @@ class FitResult:
                          f"simulated {b * k:.5g} {UNITS[kind]} ({(b / m - 1) * 100:+.1f} %)")
         for kind, rms, _bias, _n in self._trace_stats():
             lines.append(f"#   {kind} trace RMS {rms:.3g} {UNITS[kind]}")
+        if self.alignment is not None:
+            lines.append(f"#   alignment: shift {self.shift:.1f} m, scale {self.scale:.5f}, "
+                         f"reversed {'yes' if self.reversed else 'no'}")
+        if self.goodness:
+            lines.append("#   goodness of fit: " + goodness_line(self.goodness))
         for w_ in self.warnings:
             lines.append(f"#   warning: {w_}")
         lines.append(f"{FIT_MARKER} end")
@@ -236,6 +322,28 @@ class FitResult:
         read back before it is written: it must load as this fit's car, every NLP parameter
         equal."""
         return write_fitted_vehicle(self, source, path, overrides)
+
+
+def _identified_word(result, name) -> str:
+    """The table's 'identified' cell: yes only for an identified parameter of a good fit."""
+    if result.goodness.get("misfit"):
+        return "no (misfit)"
+    if result._at_bound(name):
+        return "NO (at bound)"
+    return "yes" if result.identifiable[name] else "NO"
+
+
+def goodness_line(g: dict) -> str:
+    """One line of a goodness-of-fit test (``FitResult.goodness``)."""
+    if g.get("dof", 0) > 0:
+        head = (f"reduced chi-square {g['reduced_chi2']:.3g} ({g['dof']} degrees of freedom; "
+                f"~{g['n_eff']:.0f} independent samples)")
+    else:
+        head = f"chi-square {g['chi2']:.3g} (as many residuals as parameters)"
+    parts = [head] + [f"{k} RMS {x:.2f} sigma" for k, x in g.get("noise_ratio", {}).items()]
+    parts += [f"{k} {x:.1f} sigma off" for k, x in g.get("figure_sigmas", {}).items()
+              if x >= 1.0]
+    return "; ".join(parts) + (": MISFIT" if g.get("misfit") else "")
 
 
 # ============================================================================ parameters
@@ -456,14 +564,10 @@ def _sigmas(sigma, data):
 
 # ============================================================================ simulation
 def _path(lap):
-    """Distance along the lap's own line at each node [m] (``olap.lap.segment_path_lengths``,
-    as the lap's times were made)."""
-    from .lap import segment_path_lengths
+    """Distance along the lap's own line at each node [m] (``olap.alignment.path_distance``)."""
+    from .alignment import path_distance
 
-    xi = lap.channels.get("xi_rad")
-    free = xi is not None and np.any(lap.n)
-    seg = segment_path_lengths(lap.track, lap.n if free else None, xi if free else None)
-    return np.concatenate([[0.0], np.cumsum(seg)])
+    return path_distance(lap)
 
 
 def _interp_matrix(xq, xp, closed):
@@ -482,11 +586,14 @@ def _interp_matrix(xq, xp, closed):
 class _Model:
     """The simulated side: residuals of a lap and, for the OCP, their Jacobian."""
 
-    def __init__(self, track, vehicle, groups, data, sigma, method, line, ipopt, shift_u):
+    def __init__(self, track, vehicle, groups, data, sigma, method, line, ipopt):
         self.track, self.vehicle, self.groups = track, vehicle, groups
         self.data, self.sigma, self.method, self.line = data, sigma, method, line
         self.ipopt = dict({"tol": OCP_TOL}, **(ipopt or {}))
-        self.shift_u = shift_u
+        self.u0, self.k = 0.0, 1.0  # the alignment: sample place = (u0 + k u) mod 1 of the line
+        self.n_car = len(groups)
+        self.nuisance = ()  # the alignment's unknowns fitted with the car ("shift", "scale")
+        self.base = (0.0, 1.0, 1.0)  # (u0, k, line length [m]) they are counted from
         self.p0 = {m: float(vehicle.get(m)) for ms in groups.values() for m in ms}
         self.ocp = None
         self.warm = None
@@ -501,7 +608,8 @@ class _Model:
 
     # -------------------------------------------------------------- laps
     def lap(self, theta):
-        key = tuple(np.round(np.asarray(theta, float), 15))
+        theta = np.asarray(theta, float)[:self.n_car]
+        key = tuple(np.round(theta, 15))
         if key in self.cache:
             return self.cache[key]
         self.nfev += 1
@@ -548,13 +656,33 @@ class _Model:
             out["energy"] = np.array([energy(lap, lap.vehicle).store_kwh * KWH])
         return out
 
+    def align_to(self, alignment, nuisance=()):
+        """Place the samples by ``alignment`` (``olap.alignment.Alignment``, forward), and fit
+        the ``nuisance`` unknowns of it with the car: "shift" [m] and "scale" [per mille] from
+        it (``ALIGN_UNITS``), the last entries of theta."""
+        self.u0, self.k = float(alignment.u0), float(alignment.k)
+        self.base = (self.u0, self.k, float(alignment.path_length))
+        self.nuisance = tuple(nuisance)
+
+    def _set_nuisance(self, theta):
+        a = np.asarray(theta, float)[self.n_car:]
+        u0, k, length = self.base
+        for name, x in zip(self.nuisance, a):
+            if name == "shift":
+                u0 = self.base[0] + x * ALIGN_UNITS["shift"] / length
+            else:
+                k = self.base[1] * (1.0 + x * ALIGN_UNITS["scale"])
+        self.u0, self.k = u0, k
+
+    def _fraction(self, u):
+        return np.mod(self.u0 + self.k * np.asarray(u, float), 1.0)
+
     def _positions(self, path):
-        u = np.mod(self.data.u + self.shift_u, 1.0)
-        return u * path[-1]
+        return self._fraction(self.data.u) * path[-1]
 
     def _corner_min(self, lap, path, c):
         """(min speed, node index) of the simulated lap inside a measured corner window."""
-        lo, hi = ((np.array(c[:2]) + self.shift_u) % 1.0) * path[-1]
+        lo, hi = self._fraction(np.array(c[:2])) * path[-1]
         inside = (path >= lo) & (path <= hi) if lo <= hi else (path >= lo) | (path <= hi)
         idx = np.nonzero(inside)[0]
         if len(idx) == 0:
@@ -584,6 +712,7 @@ class _Model:
             list(self.data.figures)
 
     def residual(self, theta):
+        self._set_nuisance(theta)
         lap = self.lap(theta)
         meas = self.measured_values()
         if isinstance(lap, Exception):
@@ -597,6 +726,7 @@ class _Model:
     def jacobian(self, theta):
         if self.method == "qss":
             return self._fd_jacobian(theta)
+        self._set_nuisance(theta)
         lap = self.lap(theta)
         if isinstance(lap, Exception) or lap.solution is None:
             return self._fd_jacobian(theta)
@@ -624,73 +754,64 @@ class _Model:
         if "energy" in d.figures:
             blocks["energy"] = S.dE[None, :]
         Jp = np.vstack([blocks[k] / self.sigma[k] for k in self.kinds()])  # d r / d p_member
-        J = np.zeros((Jp.shape[0], len(self.groups)))
+        J = np.zeros((Jp.shape[0], len(theta)))
         for j, (name, ms) in enumerate(self.groups.items()):
             for m in ms:
                 J[:, j] += Jp[:, col[m]] * self.p0[m]
+        if self.nuisance:  # the alignment's columns: the same lap, the samples moved
+            cols = range(self.n_car, len(theta))
+            J[:, self.n_car:] = self._fd_jacobian(theta, self.residual(theta), cols)[:, self.n_car:]
         return J
 
-    def _fd_jacobian(self, theta):
+    def _fd_jacobian(self, theta, r0=None, columns=None):
+        """Forward differences: a FD_STEP relative step of the car's theta (a solve each), an
+        ALIGN_STEP of the alignment's (the lap cached: an interpolation each)."""
         theta = np.asarray(theta, float)
-        r0 = self.residual(theta)
+        r0 = self.residual(theta) if r0 is None else r0
         J = np.zeros((len(r0), len(theta)))
-        for j in range(len(theta)):
-            h = FD_STEP * max(abs(theta[j]), 1e-3)
+        for j in range(len(theta)) if columns is None else columns:
+            h = FD_STEP * max(abs(theta[j]), 1e-3) if j < self.n_car else ALIGN_STEP
             t = theta.copy()
             t[j] += h
             J[:, j] = (self.residual(t) - r0) / h
+        self._set_nuisance(theta)
         return J
 
 
-# ============================================================================ alignment
-def _start_shift(model, lap, grid=2048):
-    """The fraction of the lap by which the log starts after the simulated lap's s = 0: the
-    circular cross-correlation maximum of the two speed traces on a uniform grid of
-    distance fraction (FFT), refined to the grid step."""
-    d = model.data
-    path = _path(lap)
-    ug = np.arange(grid) / grid
-    vs = np.interp(ug * path[-1], path, lap.v)
-    order = np.argsort(d.u)
-    vm = np.interp(ug, d.u[order], d.speed[order], period=1.0)
-    a, b = vs - vs.mean(), vm - vm.mean()
-    xc = np.fft.irfft(np.fft.rfft(a) * np.conj(np.fft.rfft(b)), n=grid)
-    k = int(np.argmax(xc))
-    return k / grid
-
-
 # ============================================================================ fit
-def fit(track, vehicle, measured, *, parameters, method: str = "qss", line: str | None = None,
-        targets=None, sigma: dict | None = None, bounds: dict | None = None,
-        align: str = "scale", ipopt: dict | None = None, max_nfev: int | None = None,
-        progress=None) -> FitResult:
+def fit(track, vehicle, measured, *, parameters, method: str | None = None,
+        line: str | None = None, targets=None, sigma: dict | None = None,
+        bounds: dict | None = None, align="auto", ipopt: dict | None = None,
+        max_nfev: int | None = None, progress=None, gps: dict | None = None) -> FitResult:
     """Fit ``parameters`` of ``vehicle`` so that its lap on ``track`` matches ``measured``; see
     the module docstring.
 
     parameters: vehicle parameter names (``olap.sensitivity.resolve_parameters`` forms, a tied
     per-axle group such as ``tyre.lambda_muy`` on a two-track car, or ``power``); method:
-    "qss" or "ocp"; line: the OCP's "fixed" or "free" line (default fixed; a QSS drives the
-    centre line, so a free line needs the OCP); targets: residual kinds (default: speed trace
-    and lap time for a trace, the figures given for a summary lap); sigma: kind -> standard
-    deviation (SI); bounds: name -> (low, high) in SI (default 0.5x to 2x the start, inside the
-    parameter's domain); align: "scale" (distance fractions) or "shift" (also find the log's
-    start offset); ipopt: options of the OCP solves; max_nfev: least_squares' limit (default
-    100 x parameters); progress: a callable ``progress(evaluations, cost)`` after each
-    evaluation."""
+    "qss" or "ocp"; line: "free" (the racing line inside the track's width: the OCP), "fixed"
+    (the track's centre line: an ``OlapWarning`` says it is no racing line, unless the track
+    is a GPS line) or "gps" (the log's own GPS line, ``MeasuredLap.gps_track`` at the track's
+    step, with the keyword arguments ``gps``, e.g. ``{"smoothing": 1.5}``). Default: the free
+    line (method "ocp"); method "qss" alone drives the centre line, and a fixed or GPS line
+    defaults to the QSS. A track that is a GPS line (``Track.from_gps``) is driven as given.
+    targets: residual kinds (default: speed trace and lap time for a trace, the figures given
+    for a summary lap); sigma: kind -> standard deviation (SI); bounds: name -> (low, high) in
+    SI (default 0.5x to 2x the start, inside the parameter's domain); align: how the log's
+    samples are placed on the simulated line (``olap.alignment``): "auto" (default: start
+    offset, direction and distance scale estimated, and refined to the fitted lap), "shift"
+    (the start offset only, forward, the distance scaled to the line), "scale" (the distance
+    scaled to the line's length from the track's s = 0, forward: the default before alignment
+    was estimated), "none" (the distance as logged, from s = 0), or an
+    ``olap.alignment.Alignment`` (applied as given; it must be forward, on this track); ipopt:
+    options of the OCP solves; max_nfev: least_squares' limit per round (default 100 x
+    parameters); progress: a callable ``progress(evaluations, cost)`` after each evaluation."""
     from scipy.optimize import least_squares
 
+    from . import alignment as _al
+
     t0 = _time.perf_counter()
-    if method not in ("qss", "ocp"):
-        raise ProblemError(f"fit: method = {method!r}: allowed: 'qss', 'ocp'")
-    if line is None:
-        line = "fixed"
-    if line not in ("fixed", "free"):
-        raise ProblemError(f"fit: line = {line!r}: allowed: 'fixed', 'free'")
-    if method == "qss" and line == "free":
-        raise ProblemError("fit: line = 'free' needs method = 'ocp' (the QSS drives the given "
-                           "line)")
-    if align not in ("scale", "shift"):
-        raise ProblemError(f"fit: align = {align!r}: allowed: 'scale', 'shift'")
+    method, line = _resolve_line(method, line, track)
+    mode = _align_mode(align)
     groups = parameter_groups(vehicle, parameters)
     if method == "ocp":
         from .sensitivity import resolve_parameters
@@ -700,7 +821,13 @@ def fit(track, vehicle, measured, *, parameters, method: str = "qss", line: str 
     data = _measured_data(measured, vehicle, targets)
     sig = _sigmas(sigma, data)
     lo, hi = _bounds_of(vehicle, groups, bounds)
-    model = _Model(track, vehicle, groups, data, sig, method, line, ipopt, 0.0)
+    if line == "gps" and "gps" not in track.info:
+        track = _gps_track(measured, track, gps)
+    elif gps:
+        raise ProblemError("fit: gps options are for line = 'gps'")
+    if line == "fixed" and "gps" not in track.info:
+        _warn_centre_line(method)
+    model = _Model(track, vehicle, groups, data, sig, method, line, ipopt)
     n_res = sum(len(v) for v in model.measured_values().values())
     if n_res < len(groups):
         raise ProblemError(f"fit: {len(groups)} parameters but only {n_res} measured "
@@ -710,10 +837,24 @@ def fit(track, vehicle, measured, *, parameters, method: str = "qss", line: str 
     lap0 = model.lap(theta0)
     if isinstance(lap0, Exception):
         raise SolverError(f"fit: the starting car does not lap: {lap0}")
-    shift = 0.0
-    if align == "shift" and data.u is not None:
-        model.shift_u = _start_shift(model, lap0)
-        shift = model.shift_u * float(data.length)
+    given_track, alignment = track, None
+    if data.u is not None:
+        alignment = _first_alignment(align, mode, lap0, measured)
+        if alignment.reversed:  # the log runs the other way round: drive the track so
+            track = _al.reversed_track(track)
+            model = _Model(track, vehicle, groups, data, sig, method, line, ipopt)
+            lap0 = model.lap(theta0)
+            if isinstance(lap0, Exception):
+                raise SolverError(f"fit: the starting car does not lap the reversed track: "
+                                  f"{lap0}")
+            alignment = _al.align(lap0, measured, mode=mode, directions="forward")
+        nuisance = {"auto": ("shift", "scale"), "shift": ("shift",)}.get(mode, ())
+        model.align_to(alignment, nuisance)
+    n_car = len(groups)
+    k_al = len(model.nuisance)
+    theta0 = np.concatenate([theta0, np.zeros(k_al)])
+    lo_all = np.concatenate([lo, np.full(k_al, -ALIGN_BOUND)])
+    hi_all = np.concatenate([hi, np.full(k_al, ALIGN_BOUND)])
     r0 = model.residual(theta0)
     cost0 = 0.5 * float(r0 @ r0)
 
@@ -723,27 +864,57 @@ def fit(track, vehicle, measured, *, parameters, method: str = "qss", line: str 
             progress(model.nfev, 0.5 * float(r @ r))
         return r
 
-    res = least_squares(fun, theta0, jac=model.jacobian, bounds=(lo, hi), x_scale=1.0,
+    res = least_squares(fun, theta0, jac=model.jacobian, bounds=(lo_all, hi_all), x_scale=1.0,
                         method="trf", max_nfev=max_nfev or 100 * len(groups), xtol=XTOL,
                         ftol=FTOL, gtol=GTOL)
-    theta = res.x
+    njev = int(res.njev or 0)
+    model._set_nuisance(res.x)
+    theta = res.x[:n_car]
     lap = model.lap(theta)
     if isinstance(lap, Exception):
         raise SolverError(f"fit: the fitted car does not lap: {lap}")
+    al_errors = {}
+    if alignment is not None:  # the fitted alignment, its r against the fitted lap
+        moved = replace(alignment, u0=model.u0, k=model.k)
+        alignment = _al.align(lap, measured, mode=mode, start=moved, fixed=True)
     # least_squares' residuals and Jacobian at its solution (the Jacobian is evaluated at every
     # accepted point, this one included): no second sensitivity solve
     J, r = np.asarray(res.jac, float), np.asarray(res.fun, float)
     names = tuple(groups)
     p0 = {n: float(vehicle.get(groups[n][0])) for n in names}
     values = {n: p0[n] * float(t) for n, t in zip(names, theta)}
-    se, corr, ident, warns = _uncertainty(J, r, theta, lo, hi, names, p0)
+    active = np.asarray(getattr(res, "active_mask", np.zeros(len(res.x))), int)
+    al_names = tuple(f"alignment {k}" for k in model.nuisance)
+    units = {f"alignment {k}": ALIGN_UNITS[k] for k in model.nuisance}
+    # the alignment's unknowns count from 0: their "theta" for the checks is 1 + x (a shift's
+    # relative error is no test of it: the absolute one is, in its unit)
+    se_all, corr_all, ident_all, warns = _uncertainty(
+        J, r, np.concatenate([theta, 1.0 + res.x[n_car:]]), np.concatenate([lo, 1.0 + lo_all[n_car:]]),
+        np.concatenate([hi, 1.0 + hi_all[n_car:]]), names + al_names, {**p0, **units}, active,
+        relative=n_car)
+    se = {n: se_all[n] for n in names}
+    corr = corr_all[:n_car, :n_car]
+    ident = {n: ident_all[n] for n in names}
+    if "alignment shift" in se_all:
+        al_errors["shift"] = se_all["alignment shift"]
+    if "alignment scale" in se_all:
+        al_errors["scale"] = se_all["alignment scale"] * model.k / (model.base[1] or 1.0)
     if model.failures:
         warns.append(f"{model.failures} trial car(s) did not lap (a failed solve counts as a "
                      f"large residual)")
-    ok = bool(res.success) and res.status > 0
-    status = "converged" if ok else ("max_evaluations" if res.status == 0 else "failed")
+    if alignment is not None:
+        warns += alignment.warnings()
     meas = model.measured_values()
     sim0, sim1 = model.sim_values(lap0), model.sim_values(lap)
+    good = _goodness(model, sim1, meas, len(res.x))
+    ok = bool(res.success) and res.status > 0
+    status = "converged" if ok else ("max_evaluations" if res.status == 0 else "failed")
+    message = res.message
+    if ok and good["misfit"]:
+        ok, status = False, "misfit"
+        message = _misfit_message(good, model, alignment, mode, line)
+    if good["misfit"]:
+        ident = {n: False for n in names}
     figures = {k: (float(meas[k][0]), float(sim0[k][0]), float(sim1[k][0]))
                for k in data.figures}
     residuals = {k: sim1[k] - meas[k] for k in model.kinds() if k in TRACE}
@@ -754,17 +925,188 @@ def fit(track, vehicle, measured, *, parameters, method: str = "qss", line: str 
         path = _path(lap)
         trace_s = np.interp(model._positions(path), path, np.asarray(lap.s, float))
     fitted_car = _car_at(vehicle, groups, model.p0, theta)
+    shift, scale, rev = 0.0, 1.0, False
+    if alignment is not None:
+        shift, scale = alignment.shift, alignment.scale
+        rev = track is not given_track
+        if rev:  # on the track as given: s = L - s'
+            shift = float((given_track.length - shift) % given_track.length)
     return FitResult(
-        success=ok, status=status, message=res.message, parameters=names, groups=dict(groups),
+        success=ok, status=status, message=message, parameters=names, groups=dict(groups),
         initial=p0, values=values, std_errors=se, correlation=corr, identifiable=ident,
         warnings=tuple(warns), vehicle=fitted_car, lap=lap, initial_lap=lap0,
         measured=measured, residuals=residuals,
         sections=_sections(track, lap, model) if "speed" in residuals else (),
         figures=figures, targets=targets, sigma=sig, cost=float(res.cost), initial_cost=cost0,
-        nfev=model.nfev, njev=int(res.njev or 0), wall_time=_time.perf_counter() - t0,
+        nfev=model.nfev, njev=njev, wall_time=_time.perf_counter() - t0,
         method=method, line=line, shift=shift,
         bounds={n: (p0[n] * a, p0[n] * b) for n, a, b in zip(names, lo, hi)},
-        initial_residuals=residuals0, trace_s=trace_s, predictions=predictions)
+        initial_residuals=residuals0, trace_s=trace_s, predictions=predictions,
+        scale=scale, reversed=rev, alignment=alignment, goodness=good, track=track,
+        alignment_errors=al_errors)
+
+
+def _resolve_line(method, line, track):
+    """(method, line) of a fit; see ``fit``."""
+    if method is not None and method not in ("qss", "ocp"):
+        raise ProblemError(f"fit: method = {method!r}: allowed: 'qss', 'ocp'")
+    if line is not None and line not in LINES:
+        raise ProblemError(f"fit: line = {line!r}: allowed: {', '.join(map(repr, LINES))}")
+    if line == "free" and method == "qss":
+        raise ProblemError("fit: line = 'free' needs method = 'ocp' (the QSS drives the given "
+                           "line)")
+    if line is None:
+        if "gps" in track.info:
+            line = "gps"
+        else:
+            line = "fixed" if method == "qss" else "free"
+    if method is None:
+        method = "ocp" if line == "free" else "qss"
+    return method, line
+
+
+def _warn_centre_line(method):
+    import warnings
+
+    from .errors import OlapWarning
+
+    how = "the QSS" if method == "qss" else "the OCP on a fixed line"
+    warnings.warn(f"fit on the track's centre line ({how}): a centre line is no racing line; "
+                  f"it is longer and tighter than the line a driver takes (the bundled LMP3 "
+                  f"laps Estoril ~12 % slower on it), so the fit biases grip (and power) "
+                  f"upward to make up for it. Fit on the free line (method 'ocp', line 'free'; "
+                  f"the default) or the log's GPS line (line 'gps')", OlapWarning, stacklevel=3)
+
+
+def _align_mode(align):
+    from .alignment import MODES, Alignment
+
+    if isinstance(align, Alignment):
+        if align.reversed:
+            raise ProblemError("fit: a given alignment must run forward on the track (reverse "
+                               "the track: olap.alignment.reversed_track)")
+        return "given"
+    if align not in MODES:
+        raise ProblemError(f"fit: align = {align!r}: allowed: {', '.join(map(repr, MODES))}, "
+                           f"or an olap.alignment.Alignment")
+    return align
+
+
+def _first_alignment(align, mode, lap0, measured):
+    from .alignment import align as _align
+
+    if mode == "given":
+        return _align(lap0, measured, mode="given", start=align, fixed=True)
+    return _align(lap0, measured, mode=mode)
+
+
+def _gps_track(measured, track, gps):
+    """The log's own GPS line at the track's step (``MeasuredLap.gps_track``)."""
+    if not getattr(measured, "has_gps", False):
+        raise ProblemError(f"fit: line = 'gps' but {getattr(measured, 'name', 'the measured lap')} "
+                           f"has no GPS latitude / longitude channels to build the driven line "
+                           f"from")
+    kw = dict(gps or {})
+    kw.setdefault("ds", track.ds)
+    return measured.gps_track(**kw)
+
+
+def _effective_samples(r) -> float:
+    """n / (1 + 2 sum rho_k) of a residual sequence, the sum up to the first negative rho_k
+    (Geyer's initial positive sequence); see the module docstring."""
+    n = len(r)
+    if n < 4:
+        return float(n)
+    x = np.asarray(r, float) - np.mean(r)
+    var = float(x @ x)
+    if var <= 0:
+        return float(n)
+    f = np.fft.rfft(x, n=2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[:n] / var
+    tail = 0.0
+    for k in range(1, n // 2):
+        if acf[k] <= 0:
+            break
+        tail += acf[k]
+    return float(min(max(n / (1.0 + 2.0 * tail), 1.0), n))
+
+
+def _goodness(model, sim, meas, n_params) -> dict:
+    """The goodness-of-fit test of the module docstring: chi2, dof, reduced_chi2, n_eff,
+    noise_ratio (trace kind -> RMS / sigma), figure_sigmas (figure -> |residual| / sigma),
+    misfit and why (``reasons``)."""
+    kinds = model.kinds()
+    z = {k: (sim[k] - meas[k]) / model.sigma[k] for k in kinds}
+    order = np.argsort(model.data.u) if model.data.u is not None else None
+    chi2 = float(sum(float(v @ v) for v in z.values()))
+    m = sum(len(v) for v in z.values())
+    dof = m - n_params
+    n_eff = 0.0
+    ratio = {}
+    reasons = []
+    for k in kinds:
+        if k in TRACE:
+            ne = _effective_samples(z[k][order])
+            n_eff += ne
+            q = float(np.sqrt(np.mean(z[k] ** 2)))
+            ratio[k] = q
+            if _excess(q * q, ne):
+                reasons.append(k)
+        else:
+            n_eff += len(z[k])
+    figs = {k: float(np.max(np.abs(z[k]))) for k in kinds if k not in TRACE}
+    red = chi2 / dof if dof > 0 else float("nan")
+    if dof > 0 and _excess(red, max(n_eff - n_params, 1.0)):
+        reasons.append("chi2")
+    if dof <= 0 and figs and max(figs.values()) > MISFIT_RATIO:
+        reasons.append("figures")
+    reasons += [k for k, x in figs.items() if x > MISFIT_FIGURE and k not in reasons]
+    return {"chi2": chi2, "dof": int(dof), "reduced_chi2": red, "n_eff": float(n_eff),
+            "noise_ratio": ratio, "figure_sigmas": figs, "misfit": bool(reasons),
+            "reasons": reasons}
+
+
+def _excess(red, n_eff) -> bool:
+    """A mean squared weighted residual ``red`` beyond the noise: above MISFIT_RATIO^2 and more
+    than MISFIT_SIGNIFICANCE standard deviations (sqrt(2 / n_eff)) above 1."""
+    return bool(red > MISFIT_RATIO ** 2
+                and red > 1.0 + MISFIT_SIGNIFICANCE * math.sqrt(2.0 / max(n_eff, 1.0)))
+
+
+def _misfit_message(g, model, alignment, mode, line) -> str:
+    """One line: the misfit's figures and its likely causes, the likeliest first."""
+    figures = []
+    for k, q in g["noise_ratio"].items():
+        figures.append(f"{k} RMS {q * model.sigma[k] * SHOW[k]:.3g} {UNITS[k]} against sigma "
+                       f"{model.sigma[k] * SHOW[k]:.3g} {UNITS[k]} ({q:.1f}x)")
+    for k, q in g["figure_sigmas"].items():
+        if q > 1.0:
+            figures.append(f"{k} {q:.1f} sigma off")
+    if g["dof"] > 0:
+        figures.append(f"reduced chi-square {g['reduced_chi2']:.3g} with {g['dof']} degrees of "
+                       f"freedom (~{g['n_eff']:.0f} independent samples)")
+    causes = []
+    from .alignment import QUALITY_MIN
+
+    poor = alignment is not None and (mode == "none" or alignment.quality < QUALITY_MIN)
+    if poor:
+        causes.append("the log is not aligned to the track (its start offset, direction or "
+                      "distance scale: align 'auto')" if mode != "auto" else
+                      f"a log that matches this track at no alignment (r = "
+                      f"{alignment.quality:.2f}: another circuit or layout, or the wrong lap)")
+    causes.append({"fixed": "the wrong line (a centre line is no racing line: fit on the free "
+                            "line, or the log's GPS line)",
+                   "free": "the wrong line (a driver off the optimal line, or a log driven on "
+                           "another: fit on the log's GPS line)",
+                   "gps": "the wrong line (a GPS line rebuilt with errors: see its smoothing)"
+                   }[line])
+    causes.append("a model too simple for the car (or parameters that cannot move what is "
+                  "wrong)")
+    if alignment is not None and not poor:
+        causes.append("a log not aligned to the track")
+    causes.append("noise larger than stated (sigma)")
+    return ("the residuals are far above the stated noise: " + "; ".join(figures)
+            + ". Likely causes: " + ", ".join(causes))
 
 
 def _predictions(measured, vehicle, targets, lap):
@@ -789,8 +1131,13 @@ def _predictions(measured, vehicle, targets, lap):
     return out
 
 
-def _uncertainty(J, r, theta, lo, hi, names, p0):
-    """Standard errors (SI), correlation, identifiability and warnings; see the module doc."""
+def _uncertainty(J, r, theta, lo, hi, names, p0, active=None, relative=None):
+    """Standard errors (SI), correlation, identifiability and warnings; see the module doc.
+    active: least_squares' active_mask (-1 / +1: at the lower / upper bound); relative: the
+    first this many are tested against REL_ERROR_LIMIT (default all; the alignment's unknowns
+    have no value to be relative to)."""
+    relative = len(names) if relative is None else relative
+    active = np.zeros(len(theta), int) if active is None else np.asarray(active, int)
     m, n = J.shape
     s2 = float(r @ r) / (m - n) if m > n else 1.0
     JtJ = J.T @ J
@@ -812,11 +1159,12 @@ def _uncertainty(J, r, theta, lo, hi, names, p0):
             ident[k] = False
             warns.append(f"{k}: the targets do not depend on it (zero sensitivity)")
             continue
-        if sd_theta[i] > REL_ERROR_LIMIT * abs(theta[i]):
+        if i < relative and sd_theta[i] > REL_ERROR_LIMIT * abs(theta[i]):
             ident[k] = False
             warns.append(f"{k}: standard error {se[k]:.3g} is over "
                          f"{REL_ERROR_LIMIT:.0%} of its value: not identified by these data")
-        if theta[i] <= lo[i] * (1 + 1e-6) or theta[i] >= hi[i] * (1 - 1e-6):
+        span = BOUND_TOLERANCE * (hi[i] - lo[i])
+        if active[i] != 0 or theta[i] <= lo[i] + span or theta[i] >= hi[i] - span:
             ident[k] = False
             warns.append(f"{k}: at its bound ({p0[k] * theta[i]:.5g}); the data push it further")
     for i, a in enumerate(names):

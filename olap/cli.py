@@ -112,6 +112,13 @@ def _command(sub, name, help_text, func, ds=True):
     return p
 
 
+ALIGN_ARG = dict(choices=("auto", "shift", "scale", "none"), default="auto",
+                 help="how the log is laid on the simulated lap (olap.alignment): auto "
+                 "(default: its start offset, direction and distance scale estimated), shift "
+                 "(the start offset only), scale (the distance scaled to the lap, from the "
+                 "track's start), none (the distance as logged)")
+
+
 def _parser():
     p = argparse.ArgumentParser(prog="olap", description="Minimum-lap-time simulation and "
                                 "energy planning for race cars.")
@@ -157,6 +164,7 @@ def _parser():
                     "'fastest' (needed when the log has more than one complete lap)")
     va.add_argument("--fuel-litres", type=float, default=None,
                     help="the measured lap's fuel use, if the log has no fuel column")
+    va.add_argument("--align", **ALIGN_ARG)
     va.add_argument("--plot", default=None, metavar="DIR",
                     help="write figures of measured against simulated laps into DIR")
 
@@ -223,7 +231,12 @@ def _parser():
     rp.add_argument("-o", "--out", default="report.html", metavar="HTML",
                     help="output file (default: report.html)")
     rp.add_argument("--measured", default=None, metavar="LOG",
-                    help="a logged lap CSV to overlay (distance scaled to the first lap's)")
+                    help="a logged lap CSV to overlay, aligned to the first lap (its start "
+                    "offset, direction and distance scale: --align)")
+    rp.add_argument("--lap", default=None, metavar="N|fastest",
+                    help="--measured: the lap of a multi-lap log: its number (the out-lap is "
+                    "0) or 'fastest' (needed when the log has more than one complete lap)")
+    rp.add_argument("--align", **ALIGN_ARG)
     rp.add_argument("--label", action="append", default=None, metavar="TEXT",
                     help="a label per lap CSV, in order (repeat; default: from summary.json "
                     "beside the CSV, else the file name)")
@@ -248,8 +261,11 @@ def _parser():
                     help="parameter to fit (repeat), e.g. vehicle.tyre.lambda_muy, aero.cda, "
                     "power; on a two-track car tyre.X ties both axles")
     fi.add_argument("--method", choices=("qss", "ocp"), default=None,
-                    help="solver (default qss; a free line selects the ocp)")
-    fi.add_argument("--line", **line)
+                    help="solver (default: ocp on the free line; qss on a fixed or GPS line)")
+    fi.add_argument("--line", choices=("free", "fixed", "gps"), default=None,
+                    help="the line the car drove: free (default: the racing line, OCP), gps "
+                    "(the log's own GPS line, Track.from_gps) or fixed (the track's centre "
+                    "line: no racing line, it biases grip upward; a warning says so)")
     fi.add_argument("--target", default=None, metavar="KINDS",
                     help="comma-separated residuals: speed, ax, ay, time, top_speed, "
                     "min_speeds, energy (default: speed,time for a trace, else the figures "
@@ -259,17 +275,14 @@ def _parser():
                     "min_speeds km/h; ax, ay m/s2; time s; energy kWh) (repeat)")
     fi.add_argument("--bounds", action="append", default=[], metavar="NAME=LO:HI",
                     help="bounds of a fitted parameter in SI units (default 0.5x..2x start)")
-    fi.add_argument("--align", choices=("scale", "shift"), default="scale",
-                    help="distance alignment: scale to the simulated length (default), or also "
-                    "find the log's start offset")
+    fi.add_argument("--align", **ALIGN_ARG)
     fi.add_argument("--lap", default=None, metavar="N|fastest",
                     help="the lap of a multi-lap log: its number (the out-lap is 0) or "
                     "'fastest' (needed when the log has more than one complete lap)")
     fi.add_argument("--gps-track", action="store_true",
-                    help="fit on the line the driver took, built from the log's GPS trace "
-                    "(olap.Track.from_gps), instead of the problem's track")
+                    help="the same as --line gps")
     fi.add_argument("--gps-noise", type=float, default=1.5, metavar="M",
-                    help="GPS fix noise [m] for --gps-track's smoothing (default 1.5)")
+                    help="GPS fix noise [m] for --line gps's smoothing (default 1.5)")
     fi.add_argument("--lap-time", default=None, metavar="TIME",
                     help="measured lap time, seconds or m:ss.sss (with or without a log)")
     fi.add_argument("--top-speed", type=float, default=None, metavar="KMH",
@@ -663,6 +676,9 @@ def cmd_pareto(args) -> int:
 
 
 def cmd_validate(args) -> int:
+    from dataclasses import replace
+
+    from .alignment import laid_on
     from .measured import MeasuredLap, compare, table
     from .problem import resolve_method
 
@@ -675,20 +691,49 @@ def cmd_validate(args) -> int:
                                     lap=_lap_arg(args.lap))
     if note:
         print(f"method: {note}")
-    laps = _solve(problem, method, line, problem.solver.get("energy_budget_kwh"))
+    budget = problem.solver.get("energy_budget_kwh")
+    laps = _solve(problem, method, line, budget)
     for lap in laps:
         if not lap.success:
             raise SolverError(f"{lap.method} {lap.status}: {lap.message}")
     print(f"measured: {measured.name}: " + measured.describe_columns())
-    comps = [compare(lap, measured, problem.vehicle, sim_label=_method_label(lap))
-             for lap in laps]
+    alignments = [None] * len(laps)
+    if measured.has_trace:
+        first = _measured_alignment(laps[0], measured, args.align)
+        if first.reversed:  # the log runs the other way round: drive the track so
+            from .alignment import reversed_track
+
+            problem = replace(problem, track=reversed_track(problem.track))
+            print(f"alignment: {measured.name} runs the other way round to "
+                  f"{problem.track.name.removesuffix(' (reversed)')}: simulated on the track "
+                  f"reversed")
+            laps = _solve(problem, method, line, budget)
+            for lap in laps:
+                if not lap.success:
+                    raise SolverError(f"{lap.method} {lap.status}: {lap.message}")
+        alignments = [_measured_alignment(lap, measured, args.align, forward=first.reversed)
+                      for lap in laps]
+        print(f"alignment to {_method_label(laps[0])}: {alignments[0].describe()}")
+        for w in alignments[0].warnings():
+            print(f"warning: {w}")
+    comps = [compare(lap, measured, problem.vehicle, sim_label=_method_label(lap),
+                     alignment=al) for lap, al in zip(laps, alignments)]
     print(comps[0].to_text() if len(comps) == 1 else table(comps))
     if args.plot:
         from .plots import write_validation_figures
 
-        for path in write_validation_figures(laps, measured, Path(args.plot)):
+        shown = measured if alignments[0] is None else laid_on(laps[0], measured, alignments[0])
+        for path in write_validation_figures(laps, shown, Path(args.plot)):
             print(f"wrote {path}")
     return 0
+
+
+def _measured_alignment(lap, measured, mode, forward=False):
+    """The alignment of a log to a simulated lap (``olap.alignment.align``), for validate and
+    report: the same as the fit's first."""
+    from .alignment import align
+
+    return align(lap, measured, mode=mode, directions="forward" if forward else "both")
 
 
 def _parse_lap_time(text):
@@ -789,24 +834,30 @@ def cmd_fit(args) -> int:
     _io.check_writable(out)
     problem = _load(args)
     measured = _fit_measured(args)
-    method = args.method or ("ocp" if args.line == "free" else "qss")
-    if method == "qss" and args.line == "free":
+    line = args.line
+    if args.gps_track:
+        if line not in (None, "gps"):
+            raise OlapError(f"--gps-track with --line {line}: --gps-track is --line gps")
+        line = "gps"
+    if line == "gps" and not getattr(measured, "has_gps", False):
+        raise OlapError(f"--line gps: {args.measured or 'the lap figures'} has no GPS "
+                        f"latitude/longitude channels to build the driven line from")
+    if args.method == "qss" and line == "free":
         raise OlapError("--method qss --line free: the QSS drives the given line; a free line "
                         "needs --method ocp")
-    line = args.line or ("fixed" if method == "qss" else problem.solver.get("line", "fixed"))
+    # the fit's own defaults (olap.fit): the free line, whatever [solver] says for solves
+    method = args.method or ("qss" if line in ("fixed", "gps") else "ocp")
+    line = line or ("fixed" if method == "qss" else "free")
     track = problem.track
-    if args.gps_track:
-        if not getattr(measured, "has_gps", False):
-            raise OlapError(f"--gps-track: {args.measured} has no GPS latitude/longitude "
-                            f"channels to build the driven line from")
-        if line == "free":
-            raise OlapError("--gps-track with --line free: the GPS trace is the line the "
-                            "driver took; fit on it with the fixed line (the default)")
+    if line == "gps":
         track = measured.gps_track(ds=problem.track.ds, smoothing=args.gps_noise)
     print(_header(problem) if track is problem.track else
           f"{problem.vehicle.name} on the driven line of {measured.name} (GPS, "
           f"{track.length:.0f} m, ds = {track.ds:.2f} m)")
     print(f"measured: {measured!r}")
+    print(f"fit on: {method.upper()}, " + {"free": "free line (the racing line)",
+                                          "fixed": "centre line",
+                                          "gps": "the log's GPS line"}[line])
     from . import progress as _progress
 
     with _progress.bar(None, "fit", unit="eval") as bar, \
@@ -832,10 +883,10 @@ def cmd_fit(args) -> int:
         result.initial_lap.to_csv(out / "lap_initial.csv")
         if src is not None:
             result.to_toml(out / "vehicle_fitted.toml", src, _vehicle_overrides(args.overrides))
-        if args.plot:
-            from .plots import write_fit_figure
+    if args.plot:  # a misfit's figure shows why
+        from .plots import write_fit_figure
 
-            print(f"wrote {write_fit_figure(result, out / 'fit.png')}")
+        print(f"wrote {write_fit_figure(result, out / 'fit.png')}")
     write_text_atomic(out / "fit.json", json.dumps(_clean(result.as_dict()), indent=2) + "\n")
     print(f"wrote {out}/")
     if not result.success:
@@ -1121,8 +1172,12 @@ def cmd_report(args) -> int:
     if args.measured:
         from .measured import MeasuredLap
 
-        measured = MeasuredLap.from_csv(args.measured)
-    write_report(laps, args.out, track=track, vehicle=vehicle, measured=measured, title=title)
+        measured = MeasuredLap.from_csv(args.measured, lap=_lap_arg(args.lap))
+    elif args.lap is not None or args.align != "auto":
+        raise OlapError(f"{'--lap' if args.lap is not None else '--align'} is for the "
+                        f"--measured log; no --measured given")
+    write_report(laps, args.out, track=track, vehicle=vehicle, measured=measured, title=title,
+                 align=args.align)
     print(f"wrote {args.out}")
     return 0
 

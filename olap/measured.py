@@ -1016,8 +1016,9 @@ class Comparison:
     """A simulated lap against a measured one (``compare``), seed paper Tables 1-2.
 
     Speeds in km/h, times in s, energies in kWh, lengths in m. ``rms_speed_error`` [km/h] is
-    the RMS of (sim - measured) speed over distance, after scaling the measured distance to the
-    simulated length (None without a measured trace)."""
+    the RMS of (sim - measured) speed over distance, at the measured samples' aligned places
+    (``compare(alignment=...)``), else after scaling the measured distance to the simulated
+    length (None without a measured trace); ``alignment``: the one used, or None."""
 
     sim_label: str
     real_label: str
@@ -1031,6 +1032,7 @@ class Comparison:
     sim_length: float
     real_length: float | None
     avg_speed_kind: str
+    alignment: object = None
 
     @property
     def rows(self):
@@ -1054,6 +1056,8 @@ class Comparison:
         out["max_speed_error_kmh"] = self.max_speed_error
         out["sim_length_m"] = self.sim_length
         out["real_length_m"] = self.real_length
+        if self.alignment is not None:
+            out["alignment"] = self.alignment.as_dict()
         return out
 
     def to_text(self) -> str:
@@ -1138,7 +1142,7 @@ def _summary(lap, vehicle, avg_speed, fuel_energy_density):
 
 
 def compare(sim_lap, measured, vehicle=None, avg_speed="time", sim_label=None,
-            real_label=None, fuel_energy_density=None) -> Comparison:
+            real_label=None, fuel_energy_density=None, alignment=None) -> Comparison:
     """Compare a simulated lap (a ``Lap``, or a ``MeasuredLap.from_figures`` of another
     simulator's published result) with a measured one; see :class:`Comparison`.
 
@@ -1146,7 +1150,11 @@ def compare(sim_lap, measured, vehicle=None, avg_speed="time", sim_label=None,
     ``Energy.store_kwh``, like the paper's 19.51 / 22.98 kWh). avg_speed: "time" (length /
     time) or "distance" (mean of the speed over distance, as the paper's tables). A measured
     fuel figure is turned into kWh with ``fuel_energy_density`` [kWh/L] (default: the vehicle's
-    ``powertrain.fuel_energy_density``, else the paper's 9.6111).
+    ``powertrain.fuel_energy_density``, else the paper's 9.6111). ``alignment``: an
+    ``olap.alignment.Alignment`` of the measured trace to ``sim_lap`` (``olap.alignment.align``:
+    the log's start offset, direction and distance scale): the speed difference is taken at
+    each measured sample's aligned place; without it, the measured distance is scaled to the
+    simulated length from the same start.
     """
     if avg_speed not in ("time", "distance"):
         raise ValueError(f"avg_speed = {avg_speed!r}: allowed: 'time', 'distance'")
@@ -1161,7 +1169,15 @@ def compare(sim_lap, measured, vehicle=None, avg_speed="time", sim_label=None,
     else:
         pred = None
     rms = mx = None
-    if ss is not None and sr is not None:
+    if alignment is not None and sr is not None and ss is not None:
+        from .alignment import path_distance
+
+        path = path_distance(sim_lap)
+        diff = np.interp(alignment.positions(measured, float(path[-1])), path, vs) - vr
+        w = np.gradient(sr)
+        rms = float(np.sqrt(np.sum(w * diff * diff) / np.sum(w))) * 3.6
+        mx = float(np.max(np.abs(diff))) * 3.6
+    elif ss is not None and sr is not None:
         sm = sr * (ss[-1] / sr[-1])
         diff = vs - np.interp(ss, sm, vr)
         # mean over distance (node spacing may vary on a measured grid)
@@ -1180,7 +1196,7 @@ def compare(sim_lap, measured, vehicle=None, avg_speed="time", sim_label=None,
         top_speed=Row("top_speed", kmh(topr), kmh(tops), "km/h", ".1f"),
         energy=None if er is None else Row("energy", er, es, "kWh", ".2f"),
         rms_speed_error=rms, max_speed_error=mx, sim_length=ls, real_length=lr,
-        avg_speed_kind=avg_speed)
+        avg_speed_kind=avg_speed, alignment=alignment)
 
 
 def _label(lap):

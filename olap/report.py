@@ -17,8 +17,9 @@ every trace, a marker per lap on the map and on the g-g diagram, and a readout o
 values at that distance.
 
 Laps are ``olap.Lap`` results, lap CSVs written by ``olap solve`` (``read_lap_csv``) or a
-``MeasuredLap`` (its distance scaled to the reference lap's length, as ``olap.measured.compare``
-does). A lap that did not converge is not drawn: the report names it with its status.
+``MeasuredLap`` (aligned to the reference lap by ``olap.alignment.align``, as ``olap validate``
+and ``olap fit`` align it: its start offset, direction and distance scale estimated; the note
+under its name in the summary says how it was laid). A lap that did not converge is not drawn: the report names it with its status.
 
 Plotting library: Bokeh (the optional extra ``olap[report]``), imported only inside the
 functions here, so ``import olap`` stays free of it. Bokeh because its inline resources
@@ -235,14 +236,24 @@ def _summary_record(path: Path) -> dict | None:
     return dict(rec, label=label, key=key)
 
 
-def from_measured(measured, length: float | None = None, label: str | None = None) -> ReportLap:
-    """A ``MeasuredLap`` with a trace, its distance scaled to ``length`` [m] (the reference
-    lap's; as ``olap.measured.compare``)."""
+def from_measured(measured, length: float | None = None, label: str | None = None,
+                  reference=None, align: str = "auto") -> ReportLap:
+    """A ``MeasuredLap`` with a trace: laid on ``reference`` (a lap: ``ReportLap`` or ``Lap``)
+    by ``olap.alignment.align`` with ``align`` ("auto", "shift", "scale", "none"), or else its
+    distance scaled to ``length`` [m]."""
+    from .alignment import align as _align, laid_on
+
     if measured.s is None:
         raise OlapError(f"{measured.name}: a measured lap known only by its figures has no "
                         f"trace to draw")
-    s = np.asarray(measured.s, float)
     note = ""
+    if reference is not None:
+        a = _align(reference, measured, mode=align)
+        note = f"aligned to {reference.label if hasattr(reference, 'label') else 'the lap'}: " \
+            + a.describe() + "".join(f"; {w}" for w in a.warnings())
+        measured = laid_on(reference, measured, a)
+        length = None
+    s = np.asarray(measured.s, float)
     if length is not None and s[-1] > 0 and abs(length / s[-1] - 1) > 1e-9:
         note = f"distance scaled by {length / s[-1]:.4f} to the reference lap's"
         s = s * (length / s[-1])
@@ -429,7 +440,8 @@ table.olap-readout td:first-child, table.olap-readout th:first-child { text-alig
 """
 
 
-def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=None):
+def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=None,
+          align="auto"):
     """The Bokeh layout of the report (see the module docstring) and the laps drawn."""
     require()
     from bokeh.events import MouseMove
@@ -447,8 +459,10 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
     shown = [lap for lap in items if lap.success]
     failed = [lap for lap in items if not lap.success]
     if measured is not None:
-        ref_len = shown[0].length if shown else None
-        shown.append(from_measured(measured, length=ref_len))
+        if shown:
+            shown.append(from_measured(measured, reference=shown[0], align=align))
+        else:
+            shown.append(from_measured(measured))
     if not shown:
         raise OlapError("no lap to report: " + "; ".join(f"{lap.label} {lap.status}"
                                                           for lap in failed))
@@ -695,29 +709,30 @@ def _initial_colour(src, mapper, cols, channel):
 
 
 def to_html(laps, *, track=None, vehicle=None, measured=None, labels=None,
-            title=None) -> str:
+            title=None, align="auto") -> str:
     """The report as one self-contained HTML page (scripts inlined, no network needed)."""
     from bokeh.embed import file_html
     from bokeh.resources import INLINE
 
     layout, _ = build(laps, track=track, vehicle=vehicle, measured=measured, labels=labels,
-                      title=title)
+                      title=title, align=align)
     return file_html(layout, resources=INLINE, title=title or "olap lap report")
 
 
 def write_report(laps, path, *, track=None, vehicle=None, measured=None, labels=None,
-                 title=None) -> Path:
+                 title=None, align="auto") -> Path:
     """Write the report of ``laps`` (``olap.Lap``, ``ReportLap`` or ``MeasuredLap``; the first
     drawn is the reference of the time delta) to ``path`` atomically. ``track``: the track's
     edges and corners on the map (default the first lap's own); ``vehicle``: the car of laps
-    that carry none (lap CSVs), for the energy split; ``measured``: a logged lap to overlay;
-    ``labels``: one per lap (default its method, or the run's summary.json, or the file)."""
+    that carry none (lap CSVs), for the energy split; ``measured``: a logged lap to overlay,
+    aligned to the reference lap by ``align`` (``olap.alignment.align``'s mode); ``labels``: one
+    per lap (default its method, or the run's summary.json, or the file)."""
     laps = list(laps)
     if track is None:
         track = next((lap.track for lap in laps if getattr(lap, "track", None) is not None),
                      None)
     text = to_html(laps, track=track, vehicle=vehicle, measured=measured, labels=labels,
-                   title=title)
+                   title=title, align=align)
     path = Path(path)
     write_text_atomic(path, text)
     return path

@@ -83,9 +83,18 @@ def _lap_kinematics(lap):
     return d, CubicSpline(d, x, bc_type="periodic"), CubicSpline(d, y, bc_type="periodic")
 
 
-def _state(lap, d_nodes, tau):
-    """Path distance [m], speed [m/s], ax, ay [m/s^2] of the lap at its own times tau [s]
-    (0 <= tau <= lap.time): constant acceleration over each segment."""
+def _state(lap, d_nodes, tau, t_start=0.0):
+    """Path distance [m] since the beacon, speed [m/s], ax, ay [m/s^2] of the lap at the times
+    tau [s] since the beacon (0 <= tau <= lap.time), the beacon passed at the lap's own time
+    t_start: constant acceleration over each segment."""
+    tau = np.asarray(tau, float)
+    if t_start:
+        T, L = float(lap.time), float(d_nodes[-1])
+        d_beacon = _state(lap, d_nodes, np.array([t_start]))[0][0]
+        dist, speed, a, ay = _state(lap, d_nodes, np.mod(tau + t_start, T))
+        dist = np.mod(dist - d_beacon, L)
+        dist = np.where((tau >= T - 1e-9) & (dist < 0.5 * L), dist + L, dist)  # the lap's end
+        return dist, speed, a, ay
     t, v = np.asarray(lap.t, float), np.asarray(lap.v, float)
     i = np.clip(np.searchsorted(t, tau, side="right") - 1, 0, len(t) - 2)
     h = t[i + 1] - t[i]
@@ -101,13 +110,14 @@ def synthetic_log(lap, path, *, fmt: str = "aim", rate_hz: float = 15.0, laps: i
                   speed_noise_kmh: float = 1.0, gps_noise_m: float = 1.5,
                   distance_scale: float = 1.005, seed: int = 0, origin=ESTORIL,
                   lap_time_spread: float = 0.01, venue: str | None = None,
-                  vehicle: str | None = None) -> SyntheticLog:
+                  vehicle: str | None = None, start: float = 0.0) -> SyntheticLog:
     """Write a logger file of ``laps`` laps of the simulated ``lap`` to ``path`` (see the
     module docstring): fmt "aim" | "motec" | "csv", sampled at ``rate_hz`` [Hz], speed noise
     [km/h], GPS noise [m per axis], distance scale, RNG ``seed``, GPS ``origin`` (lat, lon)
-    [deg] of the lap's x = y = 0. laps = 1 writes one lap from line to line (a last sample at
-    the lap's end); more add an out- and an in-lap and slow the laps but one by up to
-    ``lap_time_spread``. Returns a ``SyntheticLog``. OlapError for a lap that cannot be
+    [deg] of the lap's x = y = 0; ``start`` [m]: the logger's beacon, that far along the lap's
+    line from its s = 0 (its laps run from beacon to beacon; a log to align). laps = 1 writes
+    one lap from line to line (a last sample at the lap's end); more add an out- and an in-lap
+    and slow the laps but one by up to ``lap_time_spread``. Returns a ``SyntheticLog``. OlapError for a lap that cannot be
     logged (an open sprint, no positions) or a bad option."""
     if fmt not in FORMATS:
         raise OlapError(f"synthetic_log: fmt = {fmt!r}; allowed: {', '.join(FORMATS)}")
@@ -116,7 +126,8 @@ def synthetic_log(lap, path, *, fmt: str = "aim", rate_hz: float = 15.0, laps: i
             ("speed_noise_kmh", speed_noise_kmh, lambda x: x >= 0, ">= 0 km/h"),
             ("gps_noise_m", gps_noise_m, lambda x: x >= 0, ">= 0 m"),
             ("distance_scale", distance_scale, lambda x: x > 0, "> 0"),
-            ("lap_time_spread", lap_time_spread, lambda x: 0 <= x < 1, "in [0, 1)")):
+            ("lap_time_spread", lap_time_spread, lambda x: 0 <= x < 1, "in [0, 1)"),
+            ("start", start, lambda x: x >= 0, ">= 0 m")):
         if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) \
                 or not ok(val):
             raise OlapError(f"synthetic_log: {key} = {val!r}: must be {rule}")
@@ -133,6 +144,11 @@ def synthetic_log(lap, path, *, fmt: str = "aim", rate_hz: float = 15.0, laps: i
     T = float(lap.time)
     d_nodes, fx, fy = _lap_kinematics(lap)
     L = float(d_nodes[-1])
+    if start >= L:
+        raise OlapError(f"synthetic_log: start = {start!r} m: must be below the lap's line "
+                        f"length, {L:.1f} m")
+    t_start = float(np.interp(start, d_nodes, np.asarray(lap.t, float)))
+    d_beacon = float(_state(lap, d_nodes, np.array([t_start]))[0][0])  # = start, to ~1 mm
     # pieces: (lap-local start, end [s], slow-down factor, lap number in the file)
     k_fast = laps // 2 + 1
     factor = [1.0 + lap_time_spread * abs(k - k_fast) / laps for k in range(1, laps + 1)]
@@ -150,14 +166,14 @@ def synthetic_log(lap, path, *, fmt: str = "aim", rate_hz: float = 15.0, laps: i
     a0 = np.array([pc[0] for pc in pieces])
     f = np.array([pc[2] for pc in pieces])
     tau = np.minimum(a0[p] + (ts - starts[p]) / f[p], np.array([pc[1] for pc in pieces])[p])
-    dist, speed, ax, ay = _state(lap, d_nodes, tau)
+    dist, speed, ax, ay = _state(lap, d_nodes, tau, t_start)
     speed, ax, ay = speed / f[p], ax / f[p] ** 2, ay / f[p] ** 2
-    d0 = _state(lap, d_nodes, a0)[0]
-    piece_len = np.array([_state(lap, d_nodes, np.array([b]))[0][0] for _, b, _, _ in pieces]) \
-        - d0
+    d0 = _state(lap, d_nodes, a0, t_start)[0]
+    piece_len = np.array([_state(lap, d_nodes, np.array([b]), t_start)[0][0]
+                          for _, b, _, _ in pieces]) - d0
     offset = np.concatenate([[0.0], np.cumsum(piece_len)])
     session = offset[p] + dist - d0[p]  # distance driven since the log started [m]
-    x, y = fx(np.mod(dist, L)), fy(np.mod(dist, L))
+    x, y = fx(np.mod(dist + d_beacon, L)), fy(np.mod(dist + d_beacon, L))
     rng = np.random.default_rng(seed)
     speed = np.maximum(speed + rng.normal(0.0, speed_noise_kmh / 3.6, len(ts)), 0.0)
     x = x + rng.normal(0.0, gps_noise_m, len(ts))

@@ -7,6 +7,7 @@ car and must find the hidden one.
 """
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from pathlib import Path
@@ -31,6 +32,10 @@ LMP3_TT = ROOT / "problems" / "lmp3_estoril_two_track.toml"
 # ~1400 samples the standard errors are 0.05-0.4 % (FitResult.std_errors), so 2 % is 5+ sigma:
 # a pass is not luck, and a biased fit (a wrong alignment, Jacobian or residual) fails it.
 RECOVERY = 0.02
+# the logs of the QSS tests below are driven on the centre line, and fitted on it: the fit's
+# warning that a centre line is no racing line is right in general and moot here (a test of it
+# is below, test_a_centre_line_fit_to_a_real_lap_warns)
+pytestmark = pytest.mark.filterwarnings("ignore:fit on the track's centre line")
 
 
 def _log(lap, rate=15.0, noise_kmh=1.0, scale=1.005, seed=0, path=None):
@@ -59,7 +64,7 @@ def test_qss_fit_recovers_a_hidden_car_from_a_noisy_log():
                "tyre.lambda_mux": 0.90}
     hidden = _hidden(pb.vehicle, factors)
     measured = _log(solve_qss(pb.track, hidden))
-    res = olap.fit(pb.track, pb.vehicle, measured, parameters=list(factors))
+    res = olap.fit(pb.track, pb.vehicle, measured, parameters=list(factors), method="qss")
     assert isinstance(res, FitResult) and res.success, res.message
     err = _recovered(res, hidden)
     assert all(abs(e) < RECOVERY for e in err.values()), err
@@ -78,7 +83,8 @@ def test_collinear_parameters_are_flagged_not_reported_as_fitted():
     pb = Problem.from_toml(LMP3, ds=4.0)
     hidden = _hidden(pb.vehicle, {"tyre.lambda_muy": 1.06})
     measured = _log(solve_qss(pb.track, hidden))
-    res = olap.fit(pb.track, pb.vehicle, measured, parameters=["tyre.pdy1", "tyre.lambda_muy"])
+    res = olap.fit(pb.track, pb.vehicle, measured, parameters=["tyre.pdy1", "tyre.lambda_muy"],
+                   method="qss")
     assert not res.identifiable["tyre.pdy1"] and not res.identifiable["tyre.lambda_muy"]
     assert any("correlated" in w or "singular" in w for w in res.warnings), res.warnings
     # their product is still found (to the recovery tolerance)
@@ -94,7 +100,8 @@ def test_fit_to_summary_figures_alone():
     hidden = _hidden(pb.vehicle, {"tyre.lambda_muy": 0.93, "aero.cda": 1.10})
     lap = solve_qss(pb.track, hidden)
     measured = MeasuredLap.from_figures(lap.time, top_speed_kmh=lap.top_speed * 3.6)
-    res = olap.fit(pb.track, pb.vehicle, measured, parameters=["tyre.lambda_muy", "aero.cda"])
+    res = olap.fit(pb.track, pb.vehicle, measured, parameters=["tyre.lambda_muy", "aero.cda"],
+                   method="qss")
     assert res.success and res.targets == ("time", "top_speed")
     assert abs(res.lap.time / lap.time - 1) < 1e-5
     assert abs(res.lap.top_speed / lap.top_speed - 1) < 1e-5
@@ -102,7 +109,7 @@ def test_fit_to_summary_figures_alone():
     # the QSS is piecewise smooth in p: two figures pin two parameters to ~1e-4 here
     assert all(abs(e) < 2e-3 for e in err.values()), err
     with pytest.raises(ProblemError, match="at most 2"):
-        olap.fit(pb.track, pb.vehicle, measured,
+        olap.fit(pb.track, pb.vehicle, measured, method="qss",
                  parameters=["tyre.lambda_muy", "aero.cda", "mass"])
 
 
@@ -116,7 +123,7 @@ def test_fit_energy_target_uses_the_fuel_figure():
     litres = kwh / hidden.powertrain.fuel_energy_density
     measured = MeasuredLap.from_figures(lap.time, fuel_litres=litres)
     res = olap.fit(pb.track, pb.vehicle, measured, parameters=["powertrain.engine_efficiency"],
-                   targets=["energy"])
+                   targets=["energy"], method="qss")
     assert res.success
     assert abs(res.values["powertrain.engine_efficiency"]
                / hidden.get("powertrain.engine_efficiency") - 1) < 1e-6
@@ -135,7 +142,7 @@ def test_start_offset_of_a_log_is_found():
     v += np.random.default_rng(3).normal(0, 1 / 3.6, len(v))
     measured = MeasuredLap.from_arrays(v, distance=d, name="offset log")
     res = olap.fit(pb.track, pb.vehicle, measured, parameters=["tyre.lambda_muy", "aero.cda"],
-                   align="shift")
+                   align="shift", method="qss")
     assert abs(res.shift - off) < 2 * L / 2048 + 1e-9, res.shift
     err = _recovered(res, hidden)
     assert all(abs(e) < RECOVERY for e in err.values()), err
@@ -234,7 +241,7 @@ def test_fitted_vehicle_toml_keeps_comments_and_loads_as_the_fitted_car(tmp_path
     hidden = _hidden(pb.vehicle, {f"tyre_{a}.lambda_mu{d}": 0.95 for a in ("front", "rear")
                                   for d in "xy"})
     measured = MeasuredLap.from_figures(solve_qss(pb.track, hidden).time)
-    res = olap.fit(pb.track, pb.vehicle, measured, parameters=[grip])
+    res = olap.fit(pb.track, pb.vehicle, measured, parameters=[grip], method="qss")
     assert abs(res.values[grip] / hidden.get("tyre_front.lambda_mux") - 1) < 1e-4
     out = res.to_toml(tmp_path / "fitted.toml", LMP3_TT)
     text = out.read_text()
@@ -249,7 +256,7 @@ def test_fitted_vehicle_toml_keeps_comments_and_loads_as_the_fitted_car(tmp_path
         assert data["vehicle"]["tyre"][key] == pytest.approx(res.values[grip], rel=1e-6)
     assert "front" not in data["vehicle"]["tyre"] and "rear" not in data["vehicle"]["tyre"]
     # a second fit written from the fitted file replaces the record, not stacks it
-    res2 = olap.fit(pb.track, back, measured, parameters=[grip])
+    res2 = olap.fit(pb.track, back, measured, parameters=[grip], method="qss")
     text2 = res2.to_toml(tmp_path / "fitted2.toml", out).read_text()
     assert text2.count("# --- olap fit:") == 1
 
@@ -289,6 +296,9 @@ def test_bad_fit_requests_are_one_clear_error():
 
 
 def test_cli_fit_to_figures_writes_the_fitted_car(tmp_path):
+    """A fit to a real lap's figures drives the free line by default (the OCP): the fitted car's
+    own free-line lap gives the figures back. (It was the centre-line QSS before, whose grip is
+    inflated to make up for the centre line's ~12 % longer lap.)"""
     from olap.cli import main
 
     out = tmp_path / "fit"
@@ -299,8 +309,11 @@ def test_cli_fit_to_figures_writes_the_fitted_car(tmp_path):
     for name in ("fit.json", "vehicle_fitted.toml", "lap_fitted.csv", "lap_initial.csv",
                  "fit.png"):
         assert (out / name).exists(), name
+    summary = json.loads((out / "fit.json").read_text())
+    assert summary["method"] == "ocp" and summary["line"] == "free"
     car = olap.load_vehicle(out / "vehicle_fitted.toml")
-    lap = solve_qss(Problem.from_toml(LMP3, ds=5.0).track, car)
+    lap = olap.solve_ocp(Problem.from_toml(LMP3, ds=5.0).track, car, line="free")
+    # the fitted car written to 7 digits, re-solved: to IPOPT's tolerance (~1e-3 s here)
     assert abs(lap.time - 98.295) < 0.01 and abs(lap.top_speed * 3.6 - 257) < 0.1
 
 
@@ -379,19 +392,22 @@ def test_aim_log_fits_end_to_end_on_the_free_line():
 
 def test_motec_log_fits_on_its_own_gps_line():
     """A MoTeC i2 export fitted on the line the driver took (its GPS trace, Track.from_gps),
-    with the QSS: it runs end to end, reproduces the lap time, and its sections table covers
-    the lap. (The parameters are not asserted: a QSS on a line rebuilt from GPS laps ~2 %
-    away from the free-line OCP that made the log, which the fit absorbs into them; see
-    docs/calibration.md.)"""
+    with the QSS. The rebuilt line laps ~2 % away from the free-line OCP that made the log (see
+    docs/calibration.md), so at the stated 1 km/h the residuals are ~5 times the noise: a
+    misfit, and said so (it was reported as converged before). With the line's error stated
+    as noise (sigma 6 km/h) the same fit passes its test, runs end to end, takes most of the
+    lap time's error out and its sections table covers the lap."""
     measured = MeasuredLap.from_csv(DATA / "motec_estoril.csv", lap="fastest")
     assert measured.has_gps
-    track = measured.gps_track(ds=2.0)
     pb = Problem.from_toml(LMP3, ds=4.0)
-    res = olap.fit(track, pb.vehicle, measured, parameters=["tyre.lambda_muy", "aero.cda"])
+    res = olap.fit(pb.track, pb.vehicle, measured, parameters=["tyre.lambda_muy", "aero.cda"],
+                   line="gps", gps={"ds": 2.0})
+    assert res.line == "gps" and res.method == "qss" and "gps" in res.track.info
+    assert not res.success and res.status == "misfit", res.message
+    assert "GPS line" in res.message and not any(res.identifiable.values())
+    res = olap.fit(pb.track, pb.vehicle, measured, parameters=["tyre.lambda_muy", "aero.cda"],
+                   line="gps", gps={"ds": 2.0}, sigma={"speed": 6.0 / 3.6, "time": 0.5})
     assert res.success, res.message
-    # the shipped car laps this GPS line 2.3 % slow (the line's rebuild, above); the fit takes
-    # most of that out, trading the lap time (one residual, sigma 0.05 s) against ~1200 speed
-    # samples that a QSS on this line cannot all match: within 1 % (0.64 % measured)
     t0 = res.initial_lap.time
     assert abs(res.lap.time / measured.time - 1) < min(1e-2, abs(t0 / measured.time - 1))
     assert sum(s["samples"] for s in res.sections) == len(measured.v)
@@ -409,7 +425,7 @@ def test_corner_minima_and_lateral_acceleration_targets():
     m = MeasuredLap.from_arrays(v, distance=np.interp(t, lap.t, lap.s), time=t, ay=ay)
     for targets in (("min_speeds",), ("ay", "time")):
         res = olap.fit(pb.track, pb.vehicle, m, parameters=["tyre.lambda_muy"],
-                       targets=targets)
+                       targets=targets, method="qss")
         assert res.success, (targets, res.message)
         # no noise: the hidden value to the QSS's piecewise smoothness (~1e-4)
         assert abs(res.values["tyre.lambda_muy"] / hidden.get("tyre.lambda_muy") - 1) < 2e-3, \
