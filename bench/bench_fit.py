@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -44,17 +45,20 @@ def main():
                     "shown; the OCP fit runs once)")
     ap.add_argument("--skip-ocp", action="store_true")
     args = ap.parse_args()
+    # the QSS log is driven on the centre line and fitted on it: the fit's centre-line warning
+    # is moot here
+    warnings.filterwarnings("ignore", message="fit on the track's centre line")
     pb = Problem.from_toml(ROOT / "problems" / "lmp3_estoril.toml", ds=args.ds)
     car, track = pb.vehicle, pb.track
     hidden = car.with_params({n: car.get(n) * f for n, f in FACTORS.items()})
     rows = []
     lap = solve_qss(track, hidden)
     measured = synthetic_log(lap, np.asarray(lap.s))
-    olap.fit(track, car, measured, parameters=list(FACTORS))  # warm: numba, imports
+    olap.fit(track, car, measured, parameters=list(FACTORS), method="qss")  # warm: numba
     walls = []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        res = olap.fit(track, car, measured, parameters=list(FACTORS))
+        res = olap.fit(track, car, measured, parameters=list(FACTORS), method="qss")
         walls.append(time.perf_counter() - t0)
     rows.append(("qss", "fixed", res, min(walls)))
     if not args.skip_ocp:

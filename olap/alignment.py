@@ -236,12 +236,15 @@ def _masked_ncc(a, w, b):
 
     sw = float(w.sum())
     sa, saa = float((w * a).sum()), float((w * a * a).sum())
+    var_a = saa - sa * sa / sw
+    if not var_a > 1e-12 * max(saa, 1e-300):  # a flat trace matches every lag alike: r = 0
+        return np.zeros(n)
     sb, sbb, sab = xc(fw, fb), xc(fw, fb2), xc(fa, fb)
     num = sab - sa * sb / sw
-    den = (saa - sa * sa / sw) * (sbb - sb * sb / sw)
+    var_b = sbb - sb * sb / sw
     with np.errstate(invalid="ignore", divide="ignore"):
-        r = num / np.sqrt(np.maximum(den, 1e-300))
-    return np.where(np.isfinite(r), r, -1.0)
+        r = num / np.sqrt(var_a * var_b)
+    return np.where(np.isfinite(r) & (var_b > 1e-12 * np.maximum(sbb, 1e-300)), r, 0.0)
 
 
 def _on_grid(frac, values, n):
@@ -319,7 +322,7 @@ def _pearson(x, y, w):
     mx, my = (w * x).sum() / sw, (w * y).sum() / sw
     dx, dy = x - mx, y - my
     den = math.sqrt(float((w * dx * dx).sum() * (w * dy * dy).sum()))
-    return float((w * dx * dy).sum() / den) if den > 0 else -1.0
+    return float((w * dx * dy).sum() / den) if den > 0 else 0.0
 
 
 def _refine(meas, sim, d_frac, u0, k, rev, modes, weights):
@@ -367,7 +370,8 @@ def align(lap, measured, *, mode: str = "auto", start: Alignment | None = None,
     (a ``Lap``, or a ``Track``: then its centre line's curvature alone is matched); see the
     module docstring.
 
-    mode: "auto" (start, direction and distance scale), "shift" (the start alone; the distance
+    mode: "auto" (start, direction and distance scale; on an open track, a sprint, whose log
+    starts at its start, the distance scaled to its length: "scale"), "shift" (the start alone; the distance
     scaled to the line's length, forward), "scale" (the distance scaled to the line's length,
     the log's start at the track's s = 0, forward; what ``compare`` did before alignment) or
     "none" (the distance as logged, from s = 0). start: an alignment to refine (a local search
@@ -395,9 +399,12 @@ def align(lap, measured, *, mode: str = "auto", start: Alignment | None = None,
         v, kappa = _simulated_signals(lap)
         values, flips = [v, kappa if kappa is not None else v], [False, True]
         use = (True, kappa is not None)
-    if track is not None and not track.closed and mode in ("auto", "shift"):
-        raise ProblemError("align: an open track (a sprint) has a start of its own; align a "
-                           "closed lap, or use mode 'scale' / 'none'")
+    if track is not None and not track.closed:
+        if mode == "shift":
+            raise ProblemError("align: mode 'shift' on an open track (a sprint): its log starts "
+                               "at the sprint's start; use 'auto', 'scale' or 'none'")
+        if mode == "auto":  # a sprint's start and direction are its own: the scale is left
+            mode = "scale"
     L = float(path[-1])
     d = _distance(measured)
     Lm = float(d[-1])
@@ -452,8 +459,9 @@ def laid_on(lap, measured, alignment: Alignment):
     from dataclasses import replace
 
     path = path_distance(lap)
-    s = np.interp(alignment.positions(measured, float(path[-1])), path,
-                  np.asarray(lap.s, float))
+    frac = alignment.fractions(measured)
+    frac = np.where((frac < 1e-12) & (_distance(measured) > 0), 1.0, frac)  # a lap's end
+    s = np.interp(frac * path[-1], path, np.asarray(lap.s, float))
     order = np.argsort(s, kind="stable")
     s = s[order]
     keep = np.concatenate([[True], np.diff(s) > 1e-6])

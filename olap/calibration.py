@@ -1012,8 +1012,9 @@ def _gps_track(measured, track, gps):
 
 
 def _effective_samples(r) -> float:
-    """n / (1 + 2 sum rho_k) of a residual sequence, the sum up to the first negative rho_k
-    (Geyer's initial positive sequence); see the module docstring."""
+    """n / tau of a residual sequence, tau = 1 + 2 sum_k rho_k = -1 + 2 sum_m (rho_2m +
+    rho_2m+1), summed while the pairs are positive (Geyer's initial positive sequence, Geyer
+    1992, Stat. Sci. 7: a sum to the first negative rho stops early on the noise of the rho)."""
     n = len(r)
     if n < 4:
         return float(n)
@@ -1023,12 +1024,11 @@ def _effective_samples(r) -> float:
         return float(n)
     f = np.fft.rfft(x, n=2 * n)
     acf = np.fft.irfft(f * np.conj(f))[:n] / var
-    tail = 0.0
-    for k in range(1, n // 2):
-        if acf[k] <= 0:
-            break
-        tail += acf[k]
-    return float(min(max(n / (1.0 + 2.0 * tail), 1.0), n))
+    pairs = acf[: 2 * (n // 2)].reshape(-1, 2).sum(axis=1)
+    stop = np.nonzero(pairs <= 0)[0]
+    m = int(stop[0]) if len(stop) else len(pairs)
+    tau = -1.0 + 2.0 * float(pairs[:m].sum())
+    return float(min(max(n / max(tau, 1e-12), 1.0), n))
 
 
 def _goodness(model, sim, meas, n_params) -> dict:

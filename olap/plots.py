@@ -928,7 +928,7 @@ def fit_figure(result):
             _corner_marks(ax, result.lap.track, text=(k == 0))
         _legend(axs[0], loc="lower right", fontsize=9, framealpha=0.9)
         _legend(axs[1], loc="best", fontsize=9, framealpha=0.9)
-        axs[0].set_title(f"Fit ({result.method.upper()}, {result.status}): {names}")
+        axs[0].set_title(_fit_result_title(result, "Fit", names))
     else:
         ax = fig.subplots()
         kinds = list(result.figures)
@@ -943,8 +943,21 @@ def fit_figure(result):
         ax.set_xlabel("Error against the measured figure [%]")
         ax.grid(alpha=0.3, axis="x")
         _legend(ax, loc="best", fontsize=9)
-        ax.set_title(f"Fit to figures ({result.method.upper()}, {result.status}): {names}")
+        ax.set_title(_fit_result_title(result, "Fit to figures", names))
     return _finish(fig)
+
+
+def _fit_result_title(result, head, names):
+    """'Fit (OCP, free line, converged): ...', or with a misfit its goodness of fit, so that the
+    figure of a wrong car says so."""
+    what = getattr(result, "line_name", result.method.upper())
+    title = f"{head} ({what}, {result.status}): {names}"
+    g = getattr(result, "goodness", {}) or {}
+    if g.get("misfit"):
+        ratio = ", ".join(f"{k} RMS {x:.1f}× sigma" for k, x in g.get("noise_ratio", {}).items())
+        title += f"\nMISFIT: residuals far above the stated noise ({ratio or 'figures off'}): " \
+                 "not a car to use"
+    return title
 
 
 def write_fit_figure(result, path) -> Path:

@@ -430,3 +430,111 @@ def test_corner_minima_and_lateral_acceleration_targets():
         # no noise: the hidden value to the QSS's piecewise smoothness (~1e-4)
         assert abs(res.values["tyre.lambda_muy"] / hidden.get("tyre.lambda_muy") - 1) < 2e-3, \
             (targets, res.values)
+
+
+# ---------------------------------------------------------------------------- honest fits
+def test_effective_samples_of_correlated_residuals():
+    """n_eff = n / (1 + 2 sum rho_k): white noise has n_eff ~ n; an AR(1) sequence of
+    coefficient phi has rho_k = phi^k, so n_eff -> n (1 - phi) / (1 + phi) (19x fewer at 0.9).
+    Tolerance: tau's estimate scatters by ~sqrt(2 (2M + 1) / n) = 4 % relative (M ~ 2 tau = 40
+    lags summed, n = 1e5), so 15 % is ~3.5 of its standard deviations."""
+    from scipy.signal import lfilter
+
+    from olap.calibration import _effective_samples
+
+    rng = np.random.default_rng(1)
+    n = 100_000
+    white = rng.normal(size=n)
+    assert 0.95 * n < _effective_samples(white) <= n
+    phi = 0.9
+    x = lfilter([1.0], [1.0, -phi], rng.normal(size=n))
+    want = n * (1 - phi) / (1 + phi)
+    assert abs(_effective_samples(x) / want - 1) < 0.15, (_effective_samples(x), want)
+
+
+def test_a_fit_far_above_the_noise_is_a_misfit_that_says_why():
+    """The issue's case: a log whose beacon is 900 m down the lap, fitted with the log's start
+    taken at the track's (align='scale', the old default): residuals ~20x the noise. It is
+    success False, status 'misfit', its message gives the figures and names the alignment
+    first; no parameter is identified, and the table never says 'yes'."""
+    pb = Problem.from_toml(LMP3, ds=4.0)
+    hidden = _hidden(pb.vehicle, {"tyre.lambda_muy": 1.05, "aero.cda": 0.95})
+    lap = solve_qss(pb.track, hidden)
+    L, off = lap.length, 900.0
+    d = np.linspace(0.0, L, 1500)
+    v = np.interp((d + off) % L, lap.s, lap.v)
+    v += np.random.default_rng(3).normal(0, 1 / 3.6, len(v))
+    measured = MeasuredLap.from_arrays(v, distance=d, name="offset log")
+    res = olap.fit(pb.track, pb.vehicle, measured, parameters=["tyre.lambda_muy", "aero.cda"],
+                   align="scale", method="qss")
+    assert not res.success and res.status == "misfit"
+    g = res.goodness
+    assert g["misfit"] and g["noise_ratio"]["speed"] > 5 and g["reduced_chi2"] > 25
+    assert 1 <= g["n_eff"] < g["dof"]  # the misfit's residuals are strongly correlated
+    assert "km/h against sigma 1 km/h" in res.message and "not aligned" in res.message
+    assert not any(res.identifiable.values())
+    assert "yes" not in res.table().split("target")[0] and "misfit" in res.table()
+    assert res.as_dict()["goodness"]["misfit"] and "NOT identified" in res.record()
+    # the same log aligned: a success at the noise, the start found
+    res = olap.fit(pb.track, pb.vehicle, measured, parameters=["tyre.lambda_muy", "aero.cda"],
+                   method="qss")
+    assert res.success and not res.goodness["misfit"], res.message
+    assert abs(res.shift - off) < 1.0 and 0.9 < res.goodness["noise_ratio"]["speed"] < 1.1
+    assert res.alignment_errors["shift"] < 0.5
+
+
+def test_a_parameter_at_its_bound_is_never_identified():
+    """A lap time the car cannot reach inside its bounds: the grip ends at its bound, the
+    figure is far off (a misfit), and every output says the parameter is not identified."""
+    pb = Problem.from_toml(LMP3, ds=5.0)
+    measured = MeasuredLap.from_figures(80.0)  # 80 s: no LMP3 laps Estoril so fast
+    mu = pb.vehicle.get("tyre.lambda_muy")
+    res = olap.fit(pb.track, pb.vehicle, measured, parameters=["tyre.lambda_muy"],
+                   method="qss", bounds={"tyre.lambda_muy": (0.9 * mu, 1.1 * mu)})
+    assert res.values["tyre.lambda_muy"] == pytest.approx(1.1 * mu, rel=1e-4)
+    assert not res.success and res.status == "misfit"
+    assert not res.identifiable["tyre.lambda_muy"]
+    assert any("at its bound" in w for w in res.warnings)
+    assert res.as_dict()["parameters"]["tyre.lambda_muy"]["at_bound"]
+    assert "at its bound" in res.record() and "yes" not in res.table().split("target")[0]
+
+
+def test_a_centre_line_fit_to_a_real_lap_warns():
+    """Only when asked for, and then with a warning that names the bias."""
+    from olap.errors import OlapWarning
+
+    pb = Problem.from_toml(LMP3, ds=5.0)
+    real = MeasuredLap.from_figures(98.295, top_speed_kmh=257)
+    with pytest.warns(OlapWarning, match="centre line is no racing line.*biases grip"):
+        res = olap.fit(pb.track, pb.vehicle, real, parameters=["tyre.lambda_muy"],
+                       method="qss", targets=["time"])
+    assert res.line == "fixed" and "centre line" in res.table()
+    with pytest.warns(OlapWarning, match="centre line is no racing line"):
+        olap.fit(pb.track, pb.vehicle, real, parameters=["tyre.lambda_muy"], method="ocp",
+                 line="fixed", targets=["time"])
+
+
+def test_readme_fit_example_gives_the_cars_own_grip_back(tmp_path, capsys):
+    """The README's fit example on the car that was fitted (problems/lmp3_estoril_two_track.toml,
+    its header: grip 0.769246, drag area 1.20893, on the free line at the problem's 2 m): the
+    free line is the default, so it gives back the grip within one standard error (on the
+    centre-line QSS, the old default, it gave 1.049, +36 %, and said 'identified')."""
+    import re
+    import shlex
+
+    from olap.cli import main
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    cmd = next(line for line in readme.splitlines() if line.startswith("olap fit ")
+               and "--lap-time 1:38.295" in line)
+    argv = shlex.split(cmd.split("#")[0])[1:]
+    assert argv[1] == "problems/lmp3_estoril_two_track.toml", cmd
+    argv[1] = str(ROOT / argv[1])
+    assert main(argv + ["--out", str(tmp_path / "fit")]) == 0
+    out = capsys.readouterr().out
+    summary = json.loads((tmp_path / "fit" / "fit.json").read_text())
+    p = summary["parameters"]["tyre.lambda_mux+tyre.lambda_muy"]
+    header = (ROOT / "problems" / "vehicles" / "lmp3_two_track.toml").read_text()
+    fitted = float(re.search(r"lambda_muy: 1 -> ([0-9.]+)", header).group(1))
+    assert abs(p["value"] - fitted) < p["std_error"], (p, fitted)
+    assert summary["line"] == "free" and "identified" in out

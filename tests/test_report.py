@@ -142,10 +142,13 @@ def test_failed_lap_is_named_not_drawn_and_measured_is_scaled():
                      message="stopped", method="ocp", info={"line": "free"})
     n = 300
     measured = MeasuredLap.from_arrays(np.full(n, 40.0), distance=np.linspace(0, 4000, n))
-    layout, shown = report.build([lap, failed], track=problem.track, measured=measured)
+    # laid on the reference lap by olap.alignment (the fit's alignment; align="scale": from the
+    # track's start, the distance scaled to the lap's): it spans the lap to one sample's spacing
+    layout, shown = report.build([lap, failed], track=problem.track, measured=measured,
+                                 align="scale")
     assert [x.label for x in shown] == ["QSS", "measured"]
-    assert shown[1].length == pytest.approx(lap.length)  # scaled to the reference's length
-    assert "distance scaled by" in shown[1].note
+    assert shown[1].length == pytest.approx(lap.length, abs=lap.length / n + 1e-6)
+    assert "aligned to QSS: start 0.0 m, distance x1.04" in shown[1].note
     head = layout.select_one({"name": "header"}).text
     assert "not shown" in head and "Maximum_Iterations_Exceeded" in head
     with pytest.raises(OlapError, match="no lap to report"):
@@ -196,7 +199,9 @@ def test_summary_json_of_the_default_run_matches_the_report(default_run):
 
 
 def test_cli_report_overlays_a_measured_lap(default_run, tmp_path):
-    s = np.linspace(0.0, 4150.0, 500)  # a log 0.8 % short of the track: scaled to it
+    # a log 0.8 % short of the track, not the track's (a sine): laid on it by the alignment
+    # (olap.alignment, as olap fit and olap validate do), which says how, and that it is poor
+    s = np.linspace(0.0, 4150.0, 500)
     log = tmp_path / "log.csv"
     log.write_text("distance_m,speed_kmh\n" + "\n".join(f"{a:.2f},{150 + 50 * np.sin(a / 300):.2f}"
                                                        for a in s))
@@ -204,4 +209,5 @@ def test_cli_report_overlays_a_measured_lap(default_run, tmp_path):
     assert main(["report", str(default_run / "lap_qss.csv"), "--measured", str(log),
                  "-o", str(out)]) == 0
     text = out.read_text(encoding="utf-8")
-    assert "distance scaled by 1.00" in text and "measured" in text
+    assert "aligned to" in text and "distance x" in text and "measured" in text
+    assert "matches the simulated lap poorly" in text
