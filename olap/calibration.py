@@ -810,7 +810,7 @@ def fit(track, vehicle, measured, *, parameters, method: str | None = None,
     from . import alignment as _al
 
     t0 = _time.perf_counter()
-    method, line = _resolve_line(method, line, track)
+    method, line = resolve_line(method, line, track)
     mode = _align_mode(align)
     groups = parameter_groups(vehicle, parameters)
     if method == "ocp":
@@ -946,8 +946,8 @@ def fit(track, vehicle, measured, *, parameters, method: str | None = None,
         alignment_errors=al_errors)
 
 
-def _resolve_line(method, line, track):
-    """(method, line) of a fit; see ``fit``."""
+def resolve_line(method, line, track):
+    """(method, line) of a fit from the options given (None: the default); see ``fit``."""
     if method is not None and method not in ("qss", "ocp"):
         raise ProblemError(f"fit: method = {method!r}: allowed: 'qss', 'ocp'")
     if line is not None and line not in LINES:
@@ -1380,5 +1380,5 @@ def _with_record(text, record):
     return record + "\n".join(out) + "\n"
 
 
-__all__ = ["fit", "FitResult", "parameter_groups", "set_toml_value", "write_fitted_vehicle",
+__all__ = ["fit", "FitResult", "resolve_line", "parameter_groups", "set_toml_value", "write_fitted_vehicle",
            "SIGMA", "TARGETS"]

@@ -828,7 +828,7 @@ def _fit_bounds(items):
 
 
 def cmd_fit(args) -> int:
-    from .calibration import fit
+    from .calibration import fit, resolve_line
 
     out = Path(args.out)
     _io.check_writable(out)
@@ -846,8 +846,7 @@ def cmd_fit(args) -> int:
         raise OlapError("--method qss --line free: the QSS drives the given line; a free line "
                         "needs --method ocp")
     # the fit's own defaults (olap.fit): the free line, whatever [solver] says for solves
-    method = args.method or ("qss" if line in ("fixed", "gps") else "ocp")
-    line = line or ("fixed" if method == "qss" else "free")
+    method, line = resolve_line(args.method, line, problem.track)
     track = problem.track
     if line == "gps":
         track = measured.gps_track(ds=problem.track.ds, smoothing=args.gps_noise)

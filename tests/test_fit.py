@@ -470,6 +470,7 @@ def test_a_fit_far_above_the_noise_is_a_misfit_that_says_why():
     assert not res.success and res.status == "misfit"
     g = res.goodness
     assert g["misfit"] and g["noise_ratio"]["speed"] > 5 and g["reduced_chi2"] > 25
+    assert {"speed", "chi2"} <= set(g["reasons"])  # the trace's test and the chi-square's
     assert 1 <= g["n_eff"] < g["dof"]  # the misfit's residuals are strongly correlated
     assert "km/h against sigma 1 km/h" in res.message and "not aligned" in res.message
     assert not any(res.identifiable.values())
