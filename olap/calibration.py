@@ -819,6 +819,9 @@ def fit(track, vehicle, measured, *, parameters, method: str | None = None,
         resolve_parameters(vehicle, [m for ms in groups.values() for m in ms])
     targets = _resolve_targets(measured, targets)
     data = _measured_data(measured, vehicle, targets)
+    if data.u is None and not (isinstance(align, str) and align == "auto"):
+        raise ProblemError(f"fit: align = {align!r} is for a measured trace; this lap has "
+                           f"summary figures only")
     sig = _sigmas(sigma, data)
     lo, hi = _bounds_of(vehicle, groups, bounds)
     if line == "gps" and "gps" not in track.info:

@@ -281,7 +281,7 @@ def _parser():
                     "'fastest' (needed when the log has more than one complete lap)")
     fi.add_argument("--gps-track", action="store_true",
                     help="the same as --line gps")
-    fi.add_argument("--gps-noise", type=float, default=1.5, metavar="M",
+    fi.add_argument("--gps-noise", type=float, default=None, metavar="M",
                     help="GPS fix noise [m] for --line gps's smoothing (default 1.5)")
     fi.add_argument("--lap-time", default=None, metavar="TIME",
                     help="measured lap time, seconds or m:ss.sss (with or without a log)")
@@ -848,8 +848,12 @@ def cmd_fit(args) -> int:
     # the fit's own defaults (olap.fit): the free line, whatever [solver] says for solves
     method, line = resolve_line(args.method, line, problem.track)
     track = problem.track
+    if args.gps_noise is not None and line != "gps":
+        raise OlapError("--gps-noise is the smoothing of --line gps's GPS line; no --line gps "
+                        "given")
     if line == "gps":
-        track = measured.gps_track(ds=problem.track.ds, smoothing=args.gps_noise)
+        track = measured.gps_track(ds=problem.track.ds, smoothing=1.5 if args.gps_noise is None
+                                   else args.gps_noise)
     print(_header(problem) if track is problem.track else
           f"{problem.vehicle.name} on the driven line of {measured.name} (GPS, "
           f"{track.length:.0f} m, ds = {track.ds:.2f} m)")

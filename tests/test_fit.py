@@ -289,6 +289,9 @@ def test_bad_fit_requests_are_one_clear_error():
         (dict(parameters=["aero.cda"], bounds={"mass": (900, 1100)}), "not fitted"),
         (dict(parameters=["aero.cda"], sigma={"time": 0.0}), "must be > 0"),
         (dict(parameters=["aero.cda"], method="newton"), "allowed: 'qss', 'ocp'"),
+        (dict(parameters=["aero.cda"], line="centre"), "allowed: 'free', 'fixed', 'gps'"),
+        (dict(parameters=["aero.cda"], align="shift"), "is for a measured trace"),
+        (dict(parameters=["aero.cda"], line="gps"), "no GPS"),
     ]
     for kw, match in cases:
         with pytest.raises(ProblemError, match=match):
