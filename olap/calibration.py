@@ -219,9 +219,13 @@ class FitResult:
             out.append(f"{kind} trace: RMS {rms:.3g} {UNITS[kind]} = {rms / (self.sigma[kind] * SHOW[kind]):.2f} "
                        f"sigma, bias {bias:+.3g} over {n} samples")
         if self.alignment is not None:
-            out.append(f"alignment: shift {self.shift:.1f} m, scale {self.scale:.4f}, reversed "
-                       f"{'yes' if self.reversed else 'no'} ({self.alignment.mode}; r = "
-                       f"{self.alignment.quality:.3f})")
+            e = self.alignment_errors
+            out.append(f"alignment: shift {self.shift:.1f}"
+                       + (f" ± {e['shift']:.2g}" if "shift" in e else "")
+                       + f" m, scale {self.scale:.5f}"
+                       + (f" ± {e['scale']:.1g}" if "scale" in e else "")
+                       + f", reversed {'yes' if self.reversed else 'no'} ({self.alignment.mode};"
+                       f" r = {self.alignment.quality:.3f})")
         if self.goodness:
             out.append("goodness of fit: " + goodness_line(self.goodness))
         for w_ in self.warnings:
