@@ -28,7 +28,7 @@ from pathlib import Path
 
 from . import _io
 from .errors import OlapError, ProblemError, TrackError, VehicleError, check_keys
-from .track import DEFAULT_DS, DEFAULT_SMOOTHING, Track
+from .track import DEFAULT_DS, DEFAULT_SMOOTHING, Track, check_ds
 from .vehicle import Vehicle, load_vehicle
 
 TRACK_KEYS = {"file", "ds", "smoothing", "closed", "width", "start_speed", "segment", "name",
@@ -85,8 +85,16 @@ class Problem:
     def from_dict(cls, data: dict, path, ds: float | None = None, *, track=None, vehicle=None,
                   overrides=()) -> "Problem":
         """A problem from the tables of a problem file (``path``: where it came from, for
-        messages and relative paths); see ``from_toml`` for the other arguments."""
-        path = Path(path)
+        messages and relative paths); see ``from_toml`` for the other arguments. An error of
+        a table a command-line option replaced or set names that option (``--track NAME``,
+        ``--vehicle FILE``, ``--set KEY=VALUE``), not the problem file."""
+        try:
+            return cls._from_dict(data, Path(path), ds, track, vehicle, overrides)
+        except OlapError as exc:
+            raise _blame_option(exc, Path(path), overrides) from None
+
+    @classmethod
+    def _from_dict(cls, data, path, ds, track, vehicle, overrides) -> "Problem":
         data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
         check_keys(data, TOP_KEYS, str(path), ProblemError)
         if track is not None:
@@ -126,12 +134,15 @@ class Problem:
         spec = dict(data["track"])
         check_keys(spec, TRACK_KEYS, f"{path}: [track]", ProblemError)
         if ds is not None:
+            check_ds(ds, "--ds")  # the command line's (or the caller's) step, named as such
             spec["ds"] = ds
         check = spec.pop("check_mesh", True)
         if not isinstance(check, bool):
             raise ProblemError(f"{path}: [track] check_mesh = {check!r}: must be true or false")
-        built = load_track(spec, path.parent, where=str(path))
-        car = _load_vehicle(data["vehicle"], path)
+        built = load_track(spec, path.parent,
+                           where=str(path) if track is None else f"--track {track}")
+        car = _load_vehicle(data["vehicle"], path,
+                            where=None if vehicle is None else f"--vehicle {vehicle}")
         if check:  # a ds that costs more than MESH_TOL of lap time is an error (olap.mesh)
             from .mesh import check_mesh
 
@@ -406,7 +417,7 @@ def _track_argument(track) -> dict:
     try:
         return {"catalogue": tracks.entry(text).name}
     except tracks.CatalogueError as exc:
-        raise ProblemError(f"track '{text}': no such file, and {exc}") from None
+        raise ProblemError(f"--track {text}: no such file, and {exc}") from None
 
 
 def _catalogue_file(spec, where):
@@ -428,6 +439,8 @@ def _catalogue_file(spec, where):
                                f"(GeoJSON) only")
         return tracks.path(e.name, on_download=_said_download), e.load_options()
     except tracks.CatalogueError as exc:
+        if where.startswith("--"):  # the command line's --track NAME, not the problem file
+            raise ProblemError(f"{where}: {exc}") from None
         raise ProblemError(f"{where}: [track] catalogue = {name!r}: {exc}") from None
 
 
@@ -482,7 +495,34 @@ def _build_track(spec, base, where, ds, closed):
             from None
 
 
-def _load_vehicle(table: dict, path: Path) -> Vehicle:
+def _blame_option(exc, path, overrides):
+    """``exc`` naming the ``--set`` item whose key its message names, instead of the problem
+    file (a message that starts with ``path``); ``exc`` itself otherwise."""
+    msg = str(exc)
+    for item in overrides or ():
+        key = str(item).partition("=")[0].strip()
+        table, _, rest = key.partition(".")
+        if not rest:
+            continue
+        names = (f"{key} =", f"{key}:", f"[{table}] {rest} =", f"[{table}] {rest}:") + \
+            ((f": {rest} = ",) if table == "track" else ()) + \
+            ((f"{key.rsplit('.', 1)[0]}: ", f"{key.rsplit('.', 1)[0]}.")
+             if key.count(".") > 1 else ())  # a figure of the same [vehicle.X] table
+        if any(n in msg for n in names):
+            for prefix in (f"{path}: ", str(path)):
+                msg = msg.removeprefix(prefix)
+            return type(exc)(f"--set {item}: {msg}")
+    return exc
+
+
+def _load_vehicle(table: dict, path: Path, where: str | None = None) -> Vehicle:
+    """The problem's car; ``where``: the command-line option that gave its file (errors name
+    it instead of the problem file)."""
+    if where is not None and "file" in table:
+        try:
+            return load_vehicle(table["file"])
+        except VehicleError as exc:
+            raise VehicleError(f"{where}: {exc}") from None
     if "file" in table:
         extra = set(table) - {"file"}
         if extra:

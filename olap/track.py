@@ -79,6 +79,18 @@ LOOP_MIN_SEPARATION = 50.0  # m: two passes closer than this along the track are
 MAX_STEP_TURN = 2.0  # rad (115 deg): the most one step may turn (a segment arc; a cusp's test)
 CUSP_STEP = 0.05  # m: a step this short that still turns by MAX_STEP_TURN marks a cusp
 JOINT_CELL_SCALE = 40.0  # m: the short cell beside a segment joint is ds^2 / this long
+# The gap a closed lap of point data may leave between its last point and its first: the
+# larger of the track's full width at its ends (CLOSURE_WIDTHS of it: within it both ends lie
+# on the same stretch of tarmac, and the periodic spline that joins them moves the centre line
+# by less than a half width) and CLOSURE_SPACINGS median point spacings (a loop written
+# without repeating its first point leaves one spacing: the racetrack-database's circuits 5
+# m, exactly one, against widths of 10-15 m; TUM's four tracks 0.2-1.4 m). Above it the ends
+# are different places: closing them would invent track (an arc of 270 deg of radius 300 m
+# leaves 424 m), so an unset ``closed`` is an error that names the gap, and so is closed =
+# true; an open sprint says closed = false. The step ds plays no part: the spline is fitted
+# to the points before it is resampled.
+CLOSURE_WIDTHS = 1.0
+CLOSURE_SPACINGS = 2.0
 # GPS traces (Track.from_gps)
 WGS84_A = 6378137.0  # m, semi-major axis of the WGS84 ellipsoid
 WGS84_F = 1.0 / 298.257223563  # its flattening
@@ -212,9 +224,10 @@ class Track:
 
     @classmethod
     def from_csv(cls, path, ds: float = DEFAULT_DS, smoothing: float = DEFAULT_SMOOTHING,
-                 closed: bool = True, start_speed: float | None = None,
+                 closed: bool | None = None, start_speed: float | None = None,
                  name: str | None = None, allow_crossing: bool | None = None) -> "Track":
-        """Racetrack-database CSV: columns x_m, y_m, w_tr_right_m, w_tr_left_m [, z_m]."""
+        """Racetrack-database CSV: columns x_m, y_m, w_tr_right_m, w_tr_left_m [, z_m]. A
+        closed lap when its ends meet (``closed=None``; see ``from_points``)."""
         path = Path(path)
         cols = _read_csv(path)
         return cls.from_points(cols["x_m"], cols["y_m"], cols["w_tr_left_m"],
@@ -230,15 +243,15 @@ class Track:
                      allow_crossing: bool | None = None) -> "Track":
         """GeoJSON LineString (or the first LineString feature) of WGS84 lon/lat points,
         projected equirectangularly about its centroid to local metres; constant ``width`` [m].
-        Closed when the first and last points coincide (within 20 m), unless ``closed`` says.
+        Closed when its ends meet (``closed=None``; see ``from_points``), unless ``closed``
+        says.
         A Polygon's outer ring is taken with an ``OlapWarning``; a Polygon with holes and a
         MultiLineString of several parts are errors (``_geojson_line`` says why)."""
         path = Path(path)
+        text = _io.read_text(path, TrackError)
         try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise TrackError(f"{path}: file not found") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
             raise TrackError(f"{path}: not valid JSON ({exc})") from None
         coords, props = _geojson_line(data, path)
         lon, lat = coords[:, 0], coords[:, 1]
@@ -251,8 +264,6 @@ class Track:
         lat0, lon0 = np.radians(lat.mean()), np.radians(lon.mean())
         x = EARTH_RADIUS * math.cos(lat0) * (np.radians(lon) - lon0)
         y = EARTH_RADIUS * (np.radians(lat) - lat0)
-        if closed is None:
-            closed = bool(math.hypot(x[-1] - x[0], y[-1] - y[0]) < 20.0)
         if not (isinstance(width, (int, float)) and width > 0):
             raise TrackError(f"{path}: width = {width!r}: must be > 0 m")
         half = np.full(len(x), width / 2.0)
@@ -328,7 +339,7 @@ class Track:
         from dataclasses import replace
 
         where = source or name
-        _check_ds(ds, where)
+        check_ds(ds, where)
         for key, val in (("smoothing", smoothing), ("accel_noise", accel_noise)):
             if isinstance(val, bool) or not (isinstance(val, (int, float)) and
                                              math.isfinite(val) and val >= 0):
@@ -434,11 +445,17 @@ class Track:
 
     @classmethod
     def from_points(cls, x, y, w_left, w_right, z=None, ds: float = DEFAULT_DS,
-                    smoothing: float = DEFAULT_SMOOTHING, closed: bool = True,
+                    smoothing: float = DEFAULT_SMOOTHING, closed: bool | None = None,
                     start_speed: float | None = None, name: str = "track",
                     source: str = "", allow_crossing: bool | None = None) -> "Track":
         """Fit a smoothing cubic spline (periodic when closed) through centre-line points and
         resample it, with widths and elevation, to a uniform step close to ``ds``.
+
+        ``closed``: None (the default) is a closed lap when the ends meet, within the closure
+        tolerance (``closure_tolerance``: the track's width at its ends, or two point
+        spacings), and an error naming the gap otherwise (an open track is declared with
+        ``closed=False``, a sprint); True with ends further apart than the tolerance is an
+        error too (never a silent closure).
 
         Repeated consecutive points are dropped. The spline must not turn back on itself (a
         cusp), and a centre line that crosses itself must be able to do so over a bridge (see
@@ -447,7 +464,7 @@ class Track:
         from scipy.interpolate import splev, splprep, splrep
 
         where = source or name
-        _check_ds(ds, where)
+        check_ds(ds, where)
         if isinstance(smoothing, bool) or not (isinstance(smoothing, (int, float))
                                                and math.isfinite(smoothing) and smoothing >= 0):
             raise TrackError(f"{where}: smoothing = {smoothing!r}: must be >= 0 (m RMS)")
@@ -456,11 +473,11 @@ class Track:
                 raise TrackError(f"{where}: allow_crossing = {allow_crossing!r}: allowed: None "
                                  f"(bridges only), true, false")
             allow_crossing = bool(allow_crossing)
-        if not isinstance(closed, (bool, np.bool_)):
+        if closed is not None and not isinstance(closed, (bool, np.bool_)):
             raise TrackError(f"{where}: closed = {closed!r}: must be true or false")
-        closed = bool(closed)
         z_known = z is not None
         x, y, wl, wr, z = _point_columns(where, x, y, w_left, w_right, z)
+        closed = _closure(where, x, y, wl, wr, closed)
         recipe = dict(x=x, y=y, w_left=wl, w_right=wr, z=z if z_known else None,
                       smoothing=smoothing, closed=closed, start_speed=start_speed,
                       allow_crossing=allow_crossing)
@@ -563,7 +580,7 @@ class Track:
         an error naming it and the largest ds that works.
         """
         where = source or name
-        _check_ds(ds, where)
+        check_ds(ds, where)
         if not isinstance(closed, (bool, np.bool_)):
             raise TrackError(f"{where}: closed = {closed!r}: must be true or false")
         closed = bool(closed)
@@ -779,7 +796,8 @@ def _interp(un, u, vals, periodic):
     return np.interp(un, u, vals)
 
 
-def _check_ds(ds, where):
+def check_ds(ds, where):
+    """A ``TrackError`` unless ``ds`` is a step in [0.05, 50] m (``where``: what gave it)."""
     if isinstance(ds, bool) or not (isinstance(ds, (int, float)) and math.isfinite(ds)
                                     and 0.05 <= ds <= 50):
         raise TrackError(f"{where}: ds = {ds!r}: must be a step in [0.05, 50] m")
@@ -815,6 +833,40 @@ def _point_columns(where, x, y, w_left, w_right, z):
                              f"{cols[key][bad[0]]:g} m); widths must be > 0 m")
     z = cols.get("z", np.zeros(npts))
     return cols["x"], cols["y"], cols["w_left"], cols["w_right"], z
+
+
+def closure_tolerance(x, y, w_left, w_right) -> float:
+    """The largest gap [m] between the last point and the first that a closed lap of these
+    points may leave (see ``CLOSURE_WIDTHS``): the track's full width at its ends, or
+    ``CLOSURE_SPACINGS`` median point spacings, whichever is larger."""
+    width = 0.5 * (w_left[0] + w_right[0] + w_left[-1] + w_right[-1])
+    step = np.hypot(np.diff(x), np.diff(y))
+    step = step[step > 1e-6]
+    spacing = float(np.median(step)) if len(step) else 0.0
+    return max(CLOSURE_WIDTHS * float(width), CLOSURE_SPACINGS * spacing)
+
+
+def _closure(where, x, y, wl, wr, closed) -> bool:
+    """Whether the points are a closed lap: ``closed`` when given, else whether the ends meet;
+    an error where a closed lap's ends are further apart than ``closure_tolerance``."""
+    if closed is not None and not closed:
+        return False
+    if len(x) < 2:
+        return True if closed is None else bool(closed)
+    gap = math.hypot(x[-1] - x[0], y[-1] - y[0])
+    tol = closure_tolerance(x, y, wl, wr)
+    if gap <= tol:
+        return True
+    why = (f"more than the {tol:.1f} m a closed lap may leave between its last point and its "
+           f"first (the track's width at its ends, or two point spacings)")
+    if closed is None:
+        raise TrackError(f"{where}: the track is open: its ends are {gap:.0f} m apart, {why}; "
+                         f"for a sprint from its first point to its last declare it: [track] "
+                         f"closed = false (Python: closed=False), with start_speed in m/s "
+                         f"(default 0); for a lap, give the points that close it")
+    raise TrackError(f"{where}: closed = true, but its ends are {gap:.0f} m apart, {why}: "
+                     f"closing it would invent {gap:.0f} m of track; give the points that close "
+                     f"it, or declare a sprint: [track] closed = false")
 
 
 def _turn_per_step(h, fine, arc, psi, closed):
@@ -1003,12 +1055,7 @@ CSV_COLUMNS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
 
 def _read_csv(path: Path) -> dict:
     """Columns of a racetrack-database CSV by name; errors name the file and row."""
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except FileNotFoundError:
-        raise TrackError(f"{path}: file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise TrackError(f"{path}: cannot read ({exc})") from None
+    lines = _io.read_text(path, TrackError).splitlines()
     header = None
     rows = []
     for lineno, line in enumerate(lines, 1):

@@ -230,12 +230,12 @@ def path(name: str, *, retries: int = RETRIES, timeout: float = TIMEOUT,
     left in the cache then."""
     e = entry(name)
     src = e.source
-    _fetch(e.name, src.licence_key, src.licence_sha256, retries, timeout, on_download, e,
+    _fetch(src.licence_key, src.licence_sha256, retries, timeout, on_download, e,
            f"the licence of {src.repository}")
-    return _fetch(e.name, e.key, e.sha256, retries, timeout, on_download, e, e.name)
+    return _fetch(e.key, e.sha256, retries, timeout, on_download, e, e.name)
 
 
-def _fetch(name, key, sha256, retries, timeout, on_download, e, what) -> Path:
+def _fetch(key, sha256, retries, timeout, on_download, e, what) -> Path:
     cache = cache_dir()
     dest = cache / key
     if _sha256(dest) == sha256:
@@ -259,19 +259,31 @@ def _fetch(name, key, sha256, retries, timeout, on_download, e, what) -> Path:
         if "hash" not in str(exc).lower():
             raise
         raise CatalogueError(
-            f"track '{name}': the file downloaded from {url} is not the catalogue's (its "
+            f"track '{e.name}': the file downloaded from {url} is not the catalogue's (its "
             f"SHA-256 differs from {sha256}); nothing was cached. A mirror ({URL_ENV}) must "
             f"serve {_src_text(e)} unchanged") from None
     except requests.exceptions.RequestException as exc:
-        raise CatalogueError(
-            f"track '{name}': cannot download {url} ({_reason(exc)}); nothing was cached. "
-            f"Offline: put the file at {dest} (SHA-256 {sha256}), e.g. run `olap tracks get "
-            f"--all` on a machine with a network and copy its cache folder to {cache}; or set "
-            f"{DIR_ENV} to a folder holding such a copy, or {URL_ENV} to a mirror") from None
+        raise CatalogueError(_offline(e, url, key, _reason(exc))) from None
     except OSError as exc:
         raise CatalogueError(
-            f"track '{name}': cannot write the track cache {cache} "
+            f"track '{e.name}': cannot write the track cache {cache} "
             f"({exc.strerror or exc}); set {DIR_ENV} to a writable folder") from None
+
+
+def _offline(e: Entry, url: str, key: str, reason: str) -> str:
+    """The error of a download that failed (offline, a server down): the track, the URL of its
+    file (and of its licence, when that is what failed), the cache file, and the two ways to
+    fill the cache without a network."""
+    track_url = e.url()
+    what = track_url if key == e.key else f"{track_url} (and its source's licence, {url})"
+    if key != e.key and is_cached(e.name):
+        what = f"the licence of {e.source.repository}, {url}, which the data keep beside them"
+    return (f"track '{e.name}': cannot download {what} ({reason}); nothing was cached. "
+            f"Offline: `olap tracks seed DIR` with a local copy of {e.source.repository} (a "
+            f"clone, an archive, or ../shared/tracks), or `olap tracks get --all` on a machine "
+            f"with a network and copy its cache folder to {cache_dir()}; the track's file is "
+            f"{e.cache_path()} (SHA-256 {e.sha256}). {DIR_ENV} moves the cache, {URL_ENV} "
+            f"names a mirror")
 
 
 def _src_text(e: Entry) -> str:

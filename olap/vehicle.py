@@ -398,6 +398,103 @@ def _sub(d, key, cls):
 
 
 # ---------------------------------------------------------------------- the one loader
+# Plausible ranges of the figures of a vehicle file. A value outside is no car (or a slip of
+# units: tonnes for kg, kW for W, mm for m, MJ/L for kWh/L) and an error naming the key, the
+# value and the range, before anything is solved (it would give a NaN lap, or a lap of no
+# car). Checked by ``load_vehicle`` (every file, every [vehicle] table, every --set), on the
+# car it built, for the keys its model has; the constructors keep their own hard limits (a
+# mass > 0, efficiencies in (0, 1], ...: a value <= 0 is theirs to name). Python code building
+# cars (sweeps, fits) is free. The table is the built-in models' (they are cars); a model
+# registered with ``register_model`` brings its own as a class attribute ``PLAUSIBLE`` (the
+# same columns), or is not checked.
+#   key, low, high, unit, what it spans
+PLAUSIBLE = (
+    ("mass", 50.0, 50000.0, "kg", "a kart with its driver to a truck; tonnes for kg?"),
+    ("width", 0.0, 5.0, "m", "the car's overall width; mm for m?"),
+    ("rotating_mass", 0.0, 5000.0, "kg", "the fictive mass of the rotating parts, a few % "
+     "of the car's"),
+    ("aero.cda", 0.0, 10.0, "m^2", "drag area Cd A: a streamliner 0.1, a race car 0.5-1.5, "
+     "a truck 6-8"),
+    ("aero.cla", -10.0, 20.0, "m^2", "downforce area Cl A: an F1 car 4-5"),
+    ("aero.rho", 0.5, 2.0, "kg/m^3", "air: 1.2 at sea level, 0.74 at 5000 m, 1.5 at -40 C"),
+    ("tyre.frr", 0.0, 0.1, "", "rolling resistance coefficient: 0.01-0.02 on tarmac"),
+    ("tyre.fz0", 50.0, 100000.0, "N", "nominal load per tyre: a kart 400, a car 2500-5000; "
+     "kN for N?"),
+    ("tyre.mu_x", 0.1, 5.0, "", "peak friction pdx1 lambda_mux at fz0: 1-2 for racing tyres"),
+    ("tyre.mu_y", 0.1, 5.0, "", "peak friction pdy1 lambda_muy at fz0: 1-2 for racing tyres"),
+    ("powertrain.max_power", 1000.0, 1.0e7, "W", "a kart 10 kW, an F1 car 750 kW; kW for W?"),
+    ("powertrain.peak_power", 1000.0, 1.0e7, "W", "peak power at the wheels (of the torque "
+     "curve, gears and driveline): a kart 10 kW, an F1 car 750 kW; N m in kN m?"),
+    ("powertrain.wheel_radius", 0.1, 1.0, "m", "loaded tyre radius: 0.23-0.36 m; mm for m?"),
+    ("powertrain.rpm_limit", 500.0, 30000.0, "1/min", "engine speed limit"),
+    ("powertrain.max_rpm", 500.0, 50000.0, "1/min", "motor speed limit (inf: none)"),
+    ("powertrain.fuel_energy_density", 1.0, 15.0, "kWh/L", "petrol 8.9-9.7, diesel 10, "
+     "methanol 4.4; MJ/L for kWh/L?"),
+    ("chassis.cog_height", 0.02, 2.0, "m", "centre of gravity height: a race car 0.25-0.4"),
+    ("chassis.wheelbase", 0.5, 10.0, "m", "a kart 1.05, a car 2.5-3.6"),
+    ("chassis.track_front", 0.3, 4.0, "m", "front track width: a car 1.2-1.7"),
+    ("chassis.track_rear", 0.3, 4.0, "m", "rear track width: a car 1.2-1.7"),
+)
+
+
+def _plausible_value(car, key):
+    """The value of a PLAUSIBLE key of ``car`` (None: its model has no such figure, or it is
+    a limit that is not set, e.g. an unlimited motor speed): a dotted parameter, or one of
+    the derived figures ``tyre.mu_x``/``mu_y`` (at fz0, per axle on a two-track car: the
+    lower) and ``powertrain.peak_power`` (the most drive force x speed up to the car's top
+    speed). A model that lacks the interface a figure needs (a plug-in's) has none."""
+    if key == "powertrain.peak_power":
+        if not (hasattr(car, "speed_cap") and hasattr(car, "drive_force")):
+            return None
+        v = np.linspace(1.0, min(float(car.speed_cap), 150.0), 300)
+        with np.errstate(all="ignore"):
+            return float(np.nanmax(np.asarray(car.drive_force(v), float) * v))
+    if key in ("tyre.mu_x", "tyre.mu_y"):
+        tyres = [t for t in (getattr(car, "tyre", None), getattr(car, "tyre_front", None),
+                             getattr(car, "tyre_rear", None)) if hasattr(t, "pdx1")]
+        if not tyres:
+            return None
+        axis = key[-1]
+        return min(getattr(t, f"pd{axis}1") * getattr(t, f"lambda_mu{axis}") for t in tyres)
+    try:
+        val = car.get(key)
+    except (VehicleError, AttributeError):
+        return None
+    if isinstance(val, bool) or not isinstance(val, (int, float)) or math.isinf(val):
+        return None
+    return float(val)
+
+
+def _table_value(table, key):
+    """The number at dotted ``key`` of a [vehicle] table (None where it has none)."""
+    node = table
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    if isinstance(node, bool) or not isinstance(node, (int, float)) or not math.isfinite(node):
+        return None  # not a number: the constructors say what is wrong with it
+    return float(node)
+
+
+BUILT_IN = ("point_mass", "two_track", "dynamic")  # the models PLAUSIBLE is for
+
+
+def check_plausible(car=None, table=None, rules=PLAUSIBLE) -> None:
+    """A ``VehicleError`` for the first figure outside its ``rules`` range (``PLAUSIBLE``),
+    naming the key, the value and the range: of a built ``car`` (every figure, derived ones
+    too), or of the numbers a [vehicle] ``table`` gives (before the car is built, whose
+    constructors would fail on a slip of units with a less direct message; a value <= 0 of
+    a key that must be positive is left to them)."""
+    for key, lo, hi, unit, what in rules:
+        val = _table_value(table, key) if table is not None else _plausible_value(car, key)
+        if val is None or lo <= val <= hi or (table is not None and lo >= 0 and val <= 0):
+            continue
+        u = f" {unit}" if unit else ""
+        raise VehicleError(f"vehicle.{key} = {val:.6g}{u}: implausible; allowed: {lo:g} to "
+                           f"{hi:g}{u} ({what})")
+
+
 DEFAULT_MODEL = "point_mass"
 MODELS: dict = {}  # [vehicle] model -> its class, or "module:Class" until first asked for
 
@@ -459,7 +556,12 @@ def load_vehicle(source, model: str | None = None):
     if model is not None and name != model:
         raise VehicleError(f"vehicle.model = {name!r}: a {model.replace('_', '-')} vehicle "
                            f"needs model = '{model}' (allowed: {allowed})")
-    return model_class(name)._from_table(source)
+    cls = model_class(name)
+    rules = PLAUSIBLE if name in BUILT_IN else getattr(cls, "PLAUSIBLE", ())
+    check_plausible(table=source, rules=rules)
+    car = cls._from_table(source)
+    check_plausible(car, rules=rules)
+    return car
 
 
 def _own_model(cls):

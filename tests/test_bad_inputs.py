@@ -107,7 +107,7 @@ def test_bad_csv(tmp_path, case, lines, needles):
 def test_csv_not_utf8(tmp_path):
     path = tmp_path / "latin1.csv"
     path.write_bytes((HEADER + "  # \xe9\n").encode("latin-1") + "\n".join(RING).encode())
-    with pytest.raises(TrackError, match="cannot read"):
+    with pytest.raises(TrackError, match="not UTF-8 text .byte 0xe9 on line 1"):
         Track.from_csv(path)
 
 
@@ -518,7 +518,8 @@ def test_sprint_too_fast_for_the_first_corner(sprint_csv, lmp3, tmp_path, capsys
     out = tmp_path / "out"
     assert main(["solve", str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("olap: error: qss infeasible: start speed 60.00")
+    assert len(err) == 1 and err[0].startswith("olap: error: point mass, QSS, centre line: "
+                                               "infeasible: start speed 60.00")
     assert not (out / "lap.csv").exists()
 
 
