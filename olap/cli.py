@@ -328,15 +328,21 @@ def _warn_unused_tuning(problem, method):
 
 
 def lap_summary(lap, problem, vehicle=None) -> dict:
-    """The summary.json record of one lap."""
-    e = energy(lap, vehicle or problem.vehicle)
+    """The summary.json record of one lap: what it is (``label``: model, method, line), its
+    solver status and figures. A lap that is not finite is a ``SolverError`` (before anything
+    is printed or written)."""
+    lap.check_finite()
+    car = vehicle or lap.vehicle or problem.vehicle
+    e = energy(lap, car)
     tr = problem.track
     rec = {
+        "label": lap.label,
         "problem": problem.name,
         "track": tr.name,
-        "vehicle": problem.vehicle.name,
+        "vehicle": car.name,
+        "model": car.model,
         "method": lap.method,
-        "line": lap.info.get("line", "fixed"),
+        "line": lap.line,
         "success": bool(lap.success),
         "status": lap.status,
         "message": lap.message,
@@ -385,12 +391,9 @@ def _table(recs: list, budget: float | None = None) -> str:
         ("Status", lambda r: r["status"] + (f" ({r['iterations']} it)" if r["iterations"]
                                             else "")),
     ]
-    def title(r):
-        if r["method"] == "ocp":
-            return f"OCP {r['line']}" + (f", <= {budget:g} kWh" if budget is not None else "")
-        if r["method"] == "qss" and budget is not None:
-            return "QSS (no budget)"
-        return r["method"].upper()
+    def title(r):  # the lap's label; a QSS beside a budgeted OCP is the unbudgeted baseline
+        return r["label"] + (", no budget" if r["method"] == "qss" and budget is not None
+                             else "")
 
     head = ["", *[title(r) for r in recs]]
     lines = []
@@ -441,7 +444,7 @@ def cmd_solve(args) -> int:
         from .report import require
 
         require("--report")  # the [report] extra, before the work
-        _io.check_writable(Path(args.report).parent)
+        _io.check_file_writable(args.report)
     problem = _load(args)
     from .problem import resolve_method
 
@@ -461,10 +464,14 @@ def cmd_solve(args) -> int:
         tier_laps = [_solve(problem, method, line, budget, vehicle=car) for car in tiers]
     laps = _solve(problem, method, line, budget)
     tr = problem.track
+    recs = [lap_summary(lap, problem) for lap in laps]  # a lap that is not finite: an error now
+    if args.compare_models:
+        for tl in tier_laps:
+            for x in tl:
+                x.check_finite()
     print(_header(problem))
     if note:
         print(f"method: {note}")
-    recs = [lap_summary(lap, problem) for lap in laps]
     print(_table(recs, budget=budget))
     print()
     print(_sections(laps))
@@ -478,20 +485,17 @@ def cmd_solve(args) -> int:
     if args.compare_models:
         summary["compare_models"] = {}
         cars = tiers + [problem.vehicle]
-        names = [MODEL_LABELS.get(car.model, car.model) for car in cars]
         for k, lap in enumerate(laps):
-            kind = lap.method + (f" {lap.info.get('line')}" if lap.method == "ocp" else "")
+            kind = lap.method + (f" {lap.line}" if lap.method == "ocp" else "")
             row = [tl[k] for tl in tier_laps] + [lap]
             recs_k = [lap_summary(x, problem.with_vehicle(car)) for x, car in zip(row, cars)]
             summary["compare_models"][kind] = {car.model: r for car, r in zip(cars, recs_k)}
-            for r, name in zip(recs_k, names):
-                r["method"] = name
             print()
-            print(f"{' / '.join(names)}, {kind.upper()}:")
+            print(f"{' / '.join(x.label for x in row)}:")
             print(_table(recs_k))
             for a in range(len(row) - 1):
                 print()
-                print(_comparison(row[a], row[a + 1], tr, labels=(names[a], names[a + 1])))
+                print(_comparison(row[a], row[a + 1], tr))
             for x, car in zip(row[:-1], cars[:-1]):
                 files[f"lap_{car.model}{'' if len(laps) == 1 else '_' + x.method}.csv"] = x
     for name, lap in files.items():
@@ -507,22 +511,38 @@ def cmd_solve(args) -> int:
         if args.compare_models:
             _compare_figures(tier_laps, laps, tiers, problem, out)
     print(f"wrote {out}/")
+    report = None
     if args.report:
         from .report import write_report
 
-        shown, labels = list(laps), None
+        shown = list(laps)
         if args.compare_models:  # each method's simpler models beside the car's lap
-            cars = tiers + [problem.vehicle]
             shown = [x for k, lap in enumerate(laps) for x in [tl[k] for tl in tier_laps] + [lap]]
-            labels = [f"{MODEL_LABELS.get(car.model, car.model)} {_method_label(lap)}"
-                      for lap in laps for car in cars]
-        write_report(shown, args.report, track=problem.track, labels=labels,
-                     title=_header(problem))
+        write_report(shown, args.report, track=problem.track, title=_header(problem))
         print(f"wrote {args.report}")
     failed = [lap for lap in files.values() if not lap.success]
     if failed:
-        raise SolverError(f"{failed[0].method} {failed[0].status}: {failed[0].message}")
+        raise SolverError(f"{failed[0].label}: {failed[0].status}: {failed[0].message}")
+    hint = _next_steps(args, problem, laps)
+    if hint:
+        print(hint)
     return 0
+
+
+def _next_steps(args, problem, laps) -> str:
+    """One line on what to try next after a run on the centre line (the default): the racing
+    line, both methods side by side, the paper's table (on the paper's problem), the report;
+    empty when the run already asked for them."""
+    if any(lap.line == "free" for lap in laps) or args.budget is not None:
+        return ""
+    tips = ["the racing line: `olap solve --line free`"]
+    if len(laps) == 1:
+        tips.append("QSS and OCP side by side: `--method both`")
+    if problem.path is not None and problem.path.resolve() == default_problem_path().resolve():
+        tips.append("the paper's table: `python bench/paper_table.py`")
+    if not args.report:
+        tips.append("an interactive report: `--report lap.html`")
+    return ("next: this is the centre line, no racing line; try " + "; ".join(tips))
 
 
 def _split_cell(r) -> str:
@@ -534,9 +554,6 @@ def _split_cell(r) -> str:
     cell = " / ".join(pct(k) for k in ("inertia", "aero", "rolling", "grade"))
     extra = [f"{k} {pct(k)}" for k in ("tyre", "brakes") if k in r["energy_split"]]
     return cell + (" + " + ", ".join(extra) if extra else "")
-
-
-MODEL_LABELS = {"point_mass": "point mass", "two_track": "two-track", "dynamic": "dynamic"}
 
 
 def simpler_models(vehicle) -> list:
@@ -553,23 +570,22 @@ def _compare_figures(tier_laps, laps, tiers, problem, out):
     """Figures of each method's laps of every model together."""
     from .plots import write_figures
 
-    cars = tiers + [problem.vehicle]
-    labels = tuple(MODEL_LABELS.get(car.model, car.model) for car in cars)
     for k, lap in enumerate(laps):
         sub = out / ("compare_models" if len(laps) == 1 else f"compare_models_{lap.method}")
-        write_figures([tl[k] for tl in tier_laps] + [lap], problem, sub, labels=labels)
+        write_figures([tl[k] for tl in tier_laps] + [lap], problem, sub)
 
 
 def _sections(laps) -> str:
     """Sector times and, corner by corner, the minimum speed and the time from entry to exit
     (the corners of ``Track.corners``), one column per lap."""
     track = laps[0].track
-    names = [_method_label(lap) for lap in laps]
-    head = f"{'':<24}" + "".join(f"{n:>16}" for n in names)
+    names = [lap.label for lap in laps]
+    w = max(16, *(len(n) + 2 for n in names))
+    head = f"{'':<24}" + "".join(f"{n:>{w}}" for n in names)
     lines = [head, "-" * len(head)]
     sec = [lap.sector_times() for lap in laps]
     for k in range(len(sec[0])):
-        lines.append(f"{f'Sector {k + 1} (s)':<24}" + "".join(f"{s[k]:>16.3f}" for s in sec))
+        lines.append(f"{f'Sector {k + 1} (s)':<24}" + "".join(f"{s[k]:>{w}.3f}" for s in sec))
     for num, s0, apex, s1, side in track.corners():
         cells = []
         for lap in laps:
@@ -579,15 +595,10 @@ def _sections(laps) -> str:
                                                                                   lap.v))
             cells.append(f"{t1 - t0:7.3f} s {vmin * 3.6:4.0f}")
         lines.append(f"{f'T{num} {side[0].upper()} {s0:.0f}-{s1:.0f} m':<24}"
-                     + "".join(f"{c:>16}" for c in cells))
+                     + "".join(f"{c:>{w}}" for c in cells))
     if track.corners():
         lines.append("(corners: time from entry to exit, minimum speed in km/h)")
     return "\n".join(lines)
-
-
-def _method_label(lap) -> str:
-    return lap.method.upper() + (f" {lap.info.get('line', 'fixed')}" if lap.method == "ocp"
-                                 else "")
 
 
 def cmd_pareto(args) -> int:
@@ -611,9 +622,10 @@ def cmd_pareto(args) -> int:
         print(f"  with the problem's budget, {file_budget / 3.6e6:.3f} kWh")
     include = () if file_budget is None else (file_budget,)
 
-    def point(pt):  # a line per budget; on a terminal above a bar with ETA
+    def point(pt):  # the bar (a terminal's) counts the budgets and shows the last one solved;
+        # the workers finish in any order: the front's table below gives them in order
         bar.update()
-        bar.write(f"  budget {pt.budget / 3.6e6:.3f} kWh: {pt.time:.3f} s ({pt.lap.status})")
+        bar.status(f"budget {pt.budget / 3.6e6:.3f} kWh: {pt.time:.3f} s ({pt.lap.status})")
 
     with progress.bar(len(fractions) + len(include), "pareto", unit="budget") as bar, \
             progress.ipopt_lines("OCP"):
@@ -631,7 +643,7 @@ def cmd_pareto(args) -> int:
             heuristics.append(None)
     print(front.table())
     rows = ["budget_pct,budget_kWh,energy_kWh,lap_time_s,delta_s,s_per_kWh,status,"
-            "heuristic_lap_time_s,heuristic_power_pct,heuristic_status"]
+            "heuristic_lap_time_s,heuristic_power_pct,heuristic_status,label"]
     print(f"\n{'budget %':>9}{'optimal s':>11}{'capped-power QSS s':>20}{'gain s':>9}")
     laps = {}
     for k, (pt, h) in enumerate(zip(front.points, heuristics)):
@@ -645,7 +657,7 @@ def cmd_pareto(args) -> int:
                     f"{'' if spk is None else f'{spk:.4f}'},{pt.lap.status},"
                     f"{'' if not math.isfinite(ht) else f'{ht:.4f}'},"
                     f"{'' if not math.isfinite(hf) else f'{hf:.2f}'},"
-                    f"{'error' if h is None else h.status}")
+                    f"{'error' if h is None else h.status},\"{pt.lap.label}\"")
         hs = f"{ht:>20.3f}{ht - pt.time:>9.3f}" if math.isfinite(ht) else \
             f"{('(' + (h.status if h is not None else 'error') + ')'):>20}{'':>9}"
         print(f"{pct:>9.1f}{pt.time:>11.3f}{hs}")
@@ -680,8 +692,7 @@ def cmd_validate(args) -> int:
         if not lap.success:
             raise SolverError(f"{lap.method} {lap.status}: {lap.message}")
     print(f"measured: {measured.name}: " + measured.describe_columns())
-    comps = [compare(lap, measured, problem.vehicle, sim_label=_method_label(lap))
-             for lap in laps]
+    comps = [compare(lap, measured, problem.vehicle, sim_label=lap.label) for lap in laps]
     print(comps[0].to_text() if len(comps) == 1 else table(comps))
     if args.plot:
         from .plots import write_validation_figures
@@ -867,7 +878,7 @@ def _parse_param(text):
 
 
 def cmd_sweep(args) -> int:
-    from .sensitivity import LOST, design, sweep
+    from .sensitivity import LOST, VARIES, design, sweep
 
     out = args.resume or args.out or "sweep.csv"
     if args.resume and args.out and Path(args.out).resolve() != Path(args.resume).resolve():
@@ -877,6 +888,7 @@ def cmd_sweep(args) -> int:
         raise OlapError(f"--connect-timeout {args.connect_timeout:g}: must be > 0 (seconds)")
     if args.chunk_size is not None and args.chunk_size < 1:
         raise OlapError(f"--chunk-size {args.chunk_size}: must be at least 1")
+    _io.check_file_writable(out)  # before the problem's mesh check and any variant
     problem = _load(args)
     from .problem import resolve_method
 
@@ -889,10 +901,11 @@ def cmd_sweep(args) -> int:
     if note:
         print(f"method: {note}")
     params = dict(_parse_param(p) for p in args.param)
-    from .sensitivity import check_parameter_names
+    from .sensitivity import base_values, check_parameter_names
 
     check_parameter_names(problem.vehicle, params)  # before connecting to a cluster
-    n_variants = len(design(params, args.design))
+    base = base_values(problem.vehicle, params)
+    n_variants = len(design(params, args.design, base))
     client = None
     if args.scheduler:
         try:
@@ -909,8 +922,12 @@ def cmd_sweep(args) -> int:
     where = f"dask scheduler {args.scheduler}" if client is not None else "local processes"
     resuming = (" (resuming it)" if Path(out).exists() else " (not found: a new sweep)") \
         if args.resume else ""
-    print(f"sweep of {n_variants} variants ({args.method}, {args.design}) on {where} -> "
-          f"{out}{resuming}", flush=True)
+    from .lap import describe
+
+    kind = "one at a time" if args.design == "oat" else "grid"
+    what = describe(problem.vehicle.model, args.method, args.line)
+    print(f"sweep of {n_variants} variants ({what}; {kind}) on {where} -> {out}{resuming}",
+          flush=True)
     try:
         table = sweep(problem, params, method=args.method, design_kind=args.design,
                       line=args.line, executor=client, out=out, resume=bool(args.resume),
@@ -920,18 +937,12 @@ def cmd_sweep(args) -> int:
             client.close()
     ok = sum(1 for r in table.rows if r.get("success"))
     print(f"{len(table)} variants ({ok} ok) in {table.wall_time:.2f} s -> {out}")
-    names = [n.removeprefix("vehicle.") for n in params]
-    head = "".join(f"{n.split('.')[-1]:>12}" for n in names)
-    print(f"{head}{'lap time s':>12}{'top km/h':>10}{'store kWh':>11}  status")
-    for r in table.rows:
-        vals = "".join(f"{r.get(n, float('nan')):>12.4g}" for n in names)
-        print(f"{vals}{r.get('lap_time_s', float('nan')):>12.3f}"
-              f"{r.get('top_speed_kmh', float('nan')):>10.1f}"
-              f"{r.get('store_energy_kWh', float('nan')):>11.3f}  {r['status']}")
+    print(_sweep_table(table, list(base), args.design, base))
     failed = table.failed()
     shown = 20  # one line per failed variant, up to this many
+    names = list(base)
     for r in failed[:shown]:
-        vals = ", ".join(f"{n}={r.get(n, float('nan')):g}" for n in names)
+        vals = ", ".join(f"{n}={r[n]:g}" for n in ([r[VARIES]] if VARIES in r else names))
         text = " ".join(str(r.get("message") or "").split())
         msg = f"olap: warning: variant {r.get('variant')} ({vals}) {r.get('status')}: {text}"
         print(msg if len(msg) <= 160 else msg[:157] + "...", file=sys.stderr)
@@ -947,6 +958,36 @@ def cmd_sweep(args) -> int:
                           f"{' '.join(str(failed[0].get('message') or '').split())[:100]}); "
                           f"see {out}")
     return 0
+
+
+def _sweep_table(table, names, kind, base) -> str:
+    """The console table of a sweep: every parameter's value (a one-at-a-time row's varied
+    one marked with '*', the others at the car's own value), lap time, top speed, energy and
+    status; the label of its laps above it."""
+    from .sensitivity import VARIES
+
+    tails = [n.split(".")[-1] for n in names]
+    widths = [max(12, len(t) + 2) for t in tails]
+    lines = []
+    if kind == "oat":
+        lines.append("one at a time: * the parameter a row varies, the others at the car's "
+                     "own value (" + ", ".join(f"{t} = {base[n]:.6g}"
+                                               for n, t in zip(names, tails)) + ")")
+    lines.append("".join(f"{t:>{w}}" for t, w in zip(tails, widths))
+                 + f"{'lap time s':>12}{'top km/h':>10}{'store kWh':>11}  status")
+    for r in table.rows:
+        def cell(n, w):
+            mark = "*" if r.get(VARIES) == n else " "
+            return f"{r[n]:>{w - 1}.4g}{mark}"
+
+        def num(key, w, spec):  # a failed variant has no figures: '-', never 'nan'
+            x = r.get(key)
+            return f"{x:>{w}{spec}}" if x is not None and math.isfinite(x) else f"{'-':>{w}}"
+
+        lines.append("".join(cell(n, w) for n, w in zip(names, widths))
+                     + num("lap_time_s", 12, ".3f") + num("top_speed_kmh", 10, ".1f")
+                     + num("store_energy_kWh", 11, ".3f") + f"  {r['status']}")
+    return "\n".join(lines)
 
 
 def cmd_stint(args) -> int:
@@ -997,7 +1038,7 @@ def cmd_gradients(args) -> int:
     from .sensitivity import gradients
 
     if args.plot:
-        _io.check_writable(Path(args.plot).parent)
+        _io.check_file_writable(args.plot)
     problem = _load(args)
     opts = problem.ocp_options()
     if "energy_budget" in opts:
@@ -1006,7 +1047,7 @@ def cmd_gradients(args) -> int:
     with progress.bar(2, "gradients", unit="step") as bar, progress.ipopt_lines("OCP"):
         g = gradients(problem, parameters=args.param, line=args.line,
                       ipopt=problem.ipopt_options(), progress=lambda step: bar.update())
-    print(f"{problem.name}: {g.lap.method} {g.lap.info.get('line')} line, lap "
+    print(f"{problem.name}: {g.lap.label}, lap "
           f"{format_time(g.time)}, store energy {g.energy / 3.6e6:.3f} kWh "
           f"(solve {g.lap.solve_time:.2f} s, sensitivities {g.wall_time:.2f} s)")
     print(g.table())
@@ -1096,7 +1137,7 @@ def cmd_report(args) -> int:
     from .report import read_lap_csv, require, write_report
 
     require("olap report")
-    _io.check_writable(Path(args.out).parent)
+    _io.check_file_writable(args.out)
     if args.label is not None and len(args.label) != len(args.laps):
         raise OlapError(f"--label given {len(args.label)} times for {len(args.laps)} lap CSVs; "
                         f"give one per lap, in order")
@@ -1128,13 +1169,21 @@ def cmd_report(args) -> int:
 
 
 def _tornado(g, path):
-    """Elasticities of lap time and energy, largest first."""
-    from matplotlib.figure import Figure
-
+    """Write the tornado plot of ``g`` (``_tornado_figure``) to ``path``."""
     from ._io import atomic_path
 
+    fig = _tornado_figure(g)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format="png")
+
+
+def _tornado_figure(g):
+    """Elasticities of lap time and energy, largest first, the lap's label in the title."""
+    from matplotlib.figure import Figure
+
     names = sorted(g.parameters, key=lambda n: abs(g.elasticity(n)))
-    fig = Figure(figsize=(9, 0.45 * len(names) + 1.5), layout="constrained")
+    fig = Figure(figsize=(10, 0.45 * len(names) + 1.5), layout="constrained")
+    fig.get_layout_engine().set(w_pad=0.15, h_pad=0.1)  # in: a margin round the tick labels
     ax1, ax2 = fig.subplots(1, 2, sharey=True)
     y = np.arange(len(names))
     ax1.barh(y, [g.elasticity(n) for n in names], color="tab:blue")
@@ -1145,16 +1194,25 @@ def _tornado(g, path):
     for ax in (ax1, ax2):
         ax.axvline(0, color="k", lw=0.8)
         ax.grid(True, axis="x", alpha=0.3)
-    fig.suptitle("Sensitivities of the optimal lap (elasticities)")
+    fig.suptitle(f"Sensitivities of the optimal lap (elasticities): {g.lap.label}")
+    return fig
+
+
+def _pareto_plot(front, path):
+    """Write the Pareto figure of ``front`` (``_pareto_figure``) to ``path``."""
+    from ._io import atomic_path
+
+    fig = _pareto_figure(front)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120, format="png")
 
 
-def _pareto_plot(front, path):
-    """Lap time vs energy, and where each plan drives, coasts and regenerates."""
+def _pareto_figure(front):
+    """Lap time vs energy, and where the plans of the largest and smallest budget drive, coast
+    and brake: the largest budget's net wheel force as a broad pale line under the smallest's
+    thin dark one (where they agree, both show), the stretches where the smallest coasts and
+    the largest drives shaded."""
     from matplotlib.figure import Figure
-
-    from ._io import atomic_path
 
     fig = Figure(figsize=(10, 7.5), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1)
@@ -1165,47 +1223,68 @@ def _pareto_plot(front, path):
         spk = pt.seconds_per_kwh
         if spk is not None:
             ax1.annotate(f"{spk:.2f} s/kWh", (ei, ti), textcoords="offset points",
-                         xytext=(5, 5), fontsize=8)
+                         xytext=(-5, 6), ha="right", fontsize=8)
+    ax1.margins(x=0.12, y=0.12)  # room for the annotations inside the axes
     ax1.set_xlabel("store energy per lap [kWh]")
     ax1.set_ylabel("lap time [s]")
-    ax1.set_title("Minimum lap time against energy budget")
+    ax1.set_title(f"Minimum lap time against energy budget: {front.points[0].lap.label}")
     ax1.grid(True, alpha=0.3)
-    for pt in (front.points[0], front.points[-1]):
+    big, small = front.points[0], front.points[-1]
+    styles = ((big, dict(color="tab:blue", lw=3.2, alpha=0.45, zorder=2)),
+              (small, dict(color="darkred", lw=0.9, zorder=3)))
+    for pt, style in styles:
         lap = pt.lap
         pct = 100 * pt.budget / front.energy_unconstrained
-        ax2.plot(lap.s, lap.drive / 1e3, lw=0.8, label=f"drive, {pct:.0f} %")
+        ax2.plot(lap.s, (lap.drive - lap.brake) / 1e3, label=f"{pct:.0f} % budget "
+                 f"({pt.store / 3.6e6:.2f} kWh): drive > 0, brake < 0", **style)
         if "regen_N" in lap.channels:
-            ax2.plot(lap.s, -lap.channels["regen_N"] / 1e3, lw=0.8, label=f"regen, {pct:.0f} %")
-        else:
-            ax2.plot(lap.s, -lap.brake / 1e3, lw=0.8, label=f"brake, {pct:.0f} %")
+            ax2.plot(lap.s, -lap.channels["regen_N"] / 1e3, ls=":", label=f"{pct:.0f} %: "
+                     f"regeneration", **{**style, "lw": style["lw"] * 0.8})
+    if np.array_equal(big.lap.s, small.lap.s):
+        coast = (small.lap.drive <= 1.0) & (small.lap.brake <= 1.0) & (big.lap.drive > 1.0)
+        ax2.fill_between(big.lap.s, 0, 1, where=coast, transform=ax2.get_xaxis_transform(),
+                         color="0.85", zorder=1, lw=0,
+                         label=f"{100 * small.budget / front.energy_unconstrained:.0f} % "
+                         f"coasts where {100 * big.budget / front.energy_unconstrained:.0f} "
+                         f"% drives")
     ax2.set_xlabel("distance [m]")
-    ax2.set_ylabel("wheel force [kN] (drive > 0)")
-    ax2.legend(fontsize=8, ncol=2)
+    ax2.set_ylabel("net wheel force [kN]")
+    ax2.legend(fontsize=8, loc="lower right")
     ax2.grid(True, alpha=0.3)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
+    return fig
 
 
-def _comparison(a, b, track, labels=None) -> str:
-    """Where along the lap lap b gains on lap a: per corner (entry to next entry) deltas."""
-    la, lb = labels or (a.method, b.method)
+def _comparison(a, b, track) -> str:
+    """Where along the lap lap b gains on lap a: per corner (entry to next entry) deltas; the
+    columns headed by what tells the two laps apart (the parts of their labels that differ)."""
+    la, lb = a.label, b.label
     corners = track.corners()
-    lines = [f"{lb.upper()} vs {la.upper()}: {b.time - a.time:+.3f} s "
-             f"({100 * (b.time / a.time - 1):+.2f} %)"]
+    lines = [f"{lb} vs {la}: {b.time - a.time:+.3f} s ({100 * (b.time / a.time - 1):+.2f} %)"]
     if not corners:
         return lines[0]
+    ha, hb = _distinct(la, lb)
+    w = max(11, len(ha) + 2, len(hb) + 2)
     edges = [c[1] for c in corners] + [track.length]
     edges = [0.0] + edges if edges[0] > 0 else edges
-    lines.append(f"{'section':<22}{'from (m)':>9}{'to (m)':>9}{la[:10]:>11}{lb[:10]:>11}"
+    lines.append(f"{'section':<22}{'from (m)':>9}{'to (m)':>9}{ha:>{w}}{hb:>{w}}"
                  f"{'delta (s)':>11}")
     ta, tb = a.time_at(np.asarray(edges)), b.time_at(np.asarray(edges))
     names = {c[1]: f"T{c[0]} ({c[4]})" for c in corners}
     for k in range(len(edges) - 1):
         name = names.get(edges[k], "start")
         da, db = ta[k + 1] - ta[k], tb[k + 1] - tb[k]
-        lines.append(f"{name:<22}{edges[k]:>9.0f}{edges[k + 1]:>9.0f}{da:>11.3f}{db:>11.3f}"
+        lines.append(f"{name:<22}{edges[k]:>9.0f}{edges[k + 1]:>9.0f}{da:>{w}.3f}{db:>{w}.3f}"
                      f"{db - da:>+11.3f}")
     return "\n".join(lines)
+
+
+def _distinct(la, lb):
+    """The parts of two labels ("point mass, QSS, centre line") that differ, each joined
+    again ("QSS, centre line", "OCP, free line"); the whole labels when none do."""
+    pa, pb = la.split(", "), lb.split(", ")
+    da = [p for p in pa if p not in pb]
+    db = [p for p in pb if p not in pa]
+    return (", ".join(da) or la, ", ".join(db) or lb) if da or db else (la, lb)
 
 
 def _clean(obj):

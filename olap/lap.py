@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._io import write_text_atomic
+from .errors import SolverError
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,9 +95,55 @@ class Lap:
         edges = np.concatenate([[0.0], np.asarray(boundaries, float), [self.length]])
         return np.diff(self.time_at(edges))
 
+    @property
+    def line(self) -> str:
+        """The line driven: "free" (the OCP's racing line inside the track), "gps" (a fixed
+        line that is the one a logged car drove, ``Track.from_gps``) or "fixed" (the track's
+        centre line)."""
+        line = self.info.get("line", "fixed")
+        if line == "fixed" and isinstance(getattr(self.track, "info", None), dict) \
+                and "gps" in self.track.info:
+            return "gps"
+        return line
+
+    @property
+    def label(self) -> str:
+        """What the lap is, for every table, legend, file header and report: the vehicle
+        model, the method, the line and, where there is one, the energy budget or time cap
+        ("point mass, QSS, centre line"; "two-track, OCP, free line, budget 4.2 kWh")."""
+        info = self.info
+        extra = []
+        if info.get("energy_budget") is not None:
+            extra.append(f"budget {info['energy_budget'] / 3.6e6:.4g} kWh")
+        if info.get("time_cap") is not None:
+            extra.append(f"least energy in {info['time_cap']:.4g} s")
+        if info.get("power_factor") is not None:
+            extra.append(f"power capped at {100 * info['power_factor']:.1f} %")
+        return describe(getattr(self.vehicle, "model", None), self.method, self.line, extra)
+
+    def check_finite(self) -> None:
+        """Raise ``SolverError`` if a channel of the lap is not finite (NaN, or an infinite
+        time where the car stops): such a lap is never summarised, printed or written. Called
+        where a lap is written (``to_csv``) or summarised (the CLI's summary, the report).
+        Gear and rpm are left out: a car without gears (``type = "power"``) has none (NaN, an
+        empty cell)."""
+        for name, attr in self.COLUMNS:
+            if attr in (None, "gear", "rpm"):
+                continue
+            arr = np.asarray(getattr(self, attr), dtype=float)
+            bad = np.nonzero(~np.isfinite(arr))[0]
+            if len(bad):
+                k = int(bad[0])
+                why = f" ({self.message})" if self.message and not self.success else ""
+                raise SolverError(
+                    f"{self.label}: the lap is not finite ({name} = {arr[k]:g} from s = "
+                    f"{self.s[k]:.0f} m, {len(bad)} of {len(arr)} nodes){why}; status "
+                    f"{self.status}: nothing written. Check the car's figures (the vehicle "
+                    f"file's units) and the track")
+
     def __repr__(self):
         state = "success" if self.success else f"FAILED ({self.status})"
-        return (f"Lap({self.method}, {format_time(self.time)}, top {self.top_speed * 3.6:.1f} "
+        return (f"Lap({self.label}, {format_time(self.time)}, top {self.top_speed * 3.6:.1f} "
                 f"km/h, {state})")
 
     # ------------------------------------------------------------------ output
@@ -105,8 +152,21 @@ class Lap:
                ("rpm", "rpm"), ("fz_N", "fz"), ("drive_N", "drive"), ("brake_N", "brake"),
                ("power_W", "power"), ("kappa_1pm", "kappa"), ("grade_rad", "grade"))
 
+    def csv_comment(self) -> str:
+        """The lap CSV's first line: what the lap is (``label``), its solver status and the
+        track and car it was driven on."""
+        where = ", ".join(x for x in (getattr(self.track, "name", ""),
+                                      getattr(self.vehicle, "name", "")) if x)
+        state = "converged" if self.success else "FAILED"
+        return (f"# olap lap: {self.label}; status {self.status} ({state}"
+                f"{f', {self.iterations} iterations' if self.iterations else ''})"
+                f"{f'; {where}' if where else ''}")
+
     def to_csv(self, path) -> None:
-        """Write every channel as CSV (atomically: a temporary file renamed into place)."""
+        """Write every channel as CSV (atomically: a temporary file renamed into place): a
+        comment line (``csv_comment``: model, method, line, solver status), the header, one
+        row per node. A lap that is not finite is a ``SolverError`` and writes nothing."""
+        self.check_finite()
         cols, names = [], []
         for name, attr in self.COLUMNS:
             cols.append(self.v * 3.6 if attr is None else getattr(self, attr))
@@ -115,12 +175,30 @@ class Lap:
             cols.append(np.asarray(arr))
             names.append(name)
         buf = io.StringIO()
+        buf.write(" ".join(self.csv_comment().split()) + "\n")
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(names)
         data = np.column_stack([np.asarray(c, dtype=float) for c in cols])
         for row in data:
             w.writerow([_fmt(x) for x in row])
         write_text_atomic(path, buf.getvalue())
+
+
+MODEL_NAMES = {"point_mass": "point mass", "two_track": "two-track", "dynamic": "dynamic"}
+METHOD_NAMES = {"qss": "QSS", "ocp": "OCP", "qss-capped": "QSS"}
+LINE_NAMES = {"fixed": "centre line", "free": "free line", "gps": "GPS line"}
+
+
+def describe(model=None, method=None, line=None, extra=()) -> str:
+    """The one label of a result, from its parts (``Lap.label``; a lap read back from a file
+    has its parts only): "point mass, QSS, centre line", "two-track, OCP, free line, budget 4
+    kWh". model: a vehicle model ("point_mass", "two_track", "dynamic"); method: "qss",
+    "ocp"; line: "fixed", "free", "gps"; extra: further parts (a budget). Parts that are None
+    are left out."""
+    parts = [MODEL_NAMES.get(model, str(model).replace("_", " ")) if model else None,
+             METHOD_NAMES.get(method, str(method).upper()) if method else None,
+             LINE_NAMES.get(line, f"{line} line") if line else None, *extra]
+    return ", ".join(p for p in parts if p)
 
 
 def _fmt(x: float) -> str:

@@ -1184,12 +1184,10 @@ def compare(sim_lap, measured, vehicle=None, avg_speed="time", sim_label=None,
 
 
 def _label(lap):
+    """A comparison's name of a lap: a measured lap's name, a simulated lap's ``Lap.label``."""
     if isinstance(lap, MeasuredLap):
         return lap.name
-    name = lap.method.upper()
-    if lap.method == "ocp":
-        name += f" {lap.info.get('line', 'fixed')}"
-    return f"olap {name}"
+    return f"olap {lap.label}"
 
 
 __all__ = ["MeasuredLap", "LogInfo", "LogLap", "read_log", "Comparison", "Row", "compare",

@@ -46,11 +46,14 @@ PREFERRED = METHOD_COLORS  # the former name
 # for laps no method claims: none of them is a method's colour
 OTHER_COLORS = ("tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray", "goldenrod",
                 "navy", "teal", "crimson", "darkslategray")
-# how a label names a method (checked in this order, on the label in lower case with '-' and
-# '_' as spaces)
-_LABEL_KEYS = ((r"\bpoint ?mass\b", "point mass"), (r"\btwo ?track\b", "two-track"),
-               (r"\bmeasured\b", "measured"), (r"\bocp free\b", "ocp free"),
-               (r"\bocp fixed\b", "ocp fixed"), (r"\bqss\b", "qss"))
+# how a label names a method (checked in this order, on the label in lower case with '-', '_'
+# and ',' as spaces): the method and line first ("point mass, OCP, free line": "ocp free"),
+# then the model (a label naming a model only: "two-track")
+_METHOD_KEYS = ((r"\bmeasured\b", "measured"), (r"\bocp (free|racing)\b", "ocp free"),
+                (r"\bocp (fixed|centre|gps)\b", "ocp fixed"), (r"\bocp\b", "ocp fixed"),
+                (r"\bqss\b", "qss"))
+_MODEL_KEYS = ((r"\bpoint ?mass\b", "point mass"), (r"\btwo ?track\b", "two-track"))
+_LABEL_KEYS = _METHOD_KEYS + _MODEL_KEYS
 SPEED_CMAP = "turbo"
 DPI = 120
 
@@ -71,12 +74,13 @@ def _kind(lap) -> str:
 
 
 def lap_label(lap) -> str:
-    """Short legend label of a lap: method (and line), lap time, '(failed)' when unconverged."""
+    """Legend label of a lap: what it is (``Lap.label``: model, method, line; a measured lap's
+    name), its lap time, '(failed)' when unconverged."""
     kind = _kind(lap)
     if kind == "measured":
         name = getattr(lap, "name", "") or "measured"
     else:
-        name = kind.upper().replace("FIXED", "fixed line").replace("FREE", "free line")
+        name = getattr(lap, "label", None) or kind.upper()
     t = getattr(lap, "time", None)
     label = f"{name} {format_time(t)}" if t is not None and np.isfinite(t) else name
     if getattr(lap, "success", True) is False:
@@ -100,14 +104,33 @@ def method_key(lap=None, label=None):
     if lap is not None and _kind(lap) == "measured":
         return "measured"
     if label is not None:
-        text = " ".join(re.sub(r"[-_]", " ", str(label).lower()).split())
-        for pattern, key in _LABEL_KEYS:
-            if re.search(pattern, text):
-                return key
+        key = _label_key(label, _LABEL_KEYS)
+        if key is not None:
+            return key
     if lap is not None:
         kind = _kind(lap)
         return kind if kind in METHOD_COLORS else None
     return None
+
+
+def _label_key(label, keys):
+    """The first key of ``keys`` ((pattern, key), ...) whose pattern ``label`` matches."""
+    text = " ".join(re.sub(r"[-_,]", " ", str(label).lower()).split())
+    for pattern, key in keys:
+        if re.search(pattern, text):
+            return key
+    return None
+
+
+def _model_key(lap, label):
+    """The model a lap's label (or its car) names, for figures of one method's laps of
+    several models (``--compare-models``): "point mass", "two-track", else None."""
+    if label is not None:
+        key = _label_key(label, _MODEL_KEYS)
+        if key is not None:
+            return key
+    model = getattr(getattr(lap, "vehicle", None), "model", None)
+    return {"point_mass": "point mass", "two_track": "two-track"}.get(model)
 
 
 def method_color(lap=None, label=None):
@@ -115,14 +138,22 @@ def method_color(lap=None, label=None):
     return METHOD_COLORS.get(method_key(lap, label))
 
 
-def _colors(laps, labels=None):
-    """Each lap's colour: its method's (``method_color``), unless an earlier lap of the figure
-    took it; then the next of ``OTHER_COLORS``."""
+def lap_colors(laps, labels=None, keys=None):
+    """Each lap's colour: its method's (``method_key``, or ``keys``: one per lap), unless an
+    earlier lap of the figure took it; then the next of ``OTHER_COLORS``. Laps of one method
+    and of different models (``--compare-models``) take their models' colours."""
     laps = list(laps)
     labels = [None] * len(laps) if labels is None else list(labels)
+    if keys is None:
+        keys = [method_key(lap, label) for lap, label in zip(laps, labels)]
+    keys = list(keys)
+    models = [_model_key(lap, label) for lap, label in zip(laps, labels)]
+    if len(laps) > 1 and len(set(keys)) < len(keys) and None not in models \
+            and len(set(models)) == len(models):  # one method, several models: by model
+        keys = models
     used, out = set(), []
-    for lap, label in zip(laps, labels):
-        c = method_color(lap, label)
+    for key in keys:
+        c = METHOD_COLORS.get(key)
         if c is None or c in used:
             free = [x for x in OTHER_COLORS if x not in used]
             c = free[0] if free else OTHER_COLORS[len(out) % len(OTHER_COLORS)]
@@ -279,7 +310,7 @@ def speed_profile(laps, labels=None, corners=True):
     labels = _labels(laps, labels)
     fig = _new((11, 4.8))
     ax = fig.add_subplot()
-    for lap, label, c in zip(laps, labels, _colors(laps, labels)):
+    for lap, label, c in zip(laps, labels, lap_colors(laps, labels)):
         ls = "--" if _kind(lap) == "measured" else "-"
         ax.plot(lap.s, np.asarray(lap.v) * KMH, color=c, ls=ls, lw=1.5, label=label)
     vmax = max(float(np.nanmax(np.asarray(lap.v))) for lap in laps) * KMH
@@ -302,7 +333,7 @@ def accel_traces(laps, labels=None, corners=True):
     labels = _labels(laps, labels)
     fig = _new((11, 6.4))
     axs = fig.subplots(2, 1, sharex=True)
-    colors = _colors(laps, labels)
+    colors = lap_colors(laps, labels)
     for k, (name, title) in enumerate((("ax", "Longitudinal acceleration a$_x$ [g]"),
                                        ("ay", "Lateral acceleration a$_y$ [g]"))):
         ax = axs[k]
@@ -336,7 +367,7 @@ def aero_traces(laps, labels=None, vehicle=None, corners=True):
     fig = _new((11, 6.4))
     axs = fig.subplots(2, 1, sharex=True)
     weight = None
-    for lap, label, c in zip(laps, labels, _colors(laps, labels)):
+    for lap, label, c in zip(laps, labels, lap_colors(laps, labels)):
         veh = vehicle or getattr(lap, "vehicle", None) or _vehicle_of(laps)
         a = veh.aero
         v2 = np.asarray(lap.v) ** 2
@@ -646,7 +677,7 @@ def gg_compare(laps, labels=None, v=None, near=None):
     norm = _gg_norm(speeds, laps)
     sc = None
     names = []
-    for ax, lap, label, c in zip(axs, laps, labels, _colors(laps, labels)):
+    for ax, lap, label, c in zip(axs, laps, labels, lap_colors(laps, labels)):
         veh = _vehicle_of([lap])
         names.append(getattr(veh, "name", "car"))
         sc = _gg_axes(fig, ax, veh, speeds, lap, near, norm, False, colorbar=False) or sc
@@ -735,7 +766,7 @@ def energy_split(energies, labels=None, colors=None):
     if len(labels) != len(energies):
         raise ValueError(f"{len(labels)} labels for {len(energies)} energies")
     if colors is None:
-        colors = _colors([None] * len(energies), labels)
+        colors = lap_colors([None] * len(energies), labels)
     colors = list(colors)
     if len(colors) != len(energies):
         raise ValueError(f"{len(colors)} colors for {len(energies)} energies")
@@ -815,7 +846,7 @@ def validation_figure(sim_lap, measured, labels=None, corners=True):
     if getattr(measured, "s", None) is None or getattr(measured, "v", None) is None:
         raise ValueError("the measured lap has no trace (distance and speed samples) to plot")
     labels = _labels(sims + [measured], labels)
-    colors = _colors(sims + [measured], labels)
+    colors = lap_colors(sims + [measured], labels)
     length = float(np.asarray(sims[0].s, float)[-1])
     ms = np.asarray(measured.s, float) - float(measured.s[0])
     scaled = abs(ms[-1] - length) > 1e-6 * max(length, 1.0)
@@ -1076,7 +1107,7 @@ def write_figures(laps, problem, out, gg_speed=None, labels=None) -> list:
     if sims:
         es = [energy(lap, car(lap)) for lap, _ in sims]
         labs = [lab for _, lab in sims]
-        written.append(_save(energy_split(es, labs, _colors([lap for lap, _ in sims], labs)),
+        written.append(_save(energy_split(es, labs, lap_colors([lap for lap, _ in sims], labs)),
                              out / "energy.png"))
     if len(laps) >= 2:
         if all(np.all(np.isfinite(np.asarray(lap.t, float))) for lap in laps[:2]):
@@ -1087,4 +1118,4 @@ def write_figures(laps, problem, out, gg_speed=None, labels=None) -> list:
 __all__ = ["speed_profile", "track_map", "gg_diagram", "gg_compare", "gg_envelope", "gg_speeds",
            "ggv_grid", "ggv_surface", "accel_traces", "aero_traces", "energy_split",
            "time_delta", "validation_figure", "write_figures", "write_validation_figures",
-           "lap_label", "method_key", "method_color", "METHOD_COLORS"]
+           "lap_label", "lap_colors", "method_key", "method_color", "METHOD_COLORS"]

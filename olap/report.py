@@ -44,7 +44,7 @@ import numpy as np
 
 from ._io import write_text_atomic
 from .errors import OlapError
-from .lap import format_time
+from .lap import describe, format_time
 from .vehicle import G  # m/s^2 per g
 KMH = 3.6
 MAX_POINTS = 6000  # nodes per lap drawn at most (a 12 km lap at 2 m)
@@ -105,17 +105,12 @@ class ReportLap:
         return float(self.s[-1])
 
 
-def _lap_name(lap) -> str:
-    if lap.method == "ocp":
-        return f"OCP {lap.info.get('line', 'fixed')} line"
-    return lap.method.upper()
-
-
 def from_lap(lap, label: str | None = None, vehicle=None) -> ReportLap:
     """A ``ReportLap`` of an ``olap.Lap`` (its energy with ``vehicle``, default its own)."""
     from .energy import energy
     from .plots import method_key
 
+    lap.check_finite()
     car = vehicle or lap.vehicle
     e = None
     if lap.success and car is not None:
@@ -124,7 +119,7 @@ def from_lap(lap, label: str | None = None, vehicle=None) -> ReportLap:
           "brake": lap.brake, "grade": lap.grade}
     if "regen_N" in lap.channels:
         ch["regen"] = lap.channels["regen_N"]
-    label = label or _lap_name(lap)
+    label = label or lap.label
     return ReportLap(label=label, s=np.asarray(lap.s, float), t=np.asarray(lap.t, float),
                      v=np.asarray(lap.v, float), x=np.asarray(lap.x, float),
                      y=np.asarray(lap.y, float),
@@ -141,8 +136,9 @@ CSV_COLUMNS = {"s_m": "s", "t_s": "t", "v_mps": "v", "x_m": "x", "y_m": "y", "ax
 
 def read_lap_csv(path, label: str | None = None, vehicle=None) -> ReportLap:
     """A lap CSV written by ``olap solve`` (``Lap.to_csv``: s_m, t_s, v_mps and the other
-    channels; see the README). When the ``summary.json`` of the same run lies beside it, its
-    record of the lap gives the label (QSS, OCP free line) and the solver status. ``vehicle``:
+    channels; see the README). Its first line (``Lap.csv_comment``) gives the label ("point
+    mass, QSS, centre line") and the solver status; the ``summary.json`` of the same run
+    beside it, when its record of the lap has that label, the solver's message too. ``vehicle``:
     the car, for the energy split (eq. 1-2). Errors name the file, the row and the column."""
     path = Path(path)
     try:
@@ -152,7 +148,10 @@ def read_lap_csv(path, label: str | None = None, vehicle=None) -> ReportLap:
     except (OSError, UnicodeDecodeError) as exc:
         raise OlapError(f"{path}: cannot read ({getattr(exc, 'strerror', None) or exc})") \
             from None
-    rows = list(csv.reader(text.splitlines()))
+    lines = text.splitlines()
+    comment = _csv_comment(lines)
+    off = next((k for k, ln in enumerate(lines) if not ln.lstrip().startswith("#")), 0)
+    rows = list(csv.reader(lines[off:]))  # a line's number in the file: its index + 1 + off
     if not rows:
         raise OlapError(f"{path}: empty file; expected a lap CSV of olap solve (columns s_m, "
                         f"t_s, v_mps, ...)")
@@ -168,10 +167,10 @@ def read_lap_csv(path, label: str | None = None, vehicle=None) -> ReportLap:
         raise OlapError(f"{path}: {len(body)} data rows; a lap has at least 2")
     for col, j in idx.items():
         vals = np.empty(len(body))
-        for r, row in enumerate(body, start=2):
+        for r, row in enumerate(body, start=2 + off):
             cell = row[j].strip() if j < len(row) else ""
             try:
-                vals[r - 2] = float(cell) if cell else math.nan
+                vals[r - 2 - off] = float(cell) if cell else math.nan
             except ValueError:
                 raise OlapError(f"{path}: row {r}, column {col}: {cell!r} is not a number") \
                     from None
@@ -180,12 +179,15 @@ def read_lap_csv(path, label: str | None = None, vehicle=None) -> ReportLap:
     for name, arr in (("s_m", s), ("t_s", t), ("v_mps", v)):
         bad = np.nonzero(~np.isfinite(arr))[0]
         if len(bad):
-            raise OlapError(f"{path}: row {bad[0] + 2}, column {name}: empty or not finite")
+            raise OlapError(f"{path}: row {bad[0] + 2 + off}, column {name}: empty or not "
+                            f"finite")
     if np.any(np.diff(s) <= 0):
-        r = int(np.nonzero(np.diff(s) <= 0)[0][0]) + 3
+        r = int(np.nonzero(np.diff(s) <= 0)[0][0]) + 3 + off
         raise OlapError(f"{path}: row {r}, column s_m: distance must increase")
     x, y = data.pop("x", None), data.pop("y", None)
     rec = _summary_record(path)
+    if comment is not None and (rec is None or rec.get("label") != comment["label"]):
+        rec = comment  # the file's own first line: a summary.json beside it is another run's
     label = label or (rec.get("label") if rec else None) or path.stem
     e = None
     if vehicle is not None:
@@ -201,6 +203,20 @@ def read_lap_csv(path, label: str | None = None, vehicle=None) -> ReportLap:
                      iterations=int((rec or {}).get("iterations", 0) or 0),
                      method=(rec or {}).get("key") or method_key(label=label), energy=e,
                      source=str(path))
+
+
+def _csv_comment(lines) -> dict | None:
+    """The label and status of a lap CSV's own first line (``Lap.csv_comment``: "# olap lap:
+    LABEL; status STATUS (...)"), for a CSV without its summary.json."""
+    head = lines[0].strip() if lines else ""
+    if not head.startswith("# olap lap:"):
+        return None
+    parts = [p.strip() for p in head.removeprefix("# olap lap:").split(";")]
+    rec = {"label": parts[0]}
+    for p in parts[1:]:
+        if p.startswith("status "):
+            rec["status"] = p.removeprefix("status ").split(" (")[0]
+    return rec
 
 
 @dataclass(frozen=True)
@@ -230,8 +246,8 @@ def _summary_record(path: Path) -> dict | None:
     if not isinstance(rec, dict) or "method" not in rec:
         return None
     method, line = rec.get("method"), rec.get("line", "fixed")
-    label = f"OCP {line} line" if method == "ocp" else str(method).upper()
-    key = f"ocp {line}" if method == "ocp" else method
+    label = rec.get("label") or describe(rec.get("model"), method, line)
+    key = f"ocp {'fixed' if line == 'gps' else line}" if method == "ocp" else method
     return dict(rec, label=label, key=key)
 
 
@@ -338,6 +354,10 @@ def _columns(lap: ReportLap, ref: ReportLap) -> dict:
         col[name] = f32(nan if w is None else w / 3.6e6)
     col["brake_neg_kn"] = -col["brake_kn"]
     col["regen_neg_kn"] = -col["regen_kn"]
+    # the rpm trace drawn: broken at each gear change, where the engine speed jumps (a
+    # braking zone shifts down every 20-30 m: joined, its jumps are a saw of vertical lines)
+    shift = np.concatenate([[False], np.diff(col["gear"]) != 0])
+    col["rpm_drawn"] = np.where(shift, np.float32(np.nan), col["rpm"]).astype(np.float32)
     return col
 
 
@@ -347,21 +367,14 @@ def _useful(cols_list, name) -> bool:
 
 
 def _colors(laps) -> list:
-    """Each lap's colour (hex): its method's (``olap.plots.METHOD_COLORS``), unless an earlier
-    lap took it; then the next of ``olap.plots.OTHER_COLORS``."""
+    """Each lap's colour (hex), as in the PNGs (``olap.plots.lap_colors``): its method's
+    (``ReportLap.method``), one model's per lap when the laps differ only by model."""
     from matplotlib.colors import to_hex
 
-    from .plots import METHOD_COLORS, OTHER_COLORS
+    from .plots import lap_colors
 
-    used, out = set(), []
-    for lap in laps:
-        c = METHOD_COLORS.get(lap.method)
-        if c is None or c in used:
-            free = [x for x in OTHER_COLORS if x not in used]
-            c = free[0] if free else OTHER_COLORS[len(out) % len(OTHER_COLORS)]
-        used.add(c)
-        out.append(to_hex(c))
-    return out
+    return [to_hex(c) for c in lap_colors(laps, [lap.label for lap in laps],
+                                           keys=[lap.method for lap in laps])]
 
 
 # ============================================================================ the document
@@ -527,9 +540,13 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
         for src, c in zip(sources, colors):
             p.step("s", "gear", source=src, color=c, line_width=1.2, mode="after")
     if _useful(cols, "rpm"):
-        p = trace("rpm", "engine speed [rpm]", 150)
+        p = trace("rpm", "engine speed [rpm]", 230)
+        p.title.text = "engine speed (a line per gear: broken where the gear changes)"
+        r_all = np.concatenate([c["rpm"] for c in cols])
+        r_lo, r_hi = float(np.nanmin(r_all)), float(np.nanmax(r_all))
+        p.y_range = Range1d(r_lo - 0.08 * (r_hi - r_lo), r_hi + 0.08 * (r_hi - r_lo))
         for src, c in zip(sources, colors):
-            p.line("s", "rpm", source=src, color=c, line_width=1.0)
+            p.line("s", "rpm_drawn", source=src, color=c, line_width=1.3, alpha=0.85)
     if _useful(cols, "drive_kn") or _useful(cols, "brake_kn"):
         p = trace("forces", "drive +, brake - [kN]", 200)
         p.title.text = ("wheel forces: drive (+), brake (-, faint)"
@@ -643,8 +660,10 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
                           "--vehicle).</i></p>", width=380))
 
     # ---------------------------------------------------------------- cursor
-    readout = Div(text="<i>move the mouse over a trace or the map: the distance cursor "
-                  "follows on every plot</i>", width=WIDTH, name="readout")
+    # its space reserved: before the first hover it is the same table, empty (the traces
+    # below never move when the readout fills in)
+    readout = Div(text=_readout_placeholder(shown, colors), width=WIDTH,
+                  height=READOUT_ROW_PX * (len(shown) + 1) + 8, name="readout")
     args = dict(laps=sources, cursors=cursors, spans=spans, readout=readout, colors=colors,
                 labels=[html.escape(lap.label) for lap in shown])
     for p in traces:
@@ -681,6 +700,20 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
                         column(summary, row(*blocks) if len(blocks) > 1 else blocks[0])),
                     readout, *traces)
     return layout, shown
+
+
+READOUT_ROW_PX = 22  # a row of the cursor's readout table (13 px text, padding, rule)
+READOUT_HEAD = ("time", "delta", "speed", "ax", "ay", "gear", "rpm", "drive / brake")
+
+
+def _readout_placeholder(laps, colors) -> str:
+    """The cursor readout before the mouse first moves: the table ``_CURSOR_JS`` writes, with
+    its rows and columns and no values, and the hint in its corner."""
+    head = "".join(f"<th>{h}</th>" for h in READOUT_HEAD)
+    rows = "".join(f"<tr><td style='color:{c};font-weight:bold'>{html.escape(lap.label)}</td>"
+                   + "<td>-</td>" * len(READOUT_HEAD) + "</tr>" for lap, c in zip(laps, colors))
+    return (f"<table class='olap-readout'><tr><th><i>cursor: move the mouse over a trace or "
+            f"the map</i></th>{head}</tr>{rows}</table>")
 
 
 def _initial_colour(src, mapper, cols, channel):

@@ -789,7 +789,8 @@ def gradients(*args, parameters=None, line: str | None = None, warm_start=None,
 # Bookkeeping columns of a sweep file, after the results: the variant's index in the design and
 # digests of the design and of the problem (so that --resume can tell a file of another sweep).
 KEY_COLUMNS = ("variant", "design_key", "problem_key")
-TEXT_COLUMNS = ("status", "message", "design_key", "problem_key")
+VARIES = "varies"  # the column of a one-at-a-time design: the parameter its row varies
+TEXT_COLUMNS = ("status", "message", "design_key", "problem_key", VARIES, "label")
 LOST = "lost"  # status of a variant whose worker died on every attempt (resume re-runs it)
 ATTEMPTS = 2  # a variant whose worker dies is run once more (alone), then it is a lost row
 MAX_CHUNK = {"qss": 16, "ocp": 8}  # default variants per task at most (one NLP per OCP chunk)
@@ -877,25 +878,52 @@ def _read_sweep(path):
     return columns, rows
 
 
-def design(params: dict, kind: str = "grid") -> list:
-    """Variants from {parameter: values}: the full grid, or one-at-a-time ("oat") around the
-    problem's own values (each parameter swept with the others at nominal). The order is the
-    variants' index (``variant`` column): the grid varies the last parameter fastest."""
+def design(params: dict, kind: str = "grid", base: dict | None = None) -> list:
+    """Variants from {parameter: values}, each a dict holding every parameter's value: the full
+    grid, or one-at-a-time ("oat"): each parameter swept with the others at their ``base``
+    value ({parameter: value}, the car's own: ``vehicle.get``; needed for "oat"), and the
+    name of the one it varies under ``VARIES``. The order is the variants' index (``variant``
+    column): the grid varies the last parameter fastest, "oat" sweeps the parameters in
+    turn."""
     names = [n.removeprefix("vehicle.") for n in params]
     values = [[float(x) for x in np.atleast_1d(np.asarray(v, dtype=float))]
               for v in params.values()]
     if kind == "grid":
         return [dict(zip(names, combo)) for combo in itertools.product(*values)]
     if kind == "oat":
-        return [{n: v} for n, vals in zip(names, values) for v in vals]
+        if base is None:
+            raise ProblemError("sweep design 'oat' needs the base values of its parameters "
+                               "(the car's own)")
+        base = {n.removeprefix("vehicle."): float(v) for n, v in base.items()}
+        missing = [n for n in names if n not in base]
+        if missing:
+            raise ProblemError(f"sweep design 'oat': no base value of {', '.join(missing)}")
+        return [{**{m: base[m] for m in names}, n: v, VARIES: n}
+                for n, vals in zip(names, values) for v in vals]
     raise ProblemError(f"sweep design = {kind!r}: allowed: 'grid', 'oat'")
+
+
+def base_values(vehicle, params) -> dict:
+    """{parameter: the car's own value} of the parameters of a sweep (``vehicle.get``): the
+    values an "oat" design holds the others at."""
+    return {n.removeprefix("vehicle."): float(vehicle.get(n.removeprefix("vehicle.")))
+            for n in params}
+
+
+def _changes(variant) -> dict:
+    """The parameters a variant sets on the car: an "oat" variant only the one it varies (its
+    other values are the car's own, written in its row for the reader)."""
+    if VARIES in variant:
+        return {variant[VARIES]: variant[variant[VARIES]]}
+    return dict(variant)
 
 
 def _design_key(variants) -> str:
     """Digest of the variants in their order (names and exact values)."""
     h = hashlib.sha256()
     for var in variants:
-        h.update(repr(sorted((k, float(v)) for k, v in var.items())).encode())
+        h.update(repr(sorted((k, v if isinstance(v, str) else float(v))
+                             for k, v in var.items())).encode())
         h.update(b";")
     return h.hexdigest()[:16]
 
@@ -951,7 +979,7 @@ def _run_chunk(problem, method, line, variants):
         row = dict(var)
         t0 = _time.perf_counter()
         try:
-            car = problem.vehicle.with_params(var)
+            car = problem.vehicle.with_params(_changes(var))
             lap = solve_qss(problem.track, car)
             if method == "ocp" and lap.success:
                 lap = _ocp_variant(problem, line, car, lap, built)
@@ -987,9 +1015,14 @@ def _ocp_variant(problem, line, car, qss, built):
 
 
 def _lap_row(lap, car):
-    row = {"status": lap.status, "success": bool(lap.success), "message": lap.message,
-           "iterations": lap.iterations}
-    if np.all(np.isfinite(lap.t)):
+    row = {"status": lap.status, "success": bool(lap.success), "label": lap.label,
+           "message": lap.message, "iterations": lap.iterations}
+    try:
+        lap.check_finite()
+    except SolverError as exc:  # no NaN in a row: a lap that is not finite has no figures
+        if lap.success:
+            row.update(status="error", success=False, message=str(exc))
+    else:
         e = energy(lap, car)
         row.update(lap_time_s=lap.time, avg_speed_kmh=lap.avg_speed * 3.6,
                    top_speed_kmh=lap.top_speed * 3.6, min_speed_kmh=lap.min_speed * 3.6,
@@ -1255,25 +1288,32 @@ def _resumed(path, names, variants, dkey, pkey):
     rows are left out (to be run again)."""
     columns, rows = _read_sweep(path)
     theirs = columns[:columns.index("status")]
-    if theirs != list(names):
+    oat = any(VARIES in v for v in variants)
+    if theirs != list(names) + ([VARIES] if oat else []):
+        theirs = [c for c in theirs if c != VARIES]
+        if theirs == list(names):
+            raise ProblemError(f"{path}: its sweep is {'a grid' if oat else 'one-at-a-time'}"
+                               f", this run's {'one-at-a-time' if oat else 'a grid'} (--design); "
+                               f"cannot resume it (use the same design, or another output "
+                               f"file)")
         raise ProblemError(f"{path}: its sweep has other parameters ({', '.join(theirs)}) "
                            f"than this run ({', '.join(names)}); cannot resume it (use the "
                            f"same parameters, or another output file)")
     done = {}
     for n, row in enumerate(rows, start=2):
-        if row.get("design_key") != dkey:
-            raise ProblemError(f"{path}: its sweep has another design than this run (other "
-                               f"values of {', '.join(names)}, or another design kind); cannot "
-                               f"resume it (use the same design, or another output file)")
         if row.get("problem_key") != pkey:
             raise ProblemError(f"{path}: its sweep was run on another problem than this run "
                                f"(track, vehicle, solver settings, method or line); cannot "
                                f"resume it (use the same problem, or another output file)")
+        if row.get("design_key") != dkey:
+            raise ProblemError(f"{path}: its sweep has another design than this run (other "
+                               f"values of {', '.join(names)}, or another design kind); cannot "
+                               f"resume it (use the same design, or another output file)")
         k = row.get("variant")
         if not isinstance(k, int) or not 0 <= k < len(variants):
             raise ProblemError(f"{path}: line {n}: variant = {k!r} is not a variant of the "
                                f"design (0 to {len(variants) - 1})")
-        for name in names:
+        for name in list(names) + ([VARIES] if oat else []):
             if row.get(name) != variants[k][name]:  # floats are written to read back exactly
                 raise ProblemError(f"{path}: line {n}: {name} = {row.get(name)!r} is not "
                                    f"variant {k}'s {variants[k][name]!r}")
@@ -1333,14 +1373,16 @@ def sweep(*args, method: str = "qss", design_kind: str = "grid",
     for name, val in (("chunks", chunks), ("chunk_size", chunk_size)):
         if val is not None and (isinstance(val, bool) or not isinstance(val, int) or val < 1):
             raise ProblemError(f"sweep {name} = {val!r}: must be a positive integer")
-    variants = design(params, design_kind)
-    names = list(variants[0]) if variants else [n.removeprefix("vehicle.") for n in params]
+    variants = design(params, design_kind, base_values(problem.vehicle, params)
+                      if design_kind == "oat" else None)
+    names = [n.removeprefix("vehicle.") for n in params]
     line = line or problem.solver.get("line", "fixed")
     t0 = _time.perf_counter()
-    cols = tuple(names) + ("status", "success", "lap_time_s", "avg_speed_kmh", "top_speed_kmh",
-                           "min_speed_kmh", "wheel_energy_kWh", "net_energy_kWh",
-                           "store_energy_kWh") + tuple(f"{k}_fraction" for k in TERMS) + \
-        ("iterations", "wall_s", "message") + KEY_COLUMNS
+    cols = tuple(names) + ((VARIES,) if design_kind == "oat" else ()) + \
+        ("status", "success", "label", "lap_time_s", "avg_speed_kmh", "top_speed_kmh",
+         "min_speed_kmh", "wheel_energy_kWh", "net_energy_kWh", "store_energy_kWh") + \
+        tuple(f"{k}_fraction" for k in TERMS) + ("iterations", "wall_s", "message") + \
+        KEY_COLUMNS
     dkey, pkey = _design_key(variants), _problem_key(problem, method, line)
     rows = [None] * len(variants)
     if resume and os.path.exists(out):

@@ -108,7 +108,8 @@ def test_lap_csv_interrupted_while_on_disk(tmp_path, monkeypatch, small_lap):
     with pytest.raises(KeyboardInterrupt):
         small_lap.to_csv(target)
     monkeypatch.undo()
-    assert seen and seen[0].startswith("s_m,t_s,")  # the temporary file did hold half a lap
+    # the temporary file did hold half a lap (after its label line)
+    assert seen and seen[0].split("\n", 1)[1].startswith("s_m,t_s,")
     assert target.read_text() == OLD and _listing(tmp_path) == ["lap.csv"]
 
 
@@ -148,4 +149,5 @@ def test_cli_completes_after_an_interrupted_run(tmp_path):
     assert main(["solve", "--ds", "5", "--out", str(out)]) == 0
     assert _listing(out) == ["lap.csv", "summary.json"]
     rows = list(csv.reader((out / "lap.csv").open()))
-    assert rows[0][:2] == ["s_m", "t_s"] and len(rows) == 838  # header + 837 nodes
+    # the label line, the header, 837 nodes
+    assert rows[1][:2] == ["s_m", "t_s"] and len(rows) == 839

@@ -30,7 +30,9 @@ def test_default_problem_end_to_end(default_run, estoril_lap):
     rc, out = default_run
     assert rc == 0
     with open(out / "lap.csv", newline="") as fh:
+        first = fh.readline()  # the lap's label and status (issue 29)
         rows = list(csv.reader(fh))
+    assert first.startswith("# olap lap: point mass, QSS, centre line; status ok")
     header, data = rows[0], np.array(rows[1:], dtype=float)
     assert {"s_m", "v_mps", "t_s", "gear", "rpm", "drive_N"} <= set(header)
     col = {name: data[:, i] for i, name in enumerate(header)}

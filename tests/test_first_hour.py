@@ -67,7 +67,7 @@ def test_pareto_front_survives_a_failing_heuristic(tmp_path, monkeypatch, capsys
     rc = main(["pareto", str(FS), "--points", "2", "--lowest", "95", "--out", str(tmp_path)])
     assert rc == 0
     rows = (tmp_path / "pareto.csv").read_text().splitlines()
-    assert len(rows) == 3 and rows[1].endswith(",error")
+    assert len(rows) == 3 and rows[1].endswith(',error,"point mass, OCP, centre line"')
     assert "heuristic exploded" in capsys.readouterr().err
 
 
@@ -104,7 +104,7 @@ def test_problem_file_qss_with_ocp_keys_is_an_error(tmp_path):
 def test_cli_free_line_runs_the_ocp_and_says_so(tmp_path, capsys):
     assert main(["solve", str(FS), "--line", "free", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "--line free selects the OCP" in out and "OCP free" in out
+    assert "--line free selects the OCP" in out and "point mass, OCP, free line" in out
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["method"] == "ocp" and summary["line"] == "free"
 
@@ -259,6 +259,7 @@ def test_average_speed_is_length_over_time_on_any_line(estoril5):
 def test_two_track_lap_csv_has_wheel_loads_and_usage(tmp_path):
     assert main(["solve", str(FS_TT), "--out", str(tmp_path)]) == 0
     with open(tmp_path / "lap.csv", newline="") as fh:
+        assert fh.readline().startswith("# olap lap: two-track, QSS, centre line;")
         rows = list(csv.reader(fh))
     col = {n: np.array([float(r[i]) for r in rows[1:]]) for i, n in enumerate(rows[0])}
     for w in ("fr", "fl", "rr", "rl"):

@@ -119,4 +119,5 @@ def test_cli_pareto_writes_front(tmp_path):
     assert any(r.split(",")[1].startswith("4.0000") for r in rows[1:])
     assert (tmp_path / "pareto.png").stat().st_size > 10000
     lap_csv = sorted(tmp_path.glob("lap_*.csv"))
-    assert len(lap_csv) == 4 and "regen_N" in lap_csv[-1].read_text().splitlines()[0]
+    head = lap_csv[-1].read_text().splitlines()[:2]  # the label comment, the header
+    assert len(lap_csv) == 4 and head[0].startswith("# olap lap: ") and "regen_N" in head[1]

@@ -67,7 +67,8 @@ def test_speed_profile(qss, ocp, problem):
     np.testing.assert_allclose(lines[1].get_xdata(), ocp.s)
     assert "[km/h]" in ax.get_ylabel() and "[m]" in ax.get_xlabel()
     legend = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert legend[0].startswith("QSS") and legend[1].startswith("OCP free")
+    assert legend[0].startswith("point mass, QSS, centre line")
+    assert legend[1].startswith("point mass, OCP, free line")
     n = len(problem.track.corners())
     assert n >= 10
     assert [f"T{k}" for k in range(1, n + 1)] == texts(ax)
@@ -321,11 +322,15 @@ def test_one_colour_per_method_in_every_figure(qss, ocp, problem):
     for laps in ([qss, ocp], [ocp, qss], [ocp]):
         for fig in (plots.speed_profile(laps), plots.accel_traces(laps),
                     plots.aero_traces(laps)):
+            seen = 0
             for ln in labelled_lines(fig.axes[0]):
-                if ln.get_label().startswith("QSS"):
+                if ln.get_label().startswith("point mass, QSS, centre line"):
                     assert to_rgba(ln.get_color()) == blue
-                elif ln.get_label().startswith("OCP free"):
+                    seen += 1
+                elif ln.get_label().startswith("point mass, OCP, free line"):
                     assert to_rgba(ln.get_color()) == green
+                    seen += 1
+            assert seen == len(laps)  # every lap's line found by its label
     # an energy chart of the OCP lap alone is not in the QSS colour
     e = olap.energy(ocp, problem.vehicle)
     fig = plots.energy_split([e], [plots.lap_label(ocp)])
@@ -583,3 +588,74 @@ def test_write_validation_figures(tmp_path, qss, ocp, monkeypatch):
     assert [p.name for p in paths] == ["validation.png"]
     broken = replace(qss, v=np.full_like(qss.v, np.nan), success=False)
     assert plots.write_validation_figures(broken, meas, tmp_path / "x") == []
+
+
+# ---------------------------------------------------------------------- the CLI's figures
+def _drawn(fig):
+    """The renderer of ``fig`` drawn on an Agg canvas (as savefig draws it)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig).draw()
+    return fig.canvas.get_renderer()
+
+
+def _inside(fig, artists, margin_px):
+    """Whether every artist's drawn box lies inside the figure with ``margin_px`` to spare."""
+    r = _drawn(fig)
+    W, H = fig.bbox.width, fig.bbox.height
+    for a in artists:
+        b = a.get_window_extent(r)
+        if b.width == 0:
+            continue
+        if not (b.x0 >= margin_px and b.y0 >= margin_px and b.x1 <= W - margin_px
+                and b.y1 <= H - margin_px):
+            return False
+    return True
+
+
+def test_tornado_keeps_its_longest_name_inside_and_names_the_lap(qss):
+    """powertrain.torque_factor was cut at the figure's edge; the title names the lap's
+    model, method and line."""
+    from olap.cli import _tornado_figure
+
+    class G:
+        parameters = ("mass", "powertrain.torque_factor", "aero.cda", "tyre.pdy1")
+        lap = replace(qss, method="ocp", info={"line": "free"})
+
+        def elasticity(self, name, of="time"):
+            return {"mass": 0.16, "powertrain.torque_factor": -0.11, "aero.cda": 0.03,
+                    "tyre.pdy1": -0.34}[name] * (1.5 if of == "energy" else 1.0)
+
+    fig = _tornado_figure(G())
+    ticks = fig.axes[0].get_yticklabels()
+    assert "powertrain.torque_factor" in [t.get_text() for t in ticks]
+    assert _inside(fig, ticks, margin_px=0.1 * fig.dpi)  # a tenth of an inch to spare
+    assert fig.get_suptitle().endswith(": point mass, OCP, free line")
+
+
+def test_pareto_figure_shows_both_plans(qss, problem):
+    """The largest budget's force is a broad pale line under the smallest's thin one (it was
+    hidden under it where the two plans agree), the annotations stay inside the axes, and the
+    title names the lap."""
+    from types import SimpleNamespace
+
+    from olap.cli import _pareto_figure
+
+    e0 = olap.energy(qss, problem.vehicle).store
+    lean = replace(qss, drive=np.where(qss.s < 300, 0.0, qss.drive))  # coasts at the start
+    pts = [SimpleNamespace(budget=f * e0, store=f * e0, time=t, seconds_per_kwh=spk, lap=lap)
+           for f, t, spk, lap in ((1.0, qss.time, 0.0, qss), (0.8, qss.time + 1, 0.7, lean))]
+    front = SimpleNamespace(points=pts, energy_unconstrained=e0)
+    fig = _pareto_figure(front)
+    ax1, ax2 = fig.axes
+    big, small = [ln for ln in ax2.get_lines() if "budget" in ln.get_label()]
+    assert big.get_label().startswith("100 %") and small.get_label().startswith("80 %")
+    assert big.get_zorder() < small.get_zorder()
+    assert big.get_linewidth() >= 3 * small.get_linewidth() and big.get_alpha() < 1
+    assert any("coasts" in t.get_text() for t in ax2.get_legend().get_texts())
+    r = _drawn(fig)
+    box = ax1.get_window_extent(r)
+    for t in ax1.texts:
+        b = t.get_window_extent(r)
+        assert box.x0 <= b.x0 and b.x1 <= box.x1 and box.y0 <= b.y0 and b.y1 <= box.y1, t
+    assert ax1.get_title().endswith(": point mass, QSS, centre line")

@@ -89,14 +89,16 @@ def test_csv_round_trip(default_run):
 
     lap = solve_qss(problem.track, problem.vehicle)
     got = report.read_lap_csv(default_run / "lap_qss.csv", vehicle=problem.vehicle)
-    assert got.label == "QSS" and got.status == "ok" and got.method == "qss"
+    assert got.label == "point mass, QSS, centre line" and got.status == "ok"
+    assert got.method == "qss"
     np.testing.assert_allclose(got.s, lap.s, rtol=5e-6, atol=1e-9)
     np.testing.assert_allclose(got.v, lap.v, rtol=5e-6)
     np.testing.assert_allclose(got.channels["drive"], lap.drive, rtol=5e-6, atol=1e-9)
     # the energy of the profile read back: that of the lap, to the CSV's 6 digits
     assert got.energy.traction == pytest.approx(energy(lap, problem.vehicle).traction, rel=1e-5)
     ocp = report.read_lap_csv(default_run / "lap_ocp.csv")
-    assert ocp.label == "OCP free line" and ocp.status == "Solve_Succeeded" and ocp.iterations
+    assert ocp.label == "point mass, OCP, free line" and ocp.status == "Solve_Succeeded"
+    assert ocp.iterations
 
 
 def test_cumulative_drive_work_is_the_traction_energy():
@@ -143,7 +145,7 @@ def test_failed_lap_is_named_not_drawn_and_measured_is_scaled():
     n = 300
     measured = MeasuredLap.from_arrays(np.full(n, 40.0), distance=np.linspace(0, 4000, n))
     layout, shown = report.build([lap, failed], track=problem.track, measured=measured)
-    assert [x.label for x in shown] == ["QSS", "measured"]
+    assert [x.label for x in shown] == ["point mass, QSS, centre line", "measured"]
     assert shown[1].length == pytest.approx(lap.length)  # scaled to the reference's length
     assert "distance scaled by" in shown[1].note
     head = layout.select_one({"name": "header"}).text
@@ -178,7 +180,8 @@ def test_cli_report_of_lap_csvs(default_run, tmp_path, capsys):
                  "-o", str(out), "--problem", str(default_problem_path())]) == 0
     assert capsys.readouterr().out.strip() == f"wrote {out}"
     text = out.read_text(encoding="utf-8")
-    assert "OCP free line" in text and '"energy_split"' in text and "Estoril" in text
+    assert "point mass, OCP, free line" in text and '"energy_split"' in text
+    assert "Estoril" in text
     # without the car there is no energy split, and the report says why
     assert main(["report", str(default_run / "lap_qss.csv"), "-o", str(out)]) == 0
     text = out.read_text(encoding="utf-8")
@@ -205,3 +208,31 @@ def test_cli_report_overlays_a_measured_lap(default_run, tmp_path):
                  "-o", str(out)]) == 0
     text = out.read_text(encoding="utf-8")
     assert "distance scaled by 1.00" in text and "measured" in text
+
+
+def test_rpm_trace_breaks_at_every_gear_change(default_run):
+    """Drawn joined, a braking zone's downshifts (one every 20-30 m) are a saw of vertical
+    lines; the trace drawn is broken where the gear changes and is the rpm everywhere else."""
+    lap = report.read_lap_csv(default_run / "lap_qss.csv")
+    col = report._columns(lap, lap)
+    gear, rpm, drawn = col["gear"], col["rpm"], col["rpm_drawn"]
+    shifts = np.nonzero(np.diff(gear) != 0)[0] + 1
+    assert len(shifts) > 20  # Estoril: 13 corners, several shifts each
+    assert np.all(np.isnan(drawn[shifts]))
+    keep = np.ones(len(rpm), bool)
+    keep[shifts] = False
+    assert np.array_equal(drawn[keep], rpm[keep])
+
+
+def test_the_readout_is_laid_out_before_the_first_hover(default_run):
+    """The readout's table is there from the start, a row per lap and every column, so that
+    filling it in moves nothing (tests/test_report_browser.py checks the pixels)."""
+    laps = [report.read_lap_csv(default_run / n) for n in ("lap_qss.csv", "lap_ocp.csv")]
+    layout, shown = report.build(laps)
+    div = layout.select_one({"name": "readout"})
+    rows = re.findall(r"<tr>", div.text)
+    cells = re.findall(r"<t[dh][ >]", div.text)
+    assert len(rows) == 1 + len(shown) and len(cells) == 9 * (1 + len(shown))
+    assert div.height >= report.READOUT_ROW_PX * (1 + len(shown))
+    # the table the cursor writes has the same columns
+    assert report._CURSOR_JS.count("<th>") == 9

@@ -209,3 +209,33 @@ def test_map_colour_follows_the_chosen_channel(page):
     after = _model(page, "map_colour")["c"]
     assert len(after) == len(before) and min(after) < -0.5 < 0.5 < max(after)  # ay in g
     assert max(before) > 100  # it was the speed in km/h
+
+
+def test_the_readout_never_moves_the_traces(browser, default_report):
+    """Its space is reserved: the first hover fills the readout in, the traces below stay
+    where they were (they had moved ~50 px down under the mouse). A fresh page: its first
+    hover."""
+    pg = browser.new_page(viewport={"width": 1250, "height": 1000})
+    try:
+        pg.goto((default_report / "lap.html").as_uri())
+        pg.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
+                             "Bokeh.index.find_one(Bokeh.documents[0].get_model_by_name("
+                             "'speed'))", timeout=30000)
+        pg.wait_for_timeout(500)
+
+        def top(name):  # the plot's top on the page (not the viewport)
+            return pg.evaluate("(n) => Bokeh.index.find_one(Bokeh.documents[0]"
+                               ".get_model_by_name(n)).el.getBoundingClientRect().top + "
+                               "window.scrollY", name)
+
+        before = {n: top(n) for n in ("speed", "delta", "rpm")}
+        assert "cursor at" not in _model(pg, "readout", "text")
+        b = _box(pg, "speed")
+        pg.mouse.move(b["left"] + 0.4 * b["width"] - 4, b["top"] + 0.5 * b["height"])
+        pg.mouse.move(b["left"] + 0.4 * b["width"], b["top"] + 0.5 * b["height"])
+        pg.wait_for_timeout(300)
+        assert "cursor at" in _model(pg, "readout", "text")  # it filled in
+        after = {n: top(n) for n in before}
+        assert after == pytest.approx(before, abs=0.5)
+    finally:
+        pg.close()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from olap.energy import energy
-from olap.errors import OlapWarning
+from olap.errors import OlapWarning, ProblemError
 from olap.ocp import LapOCP
 from olap.problem import Problem
 from olap.sensitivity import design, gradients, sweep
@@ -166,7 +166,13 @@ def test_gradient_signs_and_elasticities(grads):
 
 def test_designs():
     assert len(design({"a": [1, 2, 3], "b": [4, 5]}, "grid")) == 6
-    assert len(design({"a": [1, 2, 3], "b": [4, 5]}, "oat")) == 5
+    oat = design({"a": [1, 2, 3], "b": [4, 5]}, "oat", base={"a": 2.5, "b": 4.5})
+    assert len(oat) == 5
+    # every variant holds every parameter: the one it varies, the others at their base
+    assert oat[0] == {"a": 1.0, "b": 4.5, "varies": "a"}
+    assert oat[3] == {"a": 2.5, "b": 4.0, "varies": "b"}
+    with pytest.raises(ProblemError, match="needs the base values"):
+        design({"a": [1]}, "oat")
 
 
 def test_qss_sweep_rows_and_failures(electric):

@@ -296,3 +296,85 @@ def test_ocp_chunk_builds_a_new_nlp_when_the_structure_changes():
         fresh = olap.solve_ocp(problem.track, v)
         assert r["lap_time_s"] == pytest.approx(fresh.time, rel=1e-6)
     assert table.rows[1]["lap_time_s"] > table.rows[0]["lap_time_s"]
+
+
+# ---------------------------------------------------------------------- designs (issue 29)
+def test_grid_of_two_parameters_writes_both_columns(fs, tmp_path):
+    out = tmp_path / "grid.csv"
+    table = sweep(fs, {"aero.cda": [1.0, 1.2], "mass": [250.0, 280.0, 310.0]},
+                  executor=ThreadPoolExecutor(2), out=out)
+    back = SweepTable.from_csv(out)
+    assert back.columns[:3] == ("aero.cda", "mass", "status") and "varies" not in back.columns
+    # the full grid, the last parameter fastest, every cell of both columns filled
+    assert [(r["aero.cda"], r["mass"]) for r in back.rows] == \
+        [(c, m) for c in (1.0, 1.2) for m in (250.0, 280.0, 310.0)]
+    assert all(r["success"] and r["label"] == "point mass, QSS, centre line" for r in back.rows)
+    assert _times(back) == _times(table)
+
+
+def test_one_at_a_time_rows_hold_every_parameter(fs, tmp_path):
+    """Each row of a one-at-a-time design says which parameter it varies and holds the car's
+    own value of the others; its lap is that of the car with only that parameter changed."""
+    out = tmp_path / "oat.csv"
+    params = {"aero.cda": [1.0, 1.6], "mass": [250.0, 330.0], "powertrain.max_power": [6e4]}
+    table = sweep(fs, params, design_kind="oat", executor=ThreadPoolExecutor(2), out=out)
+    back = SweepTable.from_csv(out)
+    names = list(params)
+    assert list(back.columns[:4]) == names + ["varies"]
+    base = {n: float(fs.vehicle.get(n)) for n in names}
+    assert [r["varies"] for r in back.rows] == ["aero.cda", "aero.cda", "mass", "mass",
+                                                "powertrain.max_power"]
+    c, m, p = (base[n] for n in names)
+    # every cell filled: the varied value, or the car's own
+    assert [tuple(r[n] for n in names) for r in back.rows] == \
+        [(1.0, m, p), (1.6, m, p), (c, 250.0, p), (c, 330.0, p), (c, m, 6e4)]
+    fresh = olap.solve_qss(fs.track, fs.vehicle.with_params({"mass": 330.0}))
+    assert back.rows[3]["lap_time_s"] == fresh.time
+    assert _times(back) == _times(table)
+
+
+def test_cli_one_at_a_time_writes_every_column_and_resumes(tmp_path, capsys):
+    """The issue's command: two parameters one at a time; --resume of its file then runs
+    nothing and exits 0."""
+    out = tmp_path / "s.csv"
+    args = ["sweep", str(FS), "--param", "vehicle.aero.cda=0.6:1.2:2", "--param",
+            "vehicle.mass=200:300:2", "--design", "oat"]
+    assert main(args + ["--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "nan" not in text and "one at a time" in text
+    rows = SweepTable.from_csv(out).rows
+    assert len(rows) == 4 and all(r.get("aero.cda") is not None and r.get("mass") is not None
+                                  for r in rows)
+    before = out.read_text()
+    assert main(args + ["--resume", str(out)]) == 0
+    assert out.read_text() == before
+    # half of it gone: --resume runs the rest and gives the same rows
+    lines = before.splitlines()
+    out.write_text("\n".join(lines[:3]) + "\n")
+    assert main(args + ["--resume", str(out)]) == 0
+    wall = lines[0].split(",").index("wall_s")
+
+    def cells(text):
+        return [[c for j, c in enumerate(r) if j != wall] for r in csv.reader(text.splitlines())]
+
+    assert cells(out.read_text()) == cells(before)
+    # a grid run cannot resume it (nor the other way round): one line, exit 2
+    assert main(args[:-2] + ["--resume", str(out)]) == 2
+    assert "its sweep is one-at-a-time, this run's a grid" in capsys.readouterr().err
+
+
+def test_resume_of_one_at_a_time_runs_only_what_is_missing(fs, tmp_path, monkeypatch):
+    out = tmp_path / "s.csv"
+    params = {"mass": MASSES[:3], "aero.cda": [1.0, 1.2]}
+    full = sweep(fs, params, design_kind="oat", executor=ThreadPoolExecutor(2), out=out)
+    lines = out.read_text().splitlines()
+    out.write_text("\n".join([lines[0], lines[1], lines[4]]) + "\n")  # variants 0 and 3 kept
+    rec = Recorder()
+    monkeypatch.setattr(sens, "_run_chunk", rec)
+    again = sweep(fs, params, design_kind="oat", executor=ThreadPoolExecutor(2), out=out,
+                  resume=True)
+    assert sorted((v["varies"], v[v["varies"]]) for v in rec.ran) == \
+        [("aero.cda", 1.2), ("mass", MASSES[1]), ("mass", MASSES[2])]
+    assert _times(again) == _times(full)
+    with pytest.raises(ProblemError, match="its sweep is one-at-a-time"):
+        sweep(fs, params, executor=ThreadPoolExecutor(1), out=out, resume=True)
