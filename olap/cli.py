@@ -616,8 +616,10 @@ def cmd_pareto(args) -> int:
     tr, car = problem.track, problem.vehicle
     opts = problem.ocp_options()
     file_budget = opts.pop("energy_budget", None)
-    print(f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m, {line} line; "
-          f"{car.name}")
+    from .lap import describe
+
+    print(f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m; {car.name}: "
+          f"{describe(car.model, 'ocp', line)}")
     if file_budget is not None:  # the problem's own budget is one point of the front
         print(f"  with the problem's budget, {file_budget / 3.6e6:.3f} kWh")
     include = () if file_budget is None else (file_budget,)

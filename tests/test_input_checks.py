@@ -300,7 +300,10 @@ def test_cli_stops_on_a_lap_that_is_not_finite_before_anything_is_written(tmp_pa
     monkeypatch.setattr(olap.qss, "solve_qss", lambda tr, car, **kw: _nan_lap(real(tr, car)))
     out = tmp_path / "out"
     assert main(["solve", str(FS), "--out", str(out), "--plot"]) == 2
-    _one_line_error(capsys, "the lap is not finite", "nothing written")
+    got = capsys.readouterr()
+    assert got.out == ""  # not even the header: no table of NaN
+    err = got.err.strip().splitlines()
+    assert len(err) == 1 and "the lap is not finite" in err[0] and "nothing written" in err[0]
     assert _files(out) == []
 
 

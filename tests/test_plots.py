@@ -659,3 +659,16 @@ def test_pareto_figure_shows_both_plans(qss, problem):
         b = t.get_window_extent(r)
         assert box.x0 <= b.x0 and b.x1 <= box.x1 and box.y0 <= b.y0 and b.y1 <= box.y1, t
     assert ax1.get_title().endswith(": point mass, QSS, centre line")
+
+
+def test_laps_of_one_method_and_two_models_take_the_models_colours(qss, ocp):
+    """--compare-models: the labels name model, method and line alike; laps of one method
+    differ by model and take the models' colours; laps of two methods the methods'."""
+    two = olap.load_vehicle(default_problem_path().parent / "vehicles" / "lmp3_two_track.toml")
+    tt = replace(qss, vehicle=two)
+    labels = [plots.lap_label(qss), plots.lap_label(tt)]
+    assert labels[1].startswith("two-track, QSS, centre line")
+    assert plots.lap_colors([qss, tt], labels) == [plots.METHOD_COLORS["point mass"],
+                                                   plots.METHOD_COLORS["two-track"]]
+    assert plots.lap_colors([qss, ocp], [plots.lap_label(qss), plots.lap_label(ocp)]) == \
+        [plots.METHOD_COLORS["qss"], plots.METHOD_COLORS["ocp free"]]

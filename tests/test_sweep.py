@@ -378,3 +378,11 @@ def test_resume_of_one_at_a_time_runs_only_what_is_missing(fs, tmp_path, monkeyp
     assert _times(again) == _times(full)
     with pytest.raises(ProblemError, match="its sweep is one-at-a-time"):
         sweep(fs, params, executor=ThreadPoolExecutor(1), out=out, resume=True)
+    # a row whose varies cell was edited is no row of this design
+    text = out.read_text().splitlines()
+    text[1] = text[1].replace(",mass,", ",aero.cda,", 1)
+    out.write_text("\n".join(text) + "\n")
+    with pytest.raises(ProblemError, match="line 2: varies = 'aero.cda' is not variant 0's "
+                                           "'mass'"):
+        sweep(fs, params, design_kind="oat", executor=ThreadPoolExecutor(1), out=out,
+              resume=True)
