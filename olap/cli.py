@@ -491,7 +491,8 @@ def cmd_solve(args) -> int:
             recs_k = [lap_summary(x, problem.with_vehicle(car)) for x, car in zip(row, cars)]
             summary["compare_models"][kind] = {car.model: r for car, r in zip(cars, recs_k)}
             print()
-            print(f"{' / '.join(x.label for x in row)}:")
+            own, common = _parts([x.label for x in row])
+            print(f"{' / '.join(own)}{', ' + common if common else ''}:")
             print(_table(recs_k))
             for a in range(len(row) - 1):
                 print()
@@ -1259,12 +1260,13 @@ def _pareto_figure(front):
 def _comparison(a, b, track) -> str:
     """Where along the lap lap b gains on lap a: per corner (entry to next entry) deltas; the
     columns headed by what tells the two laps apart (the parts of their labels that differ)."""
-    la, lb = a.label, b.label
+    (ha, hb), common = _parts([a.label, b.label])
+    shared = f" ({common})" if common else ""
     corners = track.corners()
-    lines = [f"{lb} vs {la}: {b.time - a.time:+.3f} s ({100 * (b.time / a.time - 1):+.2f} %)"]
+    lines = [f"{hb} vs {ha}{shared}: {b.time - a.time:+.3f} s "
+             f"({100 * (b.time / a.time - 1):+.2f} %)"]
     if not corners:
         return lines[0]
-    ha, hb = _distinct(la, lb)
     w = max(11, len(ha) + 2, len(hb) + 2)
     edges = [c[1] for c in corners] + [track.length]
     edges = [0.0] + edges if edges[0] > 0 else edges
@@ -1280,13 +1282,16 @@ def _comparison(a, b, track) -> str:
     return "\n".join(lines)
 
 
-def _distinct(la, lb):
-    """The parts of two labels ("point mass, QSS, centre line") that differ, each joined
-    again ("QSS, centre line", "OCP, free line"); the whole labels when none do."""
-    pa, pb = la.split(", "), lb.split(", ")
-    da = [p for p in pa if p not in pb]
-    db = [p for p in pb if p not in pa]
-    return (", ".join(da) or la, ", ".join(db) or lb) if da or db else (la, lb)
+def _parts(labels):
+    """(each label's own parts, the parts all share) of labels like "point mass, QSS, centre
+    line": (["point mass", "two-track"], "QSS, centre line"); the whole labels, and nothing
+    shared, when they are alike."""
+    split = [x.split(", ") for x in labels]
+    common = [p for p in split[0] if all(p in q for q in split[1:])]
+    own = [", ".join(p for p in q if p not in common) for q in split]
+    if not all(own):
+        return list(labels), ""
+    return own, ", ".join(common)
 
 
 def _clean(obj):

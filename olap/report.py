@@ -110,7 +110,8 @@ def from_lap(lap, label: str | None = None, vehicle=None) -> ReportLap:
     from .energy import energy
     from .plots import method_key
 
-    lap.check_finite()
+    if lap.success:  # drawn: never a NaN (a failed lap is named, not drawn)
+        lap.check_finite()
     car = vehicle or lap.vehicle
     e = None
     if lap.success and car is not None:

@@ -290,8 +290,9 @@ def test_cli_compare_models_runs_all_three_tiers(tmp_path, capsys):
             "--out", str(tmp_path)]
     assert main(args) == 0
     out = capsys.readouterr().out
-    assert "point mass / two-track / dynamic, OCP FREE:" in out
-    assert "TWO-TRACK vs POINT MASS" in out and "DYNAMIC vs TWO-TRACK" in out
+    assert "point mass / two-track / dynamic, OCP, free line:" in out
+    assert "two-track vs point mass (OCP, free line): " in out
+    assert "dynamic vs two-track (OCP, free line): " in out
     assert "tyre" in out  # the dynamic car's split
     for name in ("lap.csv", "lap_point_mass.csv", "lap_two_track.csv"):
         assert (tmp_path / name).is_file()

@@ -427,7 +427,7 @@ def test_both_methods_say_what_they_are_everywhere(both_run):
     qss, ocp = "point mass, QSS, centre line", "point mass, OCP, free line"
     head = text.splitlines()[1]  # the table's head: one column per lap
     assert qss in head and ocp in head and head.index(qss) < head.index(ocp)
-    assert f"{ocp} vs {qss}: " in text  # the per-corner comparison
+    assert "OCP, free line vs QSS, centre line (point mass): " in text  # per corner
     for name, label, status in (("lap_qss.csv", qss, "ok"), ("lap_ocp.csv", ocp,
                                                               "Solve_Succeeded")):
         first = (out / name).read_text().splitlines()[0]
@@ -476,3 +476,17 @@ def test_report_names_laps_from_their_csv_even_beside_another_runs_summary(tmp_p
         "label": "point mass, OCP, free line", "method": "ocp", "line": "free",
         "status": "Solve_Succeeded", "laps": {}}))
     assert read_lap_csv(tmp_path / "lap.csv").label == "point mass, QSS, centre line"
+
+
+def test_the_report_never_draws_a_lap_that_is_not_finite():
+    pytest.importorskip("bokeh")
+    from olap import report
+
+    problem = Problem.from_toml(FS)
+    lap = olap.solve_qss(problem.track, problem.vehicle)
+    with pytest.raises(SolverError, match="the lap is not finite"):
+        report.build([lap, _nan_lap(lap)])
+    # a failed lap is named with its status, not drawn: its numbers do not matter
+    failed = dataclasses.replace(_nan_lap(lap), success=False, status="stalled")
+    layout, shown = report.build([lap, failed])
+    assert len(shown) == 1 and "stalled" in layout.select_one({"name": "header"}).text

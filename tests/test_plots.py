@@ -599,7 +599,7 @@ def _drawn(fig):
     return fig.canvas.get_renderer()
 
 
-def _inside(fig, artists, margin_px):
+def _inside_figure(fig, artists, margin_px):
     """Whether every artist's drawn box lies inside the figure with ``margin_px`` to spare."""
     r = _drawn(fig)
     W, H = fig.bbox.width, fig.bbox.height
@@ -629,7 +629,7 @@ def test_tornado_keeps_its_longest_name_inside_and_names_the_lap(qss):
     fig = _tornado_figure(G())
     ticks = fig.axes[0].get_yticklabels()
     assert "powertrain.torque_factor" in [t.get_text() for t in ticks]
-    assert _inside(fig, ticks, margin_px=0.1 * fig.dpi)  # a tenth of an inch to spare
+    assert _inside_figure(fig, ticks, margin_px=0.1 * fig.dpi)  # a tenth of an inch to spare
     assert fig.get_suptitle().endswith(": point mass, OCP, free line")
 
 
