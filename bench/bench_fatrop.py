@@ -29,7 +29,7 @@ import numpy as np
 import olap
 from olap.ocp import LapOCP
 from olap.ocp.layout import V_SCALE
-from olap.powertrain import PowerLimited
+from olap.vehicle.powertrain import PowerLimited
 
 ROOT = Path(__file__).resolve().parents[1]
 TRACKS = ROOT.parent / "shared" / "tracks"

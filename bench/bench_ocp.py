@@ -30,7 +30,7 @@ from pathlib import Path
 
 import olap
 from olap.ocp import MAP_THREADS, LapOCP, _build
-from olap.powertrain import PowerLimited
+from olap.vehicle.powertrain import PowerLimited
 
 ROOT = Path(__file__).resolve().parents[1]
 TRACKS = ROOT.parent / "shared" / "tracks"

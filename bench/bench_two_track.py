@@ -21,7 +21,7 @@ from pathlib import Path
 
 import olap
 from olap.ocp import LapOCP
-from olap.two_track import TwoTrackVehicle, build_envelope, qss_tables
+from olap.vehicle.two_track import TwoTrackVehicle, build_envelope, qss_tables
 
 from bench_qss import median_time  # run as a script: bench/ is on sys.path
 

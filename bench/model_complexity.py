@@ -15,7 +15,7 @@ $OLAP_SHARED_TRACKS). Monza is notebook 03's circuit. A case whose file is missi
 with a message (exit 0).
 
 Per tier: lap time, gap to the dynamic car, top and minimum speed, wheel (traction) energy,
-store energy (kWh; litres for an ICE car), the traction energy's split (olap.energy: inertia,
+store energy (kWh; litres for an ICE car), the traction energy's split (olap.lap.energy: inertia,
 aero, rolling, grade, and a dynamic lap's tyre cornering drag and brakes, its braking while it
 drives), IPOPT iterations, IPOPT time (lap.solve_time) and the wall time of the whole
 ``solve_ocp`` call (its QSS warm start, NLP build and, for the dynamic car, the optimal lap of

@@ -14,18 +14,18 @@ and does not load CasADi (the OCP imports it when it builds an NLP).
 from .errors import (InfeasibleError, OlapError, OlapWarning, ProblemError, SolverError,
                      TrackError, VehicleError)
 
-from .energy import Energy, energy  # eager: the name is also a submodule's, which an import
-#                                     of olap.energy elsewhere would otherwise bind here
-
 __version__ = "0.1.0"
 
 _LAZY = {
     "Track": ("track", "Track"),
     "Vehicle": ("vehicle", "Vehicle"),
-    "TwoTrackVehicle": ("two_track", "TwoTrackVehicle"),
+    "TwoTrackVehicle": ("vehicle.two_track", "TwoTrackVehicle"),
+    "DynamicVehicle": ("vehicle.dynamic", "DynamicVehicle"),
     "load_vehicle": ("vehicle", "load_vehicle"),
     "Lap": ("lap", "Lap"),
     "format_time": ("lap", "format_time"),
+    "Energy": ("lap.energy", "Energy"),
+    "energy": ("lap.energy", "energy"),
     "solve_qss": ("qss", "solve_qss"),
     "solve_ocp": ("ocp", "solve_ocp"),
     "LapOCP": ("ocp", "LapOCP"),
@@ -42,9 +42,9 @@ _LAZY = {
 }
 
 
-_MODULES = ("alignment", "calibration", "cli", "energy", "errors", "lap", "measured", "mesh", "model", "ocp", "planning",
-            "plots", "powertrain", "problem", "progress", "qss", "report", "sensitivity", "stint",
-            "track", "tracks", "two_track", "tyre", "vehicle")
+_MODULES = ("alignment", "calibration", "cli", "errors", "lap", "measured", "mesh", "model", "ocp",
+            "planning", "plots", "problem", "progress", "qss", "report", "sensitivity", "stint",
+            "synthetic", "track", "tracks", "util", "vehicle")
 # olap.stint is a module that is also callable: olap.stint(track, vehicle, laps=..., ...) plans a
 # stint (olap.stint.stint), whether it was imported first as a module or not
 
@@ -67,5 +67,5 @@ def __dir__():
     return sorted(set(globals()) | set(_LAZY))
 
 
-__all__ = [*_LAZY, "stint", "Energy", "energy", "OlapError", "TrackError", "VehicleError", "ProblemError", "SolverError",
+__all__ = [*_LAZY, "stint", "OlapError", "TrackError", "VehicleError", "ProblemError", "SolverError",
            "InfeasibleError", "OlapWarning", "__version__"]

@@ -358,7 +358,7 @@ def parameter_groups(vehicle, names) -> dict:
     ``tyre_rear.lambda_muy``) ties the axles; names joined by '+' are tied
     (``tyre.lambda_mux+tyre.lambda_muy``: one grip scale). ``power`` is the car's power
     parameter."""
-    from .powertrain import POWER_PARAMETER
+    from .vehicle.powertrain import POWER_PARAMETER
     from .sensitivity import check_parameter_names
 
     if not names:
@@ -639,7 +639,7 @@ class _Model:
     # -------------------------------------------------------------- residuals
     def sim_values(self, lap):
         """kind -> simulated values at the measured points / figures, SI."""
-        from .energy import energy
+        from .lap.energy import energy
 
         d, out = self.data, {}
         if d.trace or d.corners:
@@ -1119,7 +1119,7 @@ def _misfit_message(g, model, alignment, mode, line) -> str:
 def _predictions(measured, vehicle, targets, lap):
     """kind -> (measured, simulated) of the figures the measured lap has and the fit left out
     (a check on the fitted car: e.g. its fuel when only time and top speed were fitted)."""
-    from .energy import energy
+    from .lap.energy import energy
 
     out = {}
     has = {"time": True, "top_speed": getattr(measured, "has_trace", False) or bool(
@@ -1280,10 +1280,10 @@ def set_toml_value(text: str, table: str, key: str, value: float) -> str:
 def _vehicle_source(source):
     """(text, table prefix) of the file a car is written from: a vehicle file (a [vehicle]
     table) or a problem file whose [vehicle] points at one (``file = ...``) or holds it."""
-    from . import _io
+    from .util import fileio
 
     path = Path(source)
-    data = _io.read_toml(path, ProblemError)
+    data = fileio.read_toml(path, ProblemError)
     veh = data.get("vehicle")
     if not isinstance(veh, dict):
         raise ProblemError(f"{path}: no [vehicle] table to write the fitted car from")
@@ -1299,7 +1299,7 @@ def write_fitted_vehicle(result: FitResult, source, path, overrides=None) -> Pat
     """See ``FitResult.to_toml``."""
     import tomllib
 
-    from ._io import write_text_atomic
+    from .util.fileio import write_text_atomic
     from .vehicle import load_vehicle
 
     text, src = _vehicle_source(source)

@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from . import _io
+from .util import fileio
 from . import progress
-from ._io import write_text_atomic
-from .energy import energy
+from .util.fileio import write_text_atomic
+from .lap.energy import energy
 from .errors import OlapError, OlapWarning, SolverError
 from .lap import format_time
 from .problem import Problem, default_problem_path
@@ -452,12 +452,12 @@ def _header(problem) -> str:
 
 def cmd_solve(args) -> int:
     out = Path(args.out)
-    _io.check_writable(out)  # before any work (loading a problem runs its mesh check)
+    fileio.check_writable(out)  # before any work (loading a problem runs its mesh check)
     if args.report:
         from .report import require
 
         require("--report")  # the [report] extra, before the work
-        _io.check_file_writable(args.report)
+        fileio.check_file_writable(args.report)
     problem = _load(args)
     from .problem import resolve_method
 
@@ -622,7 +622,7 @@ def cmd_pareto(args) -> int:
     if not 0 < args.lowest < 100:
         raise OlapError(f"--lowest {args.lowest}: must be a percentage in (0, 100)")
     out = Path(args.out)
-    _io.check_writable(out)
+    fileio.check_writable(out)
     problem = _load(args)
     line = args.line or problem.solver.get("line", "fixed")
     fractions = np.linspace(1.0, args.lowest / 100.0, args.points)
@@ -700,7 +700,7 @@ def cmd_validate(args) -> int:
     method, line, note = resolve_method(problem, args.method, args.line)
     _warn_unused_tuning(problem, method)
     if args.plot:
-        _io.check_writable(args.plot)
+        fileio.check_writable(args.plot)
     measured = MeasuredLap.from_csv(args.measured, fuel_litres=args.fuel_litres,
                                     lap=_lap_arg(args.lap))
     if note:
@@ -845,7 +845,7 @@ def cmd_fit(args) -> int:
     from .calibration import fit, resolve_line
 
     out = Path(args.out)
-    _io.check_writable(out)
+    fileio.check_writable(out)
     problem = _load(args)
     measured = _fit_measured(args)
     line = args.line
@@ -945,7 +945,7 @@ def cmd_sweep(args) -> int:
         raise OlapError(f"--connect-timeout {args.connect_timeout:g}: must be > 0 (seconds)")
     if args.chunk_size is not None and args.chunk_size < 1:
         raise OlapError(f"--chunk-size {args.chunk_size}: must be at least 1")
-    _io.check_file_writable(out)  # before the problem's mesh check and any variant
+    fileio.check_file_writable(out)  # before the problem's mesh check and any variant
     problem = _load(args)
     from .problem import resolve_method
 
@@ -1056,7 +1056,7 @@ def cmd_stint(args) -> int:
     from .stint import make_spec, read_problem, settings_from, stint, strategy_label, write
 
     out = Path(args.out)
-    _io.check_writable(out)
+    fileio.check_writable(out)
     path = args.problem or default_problem_path()
     problem, table = read_problem(path, ds=args.ds, track=args.track, vehicle=args.vehicle,
                                   overrides=args.overrides)
@@ -1095,7 +1095,7 @@ def cmd_gradients(args) -> int:
     from .sensitivity import gradients
 
     if args.plot:
-        _io.check_file_writable(args.plot)
+        fileio.check_file_writable(args.plot)
     problem = _load(args)
     opts = problem.ocp_options()
     if "energy_budget" in opts:
@@ -1194,7 +1194,7 @@ def cmd_report(args) -> int:
     from .report import read_lap_csv, require, write_report
 
     require("olap report")
-    _io.check_file_writable(args.out)
+    fileio.check_file_writable(args.out)
     if args.label is not None and len(args.label) != len(args.laps):
         raise OlapError(f"--label given {len(args.label)} times for {len(args.laps)} lap CSVs; "
                         f"give one per lap, in order")
@@ -1231,7 +1231,7 @@ def cmd_report(args) -> int:
 
 def _tornado(g, path):
     """Write the tornado plot of ``g`` (``_tornado_figure``) to ``path``."""
-    from ._io import atomic_path
+    from .util.fileio import atomic_path
 
     fig = _tornado_figure(g)
     with atomic_path(path) as tmp:
@@ -1261,7 +1261,7 @@ def _tornado_figure(g):
 
 def _pareto_plot(front, path):
     """Write the Pareto figure of ``front`` (``_pareto_figure``) to ``path``."""
-    from ._io import atomic_path
+    from .util.fileio import atomic_path
 
     fig = _pareto_figure(front)
     with atomic_path(path) as tmp:

@@ -1130,7 +1130,7 @@ def _summary(lap, vehicle, avg_speed, fuel_energy_density):
             e = lap.fuel_litres * fuel_energy_density
         avg = lap.distance_mean_speed if avg_speed == "distance" else lap.avg_speed
         return lap.time, lap.length, avg, lap.top_speed, e, lap.s, lap.v
-    from .energy import energy
+    from .lap.energy import energy
 
     veh = vehicle or lap.vehicle
     e = energy(lap, veh).store_kwh if veh is not None else None

@@ -1,8 +1,8 @@
 """The vehicle-model interface: everything a solver or an analysis may ask of a car.
 
 The point mass (``olap.vehicle.Vehicle``, the seed paper's model), the quasi-static two-track
-car (``olap.two_track.TwoTrackVehicle``) and the dynamic two-track car
-(``olap.dynamic.DynamicVehicle``) implement all of it; the QSS, the OCP, energy, planning,
+car (``olap.vehicle.two_track.TwoTrackVehicle``) and the dynamic two-track car
+(``olap.vehicle.dynamic.DynamicVehicle``) implement all of it; the QSS, the OCP, energy, planning,
 sensitivity and plots use it without asking which model they have. A new model implements it,
 registers with the one loader
 (``olap.vehicle.register_model``) and is then driven by every solver
@@ -20,7 +20,7 @@ from typing import Protocol, runtime_checkable
 @runtime_checkable
 class VehicleModel(Protocol):
     """A car olap can drive. Attributes: ``name``, ``mass`` [kg], ``mass_long`` (m + m_f, eq. 1)
-    [kg], ``width`` [m], ``powertrain`` (``olap.powertrain``), ``speed_cap`` [m/s] (no lap is
+    [kg], ``width`` [m], ``powertrain`` (``olap.vehicle.powertrain``), ``speed_cap`` [m/s] (no lap is
     faster: the top speed or the tyres' limit)."""
 
     name: str

@@ -3,7 +3,7 @@ needed to finish a lap (both solved by ``olap.ocp.budget``, re-exported here), t
 energy Pareto front, and a QSS heuristic to compare with.
 
 Budgets are store energy per lap [J] (fuel energy for ``ice``, battery energy for ``electric``,
-wheel energy / efficiency for ``power``), as defined once in ``olap.energy.store_energy``.
+wheel energy / efficiency for ``power``), as defined once in ``olap.lap.energy.store_energy``.
 """
 from __future__ import annotations
 
@@ -11,13 +11,13 @@ import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
-from .energy import KWH, energy
+from .lap.energy import KWH, energy
 from .errors import SolverError, VehicleError
 from .lap import Lap
 from .ocp import LapOCP
 from .ocp.budget import (MIN_ENERGY_TIME_FACTOR, minimum_energy, planner,  # noqa: F401
                          solve_with_budget)
-from .powertrain import POWER_PARAMETER
+from .vehicle.powertrain import POWER_PARAMETER
 from .qss import solve_qss
 
 
@@ -27,7 +27,7 @@ class ParetoPoint:
 
     budget: float
     lap: Lap
-    store: float  # J, from olap.energy on the solved lap
+    store: float  # J, from olap.lap.energy on the solved lap
     dT_dE: float | None  # s/J from the budget constraint's multiplier
 
     @property

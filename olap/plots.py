@@ -32,7 +32,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.transforms import blended_transform_factory
 
-from ._io import atomic_path
+from .util.fileio import atomic_path
 from .lap import format_time
 from .vehicle import G
 
@@ -1001,7 +1001,7 @@ def stint_figure(result):
     """Per-lap energy (the plan's budget and use, the baselines' use) with the plan's marginal
     value, and the lap times of the plan and the baselines; capped laps shaded. A matplotlib
     Figure."""
-    from .energy import KWH as kwh
+    from .lap.energy import KWH as kwh
     from .stint import strategy_label
 
     fig = _new((10, 7.5))
@@ -1081,7 +1081,7 @@ def write_figures(laps, problem, out, gg_speed=None, labels=None) -> list:
     ``("point mass", "two-track")``), default ``lap_label``; a label naming a method sets the
     lap's colour (``METHOD_COLORS``). Laps whose speeds are not finite (a failed solve) are
     left out. Each file is written atomically. Returns the paths written."""
-    from .energy import energy
+    from .lap.energy import energy
 
     out = Path(out)
     laps = _as_list(laps)

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
-from . import _io
+from .util import fileio
 from .errors import OlapError, ProblemError, TrackError, VehicleError, check_keys
 from .track import DEFAULT_DS, DEFAULT_SMOOTHING, Track, check_ds
 from .vehicle import Vehicle, load_vehicle
@@ -65,7 +65,7 @@ class Problem:
         its keys can be set too.
         """
         path = Path(path)
-        data = _io.read_toml(path, ProblemError)
+        data = fileio.read_toml(path, ProblemError)
         return cls.from_dict(data, path, ds=ds, track=track, vehicle=vehicle,
                              overrides=overrides)
 
@@ -329,7 +329,7 @@ def _apply_overrides(data: dict, overrides, path: Path) -> None:
         if parts[0] == "vehicle" and "file" in table:  # set keys of the car's own file
             vfile = Path(table["file"])
             vfile = vfile if vfile.is_absolute() else path.parent / vfile
-            vdata = _io.read_toml(vfile, VehicleError)
+            vdata = fileio.read_toml(vfile, VehicleError)
             if not isinstance(vdata.get("vehicle"), dict):
                 raise VehicleError(f"{vfile}: no [vehicle] table")
             table = data["vehicle"] = _deep_copy(vdata["vehicle"])
@@ -349,7 +349,7 @@ def _deep_copy(d):
 
 
 def _default_vehicle_file() -> Path:
-    data = _io.read_toml(default_problem_path(), ProblemError)
+    data = fileio.read_toml(default_problem_path(), ProblemError)
     return default_problem_path().parent / data["vehicle"]["file"]
 
 

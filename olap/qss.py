@@ -50,9 +50,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from ._num import table_from_below
+from .util.numeric import table_from_below
 from .lap import Lap, make_lap, segment_grade
-from .two_track.tables import table_grip_d
+from .vehicle.two_track.tables import table_grip_d
 
 TABLE_DV = 0.05  # m/s, speed step of the tabulated vehicle limits used by the kernel
 MAX_LAPS = 200  # passes of a closed lap that no corner limits, until its profile is periodic
@@ -96,7 +96,7 @@ def _grip_ellipse(w, kappa, m, grip, forward):
 
 def _grip_envelope(w, kappa, m, grip, forward):
     """The same from a two-track envelope, for driving (``forward``) or braking; grip =
-    (dv, dt, AY, XD, XB) of ``olap.two_track.qss_tables``."""
+    (dv, dt, AY, XD, XB) of ``olap.vehicle.two_track.qss_tables``."""
     return table_grip_d(w, kappa, grip[0], grip[1], grip[2], grip[3] if forward else grip[4])
 
 
@@ -420,7 +420,7 @@ def _vehicle_tables(vehicle, vmax: float, dv: float = TABLE_DV):
     """The vehicle's limits for the kernel, on a uniform speed grid 0..vmax: (model, grip, FD),
     grip as ``_grip_ellipse`` / ``_grip_envelope`` read it and FD the powertrain envelope [N],
     held beyond vmax (no speed exceeds it). The point mass's Fx_max, Fy_max and the envelope
-    FD are tabulated from below (``olap._num.table_from_below``), so the kernel's grip and drive force never
+    FD are tabulated from below (``olap.util.numeric.table_from_below``), so the kernel's grip and drive force never
     exceed the vehicle's own and a QSS lap meets them (the OCP's rows) to round-off: a chord of
     Fy_max above it by ~1e-7 would leave ~sqrt(2e-7) Fx_max of grip at the pure lateral limit."""
     grid = np.arange(0.0, vmax + 2 * dv, dv)

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import write_text_atomic
+from .util.fileio import write_text_atomic
 from .errors import OlapError
 from .lap import describe, format_time
 from .vehicle import G  # m/s^2 per g
@@ -78,7 +78,7 @@ class ReportLap:
     """What the report draws of a lap, in SI units: node arrays ``s`` [m], ``t`` [s], ``v``
     [m/s], ``x``, ``y`` [m] (None: not on the map), and ``channels`` (ax, ay [m/s^2], gear,
     rpm, drive, brake, regen [N], grade [rad], each optional); the solver's ``status``;
-    ``energy``: an ``olap.energy.Energy`` when the car is known; ``method``: the colour key
+    ``energy``: an ``olap.lap.energy.Energy`` when the car is known; ``method``: the colour key
     (``olap.plots.METHOD_COLORS``)."""
 
     label: str
@@ -108,7 +108,7 @@ class ReportLap:
 
 def from_lap(lap, label: str | None = None, vehicle=None) -> ReportLap:
     """A ``ReportLap`` of an ``olap.Lap`` (its energy with ``vehicle``, default its own)."""
-    from .energy import energy
+    from .lap.energy import energy
     from .plots import method_key
 
     if lap.success:  # drawn: never a NaN (a failed lap is named, not drawn)
@@ -193,7 +193,7 @@ def read_lap_csv(path, label: str | None = None, vehicle=None) -> ReportLap:
     label = label or (rec.get("label") if rec else None) or path.stem
     e = None
     if vehicle is not None:
-        from .energy import energy
+        from .lap.energy import energy
 
         grade = data.get("grade", np.zeros_like(s))
         e = energy(_Profile(v=v, t=t, grade=np.nan_to_num(grade)), vehicle)
@@ -223,7 +223,7 @@ def _csv_comment(lines) -> dict | None:
 
 @dataclass(frozen=True)
 class _Profile:
-    """The speed profile ``olap.energy.energy`` integrates (eq. 1-2)."""
+    """The speed profile ``olap.lap.energy.energy`` integrates (eq. 1-2)."""
 
     v: np.ndarray
     t: np.ndarray
@@ -296,7 +296,7 @@ def _as_report_lap(lap, label, vehicle):
 # ============================================================================ derived data
 def _segment_lengths(lap: ReportLap) -> np.ndarray:
     """Driven length of each segment [m]: dt * mean(v) (the path length on any line, as
-    ``olap.energy.lap_segments``)."""
+    ``olap.lap.energy.lap_segments``)."""
     return np.diff(lap.t) * 0.5 * (lap.v[:-1] + lap.v[1:])
 
 

@@ -37,10 +37,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import progress as _progress
-from ._io import write_text_atomic
-from .energy import KWH, TERMS, energy
+from .util.fileio import write_text_atomic
+from .lap.energy import KWH, TERMS, energy
 from .errors import OlapError, OlapWarning, ProblemError, SolverError
-from .powertrain import POWER_PARAMETER
+from .vehicle.powertrain import POWER_PARAMETER
 
 POWER_PARAM = POWER_PARAMETER  # "power" in gradients and sweeps: the car's power parameter
 ACTIVE_TOL = 1e-6  # a constraint or bound met to this (scaled) slack counts as active
@@ -125,7 +125,7 @@ def _sensitivity_functions(nlp):
     """SX functions of a segment for the sensitivities, cached on the NLP, built from the
     transcription's own pieces (``olap.ocp.transcription``): the lap-time term of the objective
     and the store-energy term of the planning row, in s and J, the energy evaluated on the
-    segment's net wheel force (``net_wheel_forces``: olap.energy's definition, the lap's own
+    segment's net wheel force (``net_wheel_forces``: olap.lap.energy's definition, the lap's own
     energy); with their gradients, the mixed second derivatives of the Lagrangian (d/dp of
     its gradient in y) and the parameter Jacobian of the constraints. Every output dense
     (``_evaluate`` reads their nonzeros as the numbers)."""

@@ -63,7 +63,7 @@ Baselines (``compare=True``), solved exactly the same way:
 Every lap is a flying lap of the closed track (periodic; the first lap's standing start and
 the pit stop's stationary time are not modelled). Lift-and-coast distance: the length of the
 segments where both the drive and the brake force are below ``COAST_FORCE`` x m g.
-Energies are store energy (``olap.energy.store_energy``): fuel for an ICE, battery (net of
+Energies are store energy (``olap.lap.energy.store_energy``): fuel for an ICE, battery (net of
 regeneration) for an electric car; J inside, kWh and litres at the edges.
 """
 from __future__ import annotations
@@ -77,7 +77,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .energy import KWH, energy, lap_segments
+from .lap.energy import KWH, energy, lap_segments
 from .errors import InfeasibleError, ProblemError, SolverError
 from .ocp import V_SCALE, LapOCP
 from .ocp.budget import MIN_ENERGY_TIME_FACTOR
@@ -1264,12 +1264,12 @@ def read_problem(path, ds=None, *, track=None, vehicle=None, overrides=()):
     for its keys). ``overrides`` may set ``stint.KEY=VALUE`` too (TOML values)."""
     from pathlib import Path
 
-    from . import _io
+    from .util import fileio
     from .errors import check_keys
     from .problem import Problem, setting_value
 
     path = Path(path)
-    data = _io.read_toml(path, ProblemError)
+    data = fileio.read_toml(path, ProblemError)
     table = data.pop("stint", {})
     if not isinstance(table, dict):
         raise ProblemError(f"{path}: stint = {table!r}: must be a table ([stint])")

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import write_text_atomic
+from .util.fileio import write_text_atomic
 from .errors import OlapError
 from .lap import format_time
 from .measured import UNITS

@@ -66,7 +66,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _io
+from .util import fileio
 from .errors import OlapWarning, TrackError, check_keys
 
 DEFAULT_SMOOTHING = 0.5  # m RMS, see the module docstring
@@ -248,7 +248,7 @@ class Track:
         A Polygon's outer ring is taken with an ``OlapWarning``; a Polygon with holes and a
         MultiLineString of several parts are errors (``_geojson_line`` says why)."""
         path = Path(path)
-        text = _io.read_text(path, TrackError)
+        text = fileio.read_text(path, TrackError)
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
@@ -546,7 +546,7 @@ class Track:
         (array of tables), ``closed``, ``width``, ``name``, ``start_speed``, ``start_x``,
         ``start_y``, ``start_heading``."""
         path = Path(path)
-        data = _io.read_toml(path, TrackError)
+        data = fileio.read_toml(path, TrackError)
         allowed = {"name", "closed", "width", "start_x", "start_y", "start_heading",
                    "start_speed", "segment"}
         check_keys(data, allowed, str(path), TrackError)
@@ -1055,7 +1055,7 @@ CSV_COLUMNS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
 
 def _read_csv(path: Path) -> dict:
     """Columns of a racetrack-database CSV by name; errors name the file and row."""
-    lines = _io.read_text(path, TrackError).splitlines()
+    lines = fileio.read_text(path, TrackError).splitlines()
     header = None
     rows = []
     for lineno, line in enumerate(lines, 1):

@@ -123,7 +123,7 @@ def resistance_ref(car, v, grade=0.0):
 
 # ---------------------------------------------------------------------- the scheme's limits
 # how far a lap may go beyond them: round-off of the force its speeds imply (the QSS's tables
-# lie below the vehicle's limits, olap._num.table_from_below), in units of m g
+# lie below the vehicle's limits, olap.util.numeric.table_from_below), in units of m g
 LIMIT_TOL = 1e-9
 
 

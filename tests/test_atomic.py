@@ -13,7 +13,7 @@ import pytest
 import olap
 import olap.qss
 from olap import OlapError
-from olap._io import atomic_path, write_text_atomic
+from olap.util.fileio import atomic_path, write_text_atomic
 from olap.cli import main
 from olap.lap import Lap
 

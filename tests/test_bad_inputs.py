@@ -19,9 +19,9 @@ import olap
 from olap import InfeasibleError, ProblemError, Track, TrackError, Vehicle, VehicleError
 from olap.cli import main
 from olap.errors import OlapWarning
-from olap.powertrain import PowerLimited
+from olap.vehicle.powertrain import PowerLimited
 from olap.problem import Problem
-from olap.tyre import Tyre
+from olap.vehicle.tyre import Tyre
 from olap.vehicle import Aero
 
 from conftest import ROOT, requires_shared, shared_dir

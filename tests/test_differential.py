@@ -13,18 +13,19 @@ import numpy as np
 import pytest
 
 import olap
-from olap import VehicleError, _cache
+from olap import VehicleError
+from olap.util import diskcache
 from olap.problem import Problem
-from olap.tyre import N_TYRES
-from olap.two_track import TwoTrackVehicle, build_envelope, qss_tables
-from olap.two_track import tables as tt
+from olap.vehicle.tyre import N_TYRES
+from olap.vehicle.two_track import TwoTrackVehicle, build_envelope, qss_tables
+from olap.vehicle.two_track import tables as tt
 from olap.vehicle import G, load_vehicle
 
 from conftest import ROOT
 
 FS = ROOT / "problems" / "vehicles" / "formula_student_two_track.toml"
 SPRINT = ROOT / "problems" / "fs_autocross_two_track.toml"
-TOL = 1e-9  # the model's slack on the lateral utilisation (olap.two_track.TOL)
+TOL = 1e-9  # the model's slack on the lateral utilisation (olap.vehicle.two_track.TOL)
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +158,7 @@ def test_open_is_todays_car(fs, sprint):
     assert car == fs and car.differential == "open" and fs.bias_ratio is None
     assert car.structure_key() == fs.structure_key()
     assert car.parameter_names() == fs.parameter_names()
-    assert _cache.key("t", car) == _cache.key("t", fs)
+    assert diskcache.key("t", car) == diskcache.key("t", fs)
     v = np.linspace(0.0, fs.speed_cap, 17)[:, None]
     fy = fs.mass * np.linspace(-1.0, 1.0, 21)[None, :] * fs.lateral_limit(v)
     assert np.array_equal(car.drive_limit(v, fy), fs.drive_limit(v, fy))
@@ -422,13 +423,13 @@ def test_structure_parameters_and_file_keys(fs):
 
 
 def test_cache_keys_on_the_differential(fs, tmp_path, monkeypatch):
-    """The QSS tables' disk cache keys on the car's dataclass fields (``olap._cache.key``):
+    """The QSS tables' disk cache keys on the car's dataclass fields (``olap.util.diskcache.key``):
     an open, a locked and two limited-slip cars get their own entries and tables."""
-    monkeypatch.setenv(_cache.CACHE_ENV, str(tmp_path / "cache"))
+    monkeypatch.setenv(diskcache.CACHE_ENV, str(tmp_path / "cache"))
     tt.kernel_tables.cache_clear()
     try:
         cars = list(variants(fs).values()) + [diff(fs, "limited_slip", bias_ratio=2.5)]
-        keys = {_cache.key("two_track.qss_tables", c, 30.0) for c in cars}
+        keys = {diskcache.key("two_track.qss_tables", c, 30.0) for c in cars}
         assert len(keys) == len(cars)
         tabs = [tt.kernel_tables(c, 30.0) for c in cars[:2]]
         assert len(list((tmp_path / "cache").iterdir())) == 2

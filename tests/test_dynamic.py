@@ -1,4 +1,4 @@
-"""The dynamic two-track car (``olap.dynamic``): its file, its steady state against the
+"""The dynamic two-track car (``olap.vehicle.dynamic``): its file, its steady state against the
 quasi-static car's closed-form lateral limit and the bicycle's understeer closed form, its
 optimal laps, energy and budgets."""
 from __future__ import annotations
@@ -11,11 +11,12 @@ import pytest
 from scipy.optimize import fsolve
 
 import olap
-from olap.dynamic import DynamicVehicle, MagicFormula
+from olap.vehicle.dynamic import DynamicVehicle, MagicFormula
 from olap.errors import VehicleError
+from olap.util import fileio
 from olap.ocp import V_SCALE, Layout
 from olap.ocp.transcription import segment
-from olap.two_track import TwoTrackVehicle
+from olap.vehicle.two_track import TwoTrackVehicle
 from olap.vehicle import G, load_vehicle
 
 from conftest import ROOT
@@ -51,7 +52,7 @@ def test_file_reads_the_dynamic_keys(lmp3):
 
 
 def _table(**over):
-    d = load_vehicle.__globals__["_io"].read_toml(VEHICLES / "lmp3_dynamic.toml",
+    d = fileio.read_toml(VEHICLES / "lmp3_dynamic.toml",
                                                   VehicleError)["vehicle"]
     for key, val in over.items():
         head, _, tail = key.rpartition(".")

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from olap import Track, Vehicle, energy, solve_qss
-from olap.energy import KWH, TERMS
-from olap.powertrain import Electric, PowerLimited
+from olap.lap.energy import KWH, TERMS
+from olap.vehicle.powertrain import Electric, PowerLimited
 from olap.problem import Problem
-from olap.tyre import Tyre
+from olap.vehicle.tyre import Tyre
 from olap.vehicle import G, Aero
 
 from conftest import ROOT, requires_shared, shared_file

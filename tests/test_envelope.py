@@ -1,4 +1,4 @@
-"""The OCP's ICE drive-force envelope (olap.powertrain._ice_envelope_spline): a smooth upper
+"""The OCP's ICE drive-force envelope (olap.vehicle.powertrain._ice_envelope_spline): a smooth upper
 bound of the exact max-over-gears force of eq. 5, tight away from the rev-limiter steps.
 
 A car whose best gear runs into the limiter (power flat to the limit, as the LMP3's VK50VE)
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from olap.powertrain import ENVELOPE_RAMP, ICE, RPM, upper_ramped
+from olap.vehicle.powertrain import ENVELOPE_RAMP, ICE, RPM, upper_ramped
 
 FLAT_TO_LIMIT = dict(rpm=(1000.0, 3000.0, 4500.0, 6500.0, 6800.0),
                      torque=(330.0, 450.0, 520.0, 460.0, 440.0),

@@ -18,10 +18,10 @@ from scipy.interpolate import CubicSpline
 import olap
 from olap import Track
 from olap.errors import OlapWarning, TrackError
-from olap.powertrain import PowerLimited
+from olap.vehicle.powertrain import PowerLimited
 from olap.track import (DEFAULT_GPS_ACCEL_NOISE, WGS84_A, WGS84_F, local_to_wgs84,
                         wgs84_to_local)
-from olap.tyre import Tyre
+from olap.vehicle.tyre import Tyre
 from olap.vehicle import Aero, Vehicle
 
 from conftest import shared_file

@@ -99,7 +99,7 @@ def test_a_file_that_is_not_utf8_is_one_line(tmp_path, capsys, case, encode, nee
 
 def test_utf8_with_a_byte_order_mark_is_read():
     """Windows' 'UTF-8 with BOM' is UTF-8: read as such."""
-    from olap._io import read_toml
+    from olap.util.fileio import read_toml
 
     path = ROOT / "problems" / "vehicles" / "lmp3.toml"
     data = read_toml(path)

@@ -13,7 +13,7 @@ import pytest
 import olap
 from olap import Track, TrackError, solve_qss
 from olap.errors import OlapWarning
-from olap.energy import energy
+from olap.lap.energy import energy
 from olap.mesh import MESH_TOL, MeshEstimate, check_mesh, discretisation_error
 from olap.ocp import solve_ocp
 from olap.planning import minimum_energy, solve_with_budget
@@ -125,7 +125,7 @@ def test_non_uniform_mesh_gives_the_same_laps(stadium, vehicle, request):
 @pytest.mark.parametrize("vehicle", ["lmp3", "electric_car"])
 def test_energy_budget_and_time_cap_on_a_non_uniform_mesh(stadium, vehicle, request):
     """The NLP's energy and time rows count every segment at its own length: the lap meets
-    the budget and the time cap as olap.energy and make_lap measure them (before, the rows
+    the budget and the time cap as olap.lap.energy and make_lap measure them (before, the rows
     took every segment as one nominal step: 76 % of the budget used, the cap missed)."""
     car = request.getfixturevalue(vehicle)
     _, fine = stadium

@@ -6,9 +6,9 @@ import pytest
 
 import olap
 from olap.ocp import LapOCP, solve_ocp
-from olap.powertrain import PowerLimited
+from olap.vehicle.powertrain import PowerLimited
 from olap.problem import Problem
-from olap.tyre import Tyre
+from olap.vehicle.tyre import Tyre
 from olap.vehicle import Aero, G, Vehicle
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import olap
-from olap.energy import energy
+from olap.lap.energy import energy
 from olap.lap import segment_grade
 from olap.ocp import LapOCP, energy_scale, solve_ocp
 from olap.ocp.lap_ocp import warm_start_point
@@ -91,7 +91,7 @@ def test_lap_solution_is_typed_and_stays_in_its_process(electric):
 
 # ---------------------------------------------------------------------- gradients of a lap
 def test_gradients_of_a_solved_lap(electric):
-    """``gradients(lap)`` takes a lap LapOCP solved; its energy is olap.energy's of the lap
+    """``gradients(lap)`` takes a lap LapOCP solved; its energy is olap.lap.energy's of the lap
     (the net wheel force's traction and regen), as ``gradients(problem)``'s."""
     ref = gradients(electric, parameters=["mass", "aero.cda"])
     g = gradients(ref.lap, parameters=["mass", "aero.cda"])

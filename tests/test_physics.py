@@ -15,8 +15,8 @@ from scipy.optimize import brentq
 
 from olap import Track, Vehicle, solve_qss
 from olap.ocp import solve_ocp
-from olap.powertrain import PowerLimited
-from olap.tyre import Tyre
+from olap.vehicle.powertrain import PowerLimited
+from olap.vehicle.tyre import Tyre
 from olap.vehicle import G, Aero
 
 from conftest import (fz_total, mu_x_ref, mu_y_ref, requires_shared, resistance_ref,

@@ -4,7 +4,7 @@ from pathlib import Path
 import pytest
 
 import olap
-from olap.energy import KWH, energy
+from olap.lap.energy import KWH, energy
 from olap.errors import InfeasibleError
 from olap.planning import capped_power_lap, minimum_energy, pareto, solve_with_budget
 from olap.problem import Problem
@@ -28,7 +28,7 @@ def test_energy_of_solved_laps_meets_the_budget(front, electric):
     _, car = electric
     for pt in front.points[1:]:
         assert pt.lap.success, pt.lap.message
-        # one definition of energy (olap.energy.store_energy) in the NLP and in the
+        # one definition of energy (olap.lap.energy.store_energy) in the NLP and in the
         # post-processing: the binding budget is met to IPOPT's tolerance; 0.1 % allowed
         e = energy(pt.lap, car).store
         assert e <= pt.budget * 1.001

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 import olap
 from olap import Track, Vehicle
-from olap.powertrain import ICE, Electric, PowerLimited
-from olap.tyre import Tyre
+from olap.vehicle.powertrain import ICE, Electric, PowerLimited
+from olap.vehicle.tyre import Tyre
 from olap.vehicle import G, Aero
 
 from conftest import LIMIT_TOL, LMP3_ICE, segment_usage

@@ -14,8 +14,8 @@ import olap
 import olap.qss
 from olap import Track, Vehicle, solve_qss
 from olap.lap import segment_grade
-from olap.powertrain import ICE, Electric, PowerLimited
-from olap.tyre import Tyre
+from olap.vehicle.powertrain import ICE, Electric, PowerLimited
+from olap.vehicle.tyre import Tyre
 from olap.vehicle import G, Aero
 
 from conftest import (LIMIT_TOL, LMP3_ICE, ROOT, requires_shared, segment_usage,
@@ -82,7 +82,7 @@ def _check_invariants(lap, track, vehicle):
 
 # Bounds on usage and drive: 1 + LIMIT_TOL (conftest: 1e-9 m g), round-off. The kernel reads
 # the limits from tables whose linear interpolation lies below the vehicle's functions
-# (olap._num.table_from_below: Fx_max, Fy_max ~1e-7 below, all by TABLE_MARGIN = 1e-9 at least),
+# (olap.util.numeric.table_from_below: Fx_max, Fy_max ~1e-7 below, all by TABLE_MARGIN = 1e-9 at least),
 # every step returns a speed on the feasible side of its segment equation, and a closed lap's
 # seam is periodic to SEAM_FORCE = 1e-10 m g; what is left is the round-off of
 # F = M (v1^2 - v0^2) / (2 ds) on the shortest segments (< 1e-10 m g seen). Tables
@@ -263,7 +263,7 @@ def _ice_with_a_step():
 @pytest.mark.parametrize("which", ["lmp3", "electric", "power", "ice_step", "light"])
 def test_tables_lie_below_the_vehicle_limits(which, lmp3, electric_car):
     """The kernel's tables, as it interpolates them, never exceed the vehicle's Fx_max, Fy_max
-    and drive envelope (olap._num.table_from_below): at gear-change kinks and at a gear's rev limit
+    and drive envelope (olap.util.numeric.table_from_below): at gear-change kinks and at a gear's rev limit
     too, and by little (Fx_max, Fy_max within 1e-6; the envelope within TABLE_GAP at kinks)."""
     car = {"lmp3": lmp3, "electric": electric_car,
            "power": Vehicle(powertrain=PowerLimited(300e3)),
@@ -276,7 +276,7 @@ def test_tables_lie_below_the_vehicle_limits(which, lmp3, electric_car):
     fd = car.drive_force(v)
     for tab, exact in ((FX, fx), (FY, fy), (FD, fd)):
         ratio = np.interp(v, grid, tab) / exact
-        assert ratio.max() <= 1.0 - 0.5 * olap._num.TABLE_MARGIN
+        assert ratio.max() <= 1.0 - 0.5 * olap.util.numeric.TABLE_MARGIN
     assert np.interp(v, grid, FX).min() / fx.max() > 0  # and not absurdly low
     for tab, exact in ((FX, fx), (FY, fy)):
         assert (np.interp(v, grid, tab) / exact).min() > 1 - 1e-6
@@ -343,7 +343,7 @@ def test_node_grip_derivatives_match_finite_differences(lmp3):
     ``table_grip_d``): within a table cell it is the exact derivative of the lookup, so a central
     difference with a step far inside the cell agrees to its truncation and round-off (1e-5
     relative; a wrong term, e.g. the slope of Fx_max(v) left out, is off by > 1e-3 here)."""
-    from olap.two_track import TwoTrackVehicle
+    from olap.vehicle.two_track import TwoTrackVehicle
 
     two = TwoTrackVehicle.from_toml(ROOT / "problems" / "vehicles" / "lmp3_two_track.toml")
     rng = np.random.default_rng(5)
@@ -395,7 +395,7 @@ def test_two_track_laps_meet_their_envelope_tables():
     """A two-track car drives the QSS on its envelope tables (``_grip_envelope``): its lap
     meets them the same way, the drive and braking grip of its nodes (the tables' bilinear
     lookup, the OCP's warm start) and its drive envelope, to round-off."""
-    from olap.two_track import table_grips
+    from olap.vehicle.two_track import table_grips
 
     p = olap.Problem.from_toml(ROOT / "problems" / "lmp3_estoril_two_track.toml", ds=5.0)
     tr, car = p.track, p.vehicle

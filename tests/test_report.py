@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from olap.cli import main
-from olap.energy import energy
+from olap.lap.energy import energy
 from olap.errors import OlapError
 from olap.measured import MeasuredLap
 from olap.problem import Problem, default_problem_path
@@ -104,7 +104,7 @@ def test_csv_round_trip(default_run):
 def test_cumulative_drive_work_is_the_traction_energy():
     """The energy trace: sum of drive_i L_i over the segments. For a QSS lap the drive force
     is max(F, 0) of eq. 1 per segment (olap.lap.make_lap), so its total is the traction
-    energy of olap.energy exactly (round-off only)."""
+    energy of olap.lap.energy exactly (round-off only)."""
     from olap.qss import solve_qss
 
     problem = Problem.from_toml(default_problem_path())

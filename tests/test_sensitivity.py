@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from olap.energy import energy
+from olap.lap.energy import energy
 from olap.errors import OlapWarning, ProblemError
 from olap.ocp import LapOCP
 from olap.problem import Problem

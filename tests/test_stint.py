@@ -11,7 +11,7 @@ import pytest
 
 import olap
 from olap.cli import main
-from olap.energy import KWH, energy
+from olap.lap.energy import KWH, energy
 from olap.errors import InfeasibleError, ProblemError
 from olap.ocp import LapOCP
 from olap.stint import CappedLap, coast_distance, parse_grip_decay, parse_laps

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from olap import Vehicle, VehicleError
-from olap.powertrain import ICE, Electric, PowerLimited
-from olap.tyre import Tyre
-from olap.two_track import (WHEELS, Chassis, Envelope, TwoTrackVehicle, _max_force,
+from olap.vehicle.powertrain import ICE, Electric, PowerLimited
+from olap.vehicle.tyre import Tyre
+from olap.vehicle.two_track import (WHEELS, Chassis, Envelope, TwoTrackVehicle, _max_force,
                             build_envelope, qss_tables, table_grip, table_grips)
 from olap.vehicle import G, Aero, load_vehicle
 
@@ -402,10 +402,10 @@ def test_envelope_builds_its_grid():
 def test_envelope_is_read_back_from_the_disk_cache(tmp_path, monkeypatch):
     """A fresh process reads the envelope from olap's disk cache: the same arrays, bit for
     bit, as the solved one (the entry is written once, by the first)."""
-    from olap import _cache
-    from olap.two_track.envelope import _cached_envelope
+    from olap.util import diskcache
+    from olap.vehicle.two_track.envelope import _cached_envelope
 
-    monkeypatch.setenv(_cache.CACHE_ENV, str(tmp_path))
+    monkeypatch.setenv(diskcache.CACHE_ENV, str(tmp_path))
     car = TwoTrackVehicle.from_toml(LMP3)
     _cached_envelope.cache_clear()
     solved = car.envelope()

@@ -6,7 +6,7 @@ import pytest
 
 import olap
 from olap.problem import Problem
-from olap.two_track import TwoTrackVehicle
+from olap.vehicle.two_track import TwoTrackVehicle
 
 from test_two_track import symmetric_car
 
@@ -159,7 +159,7 @@ def test_two_track_ocp_reuses_its_nlp_across_chassis(estoril5, lmp3):
     its NLP carries the load rows, and serves the 0.30 m car too (there they never bind); the
     0.30 m car's NLP has none and refuses it.
     With a fixed balance and equal force left and right, a lifting inner wheel leaves the car
-    no braking there: the wheel rows of such a car divide by no load (olap.two_track)."""
+    no braking there: the wheel rows of such a car divide by no load (olap.vehicle.two_track)."""
     from olap.ocp import LapOCP
 
     low = lmp3

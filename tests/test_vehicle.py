@@ -11,8 +11,8 @@ from scipy.optimize import brentq
 
 import olap
 from olap import Track, Vehicle, VehicleError, solve_qss
-from olap.powertrain import ICE, Electric, PowerLimited
-from olap.tyre import Tyre
+from olap.vehicle.powertrain import ICE, Electric, PowerLimited
+from olap.vehicle.tyre import Tyre
 from olap.vehicle import G, Aero, load_vehicle
 
 from conftest import ROOT, fz_total, mu_x_ref, mu_y_ref, resistance_ref
@@ -173,7 +173,7 @@ VEHICLE_FILES = sorted((ROOT / "problems" / "vehicles").glob("*.toml"))
 def test_every_vehicle_file_loads_as_its_model(path):
     """One loader: Vehicle.from_toml, load_vehicle of the path (Path or str) and of its
     [vehicle] table all give the class its model key names, and the same car."""
-    from olap.two_track import TwoTrackVehicle
+    from olap.vehicle.two_track import TwoTrackVehicle
 
     table = tomllib.loads(path.read_text())["vehicle"]
     from olap.vehicle import model_class
@@ -188,7 +188,7 @@ def test_every_vehicle_file_loads_as_its_model(path):
 
 
 def test_a_model_class_insists_on_its_own_model(tmp_path):
-    from olap.two_track import TwoTrackVehicle
+    from olap.vehicle.two_track import TwoTrackVehicle
 
     point_mass = tmp_path / "car.toml"
     point_mass.write_text('[vehicle]\nmodel = "point_mass"\nmass = 1000.0\n')
@@ -277,7 +277,7 @@ def test_the_loader_has_no_import_cycle():
     import subprocess
     import sys
 
-    for first in ("olap.vehicle", "olap.two_track"):
+    for first in ("olap.vehicle", "olap.vehicle.two_track"):
         code = (f"import sys, {first}\n"
                 "from olap.vehicle import load_vehicle\n"
                 f"car = load_vehicle({str(ROOT / 'problems/vehicles/lmp3_two_track.toml')!r})\n"

@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import olap  # noqa: E402
-from olap._io import write_text_atomic  # noqa: E402
+from olap.util.fileio import write_text_atomic  # noqa: E402
 from olap.calibration import set_toml_value  # noqa: E402
 from olap.measured import MeasuredLap  # noqa: E402
 from olap.problem import Problem  # noqa: E402

@@ -22,7 +22,7 @@ The problem, in the spatial domain (arc length s of the centre line as independe
     boundary    closed lap: periodic; sprint: v_0 = start speed
     planning    E = sum_i (fd_i L_i / eta - eta_regen fr_i L_i) <= budget, 0 <= fr <= fb,
                 fr (v_i + v_i+1)/2 <= regen_power; or minimise E with T <= cap
-                (``planning="min_energy"``). E is olap.energy's store energy evaluated on the
+                (``planning="min_energy"``). E is olap.lap.energy's store energy evaluated on the
                 force variables: its smooth upper bound (fd >= max(fd - fb, 0)), equal to it
                 where fd fb = 0 and fr is at its cap, as at every optimum where E binds
 
@@ -31,7 +31,7 @@ line n = xi = 0, ay = v^2 kappa. This is the QSS's discretisation (``olap.qss``)
 exactly, so the QSS lap is a feasible point and the warm start, and the OCP lap time is <= the
 QSS's.
 
-A two-track car (``olap.two_track``) drives on its own envelope, in closed form: each node has
+A two-track car (``olap.vehicle.two_track``) drives on its own envelope, in closed form: each node has
 a drive grip a_i and a braking grip ab_i (with ideal brakes also the front axle's part abf_i),
 and the rows of ``TwoTrackVehicle.envelope_rows`` hold at (v_i, ay_i, a_i) and
 (v_i, ay_i, -ab_i): every loaded wheel inside its own friction ellipse under the load transfer
@@ -52,8 +52,8 @@ force, objective terms, channels, bounds, guess, warm start, NLP parameters and 
 (``ocp_node_variables``, ``ocp_segment_variables``, ``ocp_scales``, ``ocp_path_rows``,
 ``ocp_tangential_force``, ``ocp_objective_terms``, ``ocp_channels``, ``ocp_node_bounds``,
 ``ocp_node_guess``, ``ocp_warm_start``, ``parameter_names``, ``structure_key``, ``serves``:
-``olap.point_mass_rows`` for the point mass, ``olap.two_track.rows`` for the two-track car,
-``olap.dynamic.rows`` for the dynamic car, whose rows sit at each segment's midpoint). The modules:
+``olap.vehicle.point_mass_rows`` for the point mass, ``olap.vehicle.two_track.rows`` for the two-track car,
+``olap.vehicle.dynamic.rows`` for the dynamic car, whose rows sit at each segment's midpoint). The modules:
 
 * ``layout``: the decision variables by name (``Layout``), the segment's data;
 * ``transcription``: one segment: decision variables, objective, dynamics, path constraints;

@@ -1,12 +1,12 @@
 """The OCP under an energy budget: the minimum-time lap within a budget of store energy, with
 an infeasible budget told apart from an unconverged solve, and the minimum-energy lap within a
 time cap. ``olap.planning`` (the Pareto front) builds on these; ``olap.ocp.solve_ocp`` takes a
-budget through them. Budgets are store energy per lap [J] (``olap.energy.store_energy``)."""
+budget through them. Budgets are store energy per lap [J] (``olap.lap.energy.store_energy``)."""
 from __future__ import annotations
 
 import math
 
-from ..energy import KWH, energy
+from ..lap.energy import KWH, energy
 from ..errors import InfeasibleError
 from ..lap import Lap
 from .lap_ocp import MAP_THREADS, LapOCP

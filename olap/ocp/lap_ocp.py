@@ -270,7 +270,7 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
 def running_sum_guess(nlp, track, vehicle, x, v, drive) -> np.ndarray:
     """The running sum q of a guess: the cumulative store energy of its drive (and regen)
     forces, or its time, per segment at its own length (ds / ds_ref), / nseg."""
-    from ..energy import store_energy
+    from ..lap.energy import store_energy
 
     lay = nlp.layout
     nseg, mg = lay.nseg, vehicle.mass * G

@@ -7,7 +7,7 @@ machine).
 
 The C source of a segment (CasADi's code generator) does not depend on the track, only on the
 car's structure, the line and the planning mode: it is compiled once and kept in the cache
-folder (``olap._cache.cache_dir() / "native"``, named by a hash of the source, the compiler
+folder (``olap.util.diskcache.cache_dir() / "native"``, named by a hash of the source, the compiler
 and its flags), written atomically, so that later processes load it in milliseconds. With the
 cache off (``OLAP_CACHE_DIR=0``) each process compiles into a temporary folder of its own.
 
@@ -119,7 +119,7 @@ def _library(fns: dict) -> Path:
 
 
 def _folder() -> Path:
-    from .._cache import cache_dir
+    from ..util.diskcache import cache_dir
 
     base = cache_dir()
     if base is not None:
@@ -142,10 +142,10 @@ def _private_folder() -> Path:
 
 
 def _compile(cc, source, path: Path):
-    """Compile ``source`` into the library ``path``, atomically (``olap._io.atomic_path``: a
+    """Compile ``source`` into the library ``path``, atomically (``olap.util.fileio.atomic_path``: a
     concurrent process sees no library or a whole one). A timeout or a Ctrl-C kills the
     compiler (``subprocess.run``) and leaves no file."""
-    from .._io import atomic_path
+    from ..util.fileio import atomic_path
     from ..errors import OlapError
 
     try:

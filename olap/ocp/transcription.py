@@ -23,7 +23,7 @@ from dataclasses import dataclass, field, replace
 import casadi as ca
 import numpy as np
 
-from ..energy import store_energy
+from ..lap.energy import store_energy
 from ..vehicle import G
 from .layout import BRAKE_SHARES, DATA, V_SCALE, Local, Vars
 
@@ -209,7 +209,7 @@ def lap_time_term(st: SegmentState):
 
 
 def store_energy_term(car, st: SegmentState, traction, regen):
-    """The store energy of the segment (``olap.energy.store_energy``) for a traction force
+    """The store energy of the segment (``olap.lap.energy.store_energy``) for a traction force
     ``traction`` and a regenerated braking force ``regen`` [N] over its length L = ds sigma:
     (traction L / eta - eta_regen regen L) in units of m g ds_ref. The NLP's energy row takes
     its force variables (fd, fr); the lap's own energy its net force (``net_wheel_forces``)."""
@@ -219,7 +219,7 @@ def store_energy_term(car, st: SegmentState, traction, regen):
 
 def net_wheel_forces(car, st: SegmentState):
     """(traction, regen) [N] of the segment's net wheel force F = fd - fb (= M a + kd wbar + c
-    by the dynamics): olap.energy's definition, traction = max(F, 0) and on an electric car
+    by the dynamics): olap.lap.energy's definition, traction = max(F, 0) and on an electric car
     regen = min(max(-F, 0), P_regen / vm), vm = (v0 + v1) / 2 (the braking power capped at
     regen_power); else 0. Non-smooth at F = 0: for the sensitivities of a lap's energy, never
     a row (the NLP's force variables bound it from above, fd >= max(F, 0), fr <= min(fb,

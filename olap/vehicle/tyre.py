@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ._num import is_number
-from .errors import VehicleError
+from ..util.numeric import is_number
+from ..errors import VehicleError
 
 N_TYRES = 4
 

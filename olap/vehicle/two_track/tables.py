@@ -28,7 +28,7 @@ def qss_tables(car: TwoTrackVehicle, v_max: float, dv: float = 0.4, nt: int = 16
     last bit: ``table_force``). Bilinear in t is accurate up to the limit (docs/two_track.md);
     ~1e-4 of the normal load from the OCP's rows on the bundled cars. 0.1-0.5 s per car
     (a few seconds with all-wheel drive and a differential that is not open: its split is a
-    golden-section search, ``olap.two_track.solve._drive_split``); the solver caches them, in
+    golden-section search, ``olap.vehicle.two_track.solve._drive_split``); the solver caches them, in
     the process and on disk (``kernel_tables``: keyed on every field of the car, its
     differential's too)."""
     v = np.arange(0.0, float(v_max) + 2 * dv, dv)
@@ -43,7 +43,7 @@ def qss_tables(car: TwoTrackVehicle, v_max: float, dv: float = 0.4, nt: int = 16
 
 
 def table_force(car: TwoTrackVehicle, v, ay, sign):
-    """``olap.two_track.solve._max_force`` (the largest |F| reached from 0 with the envelope
+    """``olap.vehicle.two_track.solve._max_force`` (the largest |F| reached from 0 with the envelope
     feasible all the way: a scan of SCAN steps up to a bound of any tyre capacity, then BISECT
     halvings between the last feasible and the first infeasible step), the same numbers to the
     last bit at a fraction of the cost: each step asks only the points still scanning, and only
@@ -175,21 +175,21 @@ def table_grip_d(w, kappa, dv, dt, AY, X):
     return val, (hi - lo) * dfdv * dvdw + dval_dy * 0.5 / sq * dsdw / dt
 
 
-TABLE_MODULES = ("olap.two_track.tables",) + SOLVE_MODULES  # what the tables run
+TABLE_MODULES = ("olap.vehicle.two_track.tables",) + SOLVE_MODULES  # what the tables run
 
 
 @lru_cache(maxsize=16)
 def kernel_tables(car: TwoTrackVehicle, v_max: float) -> tuple:
     """The car's exact envelope tabulated for the QSS kernel's "envelope" grip, once per car
     and speed range: (dv, dt, AY, XD, XB) of ``qss_tables``. In the process by the car, and on
-    disk (``olap._cache``) by a hash of the car's figures, the speed range, the default table
+    disk (``olap.util.diskcache``) by a hash of the car's figures, the speed range, the default table
     resolution and the code of ``TABLE_MODULES``, so that a new process reads them (~1 ms)."""
-    from .. import _cache
+    from ...util import diskcache
 
     dv, nt = 0.4, 161  # qss_tables' defaults
-    key = _cache.key("two_track.qss_tables", car, float(v_max), dv, nt,
-                     _cache.source_digest(*TABLE_MODULES))
-    tab = _cache.cached("qss_tables", key, ("dv", "dt", "AY", "XD", "XB"),
+    key = diskcache.key("two_track.qss_tables", car, float(v_max), dv, nt,
+                     diskcache.source_digest(*TABLE_MODULES))
+    tab = diskcache.cached("qss_tables", key, ("dv", "dt", "AY", "XD", "XB"),
                         lambda: qss_tables(car, v_max, dv, nt))
     return (float(tab["dv"]), float(tab["dt"]), np.ascontiguousarray(tab["AY"]),
             np.ascontiguousarray(tab["XD"]), np.ascontiguousarray(tab["XB"]))

@@ -2,7 +2,7 @@
 exactly where a drive and a braking force are within the envelope (docs/two_track.md, "The
 OCP's rows"), the facts about a car that decide which rows it needs, and the car's side of the
 OCP interface (its NLP parameters and structure, node variables, rows, bounds and warm start;
-``olap.point_mass_rows`` has the point mass's). A mixin of ``TwoTrackVehicle``: the methods use
+``olap.vehicle.point_mass_rows`` has the point mass's). A mixin of ``TwoTrackVehicle``: the methods use
 its loads (``axle_loads``, ``lateral_transfer``), its braking model (``_brake_axles``), its
 differential's split (``_drive_axles``, ``drive_split``) and its envelope grid."""
 from __future__ import annotations
@@ -13,9 +13,9 @@ from functools import cached_property
 import numpy as np
 
 from .. import powertrain as _powertrain
-from ..errors import VehicleError
+from ...errors import VehicleError
 from ..point_mass_rows import PointMassRows
-from ..vehicle import G
+from .. import G
 from .wheels import _mu_x, _mu_y, _wheel_coeffs
 
 LIFT_MARGIN = 0.98  # slides_before_lift: an axle's grip at zero inner load below 98 % of need
@@ -37,13 +37,13 @@ GRADIENT_PARAMS = ("mass", "aero.cda", "aero.cla", "chassis.cog_height",
 
 class EnvelopeRows:
     """``envelope_rows`` and its helpers, and the OCP interface (the methods every vehicle
-    model implements, as ``olap.point_mass_rows.PointMassRows``), mixed into
+    model implements, as ``olap.vehicle.point_mass_rows.PointMassRows``), mixed into
     ``TwoTrackVehicle``."""
 
     # ------------------------------------------------------------------ the NLP's shape
     def structure_key(self) -> tuple:
         """What the built NLP depends on beyond its parameter values: the powertrain's
-        constants (``olap.powertrain.structure_key``), the driven wheels, the differential
+        constants (``olap.vehicle.powertrain.structure_key``), the driven wheels, the differential
         (its kind, and for a limited-slip one whether it has a bias ratio or a locking torque,
         which are parameters), the brakes ("ideal", all front or all rear, or a fixed balance
         that is a parameter), whether the aero balance follows the weight, and which rows the
@@ -96,7 +96,7 @@ class EnvelopeRows:
         """The vehicle parameters that are NLP parameters: mass, aero, chassis and both tyres,
         the aero balance, a fixed brake balance in (0, 1) and a limited-slip differential's
         bias ratio or locking torque where the car has them, and the powertrain's
-        (``olap.powertrain``)."""
+        (``olap.vehicle.powertrain``)."""
         base = PARAMS
         if self.front_downforce_fraction is not None:
             base += ("front_downforce_fraction",)

@@ -6,7 +6,7 @@ everything the arrays depend on (the caller's inputs, e.g. the car's figures and
 resolution, the source code of the modules that compute them, numpy's version). An entry holds
 its arrays and a checksum of their bytes; one that cannot be read, misses an array or fails the
 checksum is recomputed and written again, never trusted. Entries are written atomically
-(``olap._io.atomic_path``): a reader sees the old file or the complete new one.
+(``olap.util.fileio.atomic_path``): a reader sees the old file or the complete new one.
 
 The folder: ``OLAP_CACHE_DIR`` if set (an empty value, ``0`` or ``off`` turns the cache off),
 else the user's cache folder for olap (``platformdirs.user_cache_dir("olap")``: ~/.cache/olap on
@@ -129,8 +129,8 @@ def load(kind: str, k: str, names) -> dict | None:
 def store(kind: str, k: str, arrays: dict) -> bool:
     """Write entry (kind, k) atomically; False (and a warning, once per folder) if the folder
     cannot be written."""
-    from ._io import atomic_path
-    from .errors import OlapError, OlapWarning
+    from .fileio import atomic_path
+    from ..errors import OlapError, OlapWarning
 
     path = entry_path(kind, k)
     if path is None:

@@ -7,7 +7,7 @@ import tempfile
 import tomllib
 from pathlib import Path
 
-from .errors import OlapError
+from ..errors import OlapError
 
 
 BOMS = ((b"\xff\xfe\x00\x00", "UTF-32 (little-endian)"), (b"\x00\x00\xfe\xff", "UTF-32 (big-endian)"),

@@ -10,11 +10,11 @@ from functools import cached_property
 
 import numpy as np
 
-from .._num import is_number, is_symbolic
-from ..errors import VehicleError, check_keys
+from ...util.numeric import is_number, is_symbolic
+from ...errors import VehicleError, check_keys
 from ..powertrain import PowerLimited
 from ..tyre import N_TYRES, Tyre
-from ..vehicle import (MASS_RULES, G, Aero, Vehicle, _number, _sub, check_numbers,
+from .. import (MASS_RULES, G, Aero, Vehicle, _number, _sub, check_numbers,
                        parse_powertrain)
 from .envelope import NS, NV, Envelope, _cached_envelope
 from .rows import EnvelopeRows
@@ -65,7 +65,7 @@ class Chassis:
 @dataclass(frozen=True)
 class TwoTrackVehicle(EnvelopeRows):
     """Two-track race car; the fields of ``olap.vehicle.Vehicle`` plus the chassis, a tyre per
-    axle (per tyre, as ``olap.tyre.Tyre``), the driven axle(s) and their differential, the
+    axle (per tyre, as ``olap.vehicle.tyre.Tyre``), the driven axle(s) and their differential, the
     brake balance and the aero balance. The model, its file schema and its assumptions:
     docs/two_track.md.
 
@@ -382,7 +382,7 @@ class TwoTrackVehicle(EnvelopeRows):
         """True where a total drive force ``drive`` >= 0 [N] is within the envelope: open
         differentials, the weakest driven wheel's capacity (``_drive_capacity``); otherwise a
         split the differential allows that keeps every wheel in its ellipse with the yaw
-        moment balanced (``olap.two_track.solve._drive_split``)."""
+        moment balanced (``olap.vehicle.two_track.solve._drive_split``)."""
         if self.differential == "open":
             _, _, _, xcap, ok = self._state(v, ay, drive)
             return ok & (self._drive_capacity(xcap) >= drive)
@@ -692,7 +692,7 @@ class TwoTrackVehicle(EnvelopeRows):
     def qss_apex_speed(self, kappa, grip, cap: float):
         """Apex speeds [m/s] from the same tables the QSS kernel reads (consistent with its
         passes): the largest v <= cap with v^2 |kappa| within the tabulated lateral limit."""
-        from .._num import apex_from_table
+        from ...util.numeric import apex_from_table
 
         return apex_from_table(kappa, grip[0], grip[2], cap)
 

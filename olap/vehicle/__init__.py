@@ -12,7 +12,7 @@ vehicle for:
   8c);
 * ``apex_speed(kappa)``: the pure-lateral speed limit (eq. 9-10, solved in closed form);
 * the OCP's rows, bounds, guess and NLP structure (``structure_key``, ``ocp_path_rows``, ...):
-  ``olap.point_mass_rows``, a mixin of ``Vehicle``.
+  ``olap.vehicle.point_mass_rows``, a mixin of ``Vehicle``.
 
 Every formula uses arithmetic operators only, so it evaluates on floats, numpy arrays and CasADi
 expressions; ``with_params`` swaps numbers for CasADi symbols so the OCP can re-solve (and
@@ -28,9 +28,9 @@ from functools import cached_property
 
 import numpy as np
 
-from . import _io
-from ._num import is_number
-from .errors import VehicleError, check_keys, did_you_mean
+from ..util import fileio
+from ..util.numeric import is_number
+from ..errors import VehicleError, check_keys, did_you_mean
 from .point_mass_rows import PointMassRows
 from .powertrain import POWERTRAINS, PowerLimited
 from .tyre import Tyre
@@ -311,7 +311,7 @@ class Vehicle(PointMassRows):
         """The QSS kernel's grip of this car: ("ellipse", (dv, FX, FY)), Fx_max(v) and
         Fy_max(v) of eq. 4 tabulated every dv [m/s] up to vmax, from below (the kernel never
         finds more grip than the car has)."""
-        from ._num import table_from_below
+        from ..util.numeric import table_from_below
 
         grid = np.arange(0.0, vmax + 2 * dv, dv)
         fx, fy = self.tyre_limits(grid)
@@ -504,7 +504,7 @@ def register_model(name: str, cls, *, replace: bool = False):
     ``_from_table(d)`` classmethod that builds the car from its ``[vehicle]`` table (a dict,
     its model already checked), or a ``"package.module:Class"`` string naming one, imported the
     first time a table asks for the model (the built-in two-track car is registered so, which
-    keeps ``olap.vehicle`` free of an import of ``olap.two_track``). Returns ``cls``."""
+    keeps ``olap.vehicle`` free of an import of ``olap.vehicle.two_track``). Returns ``cls``."""
     if not isinstance(name, str) or not name:
         raise ValueError(f"register_model: the model name must be a non-empty string, "
                          f"got {name!r}")
@@ -539,7 +539,7 @@ def load_vehicle(source, model: str | None = None):
     default when it names none (``TwoTrackVehicle.from_toml`` passes "two_track"). Errors are
     VehicleErrors naming the file (for a path), the key and what is allowed."""
     if isinstance(source, (str, os.PathLike)):
-        data = _io.read_toml(source, VehicleError)
+        data = fileio.read_toml(source, VehicleError)
         if "vehicle" not in data:
             raise VehicleError(f"{source}: no [vehicle] table")
         try:
@@ -571,5 +571,5 @@ def _own_model(cls):
 
 
 register_model("point_mass", Vehicle)
-register_model("two_track", "olap.two_track:TwoTrackVehicle")
-register_model("dynamic", "olap.dynamic:DynamicVehicle")
+register_model("two_track", "olap.vehicle.two_track:TwoTrackVehicle")
+register_model("dynamic", "olap.vehicle.dynamic:DynamicVehicle")

@@ -1,4 +1,4 @@
-"""The tyre seen per wheel: ``olap.tyre.Tyre``'s formulas take a car load shared by four tyres
+"""The tyre seen per wheel: ``olap.vehicle.tyre.Tyre``'s formulas take a car load shared by four tyres
 (``mu(4 Fz)``); a two-track wheel carries its own load Fz (docs/two_track.md, "Wheels")."""
 from __future__ import annotations
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .vehicle import G
+from ..vehicle import G
 
 KWH = 3.6e6  # J per kWh
 TERMS = ("inertia", "aero", "rolling", "grade")  # every lap's; a dynamic car's adds "tyre"

@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import VehicleError
-from ..vehicle import G
+from ...errors import VehicleError
+from .. import G
 from .solve import SOLVE_MODULES, _first_crossing, _max_force
 
 if TYPE_CHECKING:
@@ -194,7 +194,7 @@ def build_envelope(car: TwoTrackVehicle, nv: int = NV, ns: int = NS,
 
 
 # what the envelope's arrays depend on besides the car and the grid (its disk cache's key)
-ENVELOPE_MODULES = ("olap.two_track.envelope",) + SOLVE_MODULES
+ENVELOPE_MODULES = ("olap.vehicle.two_track.envelope",) + SOLVE_MODULES
 _ARRAYS = ("v_grid", "s_grid", "ay_max", "fx_drive_max", "fx_brake_max", "v_lat", "ay_lat",
            "weight", "k_aero")
 
@@ -202,18 +202,18 @@ _ARRAYS = ("v_grid", "s_grid", "ay_max", "fx_drive_max", "fx_brake_max", "v_lat"
 @lru_cache(maxsize=32)
 def _cached_envelope(car, nv, ns):
     """``build_envelope(car, nv, ns)`` once: in the process by the car, and on disk
-    (``olap._cache``) by a hash of the car's figures, the grid and the code of
+    (``olap.util.diskcache``) by a hash of the car's figures, the grid and the code of
     ENVELOPE_MODULES. A fresh process's first two-track OCP asks for it (its structure,
     ``inner_wheel_limits``): 70 ms to solve on the LMP3, ~1 ms to read."""
-    from .. import _cache
+    from ...util import diskcache
 
-    key = _cache.key("two_track.envelope", car, int(nv), int(ns),
-                     _cache.source_digest(*ENVELOPE_MODULES))
+    key = diskcache.key("two_track.envelope", car, int(nv), int(ns),
+                     diskcache.source_digest(*ENVELOPE_MODULES))
 
     def compute():
         env = build_envelope(car, nv, ns)
         return {n: np.asarray(getattr(env, n), dtype=float) for n in _ARRAYS}
 
-    a = _cache.cached("envelope", key, _ARRAYS, compute)
+    a = diskcache.cached("envelope", key, _ARRAYS, compute)
     return Envelope(**{n: np.ascontiguousarray(a[n]) for n in _ARRAYS[:-2]},
                     weight=float(a["weight"]), k_aero=float(a["k_aero"]))

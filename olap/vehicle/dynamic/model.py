@@ -1,6 +1,6 @@
 """The dynamic two-track car: its data, its file and its tyre (docs/dynamic.md).
 
-``DynamicVehicle`` is the quasi-static two-track car (``olap.two_track.TwoTrackVehicle``: mass,
+``DynamicVehicle`` is the quasi-static two-track car (``olap.vehicle.two_track.TwoTrackVehicle``: mass,
 aero with its balance, chassis, reduced-Pacejka peak friction per axle, powertrain, driven
 wheels, differential, brakes) plus what a car with sideslip and yaw needs: the yaw inertia, a
 Magic-Formula shape per axle and the steering's limits. Its OCP rows are in ``rows`` (a mixin);
@@ -17,10 +17,10 @@ from functools import cached_property
 
 import numpy as np
 
-from .._num import is_number, is_symbolic
-from ..errors import VehicleError, check_keys
+from ...util.numeric import is_number, is_symbolic
+from ...errors import VehicleError, check_keys
 from ..two_track.model import Chassis, TwoTrackVehicle
-from ..vehicle import _number, check_numbers
+from .. import _number, check_numbers
 from .rows import DynamicRows
 
 SHAPE_KEYS = ("b", "c", "e")
@@ -40,7 +40,7 @@ class MagicFormula:
     """The shape of the pure-slip lateral Magic Formula of one axle's tyres (Pacejka, "Tyre and
     Vehicle Dynamics", eq. 4.49): Fy = D sin(C atan(B alpha - E (B alpha - atan(B alpha)))),
     alpha the slip angle [rad]; the peak D = mu_y(Fz) Fz is the reduced Pacejka peak of the
-    car's tyre at the wheel's load (``olap.tyre``, seed paper eq. 4b), so the dynamic car's
+    car's tyre at the wheel's load (``olap.vehicle.tyre``, seed paper eq. 4b), so the dynamic car's
     tyres peak where the quasi-static car's ellipses end.
 
     b: stiffness factor [1/rad] (> 0); c: shape factor (> 1, with a peak: C atan of the
@@ -134,7 +134,7 @@ class Steering:
 
 @dataclass(frozen=True)
 class DynamicChassis(Chassis):
-    """The two-track chassis (``olap.two_track.Chassis``) and the yaw moment of inertia about
+    """The two-track chassis (``olap.vehicle.two_track.Chassis``) and the yaw moment of inertia about
     the CoG, yaw_inertia [kg m^2]."""
 
     yaw_inertia: float = 1200.0

@@ -9,7 +9,7 @@ the Magic Formula (peak: the reduced-Pacejka mu_y Fz of the quasi-static car), i
 longitudinal force from the drive and brake forces as the driveline and brakes share them, each
 wheel inside its friction ellipse, and the three balances: along the path (the transcription's
 dynamics row, with ``ocp_tangential_force``), normal to it, and in yaw, with beta and r
-integrated by the midpoint rule. A mixin of ``olap.dynamic.DynamicVehicle``.
+integrated by the midpoint rule. A mixin of ``olap.vehicle.dynamic.DynamicVehicle``.
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from .. import powertrain as _powertrain
-from ..vehicle import G
+from .. import G
 from ..two_track.wheels import _cap_y, _mu_x
 
 BETA_MAX = 0.5  # rad: bound on the sideslip (a race car's stays below ~0.15)
@@ -334,7 +334,7 @@ class DynamicRows:
         """The optimal lap of the quasi-static twin on the same line (``quasi_static``; from
         its QSS lap), so that the dynamic OCP starts near its optimum; its QSS lap if that
         solve fails."""
-        from ..ocp import solve_ocp
+        from ...ocp import solve_ocp
 
         twin = self.quasi_static
         lap = solve_ocp(track, twin, line=line)

@@ -1,4 +1,4 @@
-"""The exact envelope solve, shared by the car's own limits (``olap.two_track.model``), the
+"""The exact envelope solve, shared by the car's own limits (``olap.vehicle.two_track.model``), the
 QSS tables (``tables``) and the B-spline grid (``envelope``): the largest force reached from 0
 (docs/two_track.md, "Consistency: the force solve"), the drive split of a differential that is
 not open (docs/two_track.md, "Differential") and the first speed beyond a lateral limit."""
@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..vehicle import G
+from .. import G
 from .wheels import _cap_y, _mu_x
 
 SCAN, BISECT = 24, 34  # scan steps and bisection halvings of the envelope's force solve
 # the modules the exact envelope solves run: a cache of what they compute keys on their code
-SOLVE_MODULES = ("olap.two_track.solve", "olap.two_track.model", "olap.two_track.wheels",
-                 "olap.tyre", "olap.vehicle")
+SOLVE_MODULES = ("olap.vehicle.two_track.solve", "olap.vehicle.two_track.model", "olap.vehicle.two_track.wheels",
+                 "olap.vehicle.tyre", "olap.vehicle")
 TOL = 1e-9  # slack on the lateral utilisation (the grid's s = 1 sits exactly on the limit)
 GOLDEN = 60  # golden-section steps of the all-wheel-drive split (0.618^60 ~ 3e-13 of its range)
 

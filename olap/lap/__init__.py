@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._io import write_text_atomic
-from .errors import SolverError
+from ..util.fileio import write_text_atomic
+from ..errors import SolverError
 
 
 @dataclass(frozen=True, eq=False)

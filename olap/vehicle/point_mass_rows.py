@@ -1,7 +1,7 @@
 """The point mass's side of the minimum-time OCP (``olap.ocp``): its NLP parameters and
 structure, its node variable, its constraint rows, their bounds and their warm start. A mixin of
 ``olap.vehicle.Vehicle``; the two-track car implements the same methods
-(``olap.two_track.rows``), and the OCP calls nothing else of either model.
+(``olap.vehicle.two_track.rows``), and the OCP calls nothing else of either model.
 
 The point mass has one node variable, the longitudinal grip the lateral force leaves,
 a = Fx_max sqrt(1 - (m ay / Fy_max)^2) (eq. 13), held by two rows: the friction ellipse at the
@@ -35,7 +35,7 @@ class PointMassRows:
     # ------------------------------------------------------------------ the NLP's shape
     def structure_key(self) -> tuple:
         """What the built NLP depends on beyond its parameter values: the model and the
-        powertrain's constants (``olap.powertrain.structure_key``)."""
+        powertrain's constants (``olap.vehicle.powertrain.structure_key``)."""
         return ("point_mass", _powertrain.structure_key(self.powertrain))
 
     def serves(self, key) -> bool:
@@ -45,7 +45,7 @@ class PointMassRows:
 
     def parameter_names(self) -> tuple:
         """The vehicle parameters that are NLP parameters (a re-solve with other values needs
-        no rebuild): mass, aero and tyre, and the powertrain's (``olap.powertrain``)."""
+        no rebuild): mass, aero and tyre, and the powertrain's (``olap.vehicle.powertrain``)."""
         return PARAMS + _powertrain.parameter_names(self.powertrain)
 
     def default_gradient_parameters(self) -> tuple:
@@ -89,7 +89,7 @@ class PointMassRows:
 
     def ocp_warm_start(self, track, line):
         """The lap an OCP of this car starts from by default: its QSS lap (``olap.qss``)."""
-        from .qss import solve_qss
+        from ..qss import solve_qss
 
         return solve_qss(track, self)
 
@@ -103,7 +103,7 @@ class PointMassRows:
         parameters; ``seg`` (``olap.ocp.transcription.SegmentState``): its nodes node0,
         node1 (v [m/s], w = v^2, ay [m/s^2], kappa [1/m] and grips [N]) and its drive and
         brake force fd, fb [N] (``seg.drive``, ``seg.brake``: F and -F with the net force)."""
-        from .vehicle import G
+        from . import G
 
         node0, node1 = seg.node0, seg.node1
         mg = car.mass * G

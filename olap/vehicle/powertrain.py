@@ -7,7 +7,7 @@ Three kinds, all frozen dataclasses with the same interface:
   the envelope at speed ``v`` [m/s]; smooth, for the optimal-control problem (CasADi or numpy).
 * ``gear(v)``, ``engine_rpm(v)``: the operating point (recovered after a solve for ICE).
 * ``max_speed``: the speed beyond which no drive force exists (rev limiter in top gear) [m/s].
-* efficiencies for the energy post-processing (``olap.energy``).
+* efficiencies for the energy post-processing (``olap.lap.energy``).
 """
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from ._num import is_number
-from .errors import VehicleError
+from ..util.numeric import is_number
+from ..errors import VehicleError
 
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
 

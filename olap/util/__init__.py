@@ -1,0 +1,2 @@
+"""Base utilities: atomic files and readers (fileio), numbers (numeric), the disk cache
+(diskcache)."""
