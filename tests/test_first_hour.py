@@ -24,7 +24,7 @@ from olap.cli import main
 from olap.planning import capped_power_lap
 from olap.problem import Problem, default_problem_path, resolve_method
 
-from conftest import ROOT
+from conftest import ROOT, sigint_default_in_child
 
 FS = ROOT / "problems" / "fs_autocross.toml"
 FS_TT = ROOT / "problems" / "fs_autocross_two_track.toml"
@@ -139,27 +139,46 @@ def test_interrupt_in_ipopt_raises_keyboard_interrupt(estoril5):
         signal.signal(signal.SIGINT, previous)
 
 
+@pytest.mark.skipif(sys.platform == "win32", reason="needs a pseudo-terminal")
 def test_cli_interrupt_exits_130_and_keeps_earlier_results(tmp_path):
+    import pty
+
     out = tmp_path / "out"
     out.mkdir()
     (out / "summary.json").write_text("{\"earlier\": true}\n")
     (out / "lap.csv").write_text("s_m\n0\n")
     # a solve that cannot end before the interrupt: tol 1e-14 is out of reach, and without
-    # IPOPT's "acceptable" stop (15 iterations within 1e-4) it runs to max_iter (the run
-    # otherwise stopped acceptable after 75 iterations in ~7 s, sometimes inside the 6 s below)
+    # IPOPT's "acceptable" stop (15 iterations within 1e-4) it runs to max_iter
     cmd = [sys.executable, "-m", "olap.cli", "solve", "--method", "ocp", "--line", "free",
            "--ds", "1", "--set", "solver.tol=1e-14", "--set", "solver.max_iter=3000",
            "--set", "solver.ipopt.acceptable_iter=0", "--out", str(out)]
-    # the child with Ctrl-C's default disposition, as a terminal gives it (a test run started
-    # in the background of a non-interactive shell would hand it an ignored SIGINT)
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # stderr on a pseudo-terminal, so that the run shows its IPOPT line: the interrupt is sent
+    # once IPOPT iterates (seen, not timed); the child with Ctrl-C's default disposition, as a
+    # terminal gives it (a test run in the background of a non-interactive shell would hand it
+    # an ignored SIGINT)
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=slave,
+                            preexec_fn=sigint_default_in_child)
+    os.close(slave)
+    shown, sent = b"", False
     try:
-        # the interrupt lands in the QSS, the build or IPOPT: each must stop the run
-        proc.wait(timeout=6)
-    except subprocess.TimeoutExpired:
-        proc.send_signal(signal.SIGINT)
-    out_text, err_text = proc.communicate(timeout=120)
+        while True:
+            try:
+                data = os.read(master, 4096)
+            except OSError:  # EIO: the child closed the terminal
+                break
+            if not data:
+                break
+            shown += data
+            if not sent and b"iteration" in shown:
+                proc.send_signal(signal.SIGINT)
+                sent = True
+        proc.wait()
+    finally:
+        proc.kill()
+        os.close(master)
+    err_text = shown.decode(errors="replace")
+    assert sent, err_text  # the run iterated before it ended
     assert proc.returncode == 130, err_text
     assert "interrupted" in err_text and "Traceback" not in err_text
     assert (out / "summary.json").read_text() == "{\"earlier\": true}\n"

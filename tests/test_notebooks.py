@@ -99,10 +99,12 @@ def test_notebook_runs(path, executed):
         raise AssertionError(f"{path.name} failed:\n{error}")
     text = outputs_text(nb)
     assert "Traceback" not in text
+    skipped = [line for line in text.splitlines() if line.startswith("SKIPPED")]
+    if skipped:  # its data are missing (../shared): ran cleanly, but checked nothing
+        pytest.skip(f"{path.name}: {skipped[0]}")
     images = sum(1 for cell in nb.cells for out in cell.get("outputs", [])
                  if "image/png" in out.get("data", {}))
-    if "SKIPPED" not in text:
-        assert images >= 2, f"{path.name} displayed {images} figures"
+    assert images >= 2, f"{path.name} displayed {images} figures"
 
 
 def test_real_circuit_notebook_skips_without_shared(executed):

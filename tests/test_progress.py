@@ -78,7 +78,7 @@ def test_no_line_when_not_a_terminal(problem):
     assert mon is None and out.getvalue() == "" and lap.success
 
 
-def test_ctrl_c_during_a_monitored_solve_stops_it_at_once(problem):
+def test_ctrl_c_during_a_monitored_solve_stops_it_at_once(problem, default_sigint):
     """A SIGINT while the callback runs: IPOPT stops at that iteration and the caller gets
     the KeyboardInterrupt (not a failed lap, and no retry)."""
     qss = solve_qss(problem.track, problem.vehicle)

@@ -568,8 +568,16 @@ def test_automatic_kernel_choice_runs_python_until_its_budget(monkeypatch, segme
     assert q._auto_compiled(None, "ellipse", 3 * small) is available  # over the budget
     assert q._auto_compiled(False, "ellipse", 10 * small) is False
     assert q._auto_compiled(True, "ellipse", 1) is available
-    solve_qss(segment_track, lmp3)  # ~2000 nodes: Python, and counted
-    assert 0.0 < q._Tier.python_s < q.PYTHON_BUDGET and not q._Tier.compiled
+    class Clock:  # the kernel's clock: every reading 0.01 s after the one before
+        t = 0.0
+
+        def perf_counter(self):
+            self.t += 0.01
+            return self.t
+
+    monkeypatch.setattr(q, "_time", Clock())  # no test reads the machine's clock
+    solve_qss(segment_track, lmp3)  # ~2000 nodes: Python, and its kernel's time counted
+    assert q._Tier.python_s == pytest.approx(0.01) and not q._Tier.compiled
     monkeypatch.setattr(q._Tier, "python_s", q.PYTHON_BUDGET)
     solve_qss(segment_track, lmp3)  # the budget spent: compiled from now on
     assert q._Tier.compiled is available

@@ -4,7 +4,8 @@ request but the file itself is refused, and there must be none), and checks that
 no JavaScript error, that the map and the traces draw (non-blank screenshot regions) and that
 the distance cursor is linked: the mouse on the speed trace moves the markers on the map and
 on the g-g diagram to that distance, and the line on every trace; on the map it moves them to
-the nearest point. The screenshot is kept at /tmp/report_default.png.
+the nearest point. The screenshot is kept beside the report, in the run's temporary folder
+(pytest's basetemp, ``browser*/report_default.png``).
 
 Skipped (with the reason) only when no browser can be had; under CI (CI=true) a missing
 browser is a failure: .ci/run installs Chromium and Playwright."""
@@ -13,7 +14,6 @@ from __future__ import annotations
 import io
 import os
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,7 +23,10 @@ from olap.cli import main
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run",
                  "--disable-quic"]
-SCREENSHOT = Path("/tmp/report_default.png")
+SCREENSHOT = "report_default.png"  # kept in the report's folder (a tmp_path_factory folder)
+# how long the page may take to draw before the test calls it a hang (not a speed limit: a loaded
+# machine can take many seconds)
+HANG_GUARD_MS = 600_000
 
 
 def _chromium() -> str | None:
@@ -88,7 +91,7 @@ def page(browser, default_report):
     pg.goto((default_report / "lap.html").as_uri())
     pg.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
                          "['map', 'speed', 'gg'].every(n => Bokeh.index.find_one("
-                         "Bokeh.documents[0].get_model_by_name(n)))", timeout=30000)
+                         "Bokeh.documents[0].get_model_by_name(n)))", timeout=HANG_GUARD_MS)
     pg.wait_for_timeout(500)  # the last paint
     pg.errors, pg.refused = errors, refused
     yield pg
@@ -116,7 +119,7 @@ def test_loads_offline_without_errors(page):
     assert page.refused == []  # self-contained: not one request to the network
 
 
-def test_plots_render(page):
+def test_plots_render(page, default_report):
     from PIL import Image
 
     # the kept screenshot shows the cursor: the mouse on the speed trace, 40 % of the way
@@ -127,7 +130,7 @@ def test_plots_render(page):
     page.mouse.move(b["left"] + 0.4 * b["width"], b["top"] + 0.5 * b["height"])
     page.wait_for_timeout(200)
     page.evaluate("() => window.scrollTo(0, 0)")
-    page.screenshot(path=str(SCREENSHOT), full_page=True)
+    page.screenshot(path=str(default_report / SCREENSHOT), full_page=True)
     for name in ("map", "speed", "gg"):
         page.evaluate("(n) => Bokeh.index.find_one(Bokeh.documents[0].get_model_by_name(n))"
                       ".el.scrollIntoView()", name)

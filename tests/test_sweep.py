@@ -24,7 +24,7 @@ from olap.errors import ProblemError
 from olap.problem import Problem
 from olap.sensitivity import SweepTable, sweep
 
-from conftest import ROOT
+from conftest import ROOT, sigint_default_in_child
 
 FS = ROOT / "problems" / "fs_autocross.toml"
 OLAP = [sys.executable, "-m", "olap.cli"]
@@ -194,7 +194,8 @@ def test_dask_worker_death_costs_only_its_variants(fs, tmp_path, monkeypatch):
 
 
 # ---------------------------------------------------------------------- interrupts
-def test_keyboard_interrupt_propagates_and_keeps_the_finished_rows(fs, tmp_path, monkeypatch):
+def test_keyboard_interrupt_propagates_and_keeps_the_finished_rows(fs, tmp_path, monkeypatch,
+                                                                   default_sigint):
     out = tmp_path / "s.csv"
 
     def ctrl_c(variants):  # Ctrl-C while the fourth variant runs
@@ -216,15 +217,16 @@ def test_cli_ctrl_c_exits_130_at_once(tmp_path):
     out = tmp_path / "s.csv"
     proc = subprocess.Popen(OLAP + ["sweep", str(FS), "--param", "mass=200:400:20000",
                                     "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=sigint_default_in_child)
     try:
-        deadline = time.monotonic() + 60
+        # no deadline (no test times the machine): the sweep either writes its first rows or
+        # ends; an ignored interrupt would let it run all 20000 variants and exit 0
         while not out.exists():  # the first rows are in: the sweep runs
             assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline
             time.sleep(0.05)
         proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=30)
+        stdout, stderr = proc.communicate()
     finally:
         proc.kill()
     assert proc.returncode == 130, stderr
@@ -270,7 +272,7 @@ def test_cli_unreachable_scheduler_is_one_line(tmp_path):
     res = subprocess.run(OLAP + ["sweep", str(FS), "--param", "mass=200", "--out",
                                  str(tmp_path / "s.csv"), "--scheduler", "tcp://127.0.0.1:1",
                                  "--connect-timeout", "1"],
-                         capture_output=True, text=True, timeout=60)
+                         capture_output=True, text=True, timeout=600)  # a hang guard
     assert res.returncode == 2
     err = res.stderr.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("olap: error: --scheduler tcp://127.0.0.1:1: "
