@@ -74,6 +74,20 @@ def test_free_line_faster_and_inside_track(laps5, estoril5):
     assert len(free.x) == len(tr.s)
 
 
+def test_objective_is_the_lap_time_on_a_non_uniform_mesh(laps5, estoril5):
+    """Estoril's segment table has steps from 0.625 m (the joints' short cells) to 5.4 m: the
+    OCP's objective, its segments' time terms (each in units of ds_ref / V_SCALE and weighted
+    by its own length ds / ds_ref), summed, is the lap's time (olap.lap.make_lap's, from the
+    speeds and the segment lengths) on both lines, to round-off (1e-12). Weighting the short
+    cells like full steps would optimise another lap."""
+    steps = np.diff(estoril5.track.s)
+    assert steps.min() < 0.2 * steps.max()
+    _, fixed, free = laps5
+    for lap in (fixed, free):
+        t = _ocp_segment_values(lap, lambda seg: seg.time * seg.state.ds_ref / V_SCALE)
+        assert t.sum() == pytest.approx(lap.time, rel=1e-12)
+
+
 def _pure_grip_car(mu=1.5, cla=0.0):
     tyre = Tyre(frr=0.0, pdx1=mu, pdx2=0.0, pdy1=mu, pdy2=0.0)
     return Vehicle(mass=800.0, aero=Aero(cda=0.0, cla=cla), tyre=tyre,

@@ -63,10 +63,11 @@ def test_skidpad_speed_is_root_of_lateral_balance(tyre_name, cla, radius):
     assert v_ref < car.speed_cap  # the limit, not the cap, sets the speed
     lap = solve_qss(Track.circle(radius, ds=1.0), car)
     assert lap.success
-    # 0.1 %: without resistance nothing but round-off separates the QSS from the lateral
-    # limit; ignoring the load sensitivity with downforce moves v by 0.16 / 0.9 / 5.6 % at
+    # without resistance nothing but round-off separates the QSS from the lateral limit (the
+    # apex speed is a closed-form root, held exactly: 4.4e-16 measured over all 24 cases), so
+    # 1e-12; ignoring the load sensitivity with downforce moves v by 0.16 / 0.9 / 5.6 % at
     # R = 15 / 60 / 150 m, a per-car instead of per-tyre fz0 by far more
-    np.testing.assert_allclose(lap.v, v_ref, rtol=1e-3)
+    np.testing.assert_allclose(lap.v, v_ref, rtol=1e-12)
 
 
 @pytest.mark.parametrize("radius", [10.0, 45.0, 200.0])
@@ -74,10 +75,10 @@ def test_skidpad_constant_mu_is_sqrt_mu_g_r(radius):
     mu = 1.45
     car = _skidpad_car(Tyre(frr=0.0, pdy1=mu, pdy2=0.0), cla=0.0, mass=720.0)
     lap = solve_qss(Track.circle(radius, ds=0.5), car)
-    # constant mu, no downforce: v = sqrt(mu g R) exactly; 0.1 % as above
-    np.testing.assert_allclose(lap.v, math.sqrt(mu * G * radius), rtol=1e-3)
-    # a_y = mu g: the lateral-acceleration channel agrees
-    np.testing.assert_allclose(lap.ay, mu * G, rtol=2e-3)
+    # constant mu, no downforce: v = sqrt(mu g R) exactly (bit-exact measured): 1e-12
+    np.testing.assert_allclose(lap.v, math.sqrt(mu * G * radius), rtol=1e-12)
+    # a_y = mu g: the lateral-acceleration channel agrees (2.2e-16 measured)
+    np.testing.assert_allclose(lap.ay, mu * G, rtol=1e-12)
 
 
 def _steady_circle_speed(car, radius):
@@ -112,10 +113,11 @@ def test_circle_with_drag_settles_on_the_friction_ellipse(lmp3, radius):
     v_ref = _steady_circle_speed(car, radius)
     lap = solve_qss(Track.circle(radius, ds=1.0), car)
     # On a constant circle every segment is identical, so the scheme has no discretisation
-    # error; what is left is the linear interpolation of the 0.05 m/s limit tables (~1e-7
-    # relative). 1e-5 separates the steady state from the pure-lateral apex speed (1.2e-4 above
-    # it at R = 20 m, 7.6e-4 at 60 m, 5.5e-3 at 150 m).
-    np.testing.assert_allclose(lap.v, v_ref, rtol=1e-5)
+    # error; what is left is the linear interpolation of the 0.05 m/s limit tables (1.7e-7
+    # relative measured, the worst of the three). 1e-6 separates the steady state from the
+    # pure-lateral apex speed (1.2e-4 above it at R = 20 m, 7.6e-4 at 60 m, 5.5e-3 at 150 m)
+    # and fails a 1e-6 error in the drag or the grip.
+    np.testing.assert_allclose(lap.v, v_ref, rtol=1e-6)
 
 
 # ---------------------------------------------------------------------- 2. constant power
@@ -146,13 +148,17 @@ def test_constant_power_acceleration_matches_ode(cla):
     lap = solve_qss(Track.straight(L, ds=1.0, start_speed=v0), car)
     assert lap.success and lap.v[0] == v0
     assert lap.top_speed < car.speed_cap  # no cap on this straight: the ODE is the whole story
-    # 0.5 % (spec): the scheme is second order (5e-6 at ds = 1 m here); leaving out the
-    # rotating mass (+0.7 % on the time) or the rolling resistance (+0.6 to 1.1 %) fails it
-    assert lap.time == pytest.approx(sol.y[1, -1], rel=5e-3)
-    assert lap.v[-1] == pytest.approx(sol.y[0, -1], rel=5e-3)
-    # and along the way (half the tolerance would do; keep the spec's)
-    np.testing.assert_allclose(lap.v, sol.sol(lap.s)[0], rtol=5e-3)
-    np.testing.assert_allclose(lap.t, sol.sol(lap.s)[1], rtol=5e-3, atol=1e-6)
+    # the scheme is second order: the time is off by 3.4e-7 (cla = 0) and 4.3e-6 (cla = 3.3)
+    # at ds = 1 m, by 1.4e-7 and 4.2e-7 at 0.5 m; the end speed by 1.5e-8 and 2.7e-7. 2e-5
+    # and 2e-6 (a few times the worst): a rotating mass 25 % short (m + 0.75 m_f) is 1.8e-3
+    # fast, no rolling resistance 0.6-1.1 % fast
+    assert lap.time == pytest.approx(sol.y[1, -1], rel=2e-5)
+    assert lap.v[-1] == pytest.approx(sol.y[0, -1], rel=2e-6)
+    # and along the way: the speed within 2e-5 / 8e-5 (cla 0 / 3.3, at the switch from grip to
+    # power, a kink the trapezoidal rule meets to first order locally), the time within
+    # 8.5e-6 / 3.4e-5 (relative to the small times of the first metres): 2e-4 both
+    np.testing.assert_allclose(lap.v, sol.sol(lap.s)[0], rtol=2e-4)
+    np.testing.assert_allclose(lap.t, sol.sol(lap.s)[1], rtol=2e-4, atol=1e-6)
 
 
 # ---------------------------------------------------------------------- 3. braking with drag
@@ -189,8 +195,9 @@ def test_braking_zone_matches_exponential_closed_form():
     zone = np.arange(first + 1, i_ref)  # skip the node where acceleration meets braking
     assert tr.s[i_ref] - tr.s[first] > 100.0  # 119 m, from 78 m/s down to 11.5 m/s
     u = ((A + B * u_ref) * np.exp(2.0 * B * (s_ref - tr.s[zone]) / M) - A) / B
-    # 0.5 % (spec): the scheme is the trapezoidal rule of this linear ODE (error 3e-6 here)
-    np.testing.assert_allclose(lap.v[zone], np.sqrt(u), rtol=5e-3)
+    # the scheme is the trapezoidal rule of this linear ODE: 3.2e-6 measured, 2e-5 allowed (a
+    # rotating mass of 30 instead of 40 kg is 7e-3 off)
+    np.testing.assert_allclose(lap.v[zone], np.sqrt(u), rtol=2e-5)
     # the check can fail: the same closed form without drag is > 2 % off at the zone's start
     u_nodrag = ((A + (B - 0.5 * rho * car.aero.cda) * u_ref)
                 * np.exp(2.0 * (B - 0.5 * rho * car.aero.cda) * (s_ref - tr.s[zone[0]]) / M)
@@ -243,16 +250,48 @@ def test_constant_power_acceleration_on_a_non_uniform_mesh():
     assert steps.max() / steps.min() == pytest.approx(3.0)
     lap = solve_qss(mixed, car)
     assert lap.success
-    # 0.5 % (spec, as section 2); the scheme is second order: 2e-6 measured
-    assert lap.time == pytest.approx(sol.y[1, -1], rel=5e-3)
-    np.testing.assert_allclose(lap.v, sol.sol(lap.s)[0], rtol=5e-3)
-    # the uniform lap at 1 m agrees to the mesh error of either (second order: 6e-6 measured)
-    assert lap.time == pytest.approx(solve_qss(uniform, car).time, rel=1e-4)
-    # the fixed-line OCP on the same mesh: full power is optimal, the same lap (IPOPT's 1e-6
-    # tolerance on the rows; 1e-4 allowed)
+    # the scheme is second order on this mesh too: time 2.1e-6, speeds 2.9e-6 off (measured);
+    # 2e-5 and 3e-5 allowed
+    assert lap.time == pytest.approx(sol.y[1, -1], rel=2e-5)
+    np.testing.assert_allclose(lap.v, sol.sol(lap.s)[0], rtol=3e-5)
+    # the uniform lap at 1 m agrees to the mesh error of either (6.4e-6 measured)
+    assert lap.time == pytest.approx(solve_qss(uniform, car).time, rel=3e-5)
+    # the fixed-line OCP on the same mesh: full power is optimal, the same lap to IPOPT's
+    # tolerance (1.3e-7 on the time, 1.7e-6 on the speeds measured)
     ocp = solve_ocp(mixed, car)
     assert ocp.success, ocp.message
-    assert ocp.time == pytest.approx(lap.time, rel=1e-4)
+    assert ocp.time == pytest.approx(lap.time, rel=1e-6)
+    np.testing.assert_allclose(ocp.v, lap.v, rtol=1e-5)
+
+
+@pytest.mark.parametrize("grade", [0.06, -0.04])
+def test_constant_power_on_a_grade_matches_ode(grade):
+    """Uphill (6 %) and downhill (4 %): the grade force m g sin(zeta) and the rolling resistance
+    of the weight's normal part, frr m g cos(zeta), against the ODE (conftest's resistance_ref).
+    Second order as on the flat (measured up / down: the time 1.0e-6 / 1.4e-6 off, the speeds
+    3.7e-6 / 2.8e-6); 1e-5 and 3e-5 allowed: a flipped grade sign is 6.6 % / 4.2 % off on
+    the time."""
+    P = 300000.0
+    tyre = Tyre(pdx1=1.3, pdx2=-0.1)
+    car = Vehicle(mass=1000.0, rotating_mass=30.0, aero=Aero(cda=0.8, cla=3.3), tyre=tyre,
+                  powertrain=PowerLimited(P))
+    M = car.mass + car.rotating_mass
+    L, v0 = 1000.0, 10.0
+
+    def rhs(s, y):
+        v = y[0]
+        fz = fz_total(car.mass, car.aero.rho, car.aero.cla, v)
+        f = min(P / v, mu_x_ref(tyre, fz) * fz)
+        return [(f - resistance_ref(car, v, grade)) / (M * v), 1.0 / v]
+
+    sol = solve_ivp(rhs, (0.0, L), [v0, 0.0], method="DOP853", rtol=1e-11, atol=1e-12,
+                    dense_output=True)
+    track = Track.straight(L, ds=1.0, start_speed=v0, grade=grade)
+    np.testing.assert_allclose(track.grade, grade, rtol=1e-12)
+    lap = solve_qss(track, car)
+    assert lap.success and lap.top_speed < car.speed_cap
+    assert lap.time == pytest.approx(sol.y[1, -1], rel=1e-5)
+    np.testing.assert_allclose(lap.v, sol.sol(lap.s)[0], rtol=3e-5)
 
 
 @pytest.mark.parametrize("radius", [20.0, 80.0])
@@ -262,14 +301,15 @@ def test_skidpad_on_a_non_uniform_mesh(radius):
     track = _alternating(Track.circle(radius, ds=2.0), short=0.3)
     v = math.sqrt(mu * G * radius)  # constant mu, no downforce, no resistance: exact
     qss = solve_qss(track, car)
-    # 0.1 % as the uniform skidpad above (round-off only for the QSS)
-    np.testing.assert_allclose(qss.v, v, rtol=1e-3)
-    assert qss.time == pytest.approx(2 * math.pi * radius / v, rel=1e-3)
-    # the OCP's lateral limit is a constraint met to IPOPT's tolerance (1e-6): 0.1 %
+    # round-off only for the QSS (bit-exact speeds, 5.6e-16 on the time measured): 1e-12
+    np.testing.assert_allclose(qss.v, v, rtol=1e-12)
+    assert qss.time == pytest.approx(2 * math.pi * radius / v, rel=1e-12)
+    # the OCP's lateral limit is an active constraint, met to IPOPT's tolerance: speeds within
+    # 2e-8, the time 3.1e-9 (measured, R = 80 m): 1e-7 and 1e-8
     ocp = solve_ocp(track, car)
     assert ocp.success, ocp.message
-    np.testing.assert_allclose(ocp.v, v, rtol=1e-3)
-    assert ocp.time == pytest.approx(2 * math.pi * radius / v, rel=1e-3)
+    np.testing.assert_allclose(ocp.v, v, rtol=1e-7)
+    assert ocp.time == pytest.approx(2 * math.pi * radius / v, rel=1e-8)
 
 
 # ---------------------------------------------------------------------- 5. mesh convergence

@@ -15,6 +15,7 @@ from olap.energy import KWH, energy
 from olap.errors import InfeasibleError, ProblemError
 from olap.ocp import LapOCP
 from olap.stint import CappedLap, coast_distance, parse_grip_decay, parse_laps
+from olap.vehicle import G
 
 
 
@@ -207,16 +208,15 @@ def test_capped_laps_consume_what_they_need(safety_car):
     assert plan.total_time <= plan.baselines["equal"].total_time + 5 * LAP_TIME_TOL
 
 
-def test_grip_decays_per_lap_and_the_mass_credit_is_an_adjoint(safety_car, lmp3):
+def test_grip_decays_per_lap(safety_car, lmp3):
+    """(The mass credit, by value: test_heavy_fuel_stint_meets_the_marginal_condition_by_value
+    and the allocation's own test, test_allocation_is_the_optimum_of_its_lap_models.)"""
     plan, _, _, _ = safety_car
     for k, x in enumerate(plan.laps):
         assert x.grip == pytest.approx(0.99 ** k, rel=1e-12)
         assert x.lap.vehicle.tyre.lambda_muy == pytest.approx(lmp3.tyre.lambda_muy * 0.99 ** k)
-    credits = [x.credit for x in plan.laps]
-    # c p_(k+1): what a kg less saves on the laps after k, so it falls to 0 on the last lap
-    assert credits[-1] == 0.0
-    assert all(a >= b for a, b in zip(credits, credits[1:]))
-    assert credits[0] > 0
+    # c p_(k+1): no lap after the last, so no credit
+    assert plan.laps[-1].credit == 0.0
 
 
 def test_flat_out_until_empty_is_feasible_and_slower(safety_car):
@@ -253,7 +253,143 @@ def test_coast_distance_counts_segments_with_neither_force(electric_plan):
     assert 0 < plan.laps[0].coast < lap.length
     flat = olap.stint.coast_distance(plan.baselines["flat_out"].laps[0].lap)
     assert plan.laps[0].coast > flat  # saving energy is lift-and-coast
+    # from the definition: the path length (the lap's own times and speeds) of the segments
+    # whose drive and brake force (the OCP's force variables) are both below 0.5 % of m g
+    fd, fb = lap.channels["fd_N"][:-1], lap.channels["fb_N"][:-1]
+    length = np.diff(lap.t) * 0.5 * (lap.v[:-1] + lap.v[1:])
+    idle = (fd < 0.005 * lap.vehicle.mass * G) & (fb < 0.005 * lap.vehicle.mass * G)
+    assert np.any(idle) and not np.all(idle)
+    assert plan.laps[0].coast == pytest.approx(float(length[idle].sum()), rel=1e-12)
     assert coast_distance(lap) == plan.laps[0].coast
+
+
+# ---------------------------------------------------------------------- the mass credit
+# A stint where burning fuel off matters: 6 laps of the LMP3 with a fuel that is heavy and holds
+# little energy (1.9 kg/L at 2.5 kWh/L, ~11 kg a lap, 55 kg over the stint; petrol is 0.745 kg/L
+# at 9.6 kWh/L), on 90 % of the flat-out energy. Lap 1's mass credit is then 18 % of the
+# marginal value (0.071 of 0.388 s/kWh): the plan's laps are equal in g + credit, not in g.
+HEAVY_DENSITY = 1.9  # kg/L
+HEAVY_KWH_PER_LITRE = 2.5
+
+
+@pytest.fixture(scope="module")
+def heavy(estoril, lmp3):
+    car = lmp3.with_params({"powertrain.fuel_energy_density": HEAVY_KWH_PER_LITRE})
+    _, e0 = flat_out(estoril, car)
+    plan = olap.stint(estoril, car, laps=6, energy=6 * 0.9 * e0, fuel_density=HEAVY_DENSITY,
+                      compare=False)
+    assert plan.success and plan.binding, plan.message
+    assert all(x.budget is not None for x in plan.laps)  # every lap on a budget
+    return plan, car, HEAVY_DENSITY / (HEAVY_KWH_PER_LITRE * KWH)  # c [kg/J]
+
+
+def _drive_stint(track, car, budgets, c):
+    """The stint's model written out again (the issue's, not olap.stint's code): lap k on its
+    budget [J], at the mass the fuel of the laps before it leaves, m_k+1 = m_k - c E_k with
+    E_k the store energy lap k used. Returns (total time [s], laps)."""
+    ocp = LapOCP(track, car, planning="budget")
+    mass, total, laps, warm = car.mass, 0.0, [], None
+    for b in budgets:
+        c_k = car.with_params({"mass": mass})
+        lap = ocp.solve(c_k, warm_start=warm, energy_budget=b)
+        assert lap.success, lap.message
+        total += lap.time
+        mass -= c * energy(lap, c_k).store
+        laps.append(lap)
+        warm = lap
+    return total, laps
+
+
+def test_heavy_fuel_stint_meets_the_marginal_condition_by_value(estoril, heavy):
+    """The optimality condition g_k + c p_(k+1) = nu on every lap, by value: each lap's mass
+    credit c p_(k+1) against c times the sum of dT_j/dm of the laps after it (every lap on a
+    budget: b_j = 0, a_j = dT_j/dm), each a central difference (+-0.5 % of the mass, the
+    budget held) of the exact lap: agree within 5 % of lap 1's credit (0.7 % measured; the
+    plan's derivatives are its anchors' forward differences, interpolated in the lap). And
+    g_k + credit_k within 6 % of each other (2.1 % measured: the multipliers of a 10 m mesh's
+    piecewise-smooth front scatter, docs/stint.md) while g_k alone spreads by 19 %, and every
+    lap's mass is the start mass less the fuel of the laps before it."""
+    plan, car, c = heavy
+    burnt = 0.0
+    for x in plan.laps:
+        assert x.mass == pytest.approx(car.mass - c * burnt, rel=1e-12)
+        burnt += x.energy
+    ocp = LapOCP(estoril, car, planning="budget")
+    dtdm = []
+    for x in plan.laps:
+        h = 0.005 * x.mass
+        up, down = (ocp.solve(x.lap.vehicle.with_params({"mass": x.mass + s}),
+                              warm_start=x.lap, energy_budget=x.budget) for s in (h, -h))
+        assert up.success and down.success
+        dtdm.append((up.time - down.time) / (2 * h))
+    p_next = np.concatenate([np.cumsum(dtdm[::-1])[::-1][1:], [0.0]])  # p_(k+1) [s/kg]
+    credit = np.array([x.credit for x in plan.laps])
+    assert credit[0] > 0.15 * plan.nu  # the credit matters here
+    np.testing.assert_allclose(credit, c * p_next, rtol=0, atol=0.05 * credit[0])
+    g = np.array([x.marginal for x in plan.laps])
+    spread = float(np.ptp(g + credit) / np.mean(g + credit))
+    assert spread <= 0.06, (g + credit) * KWH
+    assert np.ptp(g) / np.mean(g) >= 0.15, g * KWH  # the credit, not g, evens the laps out
+    assert np.mean(g + credit) == pytest.approx(plan.nu, rel=0.06)
+
+
+def test_heavy_fuel_plan_beats_moving_energy_between_its_first_and_last_lap(estoril, heavy):
+    """A brute-force check in the direction the credit acts: the same stint driven again by
+    the test's own model at the plan's budgets reproduces its total, and moving 0.1 kWh from
+    the last lap to the first (the credit says: spend early) or back makes it slower. Without
+    the credit the plan spends too little early: moving the energy forward saves ~4e-3 s."""
+    plan, car, c = heavy
+    budgets = np.array([x.budget for x in plan.laps])
+    total, _ = _drive_stint(estoril, car, budgets, c)
+    assert total == pytest.approx(plan.total_time, abs=6 * LAP_TIME_TOL)
+    move = np.zeros(len(budgets))
+    move[0], move[-1] = 0.1 * KWH, -0.1 * KWH
+    for sign in (1, -1):
+        moved, _ = _drive_stint(estoril, car, budgets + sign * move, c)
+        assert moved > total + 6 * LAP_TIME_TOL, (sign, moved - total)
+
+
+def test_allocation_is_the_optimum_of_its_lap_models():
+    """The allocation (olap.stint's backward recursion of the mass adjoint, the bisection on
+    nu and the fixed point on the masses) on lap models known in closed form, against a direct
+    minimisation of the total time (scipy SLSQP): 8 laps, g(E) = gamma (1 - E / E_free) below
+    flat out (a quadratic front, which the planner's piecewise-linear curves hold exactly),
+    dT/dm = tau on every lap and no mass dependence of the front, so that the stint's total is
+    sum_k [G(E_k) - c tau (N - 1 - k) E_k] + const and its optimum is exact. A strong coupling
+    (c tau (N - 1) is 80 % of nu): the budgets agree to 1e-7, the credits are c tau (N - 1 - k)
+    and g_k + credit_k = nu to the bisection's 1e-12, the masses m0 - c sum_(j<k) E_j."""
+    from scipy.optimize import minimize
+
+    N, m0, e_free = 8, 1000.0, 15.0 * KWH
+    gamma, tau, c = 4.0 / KWH, 0.06, 0.76 / KWH  # s/J at E = 0, s/kg, kg/J
+    A = N * 0.9 * e_free
+    P = object.__new__(STINT._Planner)  # the planner's arithmetic, without its OCPs
+    P.N, P.c, P.m0, P.free, P.capped = N, c, m0, list(range(N)), {}
+    P.spec = STINT.StintSpec(laps=N, allowance=A)
+    fractions = (0.7, 0.8, 0.9, 0.95)
+    anchors = [STINT._Anchor(k=k, mass=m0, car=None, free=None, e_free=e_free, t_free=100.0,
+                             samples={f: (f * e_free, 0.0, gamma * (1 - f), None)
+                                      for f in fractions},
+                             dtdm_free=tau, dtdm_budget=tau) for k in (0, N - 1)]
+    nu, budgets, E, credit, masses, _, _ = P.fixed_point(anchors, {}, np.full(N, A / N))
+
+    def total(x):  # [s], x = E / E_free: sum_k G(E_k) - c tau (N - 1 - k) E_k with
+        #            G(E) = the integral of g from E to E_free = gamma E_free (1 - x)^2 / 2
+        return float(np.sum(0.5 * gamma * e_free * (1 - x) ** 2
+                            - c * tau * (N - 1 - np.arange(N)) * x * e_free))
+
+    ref = minimize(total, np.full(N, 0.9), method="SLSQP", bounds=[(0.5, 1.0)] * N,
+                   constraints=[{"type": "eq", "fun": lambda x: x.sum() - A / e_free}],
+                   options={"ftol": 1e-15, "maxiter": 500})
+    assert ref.success, ref.message
+    assert all(budgets[k] is not None for k in range(N))
+    np.testing.assert_allclose(E / e_free, ref.x, rtol=0, atol=1e-7)
+    assert np.ptp(ref.x) > 0.05  # the credit matters: the first lap gets 6 % more than the last
+    np.testing.assert_allclose(credit, c * tau * (N - 1 - np.arange(N)), rtol=1e-12, atol=0)
+    g = gamma * (1 - E / e_free)
+    np.testing.assert_allclose(g + credit, nu, rtol=1e-9)
+    burnt = np.concatenate([[0.0], np.cumsum(E)[:-1]])
+    np.testing.assert_allclose(masses, m0 - c * burnt, rtol=1e-12)
 
 
 # ---------------------------------------------------------------------- input
