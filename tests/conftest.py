@@ -3,12 +3,14 @@
 The real circuits live in ``../shared`` (beside the repository, where CI puts a copy too); tests
 that use them are marked ``requires_shared`` and skip cleanly when that folder is absent.
 
-A test run writes nothing outside its temporary folders: ``isolated_folders`` (autouse, one per
-session) points olap's array cache, its native code and the track catalogue at the session's
-temporary folder, and numba's cache there too when numba would otherwise write under the
-user's home (see ``_numba_cache``). Tests that interrupt themselves or a child with SIGINT use
-``default_sigint`` / ``sigint_default_in_child``, so that they also pass when pytest runs with
-SIGINT ignored (a background job of a non-interactive shell: ``bash -c 'pytest & wait'``).
+A test run writes nothing outside temporary folders: before anything imports olap, this file
+points olap's array cache and native code (OLAP_CACHE_DIR), the track catalogue
+(OLAP_DATA_DIR) and, where numba would write under the user's home, numba's cache
+(NUMBA_CACHE_DIR) at a temporary folder of the run (``ISOLATED_ENV``), and ``isolated_folders``
+(autouse) holds every test to it whatever ran before. Tests that interrupt themselves or a child
+with SIGINT use ``default_sigint`` / ``sigint_default_in_child``, so that they also pass when
+pytest runs with SIGINT ignored (a background job of a non-interactive shell:
+``bash -c 'pytest & wait'``).
 """
 from __future__ import annotations
 
@@ -26,58 +28,59 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _numba_cache():
-    """numba caches the QSS kernels (``cache=True``) beside their source, in olap's
-    ``__pycache__``, when that folder can be written, and else under the user's cache folder
-    (~/.cache/numba) unless NUMBA_CACHE_DIR says where. For a read-only install the tests'
-    compiled kernels then go to a temporary folder of this run (removed at exit). numba reads
-    NUMBA_CACHE_DIR when it is imported, so this runs before anything imports olap."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return
-    package = ROOT / "olap"
-    try:
-        import importlib.util
-
-        spec = importlib.util.find_spec("olap")
-        if spec is not None and spec.origin:
-            package = Path(spec.origin).parent
-    except (ImportError, ValueError):
-        pass
-    pycache = package / "__pycache__"
-    target = pycache if pycache.is_dir() else package
-    if not os.access(target, os.W_OK):
-        folder = tempfile.mkdtemp(prefix="olap-tests-numba-")
-        atexit.register(shutil.rmtree, folder, True)
-        os.environ["NUMBA_CACHE_DIR"] = folder
-
-
-_numba_cache()
-
-import olap  # noqa: E402 (after NUMBA_CACHE_DIR)
-from olap.vehicle import G  # noqa: E402
-
-# the environment variables naming the folders olap writes to (olap._cache.CACHE_ENV for the
-# computed arrays and the native code, olap.tracks.DIR_ENV for the track catalogue)
+# the environment variables naming the folders olap writes to (olap._cache.CACHE_ENV: the
+# computed arrays and the native code; olap.tracks.DIR_ENV: the track catalogue)
 ISOLATED = {"OLAP_CACHE_DIR": "olap_cache", "OLAP_DATA_DIR": "olap_data"}
 
 
-@pytest.fixture(scope="session", autouse=True)
-def isolated_folders(tmp_path_factory):
-    """olap's cache folder (OLAP_CACHE_DIR: two-track tables, QSS tables, native code) and its
-    data folder (OLAP_DATA_DIR: the track catalogue) in this session's temporary folder, never
-    the user's (~/.cache/olap), whatever the environment says. One per session: the tables are
-    computed once a run and shared by its tests (and by the processes they start: the variables
-    are set in os.environ); a test of the cache itself sets its own folder
-    (tests/test_cache.py), and ``catalogue_from_shared`` a seeded catalogue."""
+def _numba_writes_home() -> bool:
+    """Whether numba's cache of the QSS kernels (``cache=True``) would go under the user's
+    home: numba keeps it beside the source, in olap's ``__pycache__``, when that folder can be
+    written, else in the user's cache folder (~/.cache/numba) unless NUMBA_CACHE_DIR says
+    where (numba reads it when it is imported)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return False
+    import importlib.util
+
+    spec = importlib.util.find_spec("olap")
+    package = Path(spec.origin).parent if spec and spec.origin else ROOT / "olap"
+    pycache = package / "__pycache__"
+    return not os.access(pycache if pycache.is_dir() else package, os.W_OK)
+
+
+def _isolate() -> dict:
+    """Point olap's folders (``ISOLATED``), and numba's where it would write under the home,
+    at a new temporary folder of this run (removed at exit), in os.environ: the processes and
+    notebook kernels the tests start inherit them. Returns the variables set."""
+    base = Path(tempfile.mkdtemp(prefix="olap-tests-"))
+    atexit.register(shutil.rmtree, base, True)
+    env = {name: str(base / sub) for name, sub in ISOLATED.items()}
+    if _numba_writes_home():
+        env["NUMBA_CACHE_DIR"] = str(base / "numba")
+    os.environ.update(env)
+    return env
+
+
+# before olap is imported (by this file or at the collection of any test module): the user's
+# ~/.cache/olap is never written, whatever the environment says
+ISOLATED_ENV = _isolate()
+
+import olap  # noqa: E402 (after the isolation)
+from olap.vehicle import G  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def isolated_folders():
+    """Every test in the run's isolated folders (``ISOLATED_ENV``), even after a test that
+    changed the variables without restoring them; a test of the cache itself (tests/
+    test_cache.py) or of the catalogue sets its own for its duration (monkeypatch)."""
     from olap import _cache, tracks
 
     assert (_cache.CACHE_ENV, tracks.DIR_ENV) == tuple(ISOLATED)
-    base = tmp_path_factory.mktemp("isolated")
-    mp = pytest.MonkeyPatch()
-    for name, sub in ISOLATED.items():
-        mp.setenv(name, str(base / sub))
-    yield base
-    mp.undo()
+    for name, value in ISOLATED_ENV.items():
+        if os.environ.get(name) != value:
+            os.environ[name] = value
+    return ISOLATED_ENV
 
 
 @pytest.fixture

@@ -121,8 +121,9 @@ def _steady_rows(car, v, radius):
 def test_understeer_closed_form_at_low_lateral_demand(lmp3):
     """At 0.5 m/s^2 on a 400 m circle the steer angle is the bicycle's L/R + K ay, with the
     understeer gradient K = (m / L) (b / C_f - a / C_r), C the axles' cornering stiffness
-    B C D (D = mu_y(Fz) Fz of each wheel at its load): 2 % covers the load transfer's and the
-    small angles' second-order terms (both ~ay^2 and ~(L/R)^2, below 0.1 % here)."""
+    B C D (D = mu_y(Fz) Fz of each wheel at its load): the load transfer's and the small
+    angles' second-order terms (both ~ay^2 and ~(L/R)^2) leave the steer angle 9.4e-6 and the
+    sideslip 5.9e-4 off the bicycle's (measured); 1e-4 and 3e-3 allowed."""
     car = _no_resistance(lmp3)
     radius, v = 400.0, math.sqrt(0.5 * 400.0)
     beta, delta, fd = fsolve(_steady_rows(car, v, radius), [0.0, 0.01, 0.0], xtol=1e-13)
@@ -134,10 +135,10 @@ def test_understeer_closed_form_at_low_lateral_demand(lmp3):
     L = ch.wheelbase
     K = car.mass / L * (ch.b / cf - ch.a / cr)
     ay = v * v / radius
-    assert delta == pytest.approx(L / radius + K * ay, rel=0.02)
+    assert delta == pytest.approx(L / radius + K * ay, rel=1e-4)
     assert K > 0  # the LMP3's rear is stiffer than its weight share: it understeers
     # and the sideslip is the bicycle's: beta = b / R - alpha_r, alpha_r = m ay a / (L C_r)
-    assert beta == pytest.approx(ch.b / radius - car.mass * ay * ch.a / (L * cr), rel=0.02)
+    assert beta == pytest.approx(ch.b / radius - car.mass * ay * ch.a / (L * cr), rel=3e-3)
 
 
 def _stiff(car, b=40.0):
@@ -161,10 +162,12 @@ def test_circle_speed_is_the_quasi_static_lateral_limit(lmp3, radius):
     lap = olap.solve_ocp(track, car, line="fixed")
     assert lap.success, lap.message
     v_lim = float(car.quasi_static.apex_speed(np.array([1.0 / radius]))[0])
-    assert np.std(lap.v) < 1e-3 * lap.v.mean()
+    assert np.std(lap.v) < 1e-9 * lap.v.mean()  # a steady turn: 5e-16 measured
     # (the drive's thrust, turned into the corner by the sideslip, adds a little lateral
-    # force the quasi-static car has not: the dynamic car may be a hair above the limit)
-    assert lap.v.mean() == pytest.approx(v_lim, rel=5e-3)
+    # force the quasi-static car has not: the dynamic car may be a hair above the limit);
+    # the slip angles' ~alpha^2: 1.86e-3 below at R = 40 m, 1.83e-3 above at 120 m (measured),
+    # the issue's bound 0.5 %, 3e-3 here
+    assert lap.v.mean() == pytest.approx(v_lim, rel=3e-3)
 
 
 def test_circle_with_drag_matches_the_quasi_static_car(lmp3):
@@ -245,14 +248,14 @@ def test_energy_has_the_tyre_term(fs_laps):
 
 
 def test_energy_budget_is_met(fs_laps):
-    """A 90 % budget binds and is met within 0.1 % (the issue's figure; the NLP's row holds
-    it to IPOPT's tolerance, ~1e-8)."""
+    """A 90 % budget binds and is met to IPOPT's tolerance (the NLP's bound on the running
+    sum; 1e-5 allowed, the issue's figure was 0.1 %)."""
     car, track, twin, lap = fs_laps
     need = olap.energy(lap).store
     budgeted = olap.solve_ocp(track, car, line="free", warm_start=lap,
                               energy_budget=0.9 * need)
     assert budgeted.success, budgeted.message
-    assert olap.energy(budgeted).store == pytest.approx(0.9 * need, rel=1e-3)
+    assert olap.energy(budgeted).store == pytest.approx(0.9 * need, rel=1e-5)
     assert budgeted.time > lap.time
 
 

@@ -46,19 +46,20 @@ def test_constant_speed_circle_energy():
     a = car.aero
     aero = 0.5 * a.rho * a.cda * v * v * tr.length
     rolling = car.tyre.frr * (car.mass * G + 0.5 * a.rho * a.cla * v * v) * tr.length
-    # 0.1 % (spec); the only difference is the lap's path length = track length, round-off
-    assert e.traction == pytest.approx(aero + rolling, rel=1e-3)
+    # the only difference is the lap's path length = track length, round-off (4.4e-16
+    # measured): 1e-12
+    assert e.traction == pytest.approx(aero + rolling, rel=1e-12)
     assert abs(e.traction_split["inertia"]) < 1e-9 * e.traction  # no speed change at all
-    assert e.traction_split["aero"] == pytest.approx(aero, rel=1e-3)
-    assert e.traction_split["rolling"] == pytest.approx(rolling, rel=1e-3)
+    assert e.traction_split["aero"] == pytest.approx(aero, rel=1e-12)
+    assert e.traction_split["rolling"] == pytest.approx(rolling, rel=1e-12)
     assert e.traction_split["grade"] == 0.0
     # every segment needs (positive) drive: net = traction, nothing braked or recovered
     assert e.net == pytest.approx(e.traction, rel=1e-12)
     assert e.braking == pytest.approx(0.0, abs=1e-9 * e.traction) and e.regen == 0.0
     fr = e.fractions()
     assert sum(fr.values()) == pytest.approx(1.0, rel=1e-12)
-    assert fr["aero"] == pytest.approx(aero / (aero + rolling), rel=1e-3)
-    assert fr["rolling"] == pytest.approx(rolling / (aero + rolling), rel=1e-3)
+    assert fr["aero"] == pytest.approx(aero / (aero + rolling), rel=1e-12)
+    assert fr["rolling"] == pytest.approx(rolling / (aero + rolling), rel=1e-12)
     assert abs(fr["inertia"]) < 1e-9
     assert e.fractions("net") == pytest.approx(fr, rel=1e-9, abs=1e-12)
     # a 'power' store reports wheel energy through the drive efficiency
@@ -73,8 +74,10 @@ def test_full_power_sprint_energy_is_power_times_time():
     car = Vehicle(mass=1000.0, aero=Aero(cda=0.8, cla=0.0), powertrain=PowerLimited(P))
     lap = solve_qss(Track.straight(1500.0, ds=1.0, start_speed=35.0), car)
     e = energy(lap, car)
-    # F = P / v_rms per segment, L / dt = mean v: they differ by (dv / v)^2 / 8 ~ 1e-7
-    assert e.traction == pytest.approx(P * lap.time, rel=1e-4)
+    # F = P / v_rms per segment, L / dt = mean v: they differ by (dv / v)^2 / 8 ~ 1e-7 a
+    # segment, 7.5e-7 over the sprint (measured); 3e-6 fails the power at the segment's
+    # start speed (a first-order 1e-4 off) or a 1e-5 error in the work
+    assert e.traction == pytest.approx(P * lap.time, rel=3e-6)
     assert e.braking == 0.0
     # and it splits into the kinetic energy gained plus the resistance work
     gained = 0.5 * car.mass * (lap.v[-1] ** 2 - lap.v[0] ** 2)

@@ -133,8 +133,8 @@ def test_energy_budget_and_time_cap_on_a_non_uniform_mesh(stadium, vehicle, requ
     e0 = energy(free, car).store
     lap = solve_with_budget(fine, car, 0.9 * e0)
     assert lap.success, lap.message
-    # binding budget met to IPOPT's tolerance: 0.1 % (as tests/test_planning.py)
-    assert energy(lap, car).store == pytest.approx(0.9 * e0, rel=1e-3)
+    # binding budget met to IPOPT's tolerance: 1e-5 (as tests/test_planning.py)
+    assert energy(lap, car).store == pytest.approx(0.9 * e0, rel=1e-5)
     cap = 1.02 * free.time
     slow = minimum_energy(fine, car, cap)
     assert slow.success, slow.message

@@ -29,10 +29,11 @@ def test_energy_of_solved_laps_meets_the_budget(front, electric):
     for pt in front.points[1:]:
         assert pt.lap.success, pt.lap.message
         # one definition of energy (olap.energy.store_energy) in the NLP and in the
-        # post-processing: the binding budget is met to IPOPT's tolerance; 0.1 % allowed
+        # post-processing: the binding budget is met to IPOPT's tolerance; 1e-5 allowed (0.1 %
+        # before: a 1e-4 error in the energy's efficiency then passed)
         e = energy(pt.lap, car).store
-        assert e <= pt.budget * 1.001
-        assert e == pytest.approx(pt.budget, rel=1e-3)
+        assert e <= pt.budget * (1 + 1e-5)
+        assert e == pytest.approx(pt.budget, rel=1e-5)
 
 
 def test_regeneration_is_a_share_of_the_braking_force_within_its_power(front, electric):
@@ -102,7 +103,7 @@ def test_fuel_budget_for_an_ice_car():
     lap = olap.solve_ocp(pb.track, pb.vehicle, energy_budget=0.9 * e0)
     assert lap.success, lap.message
     e = energy(lap, pb.vehicle)
-    assert e.store == pytest.approx(0.9 * e0, rel=1e-3)
+    assert e.store == pytest.approx(0.9 * e0, rel=1e-5)  # a binding bound: IPOPT's tolerance
     assert e.fuel_litres == pytest.approx(e.store / KWH / 9.6111, rel=1e-9)
     assert lap.time > free.time
 

@@ -235,8 +235,9 @@ def test_closed_lap_converges_when_no_corner_limits():
     v_top = brentq(lambda v: P / v - 0.5 * 1.2 * cda * v * v - car.tyre.frr * m * G, 1.0, 200.0)
     assert car.apex_speed(1.0 / R) > 1.2 * v_top  # the premise
     assert lap.success
-    # constant circle: no discretisation error; 1e-4 covers the tables' interpolation
-    np.testing.assert_allclose(lap.v, v_top, rtol=1e-4)
+    # constant circle: no discretisation error; what is left is the drive-force table's
+    # interpolation from below (3.1e-7 measured): 1e-6
+    np.testing.assert_allclose(lap.v, v_top, rtol=1e-6)
     # the seam: the passes repeat from the start node until the segment into it is feasible
     # (a relative 1e-9 between start and arrival, the criterion before, left the drive force
     # 4.1e-6 above the envelope there)

@@ -178,8 +178,8 @@ def test_fuel_mass_and_energy_are_consistent(safety_car, lmp3):
         assert x.lap.vehicle.mass == pytest.approx(x.mass, rel=1e-12)
         assert x.fuel_litres == pytest.approx(litres(lmp3, x.energy), rel=1e-12)
         burnt += x.fuel_litres
-        if x.budget is not None:  # a binding budget is met (IPOPT's tolerance: 0.1 %)
-            assert x.energy == pytest.approx(x.budget, rel=1e-3)
+        if x.budget is not None:  # a binding budget is met (IPOPT's tolerance; 1e-5)
+            assert x.energy == pytest.approx(x.budget, rel=1e-5)
     # the allowance binds and is used to 0.1 % (the criterion)
     assert plan.binding
     assert plan.total_energy == pytest.approx(A, rel=1e-3)

@@ -57,18 +57,20 @@ def test_symmetric_two_track_is_the_point_mass(brakes):
     np.testing.assert_allclose(env.ay_max, pm.ay_max(env.v_grid), rtol=1e-12)
     np.testing.assert_allclose(env.fx_drive_max, ref, rtol=0, atol=1e-6 * fxm.max())
     np.testing.assert_allclose(env.fx_brake_max, ref, rtol=0, atol=1e-6 * fxm.max())
-    # the B-splines anywhere (<= 0.1 % of the pure longitudinal limit Fx_max(v))
+    # the B-splines anywhere: within 4.8e-6 of the pure longitudinal limit Fx_max(v) of the
+    # exact ellipse (measured, 4000 random points), 2e-5 allowed; the lateral limit and the
+    # apex speeds to 5.4e-11 and 2.6e-12 (measured): 1e-9, 1e-10
     rng = np.random.default_rng(1)
     v, ay = _random_points(car, 4000, rng)
     ref = pm.longitudinal_limit(v, car.mass * ay)
     fxm = pm.tyre_limits(v)[0]
-    assert np.max(np.abs(env.fx_drive(v, ay) - ref) / fxm) < 1e-3
-    assert np.max(np.abs(env.fx_brake(v, ay) - ref) / fxm) < 1e-3
-    np.testing.assert_allclose(env.ay_limit(v), pm.ay_max(v), rtol=1e-3)
+    assert np.max(np.abs(env.fx_drive(v, ay) - ref) / fxm) < 2e-5
+    assert np.max(np.abs(env.fx_brake(v, ay) - ref) / fxm) < 2e-5
+    np.testing.assert_allclose(env.ay_limit(v), pm.ay_max(v), rtol=1e-9)
     # and the apex speeds
     kappa = np.array([0.0, 1e-3, 5e-3, 0.01, 0.02, 0.05, 0.1, -0.03])
     np.testing.assert_allclose(env.apex_speed(kappa, car.speed_cap), pm.apex_speed(kappa),
-                               rtol=1e-3)
+                               rtol=1e-10)
 
 
 def test_two_track_ay_max_matches_point_mass_and_to_point_mass_matches_lmp3():

@@ -20,14 +20,14 @@ def estoril():
 
 def test_symmetric_two_track_laps_like_the_point_mass(estoril):
     """Zero CoG height, 50/50, all-wheel drive, identical tyres: the envelope is the point-mass
-    ellipse (to its tables' interpolation, < 1e-4 of Fx_max), so the QSS lap time agrees
-    within 0.1 % (spec)."""
+    ellipse (to its tables' interpolation, < 1e-4 of Fx_max), so the QSS laps agree: the time
+    to 1.8e-6, the speeds to 2.4e-6 of the top speed (measured); 1e-5 allowed."""
     car = symmetric_car()
     a = olap.solve_qss(estoril, car)
     b = olap.solve_qss(estoril, car.to_point_mass())
     assert a.success and b.success
-    assert a.time == pytest.approx(b.time, rel=1e-3)
-    assert np.max(np.abs(a.v - b.v)) < 0.01 * b.v.max()
+    assert a.time == pytest.approx(b.time, rel=1e-5)
+    assert np.max(np.abs(a.v - b.v)) < 1e-5 * b.v.max()
 
 
 def test_lmp3_two_track_is_slower_than_its_point_mass(estoril):
@@ -111,14 +111,15 @@ def test_two_track_warm_start_is_consistent_with_the_rows(estoril5, lmp3, line):
 def test_symmetric_two_track_ocp_is_the_point_mass_ocp(estoril5, line):
     """The point-mass limit of the two-track car (zero CoG height, 50/50, all-wheel drive,
     identical tyres, ideal brakes) on the OCP: its rows describe exactly the point mass's
-    ellipse, so the optimal laps agree to the solver tolerance (spec: <= 0.1 %; measured
-    ~1e-6 relative)."""
+    ellipse, so the optimal laps agree to the solver tolerance (measured: the time to 2e-7 /
+    3e-7 on the fixed / free line, the speeds to 1.6e-6 / 1.7e-5 of the top speed); 2e-6 and
+    1e-4 allowed."""
     car = symmetric_car()
     a = olap.solve_ocp(estoril5, car, line=line)
     b = olap.solve_ocp(estoril5, car.to_point_mass(), line=line)
     assert a.success and b.success, (a.message, b.message)
-    assert a.time == pytest.approx(b.time, rel=2e-4)
-    assert np.max(np.abs(a.v - b.v)) < 0.01 * b.v.max()
+    assert a.time == pytest.approx(b.time, rel=2e-6)
+    assert np.max(np.abs(a.v - b.v)) < 1e-4 * b.v.max()
 
 
 @pytest.mark.parametrize("line", ["fixed", "free"])
@@ -196,7 +197,8 @@ def test_two_track_energy_budget(estoril5, lmp3):
     need = olap.energy(free, lmp3).store
     lap = solve_with_budget(estoril5, lmp3, 0.9 * need)
     assert lap.success, lap.message
-    assert olap.energy(lap, lmp3).store == pytest.approx(0.9 * need, rel=1e-3)
+    # the budget is a bound of the NLP, met to IPOPT's tolerance (1.6e-6 measured)
+    assert olap.energy(lap, lmp3).store == pytest.approx(0.9 * need, rel=1e-5)
     assert lap.time > free.time
 
 
