@@ -99,6 +99,23 @@ def sigint_default_in_child():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+def read_terminal(master, seen=None) -> bytes:
+    """What a child process wrote to the pseudo-terminal ``master`` until it closed it (EOF or
+    EIO); ``seen(everything so far)`` is called after each read."""
+    shown = b""
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not data:
+            break
+        shown += data
+        if seen is not None:
+            seen(shown)
+    return shown
+
+
 def shared_dir() -> Path:
     """The read-only ``shared/`` folder beside the repository (may be absent)."""
     return Path(__file__).resolve().parents[1].parent / "shared"

@@ -24,7 +24,7 @@ from olap.cli import main
 from olap.planning import capped_power_lap
 from olap.problem import Problem, default_problem_path, resolve_method
 
-from conftest import ROOT, sigint_default_in_child
+from conftest import ROOT, read_terminal, sigint_default_in_child
 
 FS = ROOT / "problems" / "fs_autocross.toml"
 FS_TT = ROOT / "problems" / "fs_autocross_two_track.toml"
@@ -160,19 +160,15 @@ def test_cli_interrupt_exits_130_and_keeps_earlier_results(tmp_path):
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=slave,
                             preexec_fn=sigint_default_in_child)
     os.close(slave)
-    shown, sent = b"", False
+    sent = []
+
+    def interrupt_once_iterating(shown):
+        if not sent and b"iteration" in shown:
+            proc.send_signal(signal.SIGINT)
+            sent.append(True)
+
     try:
-        while True:
-            try:
-                data = os.read(master, 4096)
-            except OSError:  # EIO: the child closed the terminal
-                break
-            if not data:
-                break
-            shown += data
-            if not sent and b"iteration" in shown:
-                proc.send_signal(signal.SIGINT)
-                sent = True
+        shown = read_terminal(master, interrupt_once_iterating)
         proc.wait()
     finally:
         proc.kill()

@@ -121,30 +121,43 @@ def test_circle_with_drag_settles_on_the_friction_ellipse(lmp3, radius):
 
 
 # ---------------------------------------------------------------------- 2. constant power
-@pytest.mark.parametrize("cla", [0.0, 3.3])
-def test_constant_power_acceleration_matches_ode(cla):
-    P = 300000.0
+SPRINT_POWER = 300000.0  # W
+SPRINT_LENGTH, SPRINT_START = 1000.0, 10.0  # m, m/s
+
+
+def _power_sprint(cla, grade=0.0):
+    """The constant-power sprint: a 300 kW car with 30 kg of rotating mass, tyre-limited below
+    ~22 m/s and power-limited above, and the ODE of its 1000 m sprint from 10 m/s on ``grade``
+    (DOP853 to 1e-11): M v dv/ds = min(P / v, Fx_max(v)) - resistance(v, grade), dt/ds = 1/v.
+    Returns (car, the ODE's dense solution of (v, t) in s)."""
     tyre = Tyre(pdx1=1.3, pdx2=-0.1)
     car = Vehicle(mass=1000.0, rotating_mass=30.0, aero=Aero(cda=0.8, cla=cla), tyre=tyre,
-                  powertrain=PowerLimited(P))
+                  powertrain=PowerLimited(SPRINT_POWER))
     M = car.mass + car.rotating_mass
-    L, v0 = 1000.0, 10.0
 
     def traction(v):
         fz = fz_total(car.mass, car.aero.rho, cla, v)
         return mu_x_ref(tyre, fz) * fz
 
-    # the tyre limits the first part (below ~22 m/s), the power the rest: both regimes count
-    assert traction(v0) < P / v0 and traction(30.0) > P / 30.0
+    # the tyre limits the first part, the power the rest: both regimes count
+    assert traction(SPRINT_START) < SPRINT_POWER / SPRINT_START
+    assert traction(30.0) > SPRINT_POWER / 30.0
 
     def rhs(s, y):
         v = y[0]
-        f = min(P / v, traction(v))
-        return [(f - resistance_ref(car, v)) / (M * v), 1.0 / v]
+        f = min(SPRINT_POWER / v, traction(v))
+        return [(f - resistance_ref(car, v, grade)) / (M * v), 1.0 / v]
 
-    sol = solve_ivp(rhs, (0.0, L), [v0, 0.0], method="DOP853", rtol=1e-11, atol=1e-12,
-                    dense_output=True)
+    sol = solve_ivp(rhs, (0.0, SPRINT_LENGTH), [SPRINT_START, 0.0], method="DOP853",
+                    rtol=1e-11, atol=1e-12, dense_output=True)
     assert sol.success
+    return car, sol
+
+
+@pytest.mark.parametrize("cla", [0.0, 3.3])
+def test_constant_power_acceleration_matches_ode(cla):
+    car, sol = _power_sprint(cla)
+    L, v0 = SPRINT_LENGTH, SPRINT_START
     lap = solve_qss(Track.straight(L, ds=1.0, start_speed=v0), car)
     assert lap.success and lap.v[0] == v0
     assert lap.top_speed < car.speed_cap  # no cap on this straight: the ODE is the whole story
@@ -229,22 +242,8 @@ def test_constant_power_acceleration_on_a_non_uniform_mesh():
     """The constant-power sprint of section 2 on steps alternating 0.5 and 1.5 m: the ODE, and
     the uniform mesh's lap. Before the QSS took per-segment lengths it stepped every segment
     by the first one's 0.5 m (the sprint took 20 % longer than the ODE's)."""
-    P = 300000.0
-    tyre = Tyre(pdx1=1.3, pdx2=-0.1)
-    car = Vehicle(mass=1000.0, rotating_mass=30.0, aero=Aero(cda=0.8, cla=3.3), tyre=tyre,
-                  powertrain=PowerLimited(P))
-    M = car.mass + car.rotating_mass
-    L, v0 = 1000.0, 10.0
-
-    def rhs(s, y):
-        v = y[0]
-        fz = fz_total(car.mass, car.aero.rho, car.aero.cla, v)
-        f = min(P / v, mu_x_ref(tyre, fz) * fz)
-        return [(f - resistance_ref(car, v)) / (M * v), 1.0 / v]
-
-    sol = solve_ivp(rhs, (0.0, L), [v0, 0.0], method="DOP853", rtol=1e-11, atol=1e-12,
-                    dense_output=True)
-    uniform = Track.straight(L, ds=1.0, start_speed=v0)
+    car, sol = _power_sprint(3.3)
+    uniform = Track.straight(SPRINT_LENGTH, ds=1.0, start_speed=SPRINT_START)
     mixed = _alternating(uniform)
     steps = np.diff(mixed.s)
     assert steps.max() / steps.min() == pytest.approx(3.0)
@@ -271,22 +270,8 @@ def test_constant_power_on_a_grade_matches_ode(grade):
     Second order as on the flat (measured up / down: the time 1.0e-6 / 1.4e-6 off, the speeds
     3.7e-6 / 2.8e-6); 1e-5 and 3e-5 allowed: a flipped grade sign is 6.6 % / 4.2 % off on
     the time."""
-    P = 300000.0
-    tyre = Tyre(pdx1=1.3, pdx2=-0.1)
-    car = Vehicle(mass=1000.0, rotating_mass=30.0, aero=Aero(cda=0.8, cla=3.3), tyre=tyre,
-                  powertrain=PowerLimited(P))
-    M = car.mass + car.rotating_mass
-    L, v0 = 1000.0, 10.0
-
-    def rhs(s, y):
-        v = y[0]
-        fz = fz_total(car.mass, car.aero.rho, car.aero.cla, v)
-        f = min(P / v, mu_x_ref(tyre, fz) * fz)
-        return [(f - resistance_ref(car, v, grade)) / (M * v), 1.0 / v]
-
-    sol = solve_ivp(rhs, (0.0, L), [v0, 0.0], method="DOP853", rtol=1e-11, atol=1e-12,
-                    dense_output=True)
-    track = Track.straight(L, ds=1.0, start_speed=v0, grade=grade)
+    car, sol = _power_sprint(3.3, grade)
+    track = Track.straight(SPRINT_LENGTH, ds=1.0, start_speed=SPRINT_START, grade=grade)
     np.testing.assert_allclose(track.grade, grade, rtol=1e-12)
     lap = solve_qss(track, car)
     assert lap.success and lap.top_speed < car.speed_cap

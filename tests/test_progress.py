@@ -20,6 +20,8 @@ from olap.ocp import LapOCP
 from olap.problem import Problem, default_problem_path
 from olap.qss import solve_qss
 
+from conftest import read_terminal
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -141,15 +143,7 @@ def _run_in_pty(args, cwd):
     proc = subprocess.Popen([sys.executable, "-m", "olap.cli", *args], cwd=cwd,
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=slave)
     os.close(slave)
-    shown = b""
-    while True:
-        try:
-            data = os.read(master, 4096)
-        except OSError:  # EIO: the child closed the terminal
-            break
-        if not data:
-            break
-        shown += data
+    shown = read_terminal(master)
     out = proc.stdout.read()
     proc.wait(timeout=300)
     os.close(master)
