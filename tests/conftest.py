@@ -71,16 +71,26 @@ from olap.vehicle import G  # noqa: E402
 
 @pytest.fixture(autouse=True)
 def isolated_folders():
-    """Every test in the run's isolated folders (``ISOLATED_ENV``), even after a test that
-    changed the variables without restoring them; a test of the cache itself (tests/
-    test_cache.py) or of the catalogue sets its own for its duration (monkeypatch)."""
+    """Every test in the run's isolated folders (``ISOLATED_ENV``), and in the environment the
+    test before it found: what a test leaves in os.environ is undone after it (a test of the
+    cache itself, tests/test_cache.py, or of the catalogue sets its own folder for its duration
+    with monkeypatch). A dask LocalCluster, for one, sets OMP_NUM_THREADS, PYTHONHASHSEED and
+    MALLOC_TRIM_THRESHOLD_ in its parent's environment and leaves them: every later test would
+    see them, and one skips when malloc is configured (tests/test_ocp_defaults.py), so that
+    the order of the tests would decide."""
     from olap import _cache, tracks
 
     assert (_cache.CACHE_ENV, tracks.DIR_ENV) == tuple(ISOLATED)
     for name, value in ISOLATED_ENV.items():
         if os.environ.get(name) != value:
             os.environ[name] = value
-    return ISOLATED_ENV
+    before = dict(os.environ)
+    yield ISOLATED_ENV
+    for name in set(os.environ) - set(before):
+        del os.environ[name]
+    for name, value in before.items():
+        if os.environ.get(name) != value:
+            os.environ[name] = value
 
 
 @pytest.fixture
