@@ -40,7 +40,7 @@ def test_fixed_line_not_slower_than_qss_and_close(laps5):
     # The OCP uses the QSS's own discretisation, so the QSS lap is feasible for it (up to the
     # 1e-9 residual of the QSS fixed-point steps): the optimum can only be faster. On this ICE
     # car it is 0.14 % faster (110.19 against 110.34 s): the OCP's engine envelope is a spline
-    # lifted above the engine's (olap.powertrain, ENVELOPE_RAMP at the shifts: 0.26-0.29 % on a
+    # lifted above the engine's (olap.powertrain, ENVELOPE_RAMP at the shifts: 0.26-0.32 % on a
     # straight sprint); with an exact envelope the two agree to second order in ds
     # (test_qss_and_ocp_agree_on_a_fixed_line_to_second_order). 0.25 % fails a node's curvature
     # taken from its neighbour (110.19 -> 109.90 s).
