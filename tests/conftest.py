@@ -48,12 +48,21 @@ def _numba_writes_home() -> bool:
     return not os.access(pycache if pycache.is_dir() else package, os.W_OK)
 
 
+ISOLATION_MARK = "OLAP_TESTS_ISOLATED"  # the run's temporary folder, for its worker processes
+
+
 def _isolate() -> dict:
     """Point olap's folders (``ISOLATED``), and numba's where it would write under the home,
     at a new temporary folder of this run (removed at exit), in os.environ: the processes and
-    notebook kernels the tests start inherit them. Returns the variables set."""
+    notebook kernels the tests start inherit them. A worker process of the run that imports
+    this file (a process pool unpickling a test module's function) keeps the run's folders.
+    Returns the variables set."""
+    mark = os.environ.get(ISOLATION_MARK)
+    if mark and Path(mark).is_dir():
+        return {name: os.environ[name] for name in ISOLATED if name in os.environ}
     base = Path(tempfile.mkdtemp(prefix="olap-tests-"))
     atexit.register(shutil.rmtree, base, True)
+    os.environ[ISOLATION_MARK] = str(base)
     env = {name: str(base / sub) for name, sub in ISOLATED.items()}
     if _numba_writes_home():
         env["NUMBA_CACHE_DIR"] = str(base / "numba")
