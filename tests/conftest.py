@@ -2,19 +2,138 @@
 
 The real circuits live in ``../shared`` (beside the repository, where CI puts a copy too); tests
 that use them are marked ``requires_shared`` and skip cleanly when that folder is absent.
+
+A test run writes nothing outside temporary folders: before anything imports olap, this file
+points olap's array cache and native code (OLAP_CACHE_DIR), the track catalogue
+(OLAP_DATA_DIR) and, where numba would write under the user's home, numba's cache
+(NUMBA_CACHE_DIR) at a temporary folder of the run (``ISOLATED_ENV``), and ``isolated_folders``
+(autouse) holds every test to it whatever ran before. Tests that interrupt themselves or a child
+with SIGINT use ``default_sigint`` / ``sigint_default_in_child``, so that they also pass when
+pytest runs with SIGINT ignored (a background job of a non-interactive shell:
+``bash -c 'pytest & wait'``).
 """
 from __future__ import annotations
 
+import atexit
 import math
+import os
+import shutil
+import signal
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-import olap
-from olap.vehicle import G
-
 ROOT = Path(__file__).resolve().parents[1]
+
+
+# the environment variables naming the folders olap writes to (olap.util.diskcache.CACHE_ENV: the
+# computed arrays and the native code; olap.tracks.DIR_ENV: the track catalogue)
+ISOLATED = {"OLAP_CACHE_DIR": "olap_cache", "OLAP_DATA_DIR": "olap_data"}
+
+
+def _numba_writes_home() -> bool:
+    """Whether numba's cache of the QSS kernels (``cache=True``) would go under the user's
+    home: numba keeps it beside the source, in olap's ``__pycache__``, when that folder can be
+    written, else in the user's cache folder (~/.cache/numba) unless NUMBA_CACHE_DIR says
+    where (numba reads it when it is imported)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return False
+    import importlib.util
+
+    spec = importlib.util.find_spec("olap")
+    package = Path(spec.origin).parent if spec and spec.origin else ROOT / "olap"
+    pycache = package / "__pycache__"
+    return not os.access(pycache if pycache.is_dir() else package, os.W_OK)
+
+
+ISOLATION_MARK = "OLAP_TESTS_ISOLATED"  # the run's temporary folder, for its worker processes
+
+
+def _isolate() -> dict:
+    """Point olap's folders (``ISOLATED``), and numba's where it would write under the home,
+    at a new temporary folder of this run (removed at exit), in os.environ: the processes and
+    notebook kernels the tests start inherit them. A worker process of the run that imports
+    this file (a process pool unpickling a test module's function) keeps the run's folders.
+    Returns the variables set."""
+    mark = os.environ.get(ISOLATION_MARK)
+    if mark and Path(mark).is_dir():
+        return {name: os.environ[name] for name in ISOLATED if name in os.environ}
+    base = Path(tempfile.mkdtemp(prefix="olap-tests-"))
+    atexit.register(shutil.rmtree, base, True)
+    os.environ[ISOLATION_MARK] = str(base)
+    env = {name: str(base / sub) for name, sub in ISOLATED.items()}
+    if _numba_writes_home():
+        env["NUMBA_CACHE_DIR"] = str(base / "numba")
+    os.environ.update(env)
+    return env
+
+
+# before olap is imported (by this file or at the collection of any test module): the user's
+# ~/.cache/olap is never written, whatever the environment says
+ISOLATED_ENV = _isolate()
+
+import olap  # noqa: E402 (after the isolation)
+from olap.vehicle import G  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def isolated_folders():
+    """Every test in the run's isolated folders (``ISOLATED_ENV``), and in the environment the
+    test before it found: what a test leaves in os.environ is undone after it (a test of the
+    cache itself, tests/test_cache.py, or of the catalogue sets its own folder for its duration
+    with monkeypatch). A dask LocalCluster, for one, sets OMP_NUM_THREADS, PYTHONHASHSEED and
+    MALLOC_TRIM_THRESHOLD_ in its parent's environment and leaves them: every later test would
+    see them, and one skips when malloc is configured (tests/test_ocp_defaults.py), so that
+    the order of the tests would decide."""
+    from olap import tracks
+    from olap.util import diskcache
+
+    assert (diskcache.CACHE_ENV, tracks.DIR_ENV) == tuple(ISOLATED)
+    for name, value in ISOLATED_ENV.items():
+        if os.environ.get(name) != value:
+            os.environ[name] = value
+    before = dict(os.environ)
+    yield ISOLATED_ENV
+    for name in set(os.environ) - set(before):
+        del os.environ[name]
+    for name, value in before.items():
+        if os.environ.get(name) != value:
+            os.environ[name] = value
+
+
+@pytest.fixture
+def default_sigint():
+    """Python's own Ctrl-C handler (KeyboardInterrupt) for the test, whatever this process
+    inherited (a background job of a non-interactive shell ignores SIGINT, which olap rightly
+    leaves alone), restored afterwards."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def sigint_default_in_child():
+    """``preexec_fn`` of a child process a test interrupts: SIGINT with its default
+    disposition, as a terminal gives it (an ignored SIGINT would be inherited)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def read_terminal(master, seen=None) -> bytes:
+    """What a child process wrote to the pseudo-terminal ``master`` until it closed it (EOF or
+    EIO); ``seen(everything so far)`` is called after each read."""
+    shown = b""
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not data:
+            break
+        shown += data
+        if seen is not None:
+            seen(shown)
+    return shown
 
 
 def shared_dir() -> Path:

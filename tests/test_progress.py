@@ -20,6 +20,8 @@ from olap.ocp import LapOCP
 from olap.problem import Problem, default_problem_path
 from olap.qss import solve_qss
 
+from conftest import read_terminal
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -78,7 +80,7 @@ def test_no_line_when_not_a_terminal(problem):
     assert mon is None and out.getvalue() == "" and lap.success
 
 
-def test_ctrl_c_during_a_monitored_solve_stops_it_at_once(problem):
+def test_ctrl_c_during_a_monitored_solve_stops_it_at_once(problem, default_sigint):
     """A SIGINT while the callback runs: IPOPT stops at that iteration and the caller gets
     the KeyboardInterrupt (not a failed lap, and no retry)."""
     qss = solve_qss(problem.track, problem.vehicle)
@@ -141,15 +143,7 @@ def _run_in_pty(args, cwd):
     proc = subprocess.Popen([sys.executable, "-m", "olap.cli", *args], cwd=cwd,
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=slave)
     os.close(slave)
-    shown = b""
-    while True:
-        try:
-            data = os.read(master, 4096)
-        except OSError:  # EIO: the child closed the terminal
-            break
-        if not data:
-            break
-        shown += data
+    shown = read_terminal(master)
     out = proc.stdout.read()
     proc.wait(timeout=300)
     os.close(master)

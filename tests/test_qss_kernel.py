@@ -235,8 +235,9 @@ def test_closed_lap_converges_when_no_corner_limits():
     v_top = brentq(lambda v: P / v - 0.5 * 1.2 * cda * v * v - car.tyre.frr * m * G, 1.0, 200.0)
     assert car.apex_speed(1.0 / R) > 1.2 * v_top  # the premise
     assert lap.success
-    # constant circle: no discretisation error; 1e-4 covers the tables' interpolation
-    np.testing.assert_allclose(lap.v, v_top, rtol=1e-4)
+    # constant circle: no discretisation error; what is left is the drive-force table's
+    # interpolation from below (3.1e-7 measured): 1e-6
+    np.testing.assert_allclose(lap.v, v_top, rtol=1e-6)
     # the seam: the passes repeat from the start node until the segment into it is feasible
     # (a relative 1e-9 between start and arrival, the criterion before, left the drive force
     # 4.1e-6 above the envelope there)
@@ -568,8 +569,16 @@ def test_automatic_kernel_choice_runs_python_until_its_budget(monkeypatch, segme
     assert q._auto_compiled(None, "ellipse", 3 * small) is available  # over the budget
     assert q._auto_compiled(False, "ellipse", 10 * small) is False
     assert q._auto_compiled(True, "ellipse", 1) is available
-    solve_qss(segment_track, lmp3)  # ~2000 nodes: Python, and counted
-    assert 0.0 < q._Tier.python_s < q.PYTHON_BUDGET and not q._Tier.compiled
+    class Clock:  # the kernel's clock: every reading 0.01 s after the one before
+        t = 0.0
+
+        def perf_counter(self):
+            self.t += 0.01
+            return self.t
+
+    monkeypatch.setattr(q, "_time", Clock())  # no test reads the machine's clock
+    solve_qss(segment_track, lmp3)  # ~2000 nodes: Python, and its kernel's time counted
+    assert q._Tier.python_s == pytest.approx(0.01) and not q._Tier.compiled
     monkeypatch.setattr(q._Tier, "python_s", q.PYTHON_BUDGET)
     solve_qss(segment_track, lmp3)  # the budget spent: compiled from now on
     assert q._Tier.compiled is available
