@@ -15,6 +15,7 @@ from pathlib import Path
 
 import olap
 from olap.ocp import LapOCP, cached_build
+from olap.ocp.lap_ocp import default_warm_start
 from olap.vehicle import load_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,7 +39,7 @@ def run(label, path, ds, vehicle, ref):
     car = load_vehicle(vehicle)
     cached_build.cache_clear()
     t0 = time.perf_counter()
-    twin = car.ocp_warm_start(track, "free")  # the quasi-static twin's optimal lap
+    twin = default_warm_start(track, car, "free")  # the quasi-static twin's optimal lap
     t1 = time.perf_counter()
     ocp = LapOCP(track, car, line="free")
     t2 = time.perf_counter()

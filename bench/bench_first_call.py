@@ -62,7 +62,7 @@ FIRST_QSS = """
 import json, sys, time
 t0 = time.perf_counter()
 import olap
-from olap.vehicle.two_track.tables import kernel_tables
+from olap.qss.tables import kernel_tables
 t1 = time.perf_counter()
 car = olap.load_vehicle(sys.argv[1])
 track = olap.Track.from_toml(sys.argv[2])

@@ -52,7 +52,7 @@ def kernel_call(track, car):
     kappa = np.ascontiguousarray(track.kappa[:M], dtype=float)
     cap = car.speed_cap
     model, grip, FD = _qss.vehicle_tables(car, cap)
-    vapex = np.ascontiguousarray(car.qss_apex_speed(kappa, grip, cap), dtype=float)
+    vapex = np.ascontiguousarray(_qss.apex_speeds(car, kappa, model, grip, cap), dtype=float)
     kd, cseg = car.resistance_coeffs(segment_grade(track))
     args = (kappa, np.ascontiguousarray(cseg, dtype=float), vapex,
             np.ascontiguousarray(np.diff(track.s)), float(kd), float(car.mass_long),

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import olap
 from olap.ocp import LapOCP
-from olap.vehicle.two_track import TwoTrackVehicle, build_envelope, qss_tables
+from olap.qss.tables import qss_tables
+from olap.vehicle.two_track import TwoTrackVehicle, build_envelope
 
 from bench_qss import median_time  # run as a script: bench/ is on sys.path
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import olap
 from olap.errors import OlapWarning
+from olap.ocp.lap_ocp import default_warm_start
 from olap.vehicle import load_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,7 +54,7 @@ def run(name, path, ds, line, car):
             rec["notes"].append(f"QSS {qss.status}")
         t0 = time.perf_counter()
         # the car's own start: its QSS lap (= qss), a dynamic car's quasi-static twin's OCP
-        warm = car.ocp_warm_start(track, line)
+        warm = default_warm_start(track, car, line)
         lap = olap.solve_ocp(track, car, line=line, warm_start=warm)
         rec["wall"] = time.perf_counter() - t0
     except olap.OlapError as exc:

@@ -2,11 +2,16 @@
 
 The point mass (``olap.vehicle.Vehicle``, the seed paper's model), the quasi-static two-track
 car (``olap.vehicle.two_track.TwoTrackVehicle``) and the dynamic two-track car
-(``olap.vehicle.dynamic.DynamicVehicle``) implement all of it; the QSS, the OCP, energy, planning,
-sensitivity and plots use it without asking which model they have. A new model implements it,
-registers with the one loader
-(``olap.vehicle.register_model``) and is then driven by every solver
+(``olap.vehicle.dynamic.DynamicVehicle``) implement all of it (the part they share is
+``olap.vehicle.base.VehicleBase``); the QSS, the OCP, energy, planning, sensitivity and plots
+type against it and use it without asking which model they have. A new model implements it,
+registers with the one loader (``olap.vehicle.register_model``, which checks that it has every
+member: ``missing_members``) and is then driven by every solver
 (``tests/test_model_interface.py``). See docs/architecture.md.
+
+The QSS tabulates a car's grip itself (``olap.qss.tables``): ``qss_grip()`` names its kind and
+the object that gives it, an ``EllipseGrip`` (the point mass's friction ellipse) or an
+``EnvelopeGrip`` (a two-track car's exact envelope).
 
 SI units throughout: v [m/s], forces [N], accelerations [m/s^2], curvature [1/m]. "numpy or
 CasADi" methods take numbers, numpy arrays or CasADi expressions (the OCP builds its rows from a
@@ -82,12 +87,10 @@ class VehicleModel(Protocol):
         """(drive, brake) tyre force left with a lateral force fy [N] at speed v (numpy)."""
 
     # ------------------------------------------------------------------ QSS
-    def qss_grip(self, vmax: float, dv: float):
-        """(kernel, tables): the QSS kernel's grip ("ellipse" or "envelope", see olap.qss)
-        tabulated up to vmax, never above the car's own limits."""
-
-    def qss_apex_speed(self, kappa, grip, cap: float):
-        """Apex speeds [m/s] consistent with the grip tables the kernel reads."""
+    def qss_grip(self) -> tuple:
+        """(kind, source): the grip the QSS kernel drives on, which the QSS tabulates
+        (``olap.qss.tables``): ("ellipse", an ``EllipseGrip``) or ("envelope", an
+        ``EnvelopeGrip``)."""
 
     # ------------------------------------------------------------------ OCP
     def structure_key(self) -> tuple:
@@ -128,16 +131,21 @@ class VehicleModel(Protocol):
         """Why an OCP of this car on ``track`` may have failed (a line beyond its limits), or
         None: added to a failed lap's message."""
 
-    def ocp_warm_start(self, track, line: str):
-        """The lap an OCP of this car starts from by default (its QSS lap, or for a dynamic
-        car the optimal lap of its quasi-static twin)."""
+    def ocp_warm_start_from(self, line: str) -> tuple:
+        """(method, car): which lap an OCP of this car on ``line`` starts from by default, for
+        the OCP to solve (``olap.ocp.lap_ocp.default_warm_start``; a car runs no solver):
+        ("qss", the car itself), its QSS lap; or ("ocp", another car, e.g. a dynamic car's
+        quasi-static twin), that car's optimal lap on the same line from its own default
+        warm start, or that default itself if the solve fails."""
 
     def ocp_node_bounds(self, line: str, kappa, start=None) -> dict:
         """Bounds of the node variables: {name: (lower, upper)} arrays, speed bounds included."""
 
-    def ocp_node_guess(self, lap, v, ay) -> dict:
+    def ocp_node_guess(self, lap, v, ay, grips=None) -> dict:
         """The node variables of a warm start from ``lap`` at node speeds v and lateral
-        accelerations ay."""
+        accelerations ay; ``grips``: (drive, brake) [N], the grips of the QSS tables the lap
+        drove on when it is the car's own QSS lap (``olap.qss.tables.node_grips``), else
+        None."""
 
     # ------------------------------------------------------------------ outputs
     def lap_channels(self, v, ay, fx) -> dict:
@@ -147,4 +155,42 @@ class VehicleModel(Protocol):
         """The next simpler model of the same car (for model comparisons), or None."""
 
 
-__all__ = ["VehicleModel"]
+class EllipseGrip(Protocol):
+    """An "ellipse" grip (``qss_grip``): the friction ellipse of eq. 13 between the pure
+    longitudinal and lateral tyre forces."""
+
+    def tyre_limits(self, v):
+        """(Fx_max, Fy_max) [N] at speeds v [m/s] (numpy; eq. 3-4)."""
+
+
+class EnvelopeGrip(Protocol):
+    """An "envelope" grip (``qss_grip``): a car's exact drive and braking force capacities over
+    (v, ay). A frozen dataclass (its fields key the tables' caches)."""
+
+    envelope_code: tuple  # the modules whose code computes them (part of the disk cache's key)
+
+    def lateral_limit(self, v):
+        """The pure-lateral acceleration limit ay_max(v) [m/s^2] (numpy)."""
+
+    def force_capacity(self, v, ay, sign):
+        """The largest drive (sign 1) or braking (sign -1) tyre force [N] reached from 0 within
+        the envelope at speeds v [m/s] and lateral accelerations |ay| <= ay_max(v) [m/s^2]
+        (numpy arrays of one shape)."""
+
+
+def _members(protocol) -> tuple:
+    names = set(getattr(protocol, "__annotations__", {}))
+    names |= {k for k in vars(protocol) if not k.startswith("_")}
+    return tuple(sorted(names))
+
+
+MEMBERS = _members(VehicleModel)  # every attribute and method of the interface
+
+
+def missing_members(obj) -> list:
+    """The members of ``VehicleModel`` that ``obj`` (a car, or a model's class) lacks: what
+    keeps ``isinstance(obj, VehicleModel)`` false."""
+    return [name for name in MEMBERS if not hasattr(obj, name)]
+
+
+__all__ = ["EllipseGrip", "EnvelopeGrip", "MEMBERS", "VehicleModel", "missing_members"]

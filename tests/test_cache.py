@@ -11,7 +11,7 @@ import pytest
 
 import olap
 from olap.util import diskcache
-from olap.vehicle.two_track import tables as tt
+from olap.qss import tables as tt
 
 from conftest import ROOT
 
@@ -124,7 +124,8 @@ def test_table_force_is_the_force_solve_to_the_last_bit():
     """``table_force`` (points still scanning only, one side of the envelope) returns the same
     numbers as ``_max_force`` on the tables' grid, for fixed and ideal brakes."""
     from olap.vehicle.two_track.envelope import s_of_t
-    from olap.vehicle.two_track.solve import _max_force
+    from olap.vehicle.two_track.solve import force_capacity as table_force
+    from olap.vehicle.two_track.solve import max_force as _max_force
 
     base = olap.load_vehicle(TWO_TRACK)
     for brakes in (base.brake_front_fraction, "ideal"):
@@ -134,7 +135,7 @@ def test_table_force_is_the_force_solve_to_the_last_bit():
         V = np.repeat(v[:, None], t.size, axis=1)
         AY = s_of_t(t)[None, :] * car.lateral_limit(v)[:, None]
         for sign in (1.0, -1.0):
-            assert np.array_equal(tt.table_force(car, V, AY, sign),
+            assert np.array_equal(table_force(car, V, AY, sign),
                                   _max_force(car, V, AY, sign))
 
 

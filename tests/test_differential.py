@@ -17,8 +17,9 @@ from olap import VehicleError
 from olap.util import diskcache
 from olap.problem import Problem
 from olap.vehicle.tyre import N_TYRES
-from olap.vehicle.two_track import TwoTrackVehicle, build_envelope, qss_tables
-from olap.vehicle.two_track import tables as tt
+from olap.qss import tables as tt
+from olap.qss.tables import qss_tables
+from olap.vehicle.two_track import TwoTrackVehicle, build_envelope
 from olap.vehicle import G, load_vehicle
 
 from conftest import ROOT

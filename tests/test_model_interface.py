@@ -59,3 +59,44 @@ def test_every_solver_on_every_model(model, track):
 
     ay, drive, brake = gg_envelope(car, 20.0)
     assert np.all(brake <= drive)
+
+
+def _class_without(member):
+    """A model class with every member of the interface (the point mass's) but ``member``."""
+    import inspect
+
+    from olap.model import MEMBERS
+    from olap.vehicle import Vehicle
+
+    body = {name: inspect.getattr_static(Vehicle, name) for name in MEMBERS if name != member}
+    body.update(model="partial", _from_table=classmethod(lambda cls, d: cls()))
+    return type("Partial", (), body)
+
+
+@pytest.mark.parametrize("member", ["qss_grip", "ocp_warm_start_from", "ocp_path_rows",
+                                    "speed_cap", "qss_feasible_in_ocp", "file_key"])
+def test_the_registry_refuses_a_model_missing_part_of_the_interface(member, monkeypatch):
+    """The loader's registry checks a model's class against the whole interface
+    (``olap.model.VehicleModel``): one that lacks a method, a property or an attribute is a
+    TypeError naming what it lacks, registered as a class or lazily ("module:Class", checked
+    when a table first asks for it); with every member it registers. The built-in models have
+    all of it."""
+    import olap.vehicle.loader as loader
+    from olap.model import missing_members
+
+    monkeypatch.setattr(loader, "MODELS", dict(loader.MODELS))  # restored after the test
+    partial = _class_without(member)
+    assert missing_members(partial) == [member] and not isinstance(partial, VehicleModel)
+    with pytest.raises(TypeError, match=rf"does not implement the vehicle-model interface "
+                                        rf"\(olap.model.VehicleModel\); missing: {member}$"):
+        loader.register_model("partial", partial)
+    assert "partial" not in loader.MODELS
+    monkeypatch.setattr(loader, "_test_partial", partial, raising=False)
+    loader.register_model("partial", "olap.vehicle.loader:_test_partial")
+    with pytest.raises(TypeError, match=f"missing: {member}$"):
+        load_vehicle({"model": "partial"})
+    complete = _class_without(None)
+    assert loader.register_model("complete", complete) is complete
+    assert type(load_vehicle({"model": "complete"})) is complete
+    for model in loader.BUILT_IN:
+        assert missing_members(model_class(model)) == []

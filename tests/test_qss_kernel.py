@@ -320,14 +320,14 @@ def test_every_step_ends_on_the_feasible_side(lmp3):
         w = float(lmp3.apex_speed(known)) ** 2 * rng.uniform(0.9, 1.0)
         args = (unknown, c, forward, ds * kd / me, ds, me, m, olap.qss.TABLE_DV, grip, FD)
         guess = w if rng.integers(2) else rng.uniform(0.0, 1.2) * cap  # any first iterate
-        g_known = olap.qss._node_grip(w, known, m, grip, forward)[0]
-        x, g_x = olap.qss._step(w, g_known, guess, cap, *args)
+        g_known = olap.qss.kernel._node_grip(w, known, m, grip, forward)[0]
+        x, g_x = olap.qss.kernel._step(w, g_known, guess, cap, *args)
         # the step hands the next one its end node's grip: the same lookup, bit for bit
-        assert g_x == olap.qss._node_grip(x, unknown, m, grip, forward)[0]
+        assert g_x == olap.qss.kernel._node_grip(x, unknown, m, grip, forward)[0]
         if x <= 0.0:
             continue
         def h_of(y):
-            return olap.qss._rhs(y, w, g_known, *args)[0] - y
+            return olap.qss.kernel._rhs(y, w, g_known, *args)[0] - y
 
         h = h_of(x)
         worst = min(worst, h / (1.0 + x))
@@ -350,7 +350,8 @@ def test_node_grip_derivatives_match_finite_differences(lmp3):
     rng = np.random.default_rng(5)
     for car in (lmp3, two):
         model, grip, FD = olap.qss.vehicle_tables(car, car.speed_cap)
-        fn = olap.qss._grip_ellipse if model == "ellipse" else olap.qss._grip_envelope
+        kernel = olap.qss.kernel
+        fn = kernel._grip_ellipse if model == "ellipse" else kernel._grip_envelope
         checked = 0
         for _ in range(400):
             v = rng.uniform(5.0, 0.95 * car.speed_cap)
@@ -396,13 +397,13 @@ def test_two_track_laps_meet_their_envelope_tables():
     """A two-track car drives the QSS on its envelope tables (``_grip_envelope``): its lap
     meets them the same way, the drive and braking grip of its nodes (the tables' bilinear
     lookup, the OCP's warm start) and its drive envelope, to round-off."""
-    from olap.vehicle.two_track import table_grips
+    from olap.qss.tables import table_grips
 
     p = olap.Problem.from_toml(ROOT / "problems" / "lmp3_estoril_two_track.toml", ds=5.0)
     tr, car = p.track, p.vehicle
     lap = solve_qss(tr, car)
     assert lap.success
-    tables = car.qss_grip(car.speed_cap)[1]  # the tables the kernel drives on
+    tables = olap.qss.vehicle_tables(car, car.speed_cap)[1]  # the tables the kernel drives on
     ay = lap.v ** 2 * tr.kappa
     usage, drive = segment_usage(lap, tr, car, table_grips(tables, lap.v, ay, "XD"),
                                  table_grips(tables, lap.v, ay, "XB"))

@@ -11,8 +11,9 @@ import pytest
 from olap import Vehicle, VehicleError
 from olap.vehicle.powertrain import ICE, Electric, PowerLimited
 from olap.vehicle.tyre import Tyre
-from olap.vehicle.two_track import (WHEELS, Chassis, Envelope, TwoTrackVehicle, _max_force,
-                            build_envelope, qss_tables, table_grip, table_grips)
+from olap.qss.tables import qss_tables, table_grip, table_grips
+from olap.vehicle.two_track import WHEELS, Chassis, Envelope, TwoTrackVehicle, build_envelope
+from olap.vehicle.two_track import max_force as _max_force
 from olap.vehicle import G, Aero, load_vehicle
 
 from conftest import ROOT
@@ -405,7 +406,7 @@ def test_envelope_is_read_back_from_the_disk_cache(tmp_path, monkeypatch):
     """A fresh process reads the envelope from olap's disk cache: the same arrays, bit for
     bit, as the solved one (the entry is written once, by the first)."""
     from olap.util import diskcache
-    from olap.vehicle.two_track.envelope import _cached_envelope
+    from olap.vehicle.two_track.envelope import cached_envelope as _cached_envelope
 
     monkeypatch.setenv(diskcache.CACHE_ENV, str(tmp_path))
     car = TwoTrackVehicle.from_toml(LMP3)

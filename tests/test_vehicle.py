@@ -228,16 +228,14 @@ def test_a_third_model_plugs_in_by_registering(monkeypatch, tmp_path):
     a file, with the loader's errors; the built-in models are untouched."""
     from dataclasses import dataclass
 
-    import olap.vehicle as vehicle
+    import olap.vehicle.loader as vehicle
     from olap.errors import check_keys
 
     @dataclass(frozen=True)
-    class Bicycle:
+    class Bicycle(Vehicle):  # the vehicle-model interface of the point mass, its own model
         name: str = "bike"
         mass: float = 100.0
         model = "bicycle"
-        from_toml = classmethod(Vehicle.from_toml.__func__)
-        from_dict = classmethod(Vehicle.from_dict.__func__)
 
         @classmethod
         def _from_table(cls, d):
@@ -264,7 +262,7 @@ def test_a_third_model_plugs_in_by_registering(monkeypatch, tmp_path):
         Bicycle.from_dict({"model": "point_mass", "mass": 1000.0})
     # a lazy entry ("module:Class") is imported when first asked for
     monkeypatch.setattr(vehicle, "_test_bicycle", Bicycle, raising=False)
-    vehicle.register_model("bicycle", "olap.vehicle:_test_bicycle", replace=True)
+    vehicle.register_model("bicycle", "olap.vehicle.loader:_test_bicycle", replace=True)
     assert type(load_vehicle({"model": "bicycle"})) is Bicycle
     with pytest.raises(ValueError, match="already registered"):
         vehicle.register_model("two_track", Bicycle)

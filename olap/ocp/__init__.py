@@ -51,8 +51,8 @@ The car decides its own part: its node variables and segment controls, rows, tan
 force, objective terms, channels, bounds, guess, warm start, NLP parameters and structure
 (``ocp_node_variables``, ``ocp_segment_variables``, ``ocp_scales``, ``ocp_path_rows``,
 ``ocp_tangential_force``, ``ocp_objective_terms``, ``ocp_channels``, ``ocp_node_bounds``,
-``ocp_node_guess``, ``ocp_warm_start``, ``parameter_names``, ``structure_key``, ``serves``:
-``olap.vehicle.point_mass_rows`` for the point mass, ``olap.vehicle.two_track.rows`` for the two-track car,
+``ocp_node_guess``, ``ocp_warm_start_from``, ``parameter_names``, ``structure_key``, ``serves``:
+``olap.vehicle.point_mass`` for the point mass, ``olap.vehicle.two_track.rows`` for the two-track car,
 ``olap.vehicle.dynamic.rows`` for the dynamic car, whose rows sit at each segment's midpoint). The modules:
 
 * ``layout``: the decision variables by name (``Layout``), the segment's data;

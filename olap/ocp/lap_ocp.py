@@ -9,7 +9,8 @@ variables, objective, dynamics, path constraints):
 8. post-processing: ``to_lap``.
 
 The car decides its own rows, bounds and guess (``vehicle.ocp_node_bounds``,
-``vehicle.ocp_node_guess``); nothing here asks which model it has.
+``vehicle.ocp_node_guess``) and which lap it starts from (``vehicle.ocp_warm_start_from``,
+which ``default_warm_start`` solves); nothing here asks which model it has.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ import numpy as np
 
 from ..errors import SolverError, TrackError
 from ..lap import Lap, make_lap
+from ..model import VehicleModel
 from ..vehicle import G
 from . import ipopt
 from .layout import V_SCALE
@@ -101,7 +103,7 @@ class LapOCP:
         limit = {"budget": energy_budget, "min_energy": time_cap}.get(nlp.planning)
         t0 = _time.perf_counter()
         if warm_start is None:
-            warm_start = vehicle.ocp_warm_start(self.track, self.line)
+            warm_start = default_warm_start(self.track, vehicle, self.line)
         lbx, ubx = self.bounds(vehicle, limit)
         p = nlp.parameters(vehicle)
         x0 = warm_start_point(self, vehicle, warm_start, lbx, ubx)
@@ -129,6 +131,26 @@ def _attempts(nlp, x0, p, lbx, ubx, options, retry):
         if ok:
             break
     return sol, stats, ok, status, messages
+
+
+def default_warm_start(track, vehicle: VehicleModel, line: str) -> Lap:
+    """The lap an OCP of ``vehicle`` on ``line`` starts from when given none, as the car
+    declares it (``vehicle.ocp_warm_start_from(line)``) and solved here: ("qss", car) the
+    car's QSS lap (``olap.qss.solve_qss``); ("ocp", car) that car's optimal lap on the same
+    line (a ``LapOCP`` with the default options, started from that car's own default), or
+    that car's own default if the solve fails (a dynamic car: its quasi-static twin's optimal
+    lap, else the twin's QSS lap)."""
+    from ..qss import solve_qss
+
+    method, car = vehicle.ocp_warm_start_from(line)
+    if method == "qss":
+        return solve_qss(track, car)
+    if method != "ocp":
+        raise SolverError(f"{type(vehicle).__name__}.ocp_warm_start_from({line!r}) = "
+                          f"{method!r}: allowed: 'qss', 'ocp'")
+    base = default_warm_start(track, car, line)
+    lap = LapOCP(track, car, line=line).solve(car, warm_start=base)
+    return lap if lap.success else base
 
 
 # ---------------------------------------------------------------------- 5. boundary conditions
@@ -260,11 +282,23 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
         x[lay["ay"]] = ay / G
     else:
         ay = v[:M] ** 2 * track.kappa[:M]
-    for name, value in vehicle.ocp_node_guess(lap, v[:M], ay).items():
+    grips = own_qss_grips(lap, vehicle, v[:M], ay)
+    for name, value in vehicle.ocp_node_guess(lap, v[:M], ay, grips).items():
         x[lay[name]] = value / lay.scale(name, mg)
     if nlp.planning is not None:
         x[lay["q"]] = running_sum_guess(nlp, track, vehicle, x, v, drive)
     return x
+
+
+def own_qss_grips(lap, vehicle, v, ay):
+    """(drive, brake) [N]: the grips of the QSS tables ``lap`` drove on at node speeds v [m/s]
+    and lateral accelerations ay [m/s^2] when it is ``vehicle``'s own QSS lap
+    (``olap.qss.tables.node_grips``), for the car's guess (``ocp_node_guess``); else None."""
+    if lap.method != "qss" or lap.vehicle != vehicle:
+        return None
+    from ..qss.tables import node_grips
+
+    return node_grips(vehicle, v, ay)
 
 
 def running_sum_guess(nlp, track, vehicle, x, v, drive) -> np.ndarray:

@@ -3,11 +3,12 @@ from __future__ import annotations
 
 from ..errors import SolverError
 from ..lap import Lap
+from ..model import VehicleModel
 from .budget import solve_with_budget
 from .lap_ocp import LapOCP
 
 
-def solve_ocp(track, vehicle, *, line: str = "fixed", warm_start: Lap | None = None,
+def solve_ocp(track, vehicle: VehicleModel, *, line: str = "fixed", warm_start: Lap | None = None,
               regularisation: float = 1e-3, ipopt: dict | None = None, retry: bool = True,
               max_iter: int | None = None, tol: float | None = None,
               print_level: int | None = None, energy_budget: float | None = None,
@@ -15,7 +16,9 @@ def solve_ocp(track, vehicle, *, line: str = "fixed", warm_start: Lap | None = N
     """Minimum-time lap of ``vehicle`` on ``track`` (see the ``olap.ocp`` docstring).
 
     line: "fixed" (centre line) or "free" (racing line inside the track width, with the car's
-    half width as margin). warm_start: a Lap to start from (default: ``solve_qss``).
+    half width as margin). warm_start: a Lap to start from (default: the lap the car declares,
+    ``olap.ocp.lap_ocp.default_warm_start``: its QSS lap; a dynamic car's quasi-static twin's
+    optimal lap).
     energy_budget: store energy allowed per lap [J] (fuel for ICE, battery for electric).
     The Lap carries IPOPT's return status and iteration count; an unconverged solve has
     ``success=False``. A budget below what finishing the lap needs raises ``InfeasibleError``

@@ -19,8 +19,8 @@ import numpy as np
 
 from ...util.numeric import is_number, is_symbolic
 from ...errors import VehicleError, check_keys
-from ..two_track.model import Chassis, TwoTrackVehicle
-from .. import _number, check_numbers
+from ..parse import check_numbers, number
+from ..two_track.model import Chassis, TwoTrackVehicle, table_fields
 from .rows import DynamicRows
 
 SHAPE_KEYS = ("b", "c", "e")
@@ -176,14 +176,14 @@ class DynamicVehicle(DynamicRows, TwoTrackVehicle):
                                "[rad/s])")
         check_keys(steer, [f.name for f in fields(Steering)], "[vehicle.steering]",
                    VehicleError)
-        steering = Steering(**{k: _number(v, f"vehicle.steering.{k}") for k, v in steer.items()})
+        steering = Steering(**{k: number(v, f"vehicle.steering.{k}") for k, v in steer.items()})
         chassis = d.get("chassis")
         if not isinstance(chassis, dict) or "yaw_inertia" not in chassis:
             raise VehicleError("[vehicle.chassis]: missing key 'yaw_inertia' (the dynamic car's "
                                "yaw moment of inertia, kg m^2)")
-        yaw = _number(chassis.pop("yaw_inertia"), "vehicle.chassis.yaw_inertia")
+        yaw = number(chassis.pop("yaw_inertia"), "vehicle.chassis.yaw_inertia")
         shapes = _shapes(d.get("tyre", {}))
-        base = TwoTrackVehicle._from_table.__func__(TwoTrackVehicle, d)
+        base = TwoTrackVehicle(**table_fields(d))
         chassis = DynamicChassis(**{f.name: getattr(base.chassis, f.name)
                                     for f in fields(Chassis)}, yaw_inertia=yaw)
         shared = {f.name: getattr(base, f.name) for f in fields(TwoTrackVehicle)}
@@ -205,10 +205,10 @@ class DynamicVehicle(DynamicRows, TwoTrackVehicle):
         two-track twin (``quasi_static``)."""
         return self.quasi_static
 
-    def qss_grip(self, vmax: float, dv: float = None) -> tuple:
+    def qss_grip(self) -> tuple:
         """The QSS's grip: the steady state, the quasi-static twin's exact envelope (a
         quasi-steady-state lap has no transients to drive)."""
-        return self.quasi_static.qss_grip(vmax, dv)
+        return self.quasi_static.qss_grip()
 
     def file_key(self, name: str) -> str:
         """The dotted TOML path of parameter ``name`` in a dynamic vehicle file: the two-track
@@ -229,7 +229,7 @@ def _shapes(t):
     two-track parser reads the rest)."""
     if not isinstance(t, dict):
         return MagicFormula(), MagicFormula()
-    base = {k: _number(t.pop(k), f"vehicle.tyre.{k}") for k in SHAPE_KEYS if k in t}
+    base = {k: number(t.pop(k), f"vehicle.tyre.{k}") for k in SHAPE_KEYS if k in t}
     _checked(base, "vehicle.tyre")
     out = []
     for axle in ("front", "rear"):
@@ -237,7 +237,7 @@ def _shapes(t):
         vals = dict(base)
         if isinstance(over, dict):
             over = dict(over)
-            vals.update({k: _number(over.pop(k), f"vehicle.tyre.{axle}.{k}")
+            vals.update({k: number(over.pop(k), f"vehicle.tyre.{axle}.{k}")
                          for k in SHAPE_KEYS if k in over})
             t[axle] = over
         out.append(_checked(vals, f"vehicle.tyre.{axle}"))

@@ -18,8 +18,8 @@ import math
 import numpy as np
 
 from .. import powertrain as _powertrain
-from .. import G
-from ..two_track.wheels import _cap_y, _mu_x
+from ..base import G
+from ..two_track.wheels import cap_y, mu_x
 
 BETA_MAX = 0.5  # rad: bound on the sideslip (a race car's stays below ~0.15)
 YAW_RATE_MAX = 4.0  # rad/s: bound on the yaw rate
@@ -53,7 +53,7 @@ class DynamicRows:
 
     def serves(self, key) -> bool:
         """Whether an NLP built for this car's structure solves a car of structure ``key``:
-        only the same structure."""
+        only the same structure (not the two-track car's looser rule)."""
         return key == self.structure_key()
 
     def parameter_names(self) -> tuple:
@@ -145,7 +145,7 @@ class DynamicRows:
             steer = delta if front else 0.0
             alpha = steer - ca.atan((vm * sb + r * xs[k]) / (vm * cb - r * ys[k]))
             s = mf.shape(alpha)
-            fy = _cap_y(tyre, fz[k]) * s
+            fy = cap_y(tyre, fz[k]) * s
             cs, ss = (cd, sd) if front else (1.0, 0.0)
             gx = fx[k] * cs - fy * ss  # the wheel's force in the body frame
             gy = fx[k] * ss + fy * cs
@@ -154,7 +154,7 @@ class DynamicRows:
             out["alpha"].append(alpha)
             out["s"].append(s)
             out["fy"].append(fy)
-            out["capx"].append(_mu_x(tyre, fz[k]) * fz[k])
+            out["capx"].append(mu_x(tyre, fz[k]) * fz[k])
         out.update(fxb=fxb, fyb=fyb, mz=mz, ft=fxb * cb + fyb * sb, fn=-fxb * sb + fyb * cb)
         return out
 
@@ -287,13 +287,14 @@ class DynamicRows:
             out["kb"] = (0.0, 1.0)
         return out
 
-    def ocp_node_guess(self, lap, v, ay) -> dict:
+    def ocp_node_guess(self, lap, v, ay, grips=None) -> dict:
         """The warm start's states from a lap's speeds v [m/s] and lateral accelerations ay
         [m/s^2] at the nodes: the steady-state yaw rate r = ay / v; each axle's lateral force
         from the yaw balance (m ay b / L front, m ay a / L rear) and its slip angle from the
         Magic Formula inverted on its rising branch at the wheels' loads; then beta = b r / v -
         alpha_rear and delta = alpha_front + beta + a r / v (the bicycle's kinematics). kb: the
-        static front weight share."""
+        static front weight share. ``grips`` (of a QSS lap's tables) are not the dynamic car's
+        variables: unused."""
         v = np.maximum(np.asarray(v, float), 1.0)
         ay = np.asarray(ay, float)
         ch = self.chassis
@@ -302,8 +303,8 @@ class DynamicRows:
         r = ay / v
         zf, zr = self.axle_loads(v, 0.0)
         df, dr = self.lateral_transfer(ay)
-        dfront = _cap_y(self.tyre_front, 0.5 * zf - df) + _cap_y(self.tyre_front, 0.5 * zf + df)
-        drear = _cap_y(self.tyre_rear, 0.5 * zr - dr) + _cap_y(self.tyre_rear, 0.5 * zr + dr)
+        dfront = cap_y(self.tyre_front, 0.5 * zf - df) + cap_y(self.tyre_front, 0.5 * zf + df)
+        drear = cap_y(self.tyre_rear, 0.5 * zr - dr) + cap_y(self.tyre_rear, 0.5 * zr + dr)
         L = ch.wheelbase
         alpha_f = self.mf_front.slip_of(self.mass * ay * ch.b / L / dfront * 0.999)
         alpha_r = self.mf_rear.slip_of(self.mass * ay * ch.a / L / drear * 0.999)
@@ -330,12 +331,9 @@ class DynamicRows:
                 f"m, needs a steer angle of ~{need:.2f} rad (atan(L / R)), beyond "
                 f"steering.max_angle = {self.steering.max_angle:g} rad: drive the free line")
 
-    def ocp_warm_start(self, track, line):
-        """The optimal lap of the quasi-static twin on the same line (``quasi_static``; from
-        its QSS lap), so that the dynamic OCP starts near its optimum; its QSS lap if that
-        solve fails."""
-        from ...ocp import solve_ocp
-
-        twin = self.quasi_static
-        lap = solve_ocp(track, twin, line=line)
-        return lap if lap.success else twin.ocp_warm_start(track, line)
+    def ocp_warm_start_from(self, line) -> tuple:
+        """Which lap an OCP of this car starts from by default, for the OCP to solve
+        (``olap.ocp.lap_ocp.default_warm_start``): ("ocp", the quasi-static twin), the twin's
+        optimal lap on the same line (from its own default, its QSS lap), so that the dynamic
+        OCP starts near its optimum; the twin's own default if that solve fails."""
+        return "ocp", self.quasi_static

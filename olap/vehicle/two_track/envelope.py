@@ -1,27 +1,22 @@
 """The two-track envelope tabulated on a (v, s) grid, s = |ay| / ay_max(v), with smooth CasADi
 B-splines of q = (F / Fz(v))^2 for plots and for a differentiable g-g-v surface of one's own
 (docs/two_track.md, "The B-spline envelope"). The solvers do not use it: the OCP has the
-closed-form rows (``rows``), the QSS the exact tables (``tables``)."""
+closed-form rows (``rows``), the QSS its tables of the exact force solve (``olap.qss.tables``)."""
 from __future__ import annotations
 
 import time as _time
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ...errors import VehicleError
-from .. import G
-from .solve import SOLVE_MODULES, _first_crossing, _max_force
-
-if TYPE_CHECKING:
-    from .model import TwoTrackVehicle
+from ..base import G
+from .solve import SOLVE_MODULES, first_crossing, max_force
 
 NV, NS = 30, 40  # default envelope grid: speeds x normalised lateral accelerations
 LAT_REFINE = 8  # the 1-D lateral limit spline has LAT_REFINE x finer speed steps
 S_POWER = 2.0  # the s grid clusters at the lateral limit: s = 1 - (1 - t)^S_POWER, t uniform
-#                 (table_grip's lookup assumes 2)
 AY_SMOOTH = 1e-2  # m/s^2: |ay| ~ sqrt(ay^2 + d^2) in the CasADi expressions (smooth at 0;
 #                   off by d^2 / (2 |ay|), i.e. < 1e-4 m/s^2 from |ay| = 0.5 m/s^2 up)
 
@@ -163,13 +158,13 @@ class Envelope:
         """Largest speed v <= cap with v^2 |kappa| <= ay_limit(v) from standstill up (the first
         crossing, on the B-splines' lateral limit)."""
         cap = float(min(cap, self.v_max))
-        return _first_crossing(kappa, self.ay_limit, np.append(self.v_lat[self.v_lat < cap], cap))
+        return first_crossing(kappa, self.ay_limit, np.append(self.v_lat[self.v_lat < cap], cap))
 
 
-def build_envelope(car: TwoTrackVehicle, nv: int = NV, ns: int = NS,
-                   v_max: float | None = None) -> Envelope:
-    """Solve the envelope on an nv x ns grid (speeds 0 .. v_max, default 1.05 x the speed cap,
-    so that bounds on the speed stay inside the splines)."""
+def build_envelope(car, nv: int = NV, ns: int = NS, v_max: float | None = None) -> Envelope:
+    """Solve the envelope of a ``TwoTrackVehicle`` ``car`` on an nv x ns grid (speeds 0 ..
+    v_max, default 1.05 x the speed cap, so that bounds on the speed stay inside the
+    splines)."""
     if not car._numeric():
         raise VehicleError("the two-track envelope needs numeric vehicle parameters (got a "
                            "symbolic one: rebuild the envelope per parameter value)")
@@ -184,8 +179,8 @@ def build_envelope(car: TwoTrackVehicle, nv: int = NV, ns: int = NS,
         raise VehicleError("vehicle: no finite positive lateral limit (check the tyre)")
     V = np.repeat(v[:, None], ns, axis=1)
     AY = s[None, :] * aymax[:, None]
-    fd = _max_force(car, V, AY, 1.0)
-    fb = _max_force(car, V, AY, -1.0)
+    fd = max_force(car, V, AY, 1.0)
+    fb = max_force(car, V, AY, -1.0)
     v_lat = np.linspace(0.0, v_max, LAT_REFINE * (nv - 1) + 1)
     return Envelope(v_grid=v, s_grid=s, ay_max=aymax, fx_drive_max=fd, fx_brake_max=fb,
                     v_lat=v_lat, ay_lat=car.lateral_limit(v_lat), weight=float(car.mass * G),
@@ -200,7 +195,7 @@ _ARRAYS = ("v_grid", "s_grid", "ay_max", "fx_drive_max", "fx_brake_max", "v_lat"
 
 
 @lru_cache(maxsize=32)
-def _cached_envelope(car, nv, ns):
+def cached_envelope(car, nv, ns):
     """``build_envelope(car, nv, ns)`` once: in the process by the car, and on disk
     (``olap.util.diskcache``) by a hash of the car's figures, the grid and the code of
     ENVELOPE_MODULES. A fresh process's first two-track OCP asks for it (its structure,

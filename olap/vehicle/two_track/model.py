@@ -12,14 +12,16 @@ import numpy as np
 
 from ...util.numeric import is_number, is_symbolic
 from ...errors import VehicleError, check_keys
+from ..aero import Aero
+from ..base import MASS_RULES, G, VehicleBase
+from ..parse import check_numbers, number, parse_powertrain, sub_table
+from ..point_mass import Vehicle
 from ..powertrain import PowerLimited
 from ..tyre import N_TYRES, Tyre
-from .. import (MASS_RULES, G, Aero, Vehicle, _number, _sub, check_numbers,
-                       parse_powertrain)
-from .envelope import NS, NV, Envelope, _cached_envelope
+from .envelope import NS, NV, Envelope, cached_envelope
 from .rows import EnvelopeRows
-from .solve import TOL, _drive_split, _first_crossing, _max_force
-from .wheels import _cap_y, _mu_x, _mu_y, _wheel_coeffs
+from .solve import SOLVE_MODULES, TOL, differential_split, first_crossing, force_capacity, max_force
+from .wheels import cap_y, mu_x, mu_y, wheel_coeffs
 
 DRIVEN = ("rear", "front", "all")
 DIFFERENTIALS = ("open", "locked", "limited_slip")
@@ -63,7 +65,7 @@ class Chassis:
 
 
 @dataclass(frozen=True)
-class TwoTrackVehicle(EnvelopeRows):
+class TwoTrackVehicle(EnvelopeRows, VehicleBase):
     """Two-track race car; the fields of ``olap.vehicle.Vehicle`` plus the chassis, a tyre per
     axle (per tyre, as ``olap.vehicle.tyre.Tyre``), the driven axle(s) and their differential, the
     brake balance and the aero balance. The model, its file schema and its assumptions:
@@ -90,10 +92,6 @@ class TwoTrackVehicle(EnvelopeRows):
     bias_ratio: object = None  # limited_slip: torque bias ratio >= 1 ...
     locking_torque: object = None  # ... or the locking torque [N m]
     model = "two_track"
-
-    # the dotted-parameter helpers work on any frozen dataclass tree
-    get = Vehicle.get
-    with_params = Vehicle.with_params
 
     def __post_init__(self):
         check_numbers(self, "vehicle", MASS_RULES)
@@ -177,7 +175,7 @@ class TwoTrackVehicle(EnvelopeRows):
                                    f"(aerodynamic lift); check aero.cla and "
                                    f"front_downforce_fraction")
             fw = 0.5 * z
-            mux, muy = _mu_x(tyre, fw), _mu_y(tyre, fw)
+            mux, muy = mu_x(tyre, fw), mu_y(tyre, fw)
             bad = np.nonzero((mux <= 0.05) | (muy <= 0.05))[0]
             if len(bad):
                 k = bad[0]
@@ -187,72 +185,12 @@ class TwoTrackVehicle(EnvelopeRows):
                     f"{fw[k] / tyre.fz0:.1f} x fz0); check pdx1/pdx2/pdy1/pdy2 and fz0")
 
     # ------------------------------------------------------------------ construction
-    # through the one loader (olap.vehicle.load_vehicle), insisting on model = "two_track"
-    from_toml = classmethod(Vehicle.from_toml.__func__)
-    from_dict = classmethod(Vehicle.from_dict.__func__)
-
+    # from_toml, from_dict: through the one loader (VehicleBase), insisting on model = "two_track"
     @classmethod
     def _from_table(cls, d: dict) -> "TwoTrackVehicle":
         """Build from the ``[vehicle]`` table (nested dicts; its model already checked by
-        ``olap.vehicle.load_vehicle``); the schema: docs/two_track.md."""
-        top = {"name", "mass", "rotating_mass", "width", "model", "aero", "chassis", "tyre",
-               "powertrain", "brakes"}
-        check_keys(d, top, "[vehicle] (model = 'two_track')", VehicleError)
-        for key, what in (("mass", "total mass in kg"), ("chassis", "[vehicle.chassis] table")):
-            if key not in d:
-                raise VehicleError(f"[vehicle]: missing key '{key}' ({what})")
-        scalars = {k: _number(d[k], f"vehicle.{k}") for k in ("mass", "rotating_mass", "width")
-                   if k in d}
-        name = d.get("name", "car")
-        if not isinstance(name, str):
-            raise VehicleError("vehicle.name: must be a string")
-        # aero: the point mass's table plus the aero balance
-        aero_d = d.get("aero", {})
-        if not isinstance(aero_d, dict):
-            raise VehicleError("vehicle.aero must be a table")
-        aero_d = dict(aero_d)
-        allowed = [f.name for f in fields(Aero)] + ["front_downforce_fraction"]
-        check_keys(aero_d, allowed, "[vehicle.aero]", VehicleError)
-        kf = aero_d.pop("front_downforce_fraction", None)
-        if kf is not None:
-            kf = _number(kf, "vehicle.aero.front_downforce_fraction")
-        aero = _sub({"aero": aero_d}, "aero", Aero)
-        # chassis: all geometry required, the roll-stiffness split defaults to 50/50
-        ch = d["chassis"]
-        if not isinstance(ch, dict):
-            raise VehicleError("vehicle.chassis must be a table")
-        check_keys(ch, [f.name for f in fields(Chassis)], "[vehicle.chassis]", VehicleError)
-        for f in fields(Chassis):
-            if f.name not in ch and f.name != "roll_stiffness_front_fraction":
-                raise VehicleError(f"[vehicle.chassis]: missing key '{f.name}'")
-        chassis = _sub(d, "chassis", Chassis)
-        tyre_front, tyre_rear = _tyres(d.get("tyre", {}))
-        # powertrain: the point mass's table plus driven
-        pt = d.get("powertrain", {})
-        if not isinstance(pt, dict):
-            raise VehicleError(f"vehicle.powertrain = {pt!r}: must be a table "
-                               f"([vehicle.powertrain] with type = 'power', 'ice' or 'electric')")
-        pt = dict(pt)
-        driven = pt.pop("driven", "rear")
-        if not isinstance(driven, str) or driven not in DRIVEN:
-            raise VehicleError(f"vehicle.powertrain.driven = {driven!r}: allowed: "
-                               f"{', '.join(repr(x) for x in DRIVEN)}")
-        diff = {k: pt.pop(k) for k in DIFF_KEYS if k in pt}
-        for k in ("bias_ratio", "locking_torque"):
-            if k in diff:
-                diff[k] = _number(diff[k], f"vehicle.powertrain.{k}")
-        powertrain = parse_powertrain(pt, extra_keys=("driven",) + DIFF_KEYS)
-        # brakes
-        br = d.get("brakes", {})
-        if not isinstance(br, dict):
-            raise VehicleError("vehicle.brakes must be a table")
-        check_keys(br, ["front_fraction"], "[vehicle.brakes]", VehicleError)
-        bf = br.get("front_fraction", "ideal")
-        if not isinstance(bf, str):
-            bf = _number(bf, "vehicle.brakes.front_fraction")
-        return cls(name=name, aero=aero, chassis=chassis, tyre_front=tyre_front,
-                   tyre_rear=tyre_rear, powertrain=powertrain, driven=driven,
-                   brake_front_fraction=bf, front_downforce_fraction=kf, **diff, **scalars)
+        ``olap.vehicle.load_vehicle``); the schema: docs/two_track.md (``table_fields``)."""
+        return cls(**table_fields(d))
 
     def to_point_mass(self) -> Vehicle:
         """The equivalent point mass (same mass, aero, powertrain; the tyre: the front/rear
@@ -280,21 +218,8 @@ class TwoTrackVehicle(EnvelopeRows):
         return self.chassis.front_weight_fraction if kf is None else kf
 
     @property
-    def mass_long(self):
-        """Longitudinal inertia m + m_f [kg]."""
-        return self.mass + self.rotating_mass
-
-    @property
     def n_driven(self) -> int:
         return 4 if self.driven == "all" else 2
-
-    def downforce(self, v):
-        """F_L = 1/2 rho cla v^2 [N]."""
-        return 0.5 * self.aero.rho * self.aero.cla * v * v
-
-    def normal_load(self, v):
-        """Total normal load m g + F_L [N]."""
-        return self.mass * G + self.downforce(v)
 
     def resistance_coeffs(self, grade=0.0):
         """(kd, c), resistance = kd v^2 + c, with each axle's own rolling-resistance coefficient
@@ -310,12 +235,6 @@ class TwoTrackVehicle(EnvelopeRows):
 
             cos, sin = casadi.cos(grade), casadi.sin(grade)
         return kd, self.mass * G * (frr_w * cos + sin)
-
-    resistance = Vehicle.resistance
-    drive_force = Vehicle.drive_force  # all driven wheels together
-    drive_constraints = Vehicle.drive_constraints
-    top_speed = Vehicle.top_speed
-    speed_cap = Vehicle.speed_cap
 
     # ------------------------------------------------------------------ loads and forces
     def axle_loads(self, v, fx):
@@ -348,8 +267,8 @@ class TwoTrackVehicle(EnvelopeRows):
         fz = self.wheel_loads(v, ay, fx)
         fzp = np.maximum(fz, 0.0)
         tf, tr = self.tyre_front, self.tyre_rear
-        cf = _cap_y(tf, fzp[0]) + _cap_y(tf, fzp[1])
-        cr = _cap_y(tr, fzp[2]) + _cap_y(tr, fzp[3])
+        cf = cap_y(tf, fzp[0]) + cap_y(tf, fzp[1])
+        cr = cap_y(tr, fzp[2]) + cap_y(tr, fzp[3])
         wf = self.chassis.front_weight_fraction
         m_ay = self.mass * np.abs(ay)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -357,10 +276,10 @@ class TwoTrackVehicle(EnvelopeRows):
             rr = np.where(cr > 0, (1 - wf) * m_ay / cr, np.inf)
         kf = np.sqrt(np.maximum(1.0 - rf * rf, 0.0))
         kr = np.sqrt(np.maximum(1.0 - rr * rr, 0.0))
-        xcap = np.stack([np.maximum(_mu_x(tf, fzp[0]), 0) * fzp[0] * kf,
-                         np.maximum(_mu_x(tf, fzp[1]), 0) * fzp[1] * kf,
-                         np.maximum(_mu_x(tr, fzp[2]), 0) * fzp[2] * kr,
-                         np.maximum(_mu_x(tr, fzp[3]), 0) * fzp[3] * kr])
+        xcap = np.stack([np.maximum(mu_x(tf, fzp[0]), 0) * fzp[0] * kf,
+                         np.maximum(mu_x(tf, fzp[1]), 0) * fzp[1] * kf,
+                         np.maximum(mu_x(tr, fzp[2]), 0) * fzp[2] * kr,
+                         np.maximum(mu_x(tr, fzp[3]), 0) * fzp[3] * kr])
         ok = (fz.min(axis=0) >= -1e-9 * self.mass * G) & (rf <= 1 + TOL) & (rr <= 1 + TOL)
         return fz, rf, rr, xcap, ok
 
@@ -382,11 +301,11 @@ class TwoTrackVehicle(EnvelopeRows):
         """True where a total drive force ``drive`` >= 0 [N] is within the envelope: open
         differentials, the weakest driven wheel's capacity (``_drive_capacity``); otherwise a
         split the differential allows that keeps every wheel in its ellipse with the yaw
-        moment balanced (``olap.vehicle.two_track.solve._drive_split``)."""
+        moment balanced (``olap.vehicle.two_track.solve.differential_split``)."""
         if self.differential == "open":
             _, _, _, xcap, ok = self._state(v, ay, drive)
             return ok & (self._drive_capacity(xcap) >= drive)
-        return _drive_split(self, v, ay, drive)[0]
+        return differential_split(self, v, ay, drive)[0]
 
     # ------------------------------------------------------------------ the differential
     def _axle_drive(self, drive):
@@ -439,7 +358,7 @@ class TwoTrackVehicle(EnvelopeRows):
         v, fy, drive = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (v, fy, drive)))
         if self.differential == "open":
             return np.zeros_like(drive), np.zeros_like(drive)
-        _, xf, xr = _drive_split(self, v, fy / self.mass, np.maximum(drive, 0.0))
+        _, xf, xr = differential_split(self, v, fy / self.mass, np.maximum(drive, 0.0))
         return xf, xr
 
     # ------------------------------------------------------------------ braking
@@ -459,13 +378,13 @@ class TwoTrackVehicle(EnvelopeRows):
             # the sums and the difference in the quadratic forms c0 Fz + c1 Fz^2 (fewer
             # operations for the OCP's derivatives): X0p + X0m = c0 z + c1 (z^2/2 + 2 d^2),
             # X0p - X0m = 2 d (c0 + c1 z)
-            cx0, cx1 = _wheel_coeffs(tyre.longitudinal_coeffs())
-            cy0, cy1 = _wheel_coeffs(tyre.lateral_coeffs())
+            cx0, cx1 = wheel_coeffs(tyre.longitudinal_coeffs())
+            cy0, cy1 = wheel_coeffs(tyre.lateral_coeffs())
             sq = 0.5 * z * z + 2.0 * d * d
             axles.append({"z": z, "d": d, "track": track, "cx": (cx0, cx1),
-                          "X0p": _mu_x(tyre, lp) * lp, "X0m": _mu_x(tyre, lm) * lm,
-                          "SX": cx0 * z + cx1 * sq, "Y0p": _cap_y(tyre, lp),
-                          "Y0m": _cap_y(tyre, lm), "SY": cy0 * z + cy1 * sq})
+                          "X0p": mu_x(tyre, lp) * lp, "X0m": mu_x(tyre, lm) * lm,
+                          "SX": cx0 * z + cx1 * sq, "Y0p": cap_y(tyre, lp),
+                          "Y0m": cap_y(tyre, lm), "SY": cy0 * z + cy1 * sq})
         return axles
 
     def _yaw_balance(self, axles, ay, delta):
@@ -552,8 +471,8 @@ class TwoTrackVehicle(EnvelopeRows):
         tf, tr = self.tyre_front, self.tyre_rear
         ch = self.chassis
         wf = ch.front_weight_fraction
-        capy = np.stack([_cap_y(tf, fzp[0]), _cap_y(tf, fzp[1]),
-                         _cap_y(tr, fzp[2]), _cap_y(tr, fzp[3])])
+        capy = np.stack([cap_y(tf, fzp[0]), cap_y(tf, fzp[1]),
+                         cap_y(tr, fzp[2]), cap_y(tr, fzp[3])])
         m_ay = self.mass * ay
         with np.errstate(divide="ignore", invalid="ignore"):
             fy_f = wf * m_ay * capy[:2] / (capy[0] + capy[1])
@@ -564,10 +483,10 @@ class TwoTrackVehicle(EnvelopeRows):
         mask = {"rear": (0, 0, 1, 1), "front": (1, 1, 0, 0), "all": (1, 1, 1, 1)}[self.driven]
         share_d = np.array(mask, float)[(slice(None),) + (None,) * v.ndim] / self.n_driven
         fxw = drive * share_d
-        mux = np.stack([_mu_x(tf, fzp[0]), _mu_x(tf, fzp[1]), _mu_x(tr, fzp[2]),
-                        _mu_x(tr, fzp[3])])
+        mux = np.stack([mu_x(tf, fzp[0]), mu_x(tf, fzp[1]), mu_x(tr, fzp[2]),
+                        mu_x(tr, fzp[3])])
         if self.differential != "open" and np.any(fx >= 0):  # the differential's split
-            drv, xf, xr = _drive_split(self, v, ay, drive)
+            drv, xf, xr = differential_split(self, v, ay, drive)
             f_front, f_rear = self._axle_drive(drive)
             delta = -0.5 * (ch.track_front * xf + ch.track_rear * xr)  # the split's moment
             fyf, fyr = (ax["Fy"] for ax in self._yaw_balance([{}, {}], ay, delta))
@@ -662,7 +581,7 @@ class TwoTrackVehicle(EnvelopeRows):
                                     np.abs(np.asarray(fy, dtype=float)) / self.mass)
         lim = self.lateral_limit(v)
         inside = ay <= lim * (1.0 + 1e-6)  # a lap a hair beyond it (tabulated limits) is at it
-        return np.where(inside, _max_force(self, v, np.minimum(ay, lim), sign), 0.0)
+        return np.where(inside, max_force(self, v, np.minimum(ay, lim), sign), 0.0)
 
     def brake_split(self, v, fy, brake):
         """Front axle's share of a braking force ``brake`` [N] at (v, fy) (the fixed balance, or
@@ -675,26 +594,25 @@ class TwoTrackVehicle(EnvelopeRows):
         """Pure-lateral speed limit at curvature kappa: the largest v <= the speed cap with
         v^2 |kappa| <= ay_max(v) from standstill up (the closed-form lateral limit)."""
         cap = float(self.speed_cap)
-        return _first_crossing(kappa, self.lateral_limit, np.linspace(0.0, cap, 257))
+        return first_crossing(kappa, self.lateral_limit, np.linspace(0.0, cap, 257))
 
     def ay_max(self, v):
         """Lateral acceleration limit at speed v [m/s^2] (closed form, ``lateral_limit``)."""
         return self.lateral_limit(v)
 
-    def qss_grip(self, vmax: float, dv: float = None) -> tuple:
-        """The QSS kernel's grip of this car: ("envelope", (dv, dt, AY, XD, XB)), its exact
-        envelope tabulated over (v, |ay|) up to vmax [m/s] (``tables.kernel_tables``; the
-        kernel's own speed step dv is not used: the envelope has its own grid)."""
-        from .tables import kernel_tables
+    def qss_grip(self) -> tuple:
+        """The grip the QSS kernel drives on (``olap.qss.tables`` tabulates it): ("envelope",
+        self), the exact envelope: ``lateral_limit(v)`` and ``force_capacity(v, ay, sign)``,
+        computed by the code of ``envelope_code``."""
+        return "envelope", self
 
-        return "envelope", kernel_tables(self, float(vmax))
+    envelope_code = SOLVE_MODULES  # the modules whose code computes the envelope (cache keys)
 
-    def qss_apex_speed(self, kappa, grip, cap: float):
-        """Apex speeds [m/s] from the same tables the QSS kernel reads (consistent with its
-        passes): the largest v <= cap with v^2 |kappa| within the tabulated lateral limit."""
-        from ...util.numeric import apex_from_table
-
-        return apex_from_table(kappa, grip[0], grip[2], cap)
+    def force_capacity(self, v, ay, sign):
+        """The largest drive (sign 1) or braking (sign -1) tyre force [N] reached from 0 within
+        the exact envelope at speeds v [m/s] and lateral accelerations ay [m/s^2] within the
+        lateral limit: ``max_force`` to the last bit, faster (``solve.force_capacity``)."""
+        return force_capacity(self, v, ay, sign)
 
     def grip_limits(self, v, fy):
         """(drive, brake) tyre force left [N] with a lateral force fy [N] at speed v [m/s]: the
@@ -710,7 +628,71 @@ class TwoTrackVehicle(EnvelopeRows):
     def envelope(self, nv: int = NV, ns: int = NS) -> "Envelope":
         """The (v, ay) envelope on a grid with its B-splines, built once per vehicle and grid
         (cached)."""
-        return _cached_envelope(self, int(nv), int(ns))
+        return cached_envelope(self, int(nv), int(ns))
+
+
+def table_fields(d: dict) -> dict:
+    """The fields of a ``TwoTrackVehicle`` of its ``[vehicle]`` table (nested dicts, its model
+    already checked; the schema: docs/two_track.md), every key and value checked: VehicleErrors
+    name the key and what is allowed. The dynamic car's reader builds on it."""
+    top = {"name", "mass", "rotating_mass", "width", "model", "aero", "chassis", "tyre",
+           "powertrain", "brakes"}
+    check_keys(d, top, "[vehicle] (model = 'two_track')", VehicleError)
+    for key, what in (("mass", "total mass in kg"), ("chassis", "[vehicle.chassis] table")):
+        if key not in d:
+            raise VehicleError(f"[vehicle]: missing key '{key}' ({what})")
+    scalars = {k: number(d[k], f"vehicle.{k}") for k in ("mass", "rotating_mass", "width")
+               if k in d}
+    name = d.get("name", "car")
+    if not isinstance(name, str):
+        raise VehicleError("vehicle.name: must be a string")
+    # aero: the point mass's table plus the aero balance
+    aero_d = d.get("aero", {})
+    if not isinstance(aero_d, dict):
+        raise VehicleError("vehicle.aero must be a table")
+    aero_d = dict(aero_d)
+    allowed = [f.name for f in fields(Aero)] + ["front_downforce_fraction"]
+    check_keys(aero_d, allowed, "[vehicle.aero]", VehicleError)
+    kf = aero_d.pop("front_downforce_fraction", None)
+    if kf is not None:
+        kf = number(kf, "vehicle.aero.front_downforce_fraction")
+    aero = sub_table({"aero": aero_d}, "aero", Aero)
+    # chassis: all geometry required, the roll-stiffness split defaults to 50/50
+    ch = d["chassis"]
+    if not isinstance(ch, dict):
+        raise VehicleError("vehicle.chassis must be a table")
+    check_keys(ch, [f.name for f in fields(Chassis)], "[vehicle.chassis]", VehicleError)
+    for f in fields(Chassis):
+        if f.name not in ch and f.name != "roll_stiffness_front_fraction":
+            raise VehicleError(f"[vehicle.chassis]: missing key '{f.name}'")
+    chassis = sub_table(d, "chassis", Chassis)
+    tyre_front, tyre_rear = _tyres(d.get("tyre", {}))
+    # powertrain: the point mass's table plus driven
+    pt = d.get("powertrain", {})
+    if not isinstance(pt, dict):
+        raise VehicleError(f"vehicle.powertrain = {pt!r}: must be a table "
+                           f"([vehicle.powertrain] with type = 'power', 'ice' or 'electric')")
+    pt = dict(pt)
+    driven = pt.pop("driven", "rear")
+    if not isinstance(driven, str) or driven not in DRIVEN:
+        raise VehicleError(f"vehicle.powertrain.driven = {driven!r}: allowed: "
+                           f"{', '.join(repr(x) for x in DRIVEN)}")
+    diff = {k: pt.pop(k) for k in DIFF_KEYS if k in pt}
+    for k in ("bias_ratio", "locking_torque"):
+        if k in diff:
+            diff[k] = number(diff[k], f"vehicle.powertrain.{k}")
+    powertrain = parse_powertrain(pt, extra_keys=("driven",) + DIFF_KEYS)
+    # brakes
+    br = d.get("brakes", {})
+    if not isinstance(br, dict):
+        raise VehicleError("vehicle.brakes must be a table")
+    check_keys(br, ["front_fraction"], "[vehicle.brakes]", VehicleError)
+    bf = br.get("front_fraction", "ideal")
+    if not isinstance(bf, str):
+        bf = number(bf, "vehicle.brakes.front_fraction")
+    return dict(name=name, aero=aero, chassis=chassis, tyre_front=tyre_front,
+                tyre_rear=tyre_rear, powertrain=powertrain, driven=driven,
+                brake_front_fraction=bf, front_downforce_fraction=kf, **diff, **scalars)
 
 
 def _tyres(t):
@@ -719,7 +701,7 @@ def _tyres(t):
         raise VehicleError("vehicle.tyre must be a table")
     names = [f.name for f in fields(Tyre)]
     check_keys(t, names + ["front", "rear"], "[vehicle.tyre]", VehicleError)
-    base = {k: _number(v, f"vehicle.tyre.{k}") for k, v in t.items() if k in names}
+    base = {k: number(v, f"vehicle.tyre.{k}") for k, v in t.items() if k in names}
     Tyre(**base)  # a bad shared value is named as vehicle.tyre.<key>
     out = []
     for axle in ("front", "rear"):
@@ -727,7 +709,7 @@ def _tyres(t):
         if not isinstance(over, dict):
             raise VehicleError(f"vehicle.tyre.{axle} must be a table")
         check_keys(over, names, f"[vehicle.tyre.{axle}]", VehicleError)
-        vals = dict(base, **{k: _number(v, f"vehicle.tyre.{axle}.{k}") for k, v in over.items()})
+        vals = dict(base, **{k: number(v, f"vehicle.tyre.{axle}.{k}") for k, v in over.items()})
         try:
             out.append(Tyre(**vals))
         except VehicleError as exc:  # then an override is bad: name it so

@@ -2,7 +2,8 @@
 exactly where a drive and a braking force are within the envelope (docs/two_track.md, "The
 OCP's rows"), the facts about a car that decide which rows it needs, and the car's side of the
 OCP interface (its NLP parameters and structure, node variables, rows, bounds and warm start;
-``olap.vehicle.point_mass_rows`` has the point mass's). A mixin of ``TwoTrackVehicle``: the methods use
+``olap.vehicle.point_mass`` has the point mass's, ``olap.vehicle.base`` the defaults every
+quasi-static car shares). A mixin of ``TwoTrackVehicle``: the methods use
 its loads (``axle_loads``, ``lateral_transfer``), its braking model (``_brake_axles``), its
 differential's split (``_drive_axles``, ``drive_split``) and its envelope grid."""
 from __future__ import annotations
@@ -12,11 +13,10 @@ from functools import cached_property
 
 import numpy as np
 
-from .. import powertrain as _powertrain
 from ...errors import VehicleError
-from ..point_mass_rows import PointMassRows
-from .. import G
-from .wheels import _mu_x, _mu_y, _wheel_coeffs
+from .. import powertrain as _powertrain
+from ..base import G
+from .wheels import mu_x, mu_y, wheel_coeffs
 
 LIFT_MARGIN = 0.98  # slides_before_lift: an axle's grip at zero inner load below 98 % of need
 AY_BOUND = 1.5  # the free line's |ay| bound, x the largest lateral limit
@@ -37,8 +37,8 @@ GRADIENT_PARAMS = ("mass", "aero.cda", "aero.cla", "chassis.cog_height",
 
 class EnvelopeRows:
     """``envelope_rows`` and its helpers, and the OCP interface (the methods every vehicle
-    model implements, as ``olap.vehicle.point_mass_rows.PointMassRows``), mixed into
-    ``TwoTrackVehicle``."""
+    model implements, as ``olap.vehicle.point_mass.Vehicle``; the rest are
+    ``olap.vehicle.base.VehicleBase``'s), mixed into ``TwoTrackVehicle``."""
 
     # ------------------------------------------------------------------ the NLP's shape
     def structure_key(self) -> tuple:
@@ -130,14 +130,6 @@ class EnvelopeRows:
                 "all": ("split_front", "split_rear")}[self.driven]
 
     qss_feasible_in_ocp = True  # to the QSS tables' interpolation (SLOWER_TOL)
-    ocp_net_force = PointMassRows.ocp_net_force  # its rows bound drive and brake from above
-    ocp_segment_variables = PointMassRows.ocp_segment_variables
-    ocp_scales = PointMassRows.ocp_scales
-    ocp_tangential_force = PointMassRows.ocp_tangential_force
-    ocp_objective_terms = PointMassRows.ocp_objective_terms
-    ocp_warm_start = PointMassRows.ocp_warm_start
-    ocp_channels = PointMassRows.ocp_channels
-    ocp_failure_hint = PointMassRows.ocp_failure_hint
 
     def ocp_path_rows(self, car, seg, line) -> list:
         """Rows (expression, lower, upper) of one segment: the envelope at its end node,
@@ -194,20 +186,17 @@ class EnvelopeRows:
             out["abf"] = (0.0, ab_hi)  # no segment ends at a sprint's start: abf <= ab there
         return out
 
-    def ocp_node_guess(self, lap, v, ay) -> dict:
+    def ocp_node_guess(self, lap, v, ay, grips=None) -> dict:
         """The node variables [N] of a warm start at its node speeds v [m/s] and lateral
-        accelerations ay [m/s^2]. For the car's own QSS lap the grips of the tables it drove on
-        (``table_grips``, |ay| held within their lateral limit): the lap is consistent with
-        them, and it can sit a hair beyond a node's exact lateral limit, where the exact grips
-        are zero (a guess with those took Estoril's fixed line 24 IPOPT iterations instead of
-        20). Otherwise the exact grips at |ay| within the lateral limit. With ideal brakes abf
-        = ``brake_split(v, m ay, ab)``; with a differential that is not open its split at the
-        grip a (``drive_split``)."""
-        if lap.method == "qss" and lap.vehicle == self:
-            from .tables import table_grips
-
-            tables = self.qss_grip(self.speed_cap)[1]
-            a, ab = (table_grips(tables, v, ay, key) for key in ("XD", "XB"))
+        accelerations ay [m/s^2]. From the car's own QSS lap ``grips``, the grips of the tables
+        it drove on (``olap.qss.tables.node_grips``, |ay| held within their lateral limit):
+        the lap is consistent with them, and it can sit a hair beyond a node's exact lateral
+        limit, where the exact grips are zero (a guess with those took Estoril's fixed line 24
+        IPOPT iterations instead of 20). Otherwise (``grips`` None) the exact grips at |ay|
+        within the lateral limit. With ideal brakes abf = ``brake_split(v, m ay, ab)``; with a
+        differential that is not open its split at the grip a (``drive_split``)."""
+        if grips is not None:
+            a, ab = grips
         else:
             lim = self.lateral_limit(v)
             fy = self.mass * np.clip(ay, -lim, lim)
@@ -232,7 +221,7 @@ class EnvelopeRows:
         out = []
         for tyre, z, d, share in ((self.tyre_front, zf, df, wf),
                                   (self.tyre_rear, zr, dr, 1.0 - wf)):
-            c0, c1 = _wheel_coeffs(tyre.lateral_coeffs())
+            c0, c1 = wheel_coeffs(tyre.lateral_coeffs())
             capy = c0 * z + c1 * (0.5 * z * z + 2.0 * d * d)
             out.append((z, d, tyre, share * self.mass * ay / capy))
         return out
@@ -318,7 +307,7 @@ class EnvelopeRows:
                 rows.append(r * r - 1.0)
             else:
                 loads = (0.5 * z - absd,) if inner_only else (0.5 * z + d, 0.5 * z - d)
-                cx0, cx1 = _wheel_coeffs(tyre.longitudinal_coeffs())
+                cx0, cx1 = wheel_coeffs(tyre.longitudinal_coeffs())
                 for load in loads:
                     cap = (cx0 + cx1 * load) * load  # mu_x(Fz) Fz
                     if lift_rows:  # loads may reach 0: no division by them
@@ -408,7 +397,7 @@ class EnvelopeRows:
                                (self.tyre_rear, 1 - wf, self.mass * ch.cog_height * (1 - lam)
                                 / ch.track_rear)):
             load = 2.0 * k * self.ay_bound  # the outer wheel's load at lift, at most
-            mu = max(float(_mu_y(tyre, 0.0)), float(_mu_y(tyre, load)))  # linear in load
+            mu = max(float(mu_y(tyre, 0.0)), float(mu_y(tyre, load)))  # linear in load
             if not 2.0 * k * mu < LIFT_MARGIN * share * self.mass:
                 return False
         return True
@@ -425,7 +414,7 @@ class EnvelopeRows:
                         (3, self.tyre_rear)):
             fmax = 1.1 * max(float(w[k].max()) for w in loads)
             # d/dFz [mu_x(4 Fz) Fz] = mu_x(4 Fz) + 4 Fz mu_x'(...), linear in Fz
-            slope = 2.0 * _mu_x(tyre, fmax) - _mu_x(tyre, 0.0)
+            slope = 2.0 * mu_x(tyre, fmax) - mu_x(tyre, 0.0)
             if not slope > 0:
                 return False
         return True

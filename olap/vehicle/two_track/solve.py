@@ -1,26 +1,28 @@
 """The exact envelope solve, shared by the car's own limits (``olap.vehicle.two_track.model``), the
-QSS tables (``tables``) and the B-spline grid (``envelope``): the largest force reached from 0
-(docs/two_track.md, "Consistency: the force solve"), the drive split of a differential that is
-not open (docs/two_track.md, "Differential") and the first speed beyond a lateral limit."""
+grip it gives the QSS (``force_capacity``, tabulated by ``olap.qss.tables``) and the B-spline
+grid (``envelope``): the largest force reached from 0 (docs/two_track.md, "Consistency: the
+force solve"), the drive split of a differential that is not open (docs/two_track.md,
+"Differential") and the first speed beyond a lateral limit."""
 from __future__ import annotations
 
 import numpy as np
 
-from .. import G
-from .wheels import _cap_y, _mu_x
+from ..base import G
+from .wheels import cap_y, mu_x
 
 SCAN, BISECT = 24, 34  # scan steps and bisection halvings of the envelope's force solve
 # the modules the exact envelope solves run: a cache of what they compute keys on their code
-SOLVE_MODULES = ("olap.vehicle.two_track.solve", "olap.vehicle.two_track.model", "olap.vehicle.two_track.wheels",
-                 "olap.vehicle.tyre", "olap.vehicle")
+SOLVE_MODULES = ("olap.vehicle.two_track.solve", "olap.vehicle.two_track.model",
+                 "olap.vehicle.two_track.wheels", "olap.vehicle.tyre", "olap.vehicle.base")
 TOL = 1e-9  # slack on the lateral utilisation (the grid's s = 1 sits exactly on the limit)
 GOLDEN = 60  # golden-section steps of the all-wheel-drive split (0.618^60 ~ 3e-13 of its range)
 
 
-def _first_crossing(kappa, ay_limit, grid):
-    """Largest v <= grid[-1] with v^2 |kappa| <= ay_limit(v) from standstill up, vectorised over
-    kappa: a scan of ``grid`` for the first speed beyond the limit, then bisection (48
-    halvings) between it and the grid speed before."""
+def first_crossing(kappa, ay_limit, grid):
+    """Largest v [m/s] <= grid[-1] with v^2 |kappa| <= ay_limit(v) from standstill up (the
+    pure-lateral speed limit at curvature kappa [1/m] of a lateral limit ay_limit(v) [m/s^2],
+    eq. 9-10), vectorised over kappa: a scan of ``grid`` [m/s] for the first speed beyond the
+    limit, then bisection (48 halvings) between it and the grid speed before."""
     kappa = np.abs(np.asarray(kappa, dtype=float))
     k = kappa.ravel()
     over = grid[None, :] ** 2 * k[:, None] > ay_limit(grid)[None, :]
@@ -37,14 +39,16 @@ def _first_crossing(kappa, ay_limit, grid):
     return out.reshape(kappa.shape)
 
 
-def _max_force(car, v, ay, sign):
-    """Largest |F| (F = sign |F|) reached from 0 with the envelope feasible all the way, per
-    grid point: a scan of SCAN steps up to an upper bound of any tyre capacity, then bisection
-    between the last feasible and the first infeasible step."""
+def max_force(car, v, ay, sign):
+    """Largest |F| [N] (F = sign |F|: sign 1 drive, -1 braking) of the total longitudinal tyre
+    force reached from 0 with the car's envelope feasible all the way (``car._feasible``), per
+    point (v [m/s], ay [m/s^2]) (docs/two_track.md, "Consistency: the force solve"): a scan of
+    SCAN steps up to an upper bound of any tyre capacity, then bisection between the last
+    feasible and the first infeasible step."""
     fz = car.normal_load(v)
     mu_peak = 0.0
     for t in (car.tyre_front, car.tyre_rear):  # mu is linear in the load: extreme at an end
-        mu_peak = np.maximum(mu_peak, np.maximum(_mu_x(t, 0.0 * fz), _mu_x(t, fz)))
+        mu_peak = np.maximum(mu_peak, np.maximum(mu_x(t, 0.0 * fz), mu_x(t, fz)))
     fhi = 1.01 * np.maximum(mu_peak, 0.0) * fz  # sum of the 4 wheels' mu Fz: no force beyond
     lo = np.zeros_like(fz)
     hi = fhi.copy()
@@ -61,6 +65,48 @@ def _max_force(car, v, ay, sign):
         lo = np.where(ok, mid, lo)
         hi = np.where(ok, hi, mid)
     return lo
+
+
+def force_capacity(car, v, ay, sign):
+    """``max_force`` (the largest |F| [N] reached from 0 with the envelope
+    feasible all the way: a scan of SCAN steps up to a bound of any tyre capacity, then BISECT
+    halvings between the last feasible and the first infeasible step), the same numbers to the
+    last bit at a fraction of the cost: each step asks only the points still scanning, and only
+    the side of the envelope it solves (``_feasible`` evaluates both, and the braking side's
+    ideal-brake split is most of its cost). Every operation is elementwise, so a subset gives
+    the same bits."""
+    v, ay = np.broadcast_arrays(np.asarray(v, dtype=float), np.asarray(ay, dtype=float))
+    shape = v.shape
+    v, ay = v.ravel(), ay.ravel()
+    fz = car.normal_load(v)
+    mu_peak = 0.0
+    for tyre in (car.tyre_front, car.tyre_rear):  # mu is linear in the load: extreme at an end
+        mu_peak = np.maximum(mu_peak, np.maximum(mu_x(tyre, 0.0 * fz), mu_x(tyre, fz)))
+    fhi = 1.01 * np.maximum(mu_peak, 0.0) * fz  # sum of the 4 wheels' mu Fz: no force beyond
+
+    def feasible(i, f):  # the side of car._feasible(v, ay, sign f) that f > 0 selects
+        if sign > 0:
+            return car._drive_ok(v[i], ay[i], f)
+        return car._brake_ok(v[i], ay[i], f)
+
+    lo = np.zeros_like(fz)
+    hi = fhi.copy()
+    scanning = np.arange(fz.size)
+    for k in range(1, SCAN + 1):
+        if scanning.size == 0:
+            break
+        fk = fhi[scanning] * (k / SCAN)
+        bad = ~feasible(scanning, fk)
+        hi[scanning[bad]] = fk[bad]
+        lo[scanning[~bad]] = fk[~bad]
+        scanning = scanning[~bad]
+    every = np.arange(fz.size)
+    for _ in range(BISECT):
+        mid = 0.5 * (lo + hi)
+        ok = feasible(every, mid)
+        lo = np.where(ok, mid, lo)
+        hi = np.where(ok, hi, mid)
+    return lo.reshape(shape)
 
 
 # ---------------------------------------------------------------------- the differential's split
@@ -86,8 +132,9 @@ def _linear_interval(r0, r1, bound):
     return np.minimum(u, w), np.maximum(u, w)
 
 
-def _drive_split(car, v, ay, fx):
-    """A differential that is not open, driving with the total tyre force fx >= 0 [N]: (ok,
+def differential_split(car, v, ay, fx):
+    """A differential that is not open, driving with the total tyre force fx >= 0 [N] at speed v
+    [m/s] and lateral acceleration ay [m/s^2]: (ok,
     x_front, x_rear), ok where some split the differential allows keeps every wheel inside its
     ellipse and every axle within its lateral limit, with the axles' lateral forces balancing
     the split's yaw moment (docs/two_track.md, "Differential"); x_axle the right-minus-left
@@ -110,9 +157,9 @@ def _drive_split(car, v, ay, fx):
     fz = car.wheel_loads(v, ay, fx)
     fzp = np.maximum(fz, 0.0)
     tyres = (car.tyre_front, car.tyre_front, car.tyre_rear, car.tyre_rear)
-    x0 = [np.maximum(_mu_x(t, fzp[k]), 0.0) * fzp[k] for k, t in enumerate(tyres)]
-    sy = (_cap_y(car.tyre_front, fzp[0]) + _cap_y(car.tyre_front, fzp[1]),
-          _cap_y(car.tyre_rear, fzp[2]) + _cap_y(car.tyre_rear, fzp[3]))
+    x0 = [np.maximum(mu_x(t, fzp[k]), 0.0) * fzp[k] for k, t in enumerate(tyres)]
+    sy = (cap_y(car.tyre_front, fzp[0]) + cap_y(car.tyre_front, fzp[1]),
+          cap_y(car.tyre_rear, fzp[2]) + cap_y(car.tyre_rear, fzp[3]))
     ch = car.chassis
     L, R = ch.wheelbase, 1.0 + TOL
     mg = car.mass * G

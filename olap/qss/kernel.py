@@ -1,61 +1,20 @@
-"""Quasi-steady-state lap simulation: forward/reverse passes with the friction ellipse
-(seed paper sections 2.2-2.3, eq. 7-13).
+"""The QSS kernel: the sequential forward and reverse passes of ``olap.qss`` (seed paper eq.
+7-13; the scheme: ``olap.qss``'s docstring), in plain Python on floats and numpy arrays, with the
+grip lookups they read (``_grip_ellipse`` of a point mass's tables, ``_grip_envelope`` of a
+two-track car's, ``olap.qss.tables``).
 
-1. Apex speeds: the pure-lateral limit at every node, in closed form (``Vehicle.apex_speed``).
-2. Forward pass (eq. 8, 13): over segment i the acceleration is constant and the tractive force
-   is min(drive envelope at the segment's mean speed (v^2 = mean of its nodes' v^2), the
-   trapezoidal mean over its two nodes of the grip left by the lateral force,
-   Fx_max sqrt(1 - (Fy/Fy_max)^2) at each node's own speed), and the resistance kd v^2 + c is
-   taken at the mean v^2:
-   M (v_i+1^2 - v_i^2) / (2 ds_i) = Fx - kd (v_i^2 + v_i+1^2)/2 - c,  M = m + m_f,
-   solved for v_i+1 within [0, apex speed] (Newton steps, else a bracketing root finder,
-   Illinois), always on the side where the force available covers the force needed.
-3. Reverse pass (eq. 12, 13): the same from each segment's end node backwards, with the braking
-   force of the ellipse, drag, rolling and grade all decelerating.
-4. The profile is the node-wise minimum. A closed lap starts both passes at the slowest apex and
-   repeats them until the speed at the start node is periodic (the segment into it feasible to
-   SEAM_FORCE).
-
-Evaluating the limits at the segment's mean speed makes the scheme second-order accurate in ds
-(on Spa: 0.10 % between ds = 5 m and 1 m, 0.02 % between 2 m and 1 m).
-Constant acceleration per segment makes v^2 linear in s; the segment time is
-2 ds_i / (v_i + v_i+1), ds_i = s_i+1 - s_i the segment's own length (segment tables have a
-non-uniform mesh, ``olap.track``).
-The same discretisation, with the same evaluation points, is the fixed-line OCP's (``olap.ocp``),
-so a QSS lap is a feasible point of the OCP and its warm start: the force F the final profile
-implies on every segment (``olap.lap.make_lap``'s), also where the two passes meet, is within
-the trapezoidal grip of its nodes and the drive envelope at its mean v^2 to round-off, since
-each step ends on its feasible side (``_step``, ``_passes``) and the point mass's tables lie
-below the vehicle's limits (``vehicle_tables``). A two-track car meets its envelope tables the
-same way (they are within ~1e-4 m g of its exact envelope).
-
-Each segment's equation is solved by Newton steps on its exact derivative (the grip tables
-are linear in v per cell), from the last step's d(v^2)/ds: 1.9 evaluations a step on Spa
-against 4.1 of the former fixed-point iterations, to 1e-13 of the root instead of 1e-10. The
-step hands its end node's grip to the next step, and the first forward and reverse passes run
-interleaved (``_passes``).
-
-The sequential passes run in a numba-compiled kernel (cached on disk); without numba (or with
-``OLAP_NO_NUMBA=1``) the same Python functions run, with identical results to ~1e-12. Loading
-the compiled kernel costs a process ~0.6 s, so a process's first laps run in Python until
-they have cost about as much (``PYTHON_BUDGET``; ``solve_qss(use_numba=...)`` decides).
+The same functions are the pure-Python kernel (``passes``) and, compiled by numba, the fast one
+(``compiled_passes``): numba compiles an instance of this module of its own, whose functions
+it has replaced by their compiled versions, so that every call between them resolves at
+compile time (and the small ones are inlined).
 """
 from __future__ import annotations
 
+import importlib.util
 import math
-import os
-import time as _time
-import types
-from functools import lru_cache
 
 import numpy as np
 
-from .util.numeric import table_from_below
-from .lap import Lap, make_lap, segment_grade
-from .vehicle.two_track.tables import table_grip_d
-
-TABLE_DV = 0.05  # m/s, speed step of the tabulated vehicle limits used by the kernel
-MAX_LAPS = 200  # passes of a closed lap that no corner limits, until its profile is periodic
 SEAM_FORCE = 1e-9  # N/kg (1e-10 g): the force a closed lap's start node may be short of periodic
 STEP_TOL = 1e-13  # a step's end x (speed^2) is accepted at 0 <= h(x) <= STEP_TOL (1 + x)
 NEWTON_TARGET = 0.25 * STEP_TOL  # the Newton steps aim at h = this x (1 + x), inside the band
@@ -95,12 +54,61 @@ def _grip_ellipse(w, kappa, m, grip, forward):
 
 
 def _grip_envelope(w, kappa, m, grip, forward):
-    """The same from a two-track envelope, for driving (``forward``) or braking; grip =
-    (dv, dt, AY, XD, XB) of ``olap.vehicle.two_track.qss_tables``."""
-    return table_grip_d(w, kappa, grip[0], grip[1], grip[2], grip[3] if forward else grip[4])
+    """The same from a car's envelope, for driving (``forward``) or braking; grip =
+    (dv, dt, AY, XD, XB) of ``olap.qss.tables.kernel_tables``."""
+    if forward:
+        return table_grip_d(w, kappa, grip[0], grip[1], grip[2], grip[3])
+    return table_grip_d(w, kappa, grip[0], grip[1], grip[2], grip[4])
 
 
-_node_grip = _grip_ellipse  # rebound per vehicle model in _kernels()
+def table_grip_d(w, kappa, dv, dt, AY, X):
+    """``table_grip`` and its derivative in w: (grip [N], d grip / d w [N s^2/m^2]), the same
+    value to the last bit. Within a table cell the lookup is smooth: bilinear in (v, t),
+    v = sqrt(w), t = 1 - sqrt(1 - s), s = w |kappa| / ay_limit(v); the QSS kernel's Newton steps
+    use the derivative (0 at w = 0 and beyond the lateral limit)."""
+    v = math.sqrt(w)
+    x = v / dv
+    k = int(x)
+    n = AY.shape[0]
+    dfdv = 1.0 / dv
+    if k >= n - 1:
+        k = n - 2
+        f = 1.0
+        dfdv = 0.0
+    else:
+        f = x - k
+    aylim = AY[k] * (1.0 - f) + AY[k + 1] * f
+    akappa = abs(kappa)
+    ay = w * akappa
+    if ay >= aylim:
+        return 0.0, 0.0
+    sq = math.sqrt(1.0 - ay / aylim)
+    y = (1.0 - sq) / dt
+    j = int(y)
+    ns = X.shape[1]
+    if j >= ns - 1:
+        j = ns - 2
+    g = y - j
+    lo = X[k, j] * (1.0 - g) + X[k, j + 1] * g
+    hi = X[k + 1, j] * (1.0 - g) + X[k + 1, j + 1] * g
+    val = lo * (1.0 - f) + hi * f
+    if v <= 0.0:
+        return val, 0.0
+    dvdw = 0.5 / v
+    dlim = (AY[k + 1] - AY[k]) * dfdv * dvdw  # d ay_limit / d w
+    dsdw = (akappa - ay / aylim * dlim) / aylim
+    dval_dy = (X[k, j + 1] - X[k, j]) * (1.0 - f) + (X[k + 1, j + 1] - X[k + 1, j]) * f
+    return val, (hi - lo) * dfdv * dvdw + dval_dy * 0.5 / sq * dsdw / dt
+
+
+def _node_grip(w, kappa, m, grip, forward):
+    """The grip a node leaves, (force [N], d force / d w): ``_grip_ellipse`` of ellipse tables
+    (dv, FX, FY), ``_grip_envelope`` of envelope tables (dv, dt, AY, XD, XB). Compiled, numba
+    compiles it once per type of the tables, and its dead branch is pruned (``len`` of a
+    tuple argument is a constant to numba): no branch per node there."""
+    if len(grip) == 3:
+        return _grip_ellipse(w, kappa, m, grip, forward)
+    return _grip_envelope(w, kappa, m, grip, forward)
 
 
 def _rhs(x, w, g_known, kn, c, forward, p, ds, me, m, dv, grip, FD):
@@ -235,7 +243,7 @@ def _pass(out, forward, first, v0, rep, kappa, cseg, vapex, dseg, kd, me, m, dv,
     return math.sqrt(w), False
 
 
-def _passes(kappa, cseg, vapex, dseg, kd, me, m, dv, grip, FD, closed, v_start, max_laps):
+def passes(kappa, cseg, vapex, dseg, kd, me, m, dv, grip, FD, closed, v_start, max_laps):
     """Forward and reverse passes; returns (v_forward, v_reverse, laps) at the nodes.
 
     kappa, vapex: per node (M nodes; closed: M = N segments wrapping, open: M = N + 1);
@@ -307,7 +315,7 @@ def _passes(kappa, cseg, vapex, dseg, kd, me, m, dv, grip, FD, closed, v_start, 
 
 def _repeat(out, forward, start, v0, arrival, seam, kappa, cseg, vapex, dseg, kd, me, m, dv,
             grip, FD, max_laps):
-    """A closed lap's pass repeated from its arrival speed until it is periodic (``_passes``);
+    """A closed lap's pass repeated from its arrival speed until it is periodic (``passes``);
     returns the number of passes (max_laps + 1: not periodic). ``seam``: the length of the
     segment into the start node (reverse: out of it)."""
     rep = 0
@@ -332,157 +340,32 @@ def _seam_closed(v0, arrival, L, kd, me, m):
     return (0.5 * me / L + 0.5 * kd) * (v0 * v0 - arrival * arrival) <= SEAM_FORCE * m
 
 
-@lru_cache(maxsize=None)
-def numba_available() -> bool:
-    """Whether the compiled kernel can be had: numba installed and OLAP_NO_NUMBA unset (checked
-    without importing numba)."""
-    import importlib.util
-
-    return not os.environ.get("OLAP_NO_NUMBA") and importlib.util.find_spec("numba") is not None
+# what numba inlines into its callers (the segment equation and the grip lookups: 3x faster a
+# step than called functions), and what it compiles as functions of their own
+INLINE = ("_table", "_grip_ellipse", "table_grip_d", "_grip_envelope", "_rhs")
+COMPILED = ("_step", "_seam_closed", "_pass", "_repeat", "passes")
+GRIPS = {"ellipse": "_grip_ellipse", "envelope": "_grip_envelope"}  # each model's lookup
 
 
-@lru_cache(maxsize=None)
-def _kernels(compiled: bool) -> dict:
-    """The passes for each grip model ("ellipse", "envelope"), numba-compiled (cache=True: once
-    per install; numba is imported here, on first use) or in pure Python. Each model gets its
-    own copy of the functions with ``_node_grip`` bound to its grip, so the compiled point-mass
-    kernel carries no branch for the other model. The segment equation and the grip lookups
-    are inlined into the step (numba's inline="always"), which is what makes a step cheap (3x
-    against called functions); error_model="numpy": no zero-division checks, every divisor
-    here is positive by construction."""
-    if compiled:
-        try:
-            import numba
-        except Exception:  # noqa: BLE001 - installed but broken: pure Python
-            return _kernels(False)
-        jit = numba.njit(cache=True, error_model="numpy")
-        inline = numba.njit(cache=True, error_model="numpy", inline="always")
-    out = {}
-    for model, grip_fn in (("ellipse", _grip_ellipse), ("envelope", _grip_envelope)):
-        scope = dict(_passes.__globals__)
+def compiled_passes(model: str):
+    """``passes`` of grip ``model`` ("ellipse", "envelope") compiled by numba (imported here, on
+    first use). numba compiles a new instance of this module (its source, run once more):
+    its functions ``INLINE`` and ``COMPILED`` replaced by ``numba.njit`` of themselves, and its
+    ``_node_grip`` by the model's compiled lookup (``GRIPS``), so that numba resolves every
+    call between them when it compiles them and the kernel of one model has no branch for the
+    other. ``COMPILED`` are cached (cache=True: compiled once per install, per model);
+    error_model="numpy": no zero-division checks, every divisor here is positive by
+    construction."""
+    import numba
 
-        def copy(fn, wrap):
-            glob = scope if fn.__globals__ is _passes.__globals__ else fn.__globals__
-            f = types.FunctionType(fn.__code__, glob, fn.__name__)
-            return wrap(f) if compiled else f
-
-        scope["table_grip_d"] = copy(table_grip_d, inline if compiled else None)
-        for name, fn in (("_table", _table), ("_node_grip", grip_fn), ("_rhs", _rhs)):
-            scope[name] = copy(fn, inline if compiled else None)
-        for fn in (_step, _seam_closed, _pass, _repeat, _passes):
-            scope[fn.__name__] = copy(fn, jit if compiled else None)
-        out[model] = scope["_passes"]
-    return out
-
-
-def _kernel(use_numba: bool | None, model: str = "ellipse"):
-    """The passes of grip ``model``: compiled unless ``use_numba`` is False or numba is not
-    available (``numba_available``)."""
-    return _kernels(use_numba is not False and numba_available())[model]
-
-
-# The first calls of a process run the pure-Python kernel: loading the compiled one costs
-# ~0.6 s once per process (numba's import and start-up, the kernel read from numba's cache),
-# ~100 QSS laps of a 4 km track in Python. Automatic (``use_numba=None``) runs Python until
-# that much Python kernel time is spent (the next lap included, by its nodes), then numba: at
-# most twice the cost of the better choice in hindsight, whatever the process does next.
-PYTHON_BUDGET = 0.5  # s of pure-Python kernel time per process before the compiled kernel
-PY_NODE_TIME = {"ellipse": 16e-6, "envelope": 35e-6}  # s per node, both passes (Spa, 1 m)
-
-
-class _Tier:
-    """The process's account of the automatic choice: Python kernel time spent [s], whether
-    the compiled kernel has been loaded."""
-
-    python_s = 0.0
-    compiled = False
-
-
-def _auto_compiled(use_numba: bool | None, model: str, nodes: int) -> bool:
-    """Whether ``solve_qss`` runs the compiled kernel (see ``PYTHON_BUDGET``)."""
-    if use_numba is False or not numba_available():
-        return False
-    if use_numba or _Tier.compiled:
-        return True
-    return _Tier.python_s + nodes * PY_NODE_TIME[model] > PYTHON_BUDGET
-
-
-def vehicle_tables(vehicle, vmax: float, dv: float = TABLE_DV):
-    """``_vehicle_tables``, computed once per car, speed range and step (the cars are frozen
-    dataclasses; one that cannot be hashed is tabulated on every call)."""
-    try:
-        return _cached_tables(vehicle, float(vmax), float(dv))
-    except TypeError:  # unhashable: not cached
-        return _vehicle_tables(vehicle, vmax, dv)
-
-
-def _vehicle_tables(vehicle, vmax: float, dv: float = TABLE_DV):
-    """The vehicle's limits for the kernel, on a uniform speed grid 0..vmax: (model, grip, FD),
-    grip as ``_grip_ellipse`` / ``_grip_envelope`` read it and FD the powertrain envelope [N],
-    held beyond vmax (no speed exceeds it). The point mass's Fx_max, Fy_max and the envelope
-    FD are tabulated from below (``olap.util.numeric.table_from_below``), so the kernel's grip and drive force never
-    exceed the vehicle's own and a QSS lap meets them (the OCP's rows) to round-off: a chord of
-    Fy_max above it by ~1e-7 would leave ~sqrt(2e-7) Fx_max of grip at the pure lateral limit."""
-    grid = np.arange(0.0, vmax + 2 * dv, dv)
-    fd = table_from_below(vehicle.drive_force(np.minimum(grid, vmax)), skip_first=True)
-    kernel, grip = vehicle.qss_grip(float(vmax), float(dv))  # the car's own grip tables
-    return kernel, grip, fd
-
-
-_cached_tables = lru_cache(maxsize=32)(_vehicle_tables)
-
-
-def solve_qss(track, vehicle, *, use_numba: bool | None = None) -> Lap:
-    """Quasi-steady-state lap of ``vehicle`` on ``track`` (eq. 7-13); see the module docstring.
-
-    A sprint whose start speed is above what the car can brake down to before the first
-    corner comes back with ``success=False`` and status ``'infeasible'``.
-
-    use_numba: True runs the compiled kernel, False the pure-Python one (the same laps to
-    ~1e-12), None (default) chooses: Python for a process's first laps, until they have cost
-    about what loading the compiled kernel does (``PYTHON_BUDGET``), then compiled.
-    """
-    t0 = _time.perf_counter()
-    closed = track.closed
-    M = track.n_segments if closed else track.n_segments + 1
-    kappa = np.ascontiguousarray(track.kappa[:M], dtype=float)
-    cap = vehicle.speed_cap
-    model, grip, FD = vehicle_tables(vehicle, cap)
-    vapex = np.ascontiguousarray(vehicle.qss_apex_speed(kappa, grip, cap), dtype=float)
-    kd, cseg = vehicle.resistance_coeffs(segment_grade(track))
-    cseg = np.ascontiguousarray(cseg, dtype=float)
-    v_start = float(track.start_speed or 0.0) if not closed else 0.0
-    dseg = np.ascontiguousarray(np.diff(track.s), dtype=float)  # segment lengths [m]
-    compiled = _auto_compiled(use_numba, model, M)
-    t_kernel = _time.perf_counter()
-    fw, rv, laps = _kernels(compiled)[model](kappa, cseg, vapex, dseg, float(kd),
-                                             float(vehicle.mass_long), float(vehicle.mass),
-                                             TABLE_DV, grip, FD, closed, v_start, MAX_LAPS)
-    if compiled:
-        _Tier.compiled = True
-    else:
-        _Tier.python_s += _time.perf_counter() - t_kernel
-    v = np.minimum(fw, rv)
-    if closed:
-        v = np.concatenate([v, v[:1]])
-    success, status, message = True, "ok", "QSS forward/reverse passes"
-    if laps > MAX_LAPS:
-        success, status = False, "not_periodic"
-        message = (f"the closed-lap speed profile did not become periodic in {MAX_LAPS} passes "
-                   f"(no corner limits the car)")
-    if not closed and v_start > rv[0] + 1e-6:
-        success, status = False, "infeasible"
-        where = _first_limit(track, vehicle, vapex)
-        message = (f"start speed {v_start:.2f} m/s ({v_start * 3.6:.1f} km/h) is above the "
-                   f"{rv[0]:.2f} m/s ({rv[0] * 3.6:.1f} km/h) from which the car can still "
-                   f"brake for {where}")
-    lap = make_lap(track, vehicle, v, method="qss", success=success, status=status,
-                   message=message, solve_time=_time.perf_counter() - t0,
-                   channels={"v_apex_mps": np.concatenate([vapex, vapex[:1]]) if closed
-                             else vapex})
-    return lap
-
-
-def _first_limit(track, vehicle, vapex):
-    i = int(np.argmin(vapex[: max(2, len(vapex) // 2)]))
-    return f"the corner at s = {track.s[i]:.0f} m (apex speed {vapex[i]:.1f} m/s)"
+    spec = importlib.util.find_spec(__name__)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    for name in INLINE:
+        setattr(module, name, numba.njit(getattr(module, name), error_model="numpy",
+                                         inline="always"))
+    module._node_grip = getattr(module, GRIPS[model])
+    for name in COMPILED:
+        setattr(module, name, numba.njit(getattr(module, name), cache=True,
+                                         error_model="numpy"))
+    return module.passes

@@ -1,0 +1,73 @@
+"""The parsing and checking helpers every vehicle model's ``[vehicle]`` table reader shares: a
+number of a table, a sub-table as a dataclass, the powertrain table, the range check of a
+dataclass's numeric fields. Errors are ``VehicleError``s naming the dotted key and what is
+allowed."""
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+
+from ..errors import VehicleError, check_keys
+from ..util.numeric import is_number
+from .powertrain import POWERTRAINS
+
+
+def check_numbers(obj, where: str, rules) -> None:
+    """Raise VehicleError for the first numeric field of ``obj`` that is not finite or breaks
+    its rule; rules: (key, what is allowed, predicate). Symbolic (CasADi) values are skipped."""
+    for key, rule, ok in rules:
+        val = getattr(obj, key)
+        if is_number(val) and not (math.isfinite(val) and ok(val)):
+            raise VehicleError(f"{where}.{key} = {val!r}: must be {rule}")
+
+
+def number(val, where: str) -> float:
+    """``val`` of the key ``where`` (dotted, 'vehicle.mass') as a float: a VehicleError unless
+    it is a finite int or float (a bool is no number)."""
+    if isinstance(val, bool) or not isinstance(val, (int, float)):
+        raise VehicleError(f"{where} = {val!r}: must be a number")
+    val = float(val)
+    if not math.isfinite(val):
+        raise VehicleError(f"{where} = {val!r}: must be finite")
+    return val
+
+
+def sub_table(d: dict, key: str, cls):
+    """The dataclass ``cls`` of the sub-table ``[vehicle.<key>]`` of the [vehicle] table ``d``
+    (its defaults where the table is absent): every key a field of ``cls``, every value a
+    number (``number``)."""
+    sub = d.get(key, {})
+    if not isinstance(sub, dict):
+        raise VehicleError(f"vehicle.{key} must be a table")
+    check_keys(sub, [f.name for f in fields(cls)], f"[vehicle.{key}]", VehicleError)
+    return cls(**{k: number(v, f"vehicle.{key}.{k}") for k, v in sub.items()})
+
+
+def parse_powertrain(pt, extra_keys=()):
+    """The powertrain of a [vehicle.powertrain] table: ``type`` picks the class, every other key
+    is one of its fields (arrays for rpm, torque, gear_ratios); ``extra_keys`` are allowed and
+    left to the caller (a two-track car's ``driven``)."""
+    if not isinstance(pt, dict):
+        raise VehicleError(f"vehicle.powertrain = {pt!r}: must be a table "
+                           f"([vehicle.powertrain] with type = 'power', 'ice' or 'electric')")
+    pt = {k: v for k, v in pt.items() if k not in extra_keys}
+    kind = pt.pop("type", "power")
+    if not isinstance(kind, str) or kind not in POWERTRAINS:
+        raise VehicleError(f"vehicle.powertrain.type = {kind!r}: allowed: "
+                           f"{', '.join(repr(k) for k in POWERTRAINS)}")
+    pt_cls = POWERTRAINS[kind]
+    allowed = [f.name for f in fields(pt_cls)] + ["type", *extra_keys]
+    check_keys(pt, allowed, f"[vehicle.powertrain] (type = '{kind}')", VehicleError)
+    vals = {}
+    for k, val in pt.items():
+        if k in ("rpm", "torque", "gear_ratios"):
+            if not isinstance(val, list):
+                raise VehicleError(f"vehicle.powertrain.{k}: must be an array of numbers")
+            vals[k] = tuple(number(x, f"vehicle.powertrain.{k}[{i}]") for i, x in enumerate(val))
+        else:
+            vals[k] = number(val, f"vehicle.powertrain.{k}")
+    if kind == "ice":
+        for k in ("rpm", "torque", "gear_ratios"):
+            if k not in vals:
+                raise VehicleError(f"[vehicle.powertrain] (type = 'ice'): missing key '{k}'")
+    return pt_cls(**vals)
