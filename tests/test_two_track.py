@@ -11,7 +11,8 @@ import pytest
 from olap import Vehicle, VehicleError
 from olap.vehicle.powertrain import ICE, Electric, PowerLimited
 from olap.vehicle.tyre import Tyre
-from olap.qss.tables import qss_tables, table_grip, table_grips
+from olap.qss.kernel import table_grip
+from olap.qss.tables import qss_tables, table_grips
 from olap.vehicle.two_track import WHEELS, Chassis, Envelope, TwoTrackVehicle, build_envelope
 from olap.vehicle.two_track import max_force as _max_force
 from olap.vehicle import G, Aero, load_vehicle

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..model import VehicleModel
 from ..vehicle import G
 
 KWH = 3.6e6  # J per kWh
@@ -128,7 +129,7 @@ def _dynamic_terms(lap, terms, drag, length):
     return terms, t_split, fd * length, fb * length
 
 
-def energy(lap, vehicle=None) -> Energy:
+def energy(lap, vehicle: VehicleModel | None = None) -> Energy:
     """Energy of ``lap`` for ``vehicle`` (default: the lap's own vehicle); eq. 1-2, 14-15."""
     vehicle = vehicle or lap.vehicle
     v0, v1, length, grade, dt = lap_segments(lap)

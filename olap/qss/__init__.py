@@ -45,7 +45,6 @@ they have cost about as much (``PYTHON_BUDGET``; ``solve_qss(use_numba=...)`` de
 """
 from __future__ import annotations
 
-import math
 import os
 import time as _time
 from functools import lru_cache

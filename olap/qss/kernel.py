@@ -56,9 +56,37 @@ def _grip_ellipse(w, kappa, m, grip, forward):
 def _grip_envelope(w, kappa, m, grip, forward):
     """The same from a car's envelope, for driving (``forward``) or braking; grip =
     (dv, dt, AY, XD, XB) of ``olap.qss.tables.kernel_tables``."""
-    if forward:
-        return table_grip_d(w, kappa, grip[0], grip[1], grip[2], grip[3])
-    return table_grip_d(w, kappa, grip[0], grip[1], grip[2], grip[4])
+    return table_grip_d(w, kappa, grip[0], grip[1], grip[2], grip[3] if forward else grip[4])
+
+
+def table_grip(w, kappa, dv, dt, AY, X):
+    """Longitudinal tyre force left [N] at a node with speed^2 w [m^2/s^2] and curvature kappa
+    [1/m], from the tables of ``olap.qss.tables.qss_tables`` (X: XD for drive, XB for
+    braking): bilinear in (v, t), s = w |kappa| / ay_limit(v), t = 1 - sqrt(1 - s) (the grid
+    of ``olap.qss.tables.grid_s``); 0 at or beyond the lateral limit. Plain Python on floats
+    and arrays, for numba too (the kernel's grip of an "envelope" car is ``table_grip_d``, the
+    same value)."""
+    v = math.sqrt(w)
+    x = v / dv
+    k = int(x)
+    n = AY.shape[0]
+    if k >= n - 1:
+        k = n - 2
+        f = 1.0
+    else:
+        f = x - k
+    aylim = AY[k] * (1.0 - f) + AY[k + 1] * f
+    ay = w * abs(kappa)
+    if ay >= aylim:
+        return 0.0
+    y = (1.0 - math.sqrt(1.0 - ay / aylim)) / dt
+    j = int(y)
+    ns = X.shape[1]
+    if j >= ns - 1:
+        j = ns - 2
+    g = y - j
+    return ((X[k, j] * (1.0 - g) + X[k, j + 1] * g) * (1.0 - f)
+            + (X[k + 1, j] * (1.0 - g) + X[k + 1, j + 1] * g) * f)
 
 
 def table_grip_d(w, kappa, dv, dt, AY, X):

@@ -13,16 +13,17 @@ A car gives its grip through the vehicle-model interface (``qss_grip()``, ``olap
 
 ``vehicle_tables`` gives the kernel a car's tables, ``apex_speeds`` the apex speeds consistent
 with them, ``node_grips`` the grips they give at a lap's nodes (the OCP's warm start from the
-car's own QSS lap). ``table_grip_d`` is the kernel's lookup of an envelope (compiled by numba
-with the kernel: plain Python on floats and arrays, no imports but ``math``).
+car's own QSS lap). ``table_grips`` looks an envelope's tables up over arrays; the kernel's own
+lookups are ``olap.qss.kernel.table_grip`` and ``table_grip_d``.
 """
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 
 import numpy as np
 
+from ..errors import SolverError
+from ..model import EllipseGrip, EnvelopeGrip, VehicleModel
 from ..util.numeric import apex_from_table, table_from_below
 
 TABLE_DV = 0.05  # m/s, speed step of the ellipse tables and of the powertrain envelope
@@ -38,7 +39,7 @@ def grid_s(t):
     return 1.0 - (1.0 - np.asarray(t, dtype=float)) ** 2.0
 
 
-def ellipse_tables(car, vmax: float, dv: float = TABLE_DV) -> tuple:
+def ellipse_tables(car: EllipseGrip, vmax: float, dv: float = TABLE_DV) -> tuple:
     """The "ellipse" grip of ``car`` for the kernel: (dv, FX, FY), Fx_max(v) and Fy_max(v) [N]
     (``car.tyre_limits``, eq. 3-4) every dv [m/s] from 0 up to vmax (+ 2 dv), from below
     (``olap.util.numeric.table_from_below``: the kernel never finds more grip than the car
@@ -48,7 +49,8 @@ def ellipse_tables(car, vmax: float, dv: float = TABLE_DV) -> tuple:
     return float(dv), table_from_below(fx), table_from_below(fy)
 
 
-def qss_tables(car, v_max: float, dv: float = ENVELOPE_DV, nt: int = ENVELOPE_NT) -> dict:
+def qss_tables(car: EnvelopeGrip, v_max: float, dv: float = ENVELOPE_DV,
+               nt: int = ENVELOPE_NT) -> dict:
     """Tables of a car's exact envelope for the QSS kernel: speeds 0, dv, 2 dv, ... up to v_max
     (+ 2 dv) [m/s]; the lateral coordinate t = 0 .. 1 uniform in nt points, s = grid_s(t).
     Keys: dv, dt, AY (nv,) [m/s^2] (the car's ``lateral_limit``), XD, XB (nv, nt) [N]: the
@@ -71,7 +73,7 @@ def qss_tables(car, v_max: float, dv: float = ENVELOPE_DV, nt: int = ENVELOPE_NT
 
 
 @lru_cache(maxsize=16)
-def kernel_tables(car, v_max: float) -> tuple:
+def kernel_tables(car: EnvelopeGrip, v_max: float) -> tuple:
     """A car's exact envelope tabulated for the QSS kernel's "envelope" grip, once per car and
     speed range: (dv, dt, AY, XD, XB) of ``qss_tables``. In the process by the car, and on
     disk (``olap.util.diskcache``) by a hash of the car's figures, the speed range, the table
@@ -88,7 +90,7 @@ def kernel_tables(car, v_max: float) -> tuple:
             np.ascontiguousarray(tab["XD"]), np.ascontiguousarray(tab["XB"]))
 
 
-def vehicle_tables(vehicle, vmax: float, dv: float = TABLE_DV):
+def vehicle_tables(vehicle: VehicleModel, vmax: float, dv: float = TABLE_DV):
     """``_vehicle_tables``, computed once per car, speed range and step (the cars are frozen
     dataclasses; one that cannot be hashed is tabulated on every call)."""
     try:
@@ -97,7 +99,7 @@ def vehicle_tables(vehicle, vmax: float, dv: float = TABLE_DV):
         return _vehicle_tables(vehicle, vmax, dv)
 
 
-def _vehicle_tables(vehicle, vmax: float, dv: float = TABLE_DV):
+def _vehicle_tables(vehicle: VehicleModel, vmax: float, dv: float = TABLE_DV):
     """The vehicle's limits for the kernel, on a uniform speed grid 0..vmax: (model, grip, FD),
     grip as the kernel's ``_grip_ellipse`` / ``_grip_envelope`` read it (``ellipse_tables``,
     ``kernel_tables`` of the car ``vehicle.qss_grip()`` names) and FD the powertrain envelope
@@ -111,13 +113,16 @@ def _vehicle_tables(vehicle, vmax: float, dv: float = TABLE_DV):
     kind, car = vehicle.qss_grip()
     if kind == "ellipse":
         return kind, ellipse_tables(car, float(vmax), float(dv)), fd
-    return kind, kernel_tables(car, float(vmax)), fd
+    if kind == "envelope":
+        return kind, kernel_tables(car, float(vmax)), fd
+    raise SolverError(f"{type(vehicle).__name__}.qss_grip(): kind {kind!r}; allowed: "
+                      f"'ellipse', 'envelope'")
 
 
 _cached_tables = lru_cache(maxsize=32)(_vehicle_tables)
 
 
-def apex_speeds(vehicle, kappa, kind: str, grip, cap: float):
+def apex_speeds(vehicle: VehicleModel, kappa, kind: str, grip, cap: float):
     """Apex speeds [m/s] at curvatures kappa [1/m] consistent with the tables the kernel reads:
     the car's closed-form pure-lateral limit ``apex_speed`` (eq. 9-10) with an "ellipse" grip;
     with an "envelope" the largest v <= cap with v^2 |kappa| within the tabulated lateral limit
@@ -127,7 +132,7 @@ def apex_speeds(vehicle, kappa, kind: str, grip, cap: float):
     return apex_from_table(kappa, grip[0], grip[2], cap)
 
 
-def node_grips(vehicle, v, ay) -> tuple:
+def node_grips(vehicle: VehicleModel, v, ay) -> tuple:
     """(drive, brake) [N]: the longitudinal tyre force the kernel's tables of ``vehicle`` leave
     at speeds v [m/s] and lateral accelerations ay [m/s^2] (numpy), |ay| held within their
     lateral limit: an "ellipse" grip's Fx_max sqrt(1 - (m ay / Fy_max)^2) (eq. 13), the same
@@ -146,7 +151,8 @@ def node_grips(vehicle, v, ay) -> tuple:
 
 
 def table_grips(tables, v, ay, key):
-    """``table_grip`` over arrays (numpy), with |ay| held at the tabulated lateral limit:
+    """``olap.qss.kernel.table_grip`` over arrays (numpy), with |ay| held at the tabulated
+    lateral limit:
     tables = (dv, dt, AY, XD, XB) as the QSS caches them, v [m/s], ay [m/s^2], key "XD"
     (drive) or "XB" (braking). The OCP's warm start from a car's own QSS lap takes its grips
     from here (``node_grips``): the grips the lap drove on, 100x faster than the exact solve."""
@@ -163,35 +169,6 @@ def table_grips(tables, v, ay, key):
         s = np.where(aylim > 0, np.abs(np.asarray(ay, dtype=float)) / aylim, 1.0)
     y = (1.0 - np.sqrt(1.0 - np.minimum(s, 1.0))) / dt
     j = np.minimum(y.astype(int), ns - 2)
-    g = y - j
-    return ((X[k, j] * (1.0 - g) + X[k, j + 1] * g) * (1.0 - f)
-            + (X[k + 1, j] * (1.0 - g) + X[k + 1, j + 1] * g) * f)
-
-
-def table_grip(w, kappa, dv, dt, AY, X):
-    """Longitudinal tyre force left [N] at a node with speed^2 w [m^2/s^2] and curvature kappa
-    [1/m], from the tables of ``qss_tables`` (X: XD for drive, XB for braking): bilinear
-    in (v, t), s = w |kappa| / ay_limit(v), t = 1 - sqrt(1 - s) (the grid of ``grid_s``); 0 at
-    or beyond the lateral limit. Plain Python on floats and arrays, for numba too (the QSS
-    kernel's grip of an "envelope" car is ``table_grip_d``, the same value)."""
-    v = math.sqrt(w)
-    x = v / dv
-    k = int(x)
-    n = AY.shape[0]
-    if k >= n - 1:
-        k = n - 2
-        f = 1.0
-    else:
-        f = x - k
-    aylim = AY[k] * (1.0 - f) + AY[k + 1] * f
-    ay = w * abs(kappa)
-    if ay >= aylim:
-        return 0.0
-    y = (1.0 - math.sqrt(1.0 - ay / aylim)) / dt
-    j = int(y)
-    ns = X.shape[1]
-    if j >= ns - 1:
-        j = ns - 2
     g = y - j
     return ((X[k, j] * (1.0 - g) + X[k, j + 1] * g) * (1.0 - f)
             + (X[k + 1, j] * (1.0 - g) + X[k + 1, j + 1] * g) * f)

@@ -18,12 +18,13 @@ rows); ``olap.vehicle.loader.register_model`` checks that it has all of it. SI u
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
 
 from ..errors import VehicleError, did_you_mean
+from .aero import Aero
 from .loader import load_vehicle
 
 G = 9.81  # m/s^2, as in the seed paper (fz0 = 1000 kg * 9.81 / 4 = 2452.5 N)
@@ -48,11 +49,20 @@ def numeric_parameters(obj, prefix: str = "") -> list:
     return out
 
 
+@dataclass(frozen=True)
 class VehicleBase:
-    """The part of the vehicle-model interface every model shares (see the module docstring).
-    A model's fields: name, mass [kg], rotating_mass [kg], width [m], aero
-    (``olap.vehicle.aero.Aero``), powertrain (``olap.vehicle.powertrain``), and its own."""
+    """The part of the vehicle-model interface every model shares (see the module docstring),
+    and the fields every model has first: name; mass: total mass incl. driver [kg];
+    rotating_mass: fictive mass m_f of the rotating parts (eq. 1), added to the longitudinal
+    inertia only [kg]; width: overall width [m], its half the margin to the track edges on a
+    free racing line; aero (``olap.vehicle.aero.Aero``). A model adds its own, a
+    ``powertrain`` (``olap.vehicle.powertrain``) among them."""
 
+    name: str = "car"
+    mass: float = 1000.0
+    rotating_mass: float = 0.0
+    width: float = 2.0
+    aero: Aero = field(default_factory=Aero)
     model = None  # the [vehicle] model key of the class (its file's ``model = ...``)
     # the car's QSS lap is a feasible point of its fixed-line OCP (the same discretisation and
     # limits): a converged OCP lap slower than it is a false convergence

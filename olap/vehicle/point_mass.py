@@ -45,16 +45,11 @@ GRADIENT_PARAMS = ("mass", "aero.cda", "aero.cla", "tyre.frr", "tyre.pdx1", "tyr
 class Vehicle(VehicleBase):
     """Point-mass race car (seed paper section 2.1). SI units throughout.
 
-    mass: total mass incl. driver [kg]; rotating_mass: fictive mass m_f of the rotating parts
-    (eq. 1), added to the longitudinal inertia only [kg]; width: overall width [m], its half is
-    the margin to the track edges on a free racing line.
+    The fields of every model (``VehicleBase``: name, mass [kg], rotating_mass m_f [kg], width
+    [m], aero), the tyre (``olap.vehicle.tyre.Tyre``, one for the car's load shared by four)
+    and the powertrain.
     """
 
-    name: str = "car"
-    mass: float = 1000.0
-    rotating_mass: float = 0.0
-    width: float = 2.0
-    aero: Aero = field(default_factory=Aero)
     tyre: Tyre = field(default_factory=Tyre)
     powertrain: object = field(default_factory=PowerLimited)
     model = "point_mass"

@@ -66,8 +66,8 @@ class Chassis:
 
 @dataclass(frozen=True)
 class TwoTrackVehicle(EnvelopeRows, VehicleBase):
-    """Two-track race car; the fields of ``olap.vehicle.Vehicle`` plus the chassis, a tyre per
-    axle (per tyre, as ``olap.vehicle.tyre.Tyre``), the driven axle(s) and their differential, the
+    """Two-track race car; the fields of every model (``olap.vehicle.base.VehicleBase``: name,
+    mass, rotating_mass, width, aero) plus the chassis, a tyre per axle (per tyre, as ``olap.vehicle.tyre.Tyre``), the driven axle(s) and their differential, the
     brake balance and the aero balance. The model, its file schema and its assumptions:
     docs/two_track.md.
 
@@ -76,11 +76,6 @@ class TwoTrackVehicle(EnvelopeRows, VehicleBase):
     at most TBR x the other's force) or locking_torque [N m] (the largest torque difference
     between an axle's wheels; over the powertrain's wheel_radius, a force difference)."""
 
-    name: str = "car"
-    mass: float = 1000.0
-    rotating_mass: float = 0.0
-    width: float = 2.0
-    aero: Aero = field(default_factory=Aero)
     chassis: Chassis = field(default_factory=Chassis)
     tyre_front: Tyre = field(default_factory=Tyre)
     tyre_rear: Tyre = field(default_factory=Tyre)
