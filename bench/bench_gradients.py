@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark of ``olap.gradients`` over the real circuits (../shared/tracks): for each circuit
 and line, the OCP solve, the sensitivities (their wall time; whether the active set read off
-the solve held or the solve was refined first, olap.sensitivity.CONSISTENT; parameters whose
+the solve held or the solve was refined first, olap.ocp.gradients.CONSISTENT; parameters whose
 derivative is one-sided) and gradients against one solve. Prints a row a lap and a summary a
 line.
 
@@ -22,7 +22,6 @@ TRACKS = ROOT.parent / "shared" / "tracks"
 
 import olap  # noqa: E402
 from olap.problem import Problem  # noqa: E402
-from olap.sensitivity import gradients  # noqa: E402
 
 
 def main():
@@ -52,7 +51,7 @@ def main():
             for _ in range(max(1, args.repeat)):
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    runs.append(gradients(problem, line=line))
+                    runs.append(problem.gradients(line=line))
             g = runs[-1]
             solve = min(r.lap.solve_time for r in runs)
             sens = min(r.wall_time for r in runs)

@@ -21,7 +21,6 @@ import olap
 from olap.ocp import LapOCP
 from olap.planning import pareto
 from olap.problem import Problem
-from olap.sensitivity import gradients
 
 ROOT = Path(__file__).resolve().parents[1]
 SPA = ROOT.parent / "shared" / "tracks" / "Spa.csv"
@@ -64,7 +63,7 @@ def main():
     ocp = LapOCP(tr, car)
     lap, w_one = timed(lambda: ocp.solve(car, warm_start=qss), args.repeat)
     pb = Problem(name="spa", track=tr, vehicle=car)
-    g, w_grad = timed(lambda: gradients(pb, warm_start=qss), args.repeat)
+    g, w_grad = timed(lambda: pb.gradients(warm_start=qss), args.repeat)
     print(f"\none OCP solve {fmt(w_one)} ({lap.iterations} it); gradients of "
           f"{len(g.parameters)} parameters {fmt(w_grad)} ({g.lap.iterations} it + "
           f"{g.wall_time:.2f} s sensitivities): {min(w_grad) / min(w_one):.2f} x "

@@ -33,8 +33,8 @@ _LAZY = {
     "MeasuredLap": ("measured", "MeasuredLap"),
     "compare": ("measured", "compare"),
     "pareto": ("planning", "pareto"),
-    "sweep": ("sensitivity", "sweep"),
-    "gradients": ("sensitivity", "gradients"),
+    "sweep": ("sweeps", "sweep"),
+    "gradients": ("ocp.gradients", "gradients"),
     "check_mesh": ("mesh", "check_mesh"),
     "fit": ("calibration", "fit"),
     "align": ("alignment", "align"),
@@ -43,7 +43,7 @@ _LAZY = {
 
 
 _MODULES = ("alignment", "calibration", "cli", "errors", "lap", "measured", "mesh", "model", "ocp",
-            "planning", "plots", "problem", "progress", "qss", "report", "sensitivity", "stint",
+            "planning", "plots", "problem", "progress", "qss", "report", "stint", "sweeps",
             "synthetic", "track", "tracks", "util", "vehicle")
 # olap.stint is a module that is also callable: olap.stint(track, vehicle, laps=..., ...) plans a
 # stint (olap.stint.stint), whether it was imported first as a module or not

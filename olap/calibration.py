@@ -35,7 +35,7 @@ measured energy). With the true noise levels the fit is maximum likelihood.
 
 Jacobians: the QSS by forward differences (a 1e-3 relative step: the QSS lap is piecewise
 smooth in the parameters and costs milliseconds); the OCP from the parametric sensitivity of
-its KKT conditions (``olap.sensitivity.lap_sensitivity``: one factorisation per iteration
+its KKT conditions (``olap.ocp.gradients.lap_sensitivity``: one factorisation per iteration
 instead of one solve per parameter).
 
 Line (``line``): the line the car drove. A fit to a real lap uses the free racing line by default
@@ -359,7 +359,7 @@ def parameter_groups(vehicle, names) -> dict:
     (``tyre.lambda_mux+tyre.lambda_muy``: one grip scale). ``power`` is the car's power
     parameter."""
     from .vehicle.powertrain import POWER_PARAMETER
-    from .sensitivity import check_parameter_names
+    from .ocp.parameters import check_parameter_names
 
     if not names:
         raise ProblemError("fit: no parameters given; name the vehicle parameters to fit, e.g. "
@@ -734,7 +734,7 @@ class _Model:
         lap = self.lap(theta)
         if isinstance(lap, Exception) or lap.solution is None:
             return self._fd_jacobian(theta)
-        from .sensitivity import lap_sensitivity
+        from .ocp.gradients import lap_sensitivity
 
         members = [m for ms in self.groups.values() for m in ms]
         S = lap_sensitivity(lap, members)
@@ -790,7 +790,7 @@ def fit(track, vehicle, measured, *, parameters, method: str | None = None,
     """Fit ``parameters`` of ``vehicle`` so that its lap on ``track`` matches ``measured``; see
     the module docstring.
 
-    parameters: vehicle parameter names (``olap.sensitivity.resolve_parameters`` forms, a tied
+    parameters: vehicle parameter names (``olap.ocp.parameters.resolve_parameters`` forms, a tied
     per-axle group such as ``tyre.lambda_muy`` on a two-track car, or ``power``); method:
     "qss" or "ocp"; line: "free" (the racing line inside the track's width: the OCP), "fixed"
     (the track's centre line: an ``OlapWarning`` says it is no racing line, unless the track
@@ -818,7 +818,7 @@ def fit(track, vehicle, measured, *, parameters, method: str | None = None,
     mode = _align_mode(align)
     groups = parameter_groups(vehicle, parameters)
     if method == "ocp":
-        from .sensitivity import resolve_parameters
+        from .ocp.parameters import resolve_parameters
 
         resolve_parameters(vehicle, [m for ms in groups.values() for m in ms])
     targets = _resolve_targets(measured, targets)

@@ -935,7 +935,7 @@ def _parse_param(text):
 
 
 def cmd_sweep(args) -> int:
-    from .sensitivity import LOST, VARIES, design, sweep
+    from .sweeps import LOST, VARIES, design
 
     out = args.resume or args.out or "sweep.csv"
     if args.resume and args.out and Path(args.out).resolve() != Path(args.resume).resolve():
@@ -958,7 +958,8 @@ def cmd_sweep(args) -> int:
     if note:
         print(f"method: {note}")
     params = dict(_parse_param(p) for p in args.param)
-    from .sensitivity import base_values, check_parameter_names
+    from .ocp.parameters import check_parameter_names
+    from .sweeps import base_values
 
     check_parameter_names(problem.vehicle, params)  # before connecting to a cluster
     base = base_values(problem.vehicle, params)
@@ -986,9 +987,9 @@ def cmd_sweep(args) -> int:
     print(f"sweep of {n_variants} variants ({what}; {kind}) on {where} -> {out}{resuming}",
           flush=True)
     try:
-        table = sweep(problem, params, method=args.method, design_kind=args.design,
-                      line=args.line, executor=client, out=out, resume=bool(args.resume),
-                      chunk_size=args.chunk_size)
+        table = problem.sweep(params, method=args.method, design_kind=args.design,
+                              line=args.line, executor=client, out=out,
+                              resume=bool(args.resume), chunk_size=args.chunk_size)
     finally:
         if client is not None:
             client.close()
@@ -1021,7 +1022,7 @@ def _sweep_table(table, names, kind, base) -> str:
     """The console table of a sweep: every parameter's value (a one-at-a-time row's varied
     one marked with '*', the others at the car's own value), lap time, top speed, energy and
     status; the label of its laps above it."""
-    from .sensitivity import VARIES
+    from .sweeps import VARIES
 
     tails = [n.split(".")[-1] for n in names]
     widths = [max(12, len(t) + 2) for t in tails]
@@ -1092,8 +1093,6 @@ def cmd_stint(args) -> int:
 
 
 def cmd_gradients(args) -> int:
-    from .sensitivity import gradients
-
     if args.plot:
         fileio.check_file_writable(args.plot)
     problem = _load(args)
@@ -1102,8 +1101,7 @@ def cmd_gradients(args) -> int:
         warnings.warn("gradients are of the minimum-time lap: the problem's [solver] "
                       "energy_budget_kwh does not apply", OlapWarning)
     with progress.bar(2, "gradients", unit="step") as bar, progress.ipopt_lines("OCP"):
-        g = gradients(problem, parameters=args.param, line=args.line,
-                      ipopt=problem.ipopt_options(), progress=lambda step: bar.update())
+        g = problem.gradients(args.param, line=args.line, progress=lambda step: bar.update())
     print(f"{problem.name}: {g.lap.label}, lap "
           f"{format_time(g.time)}, store energy {g.energy / 3.6e6:.3f} kWh "
           f"(solve {g.lap.solve_time:.2f} s, sensitivities {g.wall_time:.2f} s)")

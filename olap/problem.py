@@ -193,18 +193,27 @@ class Problem:
         ocp = solve_ocp(self.track, self.vehicle, line=line, warm_start=qss, **opts)
         return [qss, ocp] if method == "both" else ocp
 
-    def gradients(self, parameters=None, **kw):
-        """``olap.sensitivity.gradients`` of this problem (its [solver] IPOPT options)."""
-        from .sensitivity import gradients
+    def gradients(self, parameters=None, *, line: str | None = None, **kw):
+        """``olap.gradients`` of this problem's track and car (``olap.ocp.gradients``), with its
+        [solver] line and IPOPT options."""
+        from .ocp.gradients import gradients
 
         kw.setdefault("ipopt", self.ipopt_options())
-        return gradients(self, parameters=parameters, **kw)
+        return gradients(self.track, self.vehicle, parameters=parameters,
+                         line=line or self.solver.get("line", "fixed"), **kw)
 
-    def sweep(self, params: dict, **kw):
-        """``olap.sensitivity.sweep`` of this problem."""
-        from .sensitivity import sweep
+    def sweep(self, params: dict, *, line: str | None = None, **kw):
+        """``olap.sweep`` of this problem's track and car (``olap.sweeps``), with its [solver]
+        line, IPOPT options, regularisation, retry and energy budget."""
+        from .sweeps import sweep
 
-        return sweep(self, params, **kw)
+        kw.setdefault("ipopt", self.ipopt_options())
+        for key in ("regularisation", "retry"):
+            if key in self.solver:
+                kw.setdefault(key, self.solver[key])
+        kw.setdefault("energy_budget", self.ocp_options().get("energy_budget"))
+        return sweep(self.track, self.vehicle, params,
+                     line=line or self.solver.get("line", "fixed"), **kw)
 
     def pareto(self, **kw):
         """``olap.planning.pareto`` of this problem's track and car, with its [solver] IPOPT
@@ -238,22 +247,6 @@ class Problem:
         if "energy_budget_kwh" in self.solver:
             opts["energy_budget"] = float(self.solver["energy_budget_kwh"]) * 3.6e6
         return opts
-
-
-def problem_args(args, n_rest: int, what: str):
-    """The public convention of the analyses: ``f(track, vehicle, *rest)`` or
-    ``f(problem, *rest)``. Returns (problem, rest); a track and a vehicle become a problem with
-    the default solver options."""
-    if args and isinstance(args[0], Problem):
-        problem, rest = args[0], args[1:]
-    elif len(args) >= 2:
-        problem, rest = Problem.of(args[0], args[1]), args[2:]
-    else:
-        raise TypeError(f"{what}(track, vehicle, ...) or {what}(problem, ...)")
-    if len(rest) != n_rest:
-        raise TypeError(f"{what}: expected {n_rest} more positional argument(s) after the "
-                        f"track and vehicle (or the problem), got {len(rest)}")
-    return problem, rest
 
 
 OCP_ONLY = {"line": lambda v: v == "free", "energy_budget_kwh": lambda v: v is not None}

@@ -79,7 +79,7 @@ import numpy as np
 
 from .lap.energy import KWH, energy, lap_segments
 from .errors import InfeasibleError, ProblemError, SolverError
-from .ocp import V_SCALE, LapOCP
+from .ocp import LapOCP
 from .ocp.budget import MIN_ENERGY_TIME_FACTOR
 from .vehicle import G
 
@@ -572,24 +572,11 @@ class _LapModel:
         return float(max(E[0] + (target - g[0]) / slope, 1e-9 * self.e_free))
 
 
-class _SpeedCapOCP(LapOCP):
-    """The minimum-time problem (built for planning, no budget: the lap's energy is its own)
-    with the speed bounded by ``cap`` [m/s] at the nodes from ``start`` to ``end`` [m]: a
-    variable bound, on the same built NLP."""
-
-    def __init__(self, track, vehicle, cap, start, end, **kw):
-        super().__init__(track, vehicle, planning="budget", **kw)
-        lay = self.nlp.layout
-        s = track.s[:lay.M]
-        self._where = np.nonzero((s >= start - 1e-9) & (s <= end + 1e-9))[0]
-        self._cap = float(cap)
-
-    def bounds(self, vehicle, limit=None):
-        lbx, ubx = super().bounds(vehicle, limit)
-        idx = np.asarray(self.nlp.layout["v"])[self._where]
-        ubx[idx] = np.minimum(ubx[idx], self._cap / V_SCALE)
-        lbx[idx] = np.minimum(lbx[idx], ubx[idx])
-        return lbx, ubx
+def speed_cap_profile(track, cap, start, end) -> np.ndarray:
+    """The speed cap [m/s] at each point of ``track.s``: ``cap`` from ``start`` to ``end`` [m],
+    none (``np.inf``) elsewhere (``LapOCP``'s ``speed_cap``)."""
+    s = track.s
+    return np.where((s >= start - 1e-9) & (s <= end + 1e-9), float(cap), np.inf)
 
 
 # ============================================================================ the planner
@@ -677,8 +664,10 @@ class _Planner:
             return self.min_energy_lap(car, c.time, warm, near)
         key = (c.speed_cap, c.start, c.end)
         if key not in self._cap_ocp:
-            self._cap_ocp[key] = _SpeedCapOCP(self.track, self.vehicle, c.speed_cap, c.start,
-                                              c.end, **self.kw)
+            # the minimum-time problem (built for planning, no budget: the lap's energy is its
+            # own) under the cap
+            self._cap_ocp[key] = LapOCP(self.track, self.vehicle, planning="budget",
+                                        speed_cap=speed_cap_profile(self.track, *key), **self.kw)
         return self._solve(self._cap_ocp[key], car, warm, near)
 
     def _failed(self, lap, what):

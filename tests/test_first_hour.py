@@ -197,7 +197,7 @@ def test_gradients_names_are_checked_before_the_solve(monkeypatch, capsys):
 
 
 def test_gradients_accept_the_names_the_help_lists():
-    from olap.sensitivity import resolve_parameters
+    from olap.ocp.parameters import resolve_parameters
 
     car = Problem.from_toml(default_problem_path(), ds=5.0).vehicle
     assert resolve_parameters(car, ["cda", "vehicle.mass", "pdy1", "power", "aero.cla"]) == (
@@ -210,14 +210,13 @@ def test_gradients_accept_the_names_the_help_lists():
 def test_gradients_of_a_car_with_efficiency_one(tmp_path):
     """type = "power" has drive_efficiency = 1.0 by default: the bound derivative's step must
     stay inside [0, 1] (it stepped to 1.000001 and raised VehicleError)."""
-    from olap.sensitivity import gradients
 
     p = Problem.from_toml(FS)
     car = olap.Vehicle(name="power car", mass=300.0,
                        powertrain=olap.vehicle.parse_powertrain({"type": "power",
                                                                  "max_power": 60000.0}))
     assert car.powertrain.drive_efficiency == 1.0
-    g = gradients(p.with_vehicle(car), parameters=["mass", "powertrain.drive_efficiency"])
+    g = p.with_vehicle(car).gradients(parameters=["mass", "powertrain.drive_efficiency"])
     assert g.dT["mass"] > 0 and math.isfinite(g.dT["powertrain.drive_efficiency"])
     assert g.dE["powertrain.drive_efficiency"] < 0  # more efficient: less store energy
 
@@ -304,10 +303,9 @@ def test_validate_prints_the_columns_it_recognised(tmp_path, capsys):
 
 def test_ocp_sweep_keeps_the_problems_energy_budget():
     """[solver] energy_budget_kwh applies to an OCP sweep's variants (it was dropped)."""
-    from olap.sensitivity import sweep
 
     p = Problem.from_toml(ROOT / "problems" / "electric_estoril_limited.toml")  # 4 kWh
-    table = sweep(p, {"vehicle.aero.cda": [0.6, 1.2]}, method="ocp", progress=False)
+    table = p.sweep({"vehicle.aero.cda": [0.6, 1.2]}, method="ocp", progress=False)
     assert all(r["success"] for r in table.rows)
     # the budget binds (the car's unconstrained lap needs ~4.4 kWh); IPOPT's 1e-6 tolerance
     assert np.all(table.column("store_energy_kWh") <= 4.0 * (1 + 1e-5))

@@ -185,7 +185,7 @@ def test_lap_sensitivity_matches_finite_differences_and_the_adjoint():
     """dv/dp of every node from one KKT solve against central differences of re-solves, and
     dT/dp against the adjoint of olap.gradients (same KKT system, other side)."""
     from olap.ocp import LapOCP
-    from olap.sensitivity import lap_gradients, lap_sensitivity
+    from olap.ocp.gradients import lap_gradients, lap_sensitivity
 
     # (at 8 m the free line's KKT system is well conditioned; at 10 m a few nodes of T6 sit
     # on a nearly degenerate active set and their dv is off by ~10 % while dT still agrees:

@@ -89,7 +89,7 @@ def _check_against(res, se, corr):
 
 # ---------------------------------------------------------------------- the Jacobians
 def test_ocp_fit_jacobian_matches_finite_differences():
-    """The OCP's Jacobian (olap.sensitivity.lap_sensitivity: the KKT system's parametric
+    """The OCP's Jacobian (olap.ocp.gradients.lap_sensitivity: the KKT system's parametric
     sensitivity, mapped to the samples) against central differences of OCP solves at
     relative step 1e-4, solved to tol 1e-10: the standard errors agree to 8e-7 (measured;
     3e-6 with a 1e-3 step, so the difference is the differences' own error)."""

@@ -16,7 +16,7 @@ from olap.ocp import LapOCP, energy_scale, solve_ocp
 from olap.ocp.lap_ocp import warm_start_point
 from olap.planning import solve_with_budget
 from olap.problem import Problem
-from olap.sensitivity import gradients, sweep
+from olap.ocp.gradients import gradients
 
 ROOT = Path(__file__).resolve().parents[1]
 ESTORIL = ROOT / "tracks" / "estoril.toml"
@@ -62,7 +62,7 @@ def test_powertrain_constants_are_structure(electric):
     with pytest.raises(olap.SolverError, match="structure"):
         ocp.solve(low)
     ratios = [car.powertrain.gear_ratio, low.powertrain.gear_ratio]
-    table = sweep(electric, {"powertrain.gear_ratio": ratios}, method="ocp",
+    table = electric.sweep({"powertrain.gear_ratio": ratios}, method="ocp",
                   executor=ThreadPoolExecutor(1), chunks=1)
     direct = solve_ocp(tr, low).time
     assert table.rows[1]["lap_time_s"] == pytest.approx(direct, rel=1e-6)
@@ -92,8 +92,8 @@ def test_lap_solution_is_typed_and_stays_in_its_process(electric):
 # ---------------------------------------------------------------------- gradients of a lap
 def test_gradients_of_a_solved_lap(electric):
     """``gradients(lap)`` takes a lap LapOCP solved; its energy is olap.lap.energy's of the lap
-    (the net wheel force's traction and regen), as ``gradients(problem)``'s."""
-    ref = gradients(electric, parameters=["mass", "aero.cda"])
+    (the net wheel force's traction and regen), as ``problem.gradients()``'s."""
+    ref = electric.gradients(parameters=["mass", "aero.cda"])
     g = gradients(ref.lap, parameters=["mass", "aero.cda"])
     assert g.dT == ref.dT and g.dE == ref.dE
     assert g.energy == pytest.approx(energy(ref.lap).store, rel=1e-9)
@@ -116,7 +116,7 @@ def test_gradients_of_a_budget_lap_hold_the_budget(electric):
     assert lap.success and lap.solution.limit == budget
     names = ("mass", "aero.cda", "tyre.pdy1")
     g = gradients(lap, parameters=names)
-    free = gradients(electric, parameters=names)
+    free = electric.gradients(parameters=names)
     assert g.energy == pytest.approx(budget, rel=1e-6)
     assert g.energy == pytest.approx(energy(lap).store, rel=1e-6)
     q = lap.solution.x[lap.solution.nlp.layout["q"][-1]]  # the NLP's own energy row

@@ -121,16 +121,15 @@ def test_bar_counts_to_stderr_and_takes_the_ipopt_line(problem, capsys):
 
 
 def test_sweep_bar(problem, capsys):
-    from olap.sensitivity import sweep
 
     with ThreadPoolExecutor(2) as pool:
-        table = sweep(problem, {"vehicle.mass": [950.0, 1050.0]}, executor=pool, progress=True)
+        table = problem.sweep({"vehicle.mass": [950.0, 1050.0]}, executor=pool, progress=True)
     assert len(table) == 2
     err = capsys.readouterr().err
     assert "sweep: 0/2" in err  # shown at once (then at most ten updates a second)
     assert err.endswith("\r") and err.rsplit("\r", 2)[-2].strip() == ""  # cleared at the end
     with ThreadPoolExecutor(2) as pool, progress.quiet():
-        sweep(problem, {"vehicle.mass": [950.0, 1050.0]}, executor=pool)
+        problem.sweep({"vehicle.mass": [950.0, 1050.0]}, executor=pool)
     assert capsys.readouterr().err == ""
 
 

@@ -9,7 +9,7 @@ from olap.lap.energy import energy
 from olap.errors import OlapWarning, ProblemError
 from olap.ocp import LapOCP
 from olap.problem import Problem
-from olap.sensitivity import design, gradients, sweep
+from olap.sweeps import design
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -21,7 +21,7 @@ def electric():
 
 @pytest.fixture(scope="module")
 def grads(electric):
-    return gradients(electric, parameters=["mass", "aero.cda", "aero.cla", "tyre.pdy1",
+    return electric.gradients(parameters=["mass", "aero.cda", "aero.cla", "tyre.pdy1",
                                            "powertrain.max_power"])
 
 
@@ -46,10 +46,10 @@ def test_gradients_match_central_differences(electric, grads, name):
 
 
 def test_gradients_take_one_solve_at_the_default_tolerance(electric, grads):
-    """gradients(problem) solves the OCP once, as LapOCP.solve does by default (no tighter
+    """problem.gradients() solves the OCP once, as LapOCP.solve does by default (no tighter
     second solve): the active set is told by slack and multiplier (_classify), so a lap
     solved to IPOPT's 1e-6 gives the gradients of one solved to 1e-10."""
-    from olap.sensitivity import GRADIENT_TOL, lap_gradients
+    from olap.ocp.gradients import GRADIENT_TOL, lap_gradients
 
     assert GRADIENT_TOL is None
     car = electric.vehicle
@@ -68,7 +68,7 @@ def test_active_set_reads_multipliers_beyond_the_slack():
     """A bound whose slack exceeds ACTIVE_TOL but whose multiplier exceeds the slack is held
     (IPOPT's slack x multiplier ~ mu); one with a smaller multiplier is free; the sign says
     which side; infinite bounds are never held."""
-    from olap.sensitivity import _held
+    from olap.ocp.gradients import _held
 
     x = np.array([1.0 - 1e-4, 1.0 - 1e-4, 1e-4, 0.5, 2.0])
     lo = np.array([0.0, 0.0, 0.0, 0.0, -np.inf])
@@ -83,7 +83,7 @@ def test_active_set_reads_multipliers_beyond_the_slack():
 def lmp3_free():
     problem = Problem.from_toml(ROOT / "problems" / "lmp3_estoril.toml", ds=5.0)
     names = ["mass", "aero.cda", "tyre.pdy1", "tyre.pdy2"]
-    return problem, gradients(problem, parameters=names, line="free")
+    return problem, problem.gradients(parameters=names, line="free")
 
 
 @pytest.mark.parametrize("name", ["mass", "aero.cda", "tyre.pdy1", "tyre.pdy2"])
@@ -114,7 +114,7 @@ def test_a_solve_whose_active_set_is_contradicted_is_refined(monkeypatch):
     with constraints whose slack and multiplier both sit near sqrt(mu): read off as they are,
     dT/d cog_height was 0.343 against 0.486 s/m. The Newton step onto that active set
     contradicts it, the solve is refined, and the gradients are the default solve's."""
-    import olap.sensitivity as sens
+    import olap.ocp.gradients as sens
 
     problem = Problem.from_toml(ROOT / "problems" / "lmp3_estoril_two_track.toml", ds=5.0)
     car = problem.vehicle
@@ -136,7 +136,7 @@ def test_a_solve_whose_active_set_is_contradicted_is_refined(monkeypatch):
 def test_a_one_sided_derivative_is_named_and_warned(electric, grads, monkeypatch):
     """Where a derivative still depends on the side of a constraint after refining, the
     parameter is in ``one_sided``, a warning names it and the table marks it."""
-    import olap.sensitivity as sens
+    import olap.ocp.gradients as sens
 
     real = sens._settled
 
@@ -176,7 +176,7 @@ def test_designs():
 
 
 def test_qss_sweep_rows_and_failures(electric):
-    table = sweep(electric, {"aero.cda": [0.7, 0.8, 0.9], "mass": [1000.0, -5.0]},
+    table = electric.sweep({"aero.cda": [0.7, 0.8, 0.9], "mass": [1000.0, -5.0]},
                   executor=ThreadPoolExecutor(2))
     assert len(table) == 6
     bad = [r for r in table.rows if r["mass"] == -5.0]
@@ -191,17 +191,17 @@ def test_qss_sweep_rows_and_failures(electric):
 def test_process_pool_and_dask_give_the_same_table(electric):
     distributed = pytest.importorskip("distributed")
     params = {"aero.cla": [2.0, 2.4, 2.8], "tyre.pdy1": [1.6, 1.7]}
-    local = sweep(electric, params)  # the default: a local process pool
+    local = electric.sweep(params)  # the default: a local process pool
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
-        remote = sweep(electric, params, executor=client)
+        remote = electric.sweep(params, executor=client)
     a, b = local.column("lap_time_s"), remote.column("lap_time_s")
     assert np.all(np.isfinite(a)) and np.array_equal(a, b)
 
 
 def test_ocp_sweep_reuses_one_nlp(electric):
-    table = sweep(electric, {"mass": [1040.0, 1080.0, 1120.0]}, method="ocp",
+    table = electric.sweep({"mass": [1040.0, 1080.0, 1120.0]}, method="ocp",
                   executor=ThreadPoolExecutor(1), chunks=1)
     assert all(r["success"] for r in table.rows)
     times = table.column("lap_time_s")

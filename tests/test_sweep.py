@@ -2,7 +2,7 @@
 report and scheduler errors, and OCP chunks whose vehicle structure changes.
 
 Worker deaths are injected without any hook in olap: the tests put a picklable wrapper of this
-module (``Killer``) in the place of ``olap.sensitivity._run_chunk``; the sweep submits whatever
+module (``Killer``) in the place of ``olap.sweeps._run_chunk``; the sweep submits whatever
 is there, so the worker processes (forked, spawned or dask's) unpickle it from this module."""
 from __future__ import annotations
 
@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 
 import olap
-import olap.sensitivity as sens
+import olap.sweeps as sens
 from olap.cli import main
 from olap.errors import ProblemError
 from olap.problem import Problem
-from olap.sensitivity import SweepTable, sweep
+from olap.sweeps import SweepTable
 
 from conftest import ROOT, sigint_default_in_child
 
@@ -44,7 +44,7 @@ class Killer:
     def __init__(self, name, value, marker=None):
         self.name, self.value, self.marker = name, value, marker
 
-    def __call__(self, problem, method, line, variants):
+    def __call__(self, job, variants):
         if any(v.get(self.name) == self.value for v in variants):
             if self.marker is None:
                 os._exit(17)
@@ -54,7 +54,7 @@ class Killer:
                 pass
             else:
                 os._exit(17)
-        return real_run_chunk(problem, method, line, variants)
+        return real_run_chunk(job, variants)
 
 
 class Recorder:
@@ -64,11 +64,11 @@ class Recorder:
     def __init__(self, hook=None):
         self.ran, self.hook = [], hook
 
-    def __call__(self, problem, method, line, variants):
+    def __call__(self, job, variants):
         self.ran.extend(variants)
         if self.hook:
             self.hook(variants)
-        return real_run_chunk(problem, method, line, variants)
+        return real_run_chunk(job, variants)
 
 
 MASSES = [200.0 + 10 * k for k in range(8)]
@@ -89,7 +89,7 @@ def test_rows_stream_to_the_file_and_read_back_exactly(fs, tmp_path, monkeypatch
 
     monkeypatch.setattr(sens, "_run_chunk", Recorder(look))
     cda = np.linspace(0.7, 0.9, 7)  # values with no short decimal form
-    table = sweep(fs, {"aero.cda": cda}, executor=ThreadPoolExecutor(1), chunk_size=1,
+    table = fs.sweep({"aero.cda": cda}, executor=ThreadPoolExecutor(1), chunk_size=1,
                   out=out)
     assert seen and max(seen) >= 1  # rows were on disk before the sweep ended
     assert out.read_text() == table.to_csv()  # the final file is the whole table
@@ -105,63 +105,63 @@ def test_rows_stream_to_the_file_and_read_back_exactly(fs, tmp_path, monkeypatch
 def test_resume_runs_only_what_is_missing_or_lost(fs, tmp_path, monkeypatch):
     out = tmp_path / "s.csv"
     params = {"mass": MASSES[:6]}
-    full = sweep(fs, params, executor=ThreadPoolExecutor(2), out=out)
+    full = fs.sweep(params, executor=ThreadPoolExecutor(2), out=out)
     lines = out.read_text().splitlines()
     # keep variants 0, 2 and 3, the last of them lost with its worker
     kept = [lines[0], lines[1], lines[3], lines[4].replace(",ok,True,", ",lost,False,")]
     out.write_text("\n".join(kept) + "\n")
     rec = Recorder()
     monkeypatch.setattr(sens, "_run_chunk", rec)
-    again = sweep(fs, params, executor=ThreadPoolExecutor(2), out=out, resume=True)
+    again = fs.sweep(params, executor=ThreadPoolExecutor(2), out=out, resume=True)
     assert sorted(v["mass"] for v in rec.ran) == [MASSES[1], MASSES[3], MASSES[4], MASSES[5]]
     assert _times(again) == _times(full)
     assert [r["variant"] for r in SweepTable.from_csv(out).rows] == list(range(6))
     # nothing left to do: nothing runs, the file stays
     rec.ran.clear()
     before = out.read_text()
-    sweep(fs, params, executor=ThreadPoolExecutor(2), out=out, resume=True)
+    fs.sweep(params, executor=ThreadPoolExecutor(2), out=out, resume=True)
     assert rec.ran == [] and out.read_text() == before
     # a missing file starts a new sweep
-    new = sweep(fs, params, executor=ThreadPoolExecutor(2), out=tmp_path / "new.csv",
+    new = fs.sweep(params, executor=ThreadPoolExecutor(2), out=tmp_path / "new.csv",
                 resume=True)
     assert _times(new) == _times(full)
 
 
 def test_resume_refuses_another_sweep(fs, tmp_path):
     out = tmp_path / "s.csv"
-    sweep(fs, {"mass": [200.0, 210.0]}, executor=ThreadPoolExecutor(1), out=out)
+    fs.sweep({"mass": [200.0, 210.0]}, executor=ThreadPoolExecutor(1), out=out)
     ex = ThreadPoolExecutor(1)
     with pytest.raises(ProblemError, match="another design"):
-        sweep(fs, {"mass": [200.0, 210.000001]}, executor=ex, out=out, resume=True)
+        fs.sweep({"mass": [200.0, 210.000001]}, executor=ex, out=out, resume=True)
     with pytest.raises(ProblemError, match="other parameters"):
-        sweep(fs, {"aero.cda": [1.0, 1.1]}, executor=ex, out=out, resume=True)
+        fs.sweep({"aero.cda": [1.0, 1.1]}, executor=ex, out=out, resume=True)
     heavier = fs.with_vehicle(fs.vehicle.with_params({"aero.cla": 3.0}))
     with pytest.raises(ProblemError, match="another problem"):
-        sweep(heavier, {"mass": [200.0, 210.0]}, executor=ex, out=out, resume=True)
+        heavier.sweep({"mass": [200.0, 210.0]}, executor=ex, out=out, resume=True)
     with pytest.raises(ProblemError, match="another problem"):
-        sweep(fs, {"mass": [200.0, 210.0]}, method="ocp", executor=ex, out=out, resume=True)
+        fs.sweep({"mass": [200.0, 210.0]}, method="ocp", executor=ex, out=out, resume=True)
     with pytest.raises(ProblemError, match="needs out="):
-        sweep(fs, {"mass": [200.0]}, executor=ex, resume=True)
+        fs.sweep({"mass": [200.0]}, executor=ex, resume=True)
     other = tmp_path / "other.csv"
     other.write_text("mass,lap_time_s\n200,40\n")
     with pytest.raises(ProblemError, match="not a sweep file"):
-        sweep(fs, {"mass": [200.0]}, executor=ex, out=other, resume=True)
+        fs.sweep({"mass": [200.0]}, executor=ex, out=other, resume=True)
     assert main(["sweep", str(FS), "--param", "mass=200,220", "--resume", str(out)]) == 2
 
 
 # ---------------------------------------------------------------------- dead workers
 def test_process_pool_worker_death_costs_only_its_variants(fs, tmp_path, monkeypatch):
-    plain = sweep(fs, {"mass": MASSES}, chunk_size=3)
+    plain = fs.sweep({"mass": MASSES}, chunk_size=3)
     # a worker dies once (its chunk holds 230 kg): the default pool is replaced, the chunk's
     # variants (and those of the chunk that died with the pool) run again, nothing is lost
     monkeypatch.setattr(sens, "_run_chunk", Killer("mass", 230.0, tmp_path / "died"))
-    once = sweep(fs, {"mass": MASSES}, chunk_size=3, out=tmp_path / "once.csv")
+    once = fs.sweep({"mass": MASSES}, chunk_size=3, out=tmp_path / "once.csv")
     assert (tmp_path / "died").exists()
     assert _times(once) == _times(plain)
     # it dies every time: after its retry, alone, that variant is a lost row with the reason
     monkeypatch.setattr(sens, "_run_chunk", Killer("mass", 230.0))
     with ProcessPoolExecutor(2) as pool:
-        table = sweep(fs, {"mass": MASSES}, executor=pool, chunk_size=3)
+        table = fs.sweep({"mass": MASSES}, executor=pool, chunk_size=3)
     bad = [r for r in table.rows if not r["success"]]
     assert [r["mass"] for r in bad] == [230.0]
     assert bad[0]["status"] == "lost"
@@ -174,18 +174,18 @@ def test_dask_worker_death_costs_only_its_variants(fs, tmp_path, monkeypatch):
     distributed = pytest.importorskip("distributed")
     import dask
 
-    plain = sweep(fs, {"mass": MASSES}, executor=ThreadPoolExecutor(2))
+    plain = fs.sweep({"mass": MASSES}, executor=ThreadPoolExecutor(2))
     # no re-runs by the scheduler itself: its KilledWorker comes at the first death
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}), \
             distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                      host="127.0.0.1", dashboard_address=":0") as cluster, \
             distributed.Client(cluster) as client:
         monkeypatch.setattr(sens, "_run_chunk", Killer("mass", 230.0, tmp_path / "died"))
-        once = sweep(fs, {"mass": MASSES}, executor=client, chunk_size=2)
+        once = fs.sweep({"mass": MASSES}, executor=client, chunk_size=2)
         assert (tmp_path / "died").exists()
         assert _times(once) == _times(plain)
         monkeypatch.setattr(sens, "_run_chunk", Killer("mass", 230.0))
-        table = sweep(fs, {"mass": MASSES}, executor=client, chunk_size=2)
+        table = fs.sweep({"mass": MASSES}, executor=client, chunk_size=2)
     bad = [r for r in table.rows if not r["success"]]
     assert [r["mass"] for r in bad] == [230.0]
     assert bad[0]["status"] == "lost" and "KilledWorker" in bad[0]["message"]
@@ -206,7 +206,7 @@ def test_keyboard_interrupt_propagates_and_keeps_the_finished_rows(fs, tmp_path,
     rec = Recorder(ctrl_c)
     monkeypatch.setattr(sens, "_run_chunk", rec)
     with pytest.raises(KeyboardInterrupt):
-        sweep(fs, {"mass": MASSES}, executor=ThreadPoolExecutor(1), chunk_size=1, out=out)
+        fs.sweep({"mass": MASSES}, executor=ThreadPoolExecutor(1), chunk_size=1, out=out)
     assert len(rec.ran) == 4  # nothing after it started
     rows = SweepTable.from_csv(out).rows
     assert [r["variant"] for r in rows] == [0, 1, 2]
@@ -290,7 +290,7 @@ def test_ocp_chunk_builds_a_new_nlp_when_the_structure_changes():
     assert car.with_params({"chassis.cog_height": low}).slides_before_lift
     assert not car.with_params({"chassis.cog_height": tall}).slides_before_lift
     problem = Problem(name="skidpad", track=olap.Track.circle(30.0, ds=2.0), vehicle=car)
-    table = sweep(problem, {"chassis.cog_height": [low, tall]}, method="ocp",
+    table = problem.sweep({"chassis.cog_height": [low, tall]}, method="ocp",
                   executor=ThreadPoolExecutor(1), chunks=1)
     assert all(r["success"] for r in table.rows), [r["message"] for r in table.rows]
     for r in table.rows:
@@ -303,7 +303,7 @@ def test_ocp_chunk_builds_a_new_nlp_when_the_structure_changes():
 # ---------------------------------------------------------------------- designs (issue 29)
 def test_grid_of_two_parameters_writes_both_columns(fs, tmp_path):
     out = tmp_path / "grid.csv"
-    table = sweep(fs, {"aero.cda": [1.0, 1.2], "mass": [250.0, 280.0, 310.0]},
+    table = fs.sweep({"aero.cda": [1.0, 1.2], "mass": [250.0, 280.0, 310.0]},
                   executor=ThreadPoolExecutor(2), out=out)
     back = SweepTable.from_csv(out)
     assert back.columns[:3] == ("aero.cda", "mass", "status") and "varies" not in back.columns
@@ -319,7 +319,7 @@ def test_one_at_a_time_rows_hold_every_parameter(fs, tmp_path):
     own value of the others; its lap is that of the car with only that parameter changed."""
     out = tmp_path / "oat.csv"
     params = {"aero.cda": [1.0, 1.6], "mass": [250.0, 330.0], "powertrain.max_power": [6e4]}
-    table = sweep(fs, params, design_kind="oat", executor=ThreadPoolExecutor(2), out=out)
+    table = fs.sweep(params, design_kind="oat", executor=ThreadPoolExecutor(2), out=out)
     back = SweepTable.from_csv(out)
     names = list(params)
     assert list(back.columns[:4]) == names + ["varies"]
@@ -368,23 +368,23 @@ def test_cli_one_at_a_time_writes_every_column_and_resumes(tmp_path, capsys):
 def test_resume_of_one_at_a_time_runs_only_what_is_missing(fs, tmp_path, monkeypatch):
     out = tmp_path / "s.csv"
     params = {"mass": MASSES[:3], "aero.cda": [1.0, 1.2]}
-    full = sweep(fs, params, design_kind="oat", executor=ThreadPoolExecutor(2), out=out)
+    full = fs.sweep(params, design_kind="oat", executor=ThreadPoolExecutor(2), out=out)
     lines = out.read_text().splitlines()
     out.write_text("\n".join([lines[0], lines[1], lines[4]]) + "\n")  # variants 0 and 3 kept
     rec = Recorder()
     monkeypatch.setattr(sens, "_run_chunk", rec)
-    again = sweep(fs, params, design_kind="oat", executor=ThreadPoolExecutor(2), out=out,
+    again = fs.sweep(params, design_kind="oat", executor=ThreadPoolExecutor(2), out=out,
                   resume=True)
     assert sorted((v["varies"], v[v["varies"]]) for v in rec.ran) == \
         [("aero.cda", 1.2), ("mass", MASSES[1]), ("mass", MASSES[2])]
     assert _times(again) == _times(full)
     with pytest.raises(ProblemError, match="its sweep is one-at-a-time"):
-        sweep(fs, params, executor=ThreadPoolExecutor(1), out=out, resume=True)
+        fs.sweep(params, executor=ThreadPoolExecutor(1), out=out, resume=True)
     # a row whose varies cell was edited is no row of this design
     text = out.read_text().splitlines()
     text[1] = text[1].replace(",mass,", ",aero.cda,", 1)
     out.write_text("\n".join(text) + "\n")
     with pytest.raises(ProblemError, match="line 2: varies = 'aero.cda' is not variant 0's "
                                            "'mass'"):
-        sweep(fs, params, design_kind="oat", executor=ThreadPoolExecutor(1), out=out,
+        fs.sweep(params, design_kind="oat", executor=ThreadPoolExecutor(1), out=out,
               resume=True)

@@ -223,12 +223,11 @@ def test_two_track_gradients_match_finite_differences():
     the forward and the backward difference, to 1e-4 (the solves' 1e-11 tolerance over the
     step)."""
     from olap.ocp import LapOCP
-    from olap.sensitivity import gradients
 
     problem = Problem.from_toml(ROOT / "problems" / "lmp3_estoril_two_track.toml", ds=5.0)
     names = ("mass", "chassis.cog_height", "chassis.roll_stiffness_front_fraction",
              "tyre_rear.pdy1")
-    g = gradients(problem, parameters=names)
+    g = problem.gradients(parameters=names)
     car = problem.vehicle
     ocp = LapOCP(problem.track, car)
     t0 = ocp.solve(car, ipopt={"tol": 1e-11}).time

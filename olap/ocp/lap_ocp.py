@@ -52,11 +52,14 @@ class LapOCP:
     (``vehicle.serves``: the same powertrain kind and curves, for a two-track car also the
     driven wheels and brakes), updating the NLP parameters only. ``planning="budget"`` adds the
     lap's store energy as a constraint row (``solve(energy_budget=...)``); ``"min_energy"``
-    minimises that energy with the lap time as a row (``solve(time_cap=...)``).
+    minimises that energy with the lap time as a row (``solve(time_cap=...)``). ``speed_cap``
+    [m/s]: an upper bound on the speed at every node (a number), or at each point of
+    ``track.s`` (an array, ``np.inf`` where there is none; a closed lap's closing point is its
+    first): a pit lane, a slow zone; a bound of the variables, on the same built NLP.
     """
 
     def __init__(self, track, vehicle, line: str = "fixed", regularisation: float = 1e-3,
-                 planning: str | None = None, threads: int = MAP_THREADS):
+                 planning: str | None = None, threads: int = MAP_THREADS, speed_cap=None):
         if line not in ("fixed", "free"):
             raise SolverError(f"line = {line!r}: allowed: 'fixed', 'free'")
         if planning not in PLANNING:
@@ -68,11 +71,16 @@ class LapOCP:
         self.planning = planning
         self.nlp = cached_build(NLPKey.of(track, vehicle, line, self.regularisation, planning,
                                           threads))
+        self.speed_cap = node_speed_cap(track, speed_cap, self.nlp.layout.M)
 
     # ------------------------------------------------------------------ 5.-6.
     def bounds(self, vehicle, limit: float | None = None):
-        """(lbx, ubx) of ``vehicle`` on this problem (``variable_bounds``)."""
-        return variable_bounds(self.nlp, self.track, vehicle, limit)
+        """(lbx, ubx) of ``vehicle`` on this problem (``variable_bounds``), the speeds within
+        the ``speed_cap`` (``speed_cap_bounds``)."""
+        lbx, ubx = variable_bounds(self.nlp, self.track, vehicle, limit)
+        if self.speed_cap is not None:
+            speed_cap_bounds(self.nlp.layout, self.speed_cap, lbx, ubx)
+        return lbx, ubx
 
     def initial_guess(self, vehicle, lap: Lap, v_max) -> np.ndarray:
         """x from a lap (``initial_guess``)."""
@@ -158,6 +166,29 @@ def variable_bounds(nlp, track, vehicle, limit=None):
     if nlp.planning is not None:
         planning_bounds(nlp, track, vehicle, limit, lbx, ubx)
     return lbx, ubx
+
+
+def node_speed_cap(track, cap, nodes: int):
+    """The speed cap of each of the first ``nodes`` points of ``track.s`` [m/s] (``LapOCP``'s
+    ``speed_cap``: None, a number for every point, or an array of one per point, ``np.inf``
+    where there is none)."""
+    if cap is None:
+        return None
+    points = len(track.s)
+    arr = np.full(points, float(cap)) if np.ndim(cap) == 0 else np.asarray(cap, dtype=float)
+    if arr.shape != (points,) or np.any(np.isnan(arr)) or np.any(arr <= 0):
+        raise SolverError(f"speed_cap = {cap if np.ndim(cap) == 0 else np.shape(cap)}: must be "
+                          f"a positive speed [m/s], or an array of one per point of track.s "
+                          f"({points}; np.inf where there is none)")
+    return arr[:nodes]
+
+
+def speed_cap_bounds(lay, cap, lbx, ubx):
+    """The node speeds at most ``cap`` [m/s] (one per node), in place: the upper bound lowered
+    to the cap, the lower bound to at most the upper."""
+    idx = np.asarray(lay["v"])
+    ubx[idx] = np.minimum(ubx[idx], cap / V_SCALE)
+    lbx[idx] = np.minimum(lbx[idx], ubx[idx])
 
 
 def sprint_start(track, vehicle, floor):

@@ -1,0 +1,57 @@
+"""The names of a car's parameters in gradients, sweeps and fits: the OCP's NLP parameters
+(``resolve_parameters``: dotted names, their unique last part, or "power") and any numeric
+vehicle parameter (``check_parameter_names``)."""
+from __future__ import annotations
+
+from ..errors import ProblemError, VehicleError, did_you_mean
+from ..vehicle.powertrain import POWER_PARAMETER
+
+POWER_PARAM = POWER_PARAMETER  # "power" in gradients and sweeps: the car's power parameter
+
+
+def check_parameter_names(vehicle, names) -> None:
+    """A ``ProblemError`` for the first name that is not a vehicle parameter (``Vehicle.get``),
+    listing the OCP parameters as the valid ones (with did-you-mean)."""
+    for name in names:
+        key = str(name).strip().removeprefix("vehicle.")
+        try:
+            value = vehicle.get(key)
+        except VehicleError:
+            value = None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            valid = tuple(vehicle.parameter_names())
+            raise ProblemError(f"parameter '{name}' is not a numeric vehicle parameter"
+                               f"{did_you_mean(key, valid)}; allowed: dotted names of the "
+                               f"vehicle's numbers, e.g. {', '.join(valid)}")
+
+
+def resolve_parameters(vehicle, names) -> tuple:
+    """The OCP parameter names of ``names``: dotted names with or without ``vehicle.``
+    (``"vehicle.aero.cda"``, ``"aero.cda"``), the last part of one when it is unique
+    (``"cda"``), or ``"power"`` for the car's power or torque factor. An unknown or ambiguous
+    name is a ``ProblemError`` listing the valid ones."""
+    valid = tuple(vehicle.parameter_names())
+    out = []
+    for name in names:
+        key = str(name).strip().removeprefix("vehicle.")
+        if key == "power":
+            key = POWER_PARAM[vehicle.powertrain.kind]
+        if key not in valid:
+            tails = [v for v in valid if v.rsplit(".", 1)[-1] == key]
+            if len(tails) == 1:
+                key = tails[0]
+            elif len(tails) > 1:
+                raise ProblemError(f"parameter '{name}' is ambiguous: {', '.join(tails)}; "
+                                   f"give the dotted name")
+            else:
+                hint = did_you_mean(key, list(valid) + [v.rsplit(".", 1)[-1] for v in valid])
+                raise ProblemError(f"parameter '{name}' is not an OCP parameter of this "
+                                   f"car{hint}; allowed: "
+                                   f"{', '.join(valid)}, power")
+        if key not in out:
+            out.append(key)
+    return tuple(out)
+
+
+
+__all__ = ["POWER_PARAM", "check_parameter_names", "resolve_parameters"]
