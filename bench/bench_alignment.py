@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Alignment of logs to the track (olap.alignment) and the fits on them: a hidden LMP3 (three
+"""Alignment of logs to the track (olap.calibration.alignment) and the fits on them: a hidden LMP3 (three
 parameters 3-4 % off the shipped car), lapped by the QSS, logged by olap.synthetic_log (15 Hz,
 1 km/h speed and 1.5 m GPS noise) with the beacon at 5 places along the lap, both directions,
 the distance 1 % long or short; fitted with the alignment estimated (align='auto') and with it
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import olap  # noqa: E402
-from olap.alignment import reversed_track  # noqa: E402
+from olap.calibration.alignment import reversed_track  # noqa: E402
 from olap.measured import MeasuredLap  # noqa: E402
 from olap.problem import Problem  # noqa: E402
 from olap.qss import solve_qss  # noqa: E402

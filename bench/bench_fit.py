@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import olap  # noqa: E402
-from olap.calibration import _path  # noqa: E402
+from olap.calibration.alignment import path_distance  # noqa: E402
 from olap.measured import MeasuredLap  # noqa: E402
 from olap.ocp import LapOCP  # noqa: E402
 from olap.problem import Problem  # noqa: E402
@@ -63,7 +63,7 @@ def main():
     rows.append(("qss", "fixed", res, min(walls)))
     if not args.skip_ocp:
         lap = LapOCP(track, hidden, line="free").solve(hidden)
-        measured = synthetic_log(lap, _path(lap))
+        measured = synthetic_log(lap, path_distance(lap))
         t0 = time.perf_counter()
         res = olap.fit(track, car, measured, parameters=list(FACTORS), method="ocp",
                        line="free")

@@ -22,14 +22,15 @@ CHILD = """
 import json, sys, time
 t0 = time.perf_counter()
 import olap
-from olap.stint import read_problem, settings_from
+from olap.planning.stint import settings_from
+from olap.problem import Problem
 from types import SimpleNamespace
-problem, table = read_problem(sys.argv[1], ds=float(sys.argv[2]))
+problem = Problem.from_toml(sys.argv[1], ds=float(sys.argv[2]), stint=True)
 args = SimpleNamespace(laps=int(sys.argv[3]), energy=None, fuel=None, fuel_density=None,
                        grip_decay=None, fixed_time=[], speed_cap=[])
-kw = settings_from(args, table, problem.vehicle, sys.argv[1])
+kw = settings_from(args, problem.stint_table, problem.vehicle, sys.argv[1])
 t1 = time.perf_counter()
-st = olap.stint(problem, compare=sys.argv[4] == "1", **kw)
+st = problem.stint(compare=sys.argv[4] == "1", **kw)
 out = {"plan_s": st.wall_time, "load_s": t1 - t0, "solves": st.solves,
        "success": st.success, "total_s": st.total_time, "energy_kWh": st.total_energy / 3.6e6,
        "nu": st.nu * 3.6e6, "spread": st.marginal_spread,

@@ -33,20 +33,19 @@ _LAZY = {
     "MeasuredLap": ("measured", "MeasuredLap"),
     "compare": ("measured", "compare"),
     "pareto": ("planning", "pareto"),
+    "stint": ("planning.stint", "stint"),
     "sweep": ("sweeps", "sweep"),
     "gradients": ("ocp.gradients", "gradients"),
     "check_mesh": ("mesh", "check_mesh"),
     "fit": ("calibration", "fit"),
-    "align": ("alignment", "align"),
+    "align": ("calibration.alignment", "align"),
     "FitResult": ("calibration", "FitResult"),
 }
 
 
-_MODULES = ("alignment", "calibration", "cli", "errors", "lap", "measured", "mesh", "model", "ocp",
-            "planning", "plots", "problem", "progress", "qss", "report", "stint", "sweeps",
+_MODULES = ("calibration", "cli", "errors", "lap", "measured", "mesh", "model", "ocp",
+            "planning", "plots", "problem", "progress", "qss", "report", "sweeps",
             "synthetic", "track", "tracks", "util", "vehicle")
-# olap.stint is a module that is also callable: olap.stint(track, vehicle, laps=..., ...) plans a
-# stint (olap.stint.stint), whether it was imported first as a module or not
 
 
 def __getattr__(name):
@@ -67,5 +66,5 @@ def __dir__():
     return sorted(set(globals()) | set(_LAZY))
 
 
-__all__ = [*_LAZY, "stint", "OlapError", "TrackError", "VehicleError", "ProblemError", "SolverError",
+__all__ = [*_LAZY, "OlapError", "TrackError", "VehicleError", "ProblemError", "SolverError",
            "InfeasibleError", "OlapWarning", "__version__"]

@@ -113,7 +113,7 @@ def _command(sub, name, help_text, func, ds=True):
 
 
 ALIGN_ARG = dict(choices=("auto", "shift", "scale", "none"), default="auto",
-                 help="how the log is laid on the simulated lap (olap.alignment): auto "
+                 help="how the log is laid on the simulated lap (olap.calibration.alignment): auto "
                  "(default: its start offset, direction and distance scale estimated), shift "
                  "(the start offset only), scale (the distance scaled to the lap, from the "
                  "track's start), none (the distance as logged)")
@@ -420,29 +420,6 @@ def _table(recs: list, budget: float | None = None) -> str:
     return "\n".join(out)
 
 
-def _solve(problem, method, line, budget=None, vehicle=None, qss=None):
-    """The laps of ``method`` ("qss", "ocp" or "both") for ``vehicle`` (default: the
-    problem's), the QSS first; ``budget`` [kWh] applies to the OCP."""
-    from .qss import solve_qss
-
-    car = vehicle or problem.vehicle
-    qss = qss or solve_qss(problem.track, car)
-    laps = [qss] if method in ("qss", "both") else []
-    if method in ("ocp", "both"):
-        from .ocp import solve_ocp
-
-        opts = problem.ocp_options()
-        opts.pop("energy_budget", None)
-        if budget is not None:
-            opts["energy_budget"] = budget * 3.6e6
-        with progress.ipopt_lines(f"OCP {line} line"):  # a live line on a terminal
-            # a quasi-static car starts from its QSS lap; a dynamic one from its own default
-            # (its quasi-static twin's optimal lap: its QSS lap is no point of its OCP)
-            warm = qss if car.qss_feasible_in_ocp else None
-            laps.append(solve_ocp(problem.track, car, line=line, warm_start=warm, **opts))
-    return laps
-
-
 def _header(problem) -> str:
     tr = problem.track
     return (f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m, smoothing = "
@@ -474,8 +451,9 @@ def cmd_solve(args) -> int:
             raise OlapError("--compare-models needs a two-track or dynamic vehicle (model = "
                             "\"two_track\" or \"dynamic\") or another model with a simpler "
                             "one to compare with; this car is the simplest, a point mass")
-        tier_laps = [_solve(problem, method, line, budget, vehicle=car) for car in tiers]
-    laps = _solve(problem, method, line, budget)
+        tier_laps = [problem.laps(method, line, args.budget, vehicle=car, live=None)
+                     for car in tiers]
+    laps = problem.laps(method, line, args.budget, live=None)
     tr = problem.track
     recs = [lap_summary(lap, problem) for lap in laps]  # a lap that is not finite: an error now
     if args.compare_models:
@@ -616,6 +594,7 @@ def _sections(laps) -> str:
 
 def cmd_pareto(args) -> int:
     from .planning import capped_power_lap, pareto
+    from .plots import write_pareto
 
     if args.points < 2:
         raise OlapError(f"--points {args.points}: need at least 2")
@@ -681,7 +660,7 @@ def cmd_pareto(args) -> int:
     for name, lap in laps.items():
         lap.to_csv(out / name)
     write_text_atomic(out / "pareto.csv", "\n".join(rows) + "\n")
-    _pareto_plot(front, out / "pareto.png")
+    write_pareto(front, out / "pareto.png")
     print(f"wrote {out}/")
     failed = [pt for pt in front.points if not pt.lap.success]
     if failed:
@@ -692,7 +671,7 @@ def cmd_pareto(args) -> int:
 def cmd_validate(args) -> int:
     from dataclasses import replace
 
-    from .alignment import laid_on
+    from .calibration.alignment import laid_on
     from .measured import MeasuredLap, compare, table
     from .problem import resolve_method
 
@@ -705,8 +684,7 @@ def cmd_validate(args) -> int:
                                     lap=_lap_arg(args.lap))
     if note:
         print(f"method: {note}")
-    budget = problem.solver.get("energy_budget_kwh")
-    laps = _solve(problem, method, line, budget)
+    laps = problem.laps(method, line, live=None)
     for lap in laps:
         if not lap.success:
             raise SolverError(f"{lap.method} {lap.status}: {lap.message}")
@@ -715,13 +693,13 @@ def cmd_validate(args) -> int:
     if measured.has_trace:
         first = _measured_alignment(laps[0], measured, args.align)
         if first.reversed:  # the log runs the other way round: drive the track so
-            from .alignment import reversed_track
+            from .calibration.alignment import reversed_track
 
             problem = replace(problem, track=reversed_track(problem.track))
             print(f"alignment: {measured.name} runs the other way round to "
                   f"{problem.track.name.removesuffix(' (reversed)')}: simulated on the track "
                   f"reversed")
-            laps = _solve(problem, method, line, budget)
+            laps = problem.laps(method, line, live=None)
             for lap in laps:
                 if not lap.success:
                     raise SolverError(f"{lap.method} {lap.status}: {lap.message}")
@@ -743,9 +721,9 @@ def cmd_validate(args) -> int:
 
 
 def _measured_alignment(lap, measured, mode, forward=False):
-    """The alignment of a log to a simulated lap (``olap.alignment.align``), for validate and
+    """The alignment of a log to a simulated lap (``olap.calibration.alignment.align``), for validate and
     report: the same as the fit's first."""
-    from .alignment import align
+    from .calibration.alignment import align
 
     return align(lap, measured, mode=mode, directions="forward" if forward else "both")
 
@@ -893,13 +871,11 @@ def cmd_fit(args) -> int:
         print()
         print(result.sections_table())
     if result.success:
-        src = problem.path if problem.path and problem.path.exists() else None
-        if args.vehicle:
-            src = Path(args.vehicle)
         result.lap.to_csv(out / "lap_fitted.csv")
         result.initial_lap.to_csv(out / "lap_initial.csv")
-        if src is not None:
-            result.to_toml(out / "vehicle_fitted.toml", src, _vehicle_overrides(args.overrides))
+        if problem.vehicle_path is not None and problem.vehicle_path.exists():
+            result.to_toml(out / "vehicle_fitted.toml", problem,
+                           _vehicle_overrides(args.overrides))
     if args.plot:  # a misfit's figure shows why
         from .plots import write_fit_figure
 
@@ -1053,15 +1029,15 @@ def cmd_stint(args) -> int:
     table and the totals against the baselines, write ``--out``/stint.csv, stint.png and
     lap_NN.csv. An unconverged lap is an error (exit 2) and writes nothing; Ctrl-C stops at
     once (exit 130) and writes nothing."""
-    from . import progress
-    from .stint import make_spec, read_problem, settings_from, stint, strategy_label, write
+    from .planning.stint import make_spec, settings_from, strategy_label
+    from .plots import write_stint
 
     out = Path(args.out)
     fileio.check_writable(out)
     path = args.problem or default_problem_path()
-    problem, table = read_problem(path, ds=args.ds, track=args.track, vehicle=args.vehicle,
-                                  overrides=args.overrides)
-    kw = settings_from(args, table, problem.vehicle, str(path))
+    problem = Problem.from_toml(path, ds=args.ds, track=args.track, vehicle=args.vehicle,
+                                overrides=args.overrides, stint=True)
+    kw = settings_from(args, problem.stint_table, problem.vehicle, str(path))
     make_spec(problem.vehicle, **{k: v for k, v in kw.items() if k != "anchors"})  # errors first
     if problem.solver.get("method") == "qss":
         print("method: olap stint plans with the OCP ([solver] method = 'qss' is for olap solve)")
@@ -1073,8 +1049,8 @@ def cmd_stint(args) -> int:
     print(f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m, {line} line; "
           f"{car.name}, {car.mass:g} kg at the start")
     with progress.ipopt_lines("OCP"):
-        result = stint(problem, line=line, compare=not args.no_compare,
-                       progress=lambda text: print(text, flush=True), **kw)
+        result = problem.stint(line=line, compare=not args.no_compare,
+                               progress=lambda text: print(text, flush=True), **kw)
     print()
     print(result.table())
     print()
@@ -1087,7 +1063,7 @@ def cmd_stint(args) -> int:
         if not st.success:
             warnings.warn(f"baseline '{strategy_label(name)}': {st.status}: {st.message}",
                           OlapWarning)
-    write(result, out)
+    write_stint(result, out)
     print(f"wrote {out}/ (stint.csv, stint.png, lap_*.csv)")
     return 0
 
@@ -1107,7 +1083,9 @@ def cmd_gradients(args) -> int:
           f"(solve {g.lap.solve_time:.2f} s, sensitivities {g.wall_time:.2f} s)")
     print(g.table())
     if args.plot:
-        _tornado(g, args.plot)
+        from .plots import write_tornado
+
+        write_tornado(g, args.plot)
         print(f"wrote {args.plot}")
     return 0
 
@@ -1225,92 +1203,6 @@ def cmd_report(args) -> int:
                  align=args.align)
     print(f"wrote {args.out}")
     return 0
-
-
-def _tornado(g, path):
-    """Write the tornado plot of ``g`` (``_tornado_figure``) to ``path``."""
-    from .util.fileio import atomic_path
-
-    fig = _tornado_figure(g)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
-
-
-def _tornado_figure(g):
-    """Elasticities of lap time and energy, largest first, the lap's label in the title."""
-    from matplotlib.figure import Figure
-
-    names = sorted(g.parameters, key=lambda n: abs(g.elasticity(n)))
-    fig = Figure(figsize=(10, 0.45 * len(names) + 1.5), layout="constrained")
-    fig.get_layout_engine().set(w_pad=0.15, h_pad=0.1)  # in: a margin round the tick labels
-    ax1, ax2 = fig.subplots(1, 2, sharey=True)
-    y = np.arange(len(names))
-    ax1.barh(y, [g.elasticity(n) for n in names], color="tab:blue")
-    ax2.barh(y, [g.elasticity(n, "energy") for n in names], color="tab:orange")
-    ax1.set_yticks(y, names)
-    ax1.set_xlabel("% lap time per % parameter")
-    ax2.set_xlabel("% store energy per % parameter")
-    for ax in (ax1, ax2):
-        ax.axvline(0, color="k", lw=0.8)
-        ax.grid(True, axis="x", alpha=0.3)
-    fig.suptitle(f"Sensitivities of the optimal lap (elasticities): {g.lap.label}")
-    return fig
-
-
-def _pareto_plot(front, path):
-    """Write the Pareto figure of ``front`` (``_pareto_figure``) to ``path``."""
-    from .util.fileio import atomic_path
-
-    fig = _pareto_figure(front)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
-
-
-def _pareto_figure(front):
-    """Lap time vs energy, and where the plans of the largest and smallest budget drive, coast
-    and brake: the largest budget's net wheel force as a broad pale line under the smallest's
-    thin dark one (where they agree, both show), the stretches where the smallest coasts and
-    the largest drives shaded."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(10, 7.5), layout="constrained")
-    ax1, ax2 = fig.subplots(2, 1)
-    e = [pt.store / 3.6e6 for pt in front.points]
-    t = [pt.time for pt in front.points]
-    ax1.plot(e, t, "o-")
-    for pt, ei, ti in zip(front.points, e, t):
-        spk = pt.seconds_per_kwh
-        if spk is not None:
-            ax1.annotate(f"{spk:.2f} s/kWh", (ei, ti), textcoords="offset points",
-                         xytext=(-5, 6), ha="right", fontsize=8)
-    ax1.margins(x=0.12, y=0.12)  # room for the annotations inside the axes
-    ax1.set_xlabel("store energy per lap [kWh]")
-    ax1.set_ylabel("lap time [s]")
-    ax1.set_title(f"Minimum lap time against energy budget: {front.points[0].lap.label}")
-    ax1.grid(True, alpha=0.3)
-    big, small = front.points[0], front.points[-1]
-    styles = ((big, dict(color="tab:blue", lw=3.2, alpha=0.45, zorder=2)),
-              (small, dict(color="darkred", lw=0.9, zorder=3)))
-    for pt, style in styles:
-        lap = pt.lap
-        pct = 100 * pt.budget / front.energy_unconstrained
-        ax2.plot(lap.s, (lap.drive - lap.brake) / 1e3, label=f"{pct:.0f} % budget "
-                 f"({pt.store / 3.6e6:.2f} kWh): drive > 0, brake < 0", **style)
-        if "regen_N" in lap.channels:
-            ax2.plot(lap.s, -lap.channels["regen_N"] / 1e3, ls=":", label=f"{pct:.0f} %: "
-                     f"regeneration", **{**style, "lw": style["lw"] * 0.8})
-    if np.array_equal(big.lap.s, small.lap.s):
-        coast = (small.lap.drive <= 1.0) & (small.lap.brake <= 1.0) & (big.lap.drive > 1.0)
-        ax2.fill_between(big.lap.s, 0, 1, where=coast, transform=ax2.get_xaxis_transform(),
-                         color="0.85", zorder=1, lw=0,
-                         label=f"{100 * small.budget / front.energy_unconstrained:.0f} % "
-                         f"coasts where {100 * big.budget / front.energy_unconstrained:.0f} "
-                         f"% drives")
-    ax2.set_xlabel("distance [m]")
-    ax2.set_ylabel("net wheel force [kN]")
-    ax2.legend(fontsize=8, loc="lower right")
-    ax2.grid(True, alpha=0.3)
-    return fig
 
 
 def _comparison(a, b, track) -> str:

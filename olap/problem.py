@@ -16,7 +16,15 @@ closed = true                     # false: open sprint, from start_speed [m/s]
 [solver]
 method = "qss"                    # "qss" | "ocp" | "both"
 line = "fixed"                    # "fixed" | "free"
+[stint]                           # optional: the settings of `olap stint` (olap.planning.stint)
 ```
+
+This module is the one reader of problem files (``Problem.from_toml``: every table, the
+``--set`` overrides, the resolved vehicle file kept as ``Problem.vehicle_path`` with its table
+``Problem.vehicle_table``) and the one dispatcher of a problem's laps (``Problem.laps``: the
+method, the warm start and the retries, for the API and the command line alike). The analyses
+are functions of a track and a car (``olap.gradients``, ``olap.sweep``, ``olap.pareto``,
+``olap.stint``, ``olap.fit``); a ``Problem``'s methods run them with its [solver] options.
 """
 from __future__ import annotations
 
@@ -26,23 +34,31 @@ from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
-from .util import fileio
+from . import progress
 from .errors import OlapError, ProblemError, TrackError, VehicleError, check_keys
 from .track import DEFAULT_DS, DEFAULT_SMOOTHING, Track, check_ds
+from .util import fileio
 from .vehicle import Vehicle, load_vehicle
 
 TRACK_KEYS = {"file", "ds", "smoothing", "closed", "width", "start_speed", "segment", "name",
               "start_x", "start_y", "start_heading", "allow_crossing", "check_mesh", "catalogue"}
 SOLVER_KEYS = {"method", "line", "ipopt", "max_iter", "tol", "print_level",
                "energy_budget_kwh", "regularisation", "retry"}
-# [stint]: the settings of `olap stint` (olap.stint.read_problem reads them); a lap of such a
-# problem (olap solve, ...) is the stint's car on its first lap
+# [stint]: the settings of `olap stint` (``Problem.stint_table``, read with stint=True); a lap of
+# such a problem (olap solve, ...) is the stint's car on its first lap
 TOP_KEYS = {"name", "description", "track", "vehicle", "solver", "stint"}
+OVERRIDE_TABLES = ("track", "vehicle", "solver")  # the tables --set sets (and [stint]'s, when read)
 
 
 @dataclass(frozen=True, eq=False)
 class Problem:
-    """A track, a vehicle and solver options (``solver`` is the [solver] table)."""
+    """A track, a vehicle and solver options (``solver`` is the [solver] table).
+
+    ``vehicle_path``: the file the car's [vehicle] table was read from (its vehicle file, or the
+    problem file itself for a car given inline; None for a car built in Python), and
+    ``vehicle_table`` that table as the car was built from it (``--set vehicle.KEY`` applied):
+    a fitted car is written from them (``olap.calibration.FitResult.to_toml``). ``stint_table``:
+    the [stint] table (``olap stint``'s settings), checked when read with ``stint=True``."""
 
     name: str
     track: Track
@@ -50,10 +66,14 @@ class Problem:
     solver: dict = field(default_factory=dict)
     path: Path | None = None
     track_spec: dict = field(default_factory=dict)
+    vehicle_path: Path | None = None
+    vehicle_table: dict = field(default_factory=dict)
+    stint_table: dict = field(default_factory=dict)
 
     @classmethod
     def from_toml(cls, path, ds: float | None = None, *, track: str | Path | None = None,
-                  vehicle: str | Path | None = None, overrides=()) -> "Problem":
+                  vehicle: str | Path | None = None, overrides=(),
+                  stint: bool = False) -> "Problem":
         """Read a problem file; ``ds`` overrides ``[track] ds``.
 
         ``track`` / ``vehicle``: a track file (.csv, .geojson, .toml) or vehicle file that
@@ -62,12 +82,13 @@ class Problem:
         such file exists. ``overrides``: ``"table.key=value"`` strings (TOML values; a bare
         word is a string), e.g. ``"vehicle.mass=1050"``, ``"vehicle.aero.cla=3.0"``,
         ``"track.ds=1"``, ``"solver.line=free"``; a vehicle in its own file is read first, so
-        its keys can be set too.
+        its keys can be set too. ``stint``: also read the [stint] table (checked for its keys;
+        ``overrides`` may then set ``stint.KEY=VALUE`` too), as ``olap stint`` does.
         """
         path = Path(path)
         data = fileio.read_toml(path, ProblemError)
         return cls.from_dict(data, path, ds=ds, track=track, vehicle=vehicle,
-                             overrides=overrides)
+                             overrides=overrides, stint=stint)
 
     @classmethod
     def from_files(cls, track, vehicle=None, ds: float | None = None, overrides=(),
@@ -83,15 +104,17 @@ class Problem:
 
     @classmethod
     def from_dict(cls, data: dict, path, ds: float | None = None, *, track=None, vehicle=None,
-                  overrides=()) -> "Problem":
+                  overrides=(), stint: bool = False) -> "Problem":
         """A problem from the tables of a problem file (``path``: where it came from, for
         messages and relative paths); see ``from_toml`` for the other arguments. An error of
         a table a command-line option replaced or set names that option (``--track NAME``,
         ``--vehicle FILE``, ``--set KEY=VALUE``), not the problem file."""
+        stint_table, overrides = _stint_table(data, Path(path), overrides, stint)
         try:
-            return cls._from_dict(data, Path(path), ds, track, vehicle, overrides)
+            problem = cls._from_dict(data, Path(path), ds, track, vehicle, overrides)
         except OlapError as exc:
             raise _blame_option(exc, Path(path), overrides) from None
+        return replace(problem, stint_table=stint_table)
 
     @classmethod
     def _from_dict(cls, data, path, ds, track, vehicle, overrides) -> "Problem":
@@ -112,8 +135,7 @@ class Problem:
             if key in data and not isinstance(data[key], dict):
                 raise ProblemError(f"{path}: {key} = {data[key]!r}: must be a table ([{key}]"
                                    + (" with file = ..." if key != "solver" else "") + ")")
-        if overrides:
-            _apply_overrides(data, overrides, path)
+        vehicle_file = _apply_overrides(data, overrides, path) if overrides else None
         solver = data.get("solver", {})
         check_keys(solver, SOLVER_KEYS, f"{path}: [solver]", ProblemError)
         _check_solver(solver, path)
@@ -141,8 +163,8 @@ class Problem:
             raise ProblemError(f"{path}: [track] check_mesh = {check!r}: must be true or false")
         built = load_track(spec, path.parent,
                            where=str(path) if track is None else f"--track {track}")
-        car = _load_vehicle(data["vehicle"], path,
-                            where=None if vehicle is None else f"--vehicle {vehicle}")
+        car, vehicle_path, vehicle_table = _load_vehicle(
+            data["vehicle"], path, where=None if vehicle is None else f"--vehicle {vehicle}")
         if check:  # a ds that costs more than MESH_TOL of lap time is an error (olap.mesh)
             from .mesh import check_mesh
 
@@ -154,7 +176,8 @@ class Problem:
         renamed = track is not None or vehicle is not None or path.name.startswith("<")
         name = data.get("name") or (f"{car.name} at {built.name}" if renamed else path.stem)
         return cls(name=str(name), track=built, vehicle=car, solver=solver, path=path,
-                   track_spec=spec)
+                   track_spec=spec, vehicle_path=vehicle_file or vehicle_path,
+                   vehicle_table=vehicle_table)
 
     def with_ds(self, ds: float) -> "Problem":
         """The same problem discretised with step ``ds`` [m]."""
@@ -171,27 +194,45 @@ class Problem:
         return cls(name=name or f"{getattr(vehicle, 'name', 'car')} at {track.name}",
                    track=track, vehicle=vehicle, solver=dict(solver or {}))
 
-    # ------------------------------------------------------------------ conveniences
+    # ------------------------------------------------------------------ the dispatcher
+    def laps(self, method: str | None = None, line: str | None = None,
+             budget_kwh: float | None = None, *, vehicle=None, live: bool | None = False) -> list:
+        """The laps of ``method`` ("qss", "ocp" or "both"; default: [solver] method, with the
+        rule of ``resolve_method`` for a free line or a budget) of ``vehicle`` (default: the
+        problem's car) on the problem's track, the QSS lap first: the one dispatcher of
+        ``solve`` and the command line. The OCP runs with the [solver] options
+        (``ocp_options``: IPOPT options, regularisation, retry) within ``budget_kwh`` (store
+        energy per lap [kWh]; default: [solver] energy_budget_kwh), from the car's QSS lap
+        where that is a feasible point of its OCP (``qss_feasible_in_ocp``), else from the
+        OCP's own warm start (``LapOCP.solve``). ``live``: the OCP's IPOPT iterations as one
+        live line on stderr (``olap.progress.ipopt_lines``; None: when it is a terminal)."""
+        from .ocp import solve_ocp
+        from .qss import solve_qss
+
+        method, line, _ = resolve_method(self, method, line, budget_kwh)
+        car = vehicle or self.vehicle
+        qss = solve_qss(self.track, car)
+        laps = [qss] if method in ("qss", "both") else []
+        if method in ("ocp", "both"):
+            opts = self.ocp_options()
+            opts.pop("energy_budget", None)
+            budget = budget_kwh if budget_kwh is not None else \
+                self.solver.get("energy_budget_kwh")
+            if budget is not None:
+                opts["energy_budget"] = float(budget) * 3.6e6
+            warm = qss if car.qss_feasible_in_ocp else None
+            with progress.ipopt_lines(f"OCP {line} line", enabled=live):
+                laps.append(solve_ocp(self.track, car, line=line, warm_start=warm, **opts))
+        return laps
+
+    # ------------------------------------------------------------------ the analyses
     def solve(self, method: str | None = None, line: str | None = None,
               budget_kwh: float | None = None):
         """The lap of ``method`` ("qss", "ocp"; default: [solver] method, with the rule of
         ``resolve_method`` for a free line or a budget), or [QSS, OCP] for "both"; the
-        [solver] options apply. ``budget_kwh``: store energy per lap for the OCP."""
-        from .qss import solve_qss
-
-        method, line, _ = resolve_method(self, method, line, budget_kwh)
-        qss = solve_qss(self.track, self.vehicle)
-        if method == "qss":
-            return qss
-        from .ocp import solve_ocp
-
-        opts = self.ocp_options()
-        opts.pop("energy_budget", None)
-        budget = budget_kwh if budget_kwh is not None else self.solver.get("energy_budget_kwh")
-        if budget is not None:
-            opts["energy_budget"] = float(budget) * 3.6e6
-        ocp = solve_ocp(self.track, self.vehicle, line=line, warm_start=qss, **opts)
-        return [qss, ocp] if method == "both" else ocp
+        [solver] options apply (``laps``). ``budget_kwh``: store energy per lap for the OCP."""
+        laps = self.laps(method, line, budget_kwh)
+        return laps if len(laps) == 2 else laps[0]
 
     def gradients(self, parameters=None, *, line: str | None = None, **kw):
         """``olap.gradients`` of this problem's track and car (``olap.ocp.gradients``), with its
@@ -230,6 +271,32 @@ class Problem:
             kw.setdefault("include", (opts["energy_budget"],))
         return pareto(self.track, self.vehicle, **kw)
 
+    def stint(self, **kw):
+        """``olap.stint`` of this problem's track and car: the settings of its [stint] table
+        (laps, allowance, fuel density, grip decay, capped laps, anchors) with ``kw`` over them
+        (``olap.planning.stint.table_settings``: an allowance given replaces the table's), and
+        its [solver] line, IPOPT options, regularisation and retry."""
+        from .planning.stint import STINT_KEYS, stint, table_settings
+
+        where = str(self.path) if self.path else self.name
+        check_keys(self.stint_table, STINT_KEYS, f"{where}: [stint]", ProblemError)
+        kw = table_settings(self.stint_table, where, **kw)
+        opts = self.ocp_options()
+        kw.setdefault("line", self.solver.get("line", "fixed"))
+        kw.setdefault("ipopt", self.ipopt_options())
+        for key in ("regularisation", "retry"):
+            if key in opts:
+                kw.setdefault(key, opts[key])
+        return stint(self.track, self.vehicle, **kw)
+
+    def fit(self, measured, **kw):
+        """``olap.fit`` of this problem's car on its track to ``measured``, with its [solver]
+        IPOPT options (for the OCP's solves); ``FitResult.to_toml(path, problem.vehicle_path)``
+        writes the fitted car from the file it came from."""
+        from .calibration import fit
+
+        kw.setdefault("ipopt", self.ipopt_options())
+        return fit(self.track, self.vehicle, measured, **kw)
 
     def ipopt_options(self) -> dict:
         """The IPOPT options of [solver]: its [solver.ipopt] table and the max_iter, tol and
@@ -306,26 +373,53 @@ def setting_value(text: str):
         return text.strip()
 
 
-def _apply_overrides(data: dict, overrides, path: Path) -> None:
-    """Apply ``table.key=value`` settings (``--set``) to the problem's tables, in place."""
+def _stint_table(data: dict, path: Path, overrides, read: bool):
+    """(the [stint] table, the overrides left): with ``read``, the table checked for its keys
+    (``olap.planning.stint.STINT_KEYS``) with the ``stint.KEY=VALUE`` overrides applied (TOML
+    values), which are taken off the others; else the table as it is (a [stint] of a problem
+    solved otherwise is not read) and every override."""
+    table = data.get("stint", {})
+    if not read:
+        return (dict(table) if isinstance(table, dict) else {}), tuple(overrides)
+    from .planning.stint import STINT_KEYS
+
+    if not isinstance(table, dict):
+        raise ProblemError(f"{path}: stint = {table!r}: must be a table ([stint])")
+    table = dict(table)
+    rest = []
+    for item in overrides:
+        key, eq, text = str(item).partition("=")
+        if key.strip().startswith("stint."):
+            name = key.strip()[len("stint."):]
+            if not eq or not name:
+                raise ProblemError(f"--set {item!r}: expected stint.KEY=VALUE")
+            table[name] = setting_value(text)
+        else:
+            rest.append(item)
+    check_keys(table, STINT_KEYS, f"{path}: [stint]", ProblemError)
+    return table, tuple(rest)
+
+
+def _apply_overrides(data: dict, overrides, path: Path) -> Path | None:
+    """Apply ``table.key=value`` settings (``--set``) to the problem's tables, in place; a
+    vehicle key of a car in its own file sets a copy of that file's [vehicle] table, which
+    becomes the problem's. Returns that file (None: no such key)."""
+    followed = None
     for item in overrides:
         key, eq, text = str(item).partition("=")
         key = key.strip()
         parts = key.split(".")
-        if not eq or len(parts) < 2 or not all(parts) or parts[0] not in ("track", "vehicle",
-                                                                          "solver"):
+        if not eq or len(parts) < 2 or not all(parts) or parts[0] not in OVERRIDE_TABLES:
             raise ProblemError(f"--set {item!r}: expected TABLE.KEY=VALUE with TABLE one of "
                                f"track, vehicle, solver (e.g. vehicle.mass=1050, track.ds=1, "
                                f"solver.line=free)")
         value = setting_value(text)
         table = data.setdefault(parts[0], {})
         if parts[0] == "vehicle" and "file" in table:  # set keys of the car's own file
-            vfile = Path(table["file"])
-            vfile = vfile if vfile.is_absolute() else path.parent / vfile
-            vdata = fileio.read_toml(vfile, VehicleError)
-            if not isinstance(vdata.get("vehicle"), dict):
-                raise VehicleError(f"{vfile}: no [vehicle] table")
-            table = data["vehicle"] = _deep_copy(vdata["vehicle"])
+            from .calibration.writeback import read_vehicle_table, resolve_vehicle_file
+
+            followed = resolve_vehicle_file(table["file"], path.parent)
+            table = data["vehicle"] = _deep_copy(read_vehicle_table(followed))
         node = table
         for part in parts[1:-1]:
             nxt = node.setdefault(part, {})
@@ -335,6 +429,7 @@ def _apply_overrides(data: dict, overrides, path: Path) -> None:
         node[parts[-1]] = value
         if parts[0] == "track" and parts[-1] == "file" and isinstance(value, str):
             node["file"] = str(Path(value).resolve())
+    return followed
 
 
 def _deep_copy(d):
@@ -342,8 +437,12 @@ def _deep_copy(d):
 
 
 def _default_vehicle_file() -> Path:
-    data = fileio.read_toml(default_problem_path(), ProblemError)
-    return default_problem_path().parent / data["vehicle"]["file"]
+    """The vehicle file of the bundled default problem."""
+    from .calibration.writeback import resolve_vehicle_file  # interim: olap.vehicle.loader's
+
+    path = default_problem_path()
+    return resolve_vehicle_file(fileio.read_toml(path, ProblemError)["vehicle"]["file"],
+                                path.parent)
 
 
 def _check_solver(solver: dict, path: Path) -> None:
@@ -508,12 +607,14 @@ def _blame_option(exc, path, overrides):
     return exc
 
 
-def _load_vehicle(table: dict, path: Path, where: str | None = None) -> Vehicle:
-    """The problem's car; ``where``: the command-line option that gave its file (errors name
-    it instead of the problem file)."""
+def _load_vehicle(table: dict, path: Path, where: str | None = None):
+    """(the problem's car, the file its [vehicle] table is in, that table); ``where``: the
+    command-line option that gave its file (errors name it instead of the problem file)."""
+    from .calibration.writeback import resolve_vehicle_file  # interim: olap.vehicle.loader's
+
     if where is not None and "file" in table:
         try:
-            return load_vehicle(table["file"])
+            return _vehicle_of_file(resolve_vehicle_file(table["file"], Path.cwd()))
         except VehicleError as exc:
             raise VehicleError(f"{where}: {exc}") from None
     if "file" in table:
@@ -525,17 +626,25 @@ def _load_vehicle(table: dict, path: Path, where: str | None = None) -> Vehicle:
         if not isinstance(table["file"], str):
             raise ProblemError(f"{path}: [vehicle] file = {table['file']!r}: must be a string "
                                f"(a path to a vehicle .toml)")
-        vfile = Path(table["file"])
-        if not vfile.is_absolute():
-            vfile = path.parent / vfile
         try:
-            return load_vehicle(vfile)
+            return _vehicle_of_file(resolve_vehicle_file(table["file"], path.parent))
         except VehicleError as exc:
             raise VehicleError(f"{path}: [vehicle] file = {table['file']!r}: {exc}") from None
     try:
-        return load_vehicle(table)
+        return load_vehicle(table), path, table
     except VehicleError as exc:
         raise VehicleError(f"{path}: {exc}") from None
+
+
+def _vehicle_of_file(vfile: Path):
+    """(the car of a vehicle file, the file, its [vehicle] table)."""
+    from .calibration.writeback import read_vehicle_table  # interim: olap.vehicle.loader's
+
+    table = read_vehicle_table(vfile)
+    try:
+        return load_vehicle(table), vfile, table
+    except VehicleError as exc:
+        raise VehicleError(f"{vfile}: {exc}") from None
 
 
 def bundled_dir(kind: str) -> Path:

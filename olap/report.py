@@ -17,7 +17,7 @@ every trace, a marker per lap on the map and on the g-g diagram, and a readout o
 values at that distance.
 
 Laps are ``olap.Lap`` results, lap CSVs written by ``olap solve`` (``read_lap_csv``) or a
-``MeasuredLap`` (aligned to the reference lap by ``olap.alignment.align``, as ``olap validate``
+``MeasuredLap`` (aligned to the reference lap by ``olap.calibration.alignment.align``, as ``olap validate``
 and ``olap fit`` align it: its start offset, direction and distance scale estimated; the note
 under its name in the summary says how it was laid). A lap that did not converge is not drawn: the report names it with its status.
 
@@ -256,9 +256,9 @@ def _summary_record(path: Path) -> dict | None:
 def from_measured(measured, length: float | None = None, label: str | None = None,
                   reference=None, align: str = "auto") -> ReportLap:
     """A ``MeasuredLap`` with a trace: laid on ``reference`` (a lap: ``ReportLap`` or ``Lap``)
-    by ``olap.alignment.align`` with ``align`` ("auto", "shift", "scale", "none"), or else its
+    by ``olap.calibration.alignment.align`` with ``align`` ("auto", "shift", "scale", "none"), or else its
     distance scaled to ``length`` [m]."""
-    from .alignment import align as _align, laid_on
+    from .calibration.alignment import align as _align, laid_on
 
     if measured.s is None:
         raise OlapError(f"{measured.name}: a measured lap known only by its figures has no "
@@ -456,14 +456,13 @@ table.olap-readout td:first-child, table.olap-readout th:first-child { text-alig
 
 def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=None,
           align="auto"):
-    """The Bokeh layout of the report (see the module docstring) and the laps drawn."""
+    """The Bokeh layout of the report (see the module docstring) and the laps drawn: the
+    header and summary (``_header``), the map (``_track_map``), the g-g diagram and energy
+    split (``_side_blocks``), the cursor's readout (``_readout``) and the traces
+    (``_traces``)."""
     require()
-    from bokeh.events import MouseMove
     from bokeh.layouts import column, row
-    from bokeh.models import (ColorBar, ColumnDataSource, CustomJS, Div, LinearColorMapper,
-                              Select, Span)
-    from bokeh.palettes import Turbo256
-    from bokeh.plotting import figure
+    from bokeh.models import ColumnDataSource
 
     laps = list(laps)
     if labels is not None and len(labels) != len(laps):
@@ -491,10 +490,28 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
     sources = [ColumnDataSource(c, name=f"lap_{k}") for k, c in enumerate(cols)]
     cursors = [ColumnDataSource({"x": [], "y": [], "ax": [], "ay": [], "s": []},
                                 name=f"cursor_{k}") for k in range(len(shown))]
+    traces, spans = _traces(shown, cols, sources, colors, track)
+    p_map, selects, on_map = _track_map(shown, cols, sources, cursors, colors, track)
+    blocks = _side_blocks(shown, sources, cursors, colors)
+    readout = _readout(shown, sources, cursors, colors, traces, spans, p_map, on_map)
+    header, summary = _header(shown, failed, colors, track, title)
+    layout = column(header,
+                    row(column(row(*selects), p_map),
+                        column(summary, row(*blocks) if len(blocks) > 1 else blocks[0])),
+                    readout, *traces)
+    return layout, shown
+
+
+def _traces(shown, cols, sources, colors, track):
+    """(the trace figures over distance, their cursor spans): speed (with the corners'
+    numbers), the time delta to the first lap, ax, ay, gear, engine speed, wheel forces and
+    cumulative wheel work, each where a lap has it."""
+    from bokeh.models import ColumnDataSource, Range1d, Span
+    from bokeh.plotting import figure
+
+    ref = shown[0]
     spans = []
     tools = "xpan,xwheel_zoom,box_zoom,reset,save"
-
-    # ---------------------------------------------------------------- traces
     traces = []
     x_range = None
 
@@ -515,8 +532,6 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
         return p
 
     p_v = trace("speed", "speed [km/h]", 240)
-    from bokeh.models import Range1d
-
     v_all = np.concatenate([c["v_kmh"] for c in cols])
     v_lo, v_hi = float(np.nanmin(v_all)), float(np.nanmax(v_all))
     p_v.y_range = Range1d(max(0.0, v_lo - 0.08 * (v_hi - v_lo)), v_hi + 0.22 * (v_hi - v_lo))
@@ -581,8 +596,17 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
             p.line("s", "e_brake", source=src, color=c, line_width=1.1, line_dash="dashed")
             if _useful(cols, "e_regen"):
                 p.line("s", "e_regen", source=src, color=c, line_width=1.1, line_dash="dotted")
+    return traces, spans
 
-    # ---------------------------------------------------------------- map
+
+def _track_map(shown, cols, sources, cursors, colors, track):
+    """(the map figure, its two selects: the lap and the channel its line is coloured by, the
+    indices of the laps on it): the track's edges and corners, each lap's line and cursor."""
+    from bokeh.models import ColorBar, ColumnDataSource, CustomJS, LinearColorMapper, Select
+    from bokeh.palettes import Turbo256
+    from bokeh.plotting import figure
+
+    ref = shown[0]
     on_map = [k for k, lap in enumerate(shown) if lap.x is not None]
     p_map = figure(name="map", width=600, height=600, match_aspect=True,
                    tools="pan,wheel_zoom,box_zoom,reset,save", active_scroll="wheel_zoom",
@@ -640,8 +664,15 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
     chan_select.js_on_change("value", colour)
     _initial_colour(map_src, mapper, cols[on_map[0]] if on_map else cols[0],
                     channels[chan_names[0]])
+    return p_map, (lap_select, chan_select), on_map
 
-    # ---------------------------------------------------------------- g-g
+
+def _side_blocks(shown, sources, cursors, colors):
+    """The figures beside the map's summary: the g-g diagram (with each lap's cursor) and the
+    energy split of the laps that have their car's (or a note that it needs one)."""
+    from bokeh.models import ColumnDataSource, Div
+    from bokeh.plotting import figure
+
     p_gg = figure(name="gg", width=380, height=380, match_aspect=True, title="g-g diagram",
                   x_axis_label="ay [g]", y_axis_label="ax [g]", tools="pan,wheel_zoom,reset")
     for src, c in zip(sources, colors):
@@ -673,8 +704,15 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
     else:
         blocks.append(Div(text="<p><i>Energy split: needs the car (olap report --problem or "
                           "--vehicle).</i></p>", width=380))
+    return blocks
 
-    # ---------------------------------------------------------------- cursor
+
+def _readout(shown, sources, cursors, colors, traces, spans, p_map, on_map):
+    """The cursor's readout (its space reserved) and the mouse-move callbacks of the traces
+    and the map that move the cursors and fill it in."""
+    from bokeh.events import MouseMove
+    from bokeh.models import CustomJS, Div
+
     # its space reserved: before the first hover it is the same table, empty (the traces
     # below never move when the readout fills in)
     readout = Div(text=_readout_placeholder(shown, colors), width=WIDTH,
@@ -685,8 +723,13 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
         p.js_on_event(MouseMove, CustomJS(args=dict(args, mode="trace"), code=_CURSOR_JS))
     if on_map:
         p_map.js_on_event(MouseMove, CustomJS(args=dict(args, mode="map"), code=_CURSOR_JS))
+    return readout
 
-    # ---------------------------------------------------------------- header, summary
+
+def _header(shown, failed, colors, track, title):
+    """(the header: the title and the notes, the summary table of the laps)."""
+    from bokeh.models import Div
+
     head = [f"<h2>{html.escape(title or 'olap lap report')}</h2>"]
     notes = []
     if failed:
@@ -710,11 +753,7 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
     table.append("</table>")
     header = Div(text=_STYLE + "".join(head), width=WIDTH, name="header")
     summary = Div(text="".join(table), width=560, name="summary")
-    layout = column(header,
-                    row(column(row(lap_select, chan_select), p_map),
-                        column(summary, row(*blocks) if len(blocks) > 1 else blocks[0])),
-                    readout, *traces)
-    return layout, shown
+    return header, summary
 
 
 READOUT_ROW_PX = 22  # a row of the cursor's readout table (13 px text, padding, rule)
@@ -759,7 +798,7 @@ def write_report(laps, path, *, track=None, vehicle=None, measured=None, labels=
     drawn is the reference of the time delta) to ``path`` atomically. ``track``: the track's
     edges and corners on the map (default the first lap's own); ``vehicle``: the car of laps
     that carry none (lap CSVs), for the energy split; ``measured``: a logged lap to overlay,
-    aligned to the reference lap by ``align`` (``olap.alignment.align``'s mode); ``labels``: one
+    aligned to the reference lap by ``align`` (``olap.calibration.alignment.align``'s mode); ``labels``: one
     per lap (default its method, or the run's summary.json, or the file)."""
     laps = list(laps)
     if track is None:

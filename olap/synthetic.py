@@ -28,8 +28,8 @@ being the simulated lap itself, the fastest. The sensors' errors, independent pe
 speed + N(0, speed_noise_kmh), each GPS coordinate (east, north) + N(0, gps_noise_m), the
 distance channel x ``distance_scale`` (a wheel or GPS-speed odometer's calibration error).
 With ``start`` the logger's beacon is that far along the lap's line from its s = 0 (every lap
-of the file runs from beacon to beacon: a log to align, ``olap.alignment``); a log of the car
-driven the other way round is one of its lap on ``olap.alignment.reversed_track``.
+of the file runs from beacon to beacon: a log to align, ``olap.calibration.alignment``); a log of the car
+driven the other way round is one of its lap on ``olap.calibration.alignment.reversed_track``.
 Accelerations are exact, in g (``olap.measured.UNITS``' g, olap's G), with olap's sign (ay > 0
 in left turns).
 Positions become WGS84 latitude / longitude through ``olap.track.local_to_wgs84`` about

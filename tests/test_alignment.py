@@ -1,4 +1,4 @@
-"""olap.alignment: a log laid on the simulated lap (start offset, direction, distance scale), and
+"""olap.calibration.alignment: a log laid on the simulated lap (start offset, direction, distance scale), and
 the fits, validations and reports that use it.
 
 The logs are the issue's: a hidden car (three parameters a few % off the starting car's) lapped
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import olap
-from olap.alignment import align, reversed_track
+from olap.calibration.alignment import align, reversed_track
 from olap.measured import MeasuredLap
 from olap.problem import Problem
 from olap.qss import solve_qss

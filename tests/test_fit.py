@@ -154,7 +154,7 @@ def test_ocp_free_line_fit_recovers_a_hidden_car(where):
     """The issue's check: a hidden car lapped by the OCP on a free line, logged at 15 Hz with
     noise and a 0.5 % distance error; the OCP fit on the free line finds it within 2 %, with
     the Jacobian from the NLP's parametric sensitivities."""
-    from olap.calibration import _path
+    from olap.calibration.alignment import path_distance as _path
     from olap.ocp import LapOCP
 
     if where == "estoril":
@@ -443,7 +443,7 @@ def test_effective_samples_of_correlated_residuals():
     lags summed, n = 1e5), so 15 % is ~3.5 of its standard deviations."""
     from scipy.signal import lfilter
 
-    from olap.calibration import _effective_samples
+    from olap.calibration.goodness import _effective_samples
 
     rng = np.random.default_rng(1)
     n = 100_000

@@ -239,7 +239,7 @@ def test_write_figures(tmp_path, qss, ocp, problem):
 
 
 def test_write_figures_one_lap_and_a_failed_one(tmp_path, qss, problem, monkeypatch):
-    monkeypatch.setattr(plots, "DPI", 50)  # faster; the resolution is not under test here
+    monkeypatch.setattr(plots.style, "DPI", 50)  # faster; the resolution is not under test here
     broken = replace(qss, v=np.full_like(qss.v, np.nan), success=False, status="failed")
     paths = plots.write_figures([qss, broken], problem, tmp_path)
     assert sorted(p.name for p in paths) == ["accel.png", "energy.png", "gg.png", "map.png",
@@ -277,7 +277,7 @@ def captured(monkeypatch):
         figs[path.name] = fig
         return path
 
-    monkeypatch.setattr(plots, "_save", keep)
+    monkeypatch.setattr(plots.style, "save", keep)
     return figs
 
 
@@ -472,7 +472,7 @@ def test_no_legend_entry_for_a_series_without_data(qss, problem):
                 plots.gg_diagram(problem.vehicle, [5.0], lap=qss, near=0.5)):
         for ax in fig.axes:
             for lab in legend_texts(ax.get_legend()):
-                assert any(plots._has_data(a) for a in series(ax, lab)), lab
+                assert any(plots.draws_data(a) for a in series(ax, lab)), lab
     assert plots.time_delta(qss, qss).axes[0].get_legend() is None  # no lap ahead or behind
 
 
@@ -576,7 +576,7 @@ def test_validation_figure(qss, ocp):
 
 
 def test_write_validation_figures(tmp_path, qss, ocp, monkeypatch):
-    monkeypatch.setattr(plots, "DPI", 50)
+    monkeypatch.setattr(plots.style, "DPI", 50)
     meas = synthetic_log(ocp)
     paths = plots.write_validation_figures([qss, ocp], meas, tmp_path / "v")
     assert [p.name for p in paths] == ["validation.png", "validation_accel.png"]
@@ -616,7 +616,7 @@ def _inside_figure(fig, artists, margin_px):
 def test_tornado_keeps_its_longest_name_inside_and_names_the_lap(qss):
     """powertrain.torque_factor was cut at the figure's edge; the title names the lap's
     model, method and line."""
-    from olap.cli import _tornado_figure
+    from olap.plots import tornado_figure
 
     class G:
         parameters = ("mass", "powertrain.torque_factor", "aero.cda", "tyre.pdy1")
@@ -626,7 +626,7 @@ def test_tornado_keeps_its_longest_name_inside_and_names_the_lap(qss):
             return {"mass": 0.16, "powertrain.torque_factor": -0.11, "aero.cda": 0.03,
                     "tyre.pdy1": -0.34}[name] * (1.5 if of == "energy" else 1.0)
 
-    fig = _tornado_figure(G())
+    fig = tornado_figure(G())
     ticks = fig.axes[0].get_yticklabels()
     assert "powertrain.torque_factor" in [t.get_text() for t in ticks]
     assert _inside_figure(fig, ticks, margin_px=0.1 * fig.dpi)  # a tenth of an inch to spare
@@ -639,14 +639,14 @@ def test_pareto_figure_shows_both_plans(qss, problem):
     title names the lap."""
     from types import SimpleNamespace
 
-    from olap.cli import _pareto_figure
+    from olap.plots import pareto_figure
 
     e0 = olap.energy(qss, problem.vehicle).store
     lean = replace(qss, drive=np.where(qss.s < 300, 0.0, qss.drive))  # coasts at the start
     pts = [SimpleNamespace(budget=f * e0, store=f * e0, time=t, seconds_per_kwh=spk, lap=lap)
            for f, t, spk, lap in ((1.0, qss.time, 0.0, qss), (0.8, qss.time + 1, 0.7, lean))]
     front = SimpleNamespace(points=pts, energy_unconstrained=e0)
-    fig = _pareto_figure(front)
+    fig = pareto_figure(front)
     ax1, ax2 = fig.axes
     big, small = [ln for ln in ax2.get_lines() if "budget" in ln.get_label()]
     assert big.get_label().startswith("100 %") and small.get_label().startswith("80 %")

@@ -14,13 +14,14 @@ from olap.cli import main
 from olap.lap.energy import KWH, energy
 from olap.errors import InfeasibleError, ProblemError
 from olap.ocp import LapOCP
-from olap.stint import CappedLap, coast_distance, parse_grip_decay, parse_laps
+from olap.planning.stint import CappedLap, coast_distance, parse_grip_decay, parse_laps
 from olap.vehicle import G
 
 
 
 ROOT = Path(__file__).resolve().parents[1]
-STINT = importlib.import_module("olap.stint")
+STINT = importlib.import_module("olap.planning.stint")
+PLANNER = importlib.import_module("olap.planning.stint.planner")
 # IPOPT's tolerance (1e-6 on the scaled NLP) leaves a lap time uncertain by ~1e-5 s: the same lap
 # solved from two warm starts agrees to that. 1e-4 s a lap is ten times it.
 LAP_TIME_TOL = 1e-4
@@ -251,7 +252,7 @@ def test_coast_distance_counts_segments_with_neither_force(electric_plan):
     plan, _ = electric_plan
     lap = plan.laps[0].lap
     assert 0 < plan.laps[0].coast < lap.length
-    flat = olap.stint.coast_distance(plan.baselines["flat_out"].laps[0].lap)
+    flat = olap.planning.stint.coast_distance(plan.baselines["flat_out"].laps[0].lap)
     assert plan.laps[0].coast > flat  # saving energy is lift-and-coast
     # from the definition: the path length (the lap's own times and speeds) of the segments
     # whose drive and brake force (the OCP's force variables) are both below 0.5 % of m g
@@ -363,11 +364,11 @@ def test_allocation_is_the_optimum_of_its_lap_models():
     N, m0, e_free = 8, 1000.0, 15.0 * KWH
     gamma, tau, c = 4.0 / KWH, 0.06, 0.76 / KWH  # s/J at E = 0, s/kg, kg/J
     A = N * 0.9 * e_free
-    P = object.__new__(STINT._Planner)  # the planner's arithmetic, without its OCPs
+    P = object.__new__(PLANNER._Planner)  # the planner's arithmetic, without its OCPs
     P.N, P.c, P.m0, P.free, P.capped = N, c, m0, list(range(N)), {}
     P.spec = STINT.StintSpec(laps=N, allowance=A)
     fractions = (0.7, 0.8, 0.9, 0.95)
-    anchors = [STINT._Anchor(k=k, mass=m0, car=None, free=None, e_free=e_free, t_free=100.0,
+    anchors = [PLANNER._Anchor(k=k, mass=m0, car=None, free=None, e_free=e_free, t_free=100.0,
                              samples={f: (f * e_free, 0.0, gamma * (1 - f), None)
                                       for f in fractions},
                              dtdm_free=tau, dtdm_budget=tau) for k in (0, N - 1)]
@@ -502,32 +503,35 @@ def test_cli_ctrl_c_exits_130_and_writes_no_stint_csv(tmp_path, monkeypatch, cap
 def test_writing_is_all_or_nothing(tmp_path, monkeypatch, electric_plan):
     plan, _ = electric_plan
     import olap.plots
+    import olap.plots.stint
 
-    real = olap.plots.stint_figure
+    real = olap.plots.stint.stint_figure
 
     def interrupted(result):  # a Ctrl-C while the figure is drawn, after the lap CSVs
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(olap.plots, "stint_figure", interrupted)
+    monkeypatch.setattr(olap.plots.stint, "stint_figure", interrupted)
     out = tmp_path / "new"
     with pytest.raises(KeyboardInterrupt):
-        STINT.write(plan, out)
+        olap.plots.write_stint(plan, out)
     assert not out.exists()  # the folder it created is gone again
     old = tmp_path / "old"
     old.mkdir()
     (old / "stint.csv").write_text("earlier results\n")
     with pytest.raises(KeyboardInterrupt):
-        STINT.write(plan, old)
+        olap.plots.write_stint(plan, old)
     assert [p.name for p in old.iterdir()] == ["stint.csv"]
     assert (old / "stint.csv").read_text() == "earlier results\n"
-    monkeypatch.setattr(olap.plots, "stint_figure", real)
-    paths = STINT.write(plan, old)
+    monkeypatch.setattr(olap.plots.stint, "stint_figure", real)
+    paths = olap.plots.write_stint(plan, old)
     assert [p.name for p in paths] == [f"lap_0{k}.csv" for k in range(1, 5)] + \
         ["stint.png", "stint.csv"]
     assert sorted(p.name for p in old.iterdir()) == sorted(p.name for p in paths)
     assert (old / "stint.csv").read_text() == plan.csv_text()
 
 
-def test_olap_stint_is_the_module_and_the_function():
-    assert callable(olap.stint) and olap.stint.CappedLap is CappedLap
-    assert np.isfinite(olap.stint.DEFAULT_FUEL_DENSITY)
+def test_olap_stint_is_the_function_and_olap_planning_stint_its_module():
+    # (it was the module and the function at once, by a module-class trick: issue 30 took it out)
+    assert callable(olap.stint) and olap.stint is olap.planning.stint.stint
+    assert olap.planning.stint.CappedLap is CappedLap
+    assert np.isfinite(olap.planning.stint.DEFAULT_FUEL_DENSITY)

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ProblemError
+from ..errors import ProblemError
 
 GRID_STEP = 1.0  # m: the search grid's step along the line, at most
 SCALE_RANGE = 0.025  # the stretch k is searched within (1 +- this) of its nominal value
@@ -132,7 +132,7 @@ def path_distance(lap) -> np.ndarray:
     as the lap's times were made: a free line's, else the centre line's; a lap without its
     track, such as a lap CSV read back, by its time and speed: dt times the mean speed of each
     segment)."""
-    from .lap import segment_path_lengths
+    from ..lap import segment_path_lengths
 
     if getattr(lap, "track", None) is None:
         t, v = np.asarray(lap.t, float), np.asarray(lap.v, float)
@@ -148,7 +148,7 @@ def reversed_track(track):
     the old end (s' = L - s), the heading turned by pi, curvature and grade negated, the left
     and right widths swapped. A node's place is kept, so s on the reversed track is L - s on
     this one. Only for a closed track (a sprint has a start and a finish)."""
-    from .track import Track
+    from ..track import Track
 
     if not track.closed:
         raise ProblemError(f"{track.name}: cannot reverse an open track (a sprint's start and "
@@ -183,7 +183,7 @@ def _measured_curvature(measured):
         return None
     from scipy.ndimage import gaussian_filter1d
 
-    from .track import wgs84_to_local
+    from ..track import wgs84_to_local
 
     lat, lon = np.asarray(measured.lat, float), np.asarray(measured.lon, float)
     ok = np.isfinite(lat) & np.isfinite(lon)

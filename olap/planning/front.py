@@ -1,6 +1,5 @@
-"""Energy-constrained lap planning: minimum lap time under an energy budget, the minimum energy
-needed to finish a lap (both solved by ``olap.ocp.budget``, re-exported here), the lap-time /
-energy Pareto front, and a QSS heuristic to compare with.
+"""The lap-time / energy front: the minimum lap time against the energy budget (``pareto``,
+solved by ``olap.ocp.budget``), with a QSS heuristic to compare with (``capped_power_lap``).
 
 Budgets are store energy per lap [J] (fuel energy for ``ice``, battery energy for ``electric``,
 wheel energy / efficiency for ``power``), as defined once in ``olap.lap.energy.store_energy``.
@@ -11,14 +10,13 @@ import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
-from .lap.energy import KWH, energy
-from .errors import SolverError, VehicleError
-from .lap import Lap
-from .ocp import LapOCP
-from .ocp.budget import (MIN_ENERGY_TIME_FACTOR, minimum_energy, planner,  # noqa: F401
-                         solve_with_budget)
-from .vehicle.powertrain import POWER_PARAMETER
-from .qss import solve_qss
+from ..lap.energy import KWH, energy
+from ..errors import SolverError, VehicleError
+from ..lap import Lap
+from ..ocp import LapOCP
+from ..ocp.budget import planner
+from ..vehicle.powertrain import POWER_PARAMETER
+from ..qss import solve_qss
 
 
 @dataclass(frozen=True)
@@ -87,9 +85,8 @@ def pareto(track, vehicle, *, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8
         warmups = [pool.submit(_warm_up, track, vehicle, line, regularisation)
                    for _ in range(workers)]
     try:
-        qss = solve_qss(track, vehicle)
         free = LapOCP(track, vehicle, line=line, regularisation=regularisation).solve(
-            vehicle, warm_start=qss, ipopt=ipopt, retry=retry)
+            vehicle, ipopt=ipopt, retry=retry)  # from the OCP's own warm start
         if not free.success:
             raise SolverError(f"the unconstrained lap did not converge: {free.message}")
         e0 = energy(free, vehicle).store

@@ -69,21 +69,19 @@ regeneration) for an electric car; J inside, kWh and litres at the edges.
 from __future__ import annotations
 
 import math
-import re
-import sys
 import time as _time
-import types
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .lap.energy import KWH, energy, lap_segments
-from .errors import InfeasibleError, ProblemError, SolverError
-from .ocp import LapOCP
-from .ocp.budget import MIN_ENERGY_TIME_FACTOR
-from .vehicle import G
+from ...errors import InfeasibleError, ProblemError, SolverError
+from ...lap.energy import KWH, energy, lap_segments
+from ...ocp import LapOCP
+from ...ocp.budget import MIN_ENERGY_TIME_FACTOR
+from ...vehicle import G
+from .output import Stint, StintLap, Strategy
+from .settings import StintSpec, make_spec
 
-DEFAULT_FUEL_DENSITY = 0.745  # kg/L: petrol (EN 228: 720-775 kg/m3 at 15 C), if not given
 COAST_FORCE = 0.005  # x m g: a segment with drive and brake force both below this coasts (IPOPT
 #                      leaves forces at their zero bound at ~1e-8 m g; 0.5 % of the weight is
 #                      ~50 N on a 1000 kg car, a tenth of its rolling resistance)
@@ -103,398 +101,6 @@ NONBINDING_MARGIN = 0.01  # an allowance above (1 + this) x the flat-out stint's
 #                          no curves (every lap flat out; the exact laps' energy is within it)
 ENERGY_TOL = 1e-3  # a stint may exceed its allowance by this fraction (IPOPT's tolerances)
 GRIP_PARAMETERS = ("lambda_mux", "lambda_muy")  # the grip scale factors grip decay acts on
-
-
-# ============================================================================ the settings
-@dataclass(frozen=True)
-class CappedLap:
-    """Laps that are not free: ``time`` [s], a fixed lap time (safety car: the minimum-energy
-    lap within it), or ``speed_cap`` [m/s] from ``start`` to ``end`` [m along the lap]
-    (default the whole lap; pit lane, slow zone: the minimum-time lap under the cap).
-    ``laps``: 1-based lap numbers."""
-
-    laps: tuple
-    time: float | None = None
-    speed_cap: float | None = None
-    start: float = 0.0
-    end: float = math.inf
-
-    def __post_init__(self):
-        laps = self.laps if isinstance(self.laps, (tuple, list)) else (self.laps,)
-        if not laps or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 1
-                               for n in laps):
-            raise ProblemError(f"capped laps = {self.laps!r}: must be lap numbers >= 1")
-        object.__setattr__(self, "laps", tuple(laps))
-        if (self.time is None) == (self.speed_cap is None):
-            raise ProblemError(f"capped laps {list(laps)}: give one of a fixed lap time (time, "
-                               f"s) or a speed cap (speed_cap, m/s)")
-        value = self.time if self.time is not None else self.speed_cap
-        _positive(value, f"capped laps {list(laps)}: "
-                  + ("time" if self.time is not None else "speed_cap"), "s or m/s")
-        if not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                   for x in (self.start, self.end)) or not 0 <= self.start < self.end:
-            raise ProblemError(f"capped laps {list(laps)}: start = {self.start!r}, end = "
-                               f"{self.end!r}: need 0 <= start < end (m along the lap)")
-
-    @property
-    def kind(self) -> str:
-        return "time" if self.time is not None else "speed_cap"
-
-    def describe(self) -> str:
-        if self.time is not None:
-            return f"fixed time {self.time:g} s"
-        where = "" if self.start <= 0 and math.isinf(self.end) else \
-            f" from {self.start:g} m to " + ("the end of the lap" if math.isinf(self.end)
-                                             else f"{self.end:g} m")
-        return f"speed cap {self.speed_cap * 3.6:g} km/h{where}"
-
-
-@dataclass(frozen=True)
-class StintSpec:
-    """A stint: ``laps``, the allowance [J of store energy], the fuel density [kg/L] (ICE),
-    the grip decay per lap (a fraction of lambda_mu) and the capped laps."""
-
-    laps: int
-    allowance: float
-    fuel_density: float = DEFAULT_FUEL_DENSITY
-    grip_decay: float = 0.0
-    capped: tuple = ()
-
-    def capped_by_lap(self) -> dict:
-        """{0-based lap index: CappedLap}."""
-        return {n - 1: c for c in self.capped for n in c.laps}
-
-
-def parse_grip_decay(value, where="grip_decay") -> float:
-    """A grip decay per lap as a fraction: a number (0.002) or a text "0.2%/lap", "0.2%",
-    "0.002"; must be in [0, 1)."""
-    if isinstance(value, bool):
-        d = math.nan
-    elif isinstance(value, (int, float)):
-        d = float(value)
-    elif isinstance(value, str):
-        m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*(%)?\s*(/\s*lap)?\s*", value)
-        try:
-            d = float(m.group(1)) / (100.0 if m.group(2) else 1.0) if m else math.nan
-        except ValueError:
-            d = math.nan
-    else:
-        d = math.nan
-    if not (math.isfinite(d) and 0.0 <= d < 1.0):
-        raise ProblemError(f"{where} = {value!r}: must be a grip loss per lap in [0, 1) "
-                           f"(a fraction like 0.002, or '0.2%/lap')")
-    return d
-
-
-def parse_laps(text, n_laps: int | None, where: str) -> tuple:
-    """1-based lap numbers from "8", "8-10", "1,20", [8, 9] or 8; each in 1..n_laps."""
-    if isinstance(text, bool):
-        raise ProblemError(f"{where} = {text!r}: must be lap numbers (e.g. 8, [8, 9], '8-10')")
-    items = text if isinstance(text, (list, tuple)) else [text]
-    out = []
-    for item in items:
-        if isinstance(item, int) and not isinstance(item, bool):
-            out.append(item)
-            continue
-        if isinstance(item, str):
-            for part in item.split(","):
-                m = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+))?\s*", part)
-                if not m:
-                    raise ProblemError(f"{where} = {text!r}: '{part}' is not a lap number or "
-                                       f"a range like 8-10")
-                lo, hi = int(m.group(1)), int(m.group(2) or m.group(1))
-                if hi < lo:
-                    raise ProblemError(f"{where} = {text!r}: the range {part} runs backwards")
-                out.extend(range(lo, hi + 1))
-            continue
-        raise ProblemError(f"{where} = {text!r}: must be lap numbers (e.g. 8, [8, 9], '8-10')")
-    if not out:
-        raise ProblemError(f"{where} = {text!r}: no laps")
-    if n_laps is not None:
-        for n in out:
-            if not 1 <= n <= n_laps:
-                raise ProblemError(f"{where}: lap {n} is not a lap of the stint; allowed: 1 to "
-                                   f"{n_laps} (laps count from 1)")
-    return tuple(out)
-
-
-def _positive(value, where, what):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-            not (math.isfinite(value) and value > 0):
-        raise ProblemError(f"{where} = {value!r}: must be a positive number ({what})")
-    return float(value)
-
-
-CAPPED_KEYS = ("laps", "lap", "time_s", "speed_cap_kmh", "from_m", "to_m")
-
-
-def capped_from_table(d: dict, n_laps: int | None, where: str) -> CappedLap:
-    """A ``[[stint.capped]]`` table: ``laps`` (or ``lap``), and ``time_s`` or
-    ``speed_cap_kmh`` (with ``from_m``, ``to_m``)."""
-    from .errors import check_keys
-
-    if not isinstance(d, dict):
-        raise ProblemError(f"{where}: must be a table ([[stint.capped]] with laps and time_s or "
-                           f"speed_cap_kmh)")
-    check_keys(d, CAPPED_KEYS, where, ProblemError)
-    if ("laps" in d) == ("lap" in d):
-        raise ProblemError(f"{where}: give 'laps' (or 'lap'), once")
-    key = "laps" if "laps" in d else "lap"
-    laps = parse_laps(d[key], n_laps, f"{where} {key}")
-    if ("time_s" in d) == ("speed_cap_kmh" in d):
-        raise ProblemError(f"{where}: give one of 'time_s' (a fixed lap time) or "
-                           f"'speed_cap_kmh' (a speed cap)")
-    if "time_s" in d:
-        for k in ("from_m", "to_m"):
-            if k in d:
-                raise ProblemError(f"{where}: '{k}' belongs to a speed cap (speed_cap_kmh), "
-                                   f"not to a fixed lap time")
-        return CappedLap(laps=laps, time=_positive(d["time_s"], f"{where} time_s", "s"))
-    cap = _positive(d["speed_cap_kmh"], f"{where} speed_cap_kmh", "km/h") / 3.6
-    start, end = d.get("from_m", 0.0), d.get("to_m", math.inf)
-    if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (start, end)) \
-            or not 0 <= start < end:
-        raise ProblemError(f"{where}: from_m = {d.get('from_m', 0)!r}, to_m = "
-                           f"{d.get('to_m', 'end')!r}: need 0 <= from_m < to_m (m along the lap)")
-    return CappedLap(laps=laps, speed_cap=cap, start=float(start), end=float(end))
-
-
-def parse_capped_option(text: str, kind: str, n_laps: int) -> CappedLap:
-    """A command-line capped lap: ``--fixed-time LAPS=SECONDS`` (kind "time") or
-    ``--speed-cap LAPS=KMH[@FROM-TO]`` (kind "speed", FROM and TO in m)."""
-    opt = "--fixed-time" if kind == "time" else "--speed-cap"
-    laps_text, eq, value = str(text).partition("=")
-    if not eq:
-        raise ProblemError(f"{opt} {text!r}: expected LAPS=" +
-                           ("SECONDS (e.g. 8-10=140)" if kind == "time" else
-                            "KMH[@FROM-TO] (e.g. 1=60@0-300)"))
-    laps = parse_laps(laps_text, n_laps, f"{opt} {text!r}")
-    try:
-        if kind == "time":
-            return CappedLap(laps=laps, time=_positive(float(value), f"{opt} {text!r}", "s"))
-        speed, at, span = value.partition("@")
-        cap = _positive(float(speed), f"{opt} {text!r}", "km/h") / 3.6
-        start, end = 0.0, math.inf
-        if at:
-            lo, dash, hi = span.partition("-")
-            if not dash:
-                raise ValueError
-            start, end = float(lo), float(hi)
-    except ValueError:
-        raise ProblemError(f"{opt} {text!r}: the values must be numbers") from None
-    if not (start >= 0 and end > start):
-        raise ProblemError(f"{opt} {text!r}: need 0 <= FROM < TO (m along the lap)")
-    return CappedLap(laps=laps, speed_cap=cap, start=start, end=end)
-
-
-def allowance_of(vehicle, energy_j=None, fuel_litres=None, where="") -> float:
-    """The allowance [J of store energy] of ``energy_j`` [J] or ``fuel_litres`` [L] (an ICE
-    car's fuel through its ``fuel_energy_density``); exactly one of them."""
-    pre = f"{where}: " if where else ""
-    if (energy_j is None) == (fuel_litres is None):
-        raise ProblemError(f"{pre}give the allowance once: an energy (kWh of store energy) or "
-                           f"a fuel volume (litres, ICE)")
-    pt = vehicle.powertrain
-    if fuel_litres is not None:
-        if pt.kind != "ice":
-            raise ProblemError(f"{pre}a fuel allowance (litres) needs an ICE car; "
-                               f"{vehicle.name}'s powertrain is type = '{pt.kind}': give the "
-                               f"allowance as energy (kWh)")
-        litres = _positive(fuel_litres, f"{pre}fuel", "litres")
-        return litres * pt.fuel_energy_density * KWH
-    return _positive(energy_j, f"{pre}energy", "J of store energy")
-
-
-# ============================================================================ the results
-@dataclass(frozen=True)
-class StintLap:
-    """One lap of a stint: its number (1-based), kind ("free", "time", "speed_cap"), the car's
-    mass [kg] and grip factor at its start, the budget it was solved with [J] (None: flat out
-    or capped), the store energy it used [J] (fuel litres for an ICE), its time [s], the
-    marginal value g = -dT/dE [s/J] from the budget's multiplier (0 flat out, None capped), the
-    mass credit c p_(k+1) [s/J], the lift-and-coast distance [m], the energy regenerated into
-    the store [J], and the solved ``lap``."""
-
-    number: int
-    kind: str
-    mass: float
-    grip: float
-    budget: float | None
-    energy: float
-    fuel_litres: float | None
-    time: float
-    marginal: float | None
-    credit: float
-    coast: float
-    regen: float
-    lap: object
-
-    @property
-    def success(self) -> bool:
-        return bool(self.lap.success)
-
-    @property
-    def status(self) -> str:
-        return self.lap.status
-
-    @property
-    def marginal_kwh(self):
-        """g [s/kWh] (None on a capped lap)."""
-        return None if self.marginal is None else self.marginal * KWH + 0.0
-
-
-@dataclass(frozen=True)
-class Strategy:
-    """The laps of one strategy, with its totals and status: ``success`` only when every lap
-    converged and the stint stays within the allowance."""
-
-    name: str
-    laps: tuple
-    allowance: float
-    success: bool
-    status: str
-    message: str
-
-    @property
-    def total_time(self) -> float:
-        return float(sum(x.time for x in self.laps)) if self.laps else math.nan
-
-    @property
-    def total_energy(self) -> float:
-        return float(sum(x.energy for x in self.laps))
-
-    @property
-    def total_fuel(self):
-        litres = [x.fuel_litres for x in self.laps]
-        return None if not litres or None in litres else float(sum(litres))
-
-
-@dataclass(frozen=True)
-class Stint:
-    """A planned stint: the ``plan`` (a Strategy), the ``baselines`` ("equal", "flat_out"),
-    the common multiplier ``nu`` [s/J] (0 when the allowance does not bind), the fixed-point
-    ``history`` (the largest mass change per iteration [kg], one tuple per planning round), the
-    spread of the exact marginal values (relative, ``_Planner.marginal_spread``), the number of
-    OCP solves and the wall time [s]."""
-
-    plan: Strategy
-    baselines: dict
-    spec: StintSpec
-    nu: float
-    binding: bool
-    history: tuple
-    marginal_spread: float
-    solves: int
-    wall_time: float
-    track_name: str = ""
-    vehicle_name: str = ""
-    store: str = "store"
-    fuel_burn: bool = False
-
-    @property
-    def success(self) -> bool:
-        return self.plan.success
-
-    @property
-    def status(self) -> str:
-        return self.plan.status
-
-    @property
-    def message(self) -> str:
-        return self.plan.message
-
-    @property
-    def laps(self) -> tuple:
-        return self.plan.laps
-
-    @property
-    def total_time(self) -> float:
-        return self.plan.total_time
-
-    @property
-    def total_energy(self) -> float:
-        return self.plan.total_energy
-
-    # ------------------------------------------------------------------ text
-    def table(self) -> str:
-        """The lap-by-lap table."""
-        fuel = self.store == "fuel"
-        head = (f"{'lap':>4} {'kind':<9}{'mass kg':>9}{'grip %':>8}{'budget kWh':>11}"
-                f"{'used kWh':>10}" + (f"{'fuel L':>8}" if fuel else "") +
-                f"{'time s':>9}{'s/kWh':>7}" + (f"{'credit':>7}" if self.fuel_burn else "") +
-                f"{'coast m':>8}{'regen kWh':>10}  status")
-        lines = [head]
-        for x in self.laps:
-            budget = "flat out" if x.kind == "free" and x.budget is None else \
-                ("-" if x.budget is None else f"{x.budget / KWH:.4f}")
-            spk = "-" if x.marginal is None else f"{x.marginal * KWH + 0.0:.3f}"
-            line = (f"{x.number:>4} {x.kind:<9}{x.mass:>9.2f}{100 * x.grip:>8.2f}{budget:>11}"
-                    f"{x.energy / KWH:>10.4f}" +
-                    (f"{x.fuel_litres:>8.3f}" if fuel else "") +
-                    f"{x.time:>9.3f}{spk:>7}" +
-                    (f"{x.credit * KWH:>7.3f}" if self.fuel_burn else "") +
-                    f"{x.coast:>8.0f}{x.regen / KWH:>10.4f}  {x.status}")
-            lines.append(line)
-        return "\n".join(lines)
-
-    def totals(self) -> str:
-        """Totals of the plan against the baselines."""
-        fuel = self.store == "fuel"
-        lines = [f"{'strategy':<22}{'total time s':>14}{'vs plan s':>11}{'energy kWh':>12}"
-                 + (f"{'fuel L':>9}" if fuel else "") + "  status"]
-        t0 = self.plan.total_time
-        for name, st in [("plan", self.plan), *self.baselines.items()]:
-            t = st.total_time if st.success else math.nan
-            dt = "" if not math.isfinite(t) else f"{t - t0 + 0.0:+.3f}".replace("-0.000",
-                                                                                 "+0.000")
-            tt = "-" if not math.isfinite(t) else f"{t:.3f}"
-            litres = st.total_fuel
-            lines.append(f"{strategy_label(name):<22}{tt:>14}{dt:>11}{st.total_energy / KWH:>12.3f}"
-                         + (f"{litres:>9.2f}" if fuel and litres is not None else
-                            (f"{'':>9}" if fuel else ""))
-                         + f"  {st.status}" + ("" if st.success else f": {st.message}"))
-        lines.append(f"allowance {self.spec.allowance / KWH:.3f} kWh"
-                     + (f" ({self.spec.allowance / KWH / self._kwh_per_litre():.2f} L)"
-                        if fuel else "")
-                     + (f"; marginal value {self.nu * KWH:.3f} s/kWh on every free lap"
-                        + (" (own + mass credit)" if self.fuel_burn else "")
-                        if self.binding else "; the allowance does not bind: every lap flat out"))
-        return "\n".join(lines)
-
-    def _kwh_per_litre(self):
-        return self.laps[0].lap.vehicle.powertrain.fuel_energy_density
-
-    def csv_text(self) -> str:
-        """stint.csv: one row per lap of the plan, SI units and kWh / litres / s per kWh."""
-        cols = ["lap", "kind", "mass_kg", "grip_factor", "budget_kWh", "energy_kWh",
-                "fuel_litres", "lap_time_s", "s_per_kWh", "mass_credit_s_per_kWh",
-                "coast_m", "regen_kWh", "equal_lap_time_s", "equal_energy_kWh",
-                "flat_out_lap_time_s", "flat_out_energy_kWh", "success", "status"]
-        rows = [",".join(cols)]
-        base = {n: {x.number: x for x in st.laps} for n, st in self.baselines.items()}
-
-        def num(v, fmt=".6f"):
-            return "" if v is None or not math.isfinite(v) else format(v, fmt)
-
-        for x in self.laps:
-            eq = base.get("equal", {}).get(x.number)
-            fo = base.get("flat_out", {}).get(x.number)
-            rows.append(",".join([
-                str(x.number), x.kind, num(x.mass, ".4f"), num(x.grip, ".6f"),
-                num(None if x.budget is None else x.budget / KWH),
-                num(x.energy / KWH), num(x.fuel_litres),
-                num(x.time, ".4f"), num(None if x.marginal is None else x.marginal * KWH),
-                num(x.credit * KWH), num(x.coast, ".1f"), num(x.regen / KWH),
-                num(eq.time if eq else None, ".4f"), num(eq.energy / KWH if eq else None),
-                num(fo.time if fo else None, ".4f"), num(fo.energy / KWH if fo else None),
-                str(bool(x.success)).lower(), x.status]))
-        return "\n".join(rows) + "\n"
-
-
-def strategy_label(name) -> str:
-    """The text of a strategy's key: "plan", "equal energy", "flat out until empty"."""
-    return {"plan": "plan", "equal": "equal energy", "flat_out": "flat out until empty"}.get(
-        name, name)
 
 
 # ============================================================================ the model
@@ -973,13 +579,14 @@ def coast_distance(lap) -> float:
 
 
 # ============================================================================ the API
-def stint(*args, laps: int, energy: float | None = None, fuel_litres: float | None = None,
-          fuel_density: float | None = None, grip_decay=0.0, capped=(),
-          line: str | None = None, regularisation: float | None = None,
+def stint(track, vehicle, *, laps: int, energy: float | None = None,
+          fuel_litres: float | None = None, fuel_density: float | None = None, grip_decay=0.0,
+          capped=(), line: str | None = None, regularisation: float | None = None,
           ipopt: dict | None = None, retry: bool | None = None,
           anchors: int = DEFAULT_ANCHORS, compare: bool = True, progress=None) -> Stint:
-    """Plan a stint: ``stint(track, vehicle, laps=N, energy=J | fuel_litres=L, ...)`` or
-    ``stint(problem, ...)`` (its [solver] line, IPOPT options, regularisation and retry).
+    """Plan a stint of ``vehicle`` on ``track``: ``stint(track, vehicle, laps=N, energy=J |
+    fuel_litres=L, ...)`` (``olap.problem.Problem.stint``: with a problem file's [stint]
+    settings and its [solver] line, IPOPT options, regularisation and retry).
 
     Minimises the total time of ``laps`` laps within the allowance (``energy`` [J of store
     energy] or, for an ICE car, ``fuel_litres`` [L]); see the module docstring for the
@@ -988,29 +595,13 @@ def stint(*args, laps: int, energy: float | None = None, fuel_litres: float | No
     grip lost per lap (a fraction of lambda_mu, or a text like "0.2%/lap"); ``capped``:
     ``CappedLap`` s (laps with a fixed time or a speed cap); ``anchors``: the car states with a
     Pareto curve of their own; ``compare``: also solve the "equal energy per lap" and "flat out
-    until empty" strategies. ``progress(text)`` is told each step.
+    until empty" strategies; ``line`` ("fixed", the default, or "free"), ``regularisation``
+    (1e-3), ``ipopt`` and ``retry`` (True): the OCP's. ``progress(text)`` is told each step.
 
     An allowance below what the laps need raises ``InfeasibleError``; a lap that does not
     converge gives a plan with ``success=False`` and the lap's IPOPT status. Ctrl-C stops at
     once (``KeyboardInterrupt``).
     """
-    from .problem import Problem
-
-    if args and isinstance(args[0], Problem):
-        if len(args) != 1:
-            raise TypeError("stint(problem, laps=..., ...): the problem alone, positionally")
-        pb = args[0]
-        track, vehicle = pb.track, pb.vehicle
-        opts = pb.ocp_options()
-        line = line or pb.solver.get("line", "fixed")
-        ipopt = ipopt if ipopt is not None else pb.ipopt_options()
-        regularisation = regularisation if regularisation is not None else \
-            opts.get("regularisation")
-        retry = retry if retry is not None else opts.get("retry")
-    elif len(args) == 2:
-        track, vehicle = args
-    else:
-        raise TypeError("stint(track, vehicle, laps=..., ...) or stint(problem, laps=..., ...)")
     spec = make_spec(vehicle, laps=laps, energy=energy, fuel_litres=fuel_litres,
                      fuel_density=fuel_density, grip_decay=grip_decay, capped=capped)
     if not (isinstance(anchors, int) and not isinstance(anchors, bool) and anchors >= 1):
@@ -1021,58 +612,13 @@ def stint(*args, laps: int, energy: float | None = None, fuel_litres: float | No
                 compare=compare, progress=progress)
 
 
-def make_spec(vehicle, *, laps, energy=None, fuel_litres=None, fuel_density=None,
-              grip_decay=0.0, capped=()) -> StintSpec:
-    """A checked ``StintSpec`` (see ``stint`` for the arguments)."""
-    if isinstance(laps, bool) or not isinstance(laps, int) or laps < 1:
-        raise ProblemError(f"laps = {laps!r}: must be a whole number of laps >= 1")
-    allowance = allowance_of(vehicle, energy, fuel_litres)
-    if fuel_density is None:
-        fuel_density = DEFAULT_FUEL_DENSITY
-    elif vehicle.powertrain.kind != "ice":
-        raise ProblemError(f"fuel_density = {fuel_density!r}: only an ICE car burns fuel off; "
-                           f"{vehicle.name}'s powertrain is type = "
-                           f"'{vehicle.powertrain.kind}'")
-    if isinstance(fuel_density, bool) or not isinstance(fuel_density, (int, float)) or \
-            not (math.isfinite(fuel_density) and 0 <= fuel_density < 2):
-        raise ProblemError(f"fuel_density = {fuel_density!r}: must be a number in [0, 2) kg/L "
-                           f"(0: no burn-off)")
-    decay = parse_grip_decay(grip_decay)
-    items = []
-    seen = {}
-    for c in capped:
-        if isinstance(c, dict):
-            c = capped_from_table(c, laps, "capped")
-        if not isinstance(c, CappedLap):
-            raise ProblemError(f"capped: {c!r} is not a CappedLap (or a table with laps and "
-                               f"time_s or speed_cap_kmh)")
-        for n in c.laps:
-            if not 1 <= n <= laps:
-                raise ProblemError(f"capped: lap {n} is not a lap of the stint; allowed: 1 to "
-                                   f"{laps}")
-            if n in seen:
-                raise ProblemError(f"capped: lap {n} is capped twice ({seen[n].describe()} and "
-                                   f"{c.describe()})")
-            seen[n] = c
-        items.append(c)
-    spec = StintSpec(laps=laps, allowance=allowance, fuel_density=float(fuel_density),
-                     grip_decay=decay, capped=tuple(items))
-    if vehicle.powertrain.kind == "ice" and fuel_density > 0:
-        litres = allowance / KWH / vehicle.powertrain.fuel_energy_density
-        if litres * fuel_density >= vehicle.mass:
-            raise ProblemError(f"the allowance's fuel ({litres:.1f} L, "
-                               f"{litres * fuel_density:.0f} kg) is not less than the car's "
-                               f"mass ({vehicle.mass:g} kg)")
-    return spec
-
-
 def plan(track, vehicle, spec: StintSpec, *, line="fixed", regularisation=1e-3, ipopt=None,
          retry=True, anchors=DEFAULT_ANCHORS, compare=True, progress=None) -> Stint:
     """Plan the stint ``spec`` (``stint`` checks and builds it)."""
     t0 = _time.perf_counter()
     P = _Planner(track, vehicle, spec, line, regularisation, ipopt, retry, anchors, progress)
     say, N, A = P.say, P.N, spec.allowance
-    from .qss import solve_qss
+    from ...qss import solve_qss
 
     qss = solve_qss(track, P.car(0, P.m0))
     say("planning: the flat-out lap and the capped laps")
@@ -1241,158 +787,3 @@ def _result(P, st, baselines, nu, binding, history, spread, t0) -> Stint:
                  solves=P.solves, wall_time=_time.perf_counter() - t0,
                  track_name=P.track.name, vehicle_name=P.vehicle.name, store=kind,
                  fuel_burn=P.burns)
-
-
-# ============================================================================ problem files
-STINT_KEYS = ("laps", "energy_kwh", "fuel_litres", "fuel_density", "grip_decay", "capped",
-              "anchors")
-
-
-def read_problem(path, ds=None, *, track=None, vehicle=None, overrides=()):
-    """A problem file with an optional ``[stint]`` table: (Problem, the [stint] table, checked
-    for its keys). ``overrides`` may set ``stint.KEY=VALUE`` too (TOML values)."""
-    from pathlib import Path
-
-    from .util import fileio
-    from .errors import check_keys
-    from .problem import Problem, setting_value
-
-    path = Path(path)
-    data = fileio.read_toml(path, ProblemError)
-    table = data.pop("stint", {})
-    if not isinstance(table, dict):
-        raise ProblemError(f"{path}: stint = {table!r}: must be a table ([stint])")
-    table = dict(table)
-    rest = []
-    for item in overrides:
-        key, eq, text = str(item).partition("=")
-        if key.strip().startswith("stint."):
-            name = key.strip()[len("stint."):]
-            if not eq or not name:
-                raise ProblemError(f"--set {item!r}: expected stint.KEY=VALUE")
-            table[name] = setting_value(text)
-        else:
-            rest.append(item)
-    check_keys(table, STINT_KEYS, f"{path}: [stint]", ProblemError)
-    problem = Problem.from_dict(data, path, ds=ds, track=track, vehicle=vehicle,
-                                overrides=tuple(rest))
-    return problem, table
-
-
-# ============================================================================ the command
-def settings_from(args, table, vehicle, where) -> dict:
-    """``stint`` keyword arguments from the command line (``olap stint``) over the problem's
-    [stint] table: laps, the allowance (``--energy`` / ``--fuel`` replace the file's
-    energy_kwh / fuel_litres), fuel density, grip decay, the capped laps (the file's and the
-    command line's together) and the anchors."""
-    laps = args.laps if args.laps is not None else table.get("laps")
-    if laps is None:
-        raise ProblemError(f"{where}: the number of laps: --laps N or [stint] laps")
-    if isinstance(laps, bool) or not isinstance(laps, int) or laps < 1:
-        raise ProblemError(f"{'--laps' if args.laps is not None else f'{where}: [stint] laps'}"
-                           f" = {laps!r}: must be a whole number >= 1")
-    kw = {"laps": laps}
-    if args.energy is not None or args.fuel is not None:
-        kw["energy"] = None if args.energy is None else \
-            _positive(args.energy, "--energy", "kWh") * KWH
-        kw["fuel_litres"] = args.fuel
-    else:
-        if "energy_kwh" in table and "fuel_litres" in table:
-            raise ProblemError(f"{where}: [stint] has both energy_kwh and fuel_litres; give one")
-        if "energy_kwh" in table:
-            kw["energy"] = _positive(table["energy_kwh"], f"{where}: [stint] energy_kwh",
-                                     "kWh") * KWH
-        elif "fuel_litres" in table:
-            kw["fuel_litres"] = table["fuel_litres"]
-        else:
-            raise ProblemError(f"{where}: the allowance: --energy KWH or --fuel LITRES, or "
-                               f"[stint] energy_kwh / fuel_litres")
-    if args.fuel_density is not None:
-        kw["fuel_density"] = args.fuel_density
-    elif "fuel_density" in table:
-        kw["fuel_density"] = table["fuel_density"]
-    if args.grip_decay is not None:
-        kw["grip_decay"] = parse_grip_decay(args.grip_decay, "--grip-decay")
-    elif "grip_decay" in table:
-        kw["grip_decay"] = parse_grip_decay(table["grip_decay"], f"{where}: [stint] grip_decay")
-    capped = table.get("capped", [])
-    if not isinstance(capped, list):
-        raise ProblemError(f"{where}: [stint] capped must be an array of tables "
-                           f"([[stint.capped]])")
-    items = [capped_from_table(d, laps, f"{where}: [[stint.capped]] #{i + 1}")
-             for i, d in enumerate(capped)]
-    items += [parse_capped_option(t, "time", laps) for t in args.fixed_time]
-    items += [parse_capped_option(t, "speed", laps) for t in args.speed_cap]
-    kw["capped"] = tuple(items)
-    if "anchors" in table:
-        kw["anchors"] = table["anchors"]
-    return kw
-
-
-# ============================================================================ files
-def write(result: Stint, out) -> list:
-    """Write ``out``/lap_NN.csv (each lap of the plan), stint.png and stint.csv. All of them are
-    made in a staging folder inside ``out`` first and then renamed into place, stint.csv last:
-    an error or a Ctrl-C before that leaves ``out`` as it was (a folder this call created is
-    removed again); a Ctrl-C during the renames (milliseconds) lets them finish, then stops.
-    Returns the paths."""
-    import os
-    import shutil
-    import signal
-    import tempfile
-    import threading
-    from pathlib import Path
-
-    out = Path(out)
-    created = not out.exists()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=".stint.", dir=out))
-    except OSError as exc:
-        raise ProblemError(f"{out}: cannot write ({exc.strerror or exc})") from None
-    try:
-        width = max(2, len(str(len(result.laps))))
-        names = []
-        for x in result.laps:
-            names.append(f"lap_{x.number:0{width}d}.csv")
-            x.lap.to_csv(stage / names[-1])
-        from .plots import stint_figure
-
-        stint_figure(result).savefig(stage / "stint.png", dpi=110, format="png")
-        (stage / "stint.csv").write_text(result.csv_text(), encoding="utf-8")
-        names += ["stint.png", "stint.csv"]
-        hits = []
-        main = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, lambda *a: hits.append(1)) if main else None
-        try:
-            for name in names:
-                os.replace(stage / name, out / name)
-        finally:
-            if main:
-                signal.signal(signal.SIGINT, previous)
-    except BaseException:
-        if created:
-            shutil.rmtree(out, ignore_errors=True)
-        raise
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-    if hits:  # the files are whole; the user's stop still stops the run
-        raise KeyboardInterrupt
-    return [out / n for n in names]
-
-
-__all__ = ["CappedLap", "Stint", "StintLap", "StintSpec", "Strategy", "coast_distance",
-           "make_spec", "plan", "read_problem", "settings_from", "stint", "strategy_label",
-           "write"]
-
-
-class _CallableModule(types.ModuleType):
-    """``olap.stint`` is both this module and its function: an ``import olap.stint`` (or
-    ``from olap.stint import ...``) binds the module to the package's name ``stint``, which
-    would shadow the lazily exported function; calling the module calls ``stint``."""
-
-    def __call__(self, *args, **kwargs):
-        return stint(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

@@ -1,0 +1,201 @@
+"""The results of a stint's plan: its laps (``StintLap``), a strategy's laps and totals
+(``Strategy``), the plan with its baselines (``Stint``: the lap table, the totals, stint.csv)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ...lap.energy import KWH
+
+
+@dataclass(frozen=True)
+class StintLap:
+    """One lap of a stint: its number (1-based), kind ("free", "time", "speed_cap"), the car's
+    mass [kg] and grip factor at its start, the budget it was solved with [J] (None: flat out
+    or capped), the store energy it used [J] (fuel litres for an ICE), its time [s], the
+    marginal value g = -dT/dE [s/J] from the budget's multiplier (0 flat out, None capped), the
+    mass credit c p_(k+1) [s/J], the lift-and-coast distance [m], the energy regenerated into
+    the store [J], and the solved ``lap``."""
+
+    number: int
+    kind: str
+    mass: float
+    grip: float
+    budget: float | None
+    energy: float
+    fuel_litres: float | None
+    time: float
+    marginal: float | None
+    credit: float
+    coast: float
+    regen: float
+    lap: object
+
+    @property
+    def success(self) -> bool:
+        return bool(self.lap.success)
+
+    @property
+    def status(self) -> str:
+        return self.lap.status
+
+    @property
+    def marginal_kwh(self):
+        """g [s/kWh] (None on a capped lap)."""
+        return None if self.marginal is None else self.marginal * KWH + 0.0
+
+
+@dataclass(frozen=True)
+class Strategy:
+    """The laps of one strategy, with its totals and status: ``success`` only when every lap
+    converged and the stint stays within the allowance."""
+
+    name: str
+    laps: tuple
+    allowance: float
+    success: bool
+    status: str
+    message: str
+
+    @property
+    def total_time(self) -> float:
+        return float(sum(x.time for x in self.laps)) if self.laps else math.nan
+
+    @property
+    def total_energy(self) -> float:
+        return float(sum(x.energy for x in self.laps))
+
+    @property
+    def total_fuel(self):
+        litres = [x.fuel_litres for x in self.laps]
+        return None if not litres or None in litres else float(sum(litres))
+
+
+@dataclass(frozen=True)
+class Stint:
+    """A planned stint: the ``plan`` (a Strategy), the ``baselines`` ("equal", "flat_out"),
+    the common multiplier ``nu`` [s/J] (0 when the allowance does not bind), the fixed-point
+    ``history`` (the largest mass change per iteration [kg], one tuple per planning round), the
+    spread of the exact marginal values (relative, ``_Planner.marginal_spread``), the number of
+    OCP solves and the wall time [s]."""
+
+    plan: Strategy
+    baselines: dict
+    spec: StintSpec
+    nu: float
+    binding: bool
+    history: tuple
+    marginal_spread: float
+    solves: int
+    wall_time: float
+    track_name: str = ""
+    vehicle_name: str = ""
+    store: str = "store"
+    fuel_burn: bool = False
+
+    @property
+    def success(self) -> bool:
+        return self.plan.success
+
+    @property
+    def status(self) -> str:
+        return self.plan.status
+
+    @property
+    def message(self) -> str:
+        return self.plan.message
+
+    @property
+    def laps(self) -> tuple:
+        return self.plan.laps
+
+    @property
+    def total_time(self) -> float:
+        return self.plan.total_time
+
+    @property
+    def total_energy(self) -> float:
+        return self.plan.total_energy
+
+    # ------------------------------------------------------------------ text
+    def table(self) -> str:
+        """The lap-by-lap table."""
+        fuel = self.store == "fuel"
+        head = (f"{'lap':>4} {'kind':<9}{'mass kg':>9}{'grip %':>8}{'budget kWh':>11}"
+                f"{'used kWh':>10}" + (f"{'fuel L':>8}" if fuel else "") +
+                f"{'time s':>9}{'s/kWh':>7}" + (f"{'credit':>7}" if self.fuel_burn else "") +
+                f"{'coast m':>8}{'regen kWh':>10}  status")
+        lines = [head]
+        for x in self.laps:
+            budget = "flat out" if x.kind == "free" and x.budget is None else \
+                ("-" if x.budget is None else f"{x.budget / KWH:.4f}")
+            spk = "-" if x.marginal is None else f"{x.marginal * KWH + 0.0:.3f}"
+            line = (f"{x.number:>4} {x.kind:<9}{x.mass:>9.2f}{100 * x.grip:>8.2f}{budget:>11}"
+                    f"{x.energy / KWH:>10.4f}" +
+                    (f"{x.fuel_litres:>8.3f}" if fuel else "") +
+                    f"{x.time:>9.3f}{spk:>7}" +
+                    (f"{x.credit * KWH:>7.3f}" if self.fuel_burn else "") +
+                    f"{x.coast:>8.0f}{x.regen / KWH:>10.4f}  {x.status}")
+            lines.append(line)
+        return "\n".join(lines)
+
+    def totals(self) -> str:
+        """Totals of the plan against the baselines."""
+        fuel = self.store == "fuel"
+        lines = [f"{'strategy':<22}{'total time s':>14}{'vs plan s':>11}{'energy kWh':>12}"
+                 + (f"{'fuel L':>9}" if fuel else "") + "  status"]
+        t0 = self.plan.total_time
+        for name, st in [("plan", self.plan), *self.baselines.items()]:
+            t = st.total_time if st.success else math.nan
+            dt = "" if not math.isfinite(t) else f"{t - t0 + 0.0:+.3f}".replace("-0.000",
+                                                                                 "+0.000")
+            tt = "-" if not math.isfinite(t) else f"{t:.3f}"
+            litres = st.total_fuel
+            lines.append(f"{strategy_label(name):<22}{tt:>14}{dt:>11}{st.total_energy / KWH:>12.3f}"
+                         + (f"{litres:>9.2f}" if fuel and litres is not None else
+                            (f"{'':>9}" if fuel else ""))
+                         + f"  {st.status}" + ("" if st.success else f": {st.message}"))
+        lines.append(f"allowance {self.spec.allowance / KWH:.3f} kWh"
+                     + (f" ({self.spec.allowance / KWH / self._kwh_per_litre():.2f} L)"
+                        if fuel else "")
+                     + (f"; marginal value {self.nu * KWH:.3f} s/kWh on every free lap"
+                        + (" (own + mass credit)" if self.fuel_burn else "")
+                        if self.binding else "; the allowance does not bind: every lap flat out"))
+        return "\n".join(lines)
+
+    def _kwh_per_litre(self):
+        return self.laps[0].lap.vehicle.powertrain.fuel_energy_density
+
+    def csv_text(self) -> str:
+        """stint.csv: one row per lap of the plan, SI units and kWh / litres / s per kWh."""
+        cols = ["lap", "kind", "mass_kg", "grip_factor", "budget_kWh", "energy_kWh",
+                "fuel_litres", "lap_time_s", "s_per_kWh", "mass_credit_s_per_kWh",
+                "coast_m", "regen_kWh", "equal_lap_time_s", "equal_energy_kWh",
+                "flat_out_lap_time_s", "flat_out_energy_kWh", "success", "status"]
+        rows = [",".join(cols)]
+        base = {n: {x.number: x for x in st.laps} for n, st in self.baselines.items()}
+
+        def num(v, fmt=".6f"):
+            return "" if v is None or not math.isfinite(v) else format(v, fmt)
+
+        for x in self.laps:
+            eq = base.get("equal", {}).get(x.number)
+            fo = base.get("flat_out", {}).get(x.number)
+            rows.append(",".join([
+                str(x.number), x.kind, num(x.mass, ".4f"), num(x.grip, ".6f"),
+                num(None if x.budget is None else x.budget / KWH),
+                num(x.energy / KWH), num(x.fuel_litres),
+                num(x.time, ".4f"), num(None if x.marginal is None else x.marginal * KWH),
+                num(x.credit * KWH), num(x.coast, ".1f"), num(x.regen / KWH),
+                num(eq.time if eq else None, ".4f"), num(eq.energy / KWH if eq else None),
+                num(fo.time if fo else None, ".4f"), num(fo.energy / KWH if fo else None),
+                str(bool(x.success)).lower(), x.status]))
+        return "\n".join(rows) + "\n"
+
+
+def strategy_label(name) -> str:
+    """The text of a strategy's key: "plan", "equal energy", "flat out until empty"."""
+    return {"plan": "plan", "equal": "equal energy", "flat_out": "flat out until empty"}.get(
+        name, name)
+
+

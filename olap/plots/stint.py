@@ -1,0 +1,114 @@
+"""A stint's plan (``olap.planning.stint``): its per-lap energy and lap times against the
+baselines, and its files (``write_stint``)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ProblemError
+from .style import finish, new_figure
+
+
+def stint_figure(result):
+    """Per-lap energy (the plan's budget and use, the baselines' use) with the plan's marginal
+    value, and the lap times of the plan and the baselines; capped laps shaded. A matplotlib
+    Figure."""
+    from ..lap.energy import KWH as kwh
+    from ..planning.stint import strategy_label
+
+    fig = new_figure((10, 7.5))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    n = np.array([x.number for x in result.laps])
+    styles = {"plan": ("tab:blue", "o", 1.6), "equal": ("tab:orange", "^", 0.9),
+              "flat_out": ("tab:red", "v", 0.9)}
+    strategies = [("plan", result.plan), *result.baselines.items()]
+    for ax in (ax1, ax2):
+        for x in result.laps:
+            if x.kind != "free":
+                ax.axvspan(x.number - 0.5, x.number + 0.5, color="0.85", lw=0, zorder=0)
+    for name, st in strategies:
+        if not st.laps:
+            continue
+        c, m, lw = styles.get(name, ("k", ".", 0.8))
+        laps_n = [x.number for x in st.laps]
+        ax1.plot(laps_n, [x.energy / kwh for x in st.laps], m + "-", color=c, ms=4, lw=lw,
+                 label=f"{strategy_label(name)}: used")
+        total = f"{st.total_time:.2f} s" if st.success else st.status
+        ax2.plot(laps_n, [x.time for x in st.laps], m + "-", color=c, ms=4, lw=lw,
+                 label=f"{strategy_label(name)} ({total})")
+    budget = [np.nan if x.budget is None else x.budget / kwh for x in result.laps]
+    ax1.plot(n, budget, "_", color="k", ms=12, mew=1.5, label="plan: budget")
+    ax1.set_ylabel(f"{result.store} energy per lap [kWh]")
+    ax1.set_ylim(bottom=0)
+    if result.binding:
+        axm = ax1.twinx()
+        g = [np.nan if x.marginal is None else (x.marginal + x.credit) * kwh
+             for x in result.laps]
+        axm.plot(n, g, "s:", color="tab:green", ms=3, lw=0.8,
+                 label="plan: marginal value" + (" + mass credit" if result.fuel_burn else ""))
+        axm.axhline(result.nu * kwh, color="tab:green", lw=0.6, alpha=0.6)
+        axm.set_ylabel("marginal value [s/kWh]", color="tab:green")
+        top = np.nanmax(g) if np.any(np.isfinite(g)) else 1.0
+        axm.set_ylim(0, 2.0 * max(top, result.nu * kwh, 1e-9))
+        axm.legend(loc="lower right", fontsize=8)
+    ax1.legend(loc="lower left", fontsize=8)
+    shaded = " (grey: capped laps)" if any(x.kind != "free" for x in result.laps) else ""
+    ax1.set_title(f"Stint plan: {len(n)} laps on {result.spec.allowance / kwh:.2f} kWh "
+                  f"({result.vehicle_name}, {result.track_name}){shaded}")
+    ax1.grid(True, alpha=0.3)
+    ax2.set_xlabel("lap")
+    ax2.set_ylabel("lap time [s]")
+    ax2.grid(True, alpha=0.3)
+    ax2.legend(fontsize=8)
+    ax2.set_xticks(n if len(n) <= 25 else n[::max(1, len(n) // 20)])
+    return finish(fig)
+
+
+def write_stint(result, out) -> list:
+    """Write a stint's plan (``olap.planning.stint.Stint``): ``out``/lap_NN.csv (each lap of
+    the plan), stint.png (``stint_figure``) and stint.csv. All of them are
+    made in a staging folder inside ``out`` first and then renamed into place, stint.csv last:
+    an error or a Ctrl-C before that leaves ``out`` as it was (a folder this call created is
+    removed again); a Ctrl-C during the renames (milliseconds) lets them finish, then stops.
+    Returns the paths."""
+    import os
+    import shutil
+    import signal
+    import tempfile
+    import threading
+
+    out = Path(out)
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=".stint.", dir=out))
+    except OSError as exc:
+        raise ProblemError(f"{out}: cannot write ({exc.strerror or exc})") from None
+    try:
+        width = max(2, len(str(len(result.laps))))
+        names = []
+        for x in result.laps:
+            names.append(f"lap_{x.number:0{width}d}.csv")
+            x.lap.to_csv(stage / names[-1])
+        stint_figure(result).savefig(stage / "stint.png", dpi=110, format="png")
+        (stage / "stint.csv").write_text(result.csv_text(), encoding="utf-8")
+        names += ["stint.png", "stint.csv"]
+        hits = []
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, lambda *a: hits.append(1)) if main else None
+        try:
+            for name in names:
+                os.replace(stage / name, out / name)
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+    except BaseException:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    if hits:  # the files are whole; the user's stop still stops the run
+        raise KeyboardInterrupt
+    return [out / n for n in names]
