@@ -12,7 +12,6 @@ import casadi as ca
 import numpy as np
 
 from . import native
-from .nlp import MAP_THREADS
 
 # segments a native call evaluates (``chunked``): CasADi's map pays its per-call overhead (a
 # memory checkout behind a mutex, the arguments' pointers) once for CHUNK segments
@@ -61,10 +60,11 @@ def chunked(fns):
             for k, f in fns.items()}
 
 
-def assemble(seg, local, data, nx, threads=MAP_THREADS, compiled=False) -> Assembled:
+def assemble(seg, local, data, nx, threads=1, compiled=False) -> Assembled:
     """The global NLP of ``seg`` mapped over the segments: ``local`` (nseg, ny), where each
     segment's local variables live in x (``Layout.local``); ``data`` (len(DATA), nseg) DM, the
-    segments' data; nx the number of variables. ``compiled``: every segment function IPOPT
+    segments' data; nx the number of variables; ``threads``: of the map (default serial, as
+    the NLP's ``olap.ocp.nlp.MAP_THREADS``). ``compiled``: every segment function IPOPT
     calls (objective, rows, objective gradient, constraint Jacobian, Lagrangian Hessian) as
     native code (``olap.ocp.native``; Spa 2 m, LMP3: compiling f and g too cut a solve's
     instructions by 3.0 % on the fixed line and 2.3 % on the free line, callgrind; the same
