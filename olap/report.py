@@ -17,9 +17,10 @@ every trace, a marker per lap on the map and on the g-g diagram, and a readout o
 values at that distance.
 
 Laps are ``olap.Lap`` results, lap CSVs written by ``olap solve`` (``read_lap_csv``) or a
-``MeasuredLap`` (aligned to the reference lap by ``olap.calibration.alignment.align``, as ``olap validate``
-and ``olap fit`` align it: its start offset, direction and distance scale estimated; the note
-under its name in the summary says how it was laid). A lap that did not converge is not drawn: the report names it with its status.
+``MeasuredLap`` (aligned to the reference lap by ``olap.calibration.alignment.align``, as ``olap
+validate`` and ``olap fit`` align it: its start offset, direction and distance scale estimated; the
+note under its name in the summary says how it was laid). A lap that did not converge is not drawn:
+the report names it with its status.
 
 Plotting library: Bokeh (the optional extra ``olap[report]``), imported only inside the
 functions here, so ``import olap`` stays free of it. Bokeh because its inline resources
@@ -255,9 +256,9 @@ def _summary_record(path: Path) -> dict | None:
 
 def from_measured(measured, length: float | None = None, label: str | None = None,
                   reference=None, align: str = "auto") -> ReportLap:
-    """A ``MeasuredLap`` with a trace: laid on ``reference`` (a lap: ``ReportLap`` or ``Lap``)
-    by ``olap.calibration.alignment.align`` with ``align`` ("auto", "shift", "scale", "none"), or else its
-    distance scaled to ``length`` [m]."""
+    """A ``MeasuredLap`` with a trace: laid on ``reference`` (a lap: ``ReportLap`` or ``Lap``) by
+    ``olap.calibration.alignment.align`` with ``align`` ("auto", "shift", "scale", "none"), or else
+    its distance scaled to ``length`` [m]."""
     from .calibration.alignment import align as _align, laid_on
 
     if measured.s is None:
@@ -795,11 +796,11 @@ def to_html(laps, *, track=None, vehicle=None, measured=None, labels=None,
 def write_report(laps, path, *, track=None, vehicle=None, measured=None, labels=None,
                  title=None, align="auto") -> Path:
     """Write the report of ``laps`` (``olap.Lap``, ``ReportLap`` or ``MeasuredLap``; the first
-    drawn is the reference of the time delta) to ``path`` atomically. ``track``: the track's
-    edges and corners on the map (default the first lap's own); ``vehicle``: the car of laps
-    that carry none (lap CSVs), for the energy split; ``measured``: a logged lap to overlay,
-    aligned to the reference lap by ``align`` (``olap.calibration.alignment.align``'s mode); ``labels``: one
-    per lap (default its method, or the run's summary.json, or the file)."""
+    drawn is the reference of the time delta) to ``path`` atomically. ``track``: the track's edges
+    and corners on the map (default the first lap's own); ``vehicle``: the car of laps that carry
+    none (lap CSVs), for the energy split; ``measured``: a logged lap to overlay, aligned to the
+    reference lap by ``align`` (``olap.calibration.alignment.align``'s mode); ``labels``: one per
+    lap (default its method, or the run's summary.json, or the file)."""
     laps = list(laps)
     if track is None:
         track = next((lap.track for lap in laps if getattr(lap, "track", None) is not None),

@@ -24,16 +24,15 @@ over that distance, ay linear in time. With ``laps`` > 1 the log starts with an 
 last ``OUT_LAP_FRACTION`` of the lap) and ends with an in-lap (the first ``IN_LAP_FRACTION``),
 and the laps differ: lap k is the lap slowed down in time by the factor 1 + lap_time_spread
 |k - k_fast| / laps (same line, speeds / f, accelerations / f^2), lap k_fast = laps // 2 + 1
-being the simulated lap itself, the fastest. The sensors' errors, independent per sample:
-speed + N(0, speed_noise_kmh), each GPS coordinate (east, north) + N(0, gps_noise_m), the
-distance channel x ``distance_scale`` (a wheel or GPS-speed odometer's calibration error).
-With ``start`` the logger's beacon is that far along the lap's line from its s = 0 (every lap
-of the file runs from beacon to beacon: a log to align, ``olap.calibration.alignment``); a log of the car
-driven the other way round is one of its lap on ``olap.calibration.alignment.reversed_track``.
-Accelerations are exact, in g (``olap.measured.UNITS``' g, olap's G), with olap's sign (ay > 0
-in left turns).
-Positions become WGS84 latitude / longitude through ``olap.track.local_to_wgs84`` about
-``origin``, the place of the lap's x = y = 0 (x east, y north).
+being the simulated lap itself, the fastest. The sensors' errors, independent per sample: speed +
+N(0, speed_noise_kmh), each GPS coordinate (east, north) + N(0, gps_noise_m), the distance channel
+x ``distance_scale`` (a wheel or GPS-speed odometer's calibration error). With ``start`` the
+logger's beacon is that far along the lap's line from its s = 0 (every lap of the file runs from
+beacon to beacon: a log to align, ``olap.calibration.alignment``); a log of the car driven the
+other way round is one of its lap on ``olap.calibration.alignment.reversed_track``. Accelerations
+are exact, in g (``olap.measured.UNITS``' g, olap's G), with olap's sign (ay > 0 in left turns).
+Positions become WGS84 latitude / longitude through ``olap.track.local_to_wgs84`` about ``origin``,
+the place of the lap's x = y = 0 (x east, y north).
 """
 from __future__ import annotations
 

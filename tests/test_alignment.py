@@ -1,5 +1,5 @@
-"""olap.calibration.alignment: a log laid on the simulated lap (start offset, direction, distance scale), and
-the fits, validations and reports that use it.
+"""olap.calibration.alignment: a log laid on the simulated lap (start offset, direction,
+distance scale), and the fits, validations and reports that use it.
 
 The logs are the issue's: a hidden car (three parameters a few % off the starting car's) lapped
 by the QSS on the line the log is fitted on (the point is the alignment, not the line), written

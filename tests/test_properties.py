@@ -141,7 +141,7 @@ def test_translation_changes_nothing(spec, dx, dy):
 
 
 KNOT_FLIP_BUG = (
-    "olap/track.py Track.from_points fits point data with scipy splprep(s = m smoothing^2), "
+    "olap/track/geometry.py Track.from_points fits point data with scipy splprep(s = m smoothing^2), "
     "whose FITPACK knot selection is discontinuous in the data: on a sparse point set (30 points "
     "here) a round-off-level change of the recentred coordinates (translating by 5.2e6 m) flips "
     "the number of knots and moves the QSS lap by ~2 % at smoothing = 2 m (up to 4e-4 at the "

@@ -144,8 +144,9 @@ def test_failed_lap_is_named_not_drawn_and_measured_is_scaled():
                      message="stopped", method="ocp", info={"line": "free"})
     n = 300
     measured = MeasuredLap.from_arrays(np.full(n, 40.0), distance=np.linspace(0, 4000, n))
-    # laid on the reference lap by olap.calibration.alignment (the fit's alignment; align="scale": from the
-    # track's start, the distance scaled to the lap's): it spans the lap to one sample's spacing
+    # laid on the reference lap by olap.calibration.alignment (the fit's alignment;
+    # align="scale": from the track's start, the distance scaled to the lap's): it spans the lap
+    # to one sample's spacing
     layout, shown = report.build([lap, failed], track=problem.track, measured=measured,
                                  align="scale")
     assert [x.label for x in shown] == ["point mass, QSS, centre line", "measured"]
@@ -203,7 +204,8 @@ def test_summary_json_of_the_default_run_matches_the_report(default_run):
 
 def test_cli_report_overlays_a_measured_lap(default_run, tmp_path):
     # a log 0.8 % short of the track, not the track's (a sine): laid on it by the alignment
-    # (olap.calibration.alignment, as olap fit and olap validate do), which says how, and that it is poor
+    # (olap.calibration.alignment, as olap fit and olap validate do), which says how, and that
+    # it is poor
     s = np.linspace(0.0, 4150.0, 500)
     log = tmp_path / "log.csv"
     log.write_text("distance_m,speed_kmh\n" + "\n".join(f"{a:.2f},{150 + 50 * np.sin(a / 300):.2f}"

@@ -130,24 +130,24 @@ def fit(track, vehicle, measured, *, parameters, method: str | None = None,
     the module docstring.
 
     parameters: vehicle parameter names (``olap.ocp.parameters.resolve_parameters`` forms, a tied
-    per-axle group such as ``tyre.lambda_muy`` on a two-track car, or ``power``); method:
-    "qss" or "ocp"; line: "free" (the racing line inside the track's width: the OCP), "fixed"
-    (the track's centre line: an ``OlapWarning`` says it is no racing line, unless the track
-    is a GPS line) or "gps" (the log's own GPS line, ``MeasuredLap.gps_track`` at the track's
-    step, with the keyword arguments ``gps``, e.g. ``{"smoothing": 1.5}``). Default: the free
-    line (method "ocp"); method "qss" alone drives the centre line, and a fixed or GPS line
-    defaults to the QSS. A track that is a GPS line (``Track.from_gps``) is driven as given.
-    targets: residual kinds (default: speed trace and lap time for a trace, the figures given
-    for a summary lap); sigma: kind -> standard deviation (SI); bounds: name -> (low, high) in
-    SI (default 0.5x to 2x the start, inside the parameter's domain); align: how the log's
-    samples are placed on the simulated line (``olap.calibration.alignment``): "auto" (default: start
-    offset, direction and distance scale estimated, and refined to the fitted lap), "shift"
-    (the start offset only, forward, the distance scaled to the line), "scale" (the distance
-    scaled to the line's length from the track's s = 0, forward: the default before alignment
-    was estimated), "none" (the distance as logged, from s = 0), or an
-    ``olap.calibration.alignment.Alignment`` (applied as given; it must be forward, on this track); ipopt:
-    options of the OCP solves; max_nfev: least_squares' limit per round (default 100 x
-    parameters); progress: a callable ``progress(evaluations, cost)`` after each evaluation."""
+    per-axle group such as ``tyre.lambda_muy`` on a two-track car, or ``power``); method: "qss" or
+    "ocp"; line: "free" (the racing line inside the track's width: the OCP), "fixed" (the track's
+    centre line: an ``OlapWarning`` says it is no racing line, unless the track is a GPS line) or
+    "gps" (the log's own GPS line, ``MeasuredLap.gps_track`` at the track's step, with the keyword
+    arguments ``gps``, e.g. ``{"smoothing": 1.5}``). Default: the free line (method "ocp"); method
+    "qss" alone drives the centre line, and a fixed or GPS line defaults to the QSS. A track that
+    is a GPS line (``Track.from_gps``) is driven as given. targets: residual kinds (default: speed
+    trace and lap time for a trace, the figures given for a summary lap); sigma: kind -> standard
+    deviation (SI); bounds: name -> (low, high) in SI (default 0.5x to 2x the start, inside the
+    parameter's domain); align: how the log's samples are placed on the simulated line
+    (``olap.calibration.alignment``): "auto" (default: start offset, direction and distance scale
+    estimated, and refined to the fitted lap), "shift" (the start offset only, forward, the
+    distance scaled to the line), "scale" (the distance scaled to the line's length from the
+    track's s = 0, forward: the default before alignment was estimated), "none" (the distance as
+    logged, from s = 0), or an ``olap.calibration.alignment.Alignment`` (applied as given; it must
+    be forward, on this track); ipopt: options of the OCP solves; max_nfev: least_squares' limit
+    per round (default 100 x parameters); progress: a callable ``progress(evaluations, cost)``
+    after each evaluation."""
     from scipy.optimize import least_squares
 
     from . import alignment as _al

@@ -29,6 +29,8 @@ ALIGN_STEP = 1e-3  # units: the forward-difference step of the alignment's colum
 
 
 def car_at(vehicle, groups, p0, theta):
+    """The car with each group's members at their starting values ``p0`` times the group's
+    factor ``theta``."""
     values = {}
     for (name, members), t in zip(groups.items(), theta):
         for m in members:
@@ -123,14 +125,16 @@ class FitModel:
         return out
 
     def align_to(self, alignment, nuisance=()):
-        """Place the samples by ``alignment`` (``olap.calibration.alignment.Alignment``, forward), and fit
-        the ``nuisance`` unknowns of it with the car: "shift" [m] and "scale" [per mille] from
-        it (``ALIGN_UNITS``), the last entries of theta."""
+        """Place the samples by ``alignment`` (``olap.calibration.alignment.Alignment``, forward),
+        and fit the ``nuisance`` unknowns of it with the car: "shift" [m] and "scale" [per mille]
+        from it (``ALIGN_UNITS``), the last entries of theta."""
         self.u0, self.k = float(alignment.u0), float(alignment.k)
         self.base = (self.u0, self.k, float(alignment.path_length))
         self.nuisance = tuple(nuisance)
 
     def set_nuisance(self, theta):
+        """Place the samples by the alignment's unknowns of ``theta`` (its entries after the
+        car's: ``nuisance``), counted from ``base``."""
         a = np.asarray(theta, float)[self.n_car:]
         u0, k, length = self.base
         for name, x in zip(self.nuisance, a):
@@ -144,6 +148,8 @@ class FitModel:
         return np.mod(self.u0 + self.k * np.asarray(u, float), 1.0)
 
     def positions(self, path):
+        """The samples' places along a lap's line of distances ``path`` [m] (the last: its
+        length), by the current alignment."""
         return self._fraction(self.data.u) * path[-1]
 
     def _corner_min(self, lap, path, c):

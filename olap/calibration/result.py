@@ -22,19 +22,19 @@ class FitResult:
     """The outcome of ``fit``: like ``scipy.optimize.OptimizeResult``, ``success``, ``status``,
     ``message``, then the data.
 
-    parameters: the fitted names (a tied group such as a two-track car's ``tyre.lambda_muy``
-    moves its members, ``groups[name]``, by one factor); initial, values, std_errors: SI values
-    by name; correlation: (n, n); identifiable: name -> bool and ``warnings``: why not;
-    vehicle, lap: the fitted car and its lap; initial_lap; measured; residuals: kind -> (sim -
-    measured) in SI at the optimum; sections: residual statistics of the speed trace by corner
-    and straight; figures: kind -> (measured, initial, fitted) in SI; cost (1/2 sum of the
-    squared weighted residuals), nfev, njev, wall_time, method, line ("free", "fixed": the
-    track's centre line, or "gps": the log's GPS line); the log's alignment: shift [m] (the
-    track's s at the log's first sample, on the track as given), scale (distance along the line
-    per metre logged), reversed (the log runs the other way round: the fit drove the track
-    reversed, ``track``), alignment (``olap.calibration.alignment.Alignment`` on the fitted lap's line, or
-    None for figures); goodness: the goodness-of-fit test (chi2, dof, reduced_chi2, n_eff,
-    noise_ratio: kind -> RMS / sigma, figure_sigmas: kind -> |residual| / sigma, misfit)."""
+    parameters: the fitted names (a tied group such as a two-track car's ``tyre.lambda_muy`` moves
+    its members, ``groups[name]``, by one factor); initial, values, std_errors: SI values by name;
+    correlation: (n, n); identifiable: name -> bool and ``warnings``: why not; vehicle, lap: the
+    fitted car and its lap; initial_lap; measured; residuals: kind -> (sim - measured) in SI at the
+    optimum; sections: residual statistics of the speed trace by corner and straight; figures: kind
+    -> (measured, initial, fitted) in SI; cost (1/2 sum of the squared weighted residuals), nfev,
+    njev, wall_time, method, line ("free", "fixed": the track's centre line, or "gps": the log's
+    GPS line); the log's alignment: shift [m] (the track's s at the log's first sample, on the
+    track as given), scale (distance along the line per metre logged), reversed (the log runs the
+    other way round: the fit drove the track reversed, ``track``), alignment
+    (``olap.calibration.alignment.Alignment`` on the fitted lap's line, or None for figures);
+    goodness: the goodness-of-fit test (chi2, dof, reduced_chi2, n_eff, noise_ratio: kind -> RMS /
+    sigma, figure_sigmas: kind -> |residual| / sigma, misfit)."""
 
     success: bool
     status: str

@@ -41,6 +41,9 @@ class FitData:
 
 
 def measured_data(measured, vehicle, targets):
+    """The ``FitData`` of ``measured`` for ``targets``: its trace's samples (their distance
+    fraction u and values), its figures (SI; an energy from fuel litres through the car's
+    fuel energy density) and its corner windows (``min_speeds``)."""
     has_trace = getattr(measured, "has_trace", False)
     trace, figures, u, corners = {}, {}, None, ()
     length = None
@@ -96,6 +99,8 @@ def _corner_windows(u, v):
 
 
 def resolve_targets(measured, targets):
+    """The residual kinds of a fit: ``targets`` (a list or a comma-separated text) checked against
+    what ``measured`` has, or the default (speed and time for a trace, the figures given)."""
     has_trace = getattr(measured, "has_trace", False)
     if targets is None:
         if has_trace:
@@ -124,6 +129,8 @@ def resolve_targets(measured, targets):
 
 
 def sigmas(sigma, data):
+    """kind -> the standard deviation of each residual kind of ``data`` (SI): ``sigma`` given,
+    else ``SIGMA`` (an energy's: ENERGY_SIGMA of the measured value)."""
     out = {}
     sigma = dict(sigma or {})
     for k in sigma:

@@ -80,6 +80,8 @@ class _PipeSafe:
 
 
 def build_parser():
+    """The parser of ``olap``: every command's, in the order of the help's list (each
+    command's options from its module's ``add_*``)."""
     p = argparse.ArgumentParser(prog="olap", description="Minimum-lap-time simulation and "
                                 "energy planning for race cars.")
     p.add_argument("--version", action="version", version=f"olap {__version__}")

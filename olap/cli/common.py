@@ -12,7 +12,6 @@ import numpy as np
 from ..errors import OlapError, OlapWarning
 from ..problem import Problem, default_problem_path
 
-
 EXIT_INPUT = 2
 
 
@@ -52,6 +51,8 @@ LINE_ARG = dict(choices=("fixed", "free"), default=None,
 
 
 def load_problem(args) -> Problem:
+    """The problem of a command's options: its file (default: the bundled one), --ds, --track,
+    --vehicle and --set."""
     path = args.problem or default_problem_path()
     return Problem.from_toml(path, ds=getattr(args, "ds", None),
                              track=getattr(args, "track", None),
@@ -70,6 +71,8 @@ def warn_unused_tuning(problem, method):
 
 
 def header_line(problem) -> str:
+    """The heading line of a run: the problem, its track (length, ds, smoothing, a sprint's
+    start speed) and its car."""
     tr = problem.track
     return (f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m, smoothing = "
             f"{tr.smoothing}{'' if tr.closed else f', sprint from {tr.start_speed:g} m/s'}; "
@@ -87,6 +90,8 @@ def lap_arg(text):
 
 
 def json_ready(obj):
+    """``obj`` for JSON: numpy numbers as Python's, a float that is not finite as None (a JSON
+    file never holds a NaN)."""
     if isinstance(obj, dict):
         return {k: json_ready(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):

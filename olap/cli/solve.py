@@ -267,8 +267,8 @@ def cmd_validate(args) -> int:
 
 
 def _measured_alignment(lap, measured, mode, forward=False):
-    """The alignment of a log to a simulated lap (``olap.calibration.alignment.align``), for validate and
-    report: the same as the fit's first."""
+    """The alignment of a log to a simulated lap (``olap.calibration.alignment.align``), for
+    validate and report: the same as the fit's first."""
     from ..calibration.alignment import align
 
     return align(lap, measured, mode=mode, directions="forward" if forward else "both")

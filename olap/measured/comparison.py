@@ -175,14 +175,14 @@ def compare(sim_lap, measured, vehicle=None, avg_speed="time", sim_label=None,
     simulator's published result) with a measured one; see :class:`Comparison`.
 
     vehicle: for the simulated lap's energy (default the lap's own; its fuel or battery energy,
-    ``Energy.store_kwh``, like the paper's 19.51 / 22.98 kWh). avg_speed: "time" (length /
-    time) or "distance" (mean of the speed over distance, as the paper's tables). A measured
-    fuel figure is turned into kWh with ``fuel_energy_density`` [kWh/L] (default: the vehicle's
+    ``Energy.store_kwh``, like the paper's 19.51 / 22.98 kWh). avg_speed: "time" (length / time) or
+    "distance" (mean of the speed over distance, as the paper's tables). A measured fuel figure is
+    turned into kWh with ``fuel_energy_density`` [kWh/L] (default: the vehicle's
     ``powertrain.fuel_energy_density``, else the paper's 9.6111). ``alignment``: an
-    ``olap.calibration.alignment.Alignment`` of the measured trace to ``sim_lap`` (``olap.calibration.alignment.align``:
-    the log's start offset, direction and distance scale): the speed difference is taken at
-    each measured sample's aligned place; without it, the measured distance is scaled to the
-    simulated length from the same start.
+    ``olap.calibration.alignment.Alignment`` of the measured trace to ``sim_lap``
+    (``olap.calibration.alignment.align``: the log's start offset, direction and distance scale):
+    the speed difference is taken at each measured sample's aligned place; without it, the measured
+    distance is scaled to the simulated length from the same start.
     """
     if avg_speed not in ("time", "distance"):
         raise ValueError(f"avg_speed = {avg_speed!r}: allowed: 'time', 'distance'")

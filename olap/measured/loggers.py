@@ -96,6 +96,8 @@ def _split_header(h: str):
 
 
 def unit_key(role, unit, where):
+    """The key of ``unit`` in ``UNITS[role]`` (case and spaces ignored); a ProblemError at
+    ``where`` for an unknown one."""
     table = UNITS[role]
     key = unit.strip().lower().replace(" ", "").replace("²", "^2")
     for name in table:

@@ -325,8 +325,8 @@ def write_figures(laps, problem, out, gg_speed=None, labels=None) -> list:
     if sims:
         es = [energy(lap, car(lap)) for lap, _ in sims]
         labs = [lab for _, lab in sims]
-        written.append(style.save(energy_split(es, labs, lap_colors([lap for lap, _ in sims], labs)),
-                             out / "energy.png"))
+        split = energy_split(es, labs, lap_colors([lap for lap, _ in sims], labs))
+        written.append(style.save(split, out / "energy.png"))
     if len(laps) >= 2:
         if all(np.all(np.isfinite(np.asarray(lap.t, float))) for lap in laps[:2]):
             written.append(style.save(time_delta(laps[0], laps[1], labels[:2]), out / "delta.png"))

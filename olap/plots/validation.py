@@ -110,7 +110,8 @@ def write_validation_figures(sim_laps, measured, out, labels=None) -> list:
         meas = measured
         if hasattr(measured, "scaled") and getattr(measured, "has_trace", True):
             meas = measured.scaled(length)
-        written.append(style.save(accel_traces(sims + [meas], labels), out / "validation_accel.png"))
+        written.append(style.save(accel_traces(sims + [meas], labels),
+                                  out / "validation_accel.png"))
     return written
 
 

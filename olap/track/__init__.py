@@ -21,10 +21,10 @@ noise of the racetrack-database centre lines (already smoothed once) without fla
 it matters (on Spa, 0.25 vs 0.5 m moves a fixed-line QSS lap by about 2 %), so every summary states
 the level used.
 
-Segment tables get a node at every joint of two segments, carrying the tighter side's
-curvature, and a short cell of ds^2 / ``JOINT_CELL_SCALE`` on the other side; the rest of each
-segment is split into equal steps (``geometry._segment_nodes``). The mesh is then non-uniform, and the
-lap time converges to second order in ds as on point data (Estoril: 0.02 % between 2 m and the
+Segment tables get a node at every joint of two segments, carrying the tighter side's curvature,
+and a short cell of ds^2 / ``JOINT_CELL_SCALE`` on the other side; the rest of each segment is
+split into equal steps (``geometry._segment_nodes``). The mesh is then non-uniform, and the lap
+time converges to second order in ds as on point data (Estoril: 0.02 % between 2 m and the
 converged lap; uniform nodes with cell-averaged curvature were first order, 0.3 %).
 
 Sign conventions: arc length s along the driving direction, heading psi counter-clockwise from +x,

@@ -61,6 +61,8 @@ def local_to_wgs84(x, y, origin):
 
 
 def gps_column(values, key, where):
+    """``values`` (a GPS trace's column ``key``) as a 1-D float array; a TrackError at ``where``
+    otherwise."""
     try:
         arr = np.asarray(values, dtype=float)
     except (TypeError, ValueError):

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 from ...lap.energy import KWH
+from .settings import StintSpec
 
 
 @dataclass(frozen=True)
