@@ -248,25 +248,17 @@ class Problem:
         line, IPOPT options, regularisation, retry and energy budget."""
         from .sweeps import sweep
 
-        kw.setdefault("ipopt", self.ipopt_options())
-        for key in ("regularisation", "retry"):
-            if key in self.solver:
-                kw.setdefault(key, self.solver[key])
+        kw = self._ocp_defaults(kw, line)
         kw.setdefault("energy_budget", self.ocp_options().get("energy_budget"))
-        return sweep(self.track, self.vehicle, params,
-                     line=line or self.solver.get("line", "fixed"), **kw)
+        return sweep(self.track, self.vehicle, params, **kw)
 
     def pareto(self, **kw):
         """``olap.planning.pareto`` of this problem's track and car, with its [solver] IPOPT
         options, regularisation, retry and line."""
         from .planning import pareto
 
+        kw = self._ocp_defaults(kw)
         opts = self.ocp_options()
-        kw.setdefault("line", self.solver.get("line", "fixed"))
-        kw.setdefault("ipopt", self.ipopt_options())
-        for key in ("regularisation", "retry"):
-            if key in opts:
-                kw.setdefault(key, opts[key])
         if "energy_budget" in opts:
             kw.setdefault("include", (opts["energy_budget"],))
         return pareto(self.track, self.vehicle, **kw)
@@ -280,13 +272,7 @@ class Problem:
 
         where = str(self.path) if self.path else self.name
         check_keys(self.stint_table, STINT_KEYS, f"{where}: [stint]", ProblemError)
-        kw = table_settings(self.stint_table, where, **kw)
-        opts = self.ocp_options()
-        kw.setdefault("line", self.solver.get("line", "fixed"))
-        kw.setdefault("ipopt", self.ipopt_options())
-        for key in ("regularisation", "retry"):
-            if key in opts:
-                kw.setdefault(key, opts[key])
+        kw = self._ocp_defaults(table_settings(self.stint_table, where, **kw))
         return stint(self.track, self.vehicle, **kw)
 
     def fit(self, measured, **kw):
@@ -297,6 +283,17 @@ class Problem:
 
         kw.setdefault("ipopt", self.ipopt_options())
         return fit(self.track, self.vehicle, measured, **kw)
+
+    def _ocp_defaults(self, kw: dict, line: str | None = None) -> dict:
+        """``kw`` with the [solver] OCP settings where it has none: the line (``line`` over the
+        file's; "fixed"), the IPOPT options, regularisation and retry."""
+        kw = dict(kw)
+        kw["line"] = line or kw.get("line") or self.solver.get("line", "fixed")
+        kw.setdefault("ipopt", self.ipopt_options())
+        for key in ("regularisation", "retry"):
+            if key in self.solver:
+                kw.setdefault(key, self.solver[key])
+        return kw
 
     def ipopt_options(self) -> dict:
         """The IPOPT options of [solver]: its [solver.ipopt] table and the max_iter, tol and
