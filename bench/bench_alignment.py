@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""Alignment of logs to the track (olap.calibration.alignment) and the fits on them: a hidden
-LMP3 (three parameters 3-4 % off the shipped car), lapped by the QSS, logged by
-olap.synthetic_log (15 Hz, 1 km/h speed and 1.5 m GPS noise) with the beacon at 5 places along
-the lap, both directions, the distance 1 % long or short; fitted with the alignment estimated
+"""Alignment of logs to the track (olap.calibration.alignment) and the fits on them: a hidden LMP3
+(three parameters 3-4 % off the shipped car), lapped by the QSS, logged by
+olap.synthetic.synthetic_log (15 Hz, 1 km/h speed and 1.5 m GPS noise) with the beacon at 5 places
+along the lap, both directions, the distance 1 % long or short; fitted with the alignment estimated
 (align='auto') and with it switched off (align='none'). Prints, per log: the errors of the start
-[m] and of the distance scale, the largest parameter error [%], the speed residual over its
-sigma, the wall time, and with the alignment off the status and residual ratio. Circuits:
-Estoril (bundled) and those of ../shared/tracks named (skipped when missing).
+[m] and of the distance scale, the largest parameter error [%], the speed residual over its sigma,
+the wall time, and with the alignment off the status and residual ratio.
+Circuits: Estoril (bundled) and those of ../shared/tracks named (skipped when missing).
 
 Usage:  python bench/bench_alignment.py [--circuits estoril Monza] [--ds 4]
 """

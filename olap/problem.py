@@ -38,7 +38,7 @@ from . import progress
 from .errors import OlapError, ProblemError, TrackError, VehicleError, check_keys
 from .track import DEFAULT_DS, DEFAULT_SMOOTHING, Track, check_ds
 from .util import fileio
-from .vehicle import Vehicle, load_vehicle
+from .vehicle import Vehicle, load_vehicle, read_vehicle_table, resolve_vehicle_file
 
 TRACK_KEYS = {"file", "ds", "smoothing", "closed", "width", "start_speed", "segment", "name",
               "start_x", "start_y", "start_heading", "allow_crossing", "check_mesh", "catalogue"}
@@ -413,7 +413,6 @@ def _apply_overrides(data: dict, overrides, path: Path) -> Path | None:
         value = setting_value(text)
         table = data.setdefault(parts[0], {})
         if parts[0] == "vehicle" and "file" in table:  # set keys of the car's own file
-            from .calibration.writeback import read_vehicle_table, resolve_vehicle_file
 
             followed = resolve_vehicle_file(table["file"], path.parent)
             table = data["vehicle"] = _deep_copy(read_vehicle_table(followed))
@@ -435,7 +434,6 @@ def _deep_copy(d):
 
 def _default_vehicle_file() -> Path:
     """The vehicle file of the bundled default problem."""
-    from .calibration.writeback import resolve_vehicle_file  # interim: olap.vehicle.loader's
 
     path = default_problem_path()
     return resolve_vehicle_file(fileio.read_toml(path, ProblemError)["vehicle"]["file"],
@@ -550,6 +548,8 @@ def _build_track(spec, base, where, ds, closed):
         if "segment" in spec:
             if "file" in spec:
                 raise ProblemError(f"{where}: [track] has both 'file' and 'segment'; use one")
+            _refuse(spec, "smoothing", where, "segments are exact geometry, not point data; "
+                    "allowed: smoothing with a .csv or .geojson file")
             opts = {k: spec[k] for k in ("width", "start_speed", "name", "start_x", "start_y",
                                          "start_heading") if k in spec}
             return Track.from_segments(spec["segment"], ds=ds,
@@ -571,9 +571,15 @@ def _build_track(spec, base, where, ds, closed):
                 kw["allow_crossing"] = spec.get("allow_crossing", defaults.get("allow_crossing"))
             if closed is not None:
                 kw["closed"] = closed
-            if ext != ".csv" and "width" in spec:
+            if ext == ".csv":
+                _refuse(spec, "width", where, "a racetrack CSV has its own widths (its "
+                        "w_tr_right_m and w_tr_left_m columns); allowed: width with a .geojson "
+                        "outline or [[track.segment]] tables")
+            elif "width" in spec:
                 kw["width"] = spec["width"]
         elif ext == ".toml":
+            _refuse(spec, "smoothing", where, "a segment file is exact geometry, not point "
+                    "data; allowed: smoothing with a .csv or .geojson file")
             if closed is not None:
                 kw["closed"] = closed
             if "width" in spec:
@@ -582,6 +588,13 @@ def _build_track(spec, base, where, ds, closed):
     except TrackError as exc:
         raise TrackError(f"{where}: {exc}" if not str(exc).startswith(where) else str(exc)) \
             from None
+
+
+def _refuse(spec, key, where, why):
+    """A ProblemError when the [track] table ``spec`` has ``key``, which its kind of track
+    cannot honour (``why``): no option is silently ignored."""
+    if key in spec:
+        raise ProblemError(f"{where}: [track] {key} = {spec[key]!r}: {why}")
 
 
 def _blame_option(exc, path, overrides):
@@ -607,7 +620,6 @@ def _blame_option(exc, path, overrides):
 def _load_vehicle(table: dict, path: Path, where: str | None = None):
     """(the problem's car, the file its [vehicle] table is in, that table); ``where``: the
     command-line option that gave its file (errors name it instead of the problem file)."""
-    from .calibration.writeback import resolve_vehicle_file  # interim: olap.vehicle.loader's
 
     if where is not None and "file" in table:
         try:
@@ -635,7 +647,6 @@ def _load_vehicle(table: dict, path: Path, where: str | None = None):
 
 def _vehicle_of_file(vfile: Path):
     """(the car of a vehicle file, the file, its [vehicle] table)."""
-    from .calibration.writeback import read_vehicle_table  # interim: olap.vehicle.loader's
 
     table = read_vehicle_table(vfile)
     try:

@@ -45,7 +45,7 @@ URL_ENV = "OLAP_DATA_URL"  # base URL of a mirror: {base}/{repository}/{commit}/
 DIR_ENV = "OLAP_DATA_DIR"  # where the cache goes (default: the user's cache folder)
 TIMEOUT = 30.0  # s: a server that sends nothing for this long has failed
 RETRIES = 1  # another attempt after a failed download (network hiccups), 1 s later
-DEFAULT_WIDTH = 12.0  # m, an outline's width when none is given (olap.track.from_geojson's)
+DEFAULT_WIDTH = 12.0  # m, an outline's width when none is given (olap.Track.from_geojson's)
 
 
 class CatalogueError(TrackError):

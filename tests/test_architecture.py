@@ -29,47 +29,10 @@ MAX_FUNCTION_LINES = 120
 # ---------------------------------------------------------------------------- exceptions
 # Each exception names what it allows and why; one that is no longer needed fails the test
 # (``test_no_exception_is_stale``), so that the list only shrinks.
-#
-# Helper A's branch (h/vehicle, issue 30) untangles the vehicle package: the grip tables move
-# to the QSS, the cars stop running solves (their warm-start laps), the parsing helpers become
-# public. Until it lands, the vehicle package keeps its cycle through the QSS, its two upward
-# imports and its private names; the lead deletes these entries when merging it.
-VEHICLE_CYCLE = frozenset({
-    "olap.qss", "olap.vehicle", "olap.vehicle.point_mass_rows",
-    "olap.vehicle.two_track.envelope", "olap.vehicle.two_track.model",
-    "olap.vehicle.two_track.rows", "olap.vehicle.two_track.solve",
-    "olap.vehicle.two_track.tables"})
-ALLOWED_CYCLES = {VEHICLE_CYCLE: "helper A's h/vehicle removes it (the QSS's grip tables)"}
-ALLOWED_UPWARD = {  # (importer, imported): why
-    ("olap.vehicle.point_mass_rows", "olap.qss"): "h/vehicle: the OCP runs the warm start",
-    ("olap.vehicle.dynamic.rows", "olap.ocp"): "h/vehicle: the OCP runs the warm start",
-}
-ALLOWED_PRIVATE = {  # (importer, imported module, name): why
-    **{(a, b, n): "h/vehicle: public parsing and wheel helpers" for a, b, n in (
-        ("olap.vehicle.two_track.model", "olap.vehicle", "_number"),
-        ("olap.vehicle.two_track.model", "olap.vehicle", "_sub"),
-        ("olap.vehicle.two_track.model", "olap.vehicle.two_track.envelope", "_cached_envelope"),
-        ("olap.vehicle.two_track.model", "olap.vehicle.two_track.solve", "_drive_split"),
-        ("olap.vehicle.two_track.model", "olap.vehicle.two_track.solve", "_first_crossing"),
-        ("olap.vehicle.two_track.model", "olap.vehicle.two_track.solve", "_max_force"),
-        ("olap.vehicle.two_track.model", "olap.vehicle.two_track.wheels", "_cap_y"),
-        ("olap.vehicle.two_track.model", "olap.vehicle.two_track.wheels", "_mu_x"),
-        ("olap.vehicle.two_track.model", "olap.vehicle.two_track.wheels", "_mu_y"),
-        ("olap.vehicle.two_track.model", "olap.vehicle.two_track.wheels", "_wheel_coeffs"),
-        ("olap.vehicle.two_track.envelope", "olap.vehicle.two_track.solve", "_first_crossing"),
-        ("olap.vehicle.two_track.envelope", "olap.vehicle.two_track.solve", "_max_force"),
-        ("olap.vehicle.two_track", "olap.vehicle.two_track.solve", "_first_crossing"),
-        ("olap.vehicle.two_track", "olap.vehicle.two_track.solve", "_max_force"),
-        ("olap.vehicle.two_track.solve", "olap.vehicle.two_track.wheels", "_cap_y"),
-        ("olap.vehicle.two_track.solve", "olap.vehicle.two_track.wheels", "_mu_x"),
-        ("olap.vehicle.two_track.tables", "olap.vehicle.two_track.wheels", "_mu_x"),
-        ("olap.vehicle.two_track.rows", "olap.vehicle.two_track.wheels", "_mu_x"),
-        ("olap.vehicle.two_track.rows", "olap.vehicle.two_track.wheels", "_mu_y"),
-        ("olap.vehicle.two_track.rows", "olap.vehicle.two_track.wheels", "_wheel_coeffs"),
-        ("olap.vehicle.dynamic.model", "olap.vehicle", "_number"),
-        ("olap.vehicle.dynamic.rows", "olap.vehicle.two_track.wheels", "_cap_y"),
-        ("olap.vehicle.dynamic.rows", "olap.vehicle.two_track.wheels", "_mu_x"))},
-}
+
+ALLOWED_CYCLES = {}  # frozenset of modules: why (none)
+ALLOWED_UPWARD = {}  # (importer, imported): why (none)
+ALLOWED_PRIVATE = {}  # (importer, imported module, name): why (none)
 ALLOWED_LONG = {}  # "module:function": why (none: every function fits)
 
 

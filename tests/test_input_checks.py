@@ -158,6 +158,35 @@ def test_an_open_track_in_a_problem_file_and_on_the_command_line(tmp_path, capsy
     assert json.loads((out / "summary.json").read_text())["closed"] is False
 
 
+@pytest.mark.parametrize("track, key, needle", [
+    ('segment = [{ type = "straight", length = 100.0 }, { type = "arc", length = 157.0796, '
+     'radius = 50.0, direction = "left" }, { type = "straight", length = 100.0 }, '
+     '{ type = "arc", length = 157.0796, radius = 50.0, direction = "left" }]\nsmoothing = 0.5',
+     "smoothing = 0.5",
+     "segments are exact geometry"),
+    (f'file = "{ROOT / "tracks" / "estoril.toml"}"\nsmoothing = 0.5', "smoothing = 0.5",
+     "a segment file is exact geometry"),
+    ("file = \"{csv}\"\nwidth = 9.0", "width = 9.0", "a racetrack CSV has its own widths"),
+])
+def test_a_track_option_its_kind_cannot_honour_is_an_error(tmp_path, capsys, track, key,
+                                                               needle):
+    """Every [track] option does what it says or is an error naming it: smoothing on exact
+    geometry (segments), a width on a racetrack CSV (whose columns hold the widths)."""
+    csv = tmp_path / "t.csv"
+    theta = np.linspace(0.0, 2 * np.pi, 200, endpoint=False)
+    np.savetxt(csv, np.c_[300 * np.cos(theta), 200 * np.sin(theta), np.full((200, 2), 6.0)],
+               delimiter=",", header=HEADER[2:], fmt="%.4f")
+    problem = tmp_path / "p.toml"
+    problem.write_text("[track]\n" + track.replace("{csv}", str(csv)) + "\n" + GOOD_VEHICLE)
+    out = tmp_path / "out"
+    assert main(["solve", str(problem), "--method", "qss", "--out", str(out)]) == 2
+    _one_line_error(capsys, str(problem), f"[track] {key}", needle, "allowed:")
+    assert _files(out) == []
+    problem.write_text("[track]\n" + track.replace("{csv}", str(csv)).rpartition("\n")[0]
+                       + "\n" + GOOD_VEHICLE)  # without the option: solves
+    assert main(["solve", str(problem), "--method", "qss", "--out", str(out)]) == 0
+
+
 def test_the_closure_tolerance_is_the_width_or_two_spacings():
     """A loop whose last point is a width short of its first closes; past the larger of the
     width and two spacings it is open."""

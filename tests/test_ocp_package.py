@@ -167,8 +167,9 @@ def test_the_ocp_never_asks_for_the_model():
     olap/ocp/ (planning depends on the OCP, one way)."""
     for path in sorted((ROOT / "olap" / "ocp").glob("*.py")):
         text = path.read_text()
+        asks = re.sub(r"from \.\.model import", "", text)  # the protocol, typed against
         assert not re.search(r'"two_track"|_is_two_track|"model"|\.model\b|"ab" in|'
-                             r'isinstance\([^)]*Vehicle', text), path
+                             r'isinstance\([^)]*Vehicle', asks), path
         assert "planning" not in re.findall(r"from \.\.(\w+)", text), path
         for mod, names in re.findall(r"from (\.[\w.]*) import \(?([^)\n]*)", text):
             private = [n.strip() for n in names.split(",") if n.strip().startswith("_")

@@ -7,8 +7,9 @@ import math
 import re
 from pathlib import Path
 
-from ..errors import OlapError, ProblemError, VehicleError
+from ..errors import OlapError, ProblemError
 from ..util import fileio
+from ..vehicle import resolve_vehicle_file
 
 
 FIT_MARKER = "# --- olap fit"
@@ -84,28 +85,6 @@ def vehicle_source(source) -> Path:
         raise ProblemError(f"{path}: [vehicle] has file = ... and keys of its own; write the "
                            f"fit from the vehicle file itself")
     return path
-
-
-# interim, until helper A's branch (h/vehicle) lands: its olap.vehicle.loader has the one
-# vehicle-file resolver, resolve_vehicle_file and read_vehicle_table, with these signatures; then
-# these two go and olap.problem and this module import them from there
-def resolve_vehicle_file(ref, base_dir) -> Path:
-    """The vehicle file that ``file = ref`` names in a file of the folder ``base_dir`` (a
-    problem file's ``[vehicle] file = "vehicles/lmp3.toml"``): ``ref`` itself when absolute,
-    else relative to ``base_dir``."""
-    path = Path(ref)
-    return path if path.is_absolute() else Path(base_dir) / path
-
-
-def read_vehicle_table(path) -> dict:
-    """The ``[vehicle]`` table of the vehicle file ``path`` (VehicleErrors name the file: one
-    that cannot be read or parsed, no [vehicle] table, a [vehicle] that is not a table)."""
-    data = fileio.read_toml(path, VehicleError)
-    if "vehicle" not in data:
-        raise VehicleError(f"{path}: no [vehicle] table")
-    if not isinstance(data["vehicle"], dict):
-        raise VehicleError(f"{path}: [vehicle] must be a table")
-    return data["vehicle"]
 
 
 def write_fitted_vehicle(result, source, path, overrides=None) -> Path:

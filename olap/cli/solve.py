@@ -31,8 +31,9 @@ def add_solve(sub):
     s.add_argument("--budget", type=float, default=None, metavar="KWH",
                    help="OCP: store energy allowed per lap [kWh] (fuel or battery)")
     s.add_argument("--compare-models", action="store_true",
-                   help="a two-track problem: also drive its equivalent point mass (QSS) and "
-                   "show where the time goes")
+                   help="a two-track or dynamic car: also drive its simpler models (the point "
+                   "mass, the quasi-static two-track) by the same method and line, and show "
+                   "where the time and the energy go")
 
 
 def add_validate(sub):

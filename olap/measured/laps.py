@@ -238,7 +238,7 @@ class MeasuredLap:
         (lat, lon and the sample times t), resampled at ``ds`` [m], ``width`` [m] wide (one
         number, or one per sample), with the GPS noise ``smoothing`` [m per axis] and
         ``accel_noise`` [m/s^2] (defaults: ``track.DEFAULT_GPS_NOISE`` = 1.5 m,
-        ``track.DEFAULT_GPS_ACCEL_NOISE`` = 2 m/s^2). A lap from line to line closes on
+        ``track.DEFAULT_GPS_ACCEL_NOISE`` = 1.5 m/s^2). A lap from line to line closes on
         itself; an out- or in-lap does not and is an error. ProblemError without GPS."""
         from ..errors import TrackError
         from ..track import DEFAULT_GPS_ACCEL_NOISE, DEFAULT_GPS_NOISE, Track
