@@ -128,8 +128,8 @@ class Driveline:
     def __post_init__(self):
         effs = self.efficiency if isinstance(self.efficiency, tuple) else (self.efficiency,)
         for e in effs:
-            _check(0 < e <= 1, "vehicle.powertrain", "driveline_efficiency", e,
-                   "an efficiency in (0, 1]")
+            _check(is_number(e) and 0 < e <= 1, "vehicle.powertrain", "driveline_efficiency",
+                   e, "an efficiency in (0, 1]")
 
     def eta(self, gear=None):
         """The efficiency in ``gear`` (1-based, numpy int array; ignored for one number)."""
@@ -154,8 +154,8 @@ class ConstantEngine:
     model = "constant"
 
     def __post_init__(self):
-        _check(0 < self.efficiency <= 1, "vehicle.powertrain", "engine_efficiency",
-               self.efficiency, "an efficiency in (0, 1]")
+        _check(is_number(self.efficiency) and 0 < self.efficiency <= 1, "vehicle.powertrain",
+               "engine_efficiency", self.efficiency, "an efficiency in (0, 1]")
 
     def fuel_power(self, brake_power, rpm=None, firing=None):
         """Fuel power [W] (lower heating value) for ``brake_power`` >= 0 [W]."""
@@ -292,20 +292,27 @@ class ElectricMachine:
     """Electric machines and their inverters as one stage: ``loss = (a, b, c)`` with, per
     machine, P_in = a P_out^2 + b P_out + c [kW] (TUM mintime's fit of measured data; c is a
     standing loss while the machine turns), ``machines`` of them sharing the power equally; or
-    ``efficiency`` alone (one number, drive and regeneration). As a generator converting P_mech
-    [W] it delivers P_mech minus the same loss at that power."""
+    ``efficiency`` alone (one number for the drive; ``regen_efficiency`` for the other way,
+    default the same). As a generator converting P_mech [W] it delivers P_mech minus the same
+    loss at that power (or P_mech regen_efficiency)."""
 
     loss: tuple | None = None
     efficiency: float | None = None
     machines: int = 1
+    regen_efficiency: float | None = None
 
     def __post_init__(self):
         w = "vehicle.powertrain.machine"
         if (self.loss is None) == (self.efficiency is None):
             raise VehicleError(f"{w}: give loss = [a, b, c] (P_in = a P^2 + b P + c, kW per "
                                f"machine) or efficiency, one of them")
-        if self.efficiency is not None:
-            _check(0 < self.efficiency <= 1, w, "efficiency", self.efficiency, "in (0, 1]")
+        for key in ("efficiency", "regen_efficiency"):
+            val = getattr(self, key)
+            if val is not None:
+                _check(is_number(val) and 0 < val <= 1, w, key, val, "in (0, 1]")
+        if self.regen_efficiency is not None and self.loss is not None:
+            raise VehicleError(f"{w}: regen_efficiency goes with efficiency; a loss = [a, b, c] "
+                               f"fit gives the generator's loss itself")
         if self.loss is not None and len(self.loss) != 3:
             raise VehicleError(f"{w}.loss = {list(self.loss)!r}: must be [a, b, c]")
         if not (isinstance(self.machines, int) and self.machines >= 1):
@@ -328,7 +335,8 @@ class ElectricMachine:
     def power_regen(self, power_mech):
         """Electric power delivered [W] from mechanical power ``power_mech`` >= 0 [W] braked."""
         if self.loss is None:
-            return power_mech * self.efficiency
+            eta = self.efficiency if self.regen_efficiency is None else self.regen_efficiency
+            return power_mech * eta
         return power_mech - self.loss_power(power_mech)
 
 
@@ -376,6 +384,110 @@ class Battery:
         return self.resistance * i * i
 
 
+# ============================================================================ the chain
+STAGES = ("driveline", "engine", "machine", "battery")  # loss_powers' keys, store side last
+
+
+@dataclass(frozen=True)
+class LossChain:
+    """The stages between a powertrain's store and its hubs, composed (module docstring).
+
+    ``engine`` (a combustion engine: ConstantEngine, WillansEngine or EngineMap) with ``fuel``;
+    or ``machine`` (ElectricMachine) with an optional ``battery`` (None: the machine's
+    electric power is the store's); or neither (the store is the driveline's input: a
+    power-limited car's "wheel" energy through ``drive_efficiency``). ``regen_power`` [W]: the
+    braking power at the wheels an electric car can recover (0: none).
+
+    Every method takes powers per point (numpy arrays, or CasADi expressions for
+    ``store_power``): ``p_hub`` >= 0 the drive power the hubs deliver [W] (wheel power plus the
+    tyres' slip loss, which is the car's, not the chain's), ``p_brake`` >= 0 the braking power
+    at the wheels [W], ``rpm`` the engine or motor speed and ``gear`` (1-based) of the
+    operating point (``powertrain.operating_point(v)``). Energies are these times the segment
+    times. The balance, per point and to round-off:
+
+        store_power = p_hub - recovered + sum(loss_powers.values())
+
+    with ``recovered`` the braking power that reaches the hubs' side of the chain
+    (``regen_power(p_brake)``, min(p_brake, regen_power)) and every stage's loss counted on the
+    drive and on the regeneration path."""
+
+    driveline: Driveline = Driveline(1.0)
+    engine: object | None = None
+    fuel: Fuel | None = None
+    machine: ElectricMachine | None = None
+    battery: Battery | None = None
+    regen_power: float = 0.0
+
+    @property
+    def store(self) -> str:
+        """The store's kind: "fuel", "battery" or "wheel"."""
+        return "fuel" if self.engine is not None else \
+            "battery" if self.machine is not None else "wheel"
+
+    def recovered(self, p_brake):
+        """Braking power [W] the chain takes back at the wheels: min(p_brake, regen_power) for
+        an electric car, else 0."""
+        if self.machine is None or not is_symbolic(self.regen_power) and self.regen_power == 0:
+            return 0.0 * p_brake
+        m = _ops(p_brake, self.regen_power)
+        return m.fmin(p_brake, self.regen_power) if m is not np else \
+            np.minimum(p_brake, self.regen_power)
+
+    def _drive_side(self, p_hub, rpm, gear, firing):
+        """(input of the driveline, input of the converter = the store's power when drawing)."""
+        p_in = self.driveline.power_in(p_hub, gear)
+        if self.engine is not None:
+            return p_in, self.engine.fuel_power(p_in, rpm, firing)
+        if self.machine is not None:
+            return p_in, self.machine.power_in(p_in)
+        return p_in, p_in
+
+    def _regen_side(self, p_brake, gear):
+        """(braking power taken, machine's mechanical input, its electric output) [W]."""
+        taken = self.recovered(p_brake)
+        if self.machine is None:
+            return taken, 0.0 * taken, 0.0 * taken
+        mech = taken * self.driveline.eta(gear)
+        return taken, mech, self.machine.power_regen(mech)
+
+    def store_power(self, p_hub, p_brake=0.0, rpm=None, gear=None, firing=None):
+        """The power [W] the store gives (fuel power on the lower heating value, or the
+        battery's chemical power; < 0 while it is charged) for drive power ``p_hub`` and braking
+        power ``p_brake``. ``firing``: the combustion engine's firing factor (see
+        ``WillansEngine.fuel_power``; the OCP passes a smooth one)."""
+        _, conv = self._drive_side(p_hub, rpm, gear, firing)
+        if self.machine is None:
+            return conv
+        _, _, elec_back = self._regen_side(p_brake, gear)
+        terminal = conv - elec_back
+        if self.battery is None:
+            return terminal
+        return self.battery.chemical_power(terminal)
+
+    def loss_powers(self, p_hub, p_brake=0.0, rpm=None, gear=None) -> dict:
+        """{stage: loss power [W]} of ``STAGES`` (numpy; zeros for a stage the chain has not).
+        The battery's is at the net terminal power (drive minus regeneration at the same
+        point)."""
+        p_hub = np.asarray(p_hub, float)
+        zero = np.zeros(np.broadcast(p_hub, np.asarray(p_brake, float)).shape)
+        p_in, conv = self._drive_side(p_hub, rpm, gear, None)
+        out = {k: zero.copy() for k in STAGES}
+        out["driveline"] = out["driveline"] + (p_in - p_hub)
+        if self.engine is not None:
+            out["engine"] = out["engine"] + (conv - p_in)
+            return out
+        if self.machine is None:
+            return out
+        out["machine"] = out["machine"] + (conv - p_in)
+        taken, mech, elec_back = self._regen_side(np.asarray(p_brake, float), gear)
+        out["driveline"] = out["driveline"] + (taken - mech)
+        out["machine"] = out["machine"] + (mech - elec_back)
+        if self.battery is not None:
+            terminal = conv - elec_back
+            out["battery"] = out["battery"] + (self.battery.chemical_power(terminal) - terminal)
+        return out
+
+
 # ============================================================================ tyres
 def slip_from_force(ratio, shape=None, stiffness=None):
     """The longitudinal slip kappa of a tyre using ``ratio`` = F_x / (mu_x F_z) of its grip
@@ -407,6 +519,6 @@ def slip_loss(force, speed, kappa):
     return force * speed * kappa
 
 
-__all__ = ["Fuel", "Driveline", "ConstantEngine", "WillansEngine", "EngineMap",
+__all__ = ["LossChain", "STAGES", "Fuel", "Driveline", "ConstantEngine", "WillansEngine", "EngineMap",
            "ElectricMachine", "Battery", "slip_from_force", "slip_loss", "GASOLINE_LHV",
            "GASOLINE_DENSITY"]

@@ -7,7 +7,11 @@ Three kinds, all frozen dataclasses with the same interface:
   the envelope at speed ``v`` [m/s]; smooth, for the optimal-control problem (CasADi or numpy).
 * ``gear(v)``, ``engine_rpm(v)``: the operating point (recovered after a solve for ICE).
 * ``max_speed``: the speed beyond which no drive force exists (rev limiter in top gear) [m/s].
-* efficiencies for the energy post-processing (``olap.lap.energy``).
+* ``chain``: the loss chain from the store to the hubs (``olap.vehicle.chain.LossChain``) for
+  the energy post-processing (``olap.lap.energy``) and the OCP's energy row; built from the
+  powertrain's own stages where it has them (an ICE's ``engine_map`` and ``fuel``, an electric
+  car's ``machine`` and ``battery``), else from its constant efficiencies, which reproduce the
+  seed paper's eq. 14-15 exactly.
 """
 from __future__ import annotations
 
@@ -19,6 +23,7 @@ import numpy as np
 
 from ..util.numeric import is_number
 from ..errors import VehicleError
+from .chain import ConstantEngine, Driveline, ElectricMachine, Fuel, LossChain
 
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
 
@@ -75,6 +80,11 @@ class PowerLimited:
     def tank_to_wheel(self):
         return self.drive_efficiency
 
+    @property
+    def chain(self) -> LossChain:
+        """Wheel energy through ``drive_efficiency`` (store "wheel")."""
+        return LossChain(driveline=Driveline(self.drive_efficiency))
+
 
 @dataclass(frozen=True)
 class Electric:
@@ -90,6 +100,9 @@ class Electric:
     regen_power: float = 250000.0
     regen_efficiency: float = 0.8
     max_rpm: float = math.inf
+    machine: ElectricMachine | None = None  # None: drive_efficiency, regen_efficiency
+    battery: object | None = None  # olap.vehicle.chain.Battery; None: no battery loss
+    driveline_efficiency: float = 1.0  # the reduction's, with a machine of its own
     kind = "electric"
 
     def __post_init__(self):
@@ -132,6 +145,15 @@ class Electric:
     def tank_to_wheel(self):
         return self.drive_efficiency
 
+    @property
+    def chain(self) -> LossChain:
+        """The reduction, the machine (``machine``, else one with ``drive_efficiency`` battery
+        to wheel and ``regen_efficiency`` back) and the ``battery``."""
+        machine = self.machine or ElectricMachine(efficiency=self.drive_efficiency,
+                                                  regen_efficiency=self.regen_efficiency)
+        return LossChain(driveline=Driveline(self.driveline_efficiency), machine=machine,
+                         battery=self.battery, regen_power=self.regen_power)
+
 
 @dataclass(frozen=True)
 class ICE:
@@ -155,6 +177,8 @@ class ICE:
     engine_efficiency: float = 0.3
     fuel_energy_density: float = 9.6111  # kWh per litre (paper ref. [9])
     torque_factor: float = 1.0
+    engine_map: object | None = None  # olap.vehicle.chain engine; None: engine_efficiency
+    fuel: Fuel | None = None  # None: fuel_energy_density kWh/L at gasoline's density
     kind = "ice"
 
     def __post_init__(self):
@@ -236,6 +260,16 @@ class ICE:
     @property
     def tank_to_wheel(self):
         return self.driveline_efficiency * self.engine_efficiency
+
+    @property
+    def chain(self) -> LossChain:
+        """The gearbox and final drive (``driveline_efficiency``), the engine (``engine_map``,
+        else ``engine_efficiency`` at every point) and the ``fuel`` (else
+        ``fuel_energy_density``)."""
+        engine = self.engine_map or ConstantEngine(self.engine_efficiency)
+        fuel = self.fuel or Fuel.from_energy_density(self.fuel_energy_density)
+        return LossChain(driveline=Driveline(self.driveline_efficiency), engine=engine,
+                         fuel=fuel)
 
 
 # Width [m/s] of the ramp that replaces each step of the ICE envelope (an upshift at the rev
