@@ -93,8 +93,15 @@ def test_electric_machine_mintimes_loss_fit():
     m = ElectricMachine(loss=(a, b, c), machines=2)
     p = 50.0  # kW per machine
     assert m.power_in(100e3) == pytest.approx(2 * (a * p * p + b * p + c) * 1e3, rel=RT)
-    assert m.power_regen(100e3) == pytest.approx(100e3 - 2 * (a * p * p + (b - 1) * p + c) * 1e3,
+    # the generator: the same loss without the standing part c (the drive side counts it)
+    assert m.power_regen(100e3) == pytest.approx(100e3 - 2 * (a * p * p + (b - 1) * p) * 1e3,
                                                   rel=RT)
+    assert m.standing_loss == pytest.approx(2 * c * 1e3, rel=RT)
+    # mintime's inverter fit after the machine's: P_inv = ai m^2 + bi m + ci, m the machine's
+    ai, bi, ci = -7.07138661579e-4, 1.139958410466637, 1.004970807882952
+    mi = ElectricMachine(loss=(a, b, c), machines=2, inverter=(ai, bi, ci))
+    mk = a * p * p + b * p + c
+    assert mi.power_in(100e3) == pytest.approx(2 * (ai * mk * mk + bi * mk + ci) * 1e3, rel=RT)
     e = ElectricMachine(efficiency=0.9)
     assert e.power_in(90.0) == pytest.approx(100.0, rel=RT)
     assert e.power_regen(100.0) == pytest.approx(90.0, rel=RT)

@@ -8,12 +8,21 @@ import pytest
 
 from olap import Track, Vehicle, energy, solve_qss
 from olap.lap.energy import KWH, TERMS
-from olap.vehicle.powertrain import Electric, PowerLimited
+from olap.vehicle.powertrain import Electric, PowerLimited, without_stages
 from olap.problem import Problem
 from olap.vehicle.tyre import Tyre
 from olap.vehicle import G, Aero
 
 from conftest import ROOT, requires_shared, shared_file
+
+
+def paper(lap, car):
+    """The seed paper's energy of ``lap``: constant efficiencies (the car's stages removed),
+    no tyre losses (eq. 14-15)."""
+    from dataclasses import replace
+
+    return energy(lap, replace(car, powertrain=without_stages(car.powertrain)),
+                  tyre_losses=False)
 
 
 def _segment_work(lap, car):
@@ -42,7 +51,7 @@ def test_constant_speed_circle_energy():
     lap = solve_qss(tr, car)
     v = float(lap.v.mean())
     assert np.ptp(lap.v) < 1e-9 * v  # steady state: the speed is constant round the circle
-    e = energy(lap, car)
+    e = paper(lap, car)
     a = car.aero
     aero = 0.5 * a.rho * a.cda * v * v * tr.length
     rolling = car.tyre.frr * (car.mass * G + 0.5 * a.rho * a.cla * v * v) * tr.length
@@ -86,7 +95,7 @@ def test_full_power_sprint_energy_is_power_times_time():
 
 # ---------------------------------------------------------------------- 6. real laps
 def _check_identities(lap, car):
-    e = energy(lap, car)
+    e = paper(lap, car)
     work = _segment_work(lap, car)
     total = sum(work.values())
     pos = total > 0

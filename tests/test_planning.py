@@ -104,7 +104,8 @@ def test_fuel_budget_for_an_ice_car():
     assert lap.success, lap.message
     e = energy(lap, pb.vehicle)
     assert e.store == pytest.approx(0.9 * e0, rel=1e-5)  # a binding bound: IPOPT's tolerance
-    assert e.fuel_litres == pytest.approx(e.store / KWH / 9.6111, rel=1e-9)
+    assert e.fuel_litres == pytest.approx(e.store / KWH / pb.vehicle.powertrain.fuel_energy_density,
+                                          rel=1e-9)
     assert lap.time > free.time
 
 

@@ -1,4 +1,5 @@
-"""Energy at the wheels and from the store, seed paper eq. 1-2 and 14-15.
+"""Energy at the wheels, through the tyres and the loss chain, from the store: seed paper eq.
+1-2 and 14-15, and the balance of every loss between the store and the road.
 
 For every segment of a lap (path length L, constant acceleration a, v^2 linear in distance):
 
@@ -9,39 +10,94 @@ For every segment of a lap (path length L, constant acceleration a, v^2 linear i
         + F_tyre L                            tyre     (a dynamic car's cornering drag)
 
 The tyre term is the drag of the tyres' slip in corners (the lateral forces' component
-against the path, the steered wheels' turned drive): only a lap of the dynamic car has it
-(its channel ``tyre_drag_N``, from its OCP); the quasi-static models drive without it. A
-dynamic car may also brake while it drives (yaw control): its traction and braking energy are
-then its own drive and brake forces' work (fd L, fb L), and its traction split adds
-``brakes``, the brakes' work on the segments where it drives.
+against the path, the steered wheels' turned drive): a lap of the dynamic car's OCP has it
+from its own solve (its channel ``tyre_drag_N``). A dynamic car may also brake while it
+drives (yaw control): its traction and braking energy are then its own drive and brake
+forces' work (fd L, fb L), and its traction split adds ``brakes``, the brakes' work on the
+segments where it drives.
 
 *Traction* energy counts the segments with F > 0 (the paper's 73/25/2 % split is of this);
-*net* energy counts all segments (on a closed lap its inertia term is ~0). Store energy:
+*net* energy counts all segments (on a closed lap its inertia term is ~0).
 
-* ``ice``: fuel = traction / (driveline_efficiency * engine_efficiency) (eq. 14-15), litres via
-  ``fuel_energy_density`` [kWh/L];
-* ``electric``: battery = traction / drive_efficiency - regen_efficiency * (braking energy,
-  with the braking power capped at ``regen_power``);
-* ``power``: traction / drive_efficiency.
+**From the wheels to the store.** Per segment the hubs deliver the wheel work plus the tyres'
+losses, which the wheel force does not carry:
+
+* *cornering drag* of a lap without ``tyre_drag_N`` (the point mass, the two-track car, any
+  QSS lap): the lateral force F_y = m a_y, shared by the four tyres in proportion to their
+  grip, runs each at the slip angle alpha of the lateral Magic Formula at F_y / (mu_y F_z)
+  (``LATERAL_SHAPE``, or a dynamic car's own front/rear shape), and drags the car by
+  F_y alpha [N] (small angles; a linear tyre: alpha = F_y / C_alpha, drag F_y^2 / C_alpha).
+  The drive force to hold the speed profile grows by it: the loss is max(F L + D L, 0) -
+  max(F L, 0). **This is a post-processed loss**: the QSS and OCP dynamics of the point mass
+  and the two-track car do not carry it (their laps are as fast as without it; only the
+  dynamic car's OCP lap has it in its dynamics);
+* *tyre slip*: the hub force F_x over the driven tyres (in proportion to their grip) runs
+  them at the longitudinal slip kappa of ``LONGITUDINAL_SHAPE`` at F_x / (mu_x F_z)
+  (``olap.vehicle.chain.slip_from_force``), and the contact patches slide: F_x v kappa
+  (``slip_loss``). Braking slip comes out of the kinetic energy, not the store: not counted.
+
+The hub power then goes through the powertrain's loss chain (``powertrain.chain``,
+``olap.vehicle.chain.LossChain``) at the segment's operating point (gear, rpm at its mean
+speed): driveline, engine or electric machine, battery, and back for regeneration. The
+result reads as a balance (``Energy.balance``):
+
+    store = wheel work + cornering drag + tyre slip + driveline + engine | machine + battery
+            - regenerated braking energy
+
+to round-off. With constant efficiencies and ``tyre_losses=False`` the store is today's eq.
+14-15 exactly: fuel = traction / (driveline_efficiency engine_efficiency), a battery's =
+traction / drive_efficiency - regen_efficiency (braking energy, its power capped at
+``regen_power``), a power-limited car's traction / drive_efficiency.
 
 All energies in J; the ``*_kwh`` properties convert at the edge.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..model import VehicleModel
 from ..vehicle import G
+from ..vehicle.chain import slip_from_force
+from ..vehicle.tyre import LATERAL_SHAPE, LONGITUDINAL_SHAPE
 
 KWH = 3.6e6  # J per kWh
 TERMS = ("inertia", "aero", "rolling", "grade")  # every lap's; a dynamic car's adds "tyre"
+# the balance's rows, store side last (``Energy.balance``)
+LOSSES = ("cornering drag", "tyre slip", "driveline", "engine", "machine", "battery")
+WHEELS = ("fr", "fl", "rr", "rl")  # the two-track car's wheel channels (fz_<pos>_N)
+
+
+@dataclass(frozen=True)
+class Balance:
+    """A lap's energy balance [J]: ``rows`` ((item, energy), ...) from the wheel work through
+    every loss to the regenerated braking energy (negative), which sum to ``store``."""
+
+    rows: tuple
+    store: float
+
+    @property
+    def residual(self) -> float:
+        """store - sum of the rows [J] (round-off)."""
+        return self.store - sum(e for _, e in self.rows)
+
+    def shares(self) -> dict:
+        """{item: its share of the store}."""
+        return {k: (e / self.store if self.store else 0.0) for k, e in self.rows}
+
+    def table(self) -> list:
+        """[(item, kWh, % of store)], the store last."""
+        out = [(k, e / KWH, 100.0 * s) for (k, e), s in zip(self.rows, self.shares().values())]
+        return out + [("store", self.store / KWH, 100.0 if self.store else 0.0)]
 
 
 @dataclass(frozen=True)
 class Energy:
-    """Energy of one lap [J]; see the module docstring."""
+    """Energy of one lap [J]; see the module docstring. ``losses``: {LOSSES item: J};
+    ``recovered``: the braking energy the chain takes back at the wheels; ``wheel``: the
+    wheel work of the balance (traction without a dynamic car's cornering drag, which is
+    its row); ``powers``: per-segment powers [W] (``chain_powers``)."""
 
     traction: float
     net: float
@@ -52,6 +108,10 @@ class Energy:
     net_split: dict
     store_kind: str
     fuel_litres: float | None = None
+    losses: dict = field(default_factory=dict)
+    recovered: float = 0.0
+    wheel: float | None = None
+    powers: dict = field(default_factory=dict, repr=False)
 
     @property
     def traction_kwh(self):
@@ -74,6 +134,14 @@ class Energy:
         split = self.traction_split if which == "traction" else self.net_split
         total = sum(split.values())
         return {k: (v / total if total else 0.0) for k, v in split.items()}
+
+    def balance(self) -> Balance:
+        """The balance: wheel work, every loss, minus the recovered braking energy, = store."""
+        wheel = self.traction if self.wheel is None else self.wheel
+        rows = (("wheel work", wheel),) + tuple((k, self.losses.get(k, 0.0)) for k in LOSSES)
+        if self.recovered:
+            rows = rows + (("regenerated", -self.recovered),)
+        return Balance(rows=rows, store=self.store)
 
 
 def segment_terms(vehicle, v0, v1, length, grade):
@@ -129,12 +197,134 @@ def _dynamic_terms(lap, terms, drag, length):
     return terms, t_split, fd * length, fb * length
 
 
-def energy(lap, vehicle: VehicleModel | None = None) -> Energy:
-    """Energy of ``lap`` for ``vehicle`` (default: the lap's own vehicle); eq. 1-2, 14-15."""
+def _segment(x):
+    """Node values to segment means."""
+    x = np.asarray(x, float)
+    return 0.5 * (x[:-1] + x[1:])
+
+
+def wheel_grips(lap, vehicle, vm):
+    """(mu_x Fz, mu_y Fz) per wheel and segment [N], shape (4, n_seg), wheels fr, fl, rr, rl:
+    the loads of a lap that has them per wheel (a two-track or dynamic car's ``fz_<pos>_N``
+    channels), else the car's normal load at the segment's speed shared equally (the point
+    mass: its one tyre carries the car, eq. 3-4)."""
+    ch = getattr(lap, "channels", None) or {}
+    if all(f"fz_{p}_N" in ch for p in WHEELS):
+        fz = np.stack([_segment(ch[f"fz_{p}_N"]) for p in WHEELS])
+    else:
+        fz = np.tile(np.asarray(vehicle.normal_load(vm), float) / 4.0, (4, 1))
+    fz = np.maximum(fz, 0.0)
+    front = getattr(vehicle, "tyre_front", None) or vehicle.tyre
+    rear = getattr(vehicle, "tyre_rear", None) or vehicle.tyre
+    tyres = (front, front, rear, rear)
+    # Tyre.mu_* take the car's total load (4 equal tyres): a wheel's load is 4 fz of a car
+    mux = np.stack([t.mu_x(4.0 * f) * f for t, f in zip(tyres, fz)])
+    muy = np.stack([t.mu_y(4.0 * f) * f for t, f in zip(tyres, fz)])
+    return mux, muy
+
+
+def driven_mask(vehicle):
+    """Which wheels (fr, fl, rr, rl) drive: a two-track or dynamic car's ``driven`` axle;
+    all four for the point mass (its drive force uses the whole car's grip, eq. 3)."""
+    driven = getattr(vehicle, "driven", "all")
+    return np.array({"rear": (0, 0, 1, 1), "front": (1, 1, 0, 0)}.get(driven, (1, 1, 1, 1)),
+                    bool)
+
+
+def lateral_shapes(vehicle):
+    """(front, rear) lateral Magic Formula shapes (B, C, E): a dynamic car's own
+    (``mf_front``, ``mf_rear``), else ``LATERAL_SHAPE``."""
+    out = []
+    for axle in ("mf_front", "mf_rear"):
+        mf = getattr(vehicle, axle, None)
+        out.append(LATERAL_SHAPE if mf is None else (mf.b, mf.c, mf.e))
+    return tuple(out)
+
+
+def cornering_drag(fy, grip_y, shapes):
+    """Cornering drag [N] of a lateral force ``fy`` [N] (>= 0) shared by the wheels in
+    proportion to their lateral grip ``grip_y`` (4, n) [N]: sum_i F_y,i alpha_i, alpha_i the
+    slip angle of the wheel's axle shape (front, rear) at F_y,i / (mu_y F_z)_i = fy / sum
+    grip (every wheel at the same usage)."""
+    total = grip_y.sum(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        usage = np.where(total > 0, fy / total, 0.0)
+    drag = np.zeros_like(usage)
+    for k, shape in enumerate((shapes[0], shapes[0], shapes[1], shapes[1])):
+        drag = drag + usage * grip_y[k] * slip_from_force(usage, shape)
+    return drag
+
+
+def tyre_losses(lap, vehicle, work, length, drive_force=None):
+    """(cornering drag work, hub force [N]) per segment of a lap whose wheel work per segment
+    is ``work`` [J] (module docstring). ``drive_force``: a dynamic car's own drive force per
+    segment (its OCP carries the drag: none is added)."""
+    if drive_force is not None:
+        return np.zeros_like(work), np.asarray(drive_force, float)
+    ay = getattr(lap, "ay", None)
+    if ay is None:
+        return np.zeros_like(work), np.maximum(work, 0.0) / np.maximum(length, 1e-300)
+    v = np.asarray(lap.v, float)
+    _, grip_y = wheel_grips(lap, vehicle, _segment(v))
+    fy = vehicle.mass * np.abs(_segment(ay))
+    drag = cornering_drag(fy, grip_y, lateral_shapes(vehicle))
+    with_drag = np.maximum(work + drag * length, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        force = np.where(length > 0, with_drag / length, 0.0)
+    return with_drag - np.maximum(work, 0.0), force
+
+
+def slip_power(lap, vehicle, force, speed):
+    """Slip power [W] of the driven tyres delivering ``force`` [N] (>= 0) at ``speed`` per
+    segment: F_x v kappa, kappa of ``LONGITUDINAL_SHAPE`` at F_x / (mu_x F_z) of the driven
+    wheels (``slip_from_force``)."""
+    grip_x, _ = wheel_grips(lap, vehicle, speed)
+    grip = grip_x[driven_mask(vehicle)].sum(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(grip > 0, force / grip, 0.0)
+    return force * speed * slip_from_force(np.clip(ratio, 0.0, 1.0), LONGITUDINAL_SHAPE)
+
+
+def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
+                 with_tyres=True) -> dict:
+    """Per-segment powers [W] from the wheels to the store: ``hub``, ``brake``, ``cornering
+    drag``, ``tyre slip``, the chain's ``loss_powers``, ``recovered`` and ``store`` (the
+    balance store = drive + every loss - recovered holds per segment); ``drive``, ``brake``
+    the segments' wheel drive and brake work [J]."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        def per_time(x):
+            return np.where(dt > 0, x / dt, 0.0)
+
+        speed = per_time(length)
+        if with_tyres:
+            corner, force = tyre_losses(lap, vehicle, work, length, drive_force)
+            p_corner = per_time(corner)
+            p_slip = slip_power(lap, vehicle, force, speed)
+        else:
+            p_corner = p_slip = np.zeros_like(dt)
+        p_drive, p_brake = per_time(drive), per_time(brake)
+    p_hub = p_drive + p_corner + p_slip
+    pt = vehicle.powertrain
+    chain = pt.chain
+    gear, rpm = pt.operating_point(speed)
+    out = {"drive": p_drive, "hub": p_hub, "brake": p_brake, "cornering drag": p_corner,
+           "tyre slip": p_slip}
+    out.update(chain.loss_powers(p_hub, p_brake, rpm, gear))
+    out["recovered"] = np.asarray(chain.recovered(p_brake), float) + 0.0 * p_hub
+    out["regenerated"] = np.asarray(chain.regenerated(p_brake, gear), float) + 0.0 * p_hub
+    out["store"] = np.asarray(chain.store_power(p_hub, p_brake, rpm, gear), float)
+    return out
+
+
+def energy(lap, vehicle: VehicleModel | None = None, tyre_losses: bool = True) -> Energy:
+    """Energy of ``lap`` for ``vehicle`` (default: the lap's own vehicle): eq. 1-2, the tyres'
+    losses (``tyre_losses``; False: none, today's eq. 14-15 with constant efficiencies) and
+    the powertrain's loss chain (module docstring)."""
     vehicle = vehicle or lap.vehicle
     v0, v1, length, grade, dt = lap_segments(lap)
     terms = segment_terms(vehicle, v0, v1, length, grade)
     drag = (getattr(lap, "channels", None) or {}).get("tyre_drag_N")
+    drive_force = None
     if drag is None:
         work = sum(terms.values())  # F L per segment
         pos = work > 0
@@ -143,22 +333,22 @@ def energy(lap, vehicle: VehicleModel | None = None) -> Energy:
     else:  # a dynamic car's lap: its tyres' drag, and its own drive and brake forces
         terms, t_split, drive, brake = _dynamic_terms(lap, terms, drag, length)
         work = sum(terms.values())
+        drive_force = np.asarray(lap.channels["fd_N"], float)[:-1]
     traction = float(drive.sum())
     braking = float(brake.sum())
     n_split = {k: float(terms[k].sum()) for k in terms}
-    pt = vehicle.powertrain
-    litres = None
-    regen = 0.0
-    regen_work = 0.0
-    if pt.kind == "electric":
-        with np.errstate(divide="ignore", invalid="ignore"):
-            p_brake = np.where(dt > 0, brake / dt, 0.0)
-        regen_work = float(np.sum(np.minimum(p_brake, pt.regen_power) * dt))
-        regen = pt.regen_efficiency * regen_work
-    store = float(store_energy(pt, traction, regen_work))
-    kind = {"ice": "fuel", "electric": "battery"}.get(pt.kind, "wheel")
-    if pt.kind == "ice":
-        litres = store / KWH / pt.fuel_energy_density
-    return Energy(traction=traction, net=float(work.sum()), braking=braking, regen=regen,
-                  store=store, traction_split=t_split, net_split=n_split, store_kind=kind,
-                  fuel_litres=litres)
+    pw = chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force, tyre_losses)
+    losses = {k: float(np.sum(pw[k] * dt)) for k in LOSSES}
+    wheel = traction
+    if drag is not None:  # the dynamic car's own cornering drag is its traction's tyre term
+        losses["cornering drag"] = t_split["tyre"]
+        wheel = traction - t_split["tyre"]
+    chain = vehicle.powertrain.chain
+    store = float(np.sum(pw["store"] * dt))
+    litres = chain.fuel.litres(store) if chain.fuel is not None else None
+    kind = chain.store
+    return Energy(traction=traction, net=float(work.sum()), braking=braking,
+                  regen=float(np.sum(pw["regenerated"] * dt)), store=store,
+                  traction_split=t_split, net_split=n_split, store_kind=kind,
+                  fuel_litres=litres, losses=losses,
+                  recovered=float(np.sum(pw["recovered"] * dt)), wheel=wheel, powers=pw)

@@ -49,6 +49,22 @@ def numeric_parameters(obj, prefix: str = "") -> list:
     return out
 
 
+def _replaced(obj, values: dict):
+    """A copy of the dataclass ``obj`` with dotted fields replaced, nested to any depth
+    (``engine_map.indicated_efficiency`` of a powertrain)."""
+    groups: dict = {}
+    top = {}
+    for name, val in values.items():
+        head, _, rest = name.partition(".")
+        if rest:
+            groups.setdefault(head, {})[rest] = val
+        else:
+            top[name] = val
+    for head, sub in groups.items():
+        top[head] = _replaced(getattr(obj, head), sub)
+    return replace(obj, **top)
+
+
 @dataclass(frozen=True)
 class VehicleBase:
     """The part of the vehicle-model interface every model shares (see the module docstring),
@@ -122,7 +138,7 @@ class VehicleBase:
             else:
                 top[name] = val
         for head, sub in groups.items():
-            top[head] = replace(getattr(self, head), **sub)
+            top[head] = _replaced(getattr(self, head), sub)
         return replace(self, **top)
 
     # ------------------------------------------------------------------ shared limits

@@ -291,15 +291,18 @@ class EngineMap:
 class ElectricMachine:
     """Electric machines and their inverters as one stage: ``loss = (a, b, c)`` with, per
     machine, P_in = a P_out^2 + b P_out + c [kW] (TUM mintime's fit of measured data; c is a
-    standing loss while the machine turns), ``machines`` of them sharing the power equally; or
-    ``efficiency`` alone (one number for the drive; ``regen_efficiency`` for the other way,
-    default the same). As a generator converting P_mech [W] it delivers P_mech minus the same
-    loss at that power (or P_mech regen_efficiency)."""
+    standing loss while the machine turns), ``machines`` of them sharing the power equally, and
+    optionally ``inverter = (a, b, c)``, the same form from the machine's input to the
+    inverter's (mintime's inverter fit); or ``efficiency`` alone (one number for the drive;
+    ``regen_efficiency`` for the other way, default the same). As a generator converting
+    P_mech [W] it delivers P_mech minus the same loss at that power without the standing part
+    (the drive side counts that at every point: once), or P_mech regen_efficiency."""
 
     loss: tuple | None = None
     efficiency: float | None = None
     machines: int = 1
     regen_efficiency: float | None = None
+    inverter: tuple | None = None
 
     def __post_init__(self):
         w = "vehicle.powertrain.machine"
@@ -313,18 +316,37 @@ class ElectricMachine:
         if self.regen_efficiency is not None and self.loss is not None:
             raise VehicleError(f"{w}: regen_efficiency goes with efficiency; a loss = [a, b, c] "
                                f"fit gives the generator's loss itself")
-        if self.loss is not None and len(self.loss) != 3:
-            raise VehicleError(f"{w}.loss = {list(self.loss)!r}: must be [a, b, c]")
+        if self.inverter is not None and self.loss is None:
+            raise VehicleError(f"{w}: inverter = [a, b, c] goes with loss = [a, b, c]; an "
+                               f"efficiency is the machine's and inverter's together")
+        for key in ("loss", "inverter"):
+            val = getattr(self, key)
+            if val is not None and len(val) != 3:
+                raise VehicleError(f"{w}.{key} = {list(val)!r}: must be [a, b, c]")
         if not (isinstance(self.machines, int) and self.machines >= 1):
             raise VehicleError(f"{w}.machines = {self.machines!r}: must be an integer >= 1")
 
+    def _input_kw(self, p):
+        """Input [kW] of one machine (and its inverter) delivering ``p`` [kW]."""
+        a, b, c = self.loss
+        out = a * p * p + b * p + c
+        if self.inverter is not None:
+            ai, bi, ci = self.inverter
+            out = ai * out * out + bi * out + ci
+        return out
+
     def loss_power(self, power):
-        """The stage's loss [W] at the mechanical power |power| it converts (>= 0)."""
+        """The stage's loss [W] at the mechanical power |power| it converts (>= 0), its
+        standing loss included (None for an ``efficiency``)."""
         if self.loss is None:
             return None
-        a, b, c = self.loss
         p = power / (self.machines * KW)
-        return (a * p * p + (b - 1.0) * p + c) * self.machines * KW
+        return (self._input_kw(p) - p) * self.machines * KW
+
+    @property
+    def standing_loss(self) -> float:
+        """The loss at no power [W] (the fits' c, through the inverter's too)."""
+        return 0.0 if self.loss is None else float(self.loss_power(0.0))
 
     def power_in(self, power_out):
         """Electric power drawn [W] for mechanical power ``power_out`` >= 0 [W]."""
@@ -333,11 +355,12 @@ class ElectricMachine:
         return power_out + self.loss_power(power_out)
 
     def power_regen(self, power_mech):
-        """Electric power delivered [W] from mechanical power ``power_mech`` >= 0 [W] braked."""
+        """Electric power delivered [W] from mechanical power ``power_mech`` >= 0 [W] braked
+        (without the standing loss, which ``power_in`` counts at every point)."""
         if self.loss is None:
             eta = self.efficiency if self.regen_efficiency is None else self.regen_efficiency
             return power_mech * eta
-        return power_mech - self.loss_power(power_mech)
+        return power_mech - (self.loss_power(power_mech) - self.standing_loss)
 
 
 @dataclass(frozen=True)
@@ -449,6 +472,12 @@ class LossChain:
             return taken, 0.0 * taken, 0.0 * taken
         mech = taken * self.driveline.eta(gear)
         return taken, mech, self.machine.power_regen(mech)
+
+    def regenerated(self, p_brake, gear=None):
+        """The electric power [W] regeneration delivers to the battery's terminals (the braking
+        power taken, through the driveline and the machine as a generator; 0 without a
+        machine)."""
+        return self._regen_side(p_brake, gear)[2]
 
     def store_power(self, p_hub, p_brake=0.0, rpm=None, gear=None, firing=None):
         """The power [W] the store gives (fuel power on the lower heating value, or the

@@ -10,6 +10,9 @@ from dataclasses import fields
 from ..errors import VehicleError, check_keys
 from ..util.numeric import is_number
 from .powertrain import POWERTRAINS
+from .stages import with_stages
+
+STAGES = ("engine_map", "fuel", "machine", "battery")  # sub-tables: olap.vehicle.stages
 
 
 def check_numbers(obj, where: str, rules) -> None:
@@ -45,12 +48,14 @@ def sub_table(d: dict, key: str, cls):
 
 def parse_powertrain(pt, extra_keys=()):
     """The powertrain of a [vehicle.powertrain] table: ``type`` picks the class, every other key
-    is one of its fields (arrays for rpm, torque, gear_ratios); ``extra_keys`` are allowed and
+    is one of its fields (arrays for rpm, torque, gear_ratios) or a stage of its loss chain
+    (``olap.vehicle.stages``: engine_map, fuel, machine, battery); ``extra_keys`` are allowed and
     left to the caller (a two-track car's ``driven``)."""
     if not isinstance(pt, dict):
         raise VehicleError(f"vehicle.powertrain = {pt!r}: must be a table "
                            f"([vehicle.powertrain] with type = 'power', 'ice' or 'electric')")
     pt = {k: v for k, v in pt.items() if k not in extra_keys}
+    stages = {k: pt.pop(k) for k in STAGES if k in pt}
     kind = pt.pop("type", "power")
     if not isinstance(kind, str) or kind not in POWERTRAINS:
         raise VehicleError(f"vehicle.powertrain.type = {kind!r}: allowed: "
@@ -70,4 +75,4 @@ def parse_powertrain(pt, extra_keys=()):
         for k in ("rpm", "torque", "gear_ratios"):
             if k not in vals:
                 raise VehicleError(f"[vehicle.powertrain] (type = 'ice'): missing key '{k}'")
-    return pt_cls(**vals)
+    return with_stages(pt_cls(**vals), stages, set(vals))

@@ -178,7 +178,8 @@ class ICE:
     fuel_energy_density: float = 9.6111  # kWh per litre (paper ref. [9])
     torque_factor: float = 1.0
     engine_map: object | None = None  # olap.vehicle.chain engine; None: engine_efficiency
-    fuel: Fuel | None = None  # None: fuel_energy_density kWh/L at gasoline's density
+    fuel: Fuel | None = None  # None: fuel_energy_density kWh/L at gasoline's density; given,
+    #                           it sets fuel_energy_density to its own
     kind = "ice"
 
     def __post_init__(self):
@@ -209,6 +210,8 @@ class ICE:
             _positive(self, key)
         _fraction(self, "driveline_efficiency")
         _fraction(self, "engine_efficiency")
+        if self.fuel is not None:  # one energy density: the fuel's (litres everywhere)
+            object.__setattr__(self, "fuel_energy_density", self.fuel.energy_density / 3.6e6)
         if is_number(self.rpm_limit) and self.rpm_limit <= self.rpm[0]:
             raise VehicleError(f"{w}.rpm_limit = {self.rpm_limit}: must exceed the first rpm "
                                f"of the torque curve ({self.rpm[0]})")
@@ -373,3 +376,17 @@ def structure_key(powertrain) -> tuple:
     params = OCP_PARAMETERS[powertrain.kind]
     return (powertrain.kind,) + tuple((f.name, getattr(powertrain, f.name))
                                       for f in fields(powertrain) if f.name not in params)
+
+
+def without_stages(powertrain):
+    """``powertrain`` with its chain's own stages removed (an ICE's engine_map and fuel, an
+    electric car's machine and battery): its constant efficiencies at every point, the seed
+    paper's eq. 14-15 (an ICE that had a fuel gets the paper's 9.6111 kWh/L back: the fuel had
+    set its fuel_energy_density)."""
+    from dataclasses import replace
+
+    keys = {"ice": ("engine_map", "fuel"), "electric": ("machine", "battery")}
+    out = {k: None for k in keys.get(powertrain.kind, ())}
+    if powertrain.kind == "ice" and powertrain.fuel is not None:  # its density was the fuel's
+        out["fuel_energy_density"] = ICE.fuel_energy_density  # the paper's 9.6111 kWh/L
+    return replace(powertrain, **out)

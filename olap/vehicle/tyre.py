@@ -5,6 +5,7 @@ arrays and CasADi expressions alike (the OCP passes CasADi symbols for parameter
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from ..util.numeric import is_number
@@ -76,3 +77,21 @@ class Tyre:
         c0 = (self.pdy1 - self.pdy2) * self.lambda_muy / den
         c1 = self.pdy2 * self.lambda_muy / (N_TYRES * self.fz0 * den)
         return c0, c1
+
+
+# ---------------------------------------------------------------------- slip shapes
+# The Magic Formula shapes (B, C, E) the energy balance inverts for the tyres' slip
+# (``olap.lap.energy``; Pacejka, Tyre and Vehicle Dynamics, 3rd ed. 2012, eq. 4.49 with the
+# book's typical shape factors C = 1.65 for the longitudinal force and 1.3 for the lateral
+# force, E = 0), B from the slip of the peak, C atan(B s) = pi / 2: a racing slick's
+# longitudinal force peaks near 10 % slip, its side force near 7 degrees (0.12 rad; the
+# bundled LMP3 dynamic car's own lateral shape peaks at 0.118 rad).
+def peak_stiffness(c: float, peak_slip: float) -> float:
+    """B of a Magic Formula with E = 0 whose peak is at ``peak_slip``: tan(pi / (2 C)) / s."""
+    return math.tan(math.pi / (2.0 * c)) / peak_slip
+
+
+LONGITUDINAL_PEAK_SLIP = 0.10
+LATERAL_PEAK_SLIP = 0.12  # rad
+LONGITUDINAL_SHAPE = (peak_stiffness(1.65, LONGITUDINAL_PEAK_SLIP), 1.65, 0.0)
+LATERAL_SHAPE = (peak_stiffness(1.3, LATERAL_PEAK_SLIP), 1.3, 0.0)
