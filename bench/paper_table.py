@@ -5,7 +5,13 @@ the free racing line (OCP): lap time, top and average speed, wheel (traction) en
 energy, and the energy split (inertia / aero / rolling / grade of the traction energy).
 Errors are (sim - real) / real. Prints a markdown table (the README's).
 
-Usage:  python bench/paper_table.py [--ds 2]
+With ``--chain``: the loss chain's rows instead, the fuel per lap of every tier on the free
+line (OCP; the centre-line QSS beside) against the real 2 L, the chain built up stage by stage
+(the paper's constant 30 % and 9.6111 kWh/L; + the gasoline's heating value and density; + the
+Willans engine; + the tyres' slip; + the cornering drag) and each loss's share of the fuel.
+Nothing is fitted to fuel: every figure is the vehicle file's, cited there.
+
+Usage:  python bench/paper_table.py [--ds 2] [--chain]
 """
 from __future__ import annotations
 
@@ -47,6 +53,65 @@ def rows(ds):
     return out
 
 
+REAL_LITRES = 2.0
+TIERS = (("point mass", "lmp3_estoril.toml", None),
+         ("two-track", "lmp3_estoril_two_track.toml", None),
+         ("dynamic", "lmp3_estoril_two_track.toml", "vehicles/lmp3_dynamic.toml"))
+STEPS = ("constant 30 % + 9.6111 kWh/L", "+ LHV fuel (43.2 MJ/kg, 745 kg/m3)",
+         "+ Willans engine (VK50VE, Heywood fmep)", "+ tyre slip", "+ cornering drag")
+
+
+def chain_steps(lap, car):
+    """[(step, Energy)] of ``STEPS``: the chain built up on one lap."""
+    from dataclasses import replace
+
+    from olap.vehicle.powertrain import without_stages
+
+    pt = car.powertrain
+    const = without_stages(pt)
+    lhv = replace(const, fuel=pt.fuel) if pt.fuel is not None else const
+    cars = [replace(car, powertrain=p) for p in (const, lhv, pt)]
+    es = [olap.energy(lap, c, tyre_losses=False) for c in cars]
+    es += [olap.energy(lap, car, tyre_losses="slip"), olap.energy(lap, car)]
+    return list(zip(STEPS, es))
+
+
+def chain_rows(ds):
+    """Per tier and lap (free-line OCP, centre-line QSS): the steps' litres and the full
+    chain's balance shares."""
+    out = []
+    for label, path, vehicle in TIERS:
+        pb = Problem.from_toml(ROOT / "problems" / path, ds=ds,
+                               vehicle=None if vehicle is None else ROOT / "problems" / vehicle)
+        qss = olap.solve_qss(pb.track, pb.vehicle)
+        t0 = time.perf_counter()
+        free = olap.solve_ocp(pb.track, pb.vehicle, line="free", warm_start=qss)
+        if not free.success:
+            raise SystemExit(f"{label} free line: {free.status}: {free.message}")
+        for how, lap in (("OCP, free line", free), ("QSS, centre line", qss)):
+            steps = chain_steps(lap, pb.vehicle)
+            out.append((f"{label}, {how}", lap.time, steps))
+        print(f"({label}: free line {time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    return out
+
+
+def print_chain(ds):
+    table = chain_rows(ds)
+    print("| lap | time | " + " | ".join(STEPS) + " |")
+    print("|---|---|" + "---|" * len(STEPS))
+    for name, t, steps in table:
+        cells = [f"{e.fuel_litres:.3f} L ({pct(e.fuel_litres, REAL_LITRES)})" for _, e in steps]
+        print(f"| {name} | {olap.format_time(t)} | " + " | ".join(cells) + " |")
+    print(f"\nreal lap: {olap.format_time(REAL['time'])}, {REAL_LITRES} L\n")
+    items = [k for k, _ in table[0][2][-1][1].balance().rows]
+    print("| lap (full chain) | " + " | ".join(items) + " | fuel kWh (LHV) |")
+    print("|---|" + "---|" * (len(items) + 1))
+    for name, _, steps in table:
+        b = steps[-1][1].balance()
+        cells = [f"{e / 3.6e6:.2f} ({100 * e / b.store:.1f} %)" for _, e in b.rows]
+        print(f"| {name} | " + " | ".join(cells) + f" | {b.store / 3.6e6:.2f} |")
+
+
 def pct(x, ref):
     return f"{100 * (x / ref - 1):+.1f} %"
 
@@ -54,8 +119,13 @@ def pct(x, ref):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ds", type=float, default=None)
+    ap.add_argument("--chain", action="store_true", help="the loss chain's rows")
     args = ap.parse_args()
     t0 = time.perf_counter()
+    if args.chain:
+        print_chain(args.ds)
+        print(f"\n({time.perf_counter() - t0:.0f} s)")
+        return
     table = PAPER + rows(args.ds)
     print("| lap | time | Δ time | top km/h | Δ top | avg km/h | wheel kWh | fuel kWh | Δ fuel "
           "| split % (inertia / aero / rolling / grade) |")

@@ -255,14 +255,14 @@ def cornering_drag(fy, grip_y, shapes):
     return drag
 
 
-def tyre_losses(lap, vehicle, work, length, drive_force=None):
+def tyre_losses(lap, vehicle, work, length, drive_force=None, cornering=True):
     """(cornering drag work, hub force [N]) per segment of a lap whose wheel work per segment
     is ``work`` [J] (module docstring). ``drive_force``: a dynamic car's own drive force per
-    segment (its OCP carries the drag: none is added)."""
+    segment (its OCP carries the drag: none is added); ``cornering`` False: no drag."""
     if drive_force is not None:
         return np.zeros_like(work), np.asarray(drive_force, float)
     ay = getattr(lap, "ay", None)
-    if ay is None:
+    if ay is None or not cornering:
         return np.zeros_like(work), np.maximum(work, 0.0) / np.maximum(length, 1e-300)
     v = np.asarray(lap.v, float)
     _, grip_y = wheel_grips(lap, vehicle, _segment(v))
@@ -297,7 +297,8 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
 
         speed = per_time(length)
         if with_tyres:
-            corner, force = tyre_losses(lap, vehicle, work, length, drive_force)
+            corner, force = tyre_losses(lap, vehicle, work, length, drive_force,
+                                        cornering=with_tyres != "slip")
             p_corner = per_time(corner)
             p_slip = slip_power(lap, vehicle, force, speed)
         else:
@@ -316,10 +317,12 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
     return out
 
 
-def energy(lap, vehicle: VehicleModel | None = None, tyre_losses: bool = True) -> Energy:
+def energy(lap, vehicle: VehicleModel | None = None, tyre_losses: bool | str = True) -> Energy:
     """Energy of ``lap`` for ``vehicle`` (default: the lap's own vehicle): eq. 1-2, the tyres'
-    losses (``tyre_losses``; False: none, today's eq. 14-15 with constant efficiencies) and
-    the powertrain's loss chain (module docstring)."""
+    losses (``tyre_losses``: True both, "slip" the longitudinal slip alone, False none: today's
+    eq. 14-15 with constant efficiencies) and the powertrain's loss chain (module docstring)."""
+    if tyre_losses not in (True, False, "slip"):
+        raise ValueError(f"energy: tyre_losses = {tyre_losses!r}: allowed: True, False, 'slip'")
     vehicle = vehicle or lap.vehicle
     v0, v1, length, grade, dt = lap_segments(lap)
     terms = segment_terms(vehicle, v0, v1, length, grade)
