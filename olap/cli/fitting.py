@@ -53,6 +53,10 @@ def add_fit(sub):
                     help="measured fuel per lap [L]")
     fi.add_argument("--energy", type=float, default=None, metavar="KWH",
                     help="measured store energy per lap [kWh]")
+    fi.add_argument("--fuel-per-lap", default=None, metavar="AMOUNT",
+                    help="fit one figure of the loss chain (--param powertrain.engine_map."
+                    "indicated_efficiency, powertrain.engine_efficiency, ...) to a measured "
+                    "consumption per lap: litres (2.0) or kWh (19.2kWh); labelled as a fit")
     fi.add_argument("--out", default="olap_fit", help="output folder (default: olap_fit)")
     fi.add_argument("--plot", action="store_true", help="also write fit.png")
 
@@ -138,12 +142,50 @@ def _fit_bounds(items):
     return out
 
 
+def cmd_fit_fuel(args, problem, out) -> int:
+    """``olap fit --fuel-per-lap AMOUNT --param NAME``: one chain figure to the consumption, on
+    the lap of the fit's method and line (``olap.calibration.fuel``)."""
+    from .. import solve_ocp, solve_qss
+    from ..calibration import resolve_line
+    from ..calibration.fuel import fit_chain_figure, measured_store
+
+    if len(args.param) != 1:
+        raise OlapError(f"--fuel-per-lap fits one figure: give one --param (got "
+                        f"{len(args.param)})")
+    for name in ("measured", "lap_time", "top_speed", "fuel", "energy", "target"):
+        if getattr(args, name) is not None:
+            raise OlapError(f"--fuel-per-lap with --{name.replace('_', '-')}: the fuel fit "
+                            f"takes the consumption alone")
+    method, line = resolve_line(args.method, args.line, problem.track)
+    if line == "gps":
+        raise OlapError("--fuel-per-lap: --line gps needs a log; allowed: free, fixed")
+    car = problem.vehicle
+    measured = measured_store(args.fuel_per_lap, car)
+    print(header_line(problem))
+    lap = solve_qss(problem.track, car) if method == "qss" else \
+        solve_ocp(problem.track, car, line=line, ipopt=problem.ipopt_options())
+    if not lap.success:
+        raise SolverError(f"fit: the lap did not solve ({lap.status}: {lap.message})")
+    print(f"lap: {lap.label}, {lap.time:.3f} s")
+    res = fit_chain_figure(lap, car, args.param[0], measured)
+    print(res.table())
+    write_text_atomic(out / "fuel_fit.json", json.dumps(json_ready(
+        {"fit": "chain figure to the measured consumption", "param": res.param,
+         "initial": res.initial, "value": res.value, "measured_kwh": res.measured / 3.6e6,
+         "predicted_kwh": res.predicted / 3.6e6, "litres": res.litres,
+         "lap": lap.label, "lap_time": lap.time}), indent=2) + "\n")
+    print(f"wrote {out}/fuel_fit.json")
+    return 0
+
+
 def cmd_fit(args) -> int:
     from ..calibration import fit, resolve_line
 
     out = Path(args.out)
     fileio.check_writable(out)
     problem = load_problem(args)
+    if args.fuel_per_lap is not None:
+        return cmd_fit_fuel(args, problem, out)
     measured = _fit_measured(args)
     line = args.line
     if args.gps_track:

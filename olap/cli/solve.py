@@ -13,7 +13,8 @@ from ..util import fileio
 from ..util.fileio import write_text_atomic
 from .common import (ALIGN_ARG, LINE_ARG, command, header_line, json_ready, lap_arg, load_problem,
                      warn_unused_tuning)
-from .tables import comparison_table, label_parts, lap_summary, lap_table, sections_table
+from .tables import (balance_table, comparison_table, label_parts, lap_summary, lap_table,
+                     sections_table)
 
 
 def add_solve(sub):
@@ -124,6 +125,8 @@ def cmd_solve(args) -> int:
     if note:
         print(f"method: {note}")
     print(lap_table(recs, budget=budget))
+    print()
+    print(balance_table(laps, problem))
     print()
     print(sections_table(laps))
     if len(laps) == 2:

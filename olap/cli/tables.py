@@ -192,3 +192,20 @@ def label_parts(labels):
     if not all(own):
         return list(labels), ""
     return own, ", ".join(common)
+
+
+def balance_table(laps, problem) -> str:
+    """The energy balance of each lap (``Energy.balance``): item, kWh and % of the store, a
+    column per lap (a stage no lap's chain has is left out); store = wheel work + every loss -
+    regenerated."""
+    es = [energy(lap, lap.vehicle or problem.vehicle) for lap in laps]
+    tables = [e.balance().table() for e in es]
+    keep = [k for k in range(len(tables[0]))
+            if tables[0][k][0] in ("wheel work", "store") or any(t[k][1] for t in tables)]
+    cols = [f"{lap.label[:28]:>30}" for lap in laps]
+    lines = ["Energy balance: kWh (% of store)", " " * 18 + "".join(cols),
+             "-" * (18 + 30 * len(laps))]
+    for k in keep:
+        cells = "".join(f"{f'{t[k][1]:.3f} ({t[k][2]:.1f} %)':>30}" for t in tables)
+        lines.append(f"{tables[0][k][0]:<18}" + cells)
+    return "\n".join(lines)

@@ -171,7 +171,8 @@ class Lap:
         for name, attr in self.COLUMNS:
             cols.append(self.v * 3.6 if attr is None else getattr(self, attr))
             names.append(name)
-        for name, arr in self.channels.items():
+        channels = {**self.channels, **chain_channels(self)}
+        for name, arr in channels.items():
             cols.append(np.asarray(arr))
             names.append(name)
         buf = io.StringIO()
@@ -182,6 +183,26 @@ class Lap:
         for row in data:
             w.writerow([_fmt(x) for x in row])
         write_text_atomic(path, buf.getvalue())
+
+
+def chain_channels(lap) -> dict:
+    """The loss chain's power channels of a lap with a vehicle [W] at the nodes (the segment
+    after each node's, the last node the closing segment's or the last): the store power and
+    each balance item's (``olap.lap.energy.chain_powers``); {} without a vehicle."""
+    if lap.vehicle is None or len(lap.v) < 2:
+        return {}
+    from .energy import energy
+
+    pw = energy(lap).powers
+    names = {"store": "store_power_W", "hub": "hub_power_W", "cornering drag":
+             "cornering_drag_power_W", "tyre slip": "tyre_slip_power_W", "driveline":
+             "driveline_loss_W", "engine": "engine_loss_W", "machine": "machine_loss_W",
+             "battery": "battery_loss_W", "recovered": "recovered_power_W"}
+    out = {}
+    for key, name in names.items():
+        seg = np.asarray(pw[key], float)
+        out[name] = np.concatenate([seg, seg[:1] if lap.closed else seg[-1:]])
+    return out
 
 
 MODEL_NAMES = {"point_mass": "point mass", "two_track": "two-track", "dynamic": "dynamic"}

@@ -23,7 +23,7 @@ energy split), ``validation`` (a measured lap, a fit), ``stint`` (a stint's plan
 legends and saving they share.
 """
 from .analyses import pareto_figure, tornado_figure, write_pareto, write_tornado
-from .energy import TERM_NAMES, energy_split
+from .energy import TERM_NAMES, energy_balance, energy_split
 from .gg import gg_compare, gg_diagram, gg_envelope, gg_speeds, ggv_grid, ggv_surface
 from .laps import accel_traces, aero_traces, speed_profile, time_delta, track_map, write_figures
 from .stint import stint_figure, write_stint
@@ -32,7 +32,7 @@ from .style import (DPI, KMH, METHOD_COLORS, OTHER_COLORS, PALETTE, PREFERRED, S
 from .validation import fit_figure, validation_figure, write_fit_figure, write_validation_figures
 
 __all__ = ["speed_profile", "track_map", "gg_diagram", "gg_compare", "gg_envelope", "gg_speeds",
-           "ggv_grid", "ggv_surface", "accel_traces", "aero_traces", "energy_split",
+           "ggv_grid", "ggv_surface", "accel_traces", "aero_traces", "energy_split", "energy_balance",
            "time_delta", "validation_figure", "write_figures", "write_validation_figures",
            "lap_label", "lap_colors", "method_key", "method_color", "METHOD_COLORS",
            "stint_figure", "write_stint", "fit_figure", "write_fit_figure", "tornado_figure",

@@ -79,3 +79,54 @@ def energy_split(energies, labels=None, colors=None):
     axs[0].set_ylim(lo, max(float(np.max([np.max(v) for vals in values.values()
                                           for v in vals])), 0.0) + 0.3 * top)
     return finish(fig)
+
+
+# ---------------------------------------------------------------------- the balance
+BALANCE_COLORS = {"wheel work": "#4C72B0", "cornering drag": "#DD8452", "tyre slip": "#C44E52",
+                  "driveline": "#8172B3", "engine": "#937860", "machine": "#55A868",
+                  "battery": "#DA8BC3", "regenerated": "#8C8C8C"}
+
+
+def energy_balance(energies, labels=None):
+    """Stacked bars of each lap's energy balance [kWh] (``Energy.balance``): the wheel work
+    and every loss from the wheels to the store, stacked to the store energy (its value over
+    the bar); regenerated braking energy below zero. Each part's share of the store is written
+    in it where it is tall enough to hold the text."""
+    energies = as_list(energies)
+    labels = [str(x) for x in (labels or [f"lap {k + 1}" for k in range(len(energies))])]
+    if len(labels) != len(energies):
+        raise ValueError(f"{len(labels)} labels for {len(energies)} energies")
+    fig = new_figure((max(5.0, 2.2 + 1.8 * len(energies)), 5.2))
+    ax = fig.subplots()
+    balances = [e.balance() for e in energies]
+    top = max(max(b.store for b in balances), 1e-9) / 3.6e6
+    drawn = set()
+    for k, b in enumerate(balances):
+        up = 0.0
+        for name, joules in b.rows:
+            val = joules / 3.6e6
+            if abs(val) < 1e-12:
+                continue
+            bottom = up if val > 0 else 0.0
+            lab = name if name not in drawn else None
+            drawn.add(name)
+            ax.bar(k, val, 0.6, bottom=bottom, color=BALANCE_COLORS.get(name, "0.5"),
+                   label=lab, edgecolor="white", lw=0.5)
+            if abs(val) > 0.04 * top:
+                ax.text(k, bottom + val / 2, f"{name}\n{_kwh_text(val)} ({100 * joules / b.store:.0f}%)"
+                        if b.store else name, ha="center", va="center", fontsize=7, color="white")
+            if val > 0:
+                up += val
+        store = {"fuel": "fuel", "battery": "battery"}.get(energies[k].store_kind, "store")
+        ax.annotate(f"{store} {b.store / 3.6e6:.2f} kWh" + (
+            f"\n{energies[k].fuel_litres:.2f} L" if energies[k].fuel_litres is not None else ""),
+            (k, up), xytext=(0, 3), textcoords="offset points", ha="center", va="bottom",
+            fontsize=8)
+    ax.set_xticks(range(len(energies)), labels, fontsize=8)
+    ax.axhline(0, color="0.4", lw=0.6)
+    ax.set_ylabel("Energy per lap [kWh]")
+    ax.set_title("Energy balance: store = wheel work + every loss - regenerated")
+    ax.set_ylim(top=1.25 * top)
+    ax.grid(axis="y", alpha=0.3)
+    legend(ax, loc="upper left", fontsize=7, framealpha=0.9, ncol=2)
+    return finish(fig)

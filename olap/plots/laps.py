@@ -12,7 +12,7 @@ from matplotlib.colors import Normalize
 from ..lap import format_time
 from ..vehicle import G
 from . import style
-from .energy import energy_split
+from .energy import energy_balance, energy_split
 from .gg import gg_compare, gg_diagram, gg_speeds
 from .style import (KMH, SPEED_CMAP, as_list, corner_marks, finish, finite_laps, has_channel,
                     lap_colors, lap_kind, lap_label, legend, legend_labels, new_figure,
@@ -327,6 +327,7 @@ def write_figures(laps, problem, out, gg_speed=None, labels=None) -> list:
         labs = [lab for _, lab in sims]
         split = energy_split(es, labs, lap_colors([lap for lap, _ in sims], labs))
         written.append(style.save(split, out / "energy.png"))
+        written.append(style.save(energy_balance(es, labs), out / "energy_balance.png"))
     if len(laps) >= 2:
         if all(np.all(np.isfinite(np.asarray(lap.t, float))) for lap in laps[:2]):
             written.append(style.save(time_delta(laps[0], laps[1], labels[:2]), out / "delta.png"))
