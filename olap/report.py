@@ -332,10 +332,26 @@ def _summary_rows(laps) -> list:
         ("Wheel energy, traction (kWh)", [energy_cell(lap, "traction") for lap in laps]),
         ("Wheel energy, net (kWh)", [energy_cell(lap, "net") for lap in laps]),
         ("Store energy (kWh)", [energy_cell(lap, "store") for lap in laps]),
+        *_balance_rows(laps),
         ("Status", [lap.status + (f" ({lap.iterations} it)" if lap.iterations else "")
                     for lap in laps]),
     ]
     return [(name, cells) for name, cells in rows if any(cells)]
+
+
+def _balance_rows(laps) -> list:
+    """The energy balance's rows (``Energy.balance``: wheel work, every loss, regenerated; kWh
+    and % of the store) of the laps whose car is known; an item no lap has is left out."""
+    tables = [lap.energy.balance().table() if lap.energy is not None else None for lap in laps]
+    some = next((t for t in tables if t is not None), None)
+    if some is None:
+        return []
+    out = []
+    for k, (name, _, _) in enumerate(some[:-1]):
+        cells = ["" if t is None else f"{t[k][1]:.3f} ({t[k][2]:.1f} %)" for t in tables]
+        if any(t is not None and t[k][1] for t in tables) or name == "wheel work":
+            out.append((f"Balance: {name} (kWh, % of store)", cells))
+    return out
 
 
 def _thin(n: int) -> np.ndarray:

@@ -41,7 +41,7 @@ class ChainFit:
         """The fit's lines for the console, labelled as a fit."""
         kwh = 3.6e6
         lines = ["FIT of one chain figure to the measured consumption (a fit, not a "
-                 f"prediction):",
+                 "prediction):",
                  f"  measured store energy  {self.measured / kwh:8.3f} kWh",
                  f"  predicted (unfitted)   {self.predicted / kwh:8.3f} kWh "
                  f"({100 * (self.predicted / self.measured - 1):+.1f} %)",
