@@ -232,7 +232,8 @@ def test_write_figures(tmp_path, qss, ocp, problem):
     out = tmp_path / "figs"
     paths = plots.write_figures([qss, ocp], problem, out)
     names = sorted(p.name for p in paths)
-    assert names == ["accel.png", "delta.png", "energy.png", "gg.png", "map.png", "speed.png"]
+    assert names == ["accel.png", "delta.png", "energy.png", "energy_balance.png", "gg.png",
+                     "map.png", "speed.png"]
     assert sorted(p.name for p in out.iterdir()) == names  # no temporary files left
     for p in paths:
         assert p.read_bytes()[:8] == PNG and p.stat().st_size > 10_000
@@ -242,8 +243,8 @@ def test_write_figures_one_lap_and_a_failed_one(tmp_path, qss, problem, monkeypa
     monkeypatch.setattr(plots.style, "DPI", 50)  # faster; the resolution is not under test here
     broken = replace(qss, v=np.full_like(qss.v, np.nan), success=False, status="failed")
     paths = plots.write_figures([qss, broken], problem, tmp_path)
-    assert sorted(p.name for p in paths) == ["accel.png", "energy.png", "gg.png", "map.png",
-                                             "speed.png"]
+    assert sorted(p.name for p in paths) == ["accel.png", "energy.png", "energy_balance.png",
+                                             "gg.png", "map.png", "speed.png"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in paths)
     assert plots.write_figures(broken, problem, tmp_path / "none") == []
 
@@ -356,7 +357,7 @@ def test_compare_models_colours_and_labels_in_every_figure(models, captured):
     labels = ("point mass", "two-track")
     plots.write_figures([pm, tt], pb, "unused", labels=labels)
     assert set(captured) == {"speed.png", "accel.png", "map.png", "gg.png", "energy.png",
-                             "delta.png"}
+                             "energy_balance.png", "delta.png"}
     colour = {k: to_rgba(plots.METHOD_COLORS[k]) for k in labels}
     for name in ("speed.png", "accel.png"):
         ax = captured[name].axes[0]
@@ -672,3 +673,17 @@ def test_laps_of_one_method_and_two_models_take_the_models_colours(qss, ocp):
                                                    plots.METHOD_COLORS["two-track"]]
     assert plots.lap_colors([qss, ocp], [plots.lap_label(qss), plots.lap_label(ocp)]) == \
         [plots.METHOD_COLORS["qss"], plots.METHOD_COLORS["ocp free"]]
+
+
+def test_energy_balance_figure_stacks_to_the_store(qss, problem):
+    from olap.lap.energy import energy
+
+    e = energy(qss, problem.vehicle)
+    fig = plots.energy_balance([e], ["qss"])
+    ax = fig.axes[0]
+    bars = [p for p in ax.patches]
+    # the positive parts stack to the store energy (kWh), the balance's closure
+    top = max(p.get_y() + p.get_height() for p in bars)
+    assert top == pytest.approx(e.store_kwh, rel=1e-9)
+    with pytest.raises(ValueError, match="labels"):
+        plots.energy_balance([e], ["a", "b"])

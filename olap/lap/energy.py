@@ -308,12 +308,18 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
     pt = vehicle.powertrain
     chain = pt.chain
     gear, rpm = pt.operating_point(speed)
+    # a combustion engine with fuel cut-off fires on the traction segments only: a dynamic
+    # car's drive force where it brakes harder is the OCP's round-off (~1e-3 N), no throttle
+    firing = None
+    if getattr(chain.engine, "overrun", None) == "cut":
+        traction = p_hub > 0 if drive_force is None else drive > brake
+        firing = traction * 1.0
     out = {"drive": p_drive, "hub": p_hub, "brake": p_brake, "cornering drag": p_corner,
            "tyre slip": p_slip}
-    out.update(chain.loss_powers(p_hub, p_brake, rpm, gear))
+    out.update(chain.loss_powers(p_hub, p_brake, rpm, gear, firing))
     out["recovered"] = np.asarray(chain.recovered(p_brake), float) + 0.0 * p_hub
     out["regenerated"] = np.asarray(chain.regenerated(p_brake, gear), float) + 0.0 * p_hub
-    out["store"] = np.asarray(chain.store_power(p_hub, p_brake, rpm, gear), float)
+    out["store"] = np.asarray(chain.store_power(p_hub, p_brake, rpm, gear, firing), float)
     return out
 
 

@@ -493,13 +493,13 @@ class LossChain:
             return terminal
         return self.battery.chemical_power(terminal)
 
-    def loss_powers(self, p_hub, p_brake=0.0, rpm=None, gear=None) -> dict:
+    def loss_powers(self, p_hub, p_brake=0.0, rpm=None, gear=None, firing=None) -> dict:
         """{stage: loss power [W]} of ``STAGES`` (numpy; zeros for a stage the chain has not).
         The battery's is at the net terminal power (drive minus regeneration at the same
-        point)."""
+        point). ``firing``: as for ``store_power``."""
         p_hub = np.asarray(p_hub, float)
         zero = np.zeros(np.broadcast(p_hub, np.asarray(p_brake, float)).shape)
-        p_in, conv = self._drive_side(p_hub, rpm, gear, None)
+        p_in, conv = self._drive_side(p_hub, rpm, gear, firing)
         out = {k: zero.copy() for k in STAGES}
         out["driveline"] = out["driveline"] + (p_in - p_hub)
         if self.engine is not None:
