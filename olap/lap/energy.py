@@ -204,28 +204,32 @@ def _segment(x):
 
 
 def wheel_grips(lap, vehicle, vm):
-    """(mu_x Fz, mu_y Fz) per wheel and segment [N], shape (4, n_seg), wheels fr, fl, rr, rl:
-    the loads of a lap that has them per wheel (a two-track or dynamic car's ``fz_<pos>_N``
-    channels), else the car's normal load at the segment's speed shared equally (the point
-    mass: its one tyre carries the car, eq. 3-4)."""
+    """(mu_x Fz, mu_y Fz) per wheel and segment [N], shape (4, n_seg), wheels fr, fl, rr, rl,
+    for a lap that has its loads per wheel (a two-track or dynamic car's ``fz_<pos>_N``
+    channels); else shape (1, n_seg), the whole car's grip at its normal load at the segment's
+    speed (the point mass: its one tyre carries the car, eq. 3-4)."""
     ch = getattr(lap, "channels", None) or {}
-    if all(f"fz_{p}_N" in ch for p in WHEELS):
-        fz = np.stack([_segment(ch[f"fz_{p}_N"]) for p in WHEELS])
-    else:
-        fz = np.tile(np.asarray(vehicle.normal_load(vm), float) / 4.0, (4, 1))
-    fz = np.maximum(fz, 0.0)
+    if not all(f"fz_{p}_N" in ch for p in WHEELS):
+        fz = np.asarray(vehicle.normal_load(vm), float)
+        return (np.asarray(vehicle.tyre.mu_x(fz) * fz, float)[None],
+                np.asarray(vehicle.tyre.mu_y(fz) * fz, float)[None])
+    fz = np.maximum(np.stack([_segment(ch[f"fz_{p}_N"]) for p in WHEELS]), 0.0)
     front = getattr(vehicle, "tyre_front", None) or vehicle.tyre
     rear = getattr(vehicle, "tyre_rear", None) or vehicle.tyre
-    tyres = (front, front, rear, rear)
     # Tyre.mu_* take the car's total load (4 equal tyres): a wheel's load is 4 fz of a car
-    mux = np.stack([t.mu_x(4.0 * f) * f for t, f in zip(tyres, fz)])
-    muy = np.stack([t.mu_y(4.0 * f) * f for t, f in zip(tyres, fz)])
-    return mux, muy
+    out = []
+    for axle, tyre in ((slice(0, 2), front), (slice(2, 4), rear)):
+        f = fz[axle]
+        out.append((tyre.mu_x(4.0 * f) * f, tyre.mu_y(4.0 * f) * f))
+    return (np.concatenate([out[0][0], out[1][0]]), np.concatenate([out[0][1], out[1][1]]))
 
 
-def driven_mask(vehicle):
-    """Which wheels (fr, fl, rr, rl) drive: a two-track or dynamic car's ``driven`` axle;
-    all four for the point mass (its drive force uses the whole car's grip, eq. 3)."""
+def driven_mask(vehicle, rows=4):
+    """Which rows of ``wheel_grips`` (fr, fl, rr, rl) drive: a two-track or dynamic car's
+    ``driven`` axle; the point mass's one row (its drive force uses the whole car's grip,
+    eq. 3)."""
+    if rows == 1:
+        return np.array([True])
     driven = getattr(vehicle, "driven", "all")
     return np.array({"rear": (0, 0, 1, 1), "front": (1, 1, 0, 0)}.get(driven, (1, 1, 1, 1)),
                     bool)
@@ -243,46 +247,53 @@ def lateral_shapes(vehicle):
 
 def cornering_drag(fy, grip_y, shapes):
     """Cornering drag [N] of a lateral force ``fy`` [N] (>= 0) shared by the wheels in
-    proportion to their lateral grip ``grip_y`` (4, n) [N]: sum_i F_y,i alpha_i, alpha_i the
-    slip angle of the wheel's axle shape (front, rear) at F_y,i / (mu_y F_z)_i = fy / sum
-    grip (every wheel at the same usage)."""
+    proportion to their lateral grip ``grip_y`` (rows of ``wheel_grips``) [N]: sum_i F_y,i
+    alpha_i, alpha_i the slip angle of the wheel's axle shape (front, rear; one row: the
+    front's) at F_y,i / (mu_y F_z)_i = fy / sum grip (every wheel at the same usage)."""
     total = grip_y.sum(axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         usage = np.where(total > 0, fy / total, 0.0)
-    drag = np.zeros_like(usage)
-    for k, shape in enumerate((shapes[0], shapes[0], shapes[1], shapes[1])):
-        drag = drag + usage * grip_y[k] * slip_from_force(usage, shape)
-    return drag
+    if len(grip_y) == 1 or shapes[0] == shapes[1]:
+        return fy * slip_from_force(usage, shapes[0]) * (total > 0)
+    front = grip_y[:2].sum(axis=0)
+    return usage * (front * slip_from_force(usage, shapes[0])
+                    + (total - front) * slip_from_force(usage, shapes[1]))
 
 
-def tyre_losses(lap, vehicle, work, length, drive_force=None, cornering=True):
+def tyre_losses(lap, vehicle, work, length, grips, drive_force=None, cornering=True):
     """(cornering drag work, hub force [N]) per segment of a lap whose wheel work per segment
-    is ``work`` [J] (module docstring). ``drive_force``: a dynamic car's own drive force per
-    segment (its OCP carries the drag: none is added); ``cornering`` False: no drag."""
+    is ``work`` [J] (module docstring); ``grips``: ``wheel_grips``. ``drive_force``: a dynamic
+    car's own drive force per segment (its OCP carries the drag: none is added);
+    ``cornering`` False: no drag."""
     if drive_force is not None:
         return np.zeros_like(work), np.asarray(drive_force, float)
     ay = getattr(lap, "ay", None)
     if ay is None or not cornering:
         return np.zeros_like(work), np.maximum(work, 0.0) / np.maximum(length, 1e-300)
-    v = np.asarray(lap.v, float)
-    _, grip_y = wheel_grips(lap, vehicle, _segment(v))
     fy = vehicle.mass * np.abs(_segment(ay))
-    drag = cornering_drag(fy, grip_y, lateral_shapes(vehicle))
+    drag = cornering_drag(fy, grips[1], lateral_shapes(vehicle))
     with_drag = np.maximum(work + drag * length, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         force = np.where(length > 0, with_drag / length, 0.0)
     return with_drag - np.maximum(work, 0.0), force
 
 
-def slip_power(lap, vehicle, force, speed):
+def slip_power(vehicle, force, speed, grips):
     """Slip power [W] of the driven tyres delivering ``force`` [N] (>= 0) at ``speed`` per
     segment: F_x v kappa, kappa of ``LONGITUDINAL_SHAPE`` at F_x / (mu_x F_z) of the driven
-    wheels (``slip_from_force``)."""
-    grip_x, _ = wheel_grips(lap, vehicle, speed)
-    grip = grip_x[driven_mask(vehicle)].sum(axis=0)
+    wheels (``slip_from_force``; ``grips``: ``wheel_grips``)."""
+    grip_x = grips[0]
+    grip = grip_x[driven_mask(vehicle, len(grip_x))].sum(axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(grip > 0, force / grip, 0.0)
     return force * speed * slip_from_force(np.clip(ratio, 0.0, 1.0), LONGITUDINAL_SHAPE)
+
+
+def needs_operating_point(chain) -> bool:
+    """Whether a chain's stages depend on the gear or the engine speed (an engine map, a
+    Willans line, a driveline efficiency per gear): else the operating point is not computed."""
+    return (chain.engine is not None and getattr(chain.engine, "model", "") != "constant") or \
+        isinstance(chain.driveline.efficiency, tuple)
 
 
 def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
@@ -297,17 +308,20 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
 
         speed = per_time(length)
         if with_tyres:
-            corner, force = tyre_losses(lap, vehicle, work, length, drive_force,
+            grips = wheel_grips(lap, vehicle, _segment(np.asarray(lap.v, float)))
+            corner, force = tyre_losses(lap, vehicle, work, length, grips, drive_force,
                                         cornering=with_tyres != "slip")
             p_corner = per_time(corner)
-            p_slip = slip_power(lap, vehicle, force, speed)
+            p_slip = slip_power(vehicle, force, speed, grips)
         else:
             p_corner = p_slip = np.zeros_like(dt)
         p_drive, p_brake = per_time(drive), per_time(brake)
     p_hub = p_drive + p_corner + p_slip
     pt = vehicle.powertrain
     chain = pt.chain
-    gear, rpm = pt.operating_point(speed)
+    gear = rpm = None
+    if needs_operating_point(chain):
+        gear, rpm = pt.operating_point(speed)
     # a combustion engine with fuel cut-off fires on the traction segments only: a dynamic
     # car's drive force where it brakes harder is the OCP's round-off (~1e-3 N), no throttle
     firing = None
