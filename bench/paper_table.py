@@ -103,12 +103,14 @@ def print_chain(ds):
         cells = [f"{e.fuel_litres:.3f} L ({pct(e.fuel_litres, REAL_LITRES)})" for _, e in steps]
         print(f"| {name} | {olap.format_time(t)} | " + " | ".join(cells) + " |")
     print(f"\nreal lap: {olap.format_time(REAL['time'])}, {REAL_LITRES} L\n")
-    items = [k for k, _ in table[0][2][-1][1].balance().rows]
+    balances = [steps[-1][1].balance() for _, _, steps in table]
+    keep = [k for k in range(len(balances[0].rows)) if any(b.rows[k][1] for b in balances)]
+    items = [balances[0].rows[k][0] for k in keep]
     print("| lap (full chain) | " + " | ".join(items) + " | fuel kWh (LHV) |")
     print("|---|" + "---|" * (len(items) + 1))
-    for name, _, steps in table:
-        b = steps[-1][1].balance()
-        cells = [f"{e / 3.6e6:.2f} ({100 * e / b.store:.1f} %)" for _, e in b.rows]
+    for (name, _, _), b in zip(table, balances):
+        cells = [f"{b.rows[k][1] / 3.6e6:.2f} ({100 * b.rows[k][1] / b.store:.1f} %)"
+                 for k in keep]
         print(f"| {name} | " + " | ".join(cells) + f" | {b.store / 3.6e6:.2f} |")
 
 

@@ -252,3 +252,35 @@ def test_set_reaches_the_stage_tables_and_with_params_the_stages():
     car = pb.vehicle.with_params({"powertrain.engine_map.indicated_efficiency": 0.5})
     assert car.powertrain.engine_map.indicated_efficiency == 0.5
     assert "powertrain.engine_map.indicated_efficiency" in olap.vehicle.numeric_parameters(car)
+
+
+# ---------------------------------------------------------------------- the fuel fit
+def test_fit_fuel_per_lap_fits_one_chain_figure_labelled_as_a_fit(tmp_path, capsys):
+    import json
+
+    from olap.cli import main
+
+    pb = ROOT / "problems" / "lmp3_estoril.toml"
+    out = tmp_path / "fit"
+    assert main(["fit", str(pb), "--method", "qss", "--ds", "5", "--fuel-per-lap", "2.1",
+                 "--param", "powertrain.engine_map.indicated_efficiency",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "FIT of one chain figure" in text and "(fitted)" in text
+    rec = json.loads((out / "fuel_fit.json").read_text())
+    # the store is (P_in + P_f) / eta_i on the firing segments: exactly inverse in eta_i, so
+    # the fitted eta_i is the initial one times predicted / measured (Brent's 1e-12 tolerance)
+    measured = 2.1 * 43.2e6 * 0.745  # J: litres x kg/L x J/kg
+    assert rec["measured_kwh"] * 3.6e6 == pytest.approx(measured, rel=1e-12)
+    assert rec["litres"] == pytest.approx(2.1, rel=1e-9)
+    assert rec["value"] == pytest.approx(rec["initial"] * rec["predicted_kwh"]
+                                         / rec["measured_kwh"], rel=1e-9)
+    # kWh, and an error naming what is allowed for a figure that moves the lap
+    assert main(["fit", str(pb), "--method", "qss", "--ds", "5", "--fuel-per-lap", "19kWh",
+                 "--param", "powertrain.engine_map.indicated_efficiency",
+                 "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["fit", str(pb), "--method", "qss", "--ds", "5", "--fuel-per-lap", "2.0",
+                 "--param", "mass", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a figure of this car's loss chain; allowed:" in err[0]

@@ -116,7 +116,12 @@ def test_fit_to_summary_figures_alone():
 def test_fit_energy_target_uses_the_fuel_figure():
     """A fuel figure [L] becomes store energy through the car's fuel energy density; fitting
     the engine efficiency to it reproduces the hidden car's fuel (eq. 2 / efficiencies)."""
+    from dataclasses import replace
+
+    from olap.vehicle.powertrain import without_stages
+
     pb = Problem.from_toml(LMP3, ds=4.0)
+    pb = pb.with_vehicle(replace(pb.vehicle, powertrain=without_stages(pb.vehicle.powertrain)))
     hidden = _hidden(pb.vehicle, {"powertrain.engine_efficiency": 0.9})
     lap = solve_qss(pb.track, hidden)
     kwh = olap.energy(lap, hidden).store_kwh

@@ -70,6 +70,12 @@ def check_chain_param(vehicle, name: str) -> float:
         raise ProblemError(f"--fuel-per-lap --param {name}: not a figure of this car's loss "
                            f"chain; allowed: {', '.join(allowed) or 'none'} (the figures that "
                            f"leave the lap as it is)")
+    replaced = {"powertrain.engine_efficiency": "engine_map",
+                "powertrain.fuel_energy_density": "fuel"}.get(name)
+    if replaced and getattr(vehicle.powertrain, replaced, None) is not None:
+        raise ProblemError(f"--fuel-per-lap --param {name}: the car's [vehicle.powertrain."
+                           f"{replaced}] replaces it; fit a figure of that table (e.g. "
+                           f"powertrain.engine_map.indicated_efficiency)")
     return float(val)
 
 
