@@ -197,7 +197,7 @@ def _dynamic_terms(lap, terms, drag, length):
     return terms, t_split, fd * length, fb * length
 
 
-def _segment(x):
+def segment_mean(x):
     """Node values to segment means."""
     x = np.asarray(x, float)
     return 0.5 * (x[:-1] + x[1:])
@@ -213,7 +213,7 @@ def wheel_grips(lap, vehicle, vm):
         fz = np.asarray(vehicle.normal_load(vm), float)
         return (np.asarray(vehicle.tyre.mu_x(fz) * fz, float)[None],
                 np.asarray(vehicle.tyre.mu_y(fz) * fz, float)[None])
-    fz = np.maximum(np.stack([_segment(ch[f"fz_{p}_N"]) for p in WHEELS]), 0.0)
+    fz = np.maximum(np.stack([segment_mean(ch[f"fz_{p}_N"]) for p in WHEELS]), 0.0)
     front = getattr(vehicle, "tyre_front", None) or vehicle.tyre
     rear = getattr(vehicle, "tyre_rear", None) or vehicle.tyre
     # Tyre.mu_* take the car's total load (4 equal tyres): a wheel's load is 4 fz of a car
@@ -270,7 +270,7 @@ def tyre_losses(lap, vehicle, work, length, grips, drive_force=None, cornering=T
     ay = getattr(lap, "ay", None)
     if ay is None or not cornering:
         return np.zeros_like(work), np.maximum(work, 0.0) / np.maximum(length, 1e-300)
-    fy = vehicle.mass * np.abs(_segment(ay))
+    fy = vehicle.mass * np.abs(segment_mean(ay))
     drag = cornering_drag(fy, grips[1], lateral_shapes(vehicle))
     with_drag = np.maximum(work + drag * length, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -308,7 +308,7 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
 
         speed = per_time(length)
         if with_tyres:
-            grips = wheel_grips(lap, vehicle, _segment(np.asarray(lap.v, float)))
+            grips = wheel_grips(lap, vehicle, segment_mean(np.asarray(lap.v, float)))
             corner, force = tyre_losses(lap, vehicle, work, length, grips, drive_force,
                                         cornering=with_tyres != "slip")
             p_corner = per_time(corner)
