@@ -296,6 +296,24 @@ def needs_operating_point(chain) -> bool:
         isinstance(chain.driveline.efficiency, tuple)
 
 
+def segment_operating_point(lap, vehicle, speed):
+    """(gear, rpm) per segment at its mean speed ``speed`` (= the mean of its nodes'): the
+    powertrain's ``operating_point``, taken from the lap's own node gears and rpm where both
+    nodes are in the same gear (the rpm is linear in speed there: the mean of the nodes' is
+    exact) when the lap is of this very car, else computed."""
+    g, r = getattr(lap, "gear", None), getattr(lap, "rpm", None)
+    pt = vehicle.powertrain
+    if getattr(lap, "vehicle", None) is not vehicle or g is None or r is None or \
+            len(g) != len(lap.v) or pt.kind != "ice":
+        return pt.operating_point(speed)
+    g, r = np.asarray(g), np.asarray(r, float)
+    gear, rpm = g[:-1].copy(), 0.5 * (r[:-1] + r[1:])
+    other = g[:-1] != g[1:]
+    if np.any(other):
+        gear[other], rpm[other] = pt.operating_point(speed[other])
+    return gear, rpm
+
+
 def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
                  with_tyres=True) -> dict:
     """Per-segment powers [W] from the wheels to the store: ``hub``, ``brake``, ``cornering
@@ -321,7 +339,7 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
     chain = pt.chain
     gear = rpm = None
     if needs_operating_point(chain):
-        gear, rpm = pt.operating_point(speed)
+        gear, rpm = segment_operating_point(lap, vehicle, speed)
     # a combustion engine with fuel cut-off fires on the traction segments only: a dynamic
     # car's drive force where it brakes harder is the OCP's round-off (~1e-3 N), no throttle
     firing = None
