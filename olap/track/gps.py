@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from ..errors import TrackError
+from .shape import number_column
 
 
 # GPS traces (Track.from_gps)
@@ -61,16 +62,8 @@ def local_to_wgs84(x, y, origin):
 
 
 def gps_column(values, key, where):
-    """``values`` (a GPS trace's column ``key``) as a 1-D float array; a TrackError at ``where``
-    otherwise."""
-    try:
-        arr = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise TrackError(f"{where}: {key} must be an array of numbers") from None
-    if arr.ndim != 1:
-        raise TrackError(f"{where}: {key} must be a 1-D array (one value per fix), got shape "
-                         f"{arr.shape}")
-    return arr
+    """``values`` (a GPS trace's column ``key``) as a 1-D float array (``number_column``)."""
+    return number_column(values, key, where, each="fix")
 
 
 def gps_period(t, x, y, sigma, where):

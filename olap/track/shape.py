@@ -40,20 +40,26 @@ def check_ds(ds, where):
         raise TrackError(f"{where}: ds = {ds!r}: must be a step in [0.05, 50] m")
 
 
+def number_column(values, key, where, each="point"):
+    """``values`` (the column ``key`` of a track's points or a GPS trace's fixes) as a 1-D float
+    array; a TrackError at ``where`` otherwise."""
+    try:
+        arr = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise TrackError(f"{where}: {key} must be an array of numbers") from None
+    if arr.ndim != 1:
+        raise TrackError(f"{where}: {key} must be a 1-D array of numbers (one per {each}), "
+                         f"got shape {arr.shape}")
+    return arr
+
+
 def point_columns(where, x, y, w_left, w_right, z):
     """The point columns as equally long 1-D float arrays of finite numbers, widths > 0."""
     cols = {}
     for key, val in (("x", x), ("y", y), ("w_left", w_left), ("w_right", w_right), ("z", z)):
         if val is None:
             continue
-        try:
-            arr = np.asarray(val, dtype=float)
-        except (TypeError, ValueError):
-            raise TrackError(f"{where}: {key} must be an array of numbers") from None
-        if arr.ndim != 1:
-            raise TrackError(f"{where}: {key} must be a 1-D array of numbers (one per point), "
-                             f"got shape {arr.shape}")
-        cols[key] = arr
+        cols[key] = number_column(val, key, where)
     npts = len(cols["x"])
     for key, arr in cols.items():
         if len(arr) != npts:
