@@ -79,6 +79,14 @@ class SweepTable:
             write_text_atomic(path, text)
         return text
 
+    def to_dataframe(self):
+        """The table as a pandas DataFrame (``olap.frames``): one row per variant, the columns
+        in order (units in their names), a value a row lacks missing; ``attrs["wall_time_s"]``.
+        ``read_sweep(path)`` reads a sweep file (CSV or Parquet) into the same frame."""
+        from .frames import records
+
+        return records(self.rows, self.columns, {"wall_time_s": self.wall_time})
+
     @classmethod
     def from_csv(cls, path) -> "SweepTable":
         """Read a sweep file written by ``sweep(out=...)`` or ``olap sweep``."""

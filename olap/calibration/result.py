@@ -153,6 +153,55 @@ class FitResult:
                          f"{s['min_measured_kmh']:>10.1f}{s['min_sim_kmh']:>9.1f}")
         return "\n".join(lines)
 
+    def to_dataframe(self, table: str = "parameters"):
+        """One of the fit's tables as a pandas DataFrame (``olap.frames``), SI units:
+        "parameters" (default; by name: initial, fitted, std_error, change_pct, identifiable,
+        at_bound, lower, upper; attrs: status, line, cost, the alignment and the goodness of
+        fit), "sections" (the speed residual by corner and straight, km/h), "figures" (by
+        target: measured, initial, fitted, unit SI), "residuals" (the speed trace: the
+        measured samples' centre-line s_m, speed residual_mps = sim - measured) or
+        "correlation" (the parameters' correlation matrix)."""
+        from ..errors import ProblemError
+        from ..frames import frame, records
+
+        p = list(self.parameters)
+        attrs = {"status": self.status, "success": bool(self.success), "message": self.message,
+                 "line_name": self.line_name, "cost": self.cost, "nfev": self.nfev,
+                 "shift_m": self.shift, "scale": self.scale, "reversed": bool(self.reversed),
+                 "goodness": dict(self.goodness), "warnings": list(self.warnings)}
+        if table == "parameters":
+            return frame({"parameter": p, "initial": [self.initial[n] for n in p],
+                          "fitted": [self.values[n] for n in p],
+                          "std_error": [self.std_errors[n] for n in p],
+                          "change_pct": [(self.values[n] / self.initial[n] - 1) * 100
+                                         if self.initial[n] else float("nan") for n in p],
+                          "identifiable": [bool(self.identifiable[n]) for n in p],
+                          "at_bound": [self._at_bound(n) for n in p],
+                          "lower": [self.bounds.get(n, (None, None))[0] for n in p],
+                          "upper": [self.bounds.get(n, (None, None))[1] for n in p]},
+                         attrs, index="parameter")
+        if table == "sections":
+            return records(self.sections, ("name", "start", "end", "samples", "bias_kmh",
+                                           "rms_kmh", "min_measured_kmh", "min_sim_kmh"),
+                           attrs, index="name")
+        if table == "figures":
+            k = list(self.figures)
+            return frame({"target": k, "measured": [self.figures[x][0] for x in k],
+                          "initial": [self.figures[x][1] for x in k],
+                          "fitted": [self.figures[x][2] for x in k]}, attrs, index="target")
+        if table == "residuals":
+            res = self.residuals.get("speed")
+            s = self.trace_s if self.trace_s is not None and res is not None \
+                and len(self.trace_s) == len(res) else np.full(0 if res is None else len(res),
+                                                               np.nan)
+            return frame({"s_m": s, "residual_mps": [] if res is None else res}, attrs)
+        if table == "correlation":
+            c = np.asarray(self.correlation, float).reshape(len(p), len(p))
+            return frame({n: c[:, j] for j, n in enumerate(p)} | {"parameter": p}, attrs,
+                         index="parameter")
+        raise ProblemError(f"FitResult.to_dataframe: table = {table!r}: allowed: parameters, "
+                           f"sections, figures, residuals, correlation")
+
     def as_dict(self) -> dict:
         """JSON-ready summary (SI values; times in s, speeds in m/s, energy in J)."""
         return {

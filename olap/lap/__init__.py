@@ -162,26 +162,42 @@ class Lap:
                 f"{f', {self.iterations} iterations' if self.iterations else ''})"
                 f"{f'; {where}' if where else ''}")
 
+    def csv_columns(self) -> tuple:
+        """(names, arrays) of the lap CSV's columns, in order: ``COLUMNS`` (``v_kmh`` from v),
+        then the car's ``channels``."""
+        names = [name for name, _ in self.COLUMNS] + list(self.channels)
+        cols = [self.v * 3.6 if attr is None else getattr(self, attr)
+                for _, attr in self.COLUMNS] + [np.asarray(a) for a in self.channels.values()]
+        return names, cols
+
     def to_csv(self, path) -> None:
         """Write every channel as CSV (atomically: a temporary file renamed into place): a
         comment line (``csv_comment``: model, method, line, solver status), the header, one
         row per node. A lap that is not finite is a ``SolverError`` and writes nothing."""
         self.check_finite()
-        cols, names = [], []
-        for name, attr in self.COLUMNS:
-            cols.append(self.v * 3.6 if attr is None else getattr(self, attr))
-            names.append(name)
-        for name, arr in self.channels.items():
-            cols.append(np.asarray(arr))
-            names.append(name)
-        buf = io.StringIO()
-        buf.write(" ".join(self.csv_comment().split()) + "\n")
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(names)
-        data = np.column_stack([np.asarray(c, dtype=float) for c in cols])
-        for row in data:
-            w.writerow([_fmt(x) for x in row])
-        write_text_atomic(path, buf.getvalue())
+        write_text_atomic(path, lap_csv_text(self.csv_comment(), *self.csv_columns()))
+
+    def to_dataframe(self):
+        """The lap as a pandas DataFrame (``olap.lap.frames.lap_frame``): the lap CSV's columns
+        at full precision, what the lap is in ``attrs``; ``olap.lap.frames.write_lap_csv``
+        writes it as the lap CSV, byte for byte."""
+        from .frames import lap_frame
+
+        return lap_frame(self)
+
+
+def lap_csv_text(comment: str, names, cols) -> str:
+    """The text of a lap CSV: the comment line (one line), the header ``names``, one row per
+    node of the arrays ``cols`` (6 significant digits, 8 from 1e6 up; empty when not
+    finite). ``Lap.to_csv`` and ``olap.lap.frames.write_lap_csv`` both write it."""
+    buf = io.StringIO()
+    buf.write(" ".join(str(comment).split()) + "\n")
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(names)
+    data = np.column_stack([np.asarray(c, dtype=float) for c in cols])
+    for row in data:
+        w.writerow([_fmt(x) for x in row])
+    return buf.getvalue()
 
 
 MODEL_NAMES = {"point_mass": "point mass", "two_track": "two-track", "dynamic": "dynamic"}

@@ -88,6 +88,24 @@ class Comparison:
             out["alignment"] = self.alignment.as_dict()
         return out
 
+    def to_dataframe(self):
+        """The comparison as a pandas DataFrame (``olap.frames``), one row per figure
+        (lap_time, predicted_time, avg_speed, top_speed, energy): real, sim, unit, error_pct;
+        attrs: the labels, the RMS and largest speed errors [km/h], the lengths [m]."""
+        from ..frames import frame
+
+        keys = [k for k in ("lap_time", "predicted_time", "avg_speed", "top_speed", "energy")
+                if getattr(self, k) is not None]
+        rows = [getattr(self, k) for k in keys]
+        return frame({"figure": keys, "real": [r.real for r in rows],
+                      "sim": [r.sim for r in rows], "unit": [r.unit for r in rows],
+                      "error_pct": [r.error_pct for r in rows]},
+                     {"sim_label": self.sim_label, "real_label": self.real_label,
+                      "rms_speed_error_kmh": self.rms_speed_error,
+                      "max_speed_error_kmh": self.max_speed_error,
+                      "sim_length_m": self.sim_length, "real_length_m": self.real_length},
+                     index="figure")
+
     def to_text(self) -> str:
         """The comparison as a text table in the layout of the paper's Tables 1 and 2."""
         return table([self])

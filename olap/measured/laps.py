@@ -101,7 +101,8 @@ class MeasuredLap:
     lat, lon [deg WGS84; NaN where there was no fix] when logged. A lap known only by its
     figures (``from_figures``) has no traces (s is None). A lap cut from a log of several
     has its ``lap_number`` and ``lap_kind`` ("lap", "out-lap", "in-lap", "short", "long"),
-    and ``log`` describes the file and all its laps (``LogInfo``)."""
+    and ``log`` describes the file and all its laps (``LogInfo``). ``channels``: the other
+    channels of a DataFrame or a FastF1 lap (name -> values on the samples, as logged)."""
 
     s: np.ndarray | None
     v: np.ndarray | None
@@ -120,6 +121,8 @@ class MeasuredLap:
     lap_number: int | None = None
     lap_kind: str = "lap"
     log: LogInfo | None = None
+    channels: dict = field(default_factory=dict)  # other logged channels on the samples
+    #                          (a DataFrame's other columns; FastF1: gear, rpm, brake, drs, x_m..)
     method = "measured"
     track = None
     vehicle = None
@@ -322,6 +325,55 @@ class MeasuredLap:
         info, bounds = _split_log(log)
         k = _choose_lap(info, lap)
         return cls._lap_of(log, info, bounds, k, name, fuel_litres, energy_kwh)
+
+    @classmethod
+    def from_dataframe(cls, df, distance=None, speed=None, time=None, units=None, columns=None,
+                       lap=None, name=None, fuel_litres=None,
+                       energy_kwh=None) -> "MeasuredLap":
+        """A logged lap from a pandas DataFrame a user has loaded (any logger's export), read
+        as ``from_csv`` reads a file (``olap.measured.frames.frame_log``): the same
+        validation, lap splitting (``lap``) and alignment by distance. distance, speed, time:
+        the names of those columns (default: found by name, as in a file; ``columns`` maps
+        the other roles); units: role -> unit (default: from the column name, else
+        ``DEFAULT_UNITS``: speed in km/h); a timedelta or timestamp time column is in
+        seconds. The frame's other columns of numbers are the lap's ``channels``."""
+        from .frames import frame_log
+
+        given = {"distance": distance, "speed": speed, "time": time}
+        columns = {**dict(columns or {}), **{r: c for r, c in given.items() if c is not None}}
+        log, extra = frame_log(df, columns, units, name)
+        return cls._from_log(log, extra, lap, name, fuel_litres, energy_kwh)
+
+    @classmethod
+    def from_fastf1(cls, lap, name=None, fuel_litres=None, energy_kwh=None,
+                    distance: bool = False) -> "MeasuredLap":
+        """A lap of FastF1 (a ``fastf1.core.Lap``: one row of ``session.laps``, its telemetry
+        by ``get_telemetry()``; or a ``fastf1.core.Telemetry``): Speed [km/h], Time (a
+        timedelta), the distance integrated from them (FastF1's Distance with ``distance=True``:
+        it runs half a sample ahead, see ``olap.measured.fastf1``), Throttle [0-100 %, 104 "no data": missing]
+        and the channels gear, rpm, brake (0 / 1), drs, x_m, y_m, z_m (X, Y, Z from 1/10 m);
+        see ``olap.measured.fastf1``. Its track: ``Track.from_fastf1(lap)``."""
+        from .fastf1 import fastf1_log
+
+        log, extra, label = fastf1_log(lap, name, distance)
+        return cls._from_log(log, extra, None, label, fuel_litres, energy_kwh)
+
+    @classmethod
+    def _from_log(cls, log, extra, lap, name, fuel_litres, energy_kwh):
+        from .frames import lap_channels
+
+        info, bounds = _split_log(log)
+        k = _choose_lap(info, lap)
+        m = cls._lap_of(log, info, bounds, k, name, fuel_litres, energy_kwh)
+        return replace(m, channels=lap_channels(extra, log, bounds[k][0], m.t, m.s))
+
+    def to_dataframe(self):
+        """The lap's samples as a pandas DataFrame (``olap.measured.frames.measured_frame``):
+        s_m, t_s, v_mps, v_kmh, the accelerations, throttle, lat / lon and the channels it
+        has; what it is in ``attrs``."""
+        from .frames import measured_frame
+
+        return measured_frame(self)
 
     @classmethod
     def laps(cls, path, columns=None, units=None) -> tuple:

@@ -67,7 +67,7 @@ _SUFFIX_UNITS = {"kmh": "km/h", "kph": "km/h", "mps": "m/s", "mph": "mph", "ms":
 
 LOG_FORMATS = {"aim csv file": "aim", "motec csv file": "motec"}  # first line's "Format"
 FORMAT_NAMES = {"aim": "AiM Race Studio CSV", "motec": "MoTeC i2 CSV", "csv": "CSV",
-                "arrays": "arrays"}
+                "arrays": "arrays", "dataframe": "DataFrame", "fastf1": "FastF1 telemetry"}
 
 
 _NUMBER = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
@@ -87,7 +87,7 @@ def _stems(name: str) -> set:
     return out
 
 
-def _split_header(h: str):
+def split_header(h: str):
     """'Speed [km/h]' -> ('speed', 'km/h'); 'v_kmh' -> ('v_kmh', None)."""
     m = re.match(r"^\s*(.*?)\s*[\[(]\s*([^\])]*)\s*[\])]\s*$", h)
     if m:
@@ -196,10 +196,10 @@ def parse_log(path, columns=None, units=None) -> ParsedLog:
     units_line = numbers[unit_row] if unit_row is not None else None
     if len(body) < 2:
         raise ProblemError(f"{path}: {len(body)} data row(s); a lap needs at least 2")
-    bare = [_split_header(h) for h in header]
+    bare = [split_header(h) for h in header]
     columns = dict(columns or {})
     units = dict(units or {})
-    index = _role_index(header, bare, columns, units, path)
+    index = role_index(header, bare, columns, units, path)
     return _parse_columns(path, fmt, meta, beacons, header, bare, index, units, units_cells,
                           units_line, body, body_numbers, decimal_comma)
 
@@ -250,7 +250,7 @@ def _layout(rows, numbers, path, decimal_comma):
     return fmt, meta, beacons, header, body, body_numbers, unit_row
 
 
-def _role_index(header, bare, columns, units, path) -> dict:
+def role_index(header, bare, columns, units, path) -> dict:
     """{role: column index} of a log's header: ``columns`` (role -> header name) as given,
     the other roles by ``COLUMN_NAMES``; speed and a distance or a time are required."""
     for role in list(columns) + list(units):
@@ -285,6 +285,30 @@ def _role_index(header, bare, columns, units, path) -> dict:
     return index
 
 
+def column_unit(role, bare, units, row_unit, where) -> str:
+    """The unit (a key of ``UNITS[role]``) of a log's column for ``role``: ``units[role]`` if
+    given, else its units row's cell ``row_unit``, else the header's ("Speed [km/h]": ``bare``
+    = (name, unit) of ``split_header``), else a name suffix ("v_kmh"), else the default
+    (``DEFAULT_UNITS``); a ProblemError at ``where`` for an unknown one."""
+    if role == "lap":
+        return "#"
+    if role in units:
+        unit = units[role]
+    elif row_unit:
+        unit = row_unit
+    elif bare[1]:
+        unit = bare[1]
+    else:
+        parts = re.split(r"[_\s]+", bare[0].strip().lower())
+        unit = _SUFFIX_UNITS.get(parts[-1]) if len(parts) > 1 else None
+        if role == "speed" and len(parts) > 1 and parts[-1] == "ms":
+            unit = "m/s"  # v_ms: metres per second, not milliseconds
+        if unit is not None and unit.lower() not in [u.lower() for u in UNITS[role]]:
+            unit = None
+        unit = unit or DEFAULT_UNITS[role]
+    return unit_key(role, unit, where)
+
+
 def _parse_columns(path, fmt, meta, beacons, header, bare, index, units, units_cells,
                    units_line, body, body_numbers, decimal_comma) -> ParsedLog:
     """The ``ParsedLog`` of a logger file's rows: each role's column (``index``) in SI
@@ -294,27 +318,10 @@ def _parse_columns(path, fmt, meta, beacons, header, bare, index, units, units_c
     # units: explicit, from the units row, from the header, from a name suffix, default
     unit_of = {}
     for role, i in index.items():
-        if role == "lap":
-            unit_of[role] = "#"
-            continue
-        where_col = f"{path}, column '{header[i]}'"
         row_unit = units_cells[i] if i < len(units_cells) else ""
-        if role in units:
-            unit = units[role]
-        elif row_unit:
-            unit = row_unit
-            where_col = f"{path}, row {units_line} (units), column '{header[i]}'"
-        elif bare[i][1]:
-            unit = bare[i][1]
-        else:
-            parts = re.split(r"[_\s]+", bare[i][0].strip().lower())
-            unit = _SUFFIX_UNITS.get(parts[-1]) if len(parts) > 1 else None
-            if role == "speed" and len(parts) > 1 and parts[-1] == "ms":
-                unit = "m/s"  # v_ms: metres per second, not milliseconds
-            if unit is not None and unit.lower() not in [u.lower() for u in UNITS[role]]:
-                unit = None
-            unit = unit or DEFAULT_UNITS[role]
-        unit_of[role] = unit_key(role, unit, where_col)
+        where_col = (f"{path}, row {units_line} (units), column '{header[i]}'"
+                     if row_unit and role not in units else f"{path}, column '{header[i]}'")
+        unit_of[role] = column_unit(role, bare[i], units, row_unit, where_col)
     # parse
     cols = {}
     for role, i in index.items():

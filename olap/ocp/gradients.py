@@ -91,6 +91,22 @@ class Gradients:
         d = self.dT if of == "time" else self.dE
         return d[name] * self.values[name] / base if base else float("nan")
 
+    def to_dataframe(self):
+        """The derivatives as a pandas DataFrame indexed by parameter (``olap.frames``):
+        value (SI), dT/dp [s per SI unit], its elasticity, dE/dp [J per SI unit], its
+        elasticity, one_sided; attrs: time_s, energy_J, label, refined."""
+        from ..frames import frame
+
+        p = list(self.parameters)
+        return frame({"parameter": p, "value": [self.values[n] for n in p],
+                      "dT_dp": [self.dT[n] for n in p],
+                      "elasticity_T": [self.elasticity(n) for n in p],
+                      "dE_dp_J": [self.dE[n] for n in p],
+                      "elasticity_E": [self.elasticity(n, "energy") for n in p],
+                      "one_sided": [n in self.one_sided for n in p]},
+                     {"time_s": self.time, "energy_J": self.energy, "refined": self.refined,
+                      "label": getattr(self.lap, "label", "")}, index="parameter")
+
     def table(self) -> str:
         w = max([26] + [len(n) + 2 for n in self.parameters])
         lines = [f"{'parameter':<{w}}{'value':>12}{'dT/dp':>13}{'elast. T':>10}"

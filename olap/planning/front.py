@@ -46,6 +46,26 @@ class Pareto:
     energy_unconstrained: float
     points: list = field(default_factory=list)
 
+    def to_dataframe(self):
+        """The front as a pandas DataFrame (``olap.frames``), one row per budget: budget_pct
+        (of the unconstrained lap's energy), budget_kWh, energy_kWh, lap_time_s, delta_s (to the
+        unconstrained lap), s_per_kWh, status, success; attrs: the unconstrained lap's time and
+        energy and label."""
+        from ..frames import frame
+
+        pts, t0 = self.points, self.unconstrained.time
+        return frame({"budget_pct": [100 * p.budget / self.energy_unconstrained for p in pts],
+                      "budget_kWh": [p.budget / KWH for p in pts],
+                      "energy_kWh": [p.store / KWH for p in pts],
+                      "lap_time_s": [p.time for p in pts],
+                      "delta_s": [p.time - t0 for p in pts],
+                      "s_per_kWh": [p.seconds_per_kwh for p in pts],
+                      "status": [p.lap.status for p in pts],
+                      "success": [bool(p.lap.success) for p in pts]},
+                     {"unconstrained_time_s": t0,
+                      "unconstrained_energy_kWh": self.energy_unconstrained / KWH,
+                      "label": self.unconstrained.label})
+
     def table(self) -> str:
         lines = [f"{'budget %':>9}{'budget kWh':>12}{'energy kWh':>12}{'lap time s':>12}"
                  f"{'delta s':>9}{'s per kWh':>11}  status"]

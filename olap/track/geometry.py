@@ -303,6 +303,21 @@ class Track:
                        _recipe=("from_gps", recipe, tr.s))
 
     @classmethod
+    def from_fastf1(cls, lap, *, width=12.0, ds: float = DEFAULT_DS,
+                    smoothing: float = DEFAULT_GPS_NOISE,
+                    accel_noise: float = DEFAULT_GPS_ACCEL_NOISE, period: float | None = None,
+                    name: str | None = None, source: str = "",
+                    allow_crossing: bool | None = None) -> "Track":
+        """A closed track from a FastF1 lap's positions (a ``fastf1.core.Lap`` or its
+        ``Telemetry``: X, Y, Z in 1/10 m and Time), the line the car drove, its grade from Z:
+        ``olap.track.fastf1.track_from_fastf1`` (the steps of ``from_gps``)."""
+        from .fastf1 import track_from_fastf1
+
+        return track_from_fastf1(cls, lap, width=width, ds=ds, smoothing=smoothing,
+                                 accel_noise=accel_noise, period=period, name=name,
+                                 source=source, allow_crossing=allow_crossing)
+
+    @classmethod
     def from_points(cls, x, y, w_left, w_right, z=None, ds: float = DEFAULT_DS,
                     smoothing: float = DEFAULT_SMOOTHING, closed: bool | None = None,
                     start_speed: float | None = None, name: str = "track",

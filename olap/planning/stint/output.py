@@ -140,6 +140,41 @@ class Stint:
             lines.append(line)
         return "\n".join(lines)
 
+    def to_dataframe(self, strategy: str = "plan"):
+        """A strategy's laps as a pandas DataFrame indexed by lap (``olap.frames``): "plan"
+        (default) or a baseline ("equal", "flat_out"). Columns: kind, mass_kg, grip_factor,
+        budget_kWh (NaN: flat out or capped), energy_kWh, fuel_litres, lap_time_s, s_per_kWh,
+        mass_credit_s_per_kWh, coast_m, regen_kWh, success, status; attrs: the strategy,
+        its totals, the allowance and the common multiplier."""
+        from ...errors import ProblemError
+        from ...frames import frame
+
+        st = self.plan if strategy == "plan" else self.baselines.get(strategy)
+        if st is None:
+            raise ProblemError(f"stint strategy {strategy!r}: allowed: "
+                               f"{', '.join(['plan', *self.baselines])}")
+
+        laps = st.laps
+        return frame({
+            "lap": [x.number for x in laps], "kind": [x.kind for x in laps],
+            "mass_kg": [x.mass for x in laps], "grip_factor": [x.grip for x in laps],
+            "budget_kWh": [math.nan if x.budget is None else x.budget / KWH for x in laps],
+            "energy_kWh": [x.energy / KWH for x in laps],
+            "fuel_litres": [math.nan if x.fuel_litres is None else x.fuel_litres
+                            for x in laps],
+            "lap_time_s": [x.time for x in laps],
+            "s_per_kWh": [math.nan if x.marginal is None else x.marginal * KWH + 0.0
+                          for x in laps],
+            "mass_credit_s_per_kWh": [x.credit * KWH for x in laps],
+            "coast_m": [x.coast for x in laps], "regen_kWh": [x.regen / KWH for x in laps],
+            "success": [bool(x.success) for x in laps], "status": [x.status for x in laps]},
+            {"strategy": strategy_label(strategy), "success": bool(st.success),
+             "status": st.status, "total_time_s": st.total_time,
+             "total_energy_kWh": st.total_energy / KWH,
+             "allowance_kWh": self.spec.allowance / KWH, "nu_s_per_kWh": self.nu * KWH,
+             "binding": bool(self.binding), "track": self.track_name,
+             "vehicle": self.vehicle_name}, index="lap")
+
     def totals(self) -> str:
         """Totals of the plan against the baselines."""
         fuel = self.store == "fuel"
