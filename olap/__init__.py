@@ -8,6 +8,9 @@ problem (``solve_ocp``, ``LapOCP``); ``energy`` post-processes any lap. The anal
 solvers share one convention:
 ``f(track, vehicle, *, options)``; a ``Problem`` (a problem file) has them as methods.
 
+Results that are tables have ``to_dataframe()`` (pandas, optional: ``olap.frames``);
+``read_lap`` and ``read_sweep`` read olap's lap and sweep files into DataFrames.
+
 Everything is imported on first use, so ``import olap`` (and ``from olap import *``) stays fast
 and does not load CasADi (the OCP imports it when it builds an NLP).
 """
@@ -40,10 +43,12 @@ _LAZY = {
     "fit": ("calibration", "fit"),
     "align": ("calibration.alignment", "align"),
     "FitResult": ("calibration", "FitResult"),
+    "read_sweep": ("sweeps", "read_sweep"),
+    "read_lap": ("lap.frames", "read_lap"),
 }
 
 
-_MODULES = ("calibration", "cli", "errors", "lap", "measured", "mesh", "model", "ocp",
+_MODULES = ("calibration", "cli", "errors", "frames", "lap", "measured", "mesh", "model", "ocp",
             "planning", "plots", "problem", "progress", "qss", "report", "sweeps",
             "synthetic", "track", "tracks", "util", "vehicle")
 

@@ -47,6 +47,7 @@ LOST = "lost"  # status of a variant whose worker died on every attempt (resume 
 ATTEMPTS = 2  # a variant whose worker dies is run once more (alone), then it is a lost row
 MAX_CHUNK = {"qss": 16, "ocp": 8}  # default variants per task at most (one NLP per OCP chunk)
 FLUSH_INTERVAL = 1.0  # s between two rewrites of the output file, at least
+PARQUET_SUFFIXES = (".parquet", ".pq")  # a sweep file by these is Parquet (pyarrow), else CSV
 
 
 @dataclass(frozen=True)
@@ -87,11 +88,20 @@ class SweepTable:
 
         return records(self.rows, self.columns, {"wall_time_s": self.wall_time})
 
+    def to_parquet(self, path) -> None:
+        """Write the table as a Parquet file (pyarrow: ``pip install 'olap[parquet]'``),
+        atomically: one row group, a typed column per column (text, bool, int64, float64;
+        a missing or non-finite value null), ``olap`` and the column order in its metadata."""
+        _write_parquet(path, self.columns, self.rows)
+
     @classmethod
     def from_csv(cls, path) -> "SweepTable":
-        """Read a sweep file written by ``sweep(out=...)`` or ``olap sweep``."""
+        """Read a sweep file written by ``sweep(out=...)`` or ``olap sweep``: a CSV, or a
+        Parquet file by its suffix (``PARQUET_SUFFIXES``)."""
         columns, rows = _read_sweep(path)
         return cls(columns=tuple(columns), rows=rows)
+
+    read = from_csv
 
     def __len__(self):
         return len(self.rows)
@@ -103,8 +113,66 @@ def _cell(v):
     return "" if v is None else v
 
 
+def is_parquet(path) -> bool:
+    """Whether a sweep file is Parquet (by its suffix, ``PARQUET_SUFFIXES``) rather than CSV."""
+    return str(path).lower().endswith(PARQUET_SUFFIXES)
+
+
+def _arrow_type(pa, name):
+    if name in TEXT_COLUMNS:
+        return pa.string()
+    if name == "success":
+        return pa.bool_()
+    return pa.int64() if name in ("variant", "iterations") else pa.float64()
+
+
+def _write_parquet(path, columns, rows) -> None:
+    """The rows as a Parquet file, atomically (``SweepTable.to_parquet``)."""
+    from .frames import require
+    from .util.fileio import atomic_path
+
+    pa = require("pyarrow", "a Parquet sweep file")
+    import pyarrow.parquet as pq
+
+    def value(v, name):
+        if v is None or (isinstance(v, float) and not math.isfinite(v)):
+            return None
+        return str(v) if name in TEXT_COLUMNS else v
+
+    arrays = [pa.array([value(r.get(c), c) for r in rows], type=_arrow_type(pa, c))
+              for c in columns]
+    table = pa.Table.from_arrays(arrays, names=list(columns)).replace_schema_metadata(
+        {"olap": "sweep", "columns": ",".join(columns)})
+    with atomic_path(path) as tmp:
+        pq.write_table(table, str(tmp))
+
+
+def _read_parquet(path):
+    """(columns, rows) of a Parquet sweep file: a null cell is left out of its row, as an
+    empty CSV cell is."""
+    from .frames import require
+
+    require("pyarrow", "a Parquet sweep file")
+    import pyarrow.parquet as pq
+
+    if not os.path.exists(path):
+        raise ProblemError(f"{path}: file not found")
+    try:
+        table = pq.read_table(str(path))
+    except (OSError, ValueError) as exc:  # pyarrow's ArrowInvalid is a ValueError
+        raise ProblemError(f"{path}: cannot read it as a Parquet sweep file ({exc})") from None
+    columns = list(table.column_names)
+    rows = [{k: v for k, v in r.items() if v is not None} for r in table.to_pylist()]
+    return columns, rows
+
+
 def _read_sweep(path):
-    """(columns, rows) of a sweep CSV, each cell typed back (floats exact, bools, ints)."""
+    """(columns, rows) of a sweep CSV or Parquet file, each cell typed back (floats exact,
+    bools, ints)."""
+    if is_parquet(path):
+        columns, rows = _read_parquet(path)
+        _check_sweep_columns(path, columns)
+        return columns, rows
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             reader = csv.DictReader(fh)
@@ -114,10 +182,7 @@ def _read_sweep(path):
         raise ProblemError(f"{path}: file not found") from None
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise ProblemError(f"{path}: cannot read it as a sweep CSV ({exc})") from None
-    missing = [c for c in ("status",) + KEY_COLUMNS if c not in columns]
-    if missing:
-        raise ProblemError(f"{path}: not a sweep file of olap (no {', '.join(missing)} "
-                           f"column{'s' if len(missing) > 1 else ''})")
+    _check_sweep_columns(path, columns)
     rows = []
     for n, cells in enumerate(raw, start=2):
         row = {}
@@ -136,6 +201,20 @@ def _read_sweep(path):
                         from None
         rows.append(row)
     return columns, rows
+
+
+def _check_sweep_columns(path, columns):
+    missing = [c for c in ("status",) + KEY_COLUMNS if c not in columns]
+    if missing:
+        raise ProblemError(f"{path}: not a sweep file of olap (no {', '.join(missing)} "
+                           f"column{'s' if len(missing) > 1 else ''})")
+
+
+def read_sweep(path):
+    """A sweep file (``sweep(out=...)``, ``olap sweep --out``: CSV, or Parquet by its suffix)
+    as a pandas DataFrame (``SweepTable.to_dataframe``): one row per variant, every cell as
+    written (floats exact), a missing one NaN / None."""
+    return SweepTable.from_csv(path).to_dataframe()
 
 
 def design(params: dict, kind: str = "grid", base: dict | None = None) -> list:
@@ -559,7 +638,11 @@ class _Output:
         if not self.dirty or (not force and now - self.last < max(FLUSH_INTERVAL,
                                                                   20 * self.cost)):
             return
-        SweepTable(self.columns, [r for r in self.rows if r is not None]).to_csv(self.path)
+        table = SweepTable(self.columns, [r for r in self.rows if r is not None])
+        if is_parquet(self.path):
+            table.to_parquet(self.path)
+        else:
+            table.to_csv(self.path)
         self.last = _time.monotonic()
         self.cost, self.dirty = self.last - now, False
 
@@ -625,7 +708,9 @@ def sweep(track, vehicle, params: dict, *, method: str = "qss", design_kind: str
     ``progress=True``; ``False``: none).
 
     out: a CSV file the rows are written to as they finish (atomically: it is always a whole
-    CSV, in design order; floats at full precision), then the whole table; a file there is
+    CSV, in design order; floats at full precision), then the whole table; a Parquet file
+    by its suffix (``.parquet``, ``.pq``; pyarrow), rewritten atomically the same way, a whole
+    Parquet file after any interruption; a file there is
     replaced (from the first finished row on) unless ``resume``. resume: continue the sweep in
     ``out``: the variants it holds are not run again, except lost ones (a missing file starts a
     new sweep); a file of another sweep (other parameters, values, design, problem, method or
@@ -648,6 +733,10 @@ def sweep(track, vehicle, params: dict, *, method: str = "qss", design_kind: str
     check_parameter_names(vehicle, params)
     if resume and out is None:
         raise ProblemError("sweep(resume=True) needs out= (the file of the sweep to resume)")
+    if out is not None and is_parquet(out):  # before any variant runs
+        from .frames import require
+
+        require("pyarrow", f"{out}: a Parquet sweep file")
     if chunks is not None and chunk_size is not None:
         raise ProblemError("sweep: give chunks (number of tasks) or chunk_size (variants per "
                            "task), not both")
@@ -714,5 +803,5 @@ def sweep(track, vehicle, params: dict, *, method: str = "qss", design_kind: str
     return SweepTable(columns=cols, rows=rows, wall_time=_time.perf_counter() - t0)
 
 
-__all__ = ["ATTEMPTS", "KEY_COLUMNS", "LOST", "MAX_CHUNK", "SweepJob", "SweepTable", "VARIES",
-           "base_values", "design", "sweep"]
+__all__ = ["ATTEMPTS", "KEY_COLUMNS", "LOST", "MAX_CHUNK", "PARQUET_SUFFIXES", "SweepJob",
+           "SweepTable", "VARIES", "base_values", "design", "is_parquet", "read_sweep", "sweep"]

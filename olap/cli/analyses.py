@@ -45,17 +45,18 @@ def add_sweep(sub):
                     help="dask.distributed scheduler address (needs the [dask] extra)")
     sw.add_argument("--connect-timeout", type=float, default=5.0, metavar="SECONDS",
                     help="give up on a scheduler that does not answer within this (default 5)")
-    sw.add_argument("--out", default=None, metavar="CSV", help="output CSV, written as the "
-                    "rows finish (default sweep.csv)")
-    sw.add_argument("--resume", default=None, metavar="CSV",
-                    help="continue the sweep in CSV (an interrupted run's output; the same "
+    sw.add_argument("--out", default=None, metavar="FILE", help="output CSV, or Parquet "
+                    "by its suffix .parquet (needs the [parquet] extra), written as the rows "
+                    "finish (default sweep.csv)")
+    sw.add_argument("--resume", default=None, metavar="FILE",
+                    help="continue the sweep in FILE (an interrupted run's output; the same "
                     "--param, --design, problem, --method and --line): its variants are not "
                     "run again, except those lost with their workers")
     sw.add_argument("--chunk-size", type=int, default=None, metavar="N",
                     help="variants per task (default: about 4 tasks per worker, at most 16 "
                     "QSS or 8 OCP variants; the OCP variants of a task share one NLP)")
-    sw.epilog = ("The output is rewritten atomically as rows finish: it is always a whole CSV, "
-                 "in design order (column 'variant'). A worker that dies costs only the "
+    sw.epilog = ("The output is rewritten atomically as rows finish: it is always a whole CSV "
+                 "(or Parquet file), in design order (column 'variant'). A worker that dies costs only the "
                  "variants it was running: they are run once more, then become rows with "
                  "status 'lost' and the reason. Ctrl-C stops at once (exit 130): the rows "
                  "finished so far stay in the output and --resume continues it. Failed "

@@ -7,14 +7,13 @@ last node repeats the first (closed) or the previous (open) value.
 """
 from __future__ import annotations
 
-import csv
-import io
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..util.fileio import write_text_atomic
+from .table import lap_csv_text
 from ..errors import SolverError
 
 
@@ -186,20 +185,6 @@ class Lap:
         return lap_frame(self)
 
 
-def lap_csv_text(comment: str, names, cols) -> str:
-    """The text of a lap CSV: the comment line (one line), the header ``names``, one row per
-    node of the arrays ``cols`` (6 significant digits, 8 from 1e6 up; empty when not
-    finite). ``Lap.to_csv`` and ``olap.lap.frames.write_lap_csv`` both write it."""
-    buf = io.StringIO()
-    buf.write(" ".join(str(comment).split()) + "\n")
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(names)
-    data = np.column_stack([np.asarray(c, dtype=float) for c in cols])
-    for row in data:
-        w.writerow([_fmt(x) for x in row])
-    return buf.getvalue()
-
-
 MODEL_NAMES = {"point_mass": "point mass", "two_track": "two-track", "dynamic": "dynamic"}
 METHOD_NAMES = {"qss": "QSS", "ocp": "OCP", "qss-capped": "QSS"}
 LINE_NAMES = {"fixed": "centre line", "free": "free line", "gps": "GPS line"}
@@ -215,12 +200,6 @@ def describe(model=None, method=None, line=None, extra=()) -> str:
              METHOD_NAMES.get(method, str(method).upper()) if method else None,
              LINE_NAMES.get(line, f"{line} line") if line else None, *extra]
     return ", ".join(p for p in parts if p)
-
-
-def _fmt(x: float) -> str:
-    if not math.isfinite(x):
-        return ""
-    return f"{x:.6g}" if abs(x) < 1e6 else f"{x:.8g}"
 
 
 def format_time(t: float) -> str:

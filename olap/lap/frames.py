@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import ProblemError
 from ..frames import frame
 from ..util.fileio import read_text, write_text_atomic
-from . import Lap, lap_csv_text
+from .table import lap_csv_text
 
 # the unit of each lap CSV column (``Lap.COLUMNS``; channels: from their name's suffix)
 UNITS = {"s_m": "m", "t_s": "s", "v_mps": "m/s", "v_kmh": "km/h", "ax_mps2": "m/s^2",
@@ -44,7 +44,7 @@ def unit_of(column: str) -> str:
     return SUFFIXES.get(tail[1], "") if len(tail) == 2 else ""
 
 
-def lap_frame(lap: Lap):
+def lap_frame(lap):
     """The DataFrame of ``lap`` (module docstring)."""
     names, cols = lap.csv_columns()
     attrs = {"label": lap.label, "model": getattr(lap.vehicle, "model", None),
@@ -61,7 +61,7 @@ def lap_frame(lap: Lap):
 def write_lap_csv(df, path) -> None:
     """Write a lap's DataFrame (``lap_frame``, ``read_lap``) as the lap CSV, atomically: its
     ``attrs["comment"]`` line (else '# olap lap'), its columns in order, 6 significant digits
-    (``olap.lap.lap_csv_text``)."""
+    (``olap.lap.table.lap_csv_text``)."""
     comment = df.attrs.get("comment") or "# olap lap"
     if not str(comment).startswith("#"):
         comment = "# " + str(comment)
