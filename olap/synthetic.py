@@ -5,7 +5,8 @@ a "hidden" car whose parameters the fit must find.
 accelerations and the position of its line, x and y, the racing line of a free-line OCP lap)
 for one or more laps, samples it in time at ``rate_hz`` like a logger, adds the errors of a
 logger's sensors and writes the file as the chosen logger exports it (``olap.measured`` reads
-all three):
+all three); ``synthetic_fastf1(lap)`` gives the telemetry FastF1 would hand for it (a
+``fastf1.core.Telemetry``, for ``MeasuredLap.from_fastf1`` and ``Track.from_fastf1``):
 
 * "aim": an AiM Race Studio CSV export (quoted metadata, ``Beacon Markers`` with the lap ends
   and the session end, channel and units rows, every field quoted, CRLF line ends): Time [s],
@@ -108,6 +109,15 @@ def _state(lap, d_nodes, tau, t_start=0.0):
     return dist, speed, a, ay
 
 
+def _check_options(who, checks):
+    """An OlapError naming the first of ``checks`` ((key, value, test, rule)) that is not a
+    finite number passing its test."""
+    for key, val, ok, rule in checks:
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) \
+                or not ok(val):
+            raise OlapError(f"{who}: {key} = {val!r}: must be {rule}")
+
+
 def synthetic_log(lap, path, *, fmt: str = "aim", rate_hz: float = 15.0, laps: int = 1,
                   speed_noise_kmh: float = 1.0, gps_noise_m: float = 1.5,
                   distance_scale: float = 1.005, seed: int = 0, origin=ESTORIL,
@@ -123,16 +133,13 @@ def synthetic_log(lap, path, *, fmt: str = "aim", rate_hz: float = 15.0, laps: i
     logged (an open sprint, no positions) or a bad option."""
     if fmt not in FORMATS:
         raise OlapError(f"synthetic_log: fmt = {fmt!r}; allowed: {', '.join(FORMATS)}")
-    for key, val, ok, rule in (
-            ("rate_hz", rate_hz, lambda x: x > 0, "> 0 Hz"),
-            ("speed_noise_kmh", speed_noise_kmh, lambda x: x >= 0, ">= 0 km/h"),
-            ("gps_noise_m", gps_noise_m, lambda x: x >= 0, ">= 0 m"),
-            ("distance_scale", distance_scale, lambda x: x > 0, "> 0"),
-            ("lap_time_spread", lap_time_spread, lambda x: 0 <= x < 1, "in [0, 1)"),
-            ("start", start, lambda x: x >= 0, ">= 0 m")):
-        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val) \
-                or not ok(val):
-            raise OlapError(f"synthetic_log: {key} = {val!r}: must be {rule}")
+    _check_options("synthetic_log", (
+        ("rate_hz", rate_hz, lambda x: x > 0, "> 0 Hz"),
+        ("speed_noise_kmh", speed_noise_kmh, lambda x: x >= 0, ">= 0 km/h"),
+        ("gps_noise_m", gps_noise_m, lambda x: x >= 0, ">= 0 m"),
+        ("distance_scale", distance_scale, lambda x: x > 0, "> 0"),
+        ("lap_time_spread", lap_time_spread, lambda x: 0 <= x < 1, "in [0, 1)"),
+        ("start", start, lambda x: x >= 0, ">= 0 m")))
     if isinstance(laps, bool) or not isinstance(laps, int) or laps < 1:
         raise OlapError(f"synthetic_log: laps = {laps!r}: must be an integer >= 1")
     if not lap.closed:
@@ -202,6 +209,61 @@ def synthetic_log(lap, path, *, fmt: str = "aim", rate_hz: float = 15.0, laps: i
                         origin=(float(origin[0]), float(origin[1])), samples=len(ts))
 
 
+def synthetic_fastf1(lap, *, rate_hz: float = 7.5, speed_noise_kmh: float = 1.0,
+                     gps_noise_m: float = 1.5, seed: int = 0, session_start: float = 1800.0):
+    """The telemetry FastF1 would hand for the simulated ``lap`` (one lap, line to line, as
+    ``fastf1.core.Lap.get_telemetry`` cuts it): a ``fastf1.core.Telemetry`` when FastF1 is
+    installed, else a pandas DataFrame of the same columns. Sampled at ``rate_hz`` [Hz] (FastF1
+    merges ~4 Hz car data and ~4 Hz positions), the car's own kinematics (as ``synthetic_log``):
+    Time (a timedelta from 0 to the lap time), SessionTime (+ ``session_start`` [s]), Speed
+    [km/h, whole numbers as FastF1's, after + N(0, speed_noise_kmh)], RPM, nGear, Throttle
+    (100 where the car drives, else 0; every 25th sample 104, FastF1's "no data"), Brake (a
+    flag), DRS (0), X, Y, Z (the lap's line and the track's height, + N(0, gps_noise_m) in X and
+    Y, in whole 1/10 m as FastF1's) and Distance (FastF1's ``add_distance``: the rectangle rule,
+    see ``olap.measured.fastf1``)."""
+    from .frames import pandas
+
+    _check_options("synthetic_fastf1", (
+        ("rate_hz", rate_hz, lambda x: x > 0, "> 0 Hz"),
+        ("speed_noise_kmh", speed_noise_kmh, lambda x: x >= 0, ">= 0 km/h"),
+        ("gps_noise_m", gps_noise_m, lambda x: x >= 0, ">= 0 m")))
+    if lap.x is None or not np.all(np.isfinite(lap.x)):
+        raise OlapError("synthetic_fastf1: the lap has no positions (x, y)")
+    pd = pandas("synthetic_fastf1")
+    T = float(lap.time)
+    d_nodes, fx, fy = _lap_kinematics(lap)
+    t = np.append(np.arange(0.0, T - 0.5 / rate_hz, 1.0 / rate_hz), T)
+    dist, speed, _ax, _ay = _state(lap, d_nodes, t)
+    rng = np.random.default_rng(seed)
+    kmh = np.round(np.maximum(speed * 3.6 + rng.normal(0.0, speed_noise_kmh, len(t)), 0.0))
+    s_c = np.interp(t, lap.t, lap.s)
+    z = np.interp(s_c, lap.track.s, lap.track.z) if getattr(lap, "track", None) is not None \
+        else np.zeros(len(t))
+    x = fx(np.mod(dist, d_nodes[-1])) + rng.normal(0.0, gps_noise_m, len(t))
+    y = fy(np.mod(dist, d_nodes[-1])) + rng.normal(0.0, gps_noise_m, len(t))
+    drive = np.interp(t, lap.t, lap.drive) > 0
+    throttle = np.where(drive, 100.0, 0.0)
+    throttle[::25] = 104.0
+    gear = np.interp(t, lap.t, np.nan_to_num(np.asarray(lap.gear, float)))
+    data = {"Date": pd.Timestamp("2026-01-05 14:00:00") + pd.to_timedelta(t + session_start,
+                                                                          unit="s"),
+            "SessionTime": pd.to_timedelta(t + session_start, unit="s"),
+            "Time": pd.to_timedelta(t, unit="s"),
+            "RPM": np.round(np.interp(t, lap.t, np.nan_to_num(np.asarray(lap.rpm, float)))),
+            "Speed": kmh, "nGear": np.round(gear).astype(int), "Throttle": throttle,
+            "Brake": np.interp(t, lap.t, lap.brake) > 0, "DRS": np.zeros(len(t), int),
+            "Source": ["interpolation"] * len(t),
+            "X": np.round(x * 10.0), "Y": np.round(y * 10.0), "Z": np.round(z * 10.0)}
+    try:
+        from fastf1.core import Telemetry
+    except ImportError:
+        tel = pd.DataFrame(data)
+        step = kmh / 3.6 * np.diff(t, prepend=t[0])  # FastF1's integrate_distance
+        tel["Distance"] = np.cumsum(step)
+        return tel
+    return Telemetry(data).add_distance()
+
+
 def _q(cells) -> str:
     return ",".join(f'"{c}"' for c in cells)
 
@@ -258,4 +320,4 @@ def _csv_text(d, m) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["synthetic_log", "SyntheticLog", "ESTORIL", "FORMATS"]
+__all__ = ["synthetic_log", "synthetic_fastf1", "SyntheticLog", "ESTORIL", "FORMATS"]

@@ -21,8 +21,9 @@ X, Y, Z        channels ``x_m``, ``y_m``,    1/10 m x 0.1 (the car's position; Z
 FastF1's ``Distance`` (``add_distance``) is the speed integrated by the rectangle rule, each
 sample's speed over the interval before it: it runs ahead by half a sample's distance (4-5 m at
 250 km/h and 8 Hz), by an amount that varies with the speed, which a fit to the speed trace
-reads as a misplaced lap (measured: -2 % on cda, +3 % on the longitudinal grip on the test's
-hidden car, against 0.004 % and 0.5 % from the trapezoidal rule). So olap integrates the speed
+reads as a misplaced lap (measured on ``olap.synthetic.synthetic_fastf1``'s 7.5 Hz lap of
+tests/test_fastf1.py's hidden car: cda -1.8 %, longitudinal grip +2.1 %, power -1.3 %; from the
+trapezoidal rule -0.24 %, -0.5 %, -0.14 %). So olap integrates the speed
 itself, as it does for any log with a time and no distance.
 
 The lap is then read like any log (``olap.measured.frames.frame_log``: the same checks; one lap,
