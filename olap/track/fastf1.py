@@ -52,11 +52,11 @@ def telemetry_of(obj, where: str = "FastF1 lap"):
             fields[key] = val.item() if hasattr(val, "item") else val
         return tel, {k: v for k, v in fields.items()
                      if not (isinstance(v, float) and math.isnan(v))}
-    if hasattr(obj, "columns") and "Speed" in obj.columns:
-        return obj, {}
-    if hasattr(obj, "columns") and "LapTime" in obj.columns:
+    if hasattr(obj, "columns") and "LapTime" in obj.columns and "Speed" not in obj.columns:
         raise TrackError(f"{where}: this is a table of laps (fastf1.core.Laps); give one lap, "
                          f"e.g. laps.pick_fastest(), or its get_telemetry()")
+    if hasattr(obj, "columns"):
+        return obj, {}
     raise TrackError(f"{where}: a FastF1 Lap or Telemetry expected (a DataFrame with Speed, "
                      f"Time, X, Y, ...), got {type(obj).__name__}")
 
