@@ -29,6 +29,9 @@ def _need_jupyter():
 
 
 SKIP_RUN = "03-without-shared"  # the real-circuit notebook with no track folder
+FASTF1 = NB_DIR / "07_fastf1_qualifying.ipynb"
+FASTF1_SKIP = "07-without-cache"  # the FastF1 notebook with no FastF1 cache folder
+FASTF1_DEMO = "07-demo"  # ... on its synthetic FastF1 lap (OLAP_FASTF1_DEMO=1)
 
 
 def _run(path: Path, env: dict):
@@ -62,6 +65,8 @@ def executed(tmp_path_factory):
     jobs = {p.stem: (p, {}) for p in NOTEBOOKS}
     jobs[SKIP_RUN] = (NB_DIR / "03_qss_vs_ocp_real_circuit.ipynb",
                       {"OLAP_SHARED_TRACKS": str(absent)})
+    jobs[FASTF1_SKIP] = (FASTF1, {"FASTF1_CACHE": str(absent)})
+    jobs[FASTF1_DEMO] = (FASTF1, {"FASTF1_CACHE": str(absent), "OLAP_FASTF1_DEMO": "1"})
     return run_notebooks(jobs)
 
 
@@ -80,7 +85,8 @@ def test_there_are_notebooks():
     names = [p.name for p in NOTEBOOKS]
     assert names == ["01_quickstart.ipynb", "02_paper_study.ipynb",
                      "03_qss_vs_ocp_real_circuit.ipynb", "04_energy_planning.ipynb",
-                     "05_two_track.ipynb", "06_model_complexity.ipynb"]
+                     "05_two_track.ipynb", "06_model_complexity.ipynb",
+                     "07_fastf1_qualifying.ipynb"]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -114,3 +120,27 @@ def test_real_circuit_notebook_skips_without_shared(executed):
     assert "SKIPPED: Monza.csv not found" in text
     assert not any("image/png" in out.get("data", {}) for cell in nb.cells
                    for out in cell.get("outputs", []))
+
+
+def test_fastf1_notebook_skips_without_a_cache(executed):
+    """Without FastF1's cache (CI, any machine that never loaded the session) the notebook
+    says so and draws nothing; it opens the cache offline, so it never downloads."""
+    nb, error = executed[FASTF1_SKIP]
+    assert error is None, str(error)
+    text = outputs_text(nb)
+    assert "SKIPPED: " in text and "FastF1" in text
+    assert not any("image/png" in out.get("data", {}) for cell in nb.cells
+                   for out in cell.get("outputs", []))
+
+
+def test_fastf1_notebook_demo_draws_the_calibrated_car(executed):
+    """On its synthetic FastF1 lap the notebook runs every step: the lap, the driven line,
+    the fit's table and the speed traces."""
+    pytest.importorskip("pandas")
+    nb, error = executed[FASTF1_DEMO]
+    assert error is None, str(error)
+    text = outputs_text(nb)
+    assert "synthetic demo lap" in text and "fit: " in text and "Traceback" not in text
+    images = sum(1 for cell in nb.cells for out in cell.get("outputs", [])
+                 if "image/png" in out.get("data", {}))
+    assert images == 2, images

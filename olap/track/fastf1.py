@@ -24,9 +24,16 @@ import math
 import numpy as np
 
 from ..errors import TrackError
-from .gps import DEFAULT_GPS_ACCEL_NOISE, DEFAULT_GPS_NOISE, GPS_MIN_POINTS, gps_smooth, lap_period
+from .gps import DEFAULT_GPS_NOISE, GPS_MIN_POINTS, gps_smooth, lap_period
 
 POSITION_UNIT = 0.1  # m: FastF1's X, Y, Z are in 1/10 m
+# m/s^2: the acceleration noise the smoothing may leave (``Track.from_gps``' accel_noise), higher
+# than a logger's GPS default (1.5): an F1 car's 4-5 g corners at 7.5 Hz are cut at that one.
+# Measured (the notebook's F1-like point mass, Estoril, synthetic_fastf1 at 7.5 Hz with 1.5 m
+# noise, 3 seeds): QSS lap on the rebuilt line against the exact one -4.3/-3.5 % (1.5 m/s^2),
+# -1.2 to +0.1 % (3.5), -0.5 to +0.9 % (4.0), +0.4 to +1.7 % (4.5); with 1.0 m noise +0.7 to
+# +1.3 % at 4.0
+FASTF1_ACCEL_NOISE = 4.0
 LAP_FIELDS = ("Driver", "Team", "LapNumber", "LapTime", "Compound", "TyreLife", "Stint")
 
 
@@ -95,12 +102,13 @@ def positions(tel, where: str = "FastF1 lap"):
 
 
 def track_from_fastf1(cls, lap, *, width=12.0, ds, smoothing=DEFAULT_GPS_NOISE,
-                      accel_noise=DEFAULT_GPS_ACCEL_NOISE, period=None, name=None, source="",
+                      accel_noise=FASTF1_ACCEL_NOISE, period=None, name=None, source="",
                       allow_crossing=None):
     """The closed track ``cls`` (``Track``) of the line a FastF1 lap drove (module docstring);
     ``lap``: a FastF1 Lap or Telemetry, or {"t", "x", "y", "z"} arrays [s, m] (a rebuild at
     another ds). width [m]: the track's full width (FastF1 has none; default 12 m); smoothing
-    [m], accel_noise [m/s^2]: as ``Track.from_gps``; period: the lap time [s] (default: a
+    [m], accel_noise [m/s^2]: as ``Track.from_gps`` (accel_noise default
+    ``FASTF1_ACCEL_NOISE``, for an F1 car's corners); period: the lap time [s] (default: a
     Lap's LapTime, else from the trace's ends)."""
     from dataclasses import replace
 
@@ -146,5 +154,5 @@ def track_from_fastf1(cls, lap, *, width=12.0, ds, smoothing=DEFAULT_GPS_NOISE,
                    _recipe=("from_fastf1", recipe, tr.s))
 
 
-__all__ = ["LAP_FIELDS", "POSITION_UNIT", "positions", "seconds", "telemetry_of",
+__all__ = ["FASTF1_ACCEL_NOISE", "LAP_FIELDS", "POSITION_UNIT", "positions", "seconds", "telemetry_of",
            "track_from_fastf1"]

@@ -304,17 +304,18 @@ class Track:
 
     @classmethod
     def from_fastf1(cls, lap, *, width=12.0, ds: float = DEFAULT_DS,
-                    smoothing: float = DEFAULT_GPS_NOISE,
-                    accel_noise: float = DEFAULT_GPS_ACCEL_NOISE, period: float | None = None,
-                    name: str | None = None, source: str = "",
+                    smoothing: float = DEFAULT_GPS_NOISE, accel_noise: float | None = None,
+                    period: float | None = None, name: str | None = None, source: str = "",
                     allow_crossing: bool | None = None) -> "Track":
         """A closed track from a FastF1 lap's positions (a ``fastf1.core.Lap`` or its
         ``Telemetry``: X, Y, Z in 1/10 m and Time), the line the car drove, its grade from Z:
-        ``olap.track.fastf1.track_from_fastf1`` (the steps of ``from_gps``)."""
-        from .fastf1 import track_from_fastf1
+        ``olap.track.fastf1.track_from_fastf1`` (the steps of ``from_gps``; accel_noise
+        default ``FASTF1_ACCEL_NOISE`` = 4 m/s^2, for an F1 car's corners)."""
+        from .fastf1 import FASTF1_ACCEL_NOISE, track_from_fastf1
 
         return track_from_fastf1(cls, lap, width=width, ds=ds, smoothing=smoothing,
-                                 accel_noise=accel_noise, period=period, name=name,
+                                 accel_noise=FASTF1_ACCEL_NOISE if accel_noise is None
+                                 else accel_noise, period=period, name=name,
                                  source=source, allow_crossing=allow_crossing)
 
     @classmethod
