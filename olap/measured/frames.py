@@ -36,10 +36,9 @@ def column_values(df, name, where) -> tuple:
         return np.where(ok, sec, np.nan).astype(float), True
     if arr.dtype.kind == "b":
         return arr.astype(float), False
-    try:
-        return np.array([np.nan if v is None else v for v in arr], dtype=float) \
-            if arr.dtype.kind == "O" else arr.astype(float), False
-    except (TypeError, ValueError):
+    try:  # pandas' nullable dtypes (Float64, Int64, boolean): their NA is NaN
+        return np.asarray(col.to_numpy(dtype=float, na_value=np.nan), dtype=float), False
+    except (TypeError, ValueError, AttributeError):
         raise ProblemError(f"{where}, column '{name}': not numbers (dtype {arr.dtype}); "
                            f"allowed: numbers, booleans, timedeltas or timestamps") from None
 
