@@ -7,14 +7,13 @@ last node repeats the first (closed) or the previous (open) value.
 """
 from __future__ import annotations
 
-import csv
-import io
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..util.fileio import write_text_atomic
+from .table import lap_csv_text
 from ..errors import SolverError
 
 
@@ -162,26 +161,28 @@ class Lap:
                 f"{f', {self.iterations} iterations' if self.iterations else ''})"
                 f"{f'; {where}' if where else ''}")
 
+    def csv_columns(self) -> tuple:
+        """(names, arrays) of the lap CSV's columns, in order: ``COLUMNS`` (``v_kmh`` from v),
+        then the car's ``channels``."""
+        names = [name for name, _ in self.COLUMNS] + list(self.channels)
+        cols = [self.v * 3.6 if attr is None else getattr(self, attr)
+                for _, attr in self.COLUMNS] + [np.asarray(a) for a in self.channels.values()]
+        return names, cols
+
     def to_csv(self, path) -> None:
         """Write every channel as CSV (atomically: a temporary file renamed into place): a
         comment line (``csv_comment``: model, method, line, solver status), the header, one
         row per node. A lap that is not finite is a ``SolverError`` and writes nothing."""
         self.check_finite()
-        cols, names = [], []
-        for name, attr in self.COLUMNS:
-            cols.append(self.v * 3.6 if attr is None else getattr(self, attr))
-            names.append(name)
-        for name, arr in self.channels.items():
-            cols.append(np.asarray(arr))
-            names.append(name)
-        buf = io.StringIO()
-        buf.write(" ".join(self.csv_comment().split()) + "\n")
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(names)
-        data = np.column_stack([np.asarray(c, dtype=float) for c in cols])
-        for row in data:
-            w.writerow([_fmt(x) for x in row])
-        write_text_atomic(path, buf.getvalue())
+        write_text_atomic(path, lap_csv_text(self.csv_comment(), *self.csv_columns()))
+
+    def to_dataframe(self):
+        """The lap as a pandas DataFrame (``olap.lap.frames.lap_frame``): the lap CSV's columns
+        at full precision, what the lap is in ``attrs``; ``olap.lap.frames.write_lap_csv``
+        writes it as the lap CSV, byte for byte."""
+        from .frames import lap_frame
+
+        return lap_frame(self)
 
 
 MODEL_NAMES = {"point_mass": "point mass", "two_track": "two-track", "dynamic": "dynamic"}
@@ -199,12 +200,6 @@ def describe(model=None, method=None, line=None, extra=()) -> str:
              METHOD_NAMES.get(method, str(method).upper()) if method else None,
              LINE_NAMES.get(line, f"{line} line") if line else None, *extra]
     return ", ".join(p for p in parts if p)
-
-
-def _fmt(x: float) -> str:
-    if not math.isfinite(x):
-        return ""
-    return f"{x:.6g}" if abs(x) < 1e6 else f"{x:.8g}"
 
 
 def format_time(t: float) -> str:
