@@ -317,7 +317,7 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
     for name, value in vehicle.ocp_node_guess(lap, v[:M], ay, grips).items():
         x[lay[name]] = value / lay.scale(name, mg)
     if nlp.planning is not None:
-        x[lay["q"]] = running_sum_guess(nlp, track, vehicle, x, v, drive)
+        x[lay["q"]] = running_sum_guess(nlp, track, vehicle, x, v, drive, brake)
     return x
 
 
@@ -332,19 +332,24 @@ def own_qss_grips(lap, vehicle, v, ay):
     return node_grips(vehicle, v, ay)
 
 
-def running_sum_guess(nlp, track, vehicle, x, v, drive) -> np.ndarray:
+def running_sum_guess(nlp, track, vehicle, x, v, drive, brake) -> np.ndarray:
     """The running sum q of a guess: the cumulative store energy of its drive (and regen)
-    forces, or its time, per segment at its own length (ds / ds_ref), / nseg."""
-    from ..lap.energy import store_energy
+    forces through the car's loss chain (``olap.ocp.chain_terms.segment_store_energy``, the
+    energy row's function, on the track's own segments), or its time, per segment at its own
+    length (ds / ds_ref), / nseg."""
+    from .chain_terms import mean_speed, segment_store_energy
 
     lay = nlp.layout
     nseg, mg = lay.nseg, vehicle.mass * G
+    ds = np.diff(track.s)[:nseg]
+    v0, v1 = v[:-1][:nseg], v[1:][:nseg]
     if nlp.planning == "budget":
-        fr = x[lay["fr"]] * mg if nlp.regen else 0.0
-        term = store_energy(vehicle.powertrain, drive, fr) / mg
+        fr = x[lay["fr"]] * mg if nlp.regen else 0.0 * drive
+        dt = ds / np.maximum(mean_speed(v0, v1), 1e-3)
+        term = segment_store_energy(vehicle.powertrain, drive, fr, brake, v0, v1, dt, mg,
+                                    cap_regen=False) / (mg * track.ds)
     else:
-        term = 2.0 / (v[:-1] + v[1:])[:nseg] * V_SCALE
-    term = term * (np.diff(track.s)[:nseg] / track.ds)  # ds / ds_ref
+        term = 2.0 / (v0 + v1) * V_SCALE * (ds / track.ds)
     return np.cumsum(term) / nseg
 
 

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field, replace
 import casadi as ca
 import numpy as np
 
-from ..lap.energy import store_energy
 from ..vehicle import G
+from .chain_terms import segment_store_energy
 from .layout import BRAKE_SHARES, DATA, V_SCALE, Local, Vars
 
 REGEN_INCENTIVE = 1e-4  # objective credit per unit of scaled regen force (see ``objective``)
@@ -208,13 +208,19 @@ def lap_time_term(st: SegmentState):
     return 2.0 * st.sigma / (st.node0.v + st.node1.v) * V_SCALE * (st.ds / st.ds_ref)
 
 
-def store_energy_term(car, st: SegmentState, traction, regen):
-    """The store energy of the segment (``olap.lap.energy.store_energy``) for a traction force
-    ``traction`` and a regenerated braking force ``regen`` [N] over its length L = ds sigma:
-    (traction L / eta - eta_regen regen L) in units of m g ds_ref. The NLP's energy row takes
-    its force variables (fd, fr); the lap's own energy its net force (``net_wheel_forces``)."""
-    return store_energy(car.powertrain, traction * st.sigma, regen * st.sigma) / st.mg * \
-        (st.ds / st.ds_ref)
+def store_energy_term(car, st: SegmentState, drive, regen, brake):
+    """The store energy of the segment through the car's loss chain
+    (``olap.ocp.chain_terms.segment_store_energy``: the chain's store power at the hub power
+    drive vm and the recovered braking power regen vm, vm = (v0 + v1) / 2, times the segment's
+    time dt, the lap-time term's) for a drive force ``drive`` and a regenerated braking force
+    ``regen`` [N] (and the whole braking force ``brake``, which a fuel-cut engine's friction
+    takes a share of on overrun), in units of m g ds_ref. The NLP's energy row takes its force variables (fd,
+    fr: the row fr vm <= regen_power caps the recovered power, the chain adds no cap of its
+    own); the lap's own energy its net force (``net_wheel_forces``, capped there alike). A
+    chain of constant efficiencies gives (drive L / eta - eta_regen regen L), L = ds sigma
+    (seed paper eq. 14-15)."""
+    return segment_store_energy(car.powertrain, drive, regen, brake, st.node0.v, st.node1.v, st.dt,
+                                st.mg, cap_regen=False) / (st.mg * st.ds_ref)
 
 
 def net_wheel_forces(car, st: SegmentState):
@@ -298,7 +304,7 @@ def segment(vehicle, layout, line, reg, planning=None) -> Segment:
     y, d, p, loc, car = segment_variables(layout, vehicle)
     st = segment_state(layout, car, loc, d, line, regen)
     time = lap_time_term(st)
-    energy = None if layout.net else store_energy_term(car, st, st.fd, st.fr)
+    energy = None if layout.net else store_energy_term(car, st, st.fd, st.fr, st.fb)
     obj = objective(loc, time, energy, planning, reg, line,
                     vehicle.ocp_objective_terms(car, st, line))
     rows = Rows()
