@@ -2,7 +2,12 @@
 Pareto front (100 ... 80 % of the unconstrained energy) and `gradients` against one solve.
 
     python bench/bench_planning.py [--ds 2] [--vehicle problems/vehicles/electric_prototype.toml]
-                                   [--repeat 3] [--workers N]
+                                   [--repeat 3] [--workers N] [--willans]
+
+``--willans`` (an ICE car): its engine a Willans line instead of its constant efficiency
+(``olap.vehicle.chain.WillansEngine``: a 5.026 L engine, 30 % brake efficiency at the torque
+curve's maximum power, Heywood's friction, fuel cut on overrun), the cost of the chain's
+energy row in the OCP.
 
 Each figure is the minimum of ``--repeat`` runs (the median beside it): the front from scratch
 (QSS, the unconstrained OCP, the budgets; its NLPs are built by its first run, later runs of
@@ -40,6 +45,23 @@ def fmt(walls):
     return f"{min(walls):.2f} s (median {statistics.median(walls):.2f}, first {walls[0]:.2f})"
 
 
+def willans(car):
+    """``car`` (an ICE) with a Willans engine of 5.026 L, 30 % brake efficiency at its torque
+    curve's maximum power (the LMP3's: 440 N m at 6800 rpm, 313 kW)."""
+    import dataclasses
+
+    import numpy as np
+
+    from olap.vehicle.chain import RPM, WillansEngine
+
+    pt = car.powertrain
+    power = np.asarray(pt.torque) * np.asarray(pt.rpm) * RPM
+    k = int(np.argmax(power))
+    engine = WillansEngine.from_brake_efficiency(5.026e-3, pt.engine_efficiency, power[k],
+                                                 pt.rpm[k])
+    return dataclasses.replace(car, powertrain=dataclasses.replace(pt, engine_map=engine))
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--ds", type=float, default=2.0)
@@ -48,10 +70,14 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--workers", type=int, default=None,
                     help="Pareto worker processes (default: olap.planning's choice)")
+    ap.add_argument("--willans", action="store_true",
+                    help="an ICE car's engine as a Willans line (fuel cut on overrun)")
     args = ap.parse_args()
     if not SPA.exists():
         sys.exit(f"bench_planning: {SPA} not found (needs ../shared/tracks)")
     car = olap.Vehicle.from_toml(args.vehicle)
+    if args.willans:
+        car = willans(car)
     tr = olap.Track.from_csv(SPA, ds=args.ds)
     front, walls = timed(lambda: pareto(tr, car, workers=args.workers), args.repeat)
     its = [pt.lap.iterations for pt in front.points]

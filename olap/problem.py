@@ -43,7 +43,8 @@ from .vehicle import Vehicle, load_vehicle, read_vehicle_table, resolve_vehicle_
 TRACK_KEYS = {"file", "ds", "smoothing", "closed", "width", "start_speed", "segment", "name",
               "start_x", "start_y", "start_heading", "allow_crossing", "check_mesh", "catalogue"}
 SOLVER_KEYS = {"method", "line", "ipopt", "max_iter", "tol", "print_level",
-               "energy_budget_kwh", "regularisation", "retry"}
+               "energy_budget_kwh", "energy_budget_l", "regularisation", "retry"}
+BUDGET_KEYS = ("energy_budget_kwh", "energy_budget_l")  # [solver]: one of them, per lap
 # [stint]: the settings of `olap stint` (``Problem.stint_table``, read with stint=True); a lap of
 # such a problem (olap solve, ...) is the stint's car on its first lap
 TOP_KEYS = {"name", "description", "track", "vehicle", "solver", "stint"}
@@ -143,11 +144,6 @@ class Problem:
             if key in solver and solver[key] not in allowed:
                 raise ProblemError(f"{path}: [solver] {key} = {solver[key]!r}: allowed: "
                                    f"{', '.join(allowed)}")
-        budget = solver.get("energy_budget_kwh")
-        if budget is not None and (isinstance(budget, bool) or not isinstance(budget, (int, float))
-                                   or not budget > 0):
-            raise ProblemError(f"{path}: [solver] energy_budget_kwh = {budget!r}: must be a "
-                               f"positive number (store energy per lap, kWh)")
         if solver.get("method") == "qss":  # the QSS cannot honour these: never ignore them
             for key in ocp_only(solver):
                 raise ProblemError(f"{path}: [solver] {key} = {solver[key]!r} needs the OCP, but "
@@ -165,6 +161,7 @@ class Problem:
                            where=str(path) if track is None else f"--track {track}")
         car, vehicle_path, vehicle_table = _load_vehicle(
             data["vehicle"], path, where=None if vehicle is None else f"--vehicle {vehicle}")
+        solver_budget(solver, car, path)  # the budget's unit needs the car's store
         if check:  # a ds that costs more than MESH_TOL of lap time is an error (olap.mesh)
             from .mesh import check_mesh
 
@@ -216,10 +213,10 @@ class Problem:
         if method in ("ocp", "both"):
             opts = self.ocp_options()
             opts.pop("energy_budget", None)
-            budget = budget_kwh if budget_kwh is not None else \
-                self.solver.get("energy_budget_kwh")
+            budget = float(budget_kwh) * 3.6e6 if budget_kwh is not None else \
+                solver_budget(self.solver, car, self.path)
             if budget is not None:
-                opts["energy_budget"] = float(budget) * 3.6e6
+                opts["energy_budget"] = budget
             warm = qss if car.qss_feasible_in_ocp else None
             with progress.ipopt_lines(f"OCP {line} line", enabled=live):
                 laps.append(solve_ocp(self.track, car, line=line, warm_start=warm, **opts))
@@ -308,12 +305,66 @@ class Problem:
         """Keyword arguments of ``solve_ocp`` from the [solver] table (SI units)."""
         opts = {k: v for k, v in self.solver.items()
                 if k in ("ipopt", "max_iter", "tol", "print_level", "regularisation", "retry")}
-        if "energy_budget_kwh" in self.solver:
-            opts["energy_budget"] = float(self.solver["energy_budget_kwh"]) * 3.6e6
+        budget = solver_budget(self.solver, self.vehicle, self.path)
+        if budget is not None:
+            opts["energy_budget"] = budget
         return opts
 
 
-OCP_ONLY = {"line": lambda v: v == "free", "energy_budget_kwh": lambda v: v is not None}
+def parse_budget(value, vehicle, where: str) -> float:
+    """A per-lap energy budget [J] of store energy from ``value``: a number or a string of one
+    in kWh ("17.5"), or one with its unit, "17.5kWh" or "1.9L" (litres of fuel: a car whose
+    store is fuel, through its chain's fuel, ``Fuel.energy_density``). ``where`` names the
+    option or key in an error (``OlapError``, one line)."""
+    text = str(value).strip()
+    unit = "kwh"
+    low = text.lower()
+    for suffix in ("kwh", "l"):
+        if low.endswith(suffix):
+            text, unit = text[: -len(suffix)].strip(), suffix
+            break
+    try:
+        number = float(text)
+    except ValueError:
+        number = math.nan
+    if isinstance(value, bool) or not (math.isfinite(number) and number > 0):
+        raise OlapError(f"{where} {value!r}: must be a positive store energy per lap, in kWh "
+                        f"(17.5, 17.5kWh) or in litres of fuel (1.9L)")
+    if unit == "kwh":
+        return number * 3.6e6
+    chain = vehicle.powertrain.chain
+    if chain.store != "fuel":
+        raise OlapError(f"{where} {value!r}: a budget in litres is of fuel, and "
+                        f"{vehicle.name}'s store is its {chain.store} ({vehicle.powertrain.kind} "
+                        f"powertrain): give it in kWh, e.g. 4.5kWh")
+    return number * chain.fuel.energy_density
+
+
+def solver_budget(solver: dict, vehicle, path) -> float | None:
+    """The [solver] table's energy budget per lap [J]: energy_budget_kwh [kWh] or
+    energy_budget_l [L of fuel] (one of them; ``parse_budget``), or None."""
+    given = [k for k in BUDGET_KEYS if k in solver]
+    if not given:
+        return None
+    if len(given) > 1:
+        raise ProblemError(f"{path}: [solver] energy_budget_kwh and energy_budget_l: give one "
+                           f"of them (store energy per lap, kWh, or fuel per lap, L)")
+    key = given[0]
+    value = solver[key]
+    unit = "L" if key == "energy_budget_l" else "kWh"
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not (math.isfinite(value) and value > 0):
+        what = "litres of fuel" if unit == "L" else "kWh of store energy"
+        raise ProblemError(f"{path}: [solver] {key} = {value!r}: must be a positive number "
+                           f"({what} per lap)")
+    try:
+        return parse_budget(f"{value}{unit}", vehicle, f"{path}: [solver] {key} =")
+    except OlapError as exc:
+        raise ProblemError(str(exc)) from None
+
+
+OCP_ONLY = {"line": lambda v: v == "free", "energy_budget_kwh": lambda v: v is not None,
+            "energy_budget_l": lambda v: v is not None}
 OCP_TUNING = ("ipopt", "max_iter", "tol", "print_level", "regularisation", "retry")
 
 
@@ -337,7 +388,7 @@ def resolve_method(problem, method=None, line=None, budget=None, allowed=("qss",
                                      ("--budget", budget is not None)) if on]
     file_needs = [f"[solver] {k} = {solver[k]!r}" for k in ocp_only(solver)
                   if not (k == "line" and line is not None)
-                  and not (k == "energy_budget_kwh" and budget is not None)]
+                  and not (k in BUDGET_KEYS and budget is not None)]
     file_method = solver.get("method")
     note = ""
     if method is not None:

@@ -12,7 +12,7 @@ import numpy as np
 from .. import progress
 from ..errors import OlapError, OlapWarning, SolverError
 from ..lap import format_time
-from ..problem import Problem, default_problem_path
+from ..problem import BUDGET_KEYS, Problem, default_problem_path, parse_budget
 from ..util import fileio
 from ..util.fileio import write_text_atomic
 from .common import LINE_ARG, command, load_problem, warn_unused_tuning
@@ -26,6 +26,9 @@ def add_pareto(sub):
     pa.add_argument("--points", type=int, default=5, help="number of budgets (default 5)")
     pa.add_argument("--lowest", type=float, default=80.0,
                     help="lowest budget, %% of the unconstrained lap's energy (default 80)")
+    pa.add_argument("--budget", action="append", default=[], metavar="KWH|LITRES",
+                    help="a budget per lap to solve as one more point of the front: kWh (17.5, "
+                    "17.5kWh) or litres of fuel (1.9L) (repeat)")
     pa.add_argument("--line", **LINE_ARG)
     pa.add_argument("--out", default="olap_pareto", help="output folder (default: olap_pareto)")
 
@@ -127,7 +130,10 @@ def cmd_pareto(args) -> int:
           f"{describe(car.model, 'ocp', line)}")
     if file_budget is not None:  # the problem's own budget is one point of the front
         print(f"  with the problem's budget, {file_budget / 3.6e6:.3f} kWh")
-    include = () if file_budget is None else (file_budget,)
+    asked = tuple(parse_budget(b, car, "--budget") for b in args.budget)
+    for b in asked:
+        print(f"  with the budget {b / 3.6e6:.3f} kWh (--budget)")
+    include = (() if file_budget is None else (file_budget,)) + asked
 
     def point(pt):  # the bar (a terminal's) counts the budgets and shows the last one solved;
         # the workers finish in any order: the front's table below gives them in order
@@ -222,9 +228,10 @@ def cmd_sweep(args) -> int:
     args.method, args.line, note = resolve_method(problem, args.method, args.line,
                                                   allowed=("qss", "ocp"))
     warn_unused_tuning(problem, args.method)
-    if args.method == "ocp" and "energy_budget_kwh" in problem.solver:
+    file_budget = problem.ocp_options().get("energy_budget")
+    if args.method == "ocp" and file_budget is not None:
         print(f"each variant within the problem's energy budget, "
-              f"{problem.solver['energy_budget_kwh']:g} kWh per lap")
+              f"{file_budget / 3.6e6:g} kWh per lap")
     if note:
         print(f"method: {note}")
     params = dict(_parse_param(p) for p in args.param)
@@ -305,9 +312,10 @@ def cmd_stint(args) -> int:
     make_spec(problem.vehicle, **{k: v for k, v in kw.items() if k != "anchors"})  # errors first
     if problem.solver.get("method") == "qss":
         print("method: olap stint plans with the OCP ([solver] method = 'qss' is for olap solve)")
-    if "energy_budget_kwh" in problem.solver:
-        warnings.warn("[solver] energy_budget_kwh is a per-lap budget: olap stint plans the "
-                      "budgets itself, it does not apply", OlapWarning)
+    for key in BUDGET_KEYS:
+        if key in problem.solver:
+            warnings.warn(f"[solver] {key} is a per-lap budget: olap stint plans the "
+                          f"budgets itself, it does not apply", OlapWarning)
     tr, car = problem.track, problem.vehicle
     line = args.line or problem.solver.get("line", "fixed")
     print(f"{problem.name}: {tr.name}, {tr.length:.0f} m, ds = {tr.ds:.2f} m, {line} line; "

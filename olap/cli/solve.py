@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 from ..errors import OlapError, SolverError
@@ -28,8 +27,9 @@ def add_solve(sub):
     s.add_argument("--report", default=None, metavar="HTML",
                    help="also write an interactive lap report (one self-contained HTML file; "
                    "needs the [report] extra)")
-    s.add_argument("--budget", type=float, default=None, metavar="KWH",
-                   help="OCP: store energy allowed per lap [kWh] (fuel or battery)")
+    s.add_argument("--budget", default=None, metavar="KWH|LITRES",
+                   help="OCP: store energy allowed per lap (fuel or battery): kWh (17.5 or "
+                   "17.5kWh) or litres of fuel (1.9L)")
     s.add_argument("--compare-models", action="store_true",
                    help="a two-track or dynamic car: also drive its simpler models (the point "
                    "mass, the quasi-static two-track) by the same method and line, and show "
@@ -98,12 +98,16 @@ def cmd_solve(args) -> int:
     problem = load_problem(args)
     from ..problem import resolve_method
 
-    if args.budget is not None and not (math.isfinite(args.budget) and args.budget > 0):
-        raise OlapError(f"--budget {args.budget:g}: must be a positive number of kWh per lap")
+    from ..problem import parse_budget, solver_budget
+
+    if args.budget is not None:  # kWh from here on (the problem's unit of a lap's budget)
+        args.budget = parse_budget(args.budget, problem.vehicle, "--budget") / 3.6e6
     method, line, note = resolve_method(problem, args.method, args.line, args.budget)
     warn_unused_tuning(problem, method)
-    budget = args.budget if args.budget is not None else \
-        problem.solver.get("energy_budget_kwh")
+    budget = args.budget
+    if budget is None:  # the problem's own, for the table's head
+        joules = solver_budget(problem.solver, problem.vehicle, problem.path)
+        budget = None if joules is None else joules / 3.6e6
     tiers = []  # the simpler models of the car, simplest first (--compare-models)
     if args.compare_models:
         tiers = simpler_models(problem.vehicle)

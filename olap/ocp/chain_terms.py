@@ -27,13 +27,15 @@ iterations where the constant chain needs 23 (LMP3, Estoril 5 m, 90 % budget; 98
 %, which undercharges part throttle by 7 % of the lap's fuel). The same physics is written
 here convexly (``fuel_cut``): an engine on overrun stays in gear, cut, and is motored by the
 car, braking it with its friction P_f; a car that asks less braking than that fires just
-enough. The fuel of the net engine power P = (fd - fb) vm / eta_d is then
+enough. With the braking power fb vm eta_d that reaches the crank taken by the motored
+engine first (up to its friction, the brakes the rest):
 
-    P_fuel = max(0, P + P_f) / eta_i,
+    P_fuel = (fd vm / eta_d + max(0, P_f - fb vm eta_d)) / eta_i,
 
-(the Willans line with the engine braking as its negative branch), convex in the forces,
-made smooth by 0.5 (x + sqrt(x^2 + eps^2)) with eps the fuel power of FIRING_FORCE m g of
-drive force (eps / 2 the largest error, at the kink). Full throttle costs P_f as before; a
+(the Willans line with the engine braking as its negative branch), convex in the forces and
+not degenerate in them (driving and braking at once costs the driveline's loss), made smooth
+by 0.5 (x + sqrt(x^2 + eps^2)) with eps the fuel power of FIRING_FORCE m g of drive force
+(eps / 2 the largest error, where the brakes just take over from the engine). Full throttle costs P_f as before; a
 lift costs nothing once the car decelerates at least by the engine's braking; part throttle
 pays the friction for little work: the map's reason to lift and coast. With overrun "idle"
 the engine fires always, firing = 1. An engine map table (``EngineMap``) becomes a smooth
@@ -225,9 +227,11 @@ def segment_store_energy(powertrain, fd, fr, fb, v0, v1, dt, mg, cap_regen=True)
     if not fuel_cut(chain.engine):
         firing = 1.0 if getattr(chain.engine, "model", None) == "willans" else None
         return chain.store_power(fd * vm, fr * vm, rpm, None, firing) * dt
-    fired = chain.store_power((fd - fb) * vm, 0.0, rpm, None, 1.0)  # (P + P_f) / eta_i
+    drive = chain.store_power(fd * vm, 0.0, rpm, None, 0.0)  # P_b / eta_i, no friction
+    friction = chain.store_power(0.0 * fd, 0.0, rpm, None, 1.0)  # P_f / eta_i
+    motored = fb * vm * chain.driveline.eta() / chain.engine.indicated_efficiency
     eps = chain.store_power(FIRING_FORCE * mg * vm, 0.0, rpm, None, 0.0)
-    return smooth_positive(fired, eps) * dt
+    return (drive + smooth_positive(friction - motored, eps)) * dt
 
 
 def lap_store_energy(lap, vehicle=None) -> float:

@@ -1,0 +1,124 @@
+"""The OCP's store energy through the loss chain (``olap.ocp.chain_terms``): the constant chain
+is the seed paper's row, a Willans engine changes the optimal strategy the way its physics
+says, and budgets are given in kWh or litres."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import olap
+from olap.errors import OlapError
+from olap.lap.energy import KWH, energy
+from olap.ocp.budget import solve_with_budget
+from olap.ocp.chain_terms import lap_store_energy, segment_store_energy
+from olap.problem import parse_budget
+from olap.vehicle import G
+from olap.vehicle.chain import RPM, WillansEngine
+
+
+@pytest.fixture(scope="module")
+def cars():
+    """The LMP3 (constant 30 % engine) and the same car with a Willans engine: 5.026 L, 30 %
+    brake efficiency at the torque curve's maximum power (440 N m at 6800 rpm), Heywood's
+    friction, fuel cut on overrun."""
+    car = olap.load_vehicle("problems/vehicles/lmp3.toml")
+    pt = car.powertrain
+    engine = WillansEngine.from_brake_efficiency(5.026e-3, 0.30, 440 * 6800 * RPM, 6800)
+    return car, dataclasses.replace(car, powertrain=dataclasses.replace(pt, engine_map=engine))
+
+
+@pytest.fixture(scope="module")
+def laps(cars):
+    """{engine: (unconstrained lap, lap within 90 % of its own store energy)} at Estoril, 10 m."""
+    tr = olap.Track.from_toml("tracks/estoril.toml", ds=10.0)
+    out = {}
+    for car in cars:
+        free = olap.solve_ocp(tr, car)
+        lap = solve_with_budget(tr, car, 0.9 * lap_store_energy(free, car), warm_start=free)
+        assert free.success and lap.success, lap.message
+        out[car.powertrain.chain.engine.model] = (free, lap)
+    return out
+
+
+def test_constant_chain_is_the_paper_row(cars):
+    # p dt = F vm dt = F L: drive work / (eta_d eta_e), to round-off, on numpy
+    car = cars[0]
+    v0, v1 = np.array([10.0, 40.0]), np.array([12.0, 39.0])
+    fd, ds = np.array([3000.0, 500.0]), 5.0
+    dt = 2 * ds / (v0 + v1)
+    e = segment_store_energy(car.powertrain, fd, 0 * fd, 0 * fd, v0, v1, dt, car.mass * G)
+    assert e == pytest.approx(fd * ds / car.powertrain.tank_to_wheel, rel=1e-14)
+
+
+def test_ocp_energy_equals_the_post_processed_for_the_constant_chain(cars, laps):
+    # the energy row's function on the lap's forces against the chain on the lap's net wheel
+    # work (olap.lap.energy's arithmetic): the budget binds, IPOPT's tol 1e-6 on a row of
+    # O(1) per segment over ~420 segments; 1e-5 relative allowed
+    car = cars[0]
+    free, lap = laps["constant"]
+    for x in (free, lap):
+        wheel = energy(x, car).traction
+        chain = car.powertrain.chain.store_power(wheel)
+        assert lap_store_energy(x, car) == pytest.approx(chain, rel=1e-5)
+    assert lap_store_energy(lap, car) == pytest.approx(0.9 * lap_store_energy(free, car),
+                                                       rel=1e-6)
+
+
+def distances(lap, car):
+    """(coasting |F| < 1 % m g, lift or brake F <= -1 % m g, part throttle, full throttle
+    F > 95 % of the envelope) [m] of a lap, by the net wheel force F = fd - fb."""
+    v = lap.v
+    vm = 0.5 * (v[:-1] + v[1:])
+    length = np.diff(lap.t) * vm
+    f = lap.channels["fd_N"][:-1] - lap.channels["fb_N"][:-1]
+    mg = car.mass * G
+    coast = np.abs(f) < 0.01 * mg
+    lift = f <= -0.01 * mg
+    full = f > 0.95 * car.powertrain.drive_force(vm)
+    part = ~coast & ~lift & ~full
+    return tuple(float(length[m].sum()) for m in (coast, lift, part, full))
+
+
+def test_a_willans_engine_lifts_instead_of_coasting_under_a_budget(cars, laps):
+    # A Willans engine burns its friction P_f while it fires and nothing on overrun, where it
+    # is motored and brakes the car by P_f (chain_terms' docstring). Coasting at F = 0 is free
+    # for the constant engine but costs the Willans engine P_f / eta_i per second; a lift with
+    # the engine braking costs it nothing. Under 90 % of its own energy the constant car
+    # coasts; the Willans car coasts far less and lifts (decelerates at least by its engine's
+    # braking) more, and drives less at full throttle. Measured (Estoril 10 m, constant ->
+    # Willans): coasting 431 -> 66 m, lift or brake 577 -> 995 m, part throttle 1188 -> 1220
+    # m, full throttle 1986 -> 1900 m. (Part throttle does not fall: on the Willans line the
+    # fuel is affine in brake power at a given engine speed, so part load costs no more per
+    # unit of work than full load; only the friction's time is the lever.)
+    const, will = (distances(laps[k][1], car) for k, car in zip(("constant", "willans"), cars))
+    assert will[0] < 0.5 * const[0]
+    assert will[1] > const[1] * 1.3
+    assert will[3] < const[3]
+
+
+
+def test_dT_dE_of_a_willans_budget_matches_finite_differences(cars, laps):
+    # planning_info's dT/dE (the budget bound's multiplier) against a central difference of
+    # two re-solves at +-0.5 % of the budget: the front is smooth there; 2 % allowed (the
+    # difference's own curvature error at 0.5 % steps, the multiplier's at tol 1e-6)
+    car = cars[1]
+    free, lap = laps["willans"]
+    tr, b = lap.track, lap.info["energy_budget"]
+    hi, lo = (solve_with_budget(tr, car, b * (1 + s), warm_start=lap) for s in (5e-3, -5e-3))
+    fd = (hi.time - lo.time) / (b * 1e-2)
+    assert lap.info["dT_dE"] == pytest.approx(fd, rel=2e-2)
+
+
+def test_budgets_in_kwh_or_litres(cars):
+    car = cars[0]
+    assert parse_budget("17.5", car, "--budget") == pytest.approx(17.5 * KWH)
+    assert parse_budget("17.5kWh", car, "--budget") == pytest.approx(17.5 * KWH)
+    litre = car.powertrain.chain.fuel.energy_density
+    assert parse_budget("1.9L", car, "--budget") == pytest.approx(1.9 * litre)
+    assert litre == pytest.approx(9.6111 * KWH)  # the LMP3's fuel_energy_density
+    ev = olap.load_vehicle("problems/vehicles/electric_prototype.toml")
+    with pytest.raises(OlapError, match="litres is of fuel.*battery"):
+        parse_budget("2L", ev, "--budget")
+    for bad in ("-1", "abc", "0kWh"):
+        with pytest.raises(OlapError, match="must be a positive store energy"):
+            parse_budget(bad, car, "--budget")
