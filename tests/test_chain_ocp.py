@@ -46,7 +46,7 @@ def test_constant_chain_is_the_paper_row(cars):
     v0, v1 = np.array([10.0, 40.0]), np.array([12.0, 39.0])
     fd, ds = np.array([3000.0, 500.0]), 5.0
     dt = 2 * ds / (v0 + v1)
-    e = segment_store_energy(car.powertrain, fd, 0 * fd, 0 * fd, v0, v1, dt, car.mass * G)
+    e = segment_store_energy(car.powertrain, fd, 0 * fd, v0, v1, dt)
     assert e == pytest.approx(fd * ds / car.powertrain.tank_to_wheel, rel=1e-14)
 
 
@@ -86,10 +86,10 @@ def test_a_willans_engine_lifts_instead_of_coasting_under_a_budget(cars, laps):
     # the engine braking costs it nothing. Under 90 % of its own energy the constant car
     # coasts; the Willans car coasts far less and lifts (decelerates at least by its engine's
     # braking) more, and drives less at full throttle. Measured (Estoril 10 m, constant ->
-    # Willans): coasting 431 -> 66 m, lift or brake 577 -> 995 m, part throttle 1188 -> 1220
-    # m, full throttle 1986 -> 1900 m. (Part throttle does not fall: on the Willans line the
+    # Willans): coasting 431 -> 66 m, lift or brake 577 -> 995 m, part throttle 1188 -> 1178
+    # m, full throttle 1986 -> 1943 m. (Part throttle hardly moves: on the Willans line the
     # fuel is affine in brake power at a given engine speed, so part load costs no more per
-    # unit of work than full load; only the friction's time is the lever.)
+    # unit of work than full load; the friction's time is the lever, spent by lifting.)
     const, will = (distances(laps[k][1], car) for k, car in zip(("constant", "willans"), cars))
     assert will[0] < 0.5 * const[0]
     assert will[1] > const[1] * 1.3
@@ -122,3 +122,4 @@ def test_budgets_in_kwh_or_litres(cars):
     for bad in ("-1", "abc", "0kWh"):
         with pytest.raises(OlapError, match="must be a positive store energy"):
             parse_budget(bad, car, "--budget")
+

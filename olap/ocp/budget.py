@@ -1,14 +1,16 @@
 """The OCP under an energy budget: the minimum-time lap within a budget of store energy, with
 an infeasible budget told apart from an unconverged solve, and the minimum-energy lap within a
 time cap. ``olap.planning`` (the Pareto front) builds on these; ``olap.ocp.solve_ocp`` takes a
-budget through them. Budgets are store energy per lap [J] (``olap.lap.energy.store_energy``)."""
+budget through them. Budgets are store energy per lap [J] through the car's loss chain
+(``olap.ocp.chain_terms``; ``olap.lap.energy.store_energy`` for constant efficiencies)."""
 from __future__ import annotations
 
 import math
 
-from ..lap.energy import KWH, energy
+from ..lap.energy import KWH
 from ..errors import InfeasibleError
 from ..lap import Lap
+from .chain_terms import lap_store_energy
 from .lap_ocp import MAP_THREADS, LapOCP
 
 MIN_ENERGY_TIME_FACTOR = 1.5  # lap-time cap of the minimum-energy problem, x the fastest lap
@@ -58,7 +60,7 @@ def solve_with_budget(track, vehicle, budget: float, *, line: str = "fixed",
     low = minimum_energy(track, vehicle, cap, line=line, warm_start=fastest,
                          regularisation=regularisation, ipopt=ipopt)
     if low.success:
-        e_min = energy(low, vehicle).store
+        e_min = lap_store_energy(low, vehicle)  # the row the budget bounds
         if budget < e_min * (1 - 1e-6):
             raise InfeasibleError(
                 f"energy budget {budget / KWH:.3f} kWh is below the {e_min / KWH:.3f} kWh the "

@@ -1,11 +1,10 @@
 """The OCP's store energy through the powertrain's loss chain (``olap.vehicle.chain``).
 
 A segment of the transcription (constant acceleration: v linear in time) carries the drive
-force fd, the braking force fb and its recoverable share fr [N] over its time dt [s] from
-speed v0 to v1. Its store energy is
+force fd and the braking force fb [N], fb's share fr that the powertrain takes, over its time
+dt [s] from speed v0 to v1. Its store energy is
 
-    E = store_power(p_hub = fd vm, p_brake = fr vm, rpm(vm), firing) dt,
-    vm = (v0 + v1) / 2,
+    E = store_power(p_hub = fd vm, p_brake = fr vm, rpm(vm)) dt,    vm = (v0 + v1) / 2,
 
 ``LossChain.store_power`` of the car's own chain. vm is the segment's mean speed in time (v
 linear in t), so p dt = F L, the work of the force over the segment's length L = ds sigma,
@@ -19,28 +18,25 @@ steps. The OCP needs smooth functions of v: each is a cubic B-spline over v (``s
 through the exact values averaged over SHIFT_SMOOTH (``smoothed``), built once per powertrain
 shape and cached. A Willans engine's friction power is its own P_f(n) at that engine speed.
 
-A Willans engine with fuel cut on overrun (``overrun = "cut"``) burns nothing when it is not
-asked for power, and its friction while it fires: a fixed cost per second that a smooth
-firing factor fd^2 / (fd^2 + f0^2) makes a bump in the marginal cost of drive force (at f0 = 1
-% of the weight, P_f sigma'(fd) is ~10x the linear cost vm / eta), and IPOPT then needs 240-430
-iterations where the constant chain needs 23 (LMP3, Estoril 5 m, 90 % budget; 98 at f0 = 10
-%, which undercharges part throttle by 7 % of the lap's fuel). The same physics is written
-here convexly (``fuel_cut``): an engine on overrun stays in gear, cut, and is motored by the
-car, braking it with its friction P_f; a car that asks less braking than that fires just
-enough. With the braking power fb vm eta_d that reaches the crank taken by the motored
-engine first (up to its friction, the brakes the rest):
+**A Willans engine with fuel cut on overrun** (``overrun = "cut"``) burns its friction P_f
+while it fires and nothing on overrun, where it stays in gear and the car motors it: the
+engine brakes the car by its friction at no fuel, and a car that asks less braking than that
+fires just enough (the Willans line's negative branch, down to -P_f at zero fuel). So the
+powertrain takes a share of the braking force, as an electric car's regeneration does
+(``takes_braking``; the NLP's BRAKE_SHARES fb = fbm + fr), up to the motored engine's power at
+the wheels, fr vm <= P_f / eta_d (``braking_power_cap``), and
 
-    P_fuel = (fd vm / eta_d + max(0, P_f - fb vm eta_d)) / eta_i,
+    P_fuel = (fd vm / eta_d + P_f - fr vm eta_d) / eta_i,
 
-(the Willans line with the engine braking as its negative branch), convex in the forces and
-not degenerate in them (driving and braking at once costs the driveline's loss), made smooth
-by 0.5 (x + sqrt(x^2 + eps^2)) with eps the fuel power of FIRING_FORCE m g of drive force
-(eps / 2 the largest error, where the brakes just take over from the engine). Full throttle costs P_f as before; a
-lift costs nothing once the car decelerates at least by the engine's braking; part throttle
-pays the friction for little work: the map's reason to lift and coast. With overrun "idle"
-the engine fires always, firing = 1. An engine map table (``EngineMap``) becomes a smooth
-2D cubic B-spline of its efficiency over engine speed and torque (``SmoothMap``): fuel =
-P_b / eta(n, T), zero without brake power (the map's fuel cut) and smooth through it.
+linear in the forces. A smooth firing factor fd^2 / (fd^2 + f0^2) on the friction instead
+makes a fixed cost, not convex, which IPOPT needed 180-430 iterations for where the constant
+chain needs 23 (LMP3, Estoril 5 m, 90 % budget; f0 1 % of the weight). Coasting at zero
+wheel force, free for a constant engine, costs this engine its friction; a lift into engine
+braking costs nothing. With overrun "idle" the engine fires always (firing 1, no share).
+
+An engine map table (``EngineMap``) becomes a smooth 2D cubic B-spline of its efficiency over
+engine speed and torque (``SmoothMap``): fuel = P_b / eta(n, T), zero without brake power (the
+map's fuel cut) and continuous through it, but with the same fixed cost at zero torque.
 """
 from __future__ import annotations
 
@@ -53,12 +49,6 @@ import numpy as np
 from ..util.numeric import is_symbolic
 from ..vehicle.chain import RPM, Driveline
 
-# The smoothing of a fuel-cut engine's max(0, P + P_f) (``smooth_positive``), as drive force
-# / (m g): 5 % of the car's weight (~500 N on the LMP3, a quarter of its resistance at 50
-# m/s). The error is at most half of it, and only where the engine just balances its friction.
-# LMP3 at Estoril, 5 m, Willans engine, 90 % budget from the QSS lap: 1 %: 180 iterations,
-# unconstrained lap 17.005 kWh; 5 %: 47 it, 17.034 kWh (+0.17 %); 20 %: 34 it, 17.460 kWh.
-FIRING_FORCE = 0.05
 # m/s: the window of the operating point's smoothing (``smoothed``). The engine speed in the
 # gear with the most power is a sawtooth in v (on the LMP3 it climbs to 6800 rpm and drops by
 # 15-25 % at each upshift, ~10 m/s apart); a spline through it makes the fuel per metre of a
@@ -80,13 +70,21 @@ def fuel_cut(engine) -> bool:
     return getattr(engine, "model", None) == "willans" and engine.overrun == "cut"
 
 
-def smooth_positive(x, eps):
-    """0.5 (x + sqrt(x^2 + eps^2)): max(x, 0) within eps / 2, smooth and convex."""
-    if is_symbolic(x):
-        import casadi
+def takes_braking(powertrain) -> bool:
+    """Whether the powertrain takes a share of the braking force (the NLP's BRAKE_SHARES): an
+    electric car's regeneration, a fuel-cut Willans engine's motoring (module docstring)."""
+    return powertrain.kind == "electric" or fuel_cut(powertrain.chain.engine)
 
-        return 0.5 * (x + casadi.sqrt(x * x + eps * eps))
-    return 0.5 * (x + np.sqrt(x * x + eps * eps))
+
+def braking_power_cap(powertrain, vm):
+    """The braking power [W] at the wheels the powertrain takes at mean speed ``vm`` [m/s]:
+    an electric car's ``regen_power``; a fuel-cut Willans engine's friction through the
+    driveline, P_f(rpm(vm)) / eta_d (CasADi or numpy)."""
+    if powertrain.kind == "electric":
+        return powertrain.regen_power
+    chain, rpm_of, eta_of = ocp_chain(powertrain)
+    eta = chain.driveline.eta() if eta_of is None else eta_of(vm)
+    return chain.engine.friction_power(rpm_of(vm)) / eta
 
 
 def smoothed(v, values, width=SHIFT_SMOOTH):
@@ -213,40 +211,42 @@ def ocp_chain(powertrain, cap_regen=True):
         else None
 
 
-def segment_store_energy(powertrain, fd, fr, fb, v0, v1, dt, mg, cap_regen=True):
-    """The store energy [J] of a segment (module docstring): drive force ``fd``, the braking
-    force the chain may recover ``fr`` and the whole braking force ``fb`` [N] (a fuel-cut
-    Willans engine's braking on overrun), speeds ``v0``, ``v1`` [m/s], time ``dt`` [s], weight
-    ``mg`` [N] (the smoothing's scale); CasADi or numpy alike. ``cap_regen``: see
-    ``ocp_chain``."""
+def segment_store_energy(powertrain, fd, fr, v0, v1, dt, cap_regen=True):
+    """The store energy [J] of a segment (module docstring): drive force ``fd`` and the
+    braking force the powertrain takes ``fr`` [N] (regenerated, or motoring a fuel-cut
+    engine), speeds ``v0``, ``v1`` [m/s], time ``dt`` [s]; CasADi or numpy alike.
+    ``cap_regen``: see ``ocp_chain``."""
     chain, rpm_of, eta_of = ocp_chain(powertrain, cap_regen)
     vm = mean_speed(v0, v1)
     if eta_of is not None:
         chain = replace(chain, driveline=Driveline(eta_of(vm)))
     rpm = None if rpm_of is None else rpm_of(vm)
-    if not fuel_cut(chain.engine):
-        firing = 1.0 if getattr(chain.engine, "model", None) == "willans" else None
-        return chain.store_power(fd * vm, fr * vm, rpm, None, firing) * dt
-    drive = chain.store_power(fd * vm, 0.0, rpm, None, 0.0)  # P_b / eta_i, no friction
-    friction = chain.store_power(0.0 * fd, 0.0, rpm, None, 1.0)  # P_f / eta_i
-    motored = fb * vm * chain.driveline.eta() / chain.engine.indicated_efficiency
-    eps = chain.store_power(FIRING_FORCE * mg * vm, 0.0, rpm, None, 0.0)
-    return (drive + smooth_positive(friction - motored, eps)) * dt
+    firing = 1.0 if getattr(chain.engine, "model", None) == "willans" else None
+    store = chain.store_power(fd * vm, fr * vm, rpm, None, firing)
+    if fuel_cut(chain.engine):  # the motored engine: its friction, braked by the car, unfuelled
+        store = store - fr * vm * chain.driveline.eta() / chain.engine.indicated_efficiency
+    return store * dt
 
 
 def lap_store_energy(lap, vehicle=None) -> float:
     """The store energy [J] of an OCP ``lap`` as its energy row counts it
-    (``segment_store_energy`` on its force channels fd_N, fb_N and regen_N, over its segments' times), for ``vehicle`` (default: the lap's own)."""
-    from ..vehicle import G
-
+    (``segment_store_energy`` on its force channels fd_N and regen_N, or without regen_N its
+    braking force fb_N within ``braking_power_cap``, as ``net_wheel_forces`` takes it, over its
+    segments' times), for ``vehicle`` (default: the lap's own)."""
     vehicle = vehicle or lap.vehicle
     v, dt = np.asarray(lap.v, float), np.diff(lap.t)
     fd = np.asarray(lap.channels["fd_N"], float)[:-1]
-    fb = np.asarray(lap.channels["fb_N"], float)[:-1]
-    fr = np.asarray(lap.channels.get("regen_N", np.zeros(len(lap.v))), float)[:-1]
-    return float(np.sum(segment_store_energy(vehicle.powertrain, fd, fr, fb, v[:-1], v[1:], dt,
-                                             vehicle.mass * G, cap_regen=False)))
+    vm = np.maximum(mean_speed(v[:-1], v[1:]), 1e-3)
+    if "regen_N" in lap.channels:
+        fr = np.asarray(lap.channels["regen_N"], float)[:-1]
+    elif takes_braking(vehicle.powertrain):  # a minimum-time lap: its braking, within the cap
+        fb = np.asarray(lap.channels["fb_N"], float)[:-1]
+        fr = np.minimum(fb, braking_power_cap(vehicle.powertrain, vm) / vm)
+    else:
+        fr = 0.0 * fd
+    return float(np.sum(segment_store_energy(vehicle.powertrain, fd, fr, v[:-1], v[1:], dt,
+                                             cap_regen=False)))
 
 
-__all__ = ["FIRING_FORCE", "SHIFT_SMOOTH", "SmoothMap", "fuel_cut", "lap_store_energy", "mean_speed",
-           "ocp_chain", "segment_store_energy", "speed_spline"]
+__all__ = ["SHIFT_SMOOTH", "SmoothMap", "braking_power_cap", "fuel_cut", "lap_store_energy",
+           "mean_speed", "ocp_chain", "segment_store_energy", "speed_spline", "takes_braking"]

@@ -120,9 +120,7 @@ def _sensitivity_functions(nlp):
     seg = nlp.segment
     y, d, p, st, car = seg.y, seg.d, seg.p, seg.state, seg.car
     T = lap_time_term(st) * (st.ds_ref / V_SCALE)  # [s]
-    traction, regen = net_wheel_forces(car, st)
-    E = store_energy_term(car, st, traction, regen, ca.fmax(-st.force, 0)) * \
-        (st.mg * st.ds_ref)  # [J]
+    E = store_energy_term(car, st, *net_wheel_forces(car, st)) * (st.mg * st.ds_ref)  # [J]
     lam = ca.SX.sym("lam", seg.g.numel())
     lag = seg.obj + ca.dot(lam, seg.g)
     wy = ca.SX.sym("wy", y.numel(), 2)

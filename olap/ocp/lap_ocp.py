@@ -23,6 +23,7 @@ from ..lap import Lap, make_lap
 from ..model import VehicleModel
 from ..vehicle import G
 from . import ipopt
+from .chain_terms import braking_power_cap
 from .layout import V_SCALE
 from .nlp import MAP_THREADS, PLANNING, NLPKey, OCPSolution, cached_build
 
@@ -300,7 +301,8 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
         x[lay["fd"]] = drive / mg
     if nlp.regen:  # the braking force's shares (BRAKE_SHARES)
         vm = 0.5 * (v[:-1] + v[1:])[:nseg]
-        regen = np.minimum(brake, vehicle.powertrain.regen_power / np.maximum(vm, 1.0))
+        vm = np.maximum(vm, 1.0)
+        regen = np.minimum(brake, braking_power_cap(vehicle.powertrain, vm) / vm)
         x[lay["fr"]] = regen / mg
         x[lay["fbm"]] = (brake - regen) / mg
     elif "fb" in lay:
@@ -317,7 +319,7 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
     for name, value in vehicle.ocp_node_guess(lap, v[:M], ay, grips).items():
         x[lay[name]] = value / lay.scale(name, mg)
     if nlp.planning is not None:
-        x[lay["q"]] = running_sum_guess(nlp, track, vehicle, x, v, drive, brake)
+        x[lay["q"]] = running_sum_guess(nlp, track, vehicle, x, v, drive)
     return x
 
 
@@ -332,7 +334,7 @@ def own_qss_grips(lap, vehicle, v, ay):
     return node_grips(vehicle, v, ay)
 
 
-def running_sum_guess(nlp, track, vehicle, x, v, drive, brake) -> np.ndarray:
+def running_sum_guess(nlp, track, vehicle, x, v, drive) -> np.ndarray:
     """The running sum q of a guess: the cumulative store energy of its drive (and regen)
     forces through the car's loss chain (``olap.ocp.chain_terms.segment_store_energy``, the
     energy row's function, on the track's own segments), or its time, per segment at its own
@@ -346,7 +348,7 @@ def running_sum_guess(nlp, track, vehicle, x, v, drive, brake) -> np.ndarray:
     if nlp.planning == "budget":
         fr = x[lay["fr"]] * mg if nlp.regen else 0.0 * drive
         dt = ds / np.maximum(mean_speed(v0, v1), 1e-3)
-        term = segment_store_energy(vehicle.powertrain, drive, fr, brake, v0, v1, dt, mg,
+        term = segment_store_energy(vehicle.powertrain, drive, fr, v0, v1, dt,
                                     cap_regen=False) / (mg * track.ds)
     else:
         term = 2.0 / (v0 + v1) * V_SCALE * (ds / track.ds)

@@ -129,11 +129,12 @@ def build(key: NLPKey) -> NLP:
     import casadi as ca
 
     from .assembly import assemble
+    from .chain_terms import takes_braking
     from .transcription import segment
 
     t0 = _time.perf_counter()
     track, vehicle = key.track, key.vehicle
-    regen = vehicle.powertrain.kind == "electric" and key.planning is not None
+    regen = takes_braking(vehicle.powertrain) and key.planning is not None
     layout = Layout.of(vehicle, key.line, key.planning, regen, track.n_segments, track.closed)
     seg = segment(vehicle, layout, key.line, key.regularisation, key.planning)
     data = ca.DM(segment_data(track))

@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ..vehicle import G
-from .chain_terms import segment_store_energy
+from .chain_terms import braking_power_cap, segment_store_energy, takes_braking
 from .layout import BRAKE_SHARES, DATA, V_SCALE, Local, Vars
 
 REGEN_INCENTIVE = 1e-4  # objective credit per unit of scaled regen force (see ``objective``)
@@ -208,34 +208,35 @@ def lap_time_term(st: SegmentState):
     return 2.0 * st.sigma / (st.node0.v + st.node1.v) * V_SCALE * (st.ds / st.ds_ref)
 
 
-def store_energy_term(car, st: SegmentState, drive, regen, brake):
+def store_energy_term(car, st: SegmentState, drive, regen):
     """The store energy of the segment through the car's loss chain
     (``olap.ocp.chain_terms.segment_store_energy``: the chain's store power at the hub power
     drive vm and the recovered braking power regen vm, vm = (v0 + v1) / 2, times the segment's
     time dt, the lap-time term's) for a drive force ``drive`` and a regenerated braking force
-    ``regen`` [N] (and the whole braking force ``brake``, which a fuel-cut engine's friction
-    takes a share of on overrun), in units of m g ds_ref. The NLP's energy row takes its force variables (fd,
-    fr: the row fr vm <= regen_power caps the recovered power, the chain adds no cap of its
-    own); the lap's own energy its net force (``net_wheel_forces``, capped there alike). A
-    chain of constant efficiencies gives (drive L / eta - eta_regen regen L), L = ds sigma
-    (seed paper eq. 14-15)."""
-    return segment_store_energy(car.powertrain, drive, regen, brake, st.node0.v, st.node1.v, st.dt,
-                                st.mg, cap_regen=False) / (st.mg * st.ds_ref)
+    ``regen`` [N] (the braking share the powertrain takes: regenerated, or motoring a
+    fuel-cut engine), in units of m g ds_ref. The NLP's energy row takes its force variables
+    (fd, fr: the row fr vm <= ``braking_power_cap`` caps the power taken, the chain adds no
+    cap of its own); the lap's own energy its net force (``net_wheel_forces``, capped there
+    alike). A chain of constant efficiencies gives (drive L / eta - eta_regen regen L),
+    L = ds sigma (seed paper eq. 14-15)."""
+    return segment_store_energy(car.powertrain, drive, regen, st.node0.v, st.node1.v, st.dt,
+                                cap_regen=False) / (st.mg * st.ds_ref)
 
 
 def net_wheel_forces(car, st: SegmentState):
     """(traction, regen) [N] of the segment's net wheel force F = fd - fb (= M a + kd wbar + c
-    by the dynamics): olap.lap.energy's definition, traction = max(F, 0) and on an electric car
-    regen = min(max(-F, 0), P_regen / vm), vm = (v0 + v1) / 2 (the braking power capped at
-    regen_power); else 0. Non-smooth at F = 0: for the sensitivities of a lap's energy, never
-    a row (the NLP's force variables bound it from above, fd >= max(F, 0), fr <= min(fb,
-    P_regen / vm), with equality where fd fb = 0 and fr is at its cap, as at every optimum
-    where an energy row binds)."""
+    by the dynamics): olap.lap.energy's definition, traction = max(F, 0) and, where the
+    powertrain takes a share of the braking (``takes_braking``: an electric car, a fuel-cut
+    engine), regen = min(max(-F, 0), P_cap / vm), vm = (v0 + v1) / 2 (the braking power capped
+    at ``braking_power_cap``); else 0. Non-smooth at F = 0: for the sensitivities of a lap's
+    energy, never a row (the NLP's force variables bound it from above, fd >= max(F, 0),
+    fr <= min(fb, P_cap / vm), with equality where fd fb = 0 and fr is at its cap, as at every
+    optimum where an energy row binds)."""
     force = st.force
     regen = 0.0
-    if car.powertrain.kind == "electric":
+    if takes_braking(car.powertrain):
         vm = 0.5 * (st.node0.v + st.node1.v)
-        regen = ca.fmin(ca.fmax(-force, 0), car.powertrain.regen_power / vm)
+        regen = ca.fmin(ca.fmax(-force, 0), braking_power_cap(car.powertrain, vm) / vm)
     return ca.fmax(force, 0), regen
 
 
@@ -276,15 +277,17 @@ def dynamics(rows: Rows, vehicle, car, st: SegmentState, line):
 def path_constraints(rows: Rows, vehicle, car, st: SegmentState, line, regen):
     """The car's own rows (``vehicle.ocp_path_rows``: its grip at the end node and the
     trapezoidal grip over the segment), the powertrain envelope at the segment's mean speed
-    vbar (eq. 5, 8b: ``drive_constraints(vbar, fd) <= 0``) and with regeneration
-    fr (v0 + v1) / 2 <= regen_power (fr <= fb holds by the bounds of the braking force's
-    shares, fb = fbm + fr: ``layout.BRAKE_SHARES``)."""
+    vbar (eq. 5, 8b: ``drive_constraints(vbar, fd) <= 0``) and with a braking share fr
+    (regeneration, a fuel-cut engine's motoring) fr (v0 + v1) / 2 <= ``braking_power_cap``
+    (regen_power; a motored engine's friction at the wheels); fr <= fb holds by the bounds of
+    the braking force's shares, fb = fbm + fr: ``layout.BRAKE_SHARES``."""
     rows.extend(vehicle.ocp_path_rows(car, st, line))
     for row in car.drive_constraints(st.vbar, st.drive):
         rows.add(row, -math.inf, 0.0)
-    if regen:  # regeneration: a share of the braking force, within the regen power
-        rows.add((st.fr * 0.5 * (st.node0.v + st.node1.v) - car.powertrain.regen_power)
-                 / (st.mg * V_SCALE), -math.inf, 0.0)
+    if regen:  # the powertrain's share of the braking force, within its power
+        vm = 0.5 * (st.node0.v + st.node1.v)
+        rows.add((st.fr * 0.5 * (st.node0.v + st.node1.v) -
+                  braking_power_cap(car.powertrain, vm)) / (st.mg * V_SCALE), -math.inf, 0.0)
 
 
 def planning_rows(rows: Rows, loc: Local, st: SegmentState, term):
@@ -304,7 +307,7 @@ def segment(vehicle, layout, line, reg, planning=None) -> Segment:
     y, d, p, loc, car = segment_variables(layout, vehicle)
     st = segment_state(layout, car, loc, d, line, regen)
     time = lap_time_term(st)
-    energy = None if layout.net else store_energy_term(car, st, st.fd, st.fr, st.fb)
+    energy = None if layout.net else store_energy_term(car, st, st.fd, st.fr)
     obj = objective(loc, time, energy, planning, reg, line,
                     vehicle.ocp_objective_terms(car, st, line))
     rows = Rows()

@@ -2,7 +2,9 @@
 solved by ``olap.ocp.budget``), with a QSS heuristic to compare with (``capped_power_lap``).
 
 Budgets are store energy per lap [J] (fuel energy for ``ice``, battery energy for ``electric``,
-wheel energy / efficiency for ``power``), as defined once in ``olap.lap.energy.store_energy``.
+wheel energy / efficiency for ``power``) through the car's loss chain, as the OCP's energy row
+counts it (``olap.ocp.chain_terms``; for a chain of constant efficiencies the same as
+``olap.lap.energy.store_energy``): the fractions are of the unconstrained lap's row.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ from ..errors import SolverError, VehicleError
 from ..lap import Lap
 from ..ocp import LapOCP
 from ..ocp.budget import planner
+from ..ocp.chain_terms import lap_store_energy
 from ..vehicle.powertrain import POWER_PARAMETER
 from ..qss import solve_qss
 
@@ -89,7 +92,7 @@ def pareto(track, vehicle, *, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8
             vehicle, ipopt=ipopt, retry=retry)  # from the OCP's own warm start
         if not free.success:
             raise SolverError(f"the unconstrained lap did not converge: {free.message}")
-        e0 = energy(free, vehicle).store
+        e0 = lap_store_energy(free, vehicle)  # what the budgets constrain
         if budgets is None:
             budgets = [f * e0 for f in fractions]
         budgets = sorted({*budgets, *include}, reverse=True)
