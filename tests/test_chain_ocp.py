@@ -123,3 +123,90 @@ def test_budgets_in_kwh_or_litres(cars):
         with pytest.raises(OlapError, match="must be a positive store energy"):
             parse_budget(bad, car, "--budget")
 
+
+
+def test_gradients_energy_is_the_rows_and_its_derivative_matches_differences(cars, laps):
+    # the gradients' E is the energy row's function on the lap's net force (a fuel-cut
+    # engine's motoring capped by its friction): equal to lap_store_energy of the lap to
+    # round-off; dE/d mass against a central difference of two re-solves at +-0.5 %: 1e-2
+    # allowed (the difference's own error at the OCP's tolerance)
+    car = cars[1]
+    free, _ = laps["willans"]
+    g = olap.gradients(free, parameters=["mass"])
+    assert g.energy == pytest.approx(lap_store_energy(free, car), rel=1e-9)
+    m = car.mass
+    e = [lap_store_energy(olap.solve_ocp(free.track, car.with_params({"mass": m * (1 + s)})))
+         for s in (5e-3, -5e-3)]
+    assert g.dE["mass"] == pytest.approx((e[0] - e[1]) / (m * 1e-2), rel=1e-2)
+
+
+def test_operating_point_splines_follow_the_gears(cars):
+    # the engine speed and a per-gear driveline efficiency as smooth splines of v (averaged
+    # over SHIFT_SMOOTH): mid-way between two shifts, where the window sees one gear, the
+    # efficiency is that gear's to 1e-6 (an interpolating spline's tail from the next shift)
+    # and the engine speed within 1 % of the exact one
+    from olap.ocp.chain_terms import SHIFT_SMOOTH, ice_shape, speed_spline, spline_at
+
+    pt = cars[0].powertrain
+    etas = (0.90, 0.91, 0.92, 0.93, 0.94, 0.95)
+    shape = tuple((k, etas if k == "driveline_efficiency" else v) for k, v in ice_shape(pt))
+    v = np.linspace(5.0, pt.max_speed - 1.0, 4000)
+    gear, rpm = pt.operating_point(v)
+    edges = v[np.nonzero(np.diff(gear))[0]]
+    far = np.all(np.abs(v[:, None] - edges[None, :]) > SHIFT_SMOOTH + 0.5, axis=1)
+    eta = spline_at(speed_spline(shape, "eta"), v[far])
+    assert eta == pytest.approx(np.asarray(etas)[gear[far] - 1], abs=1e-6)
+    n = spline_at(speed_spline(shape, "rpm"), v)
+    assert np.abs(n / rpm - 1)[far].max() < 0.01
+
+
+def test_a_map_table_is_a_smooth_spline_through_its_values(cars):
+    # SmoothMap: a cubic B-spline through the table (to round-off at its nodes), fuel = P / eta
+    # there as the table's own fuel_power; 0 without brake power; on CasADi symbols too
+    import casadi as ca
+
+    from olap.ocp.chain_terms import SmoothMap
+    from olap.vehicle.chain import EngineMap
+
+    rpm, tq = np.linspace(1000, 7000, 7), np.linspace(50, 500, 6)
+    R, T = np.meshgrid(rpm, tq, indexing="ij")
+    eta = 0.2 + 0.15 * np.sin(R / 7000) * T / 500
+    table = EngineMap(rpm=tuple(rpm), torque=tuple(tq), efficiency=tuple(map(tuple, eta)))
+    p = T * R * RPM
+    smooth = SmoothMap(table)
+    assert smooth.fuel_power(p, R) == pytest.approx(table.fuel_power(p, R), rel=1e-12)
+    assert smooth.fuel_power(np.zeros(3), np.full(3, 3000.0)) == pytest.approx(0.0)
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x], [smooth.fuel_power(x, R[3, 2])])  # a node of the table
+    assert float(f(p[3, 2])) == pytest.approx(
+        float(np.ravel(table.fuel_power(p[3, 2], R[3, 2]))[0]), rel=1e-12)
+
+
+def test_problem_budget_in_litres_or_kwh():
+    from pathlib import Path
+
+    from olap.errors import ProblemError
+    from olap.problem import Problem
+
+    root = Path(__file__).resolve().parents[1]
+    lmp3, ev = root / "problems" / "lmp3_estoril.toml", root / "problems" / "electric_estoril.toml"
+    pb = Problem.from_toml(lmp3, ds=5.0, overrides=["solver.method=ocp", "solver.energy_budget_l=1.6"])
+    assert pb.ocp_options()["energy_budget"] == pytest.approx(1.6 * 9.6111 * KWH)
+    pb = Problem.from_toml(lmp3, ds=5.0, overrides=["solver.method=ocp", "solver.energy_budget_kwh=15"])
+    assert pb.ocp_options()["energy_budget"] == pytest.approx(15 * KWH)
+    with pytest.raises(ProblemError, match="give one of them"):
+        Problem.from_toml(lmp3, ds=5.0, overrides=["solver.method=ocp", "solver.energy_budget_l=1.6",
+                                                   "solver.energy_budget_kwh=15"])
+    with pytest.raises(ProblemError, match="energy_budget_l.*litres is of fuel"):
+        Problem.from_toml(ev, ds=5.0, overrides=["solver.method=ocp", "solver.energy_budget_l=1"])
+    with pytest.raises(ProblemError, match="energy_budget_l = -1: must be a positive number"):
+        Problem.from_toml(lmp3, ds=5.0, overrides=["solver.method=ocp", "solver.energy_budget_l=-1"])
+
+
+def test_cli_budget_in_litres_on_an_electric_car_is_one_line(tmp_path, capsys):
+    from olap.cli import main
+
+    rc = main(["solve", "problems/electric_estoril.toml", "--budget", "1L", "--ds", "5",
+               "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "litres is of fuel" in err[0], err
