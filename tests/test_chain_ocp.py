@@ -188,19 +188,22 @@ def test_problem_budget_in_litres_or_kwh():
     from olap.errors import ProblemError
     from olap.problem import Problem
 
-    root = Path(__file__).resolve().parents[1]
-    lmp3, ev = root / "problems" / "lmp3_estoril.toml", root / "problems" / "electric_estoril.toml"
-    pb = Problem.from_toml(lmp3, ds=5.0, overrides=["solver.method=ocp", "solver.energy_budget_l=1.6"])
+    root = Path(__file__).resolve().parents[1] / "problems"
+
+    def read(name, *sets):
+        return Problem.from_toml(root / name, ds=5.0,
+                                 overrides=["solver.method=ocp"] + [f"solver.{x}" for x in sets])
+
+    pb = read("lmp3_estoril.toml", "energy_budget_l=1.6")
     assert pb.ocp_options()["energy_budget"] == pytest.approx(1.6 * 9.6111 * KWH)
-    pb = Problem.from_toml(lmp3, ds=5.0, overrides=["solver.method=ocp", "solver.energy_budget_kwh=15"])
+    pb = read("lmp3_estoril.toml", "energy_budget_kwh=15")
     assert pb.ocp_options()["energy_budget"] == pytest.approx(15 * KWH)
     with pytest.raises(ProblemError, match="give one of them"):
-        Problem.from_toml(lmp3, ds=5.0, overrides=["solver.method=ocp", "solver.energy_budget_l=1.6",
-                                                   "solver.energy_budget_kwh=15"])
+        read("lmp3_estoril.toml", "energy_budget_l=1.6", "energy_budget_kwh=15")
     with pytest.raises(ProblemError, match="energy_budget_l.*litres is of fuel"):
-        Problem.from_toml(ev, ds=5.0, overrides=["solver.method=ocp", "solver.energy_budget_l=1"])
+        read("electric_estoril.toml", "energy_budget_l=1")
     with pytest.raises(ProblemError, match="energy_budget_l = -1: must be a positive number"):
-        Problem.from_toml(lmp3, ds=5.0, overrides=["solver.method=ocp", "solver.energy_budget_l=-1"])
+        read("lmp3_estoril.toml", "energy_budget_l=-1")
 
 
 def test_cli_budget_in_litres_on_an_electric_car_is_one_line(tmp_path, capsys):
