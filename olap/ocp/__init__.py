@@ -20,11 +20,13 @@ The problem, in the spatial domain (arc length s of the centre line as independe
                          powertrain envelope at vbar (eq. 5, 8b)
                 bounds:  -w_right + w/2 <= n <= w_left - w/2, 1 - n kappa >= 0.1
     boundary    closed lap: periodic; sprint: v_0 = start speed
-    planning    E = sum_i (fd_i L_i / eta - eta_regen fr_i L_i) <= budget, 0 <= fr <= fb,
-                fr (v_i + v_i+1)/2 <= regen_power; or minimise E with T <= cap
-                (``planning="min_energy"``). E is olap.lap.energy's store energy evaluated on the
-                force variables: its smooth upper bound (fd >= max(fd - fb, 0)), equal to it
-                where fd fb = 0 and fr is at its cap, as at every optimum where E binds
+    planning    E = sum_i store_power(fd_i vm_i, fr_i vm_i) dt_i <= budget, 0 <= fr <= fb,
+                fr vm_i <= P_cap (regen_power; a fuel-cut engine's friction at the wheels), vm_i
+                = (v_i + v_i+1)/2; or minimise E with T <= cap (``planning="min_energy"``).
+                store_power: the car's loss chain (``olap.ocp.chain_terms``; constant
+                efficiencies: fd_i L_i / eta - eta_regen fr_i L_i). E is the store energy on
+                the force variables: its smooth upper bound (fd >= max(fd - fb, 0)), equal to
+                it where fd fb = 0 and fr is at its cap, as at every optimum where E binds
 
 with M = m + m_f, vbar^2 the mean of the segment's nodes' v^2, L_i = ds sigma_i, and on the fixed
 line n = xi = 0, ay = v^2 kappa. This is the QSS's discretisation (``olap.qss``)
