@@ -213,3 +213,17 @@ def test_cli_budget_in_litres_on_an_electric_car_is_one_line(tmp_path, capsys):
                "--out", str(tmp_path / "o"), "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "litres is of fuel" in err[0], err
+
+
+def test_a_machines_standing_loss_is_counted_once_per_point():
+    # P_in = a P^2 + b P + c per machine [kW]: c is lost while the machine turns, once, whether
+    # it drives, regenerates or idles (the OCP evaluates both paths at every segment)
+    from olap.vehicle.chain import Driveline, ElectricMachine, LossChain
+
+    chain = LossChain(driveline=Driveline(1.0), machine=ElectricMachine(loss=(0.0, 1.0, 2.0)),
+                      regen_power=1e5)
+    assert chain.store_power(0.0, 0.0) == pytest.approx(2e3)
+    assert chain.store_power(10e3, 0.0) == pytest.approx(12e3)
+    assert chain.store_power(0.0, 10e3) == pytest.approx(-8e3)
+    losses = chain.loss_powers(0.0, 10e3)
+    assert float(losses["machine"]) == pytest.approx(2e3)

@@ -443,12 +443,17 @@ class LossChain:
         return p_in, p_in
 
     def _regen_side(self, p_brake, gear):
-        """(braking power taken, machine's mechanical input, its electric output) [W]."""
+        """(braking power taken, machine's mechanical input, its electric output) [W]. A loss
+        fit's standing loss c (``ElectricMachine.loss_power(0)``) is counted once per point, on
+        the drive side (``power_in``): the generator's output here leaves it out, else a point
+        would lose it twice."""
         taken = self.recovered(p_brake)
         if self.machine is None:
             return taken, 0.0 * taken, 0.0 * taken
         mech = taken * self.driveline.eta(gear)
-        return taken, mech, self.machine.power_regen(mech)
+        out = self.machine.power_regen(mech)
+        standing = self.machine.loss_power(0.0 * mech)
+        return taken, mech, out if standing is None else out + standing
 
     def store_power(self, p_hub, p_brake=0.0, rpm=None, gear=None, firing=None):
         """The power [W] the store gives (fuel power on the lower heating value, or the
