@@ -51,7 +51,7 @@ from ..vehicle.chain import RPM, Driveline
 
 # m/s: the window of the operating point's smoothing (``smoothed``). The engine speed in the
 # gear with the most power is a sawtooth in v (on the LMP3 it climbs to 6800 rpm and drops by
-# 15-25 % at each upshift, ~10 m/s apart); a spline through it makes the fuel per metre of a
+# 13-25 % at each upshift, ~10 m/s apart); a spline through it makes the fuel per metre of a
 # Willans engine rise and fall with speed and IPOPT wander: LMP3 at Estoril, 5 m, 90 %
 # budget, overrun "idle": 101 iterations on the exact sawtooth (ramped at the shifts), 23 on
 # a constant engine speed. Averaged over 6 m/s (twice) the teeth go and the trend stays.
@@ -64,10 +64,21 @@ def mean_speed(v0, v1):
     return 0.5 * (v0 + v1)
 
 
+def has_friction(engine) -> bool:
+    """Whether ``engine`` burns a friction power of its own while it fires (a Willans line:
+    ``friction_power``), by what it can do (the stage's kind is the chain's business)."""
+    return hasattr(engine, "friction_power")
+
+
+def is_table(engine) -> bool:
+    """Whether ``engine`` is an efficiency table over speed and torque (``brake_efficiency``)."""
+    return hasattr(engine, "brake_efficiency")
+
+
 def fuel_cut(engine) -> bool:
-    """Whether ``engine`` is a Willans engine that cuts its fuel on overrun (``fuel_cut``'s
-    form of the store power, module docstring)."""
-    return getattr(engine, "model", None) == "willans" and engine.overrun == "cut"
+    """Whether ``engine`` is a Willans engine that cuts its fuel on overrun (and is motored
+    then: module docstring)."""
+    return has_friction(engine) and engine.overrun == "cut"
 
 
 def takes_braking(powertrain) -> bool:
@@ -103,8 +114,9 @@ def smoothed(v, values, width=SHIFT_SMOOTH):
 @lru_cache(maxsize=32)
 def speed_spline(shape, quantity):
     """A CasADi cubic B-spline over v [m/s] of ``quantity`` ("rpm": the engine speed [rpm];
-    "eta": the driveline's efficiency in the engaged gear) of the ICE of ``shape`` (``ice_shape``),
-    ramped at gear changes (``ramped``); held beyond max_speed. Cached per shape."""
+    "eta": the driveline's efficiency in the engaged gear) of the ICE of ``shape``
+    (``ice_shape``), averaged over SHIFT_SMOOTH (``smoothed``); held beyond max_speed. Cached
+    per shape."""
     import casadi
 
     from ..vehicle.powertrain import ICE
@@ -144,7 +156,6 @@ class SmoothMap:
     and brake torque (``map_spline``); fuel = P_b / eta(n, P_b / (n 2 pi / 60)), 0 at P_b = 0."""
 
     engine: object
-    model = "table"
 
     def fuel_power(self, brake_power, rpm, firing=None):
         """Fuel power [W] of ``brake_power`` >= 0 [W] at ``rpm`` (CasADi or numpy)."""
@@ -201,9 +212,9 @@ def ocp_chain(powertrain, cap_regen=True):
     if not cap_regen:
         chain = replace(chain, regen_power=math.inf)
     engine = chain.engine
-    needs_rpm = getattr(engine, "model", None) in ("willans", "table")
+    needs_rpm = has_friction(engine) or is_table(engine)
     shape = ice_shape(powertrain) if powertrain.kind == "ice" else None
-    if getattr(engine, "model", None) == "table":
+    if is_table(engine):
         chain = replace(chain, engine=SmoothMap(engine))
     rpm = (lambda v: spline_at(speed_spline(shape, "rpm"), v)) if needs_rpm else None
     per_gear = isinstance(chain.driveline.efficiency, tuple)
@@ -221,7 +232,7 @@ def segment_store_energy(powertrain, fd, fr, v0, v1, dt, cap_regen=True):
     if eta_of is not None:
         chain = replace(chain, driveline=Driveline(eta_of(vm)))
     rpm = None if rpm_of is None else rpm_of(vm)
-    firing = 1.0 if getattr(chain.engine, "model", None) == "willans" else None
+    firing = 1.0 if has_friction(chain.engine) else None
     store = chain.store_power(fd * vm, fr * vm, rpm, None, firing)
     if fuel_cut(chain.engine):  # the motored engine: its friction, braked by the car, unfuelled
         store = store - fr * vm * chain.driveline.eta() / chain.engine.indicated_efficiency
