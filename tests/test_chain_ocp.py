@@ -14,6 +14,7 @@ from olap.ocp.chain_terms import lap_store_energy, segment_store_energy
 from olap.problem import parse_budget
 from olap.vehicle import G
 from olap.vehicle.chain import RPM, WillansEngine
+from olap.vehicle.powertrain import without_stages
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +23,8 @@ def cars():
     brake efficiency at the torque curve's maximum power (440 N m at 6800 rpm), Heywood's
     friction, fuel cut on overrun."""
     car = olap.load_vehicle("problems/vehicles/lmp3.toml")
-    pt = car.powertrain
+    pt = without_stages(car.powertrain)  # the paper's constant chain (the file's is Willans)
+    car = dataclasses.replace(car, powertrain=pt)
     engine = WillansEngine.from_brake_efficiency(5.026e-3, 0.30, 440 * 6800 * RPM, 6800)
     return car, dataclasses.replace(car, powertrain=dataclasses.replace(pt, engine_map=engine))
 
@@ -34,7 +36,7 @@ def laps(cars):
     out = {}
     for car in cars:
         free = olap.solve_ocp(tr, car)
-        lap = solve_with_budget(tr, car, 0.9 * lap_store_energy(free, car), warm_start=free)
+        lap = solve_with_budget(tr, car, 0.9 * energy(free, car).store, warm_start=free)
         assert free.success and lap.success, lap.message
         out[car.powertrain.chain.engine.model] = (free, lap)
     return out
@@ -60,8 +62,10 @@ def test_ocp_energy_equals_the_post_processed_for_the_constant_chain(cars, laps)
         wheel = energy(x, car).traction
         chain = car.powertrain.chain.store_power(wheel)
         assert lap_store_energy(x, car) == pytest.approx(chain, rel=1e-5)
-    assert lap_store_energy(lap, car) == pytest.approx(0.9 * lap_store_energy(free, car),
-                                                       rel=1e-6)
+    # the budget is met as olap.lap.energy counts the lap (LapOCP moves its row by the tyres'
+    # losses and the smooth operating point's error: within BUDGET_TOL 1e-4 below it)
+    assert energy(lap, car).store == pytest.approx(0.9 * energy(free, car).store, rel=1e-4)
+    assert lap.info["budget_rounds"] >= 1  # the tyres' losses are not in the row
 
 
 def distances(lap, car):
@@ -195,7 +199,8 @@ def test_problem_budget_in_litres_or_kwh():
                                  overrides=["solver.method=ocp"] + [f"solver.{x}" for x in sets])
 
     pb = read("lmp3_estoril.toml", "energy_budget_l=1.6")
-    assert pb.ocp_options()["energy_budget"] == pytest.approx(1.6 * 9.6111 * KWH)
+    # litres of the car's own fuel: the LMP3 burns gasoline, 43.2 MJ/kg x 745 kg/m3 (JEC v5)
+    assert pb.ocp_options()["energy_budget"] == pytest.approx(1.6 * 43.2e6 * 0.745)
     pb = read("lmp3_estoril.toml", "energy_budget_kwh=15")
     assert pb.ocp_options()["energy_budget"] == pytest.approx(15 * KWH)
     with pytest.raises(ProblemError, match="give one of them"):

@@ -82,7 +82,7 @@ def test_the_balance_closes_on_every_problem(qss):
     assert abs(b.residual) <= 1e-3 * abs(e.store)
     assert abs(b.residual) <= 1e-9 * abs(e.store)
     assert b.rows[0] == ("wheel work", e.traction)
-    assert all(v >= 0 for k, v in b.rows if k != "regenerated")
+    assert all(v >= 0 for k, v in b.rows if k not in ("regenerated", "engine braking"))
     tab = b.table()
     assert tab[-1][0] == "store" and tab[-1][1] == pytest.approx(e.store_kwh, rel=1e-12)
 

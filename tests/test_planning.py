@@ -6,6 +6,7 @@ import pytest
 import olap
 from olap.lap.energy import KWH, energy
 from olap.errors import InfeasibleError
+from olap.ocp.lap_ocp import BUDGET_TOL
 from olap.planning import capped_power_lap, minimum_energy, pareto, solve_with_budget
 from olap.problem import Problem
 
@@ -28,12 +29,12 @@ def test_energy_of_solved_laps_meets_the_budget(front, electric):
     _, car = electric
     for pt in front.points[1:]:
         assert pt.lap.success, pt.lap.message
-        # one definition of energy (olap.lap.energy.store_energy) in the NLP and in the
-        # post-processing: the binding budget is met to IPOPT's tolerance; 1e-5 allowed (0.1 %
-        # before: a 1e-4 error in the energy's efficiency then passed)
+        # the binding budget is met as olap.lap.energy counts the lap (the NLP's row is moved
+        # by the tyres' losses it does not count: LapOCP._meet_budget): never above, at most
+        # BUDGET_TOL below (a 1e-3 error in the energy's efficiency fails)
         e = energy(pt.lap, car).store
-        assert e <= pt.budget * (1 + 1e-5)
-        assert e == pytest.approx(pt.budget, rel=1e-5)
+        assert e <= pt.budget * (1 + 1e-9)
+        assert e >= pt.budget * (1 - BUDGET_TOL)
 
 
 def test_regeneration_is_a_share_of_the_braking_force_within_its_power(front, electric):

@@ -139,8 +139,9 @@ class Energy:
         """The balance: wheel work, every loss, minus the recovered braking energy, = store."""
         wheel = self.traction if self.wheel is None else self.wheel
         rows = (("wheel work", wheel),) + tuple((k, self.losses.get(k, 0.0)) for k in LOSSES)
-        if self.recovered:
-            rows = rows + (("regenerated", -self.recovered),)
+        if self.recovered:  # a motored fuel-cut engine's braking, or regeneration
+            label = "engine braking" if self.store_kind == "fuel" else "regenerated"
+            rows = rows + ((label, -self.recovered),)
         return Balance(rows=rows, store=self.store)
 
 
@@ -340,19 +341,36 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
     gear = rpm = None
     if needs_operating_point(chain):
         gear, rpm = segment_operating_point(lap, vehicle, speed)
-    # a combustion engine with fuel cut-off fires on the traction segments only: a dynamic
-    # car's drive force where it brakes harder is the OCP's round-off (~1e-3 N), no throttle
-    firing = None
-    if getattr(chain.engine, "overrun", None) == "cut":
-        traction = p_hub > 0 if drive_force is None else drive > brake
-        firing = traction * 1.0
     out = {"drive": p_drive, "hub": p_hub, "brake": p_brake, "cornering drag": p_corner,
            "tyre slip": p_slip}
-    out.update(chain.loss_powers(p_hub, p_brake, rpm, gear, firing))
+    cap = chain.motoring_cap(rpm, gear)
+    if cap is not None:  # a fuel-cut Willans engine, motored on overrun (the OCP's row too)
+        return out | motored_engine_powers(chain, p_hub, p_brake, cap, rpm, gear)
+    out.update(chain.loss_powers(p_hub, p_brake, rpm, gear))
     out["recovered"] = np.asarray(chain.recovered(p_brake), float) + 0.0 * p_hub
     out["regenerated"] = np.asarray(chain.regenerated(p_brake, gear), float) + 0.0 * p_hub
-    out["store"] = np.asarray(chain.store_power(p_hub, p_brake, rpm, gear, firing), float)
+    out["store"] = np.asarray(chain.store_power(p_hub, p_brake, rpm, gear), float)
     return out
+
+
+def motored_engine_powers(chain, p_hub, p_brake, cap, rpm, gear) -> dict:
+    """The chain's powers [W] of a fuel-cut Willans engine that stays in gear on overrun
+    (``LossChain.motoring_cap``): the car's braking motors it up to ``cap`` (``recovered``,
+    taken from the brakes' work), and its fuel is (P_hub / eta_d + P_f - taken eta_d) / eta_i
+    >= 0 (the same function as the OCP's energy row, ``olap.ocp.chain_terms``): coasting at
+    zero wheel force costs its friction, a lift into engine braking nothing. The balance
+    store = hub - recovered + losses holds per segment (the driveline loses taken (1 - eta_d)
+    on the way back, the engine the rest)."""
+    eta_d = chain.driveline.eta(gear)
+    eta_i = chain.engine.indicated_efficiency
+    taken = np.minimum(p_brake, cap)
+    losses = chain.loss_powers(p_hub, 0.0 * p_brake, rpm, gear, 1.0)
+    back = taken * eta_d / eta_i  # the fuel the motoring saves
+    store = np.asarray(chain.store_power(p_hub, 0.0 * p_brake, rpm, gear, 1.0), float) - back
+    losses["driveline"] = losses["driveline"] + taken * (1.0 - eta_d)
+    losses["engine"] = losses["engine"] + taken * eta_d - back
+    return {**losses, "recovered": taken + 0.0 * p_hub, "regenerated": 0.0 * p_hub,
+            "store": store}
 
 
 def energy(lap, vehicle: VehicleModel | None = None, tyre_losses: bool | str = True) -> Energy:

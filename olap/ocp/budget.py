@@ -7,10 +7,9 @@ from __future__ import annotations
 
 import math
 
-from ..lap.energy import KWH
+from ..lap.energy import KWH, energy
 from ..errors import InfeasibleError
 from ..lap import Lap
-from .chain_terms import lap_store_energy
 from .lap_ocp import MAP_THREADS, LapOCP
 
 MIN_ENERGY_TIME_FACTOR = 1.5  # lap-time cap of the minimum-energy problem, x the fastest lap
@@ -60,7 +59,7 @@ def solve_with_budget(track, vehicle, budget: float, *, line: str = "fixed",
     low = minimum_energy(track, vehicle, cap, line=line, warm_start=fastest,
                          regularisation=regularisation, ipopt=ipopt)
     if low.success:
-        e_min = lap_store_energy(low, vehicle)  # the row the budget bounds
+        e_min = energy(low, vehicle).store  # what a budget bounds (LapOCP meets it)
         if budget < e_min * (1 - 1e-6):
             raise InfeasibleError(
                 f"energy budget {budget / KWH:.3f} kWh is below the {e_min / KWH:.3f} kWh the "

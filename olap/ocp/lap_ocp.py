@@ -113,6 +113,8 @@ class LapOCP:
         t0 = _time.perf_counter()
         if warm_start is None:
             warm_start = default_warm_start(self.track, vehicle, self.line)
+        if energy_budget is not None:
+            limit = row_limit_guess(warm_start, vehicle, energy_budget)
         lbx, ubx = self.bounds(vehicle, limit)
         p = nlp.parameters(vehicle)
         x0 = warm_start_point(self, vehicle, warm_start, lbx, ubx)
@@ -121,8 +123,78 @@ class LapOCP:
                                lam_x=np.asarray(sol["lam_x"]).ravel(),
                                lam_g=np.asarray(sol["lam_g"]).ravel(), p=p, limit=limit)
         info = planning_info(nlp, self.track, vehicle, solution)
-        return to_lap(self.track, vehicle, solution, ok, status, stats, messages, warm_start,
-                      _time.perf_counter() - t0, info)
+        lap = to_lap(self.track, vehicle, solution, ok, status, stats, messages, warm_start,
+                     _time.perf_counter() - t0, info)
+        if nlp.planning == "budget" and energy_budget is not None and lap.success:
+            lap = self._meet_budget(vehicle, lap, energy_budget, limit, ipopt, warm_start, t0)
+        return lap
+
+    def _meet_budget(self, vehicle, lap: Lap, budget: float, limit, ipopt, warm, t0) -> Lap:
+        """The lap whose store energy as ``olap.lap.energy`` counts it (the chain at the exact
+        operating point, the tyres' slip and cornering drag) meets ``budget`` [J]: the NLP's
+        row counts the chain on its smooth operating point and without the tyres' losses, so
+        the row's limit is moved by what the two differ on the solved lap and the NLP solved
+        again from its own solution (secant steps on the row's limit, ``BUDGET_ROUNDS`` at
+        most, until the lap's energy is within BUDGET_TOL below the budget, never above; the difference, 1-3 % of an LMP3's store and up to
+        20 % of a Formula Student car's on an autocross, changes smoothly with the lap; a step
+        starts from the row's energy on the lap, which is its limit where it binds). A lap
+        within its budget by the row's slack stays as it is. The lap's iterations are those
+        of every round; its info has the rounds and the row's last limit."""
+        from dataclasses import replace
+
+        from ..lap.energy import energy
+        from .chain_terms import lap_store_energy
+
+        rounds, iterations = 0, lap.iterations
+        last = None  # (row limit, lap energy) of the round before: the secant's other point
+        for _ in range(BUDGET_ROUNDS):
+            e_post = energy(lap, vehicle).store
+            row = lap_store_energy(lap, vehicle)  # = limit where the row binds
+            binding = row >= limit * (1.0 - 1e-6)
+            if e_post <= budget and (not binding or e_post >= budget * (1.0 - BUDGET_TOL)):
+                break
+            miss = e_post - budget * (1.0 - 0.5 * BUDGET_TOL)  # aim inside [1 - tol, 1]
+            slope = 1.0  # d(lap energy) / d(row energy): 1 when the two differ by a constant
+            if last is not None and row != last[0]:
+                slope = (e_post - last[1]) / (row - last[0])
+                slope = slope if 0.2 < slope < 5.0 else 1.0
+            last = (row, e_post)
+            limit, rounds = row - miss / slope, rounds + 1
+            lbx, ubx = self.bounds(vehicle, limit)
+            p = self.nlp.parameters(vehicle)
+            x0 = np.clip(lap.solution.x, lbx, ubx)
+            sol, stats, ok, status, messages = _attempts(self.nlp, x0, p, lbx, ubx, ipopt, True)
+            solution = OCPSolution(nlp=self.nlp, x=np.asarray(sol["x"]).ravel(),
+                                   lam_x=np.asarray(sol["lam_x"]).ravel(),
+                                   lam_g=np.asarray(sol["lam_g"]).ravel(), p=p, limit=limit)
+            info = planning_info(self.nlp, self.track, vehicle, solution)
+            lap = to_lap(self.track, vehicle, solution, ok, status, stats, messages, warm,
+                         _time.perf_counter() - t0, info)
+            iterations += lap.iterations
+            if not lap.success or lap.solution is None:
+                break
+        info = dict(lap.info, energy_budget=budget, row_limit=limit, budget_rounds=rounds)
+        return replace(lap, iterations=iterations, info=info)
+
+
+def row_limit_guess(warm: Lap, vehicle, budget: float) -> float:
+    """The energy row's first limit for a ``budget`` [J] of store energy as
+    ``olap.lap.energy`` counts it: the budget scaled by what the row counts of it on the warm
+    start (an OCP lap of this car: its row energy over its energy), else the budget itself.
+    ``LapOCP._meet_budget`` corrects what is left."""
+    from ..lap.energy import energy
+    from .chain_terms import lap_store_energy
+
+    if warm.method != "ocp" or warm.vehicle != vehicle or "fd_N" not in warm.channels:
+        return budget
+    e_warm = energy(warm, vehicle).store
+    ratio = lap_store_energy(warm, vehicle) / e_warm if e_warm > 0 else 1.0
+    return budget * ratio if 0.5 < ratio < 1.5 else budget
+
+
+BUDGET_ROUNDS = 6  # re-solves at most (secant steps) moving the row until the lap meets a budget
+BUDGET_TOL = 1e-4  # relative: a lap meets its budget B with a store energy in [B (1 - tol), B]
+# (the energy of a solved lap moves by ~1e-5 with IPOPT's tolerance: tighter chases noise)
 
 
 def _attempts(nlp, x0, p, lbx, ubx, options, retry):

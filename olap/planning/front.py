@@ -17,7 +17,6 @@ from ..errors import SolverError, VehicleError
 from ..lap import Lap
 from ..ocp import LapOCP
 from ..ocp.budget import planner
-from ..ocp.chain_terms import lap_store_energy
 from ..vehicle.powertrain import POWER_PARAMETER
 from ..qss import solve_qss
 
@@ -112,7 +111,7 @@ def pareto(track, vehicle, *, budgets=None, fractions=(1.0, 0.95, 0.9, 0.85, 0.8
             vehicle, ipopt=ipopt, retry=retry)  # from the OCP's own warm start
         if not free.success:
             raise SolverError(f"the unconstrained lap did not converge: {free.message}")
-        e0 = lap_store_energy(free, vehicle)  # what the budgets constrain
+        e0 = energy(free, vehicle).store  # what the budgets constrain (LapOCP meets it)
         if budgets is None:
             budgets = [f * e0 for f in fractions]
         budgets = sorted({*budgets, *include}, reverse=True)

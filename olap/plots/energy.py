@@ -84,7 +84,8 @@ def energy_split(energies, labels=None, colors=None):
 # ---------------------------------------------------------------------- the balance
 BALANCE_COLORS = {"wheel work": "#4C72B0", "cornering drag": "#DD8452", "tyre slip": "#C44E52",
                   "driveline": "#8172B3", "engine": "#937860", "machine": "#55A868",
-                  "battery": "#DA8BC3", "regenerated": "#8C8C8C"}
+                  "battery": "#DA8BC3", "regenerated": "#8C8C8C",
+                  "engine braking": "#8C8C8C"}
 
 
 def energy_balance(energies, labels=None):

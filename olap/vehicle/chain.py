@@ -456,6 +456,18 @@ class LossChain:
         return m.fmin(p_brake, self.regen_power) if m is not np else \
             np.minimum(p_brake, self.regen_power)
 
+    def motoring_cap(self, rpm=None, gear=None):
+        """The braking power [W] at the wheels a fuel-cut Willans engine absorbs when the car
+        motors it in gear on overrun: its friction through the driveline, P_f(rpm) / eta_d
+        (no fuel is burnt while the car brakes at least that hard; below it the engine fires
+        just enough: fuel = (P_hub / eta_d + P_f - P_taken eta_d) / eta_i, the Willans line's
+        negative branch down to zero fuel). None for any other chain (an engine that idles on
+        overrun, a constant engine, a map, an electric car)."""
+        e = self.engine
+        if getattr(e, "model", None) != "willans" or e.overrun != "cut":
+            return None
+        return e.friction_power(rpm) / self.driveline.eta(gear)
+
     def _drive_side(self, p_hub, rpm, gear, firing):
         """(input of the driveline, input of the converter = the store's power when drawing)."""
         p_in = self.driveline.power_in(p_hub, gear)
@@ -467,16 +479,14 @@ class LossChain:
 
     def _regen_side(self, p_brake, gear):
         """(braking power taken, machine's mechanical input, its electric output) [W]. A loss
-        fit's standing loss c (``ElectricMachine.loss_power(0)``) is counted once per point, on
-        the drive side (``power_in``): the generator's output here leaves it out, else a point
-        would lose it twice."""
+        fit's standing loss c is counted once per point, on the drive side (``power_in``): the
+        generator's output (``ElectricMachine.power_regen``) leaves it out, else a point would
+        lose it twice."""
         taken = self.recovered(p_brake)
         if self.machine is None:
             return taken, 0.0 * taken, 0.0 * taken
         mech = taken * self.driveline.eta(gear)
-        out = self.machine.power_regen(mech)
-        standing = self.machine.loss_power(0.0 * mech)
-        return taken, mech, out if standing is None else out + standing
+        return taken, mech, self.machine.power_regen(mech)
 
     def regenerated(self, p_brake, gear=None):
         """The electric power [W] regeneration delivers to the battery's terminals (the braking
