@@ -11,6 +11,7 @@ import pytest
 from scipy.optimize import fsolve
 
 import olap
+from olap.ocp.lap_ocp import BUDGET_TOL
 from olap.vehicle.dynamic import DynamicVehicle, MagicFormula
 from olap.errors import VehicleError
 from olap.util import fileio
@@ -250,13 +251,14 @@ def test_energy_has_the_tyre_term(fs_laps):
 
 def test_energy_budget_is_met(fs_laps):
     """A 90 % budget binds and is met to IPOPT's tolerance (the NLP's bound on the running
-    sum; 1e-5 allowed, the issue's figure was 0.1 %)."""
+    sum moved until the lap's own energy meets it: never above, at most BUDGET_TOL = 1e-4
+    below; the issue's figure was 0.1 %)."""
     car, track, twin, lap = fs_laps
     need = olap.energy(lap).store
     budgeted = olap.solve_ocp(track, car, line="free", warm_start=lap,
                               energy_budget=0.9 * need)
     assert budgeted.success, budgeted.message
-    assert olap.energy(budgeted).store == pytest.approx(0.9 * need, rel=1e-5)
+    assert 0.9 * need * (1 - BUDGET_TOL) <= olap.energy(budgeted).store <= 0.9 * need * (1 + 1e-9)
     assert budgeted.time > lap.time
 
 

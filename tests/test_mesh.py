@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import olap
+from olap.ocp.lap_ocp import BUDGET_TOL
 from olap import Track, TrackError, solve_qss
 from olap.errors import OlapWarning
 from olap.lap.energy import energy
@@ -133,8 +134,8 @@ def test_energy_budget_and_time_cap_on_a_non_uniform_mesh(stadium, vehicle, requ
     e0 = energy(free, car).store
     lap = solve_with_budget(fine, car, 0.9 * e0)
     assert lap.success, lap.message
-    # binding budget met to IPOPT's tolerance: 1e-5 (as tests/test_planning.py)
-    assert energy(lap, car).store == pytest.approx(0.9 * e0, rel=1e-5)
+    # binding budget met as the lap's energy counts it: BUDGET_TOL (as tests/test_planning.py)
+    assert 0.9 * e0 * (1 - BUDGET_TOL) <= energy(lap, car).store <= 0.9 * e0 * (1 + 1e-9)
     cap = 1.02 * free.time
     slow = minimum_energy(fine, car, cap)
     assert slow.success, slow.message

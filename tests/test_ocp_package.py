@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import olap
+from olap.ocp.lap_ocp import BUDGET_TOL
 from olap.lap.energy import energy
 from olap.lap import segment_grade
 from olap.ocp import LapOCP, energy_scale, solve_ocp
@@ -113,12 +114,14 @@ def test_gradients_of_a_budget_lap_hold_the_budget(electric):
     budget = 0.9 * energy(solve_ocp(tr, car)).store
     tight = {"tol": 1e-8}
     lap = solve_with_budget(tr, car, budget, ipopt=tight)
-    assert lap.success and lap.solution.limit == budget
+    assert lap.success and lap.info["energy_budget"] == budget
     names = ("mass", "aero.cda", "tyre.pdy1")
     g = gradients(lap, parameters=names)
     free = electric.gradients(parameters=names)
-    assert g.energy == pytest.approx(budget, rel=1e-6)
-    assert g.energy == pytest.approx(energy(lap).store, rel=1e-6)
+    # the sensitivities' energy is the row's, at its (moved) limit; the lap's own energy, which
+    # also counts the tyres' losses, meets the budget (LapOCP._meet_budget: BUDGET_TOL)
+    assert g.energy == pytest.approx(lap.solution.limit, rel=1e-6)
+    assert budget * (1 - BUDGET_TOL) <= energy(lap).store <= budget * (1 + 1e-9)
     q = lap.solution.x[lap.solution.nlp.layout["q"][-1]]  # the NLP's own energy row
     assert q * energy_scale(car, tr) * tr.n_segments == pytest.approx(g.energy, rel=1e-6)
     ocp = LapOCP(tr, car, planning="budget")

@@ -104,7 +104,8 @@ def test_fuel_budget_for_an_ice_car():
     lap = olap.solve_ocp(pb.track, pb.vehicle, energy_budget=0.9 * e0)
     assert lap.success, lap.message
     e = energy(lap, pb.vehicle)
-    assert e.store == pytest.approx(0.9 * e0, rel=1e-5)  # a binding bound: IPOPT's tolerance
+    # a binding budget, met as olap.lap.energy counts the lap (LapOCP._meet_budget)
+    assert 0.9 * e0 * (1 - BUDGET_TOL) <= e.store <= 0.9 * e0 * (1 + 1e-9)
     assert e.fuel_litres == pytest.approx(e.store / KWH / pb.vehicle.powertrain.fuel_energy_density,
                                           rel=1e-9)
     assert lap.time > free.time

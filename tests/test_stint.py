@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import olap
+from olap.ocp.lap_ocp import BUDGET_TOL
 from olap.cli import main
 from olap.lap.energy import KWH, energy
 from olap.errors import InfeasibleError, ProblemError
@@ -179,8 +180,8 @@ def test_fuel_mass_and_energy_are_consistent(safety_car, lmp3):
         assert x.lap.vehicle.mass == pytest.approx(x.mass, rel=1e-12)
         assert x.fuel_litres == pytest.approx(litres(lmp3, x.energy), rel=1e-12)
         burnt += x.fuel_litres
-        if x.budget is not None:  # a binding budget is met (IPOPT's tolerance; 1e-5)
-            assert x.energy == pytest.approx(x.budget, rel=1e-5)
+        if x.budget is not None:  # a binding budget is met (never above, BUDGET_TOL below)
+            assert x.budget * (1 - BUDGET_TOL) <= x.energy <= x.budget * (1 + 1e-9)
     # the allowance binds and is used to 0.1 % (the criterion)
     assert plan.binding
     assert plan.total_energy == pytest.approx(A, rel=1e-3)
