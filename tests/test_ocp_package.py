@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import olap
+from olap.ocp.chain_terms import lap_store_energy
 from olap.ocp.lap_ocp import BUDGET_TOL
 from olap.lap.energy import energy
 from olap.lap import segment_grade
@@ -97,7 +98,8 @@ def test_gradients_of_a_solved_lap(electric):
     ref = electric.gradients(parameters=["mass", "aero.cda"])
     g = gradients(ref.lap, parameters=["mass", "aero.cda"])
     assert g.dT == ref.dT and g.dE == ref.dE
-    assert g.energy == pytest.approx(energy(ref.lap).store, rel=1e-9)
+    # the NLP row's energy (the chain without the tyres' losses, which olap.lap.energy adds)
+    assert g.energy == pytest.approx(lap_store_energy(ref.lap), rel=1e-9)
     assert g.time == pytest.approx(ref.lap.time, rel=1e-12)
     assert gradients(ref.lap).parameters == ref.lap.vehicle.default_gradient_parameters()
     with pytest.raises(olap.SolverError, match="Lap.solution"):
@@ -151,7 +153,9 @@ def test_a_minimum_time_nlp_carries_the_net_force_alone(vehicle):
     net = LapOCP(track, car)
     split = LapOCP(track, car, planning="budget")
     assert net.nlp.layout.net and not {"fd", "fb"} & set(net.nlp.layout.control)
-    assert not split.nlp.layout.net and {"fd", "fb"} <= set(split.nlp.layout.control)
+    control = set(split.nlp.layout.control)  # fb, or its shares (a motored fuel-cut engine)
+    assert not split.nlp.layout.net and "fd" in control and ("fb" in control
+                                                             or {"fbm", "fr"} <= control)
     assert not LapOCP(track, car, line="free").nlp.layout.net
     lap, ref = net.solve(car), split.solve(car)
     assert lap.success and ref.success, (lap.message, ref.message)

@@ -3,6 +3,7 @@ equal budgets where every lap is the same car, the fuel mass and the allowance, 
 grip decay, the marginal value of the allowance, bad input and the command line."""
 import importlib
 import itertools
+import dataclasses
 import math
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import pytest
 
 import olap
 from olap.ocp.lap_ocp import BUDGET_TOL
+from olap.vehicle.powertrain import without_stages
 from olap.cli import main
 from olap.lap.energy import KWH, energy
 from olap.errors import InfeasibleError, ProblemError
@@ -43,8 +45,10 @@ def electric():
 @pytest.fixture(scope="module")
 def lmp3():
     # the LMP3 is being re-authored: nothing here depends on its figures, only on its being an
-    # ICE car; every allowance is a fraction of its own flat-out lap
-    return olap.Vehicle.from_toml(ROOT / "problems" / "vehicles" / "lmp3.toml")
+    # ICE car; every allowance is a fraction of its own flat-out lap. The paper's constant
+    # chain (the file's Willans engine and fuel stage removed): the stint's couplings by value
+    car = olap.Vehicle.from_toml(ROOT / "problems" / "vehicles" / "lmp3.toml")
+    return dataclasses.replace(car, powertrain=without_stages(car.powertrain))
 
 
 def flat_out(track, car):

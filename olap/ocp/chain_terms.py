@@ -241,20 +241,22 @@ def segment_store_energy(powertrain, fd, fr, v0, v1, dt, cap_regen=True):
 
 def lap_store_energy(lap, vehicle=None) -> float:
     """The store energy [J] of an OCP ``lap`` as its energy row counts it
-    (``segment_store_energy`` on its force channels fd_N and regen_N, or without regen_N its
-    braking force fb_N within ``braking_power_cap``, as ``net_wheel_forces`` takes it, over its
-    segments' times), for ``vehicle`` (default: the lap's own)."""
+    (``segment_store_energy`` on its force channels fd_N and regen_N, or without regen_N, a
+    minimum-time lap, its net force fd - fb with the braking within ``braking_power_cap``, as
+    ``net_wheel_forces`` takes it, over its segments' times), for ``vehicle`` (default: the
+    lap's own). The tyres' losses are not in it (``olap.lap.energy`` adds them)."""
     vehicle = vehicle or lap.vehicle
     v, dt = np.asarray(lap.v, float), np.diff(lap.t)
     fd = np.asarray(lap.channels["fd_N"], float)[:-1]
     vm = np.maximum(mean_speed(v[:-1], v[1:]), 1e-3)
     if "regen_N" in lap.channels:
         fr = np.asarray(lap.channels["regen_N"], float)[:-1]
-    elif takes_braking(vehicle.powertrain):  # a minimum-time lap: its braking, within the cap
-        fb = np.asarray(lap.channels["fb_N"], float)[:-1]
-        fr = np.minimum(fb, braking_power_cap(vehicle.powertrain, vm) / vm)
-    else:
-        fr = 0.0 * fd
+    else:  # a minimum-time lap: its net force (drive and brake together are degenerate there,
+        # as ``net_wheel_forces`` takes it), its braking within the powertrain's cap
+        fb = np.asarray(lap.channels.get("fb_N", 0.0 * lap.v), float)[:-1]
+        fd, fb = np.maximum(fd - fb, 0.0), np.maximum(fb - fd, 0.0)
+        fr = np.minimum(fb, braking_power_cap(vehicle.powertrain, vm) / vm) \
+            if takes_braking(vehicle.powertrain) else 0.0 * fd
     return float(np.sum(segment_store_energy(vehicle.powertrain, fd, fr, v[:-1], v[1:], dt,
                                              cap_regen=False)))
 
