@@ -150,7 +150,7 @@ class LapOCP:
         for _ in range(BUDGET_ROUNDS):
             e_post = energy(lap, vehicle).store
             row = lap_store_energy(lap, vehicle)  # = limit where the row binds
-            binding = row >= limit * (1.0 - 1e-6)
+            binding = row >= limit * (1.0 - 1e-3)  # within IPOPT's slack of it (tol)
             if e_post <= budget and (not binding or e_post >= budget * (1.0 - BUDGET_TOL)):
                 break
             miss = e_post - budget * (1.0 - 0.5 * BUDGET_TOL)  # aim inside [1 - tol, 1]
