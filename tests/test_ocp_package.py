@@ -131,8 +131,10 @@ def test_gradients_of_a_budget_lap_hold_the_budget(electric):
         assert abs(g.dE[n]) < 1e-4 * abs(free.dE[n])
         v = car.get(n)
         h = 1e-3 * v
+        # the sensitivities hold the NLP row's limit (budget_of="row"): re-solves holding it
         up, dn = (ocp.solve(car.with_params({n: v + s * h}), warm_start=lap,
-                            energy_budget=budget, ipopt={"tol": 1e-10}) for s in (1, -1))
+                            energy_budget=lap.solution.limit, budget_of="row",
+                            ipopt={"tol": 1e-10}) for s in (1, -1))
         assert up.success and dn.success
         assert g.dT[n] == pytest.approx((up.time - dn.time) / (2 * h), rel=0.01)
     assert g.dT["mass"] > free.dT["mass"]  # mass costs more when the energy is fixed

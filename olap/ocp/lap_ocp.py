@@ -92,12 +92,17 @@ class LapOCP:
     # ------------------------------------------------------------------ 7. solve
     def solve(self, vehicle=None, warm_start: Lap | None = None, ipopt: dict | None = None,
               retry: bool = True, energy_budget: float | None = None,
-              time_cap: float | None = None) -> Lap:
+              time_cap: float | None = None, budget_of: str = "lap") -> Lap:
         """Solve. energy_budget [J of store energy] needs ``planning="budget"``; time_cap [s]
         needs ``planning="min_energy"``. A warm start that is a solution of this same NLP
         (its ``solution``) is reused as it is, its primal variables only (the multipliers
         made IPOPT slower: ``warm_start_point``); any other lap is interpolated
-        (``initial_guess``)."""
+        (``initial_guess``). ``budget_of``: what energy_budget bounds, "lap" the lap's store
+        energy as ``olap.lap.energy`` counts it (``_meet_budget``), "row" the NLP's energy row
+        itself (the chain at the smooth operating point, without the tyres' losses: the limit
+        the sensitivities hold)."""
+        if budget_of not in ("lap", "row"):
+            raise SolverError(f"budget_of = {budget_of!r}: allowed: 'lap', 'row'")
 
         vehicle = vehicle or self.vehicle
         if not self.vehicle.serves(vehicle.structure_key()):
@@ -113,7 +118,7 @@ class LapOCP:
         t0 = _time.perf_counter()
         if warm_start is None:
             warm_start = default_warm_start(self.track, vehicle, self.line)
-        if energy_budget is not None:
+        if energy_budget is not None and budget_of == "lap":
             limit = row_limit_guess(warm_start, vehicle, energy_budget)
         lbx, ubx = self.bounds(vehicle, limit)
         p = nlp.parameters(vehicle)
@@ -125,7 +130,8 @@ class LapOCP:
         info = planning_info(nlp, self.track, vehicle, solution)
         lap = to_lap(self.track, vehicle, solution, ok, status, stats, messages, warm_start,
                      _time.perf_counter() - t0, info)
-        if nlp.planning == "budget" and energy_budget is not None and lap.success:
+        if nlp.planning == "budget" and energy_budget is not None and lap.success \
+                and budget_of == "lap":
             lap = self._meet_budget(vehicle, lap, energy_budget, limit, ipopt, warm_start, t0)
         return lap
 
@@ -135,8 +141,9 @@ class LapOCP:
         row counts the chain on its smooth operating point and without the tyres' losses, so
         the row's limit is moved by what the two differ on the solved lap and the NLP solved
         again from its own solution (secant steps on the row's limit, ``BUDGET_ROUNDS`` at
-        most, until the lap's energy is within BUDGET_TOL below the budget, never above; the difference, 1-3 % of an LMP3's store and up to
-        20 % of a Formula Student car's on an autocross, changes smoothly with the lap; a step
+        most, until the lap's energy is within BUDGET_TOL below the budget, never above; the
+        difference, 1-3 % of an LMP3's store and up to 20 % of a Formula Student car's on an
+        autocross, changes smoothly with the lap; a step
         starts from the row's energy on the lap, which is its limit where it binds). A lap
         within its budget by the row's slack stays as it is. The lap's iterations are those
         of every round; its info has the rounds and the row's last limit."""
@@ -174,6 +181,14 @@ class LapOCP:
             if not lap.success or lap.solution is None:
                 break
         info = dict(lap.info, energy_budget=budget, row_limit=limit, budget_rounds=rounds)
+        if "dT_dE" in info and lap.success:  # d(lap time)/d(budget): the row's multiplier
+            info["dT_dE_row"] = info["dT_dE"]  # over d(lap energy)/d(row energy), the secant's
+            e_post, row = energy(lap, vehicle).store, lap_store_energy(lap, vehicle)
+            slope = e_post / row if row > 0 else 1.0  # (the losses in proportion: one round)
+            if last is not None and row != last[0]:
+                secant = (e_post - last[1]) / (row - last[0])
+                slope = secant if 0.2 < secant < 5.0 else slope
+            info["dT_dE"] = info["dT_dE_row"] / slope
         return replace(lap, iterations=iterations, info=info)
 
 
