@@ -17,6 +17,9 @@ closed = true                     # false: open sprint, from start_speed [m/s]
 method = "qss"                    # "qss" | "ocp" | "both"
 line = "fixed"                    # "fixed" | "free"
 [stint]                           # optional: the settings of `olap stint` (olap.planning.stint)
+[reference]                       # optional: the real car's lap (olap.lap.reference)
+lap_time = "1:38.295"             # s or "m:ss.sss"; top_speed_kmh, avg_speed_kmh,
+                                  # fuel_per_lap_l, fuel_per_lap_kwh, source
 ```
 
 This module is the one reader of problem files (``Problem.from_toml``: every table, the
@@ -36,6 +39,7 @@ from pathlib import Path
 
 from . import progress
 from .errors import OlapError, ProblemError, TrackError, VehicleError, check_keys
+from .lap.reference import Reference
 from .track import DEFAULT_DS, DEFAULT_SMOOTHING, Track, check_ds
 from .util import fileio
 from .vehicle import Vehicle, load_vehicle, read_vehicle_table, resolve_vehicle_file
@@ -46,8 +50,9 @@ SOLVER_KEYS = {"method", "line", "ipopt", "max_iter", "tol", "print_level",
                "energy_budget_kwh", "regularisation", "retry"}
 # [stint]: the settings of `olap stint` (``Problem.stint_table``, read with stint=True); a lap of
 # such a problem (olap solve, ...) is the stint's car on its first lap
-TOP_KEYS = {"name", "description", "track", "vehicle", "solver", "stint"}
-OVERRIDE_TABLES = ("track", "vehicle", "solver")  # the tables --set sets (and [stint]'s, when read)
+TOP_KEYS = {"name", "description", "track", "vehicle", "solver", "stint", "reference"}
+# the tables --set sets (and [stint]'s, when read)
+OVERRIDE_TABLES = ("track", "vehicle", "solver", "reference")
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,7 +63,9 @@ class Problem:
     problem file itself for a car given inline; None for a car built in Python), and
     ``vehicle_table`` that table as the car was built from it (``--set vehicle.KEY`` applied):
     a fitted car is written from them (``olap.calibration.FitResult.to_toml``). ``stint_table``:
-    the [stint] table (``olap stint``'s settings), checked when read with ``stint=True``."""
+    the [stint] table (``olap stint``'s settings), checked when read with ``stint=True``.
+    ``reference``: the real car's lap of the [reference] table (``olap.lap.reference``; None:
+    none, or ``--track`` replaced the track it was driven on)."""
 
     name: str
     track: Track
@@ -69,6 +76,7 @@ class Problem:
     vehicle_path: Path | None = None
     vehicle_table: dict = field(default_factory=dict)
     stint_table: dict = field(default_factory=dict)
+    reference: Reference | None = None
 
     @classmethod
     def from_toml(cls, path, ds: float | None = None, *, track: str | Path | None = None,
@@ -128,6 +136,8 @@ class Problem:
             data["vehicle"] = {"file": str(Path(vehicle).resolve())}
         if track is not None or vehicle is not None:
             data.pop("name", None)
+        if track is not None:  # the real lap was driven on the problem's own track
+            data.pop("reference", None)
         for key in ("track", "vehicle"):
             if key not in data:
                 raise ProblemError(f"{path}: missing [{key}] table")
@@ -173,11 +183,15 @@ class Problem:
             except TrackError as exc:
                 raise TrackError(f"{path}: {exc} (or [track] check_mesh = false)") from None
         spec["check_mesh"] = check
+        reference = None
+        if "reference" in data:
+            reference = Reference.from_table(data["reference"], str(path)).with_length(
+                built.length)
         renamed = track is not None or vehicle is not None or path.name.startswith("<")
         name = data.get("name") or (f"{car.name} at {built.name}" if renamed else path.stem)
         return cls(name=str(name), track=built, vehicle=car, solver=solver, path=path,
                    track_spec=spec, vehicle_path=vehicle_file or vehicle_path,
-                   vehicle_table=vehicle_table)
+                   vehicle_table=vehicle_table, reference=reference)
 
     def with_ds(self, ds: float) -> "Problem":
         """The same problem discretised with step ``ds`` [m]."""
@@ -408,8 +422,8 @@ def _apply_overrides(data: dict, overrides, path: Path) -> Path | None:
         parts = key.split(".")
         if not eq or len(parts) < 2 or not all(parts) or parts[0] not in OVERRIDE_TABLES:
             raise ProblemError(f"--set {item!r}: expected TABLE.KEY=VALUE with TABLE one of "
-                               f"track, vehicle, solver (e.g. vehicle.mass=1050, track.ds=1, "
-                               f"solver.line=free)")
+                               f"track, vehicle, solver, reference (e.g. vehicle.mass=1050, "
+                               f"track.ds=1, solver.line=free, reference.lap_time=1:38.295)")
         value = setting_value(text)
         table = data.setdefault(parts[0], {})
         if parts[0] == "vehicle" and "file" in table:  # set keys of the car's own file
@@ -664,7 +678,9 @@ def bundled_dir(kind: str) -> Path:
     return Path(__file__).resolve().parent.parent / kind
 
 
-DEFAULT_PROBLEM = "lmp3_estoril.toml"
+# the lap a driver drives: the calibrated two-track LMP3 on the free racing line (OCP) beside
+# the centre-line QSS, with the real lap's figures; the paper's point mass: lmp3_estoril.toml
+DEFAULT_PROBLEM = "lmp3_estoril_two_track.toml"
 
 
 def default_problem_path() -> Path:

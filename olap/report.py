@@ -338,6 +338,29 @@ def _summary_rows(laps) -> list:
     return [(name, cells) for name, cells in rows if any(cells)]
 
 
+def _reference_rows(rows, laps, ref):
+    """The summary rows with the real lap's cells (``ref``: ``olap.lap.reference.Reference``)
+    and, under its lap time and top speed, each lap's (simulated - real)."""
+    def delta(x, real, unit):
+        return f"{round(x - real, 3) + 0.0:+.3f}{unit} ({100 * (x / real - 1):+.1f} %)"
+
+    figures = {"Lap time (m:ss.sss)": (ref.lap_time, format_time, lambda lap: lap.time, " s"),
+               "Top speed (km/h)": (ref.top_speed_kmh, lambda x: f"{x:.1f}",
+                                    lambda lap: np.max(lap.v) * KMH, " km/h"),
+               "Avg speed (km/h)": (ref.avg_speed_kmh, lambda x: f"{x:.1f}",
+                                    lambda lap: lap.length / lap.time * KMH, " km/h")}
+    out, real = [], []
+    for name, cells in rows:
+        fig = figures.get(name)
+        kwh = ref.fuel_per_lap_kwh if name == "Store energy (kWh)" else None
+        out.append((name, cells))
+        real.append(fig[1](fig[0]) if fig and fig[0] else f"{kwh:.2f}" if kwh else "")
+        if fig and fig[0]:
+            out.append(("  vs real lap", [delta(fig[2](lap), fig[0], fig[3]) for lap in laps]))
+            real.append("")
+    return out, real
+
+
 def _thin(n: int) -> np.ndarray:
     """Indices of at most MAX_POINTS of n nodes, evenly spaced, with the last."""
     if n <= MAX_POINTS:
@@ -456,11 +479,12 @@ table.olap-readout td:first-child, table.olap-readout th:first-child { text-alig
 
 
 def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=None,
-          align="auto"):
+          align="auto", reference=None):
     """The Bokeh layout of the report (see the module docstring) and the laps drawn: the
     header and summary (``_header``), the map (``_track_map``), the g-g diagram and energy
     split (``_side_blocks``), the cursor's readout (``_readout``) and the traces
-    (``_traces``)."""
+    (``_traces``). ``reference``: the real lap's figures (``olap.lap.reference.Reference``), a
+    column of the summary table with each lap's deltas."""
     require()
     from bokeh.layouts import column, row
     from bokeh.models import ColumnDataSource
@@ -495,7 +519,7 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
     p_map, selects, on_map = _track_map(shown, cols, sources, cursors, colors, track)
     blocks = _side_blocks(shown, sources, cursors, colors)
     readout = _readout(shown, sources, cursors, colors, traces, spans, p_map, on_map)
-    header, summary = _header(shown, failed, colors, track, title)
+    header, summary = _header(shown, failed, colors, track, title, reference)
     layout = column(header,
                     row(column(row(*selects), p_map),
                         column(summary, row(*blocks) if len(blocks) > 1 else blocks[0])),
@@ -727,8 +751,9 @@ def _readout(shown, sources, cursors, colors, traces, spans, p_map, on_map):
     return readout
 
 
-def _header(shown, failed, colors, track, title):
-    """(the header: the title and the notes, the summary table of the laps)."""
+def _header(shown, failed, colors, track, title, reference=None):
+    """(the header: the title and the notes, the summary table of the laps, with the real
+    lap's column when there is a ``reference``)."""
     from bokeh.models import Div
 
     head = [f"<h2>{html.escape(title or 'olap lap report')}</h2>"]
@@ -745,11 +770,19 @@ def _header(shown, failed, colors, track, title):
     if track is None:
         notes.append("no track given: the map shows the laps' lines only")
     head.append("<p>" + "<br>".join(notes) + "</p>" if notes else "")
+    rows = _summary_rows(shown)
+    real = [""] * len(rows)
+    if reference is not None:
+        rows, real = _reference_rows(rows, shown, reference)
+        notes_ref = f"real lap: {reference.source or 'the [reference] table'}"
+        head.append(f"<p>{html.escape(notes_ref)}</p>")
     table = ["<table class='olap-summary'><tr><th></th>"
+             + ("<th>real lap</th>" if reference is not None else "")
              + "".join(f"<th style='color:{c}'>{html.escape(lap.label)}</th>"
                        for lap, c in zip(shown, colors)) + "</tr>"]
-    for name, cells in _summary_rows(shown):
+    for (name, cells), ref in zip(rows, real):
         table.append(f"<tr><td>{html.escape(name)}</td>"
+                     + (f"<td>{html.escape(ref)}</td>" if reference is not None else "")
                      + "".join(f"<td>{html.escape(str(x))}</td>" for x in cells) + "</tr>")
     table.append("</table>")
     header = Div(text=_STYLE + "".join(head), width=WIDTH, name="header")
@@ -783,30 +816,31 @@ def _initial_colour(src, mapper, cols, channel):
 
 
 def to_html(laps, *, track=None, vehicle=None, measured=None, labels=None,
-            title=None, align="auto") -> str:
+            title=None, align="auto", reference=None) -> str:
     """The report as one self-contained HTML page (scripts inlined, no network needed)."""
     from bokeh.embed import file_html
     from bokeh.resources import INLINE
 
     layout, _ = build(laps, track=track, vehicle=vehicle, measured=measured, labels=labels,
-                      title=title, align=align)
+                      title=title, align=align, reference=reference)
     return file_html(layout, resources=INLINE, title=title or "olap lap report")
 
 
 def write_report(laps, path, *, track=None, vehicle=None, measured=None, labels=None,
-                 title=None, align="auto") -> Path:
+                 title=None, align="auto", reference=None) -> Path:
     """Write the report of ``laps`` (``olap.Lap``, ``ReportLap`` or ``MeasuredLap``; the first
     drawn is the reference of the time delta) to ``path`` atomically. ``track``: the track's edges
     and corners on the map (default the first lap's own); ``vehicle``: the car of laps that carry
     none (lap CSVs), for the energy split; ``measured``: a logged lap to overlay, aligned to the
     reference lap by ``align`` (``olap.calibration.alignment.align``'s mode); ``labels``: one per
-    lap (default its method, or the run's summary.json, or the file)."""
+    lap (default its method, or the run's summary.json, or the file); ``reference``: the real
+    lap's figures (``olap.lap.reference.Reference``: a column of the summary table)."""
     laps = list(laps)
     if track is None:
         track = next((lap.track for lap in laps if getattr(lap, "track", None) is not None),
                      None)
     text = to_html(laps, track=track, vehicle=vehicle, measured=measured, labels=labels,
-                   title=title, align=align)
+                   title=title, align=align, reference=reference)
     path = Path(path)
     write_text_atomic(path, text)
     return path

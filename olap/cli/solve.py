@@ -13,7 +13,8 @@ from ..util import fileio
 from ..util.fileio import write_text_atomic
 from .common import (ALIGN_ARG, LINE_ARG, command, header_line, json_ready, lap_arg, load_problem,
                      warn_unused_tuning)
-from .tables import comparison_table, label_parts, lap_summary, lap_table, sections_table
+from .tables import (comparison_table, label_parts, lap_summary, lap_table, reference_note,
+                     sections_table)
 
 
 def add_solve(sub):
@@ -124,6 +125,8 @@ def cmd_solve(args) -> int:
     if note:
         print(f"method: {note}")
     print(lap_table(recs, budget=budget))
+    if reference_note(recs):
+        print(reference_note(recs))
     print()
     print(sections_table(laps))
     if len(laps) == 2:
@@ -169,7 +172,8 @@ def cmd_solve(args) -> int:
         shown = list(laps)
         if args.compare_models:  # each method's simpler models beside the car's lap
             shown = [x for k, lap in enumerate(laps) for x in [tl[k] for tl in tier_laps] + [lap]]
-        write_report(shown, args.report, track=problem.track, title=header_line(problem))
+        write_report(shown, args.report, track=problem.track, title=header_line(problem),
+                     reference=problem.reference)
         print(f"wrote {args.report}")
     failed = [lap for lap in files.values() if not lap.success]
     if failed:
@@ -189,7 +193,8 @@ def _next_steps(args, problem, laps) -> str:
     tips = ["the racing line: `olap solve --line free`"]
     if len(laps) == 1:
         tips.append("QSS and OCP side by side: `--method both`")
-    if problem.path is not None and problem.path.resolve() == default_problem_path().resolve():
+    if problem.path is not None and problem.path.name.startswith("lmp3_estoril") and \
+            problem.path.resolve().parent == default_problem_path().resolve().parent:
         tips.append("the paper's table: `python bench/paper_table.py`")
     if not args.report:
         tips.append("an interactive report: `--report lap.html`")
@@ -284,10 +289,11 @@ def cmd_report(args) -> int:
     if args.label is not None and len(args.label) != len(args.laps):
         raise OlapError(f"--label given {len(args.label)} times for {len(args.laps)} lap CSVs; "
                         f"give one per lap, in order")
-    track = vehicle = title = None
+    track = vehicle = title = reference = None
     if args.problem:
         problem = Problem.from_toml(args.problem, track=args.track, vehicle=args.vehicle)
         track, vehicle, title = problem.track, problem.vehicle, header_line(problem)
+        reference = problem.reference
     else:
         if args.track:
             from .. import tracks
@@ -310,6 +316,6 @@ def cmd_report(args) -> int:
         raise OlapError(f"{'--lap' if args.lap is not None else '--align'} is for the "
                         f"--measured log; no --measured given")
     write_report(laps, args.out, track=track, vehicle=vehicle, measured=measured, title=title,
-                 align=args.align)
+                 align=args.align, reference=reference)
     print(f"wrote {args.out}")
     return 0

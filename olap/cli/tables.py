@@ -54,7 +54,56 @@ def lap_summary(lap, problem, vehicle=None) -> dict:
     }
     if not tr.closed:
         rec["start_speed_kmh"] = (tr.start_speed or 0.0) * 3.6
+    ref = getattr(problem, "reference", None)
+    if ref is not None:  # the real lap's figures, and this lap's (simulated - real)
+        rec["reference"] = ref.figures()
+        rec["deltas"] = ref.deltas(lap, car)
     return rec
+
+
+def _delta(d, key, unit="", digits=1):
+    """A delta cell: "+1.234 s (+1.3 %)"; empty when the figure was not measured."""
+    if key not in d:
+        return ""
+    x, pct = round(d[key], digits) + 0.0, round(d[key + "_pct"], 1) + 0.0  # never "-0.0"
+    return f"{x:+.{digits}f}{unit} ({pct:+.1f} %)"
+
+
+def _fuel_delta(d):
+    parts = [_delta(d, "fuel_kwh", "", 2), _delta(d, "fuel_litres", " L", 2)]
+    return "; ".join(p for p in parts if p)
+
+
+def _ref_fuel(f):
+    kwh, litres = f.get("fuel_per_lap_kwh"), f.get("fuel_per_lap_l")
+    if kwh is None:
+        return "" if litres is None else f"({litres:.2f} L)"
+    return f"{kwh:.2f}" + (f" ({litres:.2f} L)" if litres is not None else "")
+
+
+# the rows of lap_table the real lap has: its cell from the reference's figures, the delta
+# row's cell from a lap's deltas (olap.lap.reference)
+REFERENCE_ROWS = {
+    "Lap time (m:ss.sss)": (lambda f: format_time(f["lap_time"]) if "lap_time" in f else "",
+                            lambda d: _delta(d, "lap_time_s", " s", 3)),
+    "Avg speed (km/h)": (lambda f: f"{f['avg_speed_kmh']:.1f}" if "avg_speed_kmh" in f else "",
+                         lambda d: _delta(d, "avg_speed_kmh")),
+    "Top speed (km/h)": (lambda f: f"{f['top_speed_kmh']:.1f}" if "top_speed_kmh" in f else "",
+                         lambda d: _delta(d, "top_speed_kmh")),
+    "energy (kWh)": (_ref_fuel, _fuel_delta),
+}
+REFERENCE_HEAD = "real lap"
+
+
+def reference_note(recs) -> str:
+    """The line under a table with a real lap's column: where its figures come from."""
+    f = recs[0].get("reference") if recs else None
+    if not f:
+        return ""
+    avg = "; its average speed: the track's length over its lap time" \
+        if f.get("avg_speed_from") else ""
+    return (f"{REFERENCE_HEAD}: {f.get('source') or 'the [reference] table'}{avg}; "
+            f"'vs real lap': simulated - real")
 
 
 def lap_table(recs: list, budget: float | None = None) -> str:
@@ -78,11 +127,20 @@ def lap_table(recs: list, budget: float | None = None) -> str:
         return r["label"] + (", no budget" if r["method"] == "qss" and budget is not None
                              else "")
 
-    head = ["", *[title(r) for r in recs]]
+    ref = recs[0].get("reference")
+    head = ["", *([REFERENCE_HEAD] if ref else []), *[title(r) for r in recs]]
     lines = []
     for label, fn in rows:
         name = label(recs[0]) if callable(label) else label
-        lines.append([name, *[fn(r) for r in recs]])
+        if not ref:
+            lines.append([name, *[fn(r) for r in recs]])
+            continue
+        key = next((k for k in REFERENCE_ROWS if name.endswith(k)), None)
+        real, delta = REFERENCE_ROWS[key] if key else (lambda f: "", None)
+        lines.append([name, real(ref), *[fn(r) for r in recs]])
+        cells = [delta(r.get("deltas", {})) for r in recs] if delta else []
+        if any(cells):
+            lines.append(["  vs real lap", "", *cells])
     widths = [max(len(str(row[c])) for row in [head] + lines) for c in range(len(head))]
     out = ["  ".join(str(x).ljust(w) if c == 0 else str(x).rjust(w)
                      for c, (x, w) in enumerate(zip(row, widths))) for row in [head] + lines]
