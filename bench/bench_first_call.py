@@ -5,7 +5,8 @@ disk caches warm (numba's kernel cache, olap's table cache) and, for the two-tra
     python bench/bench_first_call.py [--repeat 3]
 
 Rows: ``import olap``; ``olap solve`` on the default problem (the CLI, wall clock of the whole
-process); in one process the first QSS lap (Estoril) of the point mass and of the two-track
+process), with the caches warm and with every cache cold (an empty OLAP_CACHE_DIR and
+NUMBA_CACHE_DIR: a fresh install's first call); in one process the first QSS lap (Estoril) of the point mass and of the two-track
 LMP3, and of an F1 car mapped from the figures of TUM's laptime-simulation (F1_Shanghai: 733 kg
 + 50 kg fuel, 687 kW, c_w A 1.56, c_z A 2.20 + 2.68 m2, mu 1.65/1.95 front/rear, ideal
 brakes), split into imports, the car's grip tables and the kernel, and a second lap.
@@ -104,6 +105,12 @@ def main():
         walls = [run(olap_cli)[0] for _ in range(args.repeat)]
         print(f"{'olap solve (default problem, whole process)':<46}{statistics.median(walls):>8.2f}"
               f" s")
+        cold = []  # every cache olap and numba write empty: a fresh install's first call
+        for k in range(args.repeat):
+            e = dict(env, OLAP_CACHE_DIR=str(Path(tmp) / f"solve-cold{k}"),
+                     NUMBA_CACHE_DIR=str(Path(tmp) / f"numba-cold{k}"))
+            cold.append(run(olap_cli, env=e)[0])
+        print(f"{'  the same, every cache cold':<46}{statistics.median(cold):>8.2f} s")
         print(f"\n{'first QSS in a fresh process (Estoril)':<40}{'cache':>6}{'imports':>9}"
               f"{'tables':>8}{'first':>8}{'beyond':>8}{'second':>9}   (s)")
         track = ROOT / "tracks" / "estoril.toml"

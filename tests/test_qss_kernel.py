@@ -564,6 +564,7 @@ def test_automatic_kernel_choice_runs_python_until_its_budget(monkeypatch, segme
     q = olap.qss
     monkeypatch.setattr(q._Tier, "python_s", 0.0)
     monkeypatch.setattr(q._Tier, "compiled", False)
+    monkeypatch.setattr(q, "kernel_cached", lambda model: True)  # numba's cache holds it
     small = int(0.5 * q.PYTHON_BUDGET / q.PY_NODE_TIME["ellipse"])
     available = q.numba_available()
     assert q._auto_compiled(None, "ellipse", small) is False
@@ -584,3 +585,26 @@ def test_automatic_kernel_choice_runs_python_until_its_budget(monkeypatch, segme
     solve_qss(segment_track, lmp3)  # the budget spent: compiled from now on
     assert q._Tier.compiled is available
     assert q._auto_compiled(None, "envelope", 1) is available
+
+
+def test_a_cold_numba_cache_raises_the_python_budget(monkeypatch, tmp_path):
+    """numba's cache without the kernel (``kernel_cached`` False: no mark in olap's cache
+    folder): Python until COLD_PYTHON_BUDGET, the compile's cost, not PYTHON_BUDGET, the
+    load's; a compiled lap marks the kernel cached for the next process."""
+    q = olap.qss
+    monkeypatch.setenv("OLAP_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(q._Tier, "python_s", 0.0)
+    monkeypatch.setattr(q._Tier, "compiled", False)
+    q.kernel_cached.cache_clear()
+    try:
+        assert q.COLD_PYTHON_BUDGET > 5 * q.PYTHON_BUDGET
+        assert not q.kernel_cached("ellipse")
+        nodes = int(2 * q.PYTHON_BUDGET / q.PY_NODE_TIME["ellipse"])  # over the warm budget
+        assert q._auto_compiled(None, "ellipse", nodes) is False
+        big = int(1.1 * q.COLD_PYTHON_BUDGET / q.PY_NODE_TIME["ellipse"])
+        assert q._auto_compiled(None, "ellipse", big) is q.numba_available()
+        q._mark_cached("ellipse")
+        assert q.kernel_cached("ellipse") and not q.kernel_cached("envelope")
+        assert q._auto_compiled(None, "ellipse", nodes) is q.numba_available()
+    finally:
+        q.kernel_cached.cache_clear()

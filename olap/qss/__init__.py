@@ -51,6 +51,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..errors import OlapError
 from ..lap import Lap, make_lap, segment_grade
 from ..model import VehicleModel
 from . import kernel
@@ -93,6 +94,13 @@ def _kernel(use_numba: bool | None, model: str = "ellipse"):
 # that much Python kernel time is spent (the next lap included, by its nodes), then numba: at
 # most twice the cost of the better choice in hindsight, whatever the process does next.
 PYTHON_BUDGET = 0.5  # s of pure-Python kernel time per process before the compiled kernel
+# The same rule when numba's cache does not hold the kernel yet (``kernel_cached``): then the
+# compiled kernel costs its compile, ~3 s a grip model on a quiet 2-core machine and 10-20 s on
+# a loaded one (a bare `olap solve` in a fresh install paid 19 s of a 30 s call for it), so
+# Python runs until it has cost about that much. A bare `olap solve` (~0.6 s of Python: its
+# mesh check's three laps and the lap) then never compiles; a long run compiles once, and
+# every later process loads the kernel from numba's cache.
+COLD_PYTHON_BUDGET = 5.0  # s of pure-Python kernel time before compiling the kernel
 PY_NODE_TIME = {"ellipse": 16e-6, "envelope": 35e-6}  # s per node, both passes (Spa, 1 m)
 
 
@@ -105,12 +113,59 @@ class _Tier:
 
 
 def _auto_compiled(use_numba: bool | None, model: str, nodes: int) -> bool:
-    """Whether ``solve_qss`` runs the compiled kernel (see ``PYTHON_BUDGET``)."""
+    """Whether ``solve_qss`` runs the compiled kernel (see ``PYTHON_BUDGET``; with numba's cache
+    cold, ``COLD_PYTHON_BUDGET``)."""
     if use_numba is False or not numba_available():
         return False
     if use_numba or _Tier.compiled:
         return True
-    return _Tier.python_s + nodes * PY_NODE_TIME[model] > PYTHON_BUDGET
+    budget = PYTHON_BUDGET if kernel_cached(model) else COLD_PYTHON_BUDGET
+    return _Tier.python_s + nodes * PY_NODE_TIME[model] > budget
+
+
+def _cached_mark(model: str):
+    """The file that says numba's cache holds the compiled kernel of grip ``model`` (written
+    after a compiled lap): in olap's cache folder (``olap.util.diskcache``), named by a hash
+    of the kernel's source, numba's and Python's versions and NUMBA_CACHE_DIR; None with
+    olap's cache off."""
+    import sys
+    from importlib import metadata
+
+    from ..util import diskcache
+
+    base = diskcache.cache_dir()
+    if base is None:
+        return None
+    try:
+        version = metadata.version("numba")
+    except metadata.PackageNotFoundError:
+        version = "?"
+    k = diskcache.key("qss.kernel", model, version, sys.version_info[:2],
+                      os.environ.get("NUMBA_CACHE_DIR", ""),
+                      diskcache.source_digest(kernel.__name__))
+    return base / "numba" / f"qss-{model}-{k}"
+
+
+@lru_cache(maxsize=None)
+def kernel_cached(model: str) -> bool:
+    """Whether numba's cache holds the compiled kernel of grip ``model``, as far as olap knows
+    (``_cached_mark``; olap's cache off: assumed so, loading costs ~0.6 s). Once per process."""
+    mark = _cached_mark(model)
+    return mark is None or mark.is_file()
+
+
+def _mark_cached(model: str) -> None:
+    """After a compiled lap: numba's cache holds the kernel of ``model`` (``_cached_mark``)."""
+    if kernel_cached(model):
+        return
+    mark = _cached_mark(model)
+    try:
+        from ..util.fileio import write_text_atomic
+
+        write_text_atomic(mark, "numba cache=True holds olap.qss.kernel for this model\n")
+    except (OSError, OlapError):  # a cache folder that cannot be written: a cold start each time
+        pass
+    kernel_cached.cache_clear()
 
 
 def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) -> Lap:
@@ -141,6 +196,7 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
                                              TABLE_DV, grip, FD, closed, v_start, MAX_LAPS)
     if compiled:
         _Tier.compiled = True
+        _mark_cached(model)
     else:
         _Tier.python_s += _time.perf_counter() - t_kernel
     v = np.minimum(fw, rv)
