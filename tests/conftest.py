@@ -26,6 +26,9 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# the paper's point mass by the QSS on the centre line (the default problem before issue 31: a
+# bare `olap solve` now drives the two-track car, problems/lmp3_estoril_two_track.toml)
+PAPER_PROBLEM = ROOT / "problems" / "lmp3_estoril.toml"
 
 
 # the environment variables naming the folders olap writes to (olap.util.diskcache.CACHE_ENV: the

@@ -17,6 +17,8 @@ from olap.util.fileio import atomic_path, write_text_atomic
 from olap.cli import main
 from olap.lap import Lap
 
+from conftest import PAPER_PROBLEM
+
 OLD = "s_m,t_s\n0,0\n"
 
 
@@ -119,7 +121,7 @@ def test_cli_interrupted_in_the_solver(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr(olap.qss, "solve_qss", interrupted)
     out = tmp_path / "out"
-    assert main(["solve", "--ds", "5", "--out", str(out)]) == 130
+    assert main(["solve", str(PAPER_PROBLEM), "--ds", "5", "--out", str(out)]) == 130
     assert "olap: interrupted" in capsys.readouterr().err
     assert not out.exists() or _listing(out) == []
 
@@ -138,7 +140,7 @@ def test_cli_interrupted_while_writing_the_lap(tmp_path, monkeypatch, capsys):
             raise KeyboardInterrupt
 
     monkeypatch.setattr(Lap, "to_csv", half_written)
-    assert main(["solve", "--ds", "5", "--out", str(out)]) == 130
+    assert main(["solve", str(PAPER_PROBLEM), "--ds", "5", "--out", str(out)]) == 130
     assert "olap: interrupted" in capsys.readouterr().err
     # the old lap is intact, no summary.json for a lap that was never written, no temp files
     assert _listing(out) == ["lap.csv"] and (out / "lap.csv").read_text() == OLD
@@ -146,7 +148,7 @@ def test_cli_interrupted_while_writing_the_lap(tmp_path, monkeypatch, capsys):
 
 def test_cli_completes_after_an_interrupted_run(tmp_path):
     out = tmp_path / "out"
-    assert main(["solve", "--ds", "5", "--out", str(out)]) == 0
+    assert main(["solve", str(PAPER_PROBLEM), "--ds", "5", "--out", str(out)]) == 0
     assert _listing(out) == ["lap.csv", "summary.json"]
     rows = list(csv.reader((out / "lap.csv").open()))
     # the label line, the header, 837 nodes

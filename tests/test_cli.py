@@ -19,49 +19,87 @@ SUMMARY_KEYS = {"lap_time_s", "avg_speed_kmh", "top_speed_kmh", "wheel_energy_kW
                 "store_energy_kWh", "energy_split", "status", "ds_m", "smoothing"}
 
 
+POINT_MASS = ROOT / "problems" / "lmp3_estoril.toml"  # the paper's point mass, QSS
+
+
 @pytest.fixture(scope="module")
 def default_run(tmp_path_factory):
+    """A bare `olap solve` at a coarse step (the default problem at 2 m takes ~4 s)."""
     out = tmp_path_factory.mktemp("default")
-    rc = main(["solve", "--out", str(out)])
-    return rc, out
+    import contextlib
+    import io
+
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        rc = main(["solve", "--ds", "5", "--out", str(out)])
+    return rc, out, text.getvalue()
 
 
-def test_default_problem_end_to_end(default_run, estoril_lap):
-    rc, out = default_run
+def test_default_problem_end_to_end(default_run):
+    """A bare `olap solve` solves the paper's case as a driver drives it (issue 31): the
+    calibrated two-track LMP3 on the free racing line (OCP) beside its centre-line QSS, each
+    lap labelled with model, method and line, and the real lap's column with each lap's
+    deltas (time, top and average speed, fuel in kWh and litres), in the console table and in
+    summary.json."""
+    rc, out, text = default_run
     assert rc == 0
-    with open(out / "lap.csv", newline="") as fh:
-        first = fh.readline()  # the lap's label and status (issue 29)
-        rows = list(csv.reader(fh))
-    assert first.startswith("# olap lap: point mass, QSS, centre line; status ok")
-    header, data = rows[0], np.array(rows[1:], dtype=float)
-    assert {"s_m", "v_mps", "t_s", "gear", "rpm", "drive_N"} <= set(header)
-    col = {name: data[:, i] for i, name in enumerate(header)}
+    labels = {"qss": "two-track, QSS, centre line", "ocp": "two-track, OCP, free line"}
     summary = json.loads((out / "summary.json").read_text())
-    assert SUMMARY_KEYS <= set(summary)
-    assert set(summary["energy_split"]) == {"inertia", "aero", "rolling", "grade"}
-    assert sum(summary["energy_split"].values()) == pytest.approx(1.0, rel=1e-12)
-    assert summary["status"] == "ok" and summary["success"] is True
-    assert summary["smoothing"] == "exact"  # a segment table
-    assert summary["ds_m"] == pytest.approx(2.0, rel=1e-9)
-    # the CLI lap is the library's lap of the default problem (same track, car, solver)
+    assert set(summary["laps"]) == {"qss", "ocp"}
+    for method, label in labels.items():
+        with open(out / f"lap_{method}.csv", newline="") as fh:
+            first = fh.readline()  # the lap's label and status (issue 29)
+            rows = list(csv.reader(fh))
+        assert first.startswith(f"# olap lap: {label}; status ")
+        header, data = rows[0], np.array(rows[1:], dtype=float)
+        assert {"s_m", "v_mps", "t_s", "gear", "rpm", "drive_N"} <= set(header)
+        col = {name: data[:, i] for i, name in enumerate(header)}
+        rec = summary["laps"][method]
+        assert rec["label"] == label and rec["model"] == "two_track" and rec["success"]
+        assert SUMMARY_KEYS <= set(rec)
+        assert sum(rec["energy_split"].values()) == pytest.approx(1.0, rel=1e-12)
+        assert rec["smoothing"] == "exact"  # a segment table
+        # the files agree with each other (CSV holds 6 significant digits: 1e-5 relative)
+        assert col["t_s"][-1] == pytest.approx(rec["lap_time_s"], rel=1e-5)
+        assert col["v_mps"].max() * 3.6 == pytest.approx(rec["top_speed_kmh"], rel=1e-5)
+        # the real lap and this lap's deltas: (simulated - real), and in % of the real lap
+        ref, d = rec["reference"], rec["deltas"]
+        assert ref["lap_time"] == pytest.approx(98.295) and ref["top_speed_kmh"] == 257.0
+        assert ref["fuel_per_lap_l"] == 2.0 and ref["fuel_per_lap_kwh"] == 19.22
+        assert ref["avg_speed_kmh"] == pytest.approx(3.6 * rec["length_m"] / 98.295)
+        assert d["lap_time_s"] == pytest.approx(rec["lap_time_s"] - 98.295, abs=1e-9)
+        assert d["lap_time_s_pct"] == pytest.approx(100 * (rec["lap_time_s"] / 98.295 - 1))
+        assert d["top_speed_kmh"] == pytest.approx(rec["top_speed_kmh"] - 257.0, abs=1e-9)
+        assert d["avg_speed_kmh"] == pytest.approx(rec["avg_speed_kmh"] - ref["avg_speed_kmh"])
+        assert d["fuel_kwh"] == pytest.approx(rec["store_energy_kWh"] - 19.22, abs=1e-9)
+        assert d["fuel_litres_pct"] == pytest.approx(100 * (rec["fuel_litres"] / 2.0 - 1))
+    assert summary["reference"] == summary["laps"]["ocp"]["reference"]
+    # the free line drives near the real lap (its car was fitted there at 2 m; here 5 m), the
+    # centre line is no racing line: 10-20 % slower
+    assert abs(summary["laps"]["ocp"]["deltas"]["lap_time_s_pct"]) < 2.0
+    assert 10.0 < summary["laps"]["qss"]["deltas"]["lap_time_s_pct"] < 20.0
+    # the console table: the real lap's column first, then the two laps, with delta rows
+    head = next(line for line in text.splitlines() if "real lap" in line)
+    assert head.index("real lap") < head.index(labels["qss"]) < head.index(labels["ocp"])
+    assert text.count("  vs real lap") == 4  # time, average and top speed, fuel
+    assert "1:38.295" in text and "19.22 (2.00 L)" in text
+    assert "real lap: ADESS-03 LMP3, Estoril test day (seed paper, section 3)" in text
+
+
+def test_the_paper_point_mass_problem(tmp_path, capsys, estoril_lap):
+    """The paper's own model stays at hand: problems/lmp3_estoril.toml, the point mass by the
+    QSS on the centre line, with the same real lap beside it."""
+    assert main(["solve", str(POINT_MASS), "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["label"] == "point mass, QSS, centre line"
     assert summary["lap_time_s"] == pytest.approx(estoril_lap.time, rel=1e-12)
-    assert summary["top_speed_kmh"] == pytest.approx(estoril_lap.top_speed * 3.6, rel=1e-12)
-    # the files agree with each other (CSV holds 6 significant digits: 1e-5 relative)
-    assert col["t_s"][-1] == pytest.approx(summary["lap_time_s"], rel=1e-5)
-    assert col["v_mps"].max() * 3.6 == pytest.approx(summary["top_speed_kmh"], rel=1e-5)
-    assert col["s_m"][-1] / summary["lap_time_s"] * 3.6 == pytest.approx(
-        summary["avg_speed_kmh"], rel=1e-5)
-    assert len(col["s_m"]) == len(estoril_lap.s)
-    # the paper's LMP3 at Estoril, fitted on the free line to the real 1:38.295 and 257 km/h
-    # (tests/test_fit.py): the centre line is no racing line, so this lap is slower than the
-    # real one (by less than a fifth), and the top speed is near the real car's (within 3 %)
-    assert 98.295 < summary["lap_time_s"] < 1.2 * 98.295
-    assert abs(summary["top_speed_kmh"] / 257.0 - 1) < 0.03
-    assert summary["store_energy_kWh"] > summary["wheel_energy_kWh"] > 0
+    assert summary["deltas"]["lap_time_s"] == pytest.approx(estoril_lap.time - 98.295)
+    assert "real lap" in out and "the paper's table: `python bench/paper_table.py`" in out
 
 
 def test_ds_option_changes_the_step(tmp_path, capsys):
-    assert main(["solve", "--ds", "5", "--out", str(tmp_path)]) == 0
+    assert main(["solve", str(POINT_MASS), "--ds", "5", "--out", str(tmp_path)]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     # 4182 m in round(4182 / 5) = 836 equal steps
     assert summary["ds_m"] == pytest.approx(4182.0 / 836, rel=1e-6)
@@ -141,10 +179,11 @@ def test_debug_before_the_command_shows_the_exception(tmp_path):
 # ---------------------------------------------------------------------- problem files
 def test_default_problem_file():
     path = default_problem_path()
-    assert path.name == "lmp3_estoril.toml" and path.is_file()
+    assert path.name == "lmp3_estoril_two_track.toml" and path.is_file()
     p = Problem.from_toml(path)
-    assert p.vehicle.name == "LMP3" and p.track.name == "Estoril"
-    assert p.solver["method"] == "qss"
+    assert p.vehicle.name == "LMP3 two-track" and p.track.name == "Estoril"
+    assert (p.solver["method"], p.solver["line"]) == ("both", "free")
+    assert p.reference.lap_time == pytest.approx(98.295)
     # the nearest step that divides the lap into whole segments (4182 / 1045 m)
     assert p.with_ds(4.0).track.ds == pytest.approx(4.0, rel=1e-3)
 

@@ -22,9 +22,9 @@ import olap
 from olap import OlapError, ProblemError
 from olap.cli import main
 from olap.planning import capped_power_lap
-from olap.problem import Problem, default_problem_path, resolve_method
+from olap.problem import Problem, resolve_method
 
-from conftest import ROOT, read_terminal, sigint_default_in_child
+from conftest import PAPER_PROBLEM, ROOT, read_terminal, sigint_default_in_child
 
 FS = ROOT / "problems" / "fs_autocross.toml"
 FS_TT = ROOT / "problems" / "fs_autocross_two_track.toml"
@@ -32,7 +32,7 @@ FS_TT = ROOT / "problems" / "fs_autocross_two_track.toml"
 
 @pytest.fixture(scope="module")
 def estoril5():
-    return Problem.from_toml(default_problem_path(), ds=5.0)
+    return Problem.from_toml(PAPER_PROBLEM, ds=5.0)
 
 
 # ------------------------------------------------------------------ 1. pareto's heuristic
@@ -199,7 +199,7 @@ def test_gradients_names_are_checked_before_the_solve(monkeypatch, capsys):
 def test_gradients_accept_the_names_the_help_lists():
     from olap.ocp.parameters import resolve_parameters
 
-    car = Problem.from_toml(default_problem_path(), ds=5.0).vehicle
+    car = Problem.from_toml(PAPER_PROBLEM, ds=5.0).vehicle
     assert resolve_parameters(car, ["cda", "vehicle.mass", "pdy1", "power", "aero.cla"]) == (
         "aero.cda", "mass", "tyre.pdy1", "powertrain.torque_factor", "aero.cla")
     tt = Problem.from_toml(ROOT / "problems" / "lmp3_estoril_two_track.toml", ds=5.0).vehicle

@@ -32,7 +32,7 @@ from olap.errors import SolverError
 from olap.lap import describe
 from olap.problem import Problem, default_problem_path
 
-from conftest import ROOT, requires_shared, shared_dir
+from conftest import PAPER_PROBLEM, ROOT, requires_shared, shared_dir
 
 HEADER = "# x_m,y_m,w_tr_right_m,w_tr_left_m"
 FS = ROOT / "problems" / "fs_autocross.toml"
@@ -260,7 +260,7 @@ def test_implausible_figures_are_one_line_naming_the_option(tmp_path, capsys, se
     out = tmp_path / "out"
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)  # no numpy warning on the way
-        assert main(["solve", "--set", setting, "--out", str(out)]) == 2
+        assert main(["solve", str(PAPER_PROBLEM), "--set", setting, "--out", str(out)]) == 2
     _one_line_error(capsys, f"--set {setting}: ", needle, hint)
     assert capsys.readouterr().out == ""  # no table of NaN before the error
     assert _files(out) == []
@@ -478,8 +478,10 @@ def test_the_pngs_legends_name_the_laps():
     assert legend[0].startswith("point mass, QSS, centre line ")  # and the lap time
 
 
-def test_a_bare_solve_says_what_to_try_next(tmp_path, capsys):
-    assert main(["solve", "--ds", "5", "--out", str(tmp_path)]) == 0
+def test_a_centre_line_solve_says_what_to_try_next(tmp_path, capsys):
+    """After a centre-line run, one line of what to try next; the default problem (the free
+    line beside the QSS, issue 31) needs none."""
+    assert main(["solve", str(PAPER_PROBLEM), "--ds", "5", "--out", str(tmp_path)]) == 0
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith("next: this is the centre line, no racing line")
     for tip in ("olap solve --line free", "--method both", "python bench/paper_table.py",
@@ -488,6 +490,8 @@ def test_a_bare_solve_says_what_to_try_next(tmp_path, capsys):
     assert main(["solve", str(FS), "--out", str(tmp_path)]) == 0  # not the paper's problem
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith("next:") and "paper_table" not in last
+    assert main(["solve", "--ds", "5", "--out", str(tmp_path)]) == 0  # the racing line already
+    assert not capsys.readouterr().out.strip().splitlines()[-1].startswith("next:")
 
 
 def test_report_names_laps_from_their_csv_even_beside_another_runs_summary(tmp_path):

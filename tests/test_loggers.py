@@ -17,10 +17,12 @@ import olap
 from olap.errors import ProblemError
 from olap.lap import format_time
 from olap.measured import LAP_LENGTH_TOLERANCE, MeasuredLap, read_log
-from olap.problem import Problem, default_problem_path
+from olap.problem import Problem
 from olap.synthetic import synthetic_log
 from olap.track import wgs84_to_local
 from olap.vehicle import G
+
+from conftest import PAPER_PROBLEM
 
 DATA = Path(__file__).resolve().parent / "data"
 TRUTH = json.loads((DATA / "estoril_logs.json").read_text())
@@ -40,7 +42,7 @@ def raw_columns(path, names):
 
 @pytest.fixture(scope="module")
 def qss_lap():
-    pb = Problem.from_toml(default_problem_path(), ds=5.0)
+    pb = Problem.from_toml(PAPER_PROBLEM, ds=5.0)
     return olap.solve_qss(pb.track, pb.vehicle)
 
 

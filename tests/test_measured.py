@@ -8,12 +8,14 @@ import pytest
 import olap
 from olap.errors import ProblemError
 from olap.measured import MeasuredLap, compare, table
-from olap.problem import Problem, default_problem_path
+from olap.problem import Problem
+
+from conftest import PAPER_PROBLEM
 
 
 @pytest.fixture(scope="module")
 def problem():
-    return Problem.from_toml(default_problem_path(), ds=5.0)
+    return Problem.from_toml(PAPER_PROBLEM, ds=5.0)
 
 
 @pytest.fixture(scope="module")
@@ -225,9 +227,9 @@ def test_cli_validate_prints_the_paper_table(tmp_path, capsys):
 
     import olap
     from olap.cli import main
-    from olap.problem import Problem, default_problem_path
+    from olap.problem import Problem
 
-    pb = Problem.from_toml(default_problem_path(), ds=5.0)
+    pb = Problem.from_toml(PAPER_PROBLEM, ds=5.0)
     lap = olap.solve_qss(pb.track, pb.vehicle)
     t = np.arange(0.0, lap.time / 0.96, 0.1)
     s = np.interp(t * 0.96, lap.t, lap.s)
@@ -235,7 +237,7 @@ def test_cli_validate_prints_the_paper_table(tmp_path, capsys):
     log = tmp_path / "log.csv"
     log.write_text("time [s],speed [km/h]\n" + "".join(f"{a:.2f},{b * 3.6:.4f}\n"
                                                        for a, b in zip(t, v)))
-    assert main(["validate", "--measured", str(log), "--ds", "5"]) == 0
+    assert main(["validate", str(PAPER_PROBLEM), "--measured", str(log), "--ds", "5"]) == 0
     out = capsys.readouterr().out
     line = next(x for x in out.splitlines() if x.startswith("Lap time"))
     err = float(line.split()[-1])

@@ -14,15 +14,17 @@ from matplotlib.figure import Figure
 import olap
 from olap import plots
 from olap.measured import MeasuredLap
-from olap.problem import Problem, default_problem_path
+from olap.problem import Problem
 from olap.vehicle import G
+
+from conftest import PAPER_PROBLEM
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
 def problem():
-    return Problem.from_toml(default_problem_path(), ds=5.0)
+    return Problem.from_toml(PAPER_PROBLEM, ds=5.0)
 
 
 @pytest.fixture(scope="module")
@@ -664,7 +666,7 @@ def test_pareto_figure_shows_both_plans(qss, problem):
 def test_laps_of_one_method_and_two_models_take_the_models_colours(qss, ocp):
     """--compare-models: the labels name model, method and line alike; laps of one method
     differ by model and take the models' colours; laps of two methods the methods'."""
-    two = olap.load_vehicle(default_problem_path().parent / "vehicles" / "lmp3_two_track.toml")
+    two = olap.load_vehicle(PAPER_PROBLEM.parent / "vehicles" / "lmp3_two_track.toml")
     tt = replace(qss, vehicle=two)
     labels = [plots.lap_label(qss), plots.lap_label(tt)]
     assert labels[1].startswith("two-track, QSS, centre line")

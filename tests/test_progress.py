@@ -17,10 +17,10 @@ import pytest
 
 from olap import progress
 from olap.ocp import LapOCP
-from olap.problem import Problem, default_problem_path
+from olap.problem import Problem
 from olap.qss import solve_qss
 
-from conftest import read_terminal
+from conftest import PAPER_PROBLEM, read_terminal
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -34,7 +34,7 @@ class Tty(io.StringIO):
 
 @pytest.fixture(scope="module")
 def problem():
-    return Problem.from_toml(default_problem_path(), ds=5.0)
+    return Problem.from_toml(PAPER_PROBLEM, ds=5.0)
 
 
 def test_wanted_only_on_a_terminal_and_never_when_quiet():

@@ -17,7 +17,9 @@ from olap.cli import main
 from olap.lap.energy import energy
 from olap.errors import OlapError
 from olap.measured import MeasuredLap
-from olap.problem import Problem, default_problem_path
+from olap.problem import Problem
+
+from conftest import PAPER_PROBLEM
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -84,7 +86,7 @@ def test_csv_round_trip(default_run):
     """read_lap_csv gives back Lap.to_csv's columns and takes the label and status from
     summary.json beside the file. The CSV keeps 6 significant digits ('%.6g'): a relative
     error of at most 5e-6 (half a unit of the 6th digit), the tolerance here."""
-    problem = Problem.from_toml(default_problem_path())
+    problem = Problem.from_toml(PAPER_PROBLEM)
     from olap.qss import solve_qss
 
     lap = solve_qss(problem.track, problem.vehicle)
@@ -107,7 +109,7 @@ def test_cumulative_drive_work_is_the_traction_energy():
     energy of olap.lap.energy exactly (round-off only)."""
     from olap.qss import solve_qss
 
-    problem = Problem.from_toml(default_problem_path())
+    problem = Problem.from_toml(PAPER_PROBLEM)
     lap = solve_qss(problem.track, problem.vehicle)
     rl = report.from_lap(lap)
     w = report._cumulative_work(rl, "drive")
@@ -138,7 +140,7 @@ def test_failed_lap_is_named_not_drawn_and_measured_is_scaled():
 
     from olap.qss import solve_qss
 
-    problem = Problem.from_toml(default_problem_path(), ds=5.0)
+    problem = Problem.from_toml(PAPER_PROBLEM, ds=5.0)
     lap = solve_qss(problem.track, problem.vehicle)
     failed = replace(lap, success=False, status="Maximum_Iterations_Exceeded",
                      message="stopped", method="ocp", info={"line": "free"})
@@ -181,7 +183,7 @@ def test_labels_must_be_unique_and_one_per_lap():
 def test_cli_report_of_lap_csvs(default_run, tmp_path, capsys):
     out = tmp_path / "r.html"
     assert main(["report", str(default_run / "lap_qss.csv"), str(default_run / "lap_ocp.csv"),
-                 "-o", str(out), "--problem", str(default_problem_path())]) == 0
+                 "-o", str(out), "--problem", str(PAPER_PROBLEM)]) == 0
     assert capsys.readouterr().out.strip() == f"wrote {out}"
     text = out.read_text(encoding="utf-8")
     assert "point mass, OCP, free line" in text and '"energy_split"' in text

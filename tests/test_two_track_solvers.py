@@ -58,7 +58,8 @@ def test_cli_compare_models(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "two-track vs point mass (QSS, centre line): +" in out and "T1 (right)" in out
     # a point-mass problem has nothing to compare with: one-line error, exit 2
-    assert main(["solve", "--compare-models", "--out", str(tmp_path)]) == 2
+    assert main(["solve", str(ROOT / "problems" / "lmp3_estoril.toml"), "--compare-models",
+                 "--out", str(tmp_path)]) == 2
     assert "needs a two-track or dynamic vehicle" in capsys.readouterr().err
 
 

@@ -15,7 +15,7 @@ import json
 from pathlib import Path
 
 import olap
-from olap.problem import Problem, default_problem_path
+from olap.problem import Problem
 from olap.synthetic import synthetic_log
 
 HERE = Path(__file__).resolve().parent
@@ -25,7 +25,8 @@ FIXTURES = {"aim": dict(rate_hz=10.0, seed=1), "motec": dict(rate_hz=12.5, seed=
 def main():
     car = HERE / "fixture_lmp3.toml"
     car.write_text((HERE.parents[1] / "problems" / "vehicles" / "lmp3.toml").read_text())
-    problem = Problem.from_toml(default_problem_path(), ds=2.0, vehicle=car)
+    problem = Problem.from_toml(HERE.parents[1] / "problems" / "lmp3_estoril.toml", ds=2.0,
+                                vehicle=car)
     qss = olap.solve_qss(problem.track, problem.vehicle)
     lap = olap.solve_ocp(problem.track, problem.vehicle, line="free", warm_start=qss)
     if not lap.success:
