@@ -103,6 +103,13 @@ def main():
     for gname, length, label, t, top, kwh, litres in table:
         print(f"| {gname} | {length} | {label} | {olap.format_time(t)} | {pct(t, REAL['time'])} "
               f"| {top:.1f} | {kwh:.2f} | {litres:.2f} | {pct(kwh, REAL['fuel_kwh'])} |")
+    print("\n| lap | flat vs shipped: Δ time | Δ fuel | outline vs shipped: Δ time | Δ fuel |")
+    print("|---|---|---|---|---|")
+    n = len(table) // 3
+    for k in range(n):
+        base, flat, geo = table[k], table[n + k], table[2 * n + k]
+        print(f"| {base[2]} | {pct(flat[3], base[3])} | {pct(flat[5], base[5])} | "
+              f"{pct(geo[3], base[3])} | {pct(geo[5], base[5])} |")
     print(f"\n(ds = {args.ds:g} m; {time.perf_counter() - t0:.0f} s)")
     return 0
 

@@ -96,7 +96,7 @@ def test_problem_file_qss_with_ocp_keys_is_an_error(tmp_path):
     bad.write_text(text.replace('line = "fixed"', 'line = "free"'))
     with pytest.raises(ProblemError, match=r"\[solver\] line = 'free' needs the OCP"):
         Problem.from_toml(bad)
-    bad.write_text(text + "energy_budget_kwh = 4.0\n")
+    bad.write_text(text.replace('line = "fixed"', 'line = "fixed"\nenergy_budget_kwh = 4.0'))
     with pytest.raises(ProblemError, match="energy_budget_kwh = 4.0 needs the OCP"):
         Problem.from_toml(bad)
 

@@ -151,7 +151,8 @@ def _run_in_pty(args, cwd):
 
 @pytest.mark.skipif(sys.platform == "win32", reason="needs a pseudo-terminal")
 def test_cli_shows_the_line_on_a_terminal_only(tmp_path):
-    args = ["solve", "--method", "ocp", "--ds", "5", "--out", str(tmp_path / "a")]
+    args = ["solve", str(PAPER_PROBLEM), "--method", "ocp", "--ds", "5", "--out",
+            str(tmp_path / "a")]
     rc, out, tty = _run_in_pty(args, tmp_path)
     assert rc == 0 and "OCP fixed line: iteration" in tty and "infeasibility" in tty
     assert "iteration" not in out  # stdout (the tables) is the same as without

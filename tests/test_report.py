@@ -58,9 +58,9 @@ from olap import report  # noqa: E402
 
 @pytest.fixture(scope="module")
 def default_run(tmp_path_factory):
-    """olap solve of the default problem, --method both --line free, with --report."""
+    """olap solve of the paper's point-mass problem, --method both --line free, with --report."""
     out = tmp_path_factory.mktemp("default")
-    rc = main(["solve", "--method", "both", "--line", "free", "--out", str(out),
+    rc = main(["solve", str(PAPER_PROBLEM), "--method", "both", "--line", "free", "--out", str(out),
                "--report", str(out / "lap.html"), "--quiet"])
     assert rc == 0
     return out
@@ -80,6 +80,9 @@ def test_default_report_is_self_contained_and_small(default_run):
     assert text.count("<script") >= 2  # BokehJS inlined, and the document
     for name in ("speed", "map", "gg", "cursor_0", "cursor_1", "readout", "energy_split"):
         assert f'"{name}"' in text
+    # the problem's [reference]: the real lap's column of the summary, and each lap's deltas
+    assert "real lap: ADESS-03 LMP3" in text and "&lt;th&gt;real lap&lt;/th&gt;" in text
+    assert text.count("vs real lap") >= 3  # lap time, top and average speed
 
 
 def test_csv_round_trip(default_run):

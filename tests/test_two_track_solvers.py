@@ -228,7 +228,7 @@ def test_two_track_gradients_match_finite_differences():
     problem = Problem.from_toml(ROOT / "problems" / "lmp3_estoril_two_track.toml", ds=5.0)
     names = ("mass", "chassis.cog_height", "chassis.roll_stiffness_front_fraction",
              "tyre_rear.pdy1")
-    g = problem.gradients(parameters=names)
+    g = problem.gradients(parameters=names, line="fixed")  # its [solver] line is free
     car = problem.vehicle
     ocp = LapOCP(problem.track, car)
     t0 = ocp.solve(car, ipopt={"tol": 1e-11}).time
