@@ -357,8 +357,11 @@ def resolve_method(problem, method=None, line=None, budget=None, allowed=("qss",
     if method is not None:
         if method == "qss" and (cli_needs or file_needs):
             need = (cli_needs + file_needs)[0]
+            fixed = " (or --line fixed: the centre line)" if need.startswith("[solver] line") \
+                else ""
             raise ProblemError(f"{need} needs the OCP, but {what} qss was asked for; allowed: "
-                               f"{what} " + " or ".join(m for m in allowed if m != "qss"))
+                               f"{what} " + " or ".join(m for m in allowed if m != "qss")
+                               + fixed)
     elif cli_needs:
         method = file_method if file_method in allowed and file_method != "qss" else "ocp"
         if file_method in (None, "qss"):

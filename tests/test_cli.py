@@ -86,6 +86,15 @@ def test_default_problem_end_to_end(default_run):
     assert "real lap: ADESS-03 LMP3, Estoril test day (seed paper, section 3)" in text
 
 
+def test_qss_alone_on_the_default_problem_says_how(tmp_path, capsys):
+    """The default problem's [solver] line is free: --method qss alone cannot honour it, and
+    the one-line error says what can (issue 31)."""
+    assert main(["solve", "--method", "qss", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "[solver] line = 'free' needs the OCP" in err[0]
+    assert err[0].endswith("allowed: --method ocp or both (or --line fixed: the centre line)")
+
+
 def test_the_paper_point_mass_problem(tmp_path, capsys, estoril_lap):
     """The paper's own model stays at hand: problems/lmp3_estoril.toml, the point mass by the
     QSS on the centre line, with the same real lap beside it."""
