@@ -58,16 +58,14 @@ def add_fit(sub):
 
 
 def _parse_lap_time(text):
-    """Seconds from '98.295' or '1:38.295'."""
+    """Seconds from '98.295' or '1:38.295' (``olap.lap.reference.parse_time``)."""
+    from ..lap.reference import parse_time
+
     try:
-        mins, _, secs = str(text).rpartition(":")
-        t = float(secs) + (60.0 * int(mins) if mins else 0.0)
+        return parse_time(text)
     except ValueError:
-        raise OlapError(f"--lap-time {text!r}: expected seconds (98.295) or m:ss.sss "
-                        f"(1:38.295)") from None
-    if not (math.isfinite(t) and t > 0):
-        raise OlapError(f"--lap-time {text!r}: must be a positive time")
-    return t
+        raise OlapError(f"--lap-time {text!r}: expected a positive time, seconds (98.295) or "
+                        f"m:ss.sss (1:38.295)") from None
 
 
 def _fit_measured(args):
