@@ -5,7 +5,7 @@ their [OPTIONS]), in order, and each is run as a user would run it from the repo
 folder: in a fresh folder that holds the repository's problems/, tracks/, tests/ and bench/
 (links) and ../shared beside it, so that the files a command writes (olap_out/, sweep.csv,
 report.html, ...) land there and later commands find them, as the Quickstart's `olap solve`
-writes the olap_out/lap.csv that `olap report` reads. The track catalogue is seeded from
+writes the olap_out/lap_ocp.csv that `olap report` reads. The track catalogue is seeded from
 ../shared/tracks with `olap tracks seed` and the network is a closed port. Commands that need
 ../shared (a path into it, or a catalogue track) skip when it is absent; every other command
 must exit 0.
