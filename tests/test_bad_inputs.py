@@ -404,8 +404,8 @@ PROBLEM_CASES = [
     ("syntax error", 'name = "x"\n' + GOOD_TRACK + 'smoothing = "0.5\n' + GOOD_VEHICLE,
      ProblemError, "TOML syntax error: Illegal character '\\n' (at line 5"),
     ("typo top level", GOOD_TRACK + GOOD_VEHICLE + '[solvr]\nmethod = "qss"\n', ProblemError,
-     "unknown key 'solvr' (did you mean 'solver'?); allowed: description, name, solver, stint, "
-     "track, vehicle"),
+     "unknown key 'solvr' (did you mean 'solver'?); allowed: description, name, reference, "
+     "solver, stint, track, vehicle"),
     ("typo in [track]", GOOD_TRACK + "smoothin = 0.5\n" + GOOD_VEHICLE, ProblemError,
      "[track]: unknown key 'smoothin' (did you mean 'smoothing'?); allowed: allow_crossing"),
     ("typo in [solver]", GOOD_TRACK + GOOD_VEHICLE + "[solver]\nmax_iters = 100\n", ProblemError,
