@@ -17,10 +17,10 @@ import pytest
 
 from olap import progress
 from olap.ocp import LapOCP
-from olap.problem import Problem, default_problem_path
+from olap.problem import Problem
 from olap.qss import solve_qss
 
-from conftest import read_terminal
+from conftest import PAPER_PROBLEM, read_terminal
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -34,7 +34,7 @@ class Tty(io.StringIO):
 
 @pytest.fixture(scope="module")
 def problem():
-    return Problem.from_toml(default_problem_path(), ds=5.0)
+    return Problem.from_toml(PAPER_PROBLEM, ds=5.0)
 
 
 def test_wanted_only_on_a_terminal_and_never_when_quiet():
@@ -151,7 +151,8 @@ def _run_in_pty(args, cwd):
 
 @pytest.mark.skipif(sys.platform == "win32", reason="needs a pseudo-terminal")
 def test_cli_shows_the_line_on_a_terminal_only(tmp_path):
-    args = ["solve", "--method", "ocp", "--ds", "5", "--out", str(tmp_path / "a")]
+    args = ["solve", str(PAPER_PROBLEM), "--method", "ocp", "--ds", "5", "--out",
+            str(tmp_path / "a")]
     rc, out, tty = _run_in_pty(args, tmp_path)
     assert rc == 0 and "OCP fixed line: iteration" in tty and "infeasibility" in tty
     assert "iteration" not in out  # stdout (the tables) is the same as without
