@@ -45,6 +45,11 @@ class Track:
     source: str = ""
     closure_gap: float = 0.0
     info: dict = field(default_factory=dict)
+    # the 3D road (``olap.track.road``): banking phi [rad], normal curvature kappa_n and
+    # torsion tau [1/m] per node; None on a flat road (kappa is then dpsi/ds, grade the slope)
+    banking: np.ndarray | None = None
+    kappa_n: np.ndarray | None = None
+    torsion: np.ndarray | None = None
     # how the track was built, for ``resampled``: (constructor name, its keyword arguments but
     # ds, name and source, the node array s it built); set by the constructors, None for
     # hand-made tracks
@@ -54,6 +59,19 @@ class Track:
     @property
     def length(self) -> float:
         return float(self.s[-1])
+
+    @property
+    def is_3d(self) -> bool:
+        """Whether the track is a 3D road (banking and normal curvature; ``olap.track.road``),
+        not a flat road with a grade."""
+        return self.banking is not None
+
+    def road_arrays(self) -> tuple:
+        """(slope theta [rad], banking phi [rad], normal curvature kappa_n [1/m]) per node;
+        zeros of banking and kappa_n on a flat road (``olap.track.road``)."""
+        zero = np.zeros_like(self.s)
+        return (self.grade, zero if self.banking is None else self.banking,
+                zero if self.kappa_n is None else self.kappa_n)
 
     @property
     def ds(self) -> float:
@@ -134,7 +152,8 @@ class Track:
     # ------------------------------------------------------------------ constructors
     @classmethod
     def from_file(cls, path, ds: float = DEFAULT_DS, **kw) -> "Track":
-        """Dispatch on the extension: .csv, .geojson/.json, .toml (segment table)."""
+        """Dispatch on the extension: .csv, .geojson/.json, .toml (segment table), .xml
+        (fastest-lap)."""
         path = Path(path)
         ext = path.suffix.lower()
         if ext == ".csv":
@@ -143,8 +162,48 @@ class Track:
             return cls.from_geojson(path, ds=ds, **kw)
         if ext == ".toml":
             return cls.from_toml(path, ds=ds, **kw)
+        if ext == ".xml":
+            return cls.from_xml(path, ds=ds, **kw)
         raise TrackError(f"{path}: unknown track file type '{ext}'; allowed: .csv "
-                         f"(racetrack-database), .geojson, .toml (segment table)")
+                         f"(racetrack-database), .geojson, .toml (segment table), .xml "
+                         f"(fastest-lap)")
+
+    @classmethod
+    def from_xml(cls, path, ds: float = DEFAULT_DS, closed: bool | None = None,
+                 start_speed: float | None = None, name: str | None = None,
+                 source: str | None = None) -> "Track":
+        """A fastest-lap track file (``<circuit format="discrete" dimensions="3">``, or "2"):
+        the 3D road of its arclength, centre line, yaw / pitch / roll and widths nl, nr with
+        their derivatives, resampled to a uniform step close to ``ds`` (``olap.track.road``:
+        frame, signs, the curvatures). A 3D file gives a 3D track (``is_3d``), a 2D one a flat
+        track. Closed as its ``type`` says, unless ``closed`` = False (a sprint from its first
+        point at ``start_speed``)."""
+        from .road import fastest_lap_road, read_fastest_lap
+
+        path = Path(path)
+        where = source or str(path)
+        check_ds(ds, where)
+        d = read_fastest_lap(path)
+        if closed is not None and not isinstance(closed, (bool, np.bool_)):
+            raise TrackError(f"{where}: closed = {closed!r}: must be true or false")
+        if closed and not d["closed"]:
+            raise TrackError(f"{where}: closed = true, but the file's <circuit type=\"open\">; "
+                             f"allowed: closed = false (or unset) for an open circuit")
+        if closed is False:
+            d["closed"] = False
+        r = fastest_lap_road(where, d, ds)
+        flat = d["dimensions"] == 2
+        kw = {k: r[k] for k in ("s", "x", "y", "z", "heading", "kappa", "grade", "w_left",
+                                "w_right")}
+        if flat:
+            kw["z"], kw["grade"] = np.zeros_like(r["s"]), np.zeros_like(r["s"])
+        else:
+            kw.update(banking=r["banking"], kappa_n=r["kappa_n"], torsion=r["torsion"])
+        recipe = dict(path=str(path), closed=closed, start_speed=start_speed)
+        return cls(name=name or path.stem, closed=d["closed"],
+                   start_speed=_start_speed(start_speed, d["closed"], where),
+                   smoothing="exact", source=where, _recipe=("from_xml", recipe, r["s"]),
+                   **kw)
 
     @classmethod
     def from_csv(cls, path, ds: float = DEFAULT_DS, smoothing: float = DEFAULT_SMOOTHING,

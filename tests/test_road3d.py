@@ -1,0 +1,151 @@
+"""The 3D road (olap.track.road): the ribbon's curvatures, fastest-lap's XML tracks, bad 3D
+input."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from olap import Track, TrackError
+from olap.track.road import MAX_ROAD_ANGLE, ribbon_curvatures
+
+from conftest import shared_file
+
+
+def _rot(psi, theta, phi):
+    """The road frame (columns t, l, n) in olap's world frame: z-y-x Euler angles, theta > 0
+    uphill (a rotation by -theta about the road's l axis) and phi > 0 raising the left edge."""
+    cz, sz = math.cos(psi), math.sin(psi)
+    cy, sy = math.cos(-theta), math.sin(-theta)
+    cx, sx = math.cos(phi), math.sin(phi)
+    Rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    Ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    Rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    return Rz @ Ry @ Rx
+
+
+def test_curvatures_are_the_road_frames_turn_rate():
+    """The formulas against the frame itself: R^T dR/ds (central differences, h = 1e-5 m:
+    error O(h^2) ~ 1e-10 of the rates) is the skew matrix of (tau, -kappa_n, kappa_g) in the
+    road's axes, for angles and rates far from zero; and the frame's t has dz/ds = sin theta
+    (slope > 0 uphill), gravity's lateral component -g cos theta sin phi (left edge up pushes
+    to the right)."""
+    s0, h = 3.0, 1e-5
+    a = {"psi": (0.4, 0.02), "theta": (0.15, -0.01), "phi": (-0.3, 0.004)}  # value, rate
+
+    def frame(s):
+        return _rot(*(v + r * (s - s0) for v, r in a.values()))
+
+    R = frame(s0)
+    W = R.T @ (frame(s0 + h) - frame(s0 - h)) / (2 * h)
+    rates = np.array([W[2, 1], W[0, 2], W[1, 0]])
+    kg, kn, tau = ribbon_curvatures(a["psi"][1], a["theta"][0], a["theta"][1], a["phi"][0],
+                                    a["phi"][1])
+    np.testing.assert_allclose(rates, [tau, -kn, kg], rtol=0, atol=1e-9)
+    assert R[2, 0] == pytest.approx(math.sin(0.15), abs=1e-15)
+    gravity = R.T @ np.array([0.0, 0.0, -9.81])
+    assert gravity[1] == pytest.approx(-9.81 * math.cos(0.15) * math.sin(-0.3), abs=1e-12)
+    assert gravity[2] == pytest.approx(-9.81 * math.cos(0.15) * math.cos(-0.3), abs=1e-12)
+
+
+def test_flat_road_curvatures():
+    """theta = phi = 0: kappa_g = psi', no normal curvature, no torsion (exactly)."""
+    kg, kn, tau = ribbon_curvatures(np.array([0.01, -0.03]), 0.0, 0.0, 0.0, 0.0)
+    assert kg.tolist() == [0.01, -0.03] and not kn.any() and not tau.any()
+
+
+def test_flat_tracks_are_flat_roads():
+    """Tracks from the 2D sources carry no 3D road: banking, kappa_n None, zeros in
+    road_arrays, the grade as the slope."""
+    tr = Track.straight(100.0, grade=0.05)
+    assert not tr.is_3d and tr.banking is None and tr.kappa_n is None
+    theta, phi, kn = tr.road_arrays()
+    assert theta is tr.grade and not phi.any() and not kn.any()
+
+
+def write_xml(path, n=200, radius=100.0, pitch=None, roll=None, nl=6.0, nr=6.0, arclength=None,
+              drop=None, kind="closed"):
+    """A fastest-lap circuit file of a circle turning left (in olap's frame) of ``radius``,
+    constant banking ``roll`` [rad] (default 0), in fastest-lap's frame and signs."""
+    length = 2 * math.pi * radius
+    s = np.arange(n) * length / n if arclength is None else np.asarray(arclength)
+    psi = s / radius
+    roll = np.zeros(n) if roll is None else np.broadcast_to(roll, (n,)).astype(float)
+    pitch = np.zeros(n) if pitch is None else np.broadcast_to(pitch, (n,)).astype(float)
+    arrays = {"arclength": s, "yaw": -psi, "pitch": pitch, "roll": roll,
+              "yaw_dot": np.full(n, -1.0 / radius), "pitch_dot": np.zeros(n),
+              "roll_dot": np.zeros(n), "nl": np.broadcast_to(nl, (n,)),
+              "nr": np.broadcast_to(nr, (n,)), "dnl": np.zeros(n), "dnr": np.zeros(n)}
+    centre = {"x": radius * np.sin(psi), "y": -radius * (1 - np.cos(psi)), "z": np.zeros(n)}
+
+    def el(tag, arr):
+        return f"<{tag}>" + ", ".join(repr(float(v)) for v in arr) + f"</{tag}>"
+
+    body = [el(k, v) for k, v in arrays.items() if k != drop]
+    body.append("<centerline>" + "".join(el(k, v) for k, v in centre.items()) + "</centerline>")
+    path.write_text(f'<circuit format="discrete" type="{kind}" dimensions="3"><header>'
+                    f'<track_length units="m">{length!r}</track_length></header>'
+                    f'<data number_of_points="{n}">' + "".join(body) + "</data></circuit>")
+    return path
+
+
+def test_xml_banked_circle(tmp_path):
+    """A banked circle: curvature cos(phi) / R in the road's plane, -sin(phi) / R normal (the
+    ribbon turns about the world's vertical: part of it is a pitch of the banked frame),
+    torsion 0; the length is the header's, the positions on the circle to the Hermite
+    curves' error (h^4 / (384 R^3) ~ 4e-7 m at 3.1 m steps, R = 100 m)."""
+    phi = math.radians(-20.0)
+    tr = Track.from_file(write_xml(tmp_path / "c.xml", roll=phi), ds=2.0)
+    assert tr.is_3d and tr.closed and tr.length == pytest.approx(200 * math.pi, rel=1e-14)
+    np.testing.assert_allclose(tr.kappa, math.cos(phi) / 100.0, rtol=1e-12)
+    np.testing.assert_allclose(tr.kappa_n, -math.sin(phi) / 100.0, rtol=1e-12)
+    np.testing.assert_allclose(tr.torsion, 0.0, atol=1e-15)
+    np.testing.assert_allclose(tr.banking, phi, rtol=1e-12)
+    np.testing.assert_allclose(np.hypot(tr.x, tr.y - 100.0), 100.0, atol=1e-6)
+    assert tr.heading[-1] - tr.heading[0] == pytest.approx(2 * math.pi, abs=1e-12)
+    again = tr.resampled(1.0)
+    assert again.is_3d and again.n_segments == round(200 * math.pi)
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(roll=math.radians(50.0)), "<roll> at point 1 (s = 0.0 m) is 50.0 deg; allowed: "
+                                    "within +-45 deg"),
+    (dict(pitch=np.r_[np.zeros(10), -0.9, np.zeros(189)]), "<pitch> at point 11"),
+    (dict(arclength=np.r_[np.arange(100.0), 98.0 + np.arange(100.0)]),
+     "<arclength> does not increase at point 101"),
+    (dict(nl=np.r_[np.full(50, 6.0), -7.0, np.full(149, 6.0)]), "the edges cross there"),
+    (dict(nl=120.0), "inner edge folds over itself"),
+    (dict(drop="roll_dot"), "missing element <data>/<roll_dot>"),
+])
+def test_xml_bad_input(tmp_path, change, message):
+    """Bad 3D input is one TrackError naming the element (or where the ribbon folds)."""
+    path = write_xml(tmp_path / "bad.xml", **change)
+    with pytest.raises(TrackError) as exc:
+        Track.from_file(path)
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+    assert str(path) in str(exc.value)
+
+
+def test_xml_mismatched_lengths(tmp_path):
+    path = write_xml(tmp_path / "m.xml")
+    text = path.read_text().replace("<roll>0.0, ", "<roll>")
+    path.write_text(text)
+    with pytest.raises(TrackError, match=r"<roll> has 199 values, <arclength> 200"):
+        Track.from_file(path)
+
+
+def test_fastest_lap_catalunya_3d():
+    """fastest-lap's Catalunya: a 3D road of its header's length, banking within +-10 deg and
+    slope within +-7 deg (Perantoni & Limebeer 2015 fig. 6-7: the same ranges), the slope
+    the elevation's: dz/ds = sin(theta) to the file's own fit (its positions and angles are
+    fitted separately, within 1e-3), periodic."""
+    tr = Track.from_file(shared_file("tracks/fastest-lap/catalunya_3d.xml"), ds=2.0)
+    assert tr.is_3d and tr.closed and tr.length == pytest.approx(4638.112, abs=1e-3)
+    assert np.degrees(np.abs(tr.banking)).max() < 10 and np.degrees(np.abs(tr.grade)).max() < 7
+    assert np.abs(np.gradient(tr.z, tr.s) - np.sin(tr.grade)).max() < 2e-3
+    assert tr.kappa[-1] == tr.kappa[0] and tr.banking[-1] == tr.banking[0]
+    assert np.abs(tr.banking).max() < MAX_ROAD_ANGLE
+    flat = Track.from_file(shared_file("tracks/fastest-lap/catalunya.xml"), ds=2.0)
+    assert not flat.is_3d and not flat.grade.any()
+    assert flat.length == pytest.approx(4634.150, abs=1e-3)
