@@ -149,3 +149,48 @@ def test_fastest_lap_catalunya_3d():
     flat = Track.from_file(shared_file("tracks/fastest-lap/catalunya.xml"), ds=2.0)
     assert not flat.is_3d and not flat.grade.any()
     assert flat.length == pytest.approx(4634.150, abs=1e-3)
+
+
+def test_csv_banking_column(tmp_path):
+    """A CSV with ``banking_deg`` (and z_m): a 3D road, banking in radians inside; a circle
+    of radius 100 m banked at a constant 10 deg (left edge up, a right-hand circle's good
+    side): kappa_g = cos(phi) kappa, kappa_n = -sin(phi) kappa (as the XML circle), to the
+    interpolating spline's fit of 120 points (smoothing 0: ~2e-4 relative in kappa)."""
+    ang = np.linspace(0.0, 2 * math.pi, 120, endpoint=False)
+    rows = [f"{100 * math.cos(a):.6f},{-100 * math.sin(a):.6f},6,6,0,10" for a in ang]
+    path = tmp_path / "bank.csv"
+    path.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m,z_m,banking_deg\n" + "\n".join(rows))
+    tr = Track.from_file(path, ds=2.0, smoothing=0.0)
+    assert tr.is_3d
+    np.testing.assert_allclose(tr.banking, math.radians(10.0), rtol=1e-9)
+    phi = math.radians(10.0)
+    np.testing.assert_allclose(tr.kappa, -math.cos(phi) / 100.0, rtol=1e-3)
+    np.testing.assert_allclose(tr.kappa_n, math.sin(phi) / 100.0, rtol=1e-3)
+    assert tr.resampled(4.0).is_3d
+    path.write_text(path.read_text().replace(",10\n", ",50\n", 1))
+    with pytest.raises(TrackError, match=r"column banking_deg: 50 deg; allowed: within \+-45"):
+        Track.from_file(path)
+
+
+def test_segment_table_road():
+    """A segment table's ``banking`` [deg] and ``normal_curvature`` [1/m]: a banked arc of
+    horizontal radius R turns in the road's plane at cos(phi) / R with normal curvature
+    -sin(phi) / R (the banked curve's classic load m g cos phi + m v^2 sin|phi| / R); a crest
+    has kappa_n = its normal_curvature; a table without them is a flat road."""
+    R, phi = 100.0, math.radians(-20.0)
+    arc = {"type": "arc", "length": 2 * math.pi * R, "radius": R, "direction": "left"}
+    tr = Track.from_segments([{**arc, "banking": -20.0}], ds=2.0)
+    assert tr.is_3d
+    np.testing.assert_allclose(tr.kappa, math.cos(phi) / R, rtol=1e-15)
+    np.testing.assert_allclose(tr.kappa_n, -math.sin(phi) / R, rtol=1e-15)
+    np.testing.assert_allclose(tr.banking, phi, rtol=1e-15)
+    crest = Track.from_segments([{"type": "straight", "length": 50.0},
+                                 {"type": "straight", "length": 60.0,
+                                  "normal_curvature": -1 / 400},
+                                 {"type": "straight", "length": 50.0}], closed=False)
+    assert crest.is_3d and crest.kappa_n.min() == -1 / 400 and not crest.kappa.any()
+    assert not Track.from_segments([arc]).is_3d
+    with pytest.raises(TrackError, match=r"banking at point 1 \(s = 0.0 m\) is 60.0 deg"):
+        Track.from_segments([{**arc, "banking": 60.0}])
+    with pytest.raises(TrackError, match="unknown key"):
+        Track.from_segments([{**arc, "bank": 6.0}])

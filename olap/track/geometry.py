@@ -15,6 +15,7 @@ from ..util import fileio
 from .gps import (DEFAULT_GPS_ACCEL_NOISE, DEFAULT_GPS_NOISE, gps_fixes, gps_smooth, lap_period,
                   wgs84_to_local)
 from .readers import EARTH_RADIUS, geojson_line, read_csv
+from .road import ROAD_KEYS, points_road, segments_road
 from .shape import MAX_STEP_TURN, check_crossings, check_cusp, check_ds, closure, point_columns
 
 
@@ -209,15 +210,19 @@ class Track:
     def from_csv(cls, path, ds: float = DEFAULT_DS, smoothing: float = DEFAULT_SMOOTHING,
                  closed: bool | None = None, start_speed: float | None = None,
                  name: str | None = None, allow_crossing: bool | None = None) -> "Track":
-        """Racetrack-database CSV: columns x_m, y_m, w_tr_right_m, w_tr_left_m [, z_m]. A
-        closed lap when its ends meet (``closed=None``; see ``from_points``)."""
+        """Racetrack-database CSV: columns x_m, y_m, w_tr_right_m, w_tr_left_m [, z_m]
+        [, banking_deg]. A closed lap when its ends meet (``closed=None``; see
+        ``from_points``). ``banking_deg``: the road's banking at each point [deg] (> 0 the
+        left edge higher, ``olap.track.road``; held in radians inside): a 3D road."""
         path = Path(path)
         cols = read_csv(path)
+        bank = cols.get("banking_deg")
         return cls.from_points(cols["x_m"], cols["y_m"], cols["w_tr_left_m"],
                                cols["w_tr_right_m"], cols.get("z_m"), ds=ds, smoothing=smoothing,
                                closed=closed, start_speed=start_speed,
                                name=name or path.stem, source=str(path),
-                               allow_crossing=allow_crossing)
+                               allow_crossing=allow_crossing,
+                               banking=None if bank is None else np.radians(bank))
 
     @classmethod
     def from_geojson(cls, path, width: float = 12.0, ds: float = DEFAULT_DS,
@@ -365,9 +370,14 @@ class Track:
     def from_points(cls, x, y, w_left, w_right, z=None, ds: float = DEFAULT_DS,
                     smoothing: float = DEFAULT_SMOOTHING, closed: bool | None = None,
                     start_speed: float | None = None, name: str = "track",
-                    source: str = "", allow_crossing: bool | None = None) -> "Track":
+                    source: str = "", allow_crossing: bool | None = None,
+                    banking=None) -> "Track":
         """Fit a smoothing cubic spline (periodic when closed) through centre-line points and
         resample it, with widths and elevation, to a uniform step close to ``ds``.
+
+        ``banking``: the road's banking at each point [rad] (> 0 left edge up,
+        ``olap.track.road``), or None: a flat road. With it the track is a 3D road
+        (``road.points_road``).
 
         ``closed``: None (the default) is a closed lap when the ends meet, within the closure
         tolerance (``closure_tolerance``: the track's width at its ends, or two point
@@ -395,14 +405,15 @@ class Track:
             raise TrackError(f"{where}: closed = {closed!r}: must be true or false")
         z_known = z is not None
         x, y, wl, wr, z = point_columns(where, x, y, w_left, w_right, z)
+        bank = None if banking is None else point_columns(where, x, y, wl, wr, banking)[4]
         closed = closure(where, x, y, wl, wr, closed)
         recipe = dict(x=x, y=y, w_left=wl, w_right=wr, z=z if z_known else None,
                       smoothing=smoothing, closed=closed, start_speed=start_speed,
-                      allow_crossing=allow_crossing)
+                      allow_crossing=allow_crossing, banking=bank)
         # recentre: a huge coordinate offset (UTM) must not cost precision
         x0, y0 = float(np.mean(x)), float(np.mean(y))
         x, y = x - x0, y - y0
-        pts = np.column_stack([x, y, wl, wr, z])
+        pts = np.column_stack([x, y, wl, wr, z, np.zeros_like(x) if bank is None else bank])
         step = np.hypot(np.diff(x), np.diff(y))
         keep = np.concatenate([[True], step > 1e-6])  # drop repeated consecutive points
         pts = pts[keep]
@@ -449,14 +460,19 @@ class Track:
         else:
             zn = np.zeros_like(s)
             grade = np.zeros_like(s)
+        road = {}
+        if bank is not None:
+            road = points_road(where, s, un, u, loop[:, 5], closed, sp, kappa, grade, wl_n,
+                               wr_n)
+            kappa = road.pop("kappa")
         if closed:  # exact periodicity of the node arrays
-            for arr in (kappa, wl_n, wr_n, zn, grade):
+            for arr in (kappa, wl_n, wr_n, zn, grade, *road.values()):
                 arr[-1] = arr[0]
         return cls(name=name, s=s, x=px + x0, y=py + y0, heading=heading, kappa=kappa, z=zn,
                    grade=grade, w_left=wl_n, w_right=wr_n, closed=closed,
                    start_speed=_start_speed(start_speed, closed, where), smoothing=smoothing,
                    source=source, info={"crossings": crossings} if crossings else {},
-                   _recipe=("from_points", recipe, s))
+                   _recipe=("from_points", recipe, s), **road)
 
     @classmethod
     def from_toml(cls, path, ds: float = DEFAULT_DS, **kw) -> "Track":
@@ -488,7 +504,9 @@ class Track:
 
         Each segment: ``type`` = "straight" (``length``) or "arc" (``length``, ``radius``,
         ``direction`` = "left" | "right"); optional ``dz`` (elevation change [m], spread
-        linearly) and ``width`` [m]. Every joint is a node; each node carries the curvature,
+        linearly) and ``width`` [m]; and for a 3D road (``olap.track.road.segments_road``)
+        ``banking`` [deg] (> 0 the left edge higher; an arc's ``radius`` is then its
+        horizontal radius) and ``normal_curvature`` [1/m] (< 0 a crest, > 0 a dip). Every joint is a node; each node carries the curvature,
         grade and width of one segment (the tighter side at a joint), with a short cell on the
         other side (``_segment_nodes``): a non-uniform mesh of round(length / ds) steps, on
         which the lap time converges to second order. Heading, positions and elevation are
@@ -510,18 +528,19 @@ class Track:
                 raise TrackError(f"{where}: {key} = {val!r}: must be a finite number {rule}")
         if not isinstance(segments, list) or not segments:
             raise TrackError(f"{where}: 'segment' must be a non-empty array of tables")
-        kap, lens, dzs, wid = [], [], [], []
+        kap, lens, dzs, wid, road = [], [], [], [], []
         for i, sg in enumerate(segments, 1):
             at = f"segment {i}"
             if not isinstance(sg, dict):
                 raise TrackError(f"{at}: must be a table")
             typ = sg.get("type")
             if typ == "straight":
-                check_keys(sg, {"type", "length", "dz", "width", "name"}, at, TrackError)
+                check_keys(sg, {"type", "length", "dz", "width", "name"} | ROAD_KEYS, at,
+                           TrackError)
                 k = 0.0
             elif typ == "arc":
-                check_keys(sg, {"type", "length", "radius", "direction", "dz", "width", "name"},
-                           at, TrackError)
+                check_keys(sg, {"type", "length", "radius", "direction", "dz", "width", "name"}
+                           | ROAD_KEYS, at, TrackError)
                 r = _seg_number(sg, "radius", at)
                 if r <= 0:
                     raise TrackError(f"{at}: radius = {r}: must be > 0 m")
@@ -538,6 +557,7 @@ class Track:
             lens.append(length)
             dzs.append(_seg_number(sg, "dz", at, 0.0))
             wid.append(_seg_number(sg, "width", at, width))
+            road.append([_seg_number(sg, k, at, 0.0) for k in sorted(ROAD_KEYS)])
             if wid[-1] <= 0:
                 raise TrackError(f"{at}: width = {wid[-1]}: must be > 0 m")
         kap, lens, dzs, wid = map(np.asarray, (kap, lens, dzs, wid))
@@ -577,10 +597,13 @@ class Track:
             y = y - (ye[-1] - ye[0]) * s / total
             x[-1], y[-1], z[-1] = x[0], y[0], z[0]
         w = wid[own] / 2.0
+        road = segments_road(where, s, np.asarray(road)[own], kappa, grade, w)
+        if road:
+            kappa = road.pop("kappa")
         return cls(name=name, s=s, x=x, y=y, heading=heading, kappa=kappa, z=z, grade=grade,
                    w_left=w.copy(), w_right=w.copy(), closed=closed,
                    start_speed=_start_speed(start_speed, closed, where), smoothing="exact",
-                   source=source, closure_gap=gap, _recipe=("from_segments", recipe, s))
+                   source=source, closure_gap=gap, _recipe=("from_segments", recipe, s), **road)
 
     @classmethod
     def circle(cls, radius: float, ds: float = 1.0, width: float = 10.0,

@@ -16,6 +16,7 @@ EARTH_RADIUS = 6371008.8  # m, mean radius (IUGG)
 
 
 CSV_COLUMNS = ("x_m", "y_m", "w_tr_right_m", "w_tr_left_m")
+CSV_OPTIONAL = ("z_m", "banking_deg")  # elevation [m]; banking [deg], > 0 left edge up
 
 
 def read_csv(path: Path) -> dict:
@@ -41,11 +42,11 @@ def read_csv(path: Path) -> dict:
     missing = [c for c in CSV_COLUMNS if c not in header]
     if missing:
         raise TrackError(f"{path}: missing column(s) {', '.join(missing)}; expected header "
-                         f"'# x_m,y_m,w_tr_right_m,w_tr_left_m' (optional z_m)")
-    unknown = [c for c in header if c not in CSV_COLUMNS + ("z_m",)]
+                         f"'# x_m,y_m,w_tr_right_m,w_tr_left_m' (optional z_m, banking_deg)")
+    unknown = [c for c in header if c not in CSV_COLUMNS + CSV_OPTIONAL]
     if unknown:
         raise TrackError(f"{path}: unknown column(s) {', '.join(unknown)}; allowed: "
-                         f"{', '.join(CSV_COLUMNS + ('z_m',))}")
+                         f"{', '.join(CSV_COLUMNS + CSV_OPTIONAL)}")
     data = np.empty((len(rows), len(header)))
     for r, (lineno, parts) in enumerate(rows):
         if len(parts) != len(header):
@@ -61,6 +62,9 @@ def read_csv(path: Path) -> dict:
                 raise TrackError(f"{path}: line {lineno}, column {header[c]}: {p} is not "
                                  f"finite")
             data[r, c] = val
+            if header[c] == "banking_deg" and not abs(val) <= 45.0:
+                raise TrackError(f"{path}: line {lineno}, column banking_deg: {p} deg; "
+                                 f"allowed: within +-45 deg")
     if len(rows) < 4:
         raise TrackError(f"{path}: {len(rows)} data rows; a track needs at least 4 points")
     for c, name in enumerate(header):

@@ -235,3 +235,54 @@ def fastest_lap_road(path, d: dict, ds: float) -> dict:
     check_angles(path, out["s"], {"pitch": theta, "roll": phi})
     check_edges(path, out["s"], out["kappa"], out["w_left"], out["w_right"])
     return out
+
+
+# ---------------------------------------------------------------------- point data
+def points_road(where, s, un, u, bank, closed, speed, kappa, grade, w_left, w_right) -> dict:
+    """The 3D road of a point track (``Track.from_points`` with banking): kappa (kappa_g),
+    banking, kappa_n, torsion at its nodes s [m] (spline parameter un; ``speed`` = ds/du
+    there), from the banking [rad] at the points (parameter u; an interpolating cubic spline,
+    periodic when closed), the horizontal curvature ``kappa`` = dpsi/ds and the slope
+    ``grade`` (its rate by central differences on the uniform nodes). s of a point track is
+    the centre line's horizontal arc length; each rate is turned into one per metre of road by
+    the factor cos(theta) (d/ds_road = cos theta d/ds). Errors: banking beyond +-45 deg, edges
+    that cross."""
+    from scipy.interpolate import splev, splrep
+
+    btck = splrep(u, bank, k=3, s=0, per=1 if closed else 0)
+    phi = splev(un, btck)
+    cos = np.cos(grade)
+    dphi = splev(un, btck, der=1) / speed * cos
+    h = s[1] - s[0]
+    if closed:
+        g = grade[:-1]
+        dtheta = np.append((np.roll(g, -1) - np.roll(g, 1)) / (2 * h), 0.0)
+        dtheta[-1] = dtheta[0]
+    else:
+        dtheta = np.gradient(grade, s)
+    kg, kn, tau = ribbon_curvatures(kappa * cos, grade, dtheta * cos, phi, dphi)
+    check_angles(where, s, {"banking": phi, "slope": grade})
+    check_edges(where, s, kg, w_left, w_right)
+    return {"kappa": kg, "banking": phi, "kappa_n": kn, "torsion": tau}
+
+
+# ---------------------------------------------------------------------- segment tables
+ROAD_KEYS = frozenset({"banking", "normal_curvature"})  # a segment's 3D keys (sorted: columns)
+
+
+def segments_road(where, s, road, kappa, grade, width) -> dict:
+    """The 3D road of a segment table (``Track.from_segments``), or {} where no segment has a
+    3D key (a flat road): per node (columns of ``road``, the node's segment's ``banking``
+    [deg] and ``normal_curvature`` [1/m]) kappa (kappa_g), banking [rad], kappa_n, torsion.
+    Each segment has a constant banking phi, heading rate psi' = ``kappa`` (an arc's
+    horizontal curvature 1 / radius) and slope ``grade``; its ``normal_curvature`` c is the
+    rate of its slope the loads see, theta' = c (a crest or dip of radius 1 / |c| on an
+    unbanked road: kappa_n = c; the elevation still follows ``dz``, so give a short crest
+    dz = 0 at its top). Errors: banking beyond +-45 deg, edges that cross."""
+    if not np.any(road):
+        return {}
+    phi = np.radians(road[:, 0])
+    check_angles(where, s, {"banking": phi})
+    kg, kn, tau = ribbon_curvatures(kappa, grade, road[:, 1], phi, 0.0)
+    check_edges(where, s, kg, width, width)
+    return {"kappa": kg, "banking": phi, "kappa_n": kn, "torsion": tau}
