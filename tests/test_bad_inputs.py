@@ -74,9 +74,10 @@ CSV_CASES = [
      ["missing column(s) y_m", "expected header '# x_m,y_m,w_tr_right_m,w_tr_left_m'"]),
     ("extra value in a row", [HEADER] + RING[:6] + [RING[6] + ",1.0"] + RING[7:],
      ["line 8: 5 values, expected 4 (x_m,y_m,w_tr_right_m,w_tr_left_m)"]),
-    ("extra column", ["# x_m,y_m,w_tr_right_m,w_tr_left_m,banking_deg"]
+    ("extra column", ["# x_m,y_m,w_tr_right_m,w_tr_left_m,camber_deg"]
      + [r + ",2.0" for r in RING],
-     ["unknown column(s) banking_deg", "allowed: x_m, y_m, w_tr_right_m, w_tr_left_m, z_m"]),
+     ["unknown column(s) camber_deg",
+      "allowed: x_m, y_m, w_tr_right_m, w_tr_left_m, z_m, banking_deg"]),
     ("text in a width", [HEADER] + RING[:9] + ["95.0,30.0,5.0,wide"] + RING[10:],
      ["line 11, column w_tr_left_m: 'wide' is not a number"]),
     ("inf in x", [HEADER] + RING[:2] + ["inf,10.0,5.0,5.0"] + RING[3:],
