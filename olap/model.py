@@ -92,6 +92,13 @@ class VehicleModel(Protocol):
         (``olap.qss.tables``): ("ellipse", an ``EllipseGrip``) or ("envelope", an
         ``EnvelopeGrip``)."""
 
+    def qss_road_grip(self) -> tuple:
+        """(kind, source): the grip the QSS drives on over a 3D road (``olap.track.road``:
+        banking, slope and normal curvature change the load and the lateral balance):
+        ("road_ellipse", a ``RoadEllipseGrip``), tabulated per node by ``olap.qss.road``.
+        A model that cannot drive a 3D road yet raises a VehicleError saying so (never a flat
+        road's grip in its place)."""
+
     # ------------------------------------------------------------------ OCP
     def structure_key(self) -> tuple:
         """What the NLP's shape depends on beyond the parameter values."""
@@ -163,6 +170,18 @@ class EllipseGrip(Protocol):
         """(Fx_max, Fy_max) [N] at speeds v [m/s] (numpy; eq. 3-4)."""
 
 
+class RoadEllipseGrip(Protocol):
+    """A "road_ellipse" grip (``qss_road_grip``): a friction ellipse whose pure longitudinal
+    and lateral forces are quadratic in the normal load, on a load that is the road's apparent
+    vertical acceleration times the mass plus the downforce (``olap.qss.road``)."""
+
+    mass: float
+
+    def road_grip_coeffs(self) -> tuple:
+        """(k, cx0, cx1, cy0, cy1): the downforce k v^2 [N] (k [N s^2/m^2]) and Fx_max =
+        cx0 Fz + cx1 Fz^2, Fy_max = cy0 Fz + cy1 Fz^2 [N] at total normal load Fz [N]."""
+
+
 class EnvelopeGrip(Protocol):
     """An "envelope" grip (``qss_grip``): a car's exact drive and braking force capacities over
     (v, ay). A frozen dataclass (its fields key the tables' caches)."""
@@ -193,4 +212,4 @@ def missing_members(obj) -> list:
     return [name for name in MEMBERS if not hasattr(obj, name)]
 
 
-__all__ = ["EllipseGrip", "EnvelopeGrip", "MEMBERS", "VehicleModel", "missing_members"]
+__all__ = ["EllipseGrip", "EnvelopeGrip", "RoadEllipseGrip", "MEMBERS", "VehicleModel", "missing_members"]

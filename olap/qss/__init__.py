@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import os
 import time as _time
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
@@ -54,6 +55,8 @@ import numpy as np
 from ..lap import Lap, make_lap, segment_grade
 from ..model import VehicleModel
 from . import kernel
+from ..errors import SolverError
+from .road import road_apex_speeds, road_grip, road_usage
 from .tables import TABLE_DV, apex_speeds, vehicle_tables
 
 MAX_LAPS = 200  # passes of a closed lap that no corner limits, until its profile is periodic
@@ -93,7 +96,7 @@ def _kernel(use_numba: bool | None, model: str = "ellipse"):
 # that much Python kernel time is spent (the next lap included, by its nodes), then numba: at
 # most twice the cost of the better choice in hindsight, whatever the process does next.
 PYTHON_BUDGET = 0.5  # s of pure-Python kernel time per process before the compiled kernel
-PY_NODE_TIME = {"ellipse": 16e-6, "envelope": 35e-6}  # s per node, both passes (Spa, 1 m)
+PY_NODE_TIME = {"ellipse": 16e-6, "envelope": 35e-6, "road_ellipse": 20e-6}  # s per node, both passes (Spa, 1 m)
 
 
 class _Tier:
@@ -129,7 +132,12 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
     kappa = np.ascontiguousarray(track.kappa[:M], dtype=float)
     cap = vehicle.speed_cap
     model, grip, FD = vehicle_tables(vehicle, cap)
-    vapex = np.ascontiguousarray(apex_speeds(vehicle, kappa, model, grip, cap), dtype=float)
+    if track.is_3d:  # the grip at each node's own load (olap.qss.road); kernel key: the index
+        model, grip, vapex = _road(track, vehicle, M, cap)
+        kappa = np.arange(M, dtype=float)
+    else:
+        vapex = np.ascontiguousarray(apex_speeds(vehicle, kappa, model, grip, cap),
+                                     dtype=float)
     kd, cseg = vehicle.resistance_coeffs(segment_grade(track))
     cseg = np.ascontiguousarray(cseg, dtype=float)
     v_start = float(track.start_speed or 0.0) if not closed else 0.0
@@ -157,11 +165,25 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
         message = (f"start speed {v_start:.2f} m/s ({v_start * 3.6:.1f} km/h) is above the "
                    f"{rv[0]:.2f} m/s ({rv[0] * 3.6:.1f} km/h) from which the car can still "
                    f"brake for {where}")
+    channels = {"v_apex_mps": np.concatenate([vapex, vapex[:1]]) if closed else vapex}
     lap = make_lap(track, vehicle, v, method="qss", success=success, status=status,
-                   message=message, solve_time=_time.perf_counter() - t0,
-                   channels={"v_apex_mps": np.concatenate([vapex, vapex[:1]]) if closed
-                             else vapex})
+                   message=message, solve_time=_time.perf_counter() - t0, channels=channels)
+    if track.is_3d:  # the normal load and friction usage at the road's load
+        full = road_grip(vehicle.qss_road_grip()[1], track, track.n_segments + 1)
+        lap.channels["usage"] = road_usage(full, lap.v, lap.drive - lap.brake)
+        lap = replace(lap, fz=full[4][:, 0] + full[4][:, 1] * lap.v ** 2)
     return lap
+
+
+def _road(track, vehicle, nodes, cap):
+    """(model, grip, apex speeds) of ``vehicle`` on the 3D road ``track``'s first ``nodes``
+    nodes (``olap.qss.road``); the car's ``qss_road_grip`` raises where its model has none."""
+    kind, car = vehicle.qss_road_grip()
+    if kind != "road_ellipse":
+        raise SolverError(f"{type(vehicle).__name__}.qss_road_grip(): kind {kind!r}; allowed: "
+                          f"'road_ellipse'")
+    grip = road_grip(car, track, nodes)
+    return kind, grip, np.ascontiguousarray(road_apex_speeds(track, grip, cap))
 
 
 def _first_limit(track, vehicle, vapex):

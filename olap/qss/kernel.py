@@ -53,6 +53,35 @@ def _grip_ellipse(w, kappa, m, grip, forward):
     return fxm * q, sx * dvdw * q - fxm * r * drdw / q
 
 
+def _grip_road(w, key, m, grip, forward):
+    """The same on a 3D road (``olap.qss.road``): the friction ellipse at node ``int(key)``'s
+    own load, grip = (cx0, cx1, cy0, cy1, LOAD, LAT) with Fz = A + B w, Fy = P w + Q (LOAD
+    row (A, B), LAT row (P, Q); Fx_max = cx0 Fz + cx1 Fz^2, Fy_max likewise): exact, no speed
+    table. The kernel hands a 3D road's grip the node's index where a flat one gets its
+    curvature (``olap.qss.solve_qss``). Returns (force [N], d force / d w); (0, 0) at or
+    beyond the lateral limit or where the load vanishes."""
+    i = int(key)
+    a, b = grip[4][i, 0], grip[4][i, 1]
+    fz = a + b * w
+    if fz <= 0.0:
+        return 0.0, 0.0
+    fxm = grip[0] * fz + grip[1] * fz * fz
+    fym = grip[2] * fz + grip[3] * fz * fz
+    fy = grip[5][i, 0] * w + grip[5][i, 1]
+    dfy = grip[5][i, 0]
+    if fy < 0.0:
+        fy = -fy
+        dfy = -dfy
+    if fym <= fy or fxm <= 0.0:
+        return 0.0, 0.0
+    r = fy / fym
+    q = math.sqrt(1.0 - r * r)
+    dfxm = (grip[0] + 2.0 * grip[1] * fz) * b
+    dfym = (grip[2] + 2.0 * grip[3] * fz) * b
+    drdw = (dfy - r * dfym) / fym
+    return fxm * q, dfxm * q - fxm * r * drdw / q
+
+
 def _grip_envelope(w, kappa, m, grip, forward):
     """The same from a car's envelope, for driving (``forward``) or braking; grip =
     (dv, dt, AY, XD, XB) of ``olap.qss.tables.kernel_tables``."""
@@ -131,11 +160,14 @@ def table_grip_d(w, kappa, dv, dt, AY, X):
 
 def _node_grip(w, kappa, m, grip, forward):
     """The grip a node leaves, (force [N], d force / d w): ``_grip_ellipse`` of ellipse tables
-    (dv, FX, FY), ``_grip_envelope`` of envelope tables (dv, dt, AY, XD, XB). Compiled, numba
+    (dv, FX, FY), ``_grip_envelope`` of envelope tables (dv, dt, AY, XD, XB), ``_grip_road``
+    of a 3D road's per-node grip (six entries). Compiled, numba
     compiles it once per type of the tables, and its dead branch is pruned (``len`` of a
     tuple argument is a constant to numba): no branch per node there."""
     if len(grip) == 3:
         return _grip_ellipse(w, kappa, m, grip, forward)
+    if len(grip) == 6:
+        return _grip_road(w, kappa, m, grip, forward)
     return _grip_envelope(w, kappa, m, grip, forward)
 
 
@@ -370,9 +402,10 @@ def _seam_closed(v0, arrival, L, kd, me, m):
 
 # what numba inlines into its callers (the segment equation and the grip lookups: 3x faster a
 # step than called functions), and what it compiles as functions of their own
-INLINE = ("_table", "_grip_ellipse", "table_grip_d", "_grip_envelope", "_rhs")
+INLINE = ("_table", "_grip_ellipse", "table_grip_d", "_grip_envelope", "_grip_road", "_rhs")
 COMPILED = ("_step", "_seam_closed", "_pass", "_repeat", "passes")
-GRIPS = {"ellipse": "_grip_ellipse", "envelope": "_grip_envelope"}  # each model's lookup
+GRIPS = {"ellipse": "_grip_ellipse", "envelope": "_grip_envelope",
+         "road_ellipse": "_grip_road"}  # each model's lookup
 
 
 def compiled_passes(model: str):

@@ -131,6 +131,13 @@ class VehicleBase:
         """Longitudinal inertia m + m_f [kg] (eq. 1)."""
         return self.mass + self.rotating_mass
 
+    def qss_road_grip(self) -> tuple:
+        """The QSS grip on a 3D road (``olap.model.VehicleModel.qss_road_grip``): a model
+        without one raises a VehicleError naming it (banking and crests are never ignored)."""
+        raise VehicleError(f"{self.name}: a 3D road (banking, crests) is not yet supported for "
+                           f"the {getattr(self, 'model', type(self).__name__)} model; allowed: "
+                           f"a point-mass car (model = 'point_mass'), or a flat track")
+
     def downforce(self, v):
         """F_L = 1/2 rho cla v^2 [N] (eq. 6b)."""
         return 0.5 * self.aero.rho * self.aero.cla * v * v

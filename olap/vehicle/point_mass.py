@@ -187,6 +187,20 @@ class Vehicle(VehicleBase):
         forces ``tyre_limits(v)`` (eq. 3, 4)."""
         return "ellipse", self
 
+    def qss_road_grip(self) -> tuple:
+        """The grip the QSS drives on over a 3D road (``olap.qss.road``): ("road_ellipse",
+        self), the friction ellipse of eq. 13 at the road's normal load (``road_grip_coeffs``)."""
+        return "road_ellipse", self
+
+    def road_grip_coeffs(self) -> tuple:
+        """(k, cx0, cx1, cy0, cy1): downforce k v^2 [N] (eq. 6b, k = 1/2 rho cla) and the
+        tyres' quadratic forms Fx_max = cx0 Fz + cx1 Fz^2, Fy_max = cy0 Fz + cy1 Fz^2 [N]
+        (eq. 3-4, ``Tyre.longitudinal_coeffs``, ``lateral_coeffs``)."""
+        cx0, cx1 = self.tyre.longitudinal_coeffs()
+        cy0, cy1 = self.tyre.lateral_coeffs()
+        return (0.5 * self.aero.rho * self.aero.cla, float(cx0), float(cx1), float(cy0),
+                float(cy1))
+
     def grip_limits(self, v, fy):
         """(drive, brake) tyre force left [N] with a lateral force fy [N] at speed v [m/s]:
         the friction ellipse of eq. 13, the same both ways (numpy, vectorised)."""

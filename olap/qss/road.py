@@ -1,0 +1,105 @@
+"""The QSS on a 3D road (``olap.track.road``): a car's "road_ellipse" grip tabulated per node,
+and the apex speeds it implies.
+
+On a road of slope theta, banking phi, in-plane curvature kappa_g and normal curvature kappa_n
+(Lovato & Massaro 2022, eq. 10-12, the quasi-steady balances in the road frame), a car at
+speed v on the centre line has
+
+* normal load    Fz = m (g cos theta cos phi + v^2 kappa_n) + k v^2    (downforce k v^2);
+* lateral force  Fy = m (v^2 kappa_g + g cos theta sin phi)            (banking's gravity);
+* along the road the slope's gravity m g sin theta, as the grade on a flat road
+  (``resistance_coeffs(grade)``, with grade = theta);
+
+and its tyres' friction ellipse at that load: the longitudinal force left is
+Fx_max(Fz) sqrt(1 - (Fy / Fy_max(Fz))^2) (seed paper eq. 13), Fx_max, Fy_max quadratic in Fz
+(``RoadEllipseGrip.road_grip_coeffs``). Per node i both are affine in w = v^2:
+Fz = A_i + B_i w, Fy = P_i w + Q_i: the kernel's ``_grip_road`` evaluates the ellipse exactly
+(no speed table), with its derivative in w for the Newton steps.
+
+The apex speed of a node is the largest v up to the car's cap from which every slower speed
+keeps the lateral force within the ellipse (|Fy| <= Fy_max(Fz), Fz > 0): the first root of
+Fy_max(A + B w) - |P w + Q| above w = 0 (``road_apex_speeds``: a scan, then bisection to
+1e-13 relative, its feasible side). Where even standstill is beyond it (the banking steeper
+than the friction holds: tan|phi| > mu) the QSS cannot start the node and says so.
+
+Rolling resistance stays that of the flat road's model (m g frr cos theta + the downforce's):
+the banking's cos phi and the v^2 kappa_n load change it by frr times them, < 3e-4 of the
+weight on the fastest-lap circuits (frr 0.015, |phi| < 10 deg, |kappa_n| v^2 < 0.3 g).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import SolverError
+from ..vehicle import G
+
+SCAN_POINTS = 512  # w samples per node for the first root of the lateral margin
+
+
+def road_grip(car, track, nodes: int) -> tuple:
+    """The kernel's "road_ellipse" grip of ``car`` (a ``RoadEllipseGrip``) on the first
+    ``nodes`` nodes of ``track``: (cx0, cx1, cy0, cy1, LOAD, LAT), LOAD (nodes, 2) = (A, B)
+    and LAT (nodes, 2) = (P, Q) of the module docstring."""
+    k, cx0, cx1, cy0, cy1 = car.road_grip_coeffs()
+    theta, phi, kn = (np.asarray(a[:nodes], dtype=float) for a in track.road_arrays())
+    m = float(car.mass)
+    tilt = np.cos(theta)
+    load = np.column_stack([m * G * tilt * np.cos(phi), m * kn + k])
+    lat = np.column_stack([m * np.asarray(track.kappa[:nodes], float),
+                           m * G * tilt * np.sin(phi)])
+    return (float(cx0), float(cx1), float(cy0), float(cy1), np.ascontiguousarray(load),
+            np.ascontiguousarray(lat))
+
+
+def lateral_margin(grip, w, rows=slice(None)):
+    """Fy_max(Fz) - |Fy| [N] at speed^2 w (numpy, one column per node of ``rows``), -inf where
+    the load Fz <= 0 (the car leaves the road)."""
+    cx0, cx1, cy0, cy1, load, lat = grip
+    fz = load[rows, 0] + load[rows, 1] * w
+    margin = cy0 * fz + cy1 * fz * fz - np.abs(lat[rows, 0] * w + lat[rows, 1])
+    return np.where(fz > 0, margin, -np.inf)
+
+
+def road_apex_speeds(track, grip, cap: float) -> np.ndarray:
+    """Apex speeds [m/s] of the nodes of ``grip`` (``road_grip``): the largest v <= cap up to
+    which the lateral margin stays >= 0 (module docstring). SolverError naming the node where
+    the car cannot stand (the margin < 0 at v = 0)."""
+    n = grip[4].shape[0]
+    w0 = np.zeros(n)
+    stand = lateral_margin(grip, w0)
+    bad = np.nonzero(stand < 0)[0]
+    if len(bad):
+        i = int(bad[0])
+        theta, phi, _ = track.road_arrays()
+        raise SolverError(f"{track.name}: at s = {track.s[i]:.0f} m the car slides off the "
+                          f"road at standstill: banking {np.degrees(phi[i]):.1f} deg and "
+                          f"slope {np.degrees(theta[i]):.1f} deg need more lateral grip than "
+                          f"its tyres have; allowed: banking within the friction angle "
+                          f"(tan|phi| < mu)")
+    wcap = cap * cap
+    grid = wcap * np.linspace(0.0, 1.0, SCAN_POINTS + 1)
+    margins = lateral_margin(grip, grid[:, None])  # (points, nodes)
+    below = margins < 0
+    first = np.where(below.any(axis=0), np.argmax(below, axis=0), -1)
+    apex = np.full(n, wcap)
+    cut = np.nonzero(first > 0)[0]
+    lo, hi = grid[first[cut] - 1], grid[first[cut]]
+    for _ in range(200):
+        if not len(cut) or np.all(hi - lo <= 1e-13 * (1.0 + hi)):
+            break
+        mid = 0.5 * (lo + hi)
+        ok = lateral_margin(grip, mid, cut) >= 0
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    apex[cut] = lo
+    return np.minimum(np.sqrt(apex), cap)
+
+
+def road_usage(grip, v, fx):
+    """The friction-ellipse usage (Fx / Fx_max)^2 + (Fy / Fy_max)^2 at the road's load, per
+    node of ``grip`` at speeds v [m/s] and tyre force fx [N] (drive > 0): a 3D lap's
+    ``usage`` channel."""
+    cx0, cx1, cy0, cy1, load, lat = grip
+    w = np.asarray(v, float) ** 2
+    fz = load[:, 0] + load[:, 1] * w
+    fy = lat[:, 0] * w + lat[:, 1]
+    return (fx / (cx0 * fz + cx1 * fz * fz)) ** 2 + (fy / (cy0 * fz + cy1 * fz * fz)) ** 2
