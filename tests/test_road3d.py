@@ -194,3 +194,15 @@ def test_segment_table_road():
         Track.from_segments([{**arc, "banking": 60.0}])
     with pytest.raises(TrackError, match="unknown key"):
         Track.from_segments([{**arc, "bank": 6.0}])
+
+
+def test_xml_flatten(tmp_path):
+    """``flatten=True``: the same centre line and s with elevation and banking ignored, the
+    heading's rate as curvature (1 / R on the banked circle, not cos(phi) / R)."""
+    path = write_xml(tmp_path / "c.xml", roll=math.radians(-20.0))
+    flat = Track.from_xml(path, flatten=True)
+    assert not flat.is_3d and not flat.grade.any()
+    np.testing.assert_allclose(flat.kappa, 0.01, rtol=1e-12)
+    assert flat.resampled(1.0).kappa[0] == pytest.approx(0.01, rel=1e-12)
+    with pytest.raises(TrackError, match="flatten = 'yes': must be true or false"):
+        Track.from_xml(path, flatten="yes")

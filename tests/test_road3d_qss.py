@@ -179,3 +179,13 @@ def test_banking_beyond_friction_at_standstill():
     car = Vehicle(mass=800.0, tyre=Tyre(pdy1=0.8, pdy2=0.0))
     with pytest.raises(SolverError, match=r"at s = 0 m the car slides off the road"):
         solve_qss(_banked_circle(-44.0), car)
+
+
+def test_ocp_refuses_a_3d_road():
+    """The OCP does not drive a 3D road's banking yet: its lap is one SolverError, never a flat
+    road's lap on a banked track."""
+    from olap.lap import make_lap
+
+    tr = _banked_circle(-10.0)
+    with pytest.raises(SolverError, match="3D road .* not yet supported by the ocp solver"):
+        make_lap(tr, _car(), np.full(len(tr.s), 30.0), method="ocp")

@@ -231,6 +231,9 @@ def segment_path_lengths(track, n=None, xi=None) -> np.ndarray:
     return ds * 0.5 * (sigma[:-1] + sigma[1:])
 
 
+ROAD_3D_METHODS = frozenset({"qss"})  # the solvers whose laps drive a 3D road's banking
+
+
 def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", success=True,
              status="ok", message="", iterations=0, solve_time=0.0, channels=None,
              info=None, solution=None, tyre_drag=None) -> Lap:
@@ -243,7 +246,14 @@ def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", succe
     acceleration), so the segment time is 2 L / (v_i + v_i+1) and the wheel force
     F = (m + m_f) a + kd mean(v^2) + c(grade) of eq. 1 is exact for the profile; a dynamic
     car's tyres also drag in corners (``tyre_drag``: per segment [N], added to F).
+
+    A 3D road (``track.is_3d``: banking, crests) is driven only by the solvers of
+    ``ROAD_3D_METHODS``; a lap of another on it is a SolverError (its banking was ignored).
     """
+    if getattr(track, "is_3d", False) and method not in ROAD_3D_METHODS:
+        raise SolverError(f"{track.name}: a 3D road (banking, crests) is not yet supported by "
+                          f"the {method} solver; allowed: the QSS (olap.solve_qss), or a flat "
+                          f"track")
     v = np.asarray(v, dtype=float)
     seg_len = segment_path_lengths(track, n, xi)
     n = np.zeros_like(v) if n is None else np.asarray(n, float)

@@ -133,7 +133,9 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
     cap = vehicle.speed_cap
     model, grip, FD = vehicle_tables(vehicle, cap)
     if track.is_3d:  # the grip at each node's own load (olap.qss.road); kernel key: the index
-        model, grip, vapex = _road(track, vehicle, M, cap)
+        model, grip, vapex = _road(track, vehicle, cap)
+        full, grip = grip, grip[:4] + (grip[4][:M], grip[5][:M])
+        vapex = np.ascontiguousarray(vapex[:M])
         kappa = np.arange(M, dtype=float)
     else:
         vapex = np.ascontiguousarray(apex_speeds(vehicle, kappa, model, grip, cap),
@@ -169,20 +171,19 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
     lap = make_lap(track, vehicle, v, method="qss", success=success, status=status,
                    message=message, solve_time=_time.perf_counter() - t0, channels=channels)
     if track.is_3d:  # the normal load and friction usage at the road's load
-        full = road_grip(vehicle.qss_road_grip()[1], track, track.n_segments + 1)
         lap.channels["usage"] = road_usage(full, lap.v, lap.drive - lap.brake)
         lap = replace(lap, fz=full[4][:, 0] + full[4][:, 1] * lap.v ** 2)
     return lap
 
 
-def _road(track, vehicle, nodes, cap):
-    """(model, grip, apex speeds) of ``vehicle`` on the 3D road ``track``'s first ``nodes``
-    nodes (``olap.qss.road``); the car's ``qss_road_grip`` raises where its model has none."""
+def _road(track, vehicle, cap):
+    """(model, grip, apex speeds) of ``vehicle`` at every node of the 3D road ``track``
+    (``olap.qss.road``); the car's ``qss_road_grip`` raises where its model has none."""
     kind, car = vehicle.qss_road_grip()
     if kind != "road_ellipse":
         raise SolverError(f"{type(vehicle).__name__}.qss_road_grip(): kind {kind!r}; allowed: "
                           f"'road_ellipse'")
-    grip = road_grip(car, track, nodes)
+    grip = road_grip(car, track, len(track.s))
     return kind, grip, np.ascontiguousarray(road_apex_speeds(track, grip, cap))
 
 

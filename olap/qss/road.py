@@ -18,8 +18,7 @@ Fz = A_i + B_i w, Fy = P_i w + Q_i: the kernel's ``_grip_road`` evaluates the el
 
 The apex speed of a node is the largest v up to the car's cap from which every slower speed
 keeps the lateral force within the ellipse (|Fy| <= Fy_max(Fz), Fz > 0): the first root of
-Fy_max(A + B w) - |P w + Q| above w = 0 (``road_apex_speeds``: a scan, then bisection to
-1e-13 relative, its feasible side). Where even standstill is beyond it (the banking steeper
+Fy_max(A + B w) - |P w + Q| above w = 0 (``road_apex_speeds``, in closed form). Where even standstill is beyond it (the banking steeper
 than the friction holds: tan|phi| > mu) the QSS cannot start the node and says so.
 
 Rolling resistance stays that of the flat road's model (m g frr cos theta + the downforce's):
@@ -32,9 +31,6 @@ import numpy as np
 
 from ..errors import SolverError
 from ..vehicle import G
-
-SCAN_POINTS = 512  # w samples per node for the first root of the lateral margin
-
 
 def road_grip(car, track, nodes: int) -> tuple:
     """The kernel's "road_ellipse" grip of ``car`` (a ``RoadEllipseGrip``) on the first
@@ -62,11 +58,15 @@ def lateral_margin(grip, w, rows=slice(None)):
 
 def road_apex_speeds(track, grip, cap: float) -> np.ndarray:
     """Apex speeds [m/s] of the nodes of ``grip`` (``road_grip``): the largest v <= cap up to
-    which the lateral margin stays >= 0 (module docstring). SolverError naming the node where
-    the car cannot stand (the margin < 0 at v = 0)."""
-    n = grip[4].shape[0]
-    w0 = np.zeros(n)
-    stand = lateral_margin(grip, w0)
+    which the lateral margin Fy_max(Fz) - |Fy| stays >= 0 and the load Fz > 0 (module
+    docstring), in closed form. The margin is min(g+, g-), g+-(w) = Fy_max(A + B w) -+ (P w +
+    Q), two quadratics in w, both >= 0 at w = 0: the apex is the first w > 0 where one of
+    them falls below 0 (a concave one's positive root, a convex one's smaller root where its
+    roots are real and positive), or where the load vanishes (w = -A / B, B < 0). SolverError
+    naming the node where the car cannot stand (the margin < 0 at v = 0)."""
+    cx0, cx1, cy0, cy1, load, lat = grip
+    n = load.shape[0]
+    stand = lateral_margin(grip, np.zeros(n))
     bad = np.nonzero(stand < 0)[0]
     if len(bad):
         i = int(bad[0])
@@ -76,22 +76,30 @@ def road_apex_speeds(track, grip, cap: float) -> np.ndarray:
                           f"slope {np.degrees(theta[i]):.1f} deg need more lateral grip than "
                           f"its tyres have; allowed: banking within the friction angle "
                           f"(tan|phi| < mu)")
+    A, B, P, Q = load[:, 0], load[:, 1], lat[:, 0], lat[:, 1]
     wcap = cap * cap
-    grid = wcap * np.linspace(0.0, 1.0, SCAN_POINTS + 1)
-    margins = lateral_margin(grip, grid[:, None])  # (points, nodes)
-    below = margins < 0
-    first = np.where(below.any(axis=0), np.argmax(below, axis=0), -1)
-    apex = np.full(n, wcap)
-    cut = np.nonzero(first > 0)[0]
-    lo, hi = grid[first[cut] - 1], grid[first[cut]]
-    for _ in range(200):
-        if not len(cut) or np.all(hi - lo <= 1e-13 * (1.0 + hi)):
-            break
-        mid = 0.5 * (lo + hi)
-        ok = lateral_margin(grip, mid, cut) >= 0
-        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
-    apex[cut] = lo
-    return np.minimum(np.sqrt(apex), cap)
+    apex = np.where(B < 0, -A / np.where(B < 0, B, -1.0), np.inf)
+    for sign in (1.0, -1.0):
+        a = cy1 * B * B
+        b = 2.0 * cy1 * A * B + cy0 * B - sign * P
+        c = cy0 * A + cy1 * A * A - sign * Q  # >= 0 (standing checked)
+        apex = np.minimum(apex, _first_fall(a, b, c))
+    return np.minimum(np.sqrt(np.minimum(apex, wcap)), cap)
+
+
+def _first_fall(a, b, c):
+    """The first w > 0 where a w^2 + b w + c (>= 0 at w = 0) falls below 0, inf where it never
+    does; the roots in the cancellation-free form 2 c / (-b +- sqrt(b^2 - 4 a c))."""
+    disc = b * b - 4.0 * a * c
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        root = np.sqrt(np.maximum(disc, 0.0))
+        # a < 0: one positive root, 2 c / (-b + root) if b <= 0 else (-b - root) / (2 a)
+        concave = np.where(b <= 0, 2.0 * c / (-b + root), (-b - root) / (2.0 * a))
+        # a > 0 with b < 0 and real roots: the smaller, 2 c / (-b + root)
+        convex = np.where((b < 0) & (disc >= 0), 2.0 * c / (-b + root), np.inf)
+        linear = np.where(b < 0, -c / b, np.inf)
+    out = np.where(a < 0, concave, np.where(a > 0, convex, linear))
+    return np.where(np.isnan(out) | (out < 0), np.inf, out)
 
 
 def road_usage(grip, v, fx):

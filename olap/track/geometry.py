@@ -172,13 +172,15 @@ class Track:
     @classmethod
     def from_xml(cls, path, ds: float = DEFAULT_DS, closed: bool | None = None,
                  start_speed: float | None = None, name: str | None = None,
-                 source: str | None = None) -> "Track":
+                 source: str | None = None, flatten: bool = False) -> "Track":
         """A fastest-lap track file (``<circuit format="discrete" dimensions="3">``, or "2"):
         the 3D road of its arclength, centre line, yaw / pitch / roll and widths nl, nr with
         their derivatives, resampled to a uniform step close to ``ds`` (``olap.track.road``:
         frame, signs, the curvatures). A 3D file gives a 3D track (``is_3d``), a 2D one a flat
         track. Closed as its ``type`` says, unless ``closed`` = False (a sprint from its first
-        point at ``start_speed``)."""
+        point at ``start_speed``). ``flatten``: the same centre line with its elevation and
+        banking ignored (a flat track: the heading's rate dpsi/ds as its curvature, the same
+        s), for comparing a 3D road with its flat twin."""
         from .road import fastest_lap_road, read_fastest_lap
 
         path = Path(path)
@@ -193,14 +195,17 @@ class Track:
         if closed is False:
             d["closed"] = False
         r = fastest_lap_road(where, d, ds)
-        flat = d["dimensions"] == 2
+        if not isinstance(flatten, (bool, np.bool_)):
+            raise TrackError(f"{where}: flatten = {flatten!r}: must be true or false")
+        flat = d["dimensions"] == 2 or flatten
         kw = {k: r[k] for k in ("s", "x", "y", "z", "heading", "kappa", "grade", "w_left",
                                 "w_right")}
         if flat:
             kw["z"], kw["grade"] = np.zeros_like(r["s"]), np.zeros_like(r["s"])
+            kw["kappa"] = r["kappa_flat"]
         else:
             kw.update(banking=r["banking"], kappa_n=r["kappa_n"], torsion=r["torsion"])
-        recipe = dict(path=str(path), closed=closed, start_speed=start_speed)
+        recipe = dict(path=str(path), closed=closed, start_speed=start_speed, flatten=flatten)
         return cls(name=name or path.stem, closed=d["closed"],
                    start_speed=_start_speed(start_speed, d["closed"], where),
                    smoothing="exact", source=where, _recipe=("from_xml", recipe, r["s"]),

@@ -183,7 +183,8 @@ def read_fastest_lap(path: Path) -> dict:
 def fastest_lap_road(path, d: dict, ds: float) -> dict:
     """The road of a fastest-lap file's arrays ``d`` (``read_fastest_lap``) resampled at a
     uniform step close to ds [m], in olap's frame and signs (module docstring): s, x, y, z,
-    heading, kappa (kappa_g), grade (theta), banking, kappa_n, torsion, w_left, w_right.
+    heading, kappa (kappa_g), grade (theta), banking, kappa_n, torsion, w_left, w_right, and
+    kappa_flat, the heading's rate dpsi/ds (the curvature of the road flattened).
 
     Angles and widths are cubic Hermite curves through the file's values and derivatives
     (its yaw_dot, ..., dnl: the curve it states), positions cubic Hermite curves with the road's
@@ -227,7 +228,7 @@ def fastest_lap_road(path, d: dict, ds: float) -> dict:
     kg, kn, tau = ribbon_curvatures(dpsi, theta, der["pitch"], phi, der["roll"])
     out = {"s": sn - sn[0], "x": val["x"], "y": -val["y"], "z": -val["z"], "heading": psi,
            "kappa": kg, "grade": theta, "banking": phi, "kappa_n": kn, "torsion": tau,
-           "w_left": val["nl"], "w_right": val["nr"]}
+           "w_left": val["nl"], "w_right": val["nr"], "kappa_flat": dpsi}
     if closed:  # exact periodicity of the node arrays
         for key in out:
             if key not in ("s", "heading"):
