@@ -24,7 +24,7 @@ def command(sub, name, help_text, func, ds=True):
     if ds:
         p.add_argument("--ds", type=float, default=None, help="discretisation step [m]")
     p.add_argument("--track", default=None, metavar="FILE|NAME",
-                   help="a track file (.csv, .geojson, .toml) or a catalogue track by name "
+                   help="a track file (.csv, .geojson, .toml, .xml) or a catalogue track by name "
                    "(`olap tracks list`) instead of the problem's [track]")
     p.add_argument("--quiet", action="store_true",
                    help="no progress output on stderr (shown only on a terminal anyway)")
