@@ -100,7 +100,14 @@ class Entry:
         return self.path.endswith((".geojson", ".json"))
 
     @property
+    def road_3d(self) -> bool:
+        """A 3D road (a fastest-lap circuit: banking, slope, crests; ``olap.track.road``)."""
+        return self.path.endswith(".xml")
+
+    @property
     def kind(self) -> str:
+        if self.road_3d:
+            return "3D road (banking, slope, crests) with track widths"
         return (f"outline, no widths (width {DEFAULT_WIDTH:g} m unless given)" if self.outline
                 else "centre line with track widths")
 
@@ -345,7 +352,8 @@ def seed(folder, *, source: str | None = None) -> list:
         wanted.setdefault(e.source.licence_sha256, []).append(e.source.licence_key)
     found = {}
     for f in sorted(folder.rglob("*")):
-        if f.is_file() and f.suffix.lower() in (".csv", ".geojson", ".json", "", ".md", ".txt"):
+        if f.is_file() and f.suffix.lower() in (".csv", ".geojson", ".json", ".xml", "", ".md",
+                                                ".txt"):
             digest = _sha256(f)
             if digest in wanted and digest not in found:
                 found[digest] = f

@@ -35,11 +35,14 @@ SHARED_LAYOUT = {
     "racetrack-database": {"tracks/": "", "LICENSE": "LICENSE"},
     "global-racetrajectory-optimization": {"inputs/tracks/": "extra/", "LICENSE": "LICENSE"},
     "f1-circuits": {"circuits/": "geojson/", "LICENSE.md": "geojson/LICENSE.md"},
+    "fastest-lap": {"LICENSE": "fastest-lap/LICENSE"},  # its tracks: fastest-lap/<file name>
 }
 
 
 def shared_file(entry_source: str, path: str) -> Path:
     """The file of ../shared/tracks that holds a source's ``path``."""
+    if entry_source == "fastest-lap" and path.startswith("database/tracks/"):
+        return SHARED / "fastest-lap" / Path(path).name
     for prefix, local in SHARED_LAYOUT[entry_source].items():
         if path == prefix:
             return SHARED / local
@@ -144,7 +147,9 @@ def test_registry_is_complete_and_unambiguous():
     assert tracks.names("global-racetrajectory-optimization") == [
         "berlin_2018", "handling_track", "modena_2019", "rounded_rectangle"]
     assert len(tracks.names("f1-circuits")) == 40
-    assert len(names) == 69
+    assert len(tracks.names("fastest-lap")) == 10
+    assert all(tracks.entry(n).road_3d for n in tracks.names("fastest-lap"))
+    assert len(names) == 79
     spelled = [a.lower() for n in names for a in (n, *tracks.entry(n).aliases)]
     assert len(spelled) == len(set(spelled))  # no name or alias means two tracks
     for n in names:
@@ -336,6 +341,8 @@ def test_cli_tracks_list_info_get(mirror, capsys):
     out = capsys.readouterr().out
     assert "racetrack-database: TUMFTM/racetrack-database" in out and "LGPL-3.0" in out
     assert "berlin_2018" in out and "pt-1972 (Estoril)" in out
+    line = next(ln for ln in out.splitlines() if ln.strip().startswith("LagunaSeca3D"))
+    assert line.split()[-1] == "3D"  # a 3D road is marked
     assert main(["tracks", "get", "Spa", "Estoril"]) == 0
     out = capsys.readouterr().out
     assert f"Spa: {data / 'tracks' / tracks.entry('Spa').key}" in out

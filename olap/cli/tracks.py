@@ -44,7 +44,8 @@ def cmd_tracks(args) -> int:
             for name in tracks.names(key):
                 e = tracks.entry(name)
                 alias = f" ({', '.join(e.aliases)})" if e.aliases else ""
-                mark = "cached" if tracks.is_cached(name) else ""
+                mark = " ".join(m for m, on in (("3D", e.road_3d),
+                                                 ("cached", tracks.is_cached(name))) if on)
                 print(f"  {name + alias:<28}{e.title:<64}{mark}".rstrip())
         print(f"cache: {tracks.cache_dir()}; `olap tracks info NAME` for a track's source and "
               f"licence; `olap solve --track NAME` to drive it")
