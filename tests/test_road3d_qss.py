@@ -11,6 +11,7 @@ import pytest
 
 from olap import Track, Vehicle, solve_qss
 from olap.errors import SolverError, VehicleError
+from olap.qss.road import road_grip, road_usage
 from olap.vehicle.aero import Aero
 from olap.vehicle.tyre import Tyre
 
@@ -189,3 +190,22 @@ def test_ocp_refuses_a_3d_road():
     tr = _banked_circle(-10.0)
     with pytest.raises(SolverError, match="3D road .* not yet supported by the ocp solver"):
         make_lap(tr, _car(), np.full(len(tr.s), 30.0), method="ocp")
+
+
+def test_catalunya_3d_compiled_and_python_kernels_agree():
+    """fastest-lap's Catalunya, a point mass: the compiled and pure-Python kernels drive the
+    same 3D lap (the same functions; ~1e-12 allowed as on flat tracks), every node within its
+    lateral limit at the road's load ((Fy / Fy_max)^2 <= 1 + 1e-12), and the 3D road differs
+    from its flat twin."""
+    from conftest import ROOT, shared_file
+    from olap.vehicle import load_vehicle
+
+    path = shared_file("tracks/fastest-lap/catalunya_3d.xml")
+    car = load_vehicle(ROOT / "problems" / "vehicles" / "lmp3.toml")
+    tr = Track.from_xml(path, ds=4.0)
+    a, b = solve_qss(tr, car, use_numba=True), solve_qss(tr, car, use_numba=False)
+    np.testing.assert_allclose(a.v, b.v, rtol=1e-12)
+    lateral = road_usage(road_grip(car, tr, len(tr.s)), a.v, 0.0)
+    assert lateral.max() <= 1.0 + 1e-12 and lateral.max() > 0.99
+    flat = solve_qss(Track.from_xml(path, ds=4.0, flatten=True), car)
+    assert abs(a.time - flat.time) > 0.1

@@ -171,7 +171,11 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
     lap = make_lap(track, vehicle, v, method="qss", success=success, status=status,
                    message=message, solve_time=_time.perf_counter() - t0, channels=channels)
     if track.is_3d:  # the normal load and friction usage at the road's load
-        lap.channels["usage"] = road_usage(full, lap.v, lap.drive - lap.brake)
+        seg = (lap.drive - lap.brake)[:-1]  # each segment's constant force [N]
+        f_node = np.concatenate([seg[:1], 0.5 * (seg[:-1] + seg[1:]), seg[-1:]])
+        if closed:
+            f_node[0] = f_node[-1] = 0.5 * (seg[0] + seg[-1])
+        lap.channels["usage"] = road_usage(full, lap.v, f_node)
         lap = replace(lap, fz=full[4][:, 0] + full[4][:, 1] * lap.v ** 2)
     return lap
 

@@ -104,8 +104,9 @@ def _first_fall(a, b, c):
 
 def road_usage(grip, v, fx):
     """The friction-ellipse usage (Fx / Fx_max)^2 + (Fy / Fy_max)^2 at the road's load, per
-    node of ``grip`` at speeds v [m/s] and tyre force fx [N] (drive > 0): a 3D lap's
-    ``usage`` channel."""
+    node of ``grip`` at speeds v [m/s] and tyre force fx [N] (drive > 0; the mean of the
+    constant forces of the two segments that meet at the node, as on a flat road: <= 1 to the
+    discretisation): a 3D lap's ``usage`` channel."""
     cx0, cx1, cy0, cy1, load, lat = grip
     w = np.asarray(v, float) ** 2
     fz = load[:, 0] + load[:, 1] * w

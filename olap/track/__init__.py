@@ -1,6 +1,6 @@
 """Tracks: a discretised centre line with heading, curvature, grade and widths.
 
-Three sources:
+The sources:
 
 * ``Track.from_csv``: the racetrack-database format ``# x_m,y_m,w_tr_right_m,w_tr_left_m`` with an
   optional ``z_m`` column (closed loop, the last point does not repeat the first);
@@ -8,6 +8,9 @@ Three sources:
   Polygon's outer ring with a warning; see ``readers.geojson_line``);
 * ``Track.from_segments`` / ``Track.from_toml``: a table of straights and constant-radius arcs,
   for tracks the project authors (exact geometry, no smoothing needed);
+* ``Track.from_xml``: a fastest-lap circuit (``<circuit format="discrete" dimensions="3">``): a
+  3D road (``olap.track.road``: banking, slope, the ribbon's curvatures; CSV ``banking_deg``
+  columns and segment ``banking`` / ``normal_curvature`` keys make one too);
 * ``Track.from_gps``: a lap's GPS trace (WGS84 latitude / longitude and the sample times, as a
   data logger records them; ``olap.measured.MeasuredLap.gps_track``), smoothed in time for the
   GPS noise (see ``from_gps``): the line the driver took.
@@ -57,18 +60,20 @@ tracks themselves keep purely geometric guards only where no step can give a mea
   ``track.info["crossings"]``.
 
 The modules: ``geometry`` (``Track``), ``readers`` (CSV and GeoJSON files), ``gps`` (WGS84 and
-the smoothing of a GPS trace), ``shape`` (the geometric checks).
+the smoothing of a GPS trace), ``shape`` (the geometric checks), ``road`` (the 3D road: its
+frame, curvatures, fastest-lap's files and their checks).
 """
 from .geometry import DEFAULT_DS, DEFAULT_SMOOTHING, JOINT_CELL_SCALE, Track
 from .gps import (DEFAULT_GPS_ACCEL_NOISE, DEFAULT_GPS_NOISE, GPS_END_WINDOW, GPS_MIN_POINTS,
                   GPS_PENALTY_ORDER, WGS84_A, WGS84_F, local_to_wgs84, wgs84_to_local)
-from .readers import CSV_COLUMNS, EARTH_RADIUS
+from .readers import CSV_COLUMNS, CSV_OPTIONAL, EARTH_RADIUS
+from .road import MAX_ROAD_ANGLE, ribbon_curvatures
 from .shape import (BRIDGE_CLEARANCE, CLOSURE_SPACINGS, CLOSURE_WIDTHS, CROSSING_MIN_ANGLE,
                     CUSP_STEP, LOOP_MIN_SEPARATION, MAX_STEP_TURN, check_ds, closure_tolerance)
 
 __all__ = ["BRIDGE_CLEARANCE", "CLOSURE_SPACINGS", "CLOSURE_WIDTHS", "CROSSING_MIN_ANGLE",
-           "CSV_COLUMNS", "CUSP_STEP", "DEFAULT_DS", "DEFAULT_GPS_ACCEL_NOISE",
+           "CSV_COLUMNS", "CSV_OPTIONAL", "CUSP_STEP", "DEFAULT_DS", "DEFAULT_GPS_ACCEL_NOISE",
            "DEFAULT_GPS_NOISE", "DEFAULT_SMOOTHING", "EARTH_RADIUS", "GPS_END_WINDOW",
            "GPS_MIN_POINTS", "GPS_PENALTY_ORDER", "JOINT_CELL_SCALE", "LOOP_MIN_SEPARATION",
-           "MAX_STEP_TURN", "Track", "WGS84_A", "WGS84_F", "check_ds", "closure_tolerance",
-           "local_to_wgs84", "wgs84_to_local"]
+           "MAX_ROAD_ANGLE", "MAX_STEP_TURN", "Track", "WGS84_A", "WGS84_F", "check_ds",
+           "closure_tolerance", "local_to_wgs84", "ribbon_curvatures", "wgs84_to_local"]
