@@ -2,7 +2,7 @@
 and the apex speeds it implies.
 
 On a road of slope theta, banking phi, in-plane curvature kappa_g and normal curvature kappa_n
-(Lovato & Massaro 2022, eq. 10-12, the quasi-steady balances in the road frame), a car at
+(the quasi-steady balances in the road frame, as in Lovato & Massaro 2022), a car at
 speed v on the centre line has
 
 * normal load    Fz = m (g cos theta cos phi + v^2 kappa_n) + k v^2    (downforce k v^2);

@@ -17,8 +17,10 @@ In fastest-lap's frame (x east, y south, z down; yaw clockwise seen from above) 
 angles are psi = -yaw, theta = pitch, phi = roll, and its x, y, z are olap's x, -y, -z.
 
 The curvatures. The road frame turns along s at the rate (per metre of s) Omega = (tau,
--kappa_n, kappa_g) in its own axes (t, l, n) (Perantoni & Limebeer 2015, eq. 3; Lovato &
-Massaro 2022, eq. 2, with their angle signs turned into olap's):
+-kappa_n, kappa_g) in its own axes (t, l, n) (the road-frame angular velocity of Perantoni &
+Limebeer 2015 and Lovato & Massaro 2022, and of fastest-lap's ``Road_curvilinear::curvature``,
+with their angle signs turned into olap's; the signs checked against the frame itself in
+tests/test_road3d.py):
 
 * torsion, the twist of the ribbon about t:    tau     = phi' + psi' sin theta
 * normal curvature, > 0 in a dip (compression), < 0 over a crest:
@@ -62,7 +64,7 @@ MAX_ROAD_ANGLE = math.radians(45.0)  # rad: |slope| and |banking| beyond this ar
 def ribbon_curvatures(dpsi, theta, dtheta, phi, dphi):
     """(kappa_g, kappa_n, tau) [1/m] of the road from its heading rate dpsi, slope theta and its
     rate dtheta, banking phi and its rate dphi (rad, rad/m; numpy): the formulas of the module
-    docstring (Perantoni & Limebeer 2015, eq. 3)."""
+    docstring (the road frame's angular velocity, Perantoni & Limebeer 2015)."""
     ct, st = np.cos(theta), np.sin(theta)
     cp, sp = np.cos(phi), np.sin(phi)
     kappa_g = dpsi * ct * cp + dtheta * sp
