@@ -45,7 +45,8 @@ from .util import fileio
 from .vehicle import Vehicle, load_vehicle, read_vehicle_table, resolve_vehicle_file
 
 TRACK_KEYS = {"file", "ds", "smoothing", "closed", "width", "start_speed", "segment", "name",
-              "start_x", "start_y", "start_heading", "allow_crossing", "check_mesh", "catalogue"}
+              "start_x", "start_y", "start_heading", "allow_crossing", "check_mesh", "catalogue",
+              "flatten"}
 SOLVER_KEYS = {"method", "line", "ipopt", "max_iter", "tol", "print_level",
                "energy_budget_kwh", "regularisation", "retry"}
 # [stint]: the settings of `olap stint` (``Problem.stint_table``, read with stint=True); a lap of
@@ -516,7 +517,7 @@ def _track_argument(track) -> dict:
 
     text = str(track)
     if Path(text).exists() or not isinstance(track, str) or "/" in text or os.sep in text \
-            or Path(text).suffix.lower() in (".csv", ".geojson", ".json", ".toml"):
+            or Path(text).suffix.lower() in (".csv", ".geojson", ".json", ".toml", ".xml"):
         return {"file": str(Path(text).resolve())}
     try:
         return {"catalogue": tracks.entry(text).name}
@@ -582,6 +583,9 @@ def _build_track(spec, base, where, ds, closed):
         kw = {}
         if "start_speed" in spec:
             kw["start_speed"] = spec["start_speed"]
+        if ext != ".xml":
+            _refuse(spec, "flatten", where, "only a 3D road can be flattened; allowed: flatten "
+                    "with a fastest-lap .xml circuit")
         if ext in (".csv", ".geojson", ".json"):
             kw["smoothing"] = spec.get("smoothing", DEFAULT_SMOOTHING)
             if "allow_crossing" in spec or "allow_crossing" in defaults:
@@ -594,6 +598,17 @@ def _build_track(spec, base, where, ds, closed):
                         "outline or [[track.segment]] tables")
             elif "width" in spec:
                 kw["width"] = spec["width"]
+        elif ext == ".xml":
+            for key in ("smoothing", "width"):
+                _refuse(spec, key, where, "a fastest-lap circuit carries its own smooth centre "
+                        "line and widths; allowed: ds, closed, start_speed, name, flatten")
+            if closed is not None:
+                kw["closed"] = closed
+            if "flatten" in spec:
+                if not isinstance(spec["flatten"], bool):
+                    raise ProblemError(f"{where}: [track] flatten = {spec['flatten']!r}: must "
+                                       f"be true or false")
+                kw["flatten"] = spec["flatten"]
         elif ext == ".toml":
             _refuse(spec, "smoothing", where, "a segment file is exact geometry, not point "
                     "data; allowed: smoothing with a .csv or .geojson file")

@@ -167,6 +167,7 @@ def test_an_open_track_in_a_problem_file_and_on_the_command_line(tmp_path, capsy
     (f'file = "{ROOT / "tracks" / "estoril.toml"}"\nsmoothing = 0.5', "smoothing = 0.5",
      "a segment file is exact geometry"),
     ("file = \"{csv}\"\nwidth = 9.0", "width = 9.0", "a racetrack CSV has its own widths"),
+    ("file = \"{csv}\"\nflatten = true", "flatten = True", "only a 3D road can be flattened"),
 ])
 def test_a_track_option_its_kind_cannot_honour_is_an_error(tmp_path, capsys, track, key,
                                                                needle):
