@@ -74,9 +74,10 @@ CSV_CASES = [
      ["missing column(s) y_m", "expected header '# x_m,y_m,w_tr_right_m,w_tr_left_m'"]),
     ("extra value in a row", [HEADER] + RING[:6] + [RING[6] + ",1.0"] + RING[7:],
      ["line 8: 5 values, expected 4 (x_m,y_m,w_tr_right_m,w_tr_left_m)"]),
-    ("extra column", ["# x_m,y_m,w_tr_right_m,w_tr_left_m,banking_deg"]
+    ("extra column", ["# x_m,y_m,w_tr_right_m,w_tr_left_m,camber_deg"]
      + [r + ",2.0" for r in RING],
-     ["unknown column(s) banking_deg", "allowed: x_m, y_m, w_tr_right_m, w_tr_left_m, z_m"]),
+     ["unknown column(s) camber_deg",
+      "allowed: x_m, y_m, w_tr_right_m, w_tr_left_m, z_m, banking_deg"]),
     ("text in a width", [HEADER] + RING[:9] + ["95.0,30.0,5.0,wide"] + RING[10:],
      ["line 11, column w_tr_left_m: 'wide' is not a number"]),
     ("inf in x", [HEADER] + RING[:2] + ["inf,10.0,5.0,5.0"] + RING[3:],
@@ -404,8 +405,8 @@ PROBLEM_CASES = [
     ("syntax error", 'name = "x"\n' + GOOD_TRACK + 'smoothing = "0.5\n' + GOOD_VEHICLE,
      ProblemError, "TOML syntax error: Illegal character '\\n' (at line 5"),
     ("typo top level", GOOD_TRACK + GOOD_VEHICLE + '[solvr]\nmethod = "qss"\n', ProblemError,
-     "unknown key 'solvr' (did you mean 'solver'?); allowed: description, name, solver, stint, "
-     "track, vehicle"),
+     "unknown key 'solvr' (did you mean 'solver'?); allowed: description, name, reference, "
+     "solver, stint, track, vehicle"),
     ("typo in [track]", GOOD_TRACK + "smoothin = 0.5\n" + GOOD_VEHICLE, ProblemError,
      "[track]: unknown key 'smoothin' (did you mean 'smoothing'?); allowed: allow_crossing"),
     ("typo in [solver]", GOOD_TRACK + GOOD_VEHICLE + "[solver]\nmax_iters = 100\n", ProblemError,

@@ -63,6 +63,10 @@ class LapOCP:
 
     def __init__(self, track, vehicle, line: str = "fixed", regularisation: float = 1e-3,
                  planning: str | None = None, threads: int = MAP_THREADS, speed_cap=None):
+        if getattr(track, "is_3d", False):  # before the build, not after a solve
+            raise SolverError(f"{track.name}: a 3D road (banking, crests) is not yet supported "
+                              f"by the OCP; allowed: the QSS (olap.solve_qss), or the track "
+                              f"flat (Track.from_xml(..., flatten=True), [track] flatten = true)")
         if line not in ("fixed", "free"):
             raise SolverError(f"line = {line!r}: allowed: 'fixed', 'free'")
         if planning not in PLANNING:

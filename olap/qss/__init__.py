@@ -47,13 +47,17 @@ from __future__ import annotations
 
 import os
 import time as _time
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
 
+from ..errors import OlapError
 from ..lap import Lap, make_lap, segment_grade
 from ..model import VehicleModel
 from . import kernel
+from ..errors import SolverError
+from .road import road_apex_speeds, road_grip, road_usage
 from .tables import TABLE_DV, apex_speeds, vehicle_tables
 
 MAX_LAPS = 200  # passes of a closed lap that no corner limits, until its profile is periodic
@@ -93,7 +97,15 @@ def _kernel(use_numba: bool | None, model: str = "ellipse"):
 # that much Python kernel time is spent (the next lap included, by its nodes), then numba: at
 # most twice the cost of the better choice in hindsight, whatever the process does next.
 PYTHON_BUDGET = 0.5  # s of pure-Python kernel time per process before the compiled kernel
-PY_NODE_TIME = {"ellipse": 16e-6, "envelope": 35e-6}  # s per node, both passes (Spa, 1 m)
+# The same rule when numba's cache does not hold the kernel yet (``kernel_cached``): then the
+# compiled kernel costs its compile, ~3 s a grip model on a quiet 2-core machine and 10-20 s on
+# a loaded one (a bare `olap solve` in a fresh install paid 19 s of a 30 s call for it), so
+# Python runs until it has cost about that much. A bare `olap solve` (~0.6 s of Python: its
+# mesh check's three laps and the lap) then never compiles; a long run compiles once, and
+# every later process loads the kernel from numba's cache.
+COLD_PYTHON_BUDGET = 5.0  # s of pure-Python kernel time before compiling the kernel
+PY_NODE_TIME = {"ellipse": 16e-6, "envelope": 35e-6,  # s per node, both passes (Spa, 1 m)
+                "road_ellipse": 20e-6}
 
 
 class _Tier:
@@ -105,12 +117,59 @@ class _Tier:
 
 
 def _auto_compiled(use_numba: bool | None, model: str, nodes: int) -> bool:
-    """Whether ``solve_qss`` runs the compiled kernel (see ``PYTHON_BUDGET``)."""
+    """Whether ``solve_qss`` runs the compiled kernel (see ``PYTHON_BUDGET``; with numba's cache
+    cold, ``COLD_PYTHON_BUDGET``)."""
     if use_numba is False or not numba_available():
         return False
     if use_numba or _Tier.compiled:
         return True
-    return _Tier.python_s + nodes * PY_NODE_TIME[model] > PYTHON_BUDGET
+    budget = PYTHON_BUDGET if kernel_cached(model) else COLD_PYTHON_BUDGET
+    return _Tier.python_s + nodes * PY_NODE_TIME[model] > budget
+
+
+def _cached_mark(model: str):
+    """The file that says numba's cache holds the compiled kernel of grip ``model`` (written
+    after a compiled lap): in olap's cache folder (``olap.util.diskcache``), named by a hash
+    of the kernel's source, numba's and Python's versions and NUMBA_CACHE_DIR; None with
+    olap's cache off."""
+    import sys
+    from importlib import metadata
+
+    from ..util import diskcache
+
+    base = diskcache.cache_dir()
+    if base is None:
+        return None
+    try:
+        version = metadata.version("numba")
+    except metadata.PackageNotFoundError:
+        version = "?"
+    k = diskcache.key("qss.kernel", model, version, sys.version_info[:2],
+                      os.environ.get("NUMBA_CACHE_DIR", ""),
+                      diskcache.source_digest(kernel.__name__))
+    return base / "numba" / f"qss-{model}-{k}"
+
+
+@lru_cache(maxsize=None)
+def kernel_cached(model: str) -> bool:
+    """Whether numba's cache holds the compiled kernel of grip ``model``, as far as olap knows
+    (``_cached_mark``; olap's cache off: assumed so, loading costs ~0.6 s). Once per process."""
+    mark = _cached_mark(model)
+    return mark is None or mark.is_file()
+
+
+def _mark_cached(model: str) -> None:
+    """After a compiled lap: numba's cache holds the kernel of ``model`` (``_cached_mark``)."""
+    if kernel_cached(model):
+        return
+    mark = _cached_mark(model)
+    try:
+        from ..util.fileio import write_text_atomic
+
+        write_text_atomic(mark, "numba cache=True holds olap.qss.kernel for this model\n")
+    except (OSError, OlapError):  # a cache folder that cannot be written: a cold start each time
+        pass
+    kernel_cached.cache_clear()
 
 
 def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) -> Lap:
@@ -129,7 +188,14 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
     kappa = np.ascontiguousarray(track.kappa[:M], dtype=float)
     cap = vehicle.speed_cap
     model, grip, FD = vehicle_tables(vehicle, cap)
-    vapex = np.ascontiguousarray(apex_speeds(vehicle, kappa, model, grip, cap), dtype=float)
+    if track.is_3d:  # the grip at each node's own load (olap.qss.road); kernel key: the index
+        model, grip, vapex = _road(track, vehicle, cap)
+        full, grip = grip, grip[:4] + (grip[4][:M], grip[5][:M])
+        vapex = np.ascontiguousarray(vapex[:M])
+        kappa = np.arange(M, dtype=float)
+    else:
+        vapex = np.ascontiguousarray(apex_speeds(vehicle, kappa, model, grip, cap),
+                                     dtype=float)
     kd, cseg = vehicle.resistance_coeffs(segment_grade(track))
     cseg = np.ascontiguousarray(cseg, dtype=float)
     v_start = float(track.start_speed or 0.0) if not closed else 0.0
@@ -141,6 +207,7 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
                                              TABLE_DV, grip, FD, closed, v_start, MAX_LAPS)
     if compiled:
         _Tier.compiled = True
+        _mark_cached(model)
     else:
         _Tier.python_s += _time.perf_counter() - t_kernel
     v = np.minimum(fw, rv)
@@ -157,11 +224,28 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
         message = (f"start speed {v_start:.2f} m/s ({v_start * 3.6:.1f} km/h) is above the "
                    f"{rv[0]:.2f} m/s ({rv[0] * 3.6:.1f} km/h) from which the car can still "
                    f"brake for {where}")
+    channels = {"v_apex_mps": np.concatenate([vapex, vapex[:1]]) if closed else vapex}
     lap = make_lap(track, vehicle, v, method="qss", success=success, status=status,
-                   message=message, solve_time=_time.perf_counter() - t0,
-                   channels={"v_apex_mps": np.concatenate([vapex, vapex[:1]]) if closed
-                             else vapex})
+                   message=message, solve_time=_time.perf_counter() - t0, channels=channels)
+    if track.is_3d:  # the normal load and friction usage at the road's load
+        seg = (lap.drive - lap.brake)[:-1]  # each segment's constant force [N]
+        f_node = np.concatenate([seg[:1], 0.5 * (seg[:-1] + seg[1:]), seg[-1:]])
+        if closed:
+            f_node[0] = f_node[-1] = 0.5 * (seg[0] + seg[-1])
+        lap.channels["usage"] = road_usage(full, lap.v, f_node)
+        lap = replace(lap, fz=full[4][:, 0] + full[4][:, 1] * lap.v ** 2)
     return lap
+
+
+def _road(track, vehicle, cap):
+    """(model, grip, apex speeds) of ``vehicle`` at every node of the 3D road ``track``
+    (``olap.qss.road``); the car's ``qss_road_grip`` raises where its model has none."""
+    kind, car = vehicle.qss_road_grip()
+    if kind != "road_ellipse":
+        raise SolverError(f"{type(vehicle).__name__}.qss_road_grip(): kind {kind!r}; allowed: "
+                          f"'road_ellipse'")
+    grip = road_grip(car, track, len(track.s))
+    return kind, grip, np.ascontiguousarray(road_apex_speeds(track, grip, cap))
 
 
 def _first_limit(track, vehicle, vapex):
