@@ -65,13 +65,13 @@ def test_default_problem_end_to_end(default_run):
         # the real lap and this lap's deltas: (simulated - real), and in % of the real lap
         ref, d = rec["reference"], rec["deltas"]
         assert ref["lap_time"] == pytest.approx(98.295) and ref["top_speed_kmh"] == 257.0
-        assert ref["fuel_per_lap_l"] == 2.0 and ref["fuel_per_lap_kwh"] == 19.22
+        assert ref["fuel_per_lap_l"] == 2.0 and "fuel_per_lap_kwh" not in ref  # litres measured
         assert ref["avg_speed_kmh"] == pytest.approx(3.6 * rec["length_m"] / 98.295)
         assert d["lap_time_s"] == pytest.approx(rec["lap_time_s"] - 98.295, abs=1e-9)
         assert d["lap_time_s_pct"] == pytest.approx(100 * (rec["lap_time_s"] / 98.295 - 1))
         assert d["top_speed_kmh"] == pytest.approx(rec["top_speed_kmh"] - 257.0, abs=1e-9)
         assert d["avg_speed_kmh"] == pytest.approx(rec["avg_speed_kmh"] - ref["avg_speed_kmh"])
-        assert d["fuel_kwh"] == pytest.approx(rec["store_energy_kWh"] - 19.22, abs=1e-9)
+        assert "fuel_kwh" not in d  # no kWh measured: litres of the car's own fuel compared
         assert d["fuel_litres_pct"] == pytest.approx(100 * (rec["fuel_litres"] / 2.0 - 1))
     assert summary["reference"] == summary["laps"]["ocp"]["reference"]
     # the free line drives near the real lap (its car was fitted there at 2 m; here 5 m), the
@@ -82,7 +82,7 @@ def test_default_problem_end_to_end(default_run):
     head = next(line for line in text.splitlines() if "real lap" in line)
     assert head.index("real lap") < head.index(labels["qss"]) < head.index(labels["ocp"])
     assert text.count("  vs real lap") == 4  # time, average and top speed, fuel
-    assert "1:38.295" in text and "19.22 (2.00 L)" in text
+    assert "1:38.295" in text and "(2.00 L)" in text
     assert "real lap: ADESS-03 LMP3, Estoril test day (seed paper, section 3)" in text
 
 

@@ -684,8 +684,10 @@ def test_energy_balance_figure_stacks_to_the_store(qss, problem):
     fig = plots.energy_balance([e], ["qss"])
     ax = fig.axes[0]
     bars = [p for p in ax.patches]
-    # the positive parts stack to the store energy (kWh), the balance's closure
+    # the positive parts stack to the store energy (kWh) plus what the recovered braking
+    # (a motored engine's, drawn below zero) gives back: the balance's closure
     top = max(p.get_y() + p.get_height() for p in bars)
-    assert top == pytest.approx(e.store_kwh, rel=1e-9)
+    assert e.recovered > 0  # the LMP3's fuel-cut Willans engine is motored when it brakes
+    assert top == pytest.approx(e.store_kwh + e.recovered / 3.6e6, rel=1e-9)
     with pytest.raises(ValueError, match="labels"):
         plots.energy_balance([e], ["a", "b"])
