@@ -14,7 +14,8 @@ LMP3, as the point mass and as the two-track car, on three geometries:
 
 each by the QSS on the centre line and by the OCP on the free racing line: lap time, top
 speed and fuel per lap (store energy through olap.lap.energy.energy, and litres), each with
-its delta on the real lap (1:38.295, 257 km/h, 2 L = 19.22 kWh). Prints a markdown table.
+its delta on the real lap (1:38.295, 257 km/h, 2 L; fuel compared in litres, what was
+measured). Prints a markdown table.
 
 Needs ../shared/tracks (the outline, seeded into a temporary catalogue cache when the user's
 has no Estoril); without it the script says so and exits 0.
@@ -38,7 +39,7 @@ SHARED = ROOT.parent / "shared" / "tracks"
 import olap  # noqa: E402
 from olap.lap.energy import energy  # noqa: E402
 
-REAL = dict(time=98.295, top=257.0, fuel_kwh=19.22, fuel_l=2.0)  # paper section 3
+REAL = dict(time=98.295, top=257.0, fuel_l=2.0)  # paper section 3
 CARS = (("point mass", ROOT / "problems" / "vehicles" / "lmp3.toml"),
         ("two-track", ROOT / "problems" / "vehicles" / "lmp3_two_track.toml"))
 
@@ -96,13 +97,13 @@ def main():
         return 0
     t0 = time.perf_counter()
     table = rows(segment_tracks(args.ds) + [("GeoJSON outline (`--track Estoril`)", outline)])
-    print("| geometry | length m | lap | time | Δ time | top km/h | fuel kWh | fuel L | Δ fuel |")
+    print("| geometry | length m | lap | time | Δ time | top km/h | fuel kWh | fuel L | Δ fuel L |")
     print("|---|---|---|---|---|---|---|---|---|")
     print(f"| real lap (AD03 test, paper) | 4182 | | {olap.format_time(REAL['time'])} | | "
-          f"{REAL['top']:.1f} | {REAL['fuel_kwh']:.2f} | {REAL['fuel_l']:.2f} | |")
+          f"{REAL['top']:.1f} | | {REAL['fuel_l']:.2f} | |")
     for gname, length, label, t, top, kwh, litres in table:
         print(f"| {gname} | {length} | {label} | {olap.format_time(t)} | {pct(t, REAL['time'])} "
-              f"| {top:.1f} | {kwh:.2f} | {litres:.2f} | {pct(kwh, REAL['fuel_kwh'])} |")
+              f"| {top:.1f} | {kwh:.2f} | {litres:.2f} | {pct(litres, REAL['fuel_l'])} |")
     print("\n| lap | flat vs shipped: Δ time | Δ fuel | outline vs shipped: Δ time | Δ fuel |")
     print("|---|---|---|---|---|")
     n = len(table) // 3

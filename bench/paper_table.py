@@ -26,11 +26,14 @@ sys.path.insert(0, str(ROOT))
 import olap  # noqa: E402
 from olap.problem import Problem  # noqa: E402
 
-REAL = dict(time=98.295, top=257.0, fuel_kwh=19.22)  # paper section 3: 2 L x 9.6111 kWh/L
+REAL = dict(time=98.295, top=257.0)  # paper section 3
+REAL_LITRES = 2.0  # L of fuel per lap, measured (the paper's 19.22 kWh: 2 L x 9.6111 kWh/L)
 # paper Tables 1-2 and section 3.1-3.2 (average speeds: the paper's means over distance)
+PAPER_KWH_PER_LITRE = 9.6111  # the paper's fuel figure (its ref. [9]): its kWh -> litres
 PAPER = [("PMSim (paper: point mass, QSS)", 91.507, 267.6, 49.87 * 3.6, 6.62, 22.98,
-          "73.2 / 24.7 / 2.2 / -"),
-         ("RaceLap (paper: 4-wheel, QSS)", 99.588, 256.6, 46.59 * 3.6, 5.62, 19.51, "")]
+          22.98 / PAPER_KWH_PER_LITRE, "73.2 / 24.7 / 2.2 / -"),
+         ("RaceLap (paper: 4-wheel, QSS)", 99.588, 256.6, 46.59 * 3.6, 5.62, 19.51,
+          19.51 / PAPER_KWH_PER_LITRE, "")]
 
 
 def rows(ds):
@@ -49,11 +52,11 @@ def rows(ds):
             e = olap.energy(lap, pb.vehicle)
             split = " / ".join(f"{100 * x:.1f}" for x in e.fractions("traction").values())
             out.append((f"olap {label}, {how}", lap.time, lap.top_speed * 3.6,
-                        lap.avg_speed * 3.6, e.traction_kwh, e.store_kwh, split))
+                        lap.avg_speed * 3.6, e.traction_kwh, e.store_kwh, e.fuel_litres,
+                        split))
     return out
 
 
-REAL_LITRES = 2.0
 TIERS = (("point mass", "lmp3_estoril.toml", None),
          ("two-track", "lmp3_estoril_two_track.toml", None),
          ("dynamic", "lmp3_estoril_two_track.toml", "vehicles/lmp3_dynamic.toml"))
@@ -129,15 +132,17 @@ def main():
         print(f"\n({time.perf_counter() - t0:.0f} s)")
         return
     table = PAPER + rows(args.ds)
-    print("| lap | time | Δ time | top km/h | Δ top | avg km/h | wheel kWh | fuel kWh | Δ fuel "
-          "| split % (inertia / aero / rolling / grade) |")
+    # fuel compared in litres, what was measured (each tool's kWh is on its own heating value:
+    # the paper's 9.6111 kWh/L, olap's fuel stage, gasoline's LHV: 8.94 kWh/L)
+    print("| lap | time | Δ time | top km/h | Δ top | avg km/h | wheel kWh | fuel kWh (L) "
+          "| Δ fuel (L) | split % (inertia / aero / rolling / grade) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     print(f"| real lap (AD03 test, paper) | {olap.format_time(REAL['time'])} | | "
-          f"{REAL['top']:.1f} | | 153.2 | | {REAL['fuel_kwh']:.2f} (2 L) | | |")
-    for name, t, top, avg, wheel, fuel, split in table:
+          f"{REAL['top']:.1f} | | 153.2 | | (2.00 L) | | |")
+    for name, t, top, avg, wheel, fuel, litres, split in table:
         print(f"| {name} | {olap.format_time(t)} | {pct(t, REAL['time'])} | {top:.1f} | "
-              f"{pct(top, REAL['top'])} | {avg:.1f} | {wheel:.2f} | {fuel:.2f} | "
-              f"{pct(fuel, REAL['fuel_kwh'])} | {split} |")
+              f"{pct(top, REAL['top'])} | {avg:.1f} | {wheel:.2f} | {fuel:.2f} "
+              f"({litres:.2f} L) | {pct(litres, REAL_LITRES)} | {split} |")
     print(f"\n({time.perf_counter() - t0:.0f} s)")
 
 

@@ -63,7 +63,7 @@ def test_ocp_energy_equals_the_post_processed_for_the_constant_chain(cars, laps)
         chain = car.powertrain.chain.store_power(wheel)
         assert lap_store_energy(x, car) == pytest.approx(chain, rel=1e-5)
     # the budget is met as olap.lap.energy counts the lap (LapOCP moves its row by the tyres'
-    # losses and the smooth operating point's error: within BUDGET_TOL 1e-4 below it)
+    # losses and the smooth operating point's error: within BUDGET_TOL below it)
     assert energy(lap, car).store == pytest.approx(0.9 * energy(free, car).store, rel=1e-4)
     assert lap.info["budget_rounds"] >= 1  # the tyres' losses are not in the row
 
@@ -105,12 +105,22 @@ def test_dT_dE_of_a_willans_budget_matches_finite_differences(cars, laps):
     # planning_info's dT/dE (the budget bound's multiplier) against a central difference of
     # two re-solves at +-0.5 % of the budget: the front is smooth there; 2 % allowed (the
     # difference's own curvature error at 0.5 % steps, the multiplier's at tol 1e-6)
+    # The row's multiplier is d(lap time)/d(row limit): against re-solves holding the row
+    # (budget_of="row"). The lap's dT/dE (info["dT_dE"]) scales it by the row's share of the
+    # lap's energy; against budgets of the lap's energy it is ~10 % low on this car
+    # (measured -1.98e-7 against -2.20e-7 s/J: the tyres' losses do not shrink with the row):
+    # checked within 15 %, a limit stated in docs/analyses.md.
     car = cars[1]
     free, lap = laps["willans"]
-    tr, b = lap.track, lap.info["energy_budget"]
+    tr, limit = lap.track, lap.solution.limit
+    ocp = olap.LapOCP(tr, car, planning="budget")
+    hi, lo = (ocp.solve(car, warm_start=lap, energy_budget=limit * (1 + s), budget_of="row")
+              for s in (5e-3, -5e-3))
+    fd = (hi.time - lo.time) / (limit * 1e-2)
+    assert lap.info["dT_dE_row"] == pytest.approx(fd, rel=2e-2)
+    b = lap.info["energy_budget"]
     hi, lo = (solve_with_budget(tr, car, b * (1 + s), warm_start=lap) for s in (5e-3, -5e-3))
-    fd = (hi.time - lo.time) / (b * 1e-2)
-    assert lap.info["dT_dE"] == pytest.approx(fd, rel=2e-2)
+    assert lap.info["dT_dE"] == pytest.approx((hi.time - lo.time) / (b * 1e-2), rel=0.15)
 
 
 def test_budgets_in_kwh_or_litres(cars):

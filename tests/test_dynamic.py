@@ -251,7 +251,7 @@ def test_energy_has_the_tyre_term(fs_laps):
 
 def test_energy_budget_is_met(fs_laps):
     """A 90 % budget binds and is met to IPOPT's tolerance (the NLP's bound on the running
-    sum moved until the lap's own energy meets it: never above, at most BUDGET_TOL = 1e-4
+    sum moved until the lap's own energy meets it: never above, at most BUDGET_TOL = 2e-5
     below; the issue's figure was 0.1 %)."""
     car, track, twin, lap = fs_laps
     need = olap.energy(lap).store

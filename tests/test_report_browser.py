@@ -217,8 +217,9 @@ def test_map_colour_follows_the_chosen_channel(page):
 def test_the_readout_never_moves_the_traces(browser, default_report):
     """Its space is reserved: the first hover fills the readout in, the traces below stay
     where they were (they had moved ~50 px down under the mouse). A fresh page: its first
-    hover."""
-    pg = browser.new_page(viewport={"width": 1250, "height": 1000})
+    hover. The viewport holds the summary table (with the energy balance's rows) and the
+    speed trace, so that the mouse reaches it without a scroll."""
+    pg = browser.new_page(viewport={"width": 1250, "height": 1600})
     try:
         pg.goto((default_report / "lap.html").as_uri())
         pg.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import olap
+from olap.ocp.lap_ocp import BUDGET_TOL
 from olap.problem import Problem
 from olap.vehicle.two_track import TwoTrackVehicle
 
@@ -199,7 +200,8 @@ def test_two_track_energy_budget(estoril5, lmp3):
     lap = solve_with_budget(estoril5, lmp3, 0.9 * need)
     assert lap.success, lap.message
     # the budget is a bound of the NLP, met to IPOPT's tolerance (1.6e-6 measured)
-    assert olap.energy(lap, lmp3).store == pytest.approx(0.9 * need, rel=1e-5)
+    # met as the lap's energy counts it: never above, at most BUDGET_TOL below
+    assert 0.9 * need * (1 - BUDGET_TOL) <= olap.energy(lap, lmp3).store <= 0.9 * need * (1 + 1e-9)
     assert lap.time > free.time
 
 

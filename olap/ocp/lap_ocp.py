@@ -188,10 +188,9 @@ class LapOCP:
         if "dT_dE" in info and lap.success:  # d(lap time)/d(budget): the row's multiplier
             info["dT_dE_row"] = info["dT_dE"]  # over d(lap energy)/d(row energy), the secant's
             e_post, row = energy(lap, vehicle).store, lap_store_energy(lap, vehicle)
-            slope = e_post / row if row > 0 else 1.0  # (the losses in proportion: one round)
-            if last is not None and row != last[0]:
-                secant = (e_post - last[1]) / (row - last[0])
-                slope = secant if 0.2 < secant < 5.0 else slope
+            # the losses the row leaves out in proportion to it (the secant of the rounds is
+            # too short a step to measure the slope at IPOPT's tolerance)
+            slope = e_post / row if row > 0 else 1.0
             info["dT_dE"] = info["dT_dE_row"] / slope
         return replace(lap, iterations=iterations, info=info)
 
@@ -212,7 +211,7 @@ def row_limit_guess(warm: Lap, vehicle, budget: float) -> float:
 
 
 BUDGET_ROUNDS = 6  # re-solves at most (secant steps) moving the row until the lap meets a budget
-BUDGET_TOL = 1e-4  # relative: a lap meets its budget B with a store energy in [B (1 - tol), B]
+BUDGET_TOL = 2e-5  # relative: a lap meets its budget B with a store energy in [B (1 - tol), B]
 # (the energy of a solved lap moves by ~1e-5 with IPOPT's tolerance: tighter chases noise)
 
 

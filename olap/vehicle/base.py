@@ -127,19 +127,12 @@ class VehicleBase:
 
     def with_params(self, values: dict):
         """A copy with dotted parameters replaced (numbers, or CasADi symbols for the OCP)."""
-        groups: dict = {}
-        top = {}
+        named = {}
         for name, val in values.items():
             name = name.removeprefix("vehicle.")
             self.get(name)  # validates the name
-            head, _, rest = name.partition(".")
-            if rest:
-                groups.setdefault(head, {})[rest] = val
-            else:
-                top[name] = val
-        for head, sub in groups.items():
-            top[head] = _replaced(getattr(self, head), sub)
-        return replace(self, **top)
+            named[name] = val
+        return _replaced(self, named)
 
     # ------------------------------------------------------------------ shared limits
     @property
