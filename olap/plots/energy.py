@@ -126,8 +126,8 @@ def energy_balance(energies, labels=None):
     ax.set_xticks(range(len(energies)), labels, fontsize=8)
     ax.axhline(0, color="0.4", lw=0.6)
     ax.set_ylabel("Energy per lap [kWh]")
-    ax.set_title("Energy balance: store = wheel work + every loss - regenerated")
-    ax.set_ylim(top=1.25 * top)
+    ax.set_title("Energy balance: store = wheel work + every loss - recovered braking")
+    ax.set_ylim(top=1.45 * top)  # the legend above the bars and their store labels
     ax.grid(axis="y", alpha=0.3)
-    legend(ax, loc="upper left", fontsize=7, framealpha=0.9, ncol=2)
+    legend(ax, loc="upper center", fontsize=7, framealpha=0.9, ncol=4)
     return finish(fig)
