@@ -222,4 +222,7 @@ def test_cli_sweep_and_gradients(tmp_path, capsys):
     png = tmp_path / "t.png"
     assert main(["gradients", str(ROOT / "problems" / "electric_estoril.toml"), "--ds", "5",
                  "--param", "mass", "--param", "aero.cda", "--plot", str(png)]) == 0
-    assert "aero.cda" in capsys.readouterr().out and png.stat().st_size > 5000
+    text = capsys.readouterr().out
+    assert "aero.cda" in text and png.stat().st_size > 5000
+    # what E is, and the lap's own energy beside it (the row leaves the tyres' losses out)
+    assert "E and dE/dp: the OCP's energy row" in text and "the lap's own store energy" in text

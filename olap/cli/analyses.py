@@ -351,9 +351,13 @@ def cmd_gradients(args) -> int:
                       "energy_budget_kwh does not apply", OlapWarning)
     with progress.bar(2, "gradients", unit="step") as bar, progress.ipopt_lines("OCP"):
         g = problem.gradients(args.param, line=args.line, progress=lambda step: bar.update())
+    from ..lap.energy import energy
+
     print(f"{problem.name}: {g.lap.label}, lap "
           f"{format_time(g.time)}, store energy {g.energy / 3.6e6:.3f} kWh "
           f"(solve {g.lap.solve_time:.2f} s, sensitivities {g.wall_time:.2f} s)")
+    print(f"E and dE/dp: the OCP's energy row, the loss chain without the tyres' losses; the "
+          f"lap's own store energy (olap.energy) is {energy(g.lap).store / 3.6e6:.3f} kWh")
     print(g.table())
     if args.plot:
         from ..plots import write_tornado
