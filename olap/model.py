@@ -86,6 +86,17 @@ class VehicleModel(Protocol):
     def grip_limits(self, v, fy):
         """(drive, brake) tyre force left with a lateral force fy [N] at speed v (numpy)."""
 
+    # ------------------------------------------------------------------ tyre losses
+    cornering_drag_in_dynamics: bool
+    """Whether the car's own dynamics carry its tyres' cornering drag (a dynamic car: its
+    lateral forces' component along the path); else the energy adds it
+    (``olap.vehicle.tyre_losses``)."""
+
+    def tyre_loss_loads(self, v, ay, fx) -> list:
+        """The normal loads [N] of the tyres the tyre losses are shared by, at speed v,
+        lateral acceleration ay and net longitudinal force fx (numpy or CasADi): one (the
+        whole car's) or four (fr, fl, rr, rl)."""
+
     # ------------------------------------------------------------------ QSS
     def qss_grip(self) -> tuple:
         """(kind, source): the grip the QSS kernel drives on, which the QSS tabulates

@@ -53,19 +53,21 @@ def test_constant_chain_is_the_paper_row(cars):
 
 
 def test_ocp_energy_equals_the_post_processed_for_the_constant_chain(cars, laps):
-    # the energy row's function on the lap's forces against the chain on the lap's net wheel
-    # work (olap.lap.energy's arithmetic): the budget binds, IPOPT's tol 1e-6 on a row of
-    # O(1) per segment over ~420 segments; 1e-5 relative allowed
+    # the energy row's function on the lap's forces (its hub force with the cornering drag,
+    # the tyres' slip) against olap.lap.energy's store energy of the lap (the tyres' losses
+    # from its speeds, the chain): IPOPT's tol 1e-6 on a row of O(1) per segment over ~420
+    # segments, and the row's hub force where a car brakes in a corner (fd - fbm + D, the
+    # lap's max(F + D, 0)): 2e-5 relative allowed; the wheel work alone is several % short
     car = cars[0]
     free, lap = laps["constant"]
     for x in (free, lap):
-        wheel = energy(x, car).traction
-        chain = car.powertrain.chain.store_power(wheel)
-        assert lap_store_energy(x, car) == pytest.approx(chain, rel=1e-5)
-    # the budget is met as olap.lap.energy counts the lap (LapOCP moves its row by the tyres'
-    # losses and the smooth operating point's error: within BUDGET_TOL below it)
+        e = energy(x, car)
+        assert lap_store_energy(x, car) == pytest.approx(e.store, rel=2e-5)
+        assert car.powertrain.chain.store_power(e.traction) < 0.99 * e.store
+    # the budget is met as olap.lap.energy counts the lap, in one solve: the row counts it
     assert energy(lap, car).store == pytest.approx(0.9 * energy(free, car).store, rel=1e-4)
-    assert lap.info["budget_rounds"] >= 1  # the tyres' losses are not in the row
+    assert energy(lap, car).store <= 0.9 * energy(free, car).store
+    assert lap.info["budget_rounds"] == 0
 
 
 def distances(lap, car):
@@ -123,6 +125,24 @@ def test_dT_dE_of_a_willans_budget_matches_finite_differences(cars, laps):
     assert lap.info["dT_dE"] == pytest.approx((hi.time - lo.time) / (b * 1e-2), rel=0.15)
 
 
+def test_a_two_track_budget_is_met_by_moving_the_row():
+    # the two-track car's row takes its wheel loads at the segments' mean states, the lap's
+    # energy at its nodes (a few 1e-5 apart): LapOCP._meet_budget's secant re-solves bring the
+    # lap's own energy into [B (1 - BUDGET_TOL), B]; a step the wrong way leaves it outside
+    from olap.ocp import LapOCP
+    from olap.ocp.lap_ocp import BUDGET_TOL
+
+    tr = olap.Track.from_toml("tracks/estoril.toml", ds=10.0)
+    car = olap.load_vehicle("problems/vehicles/lmp3_two_track.toml")
+    free = olap.solve_ocp(tr, car)
+    budget = 0.9 * energy(free, car).store
+    lap = LapOCP(tr, car, planning="budget").solve(car, warm_start=free, energy_budget=budget)
+    assert lap.success, lap.message
+    e = energy(lap, car).store
+    assert budget * (1 - BUDGET_TOL) <= e <= budget
+    assert lap.info["budget_rounds"] >= 1  # (the first solve misses the window here)
+
+
 def test_budgets_in_kwh_or_litres(cars):
     car = cars[0]
     assert parse_budget("17.5", car, "--budget") == pytest.approx(17.5 * KWH)
@@ -159,7 +179,7 @@ def test_operating_point_splines_follow_the_gears(cars):
     # over SHIFT_SMOOTH): mid-way between two shifts, where the window sees one gear, the
     # efficiency is that gear's to 1e-6 (an interpolating spline's tail from the next shift)
     # and the engine speed within 1 % of the exact one
-    from olap.ocp.chain_terms import SHIFT_SMOOTH, ice_shape, speed_spline, spline_at
+    from olap.vehicle.operating_point import SHIFT_SMOOTH, ice_shape, speed_spline, spline_at
 
     pt = cars[0].powertrain
     etas = (0.90, 0.91, 0.92, 0.93, 0.94, 0.95)

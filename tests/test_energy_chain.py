@@ -284,16 +284,3 @@ def test_fit_fuel_per_lap_fits_one_chain_figure_labelled_as_a_fit(tmp_path, caps
                  "--param", "mass", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a figure of this car's loss chain; allowed:" in err[0]
-
-
-def test_segment_operating_point_from_the_laps_nodes_is_the_powertrains():
-    from olap.lap.energy import lap_segments, segment_operating_point
-
-    pb = Problem.from_toml(ROOT / "problems" / "lmp3_estoril.toml", ds=5.0)
-    lap = solve_qss(pb.track, pb.vehicle)
-    speed = lap_segments(lap)[2] / lap_segments(lap)[4]
-    gear, rpm = segment_operating_point(lap, pb.vehicle, speed)
-    g0, r0 = pb.vehicle.powertrain.operating_point(speed)
-    assert np.array_equal(gear, g0)
-    # rpm = gr fd v / r_w: the nodes' mean is the mean speed's, to round-off
-    np.testing.assert_allclose(rpm, r0, rtol=1e-12)

@@ -98,7 +98,7 @@ def test_gradients_of_a_solved_lap(electric):
     ref = electric.gradients(parameters=["mass", "aero.cda"])
     g = gradients(ref.lap, parameters=["mass", "aero.cda"])
     assert g.dT == ref.dT and g.dE == ref.dE
-    # the NLP row's energy (the chain without the tyres' losses, which olap.lap.energy adds)
+    # the lap's energy as the row's function counts it (lap_store_energy: tyres, chain)
     assert g.energy == pytest.approx(lap_store_energy(ref.lap), rel=1e-9)
     assert g.time == pytest.approx(ref.lap.time, rel=1e-12)
     assert gradients(ref.lap).parameters == ref.lap.vehicle.default_gradient_parameters()

@@ -40,7 +40,7 @@ def test_gradients_match_central_differences(electric, grads, name):
     dn = ocp.solve(car.with_params({name: v - h}), warm_start=base, ipopt={"tol": 1e-10})
     assert up.success and dn.success
     dT = (up.time - dn.time) / (2 * h)
-    # the gradients' E is the NLP's energy row's (the chain, without the tyres' losses)
+    # the gradients' E is the lap's energy as the row's function counts it (lap_store_energy)
     dE = (lap_store_energy(up, up.vehicle) - lap_store_energy(dn, dn.vehicle)) / (2 * h)
     assert grads.dT[name] == pytest.approx(dT, rel=0.01)
     assert grads.dE[name] == pytest.approx(dE, rel=0.01)
@@ -104,7 +104,7 @@ def test_free_line_gradients_match_central_differences(lmp3_free, name):
     dn = ocp.solve(car.with_params({name: v - h}), warm_start=g.lap, ipopt=tight)
     assert up.success and dn.success
     dT = (up.time - dn.time) / (2 * h)
-    # the gradients' E is the NLP's energy row's (the chain, without the tyres' losses)
+    # the gradients' E is the lap's energy as the row's function counts it (lap_store_energy)
     dE = (lap_store_energy(up, up.vehicle) - lap_store_energy(dn, dn.vehicle)) / (2 * h)
     assert g.dT[name] == pytest.approx(dT, rel=1e-5)
     assert g.dE[name] == pytest.approx(dE, rel=1e-3)

@@ -132,7 +132,9 @@ def test_the_same_car_on_every_lap_gets_equal_budgets(electric_plan):
     plan, e0 = electric_plan
     assert plan.success and plan.binding
     budgets = [x.budget for x in plan.laps]
-    assert budgets == pytest.approx([budgets[0]] * 4, rel=1e-5)
+    # each lap meets its budget within BUDGET_TOL below it, and the plan re-shares what a lap
+    # leaves to the laps after it: equal within twice that
+    assert budgets == pytest.approx([budgets[0]] * 4, rel=2 * BUDGET_TOL)
     assert [x.time for x in plan.laps] == pytest.approx([plan.laps[0].time] * 4,
                                                         abs=LAP_TIME_TOL)
     assert [x.mass for x in plan.laps] == [plan.laps[0].mass] * 4  # a battery does not lighten
@@ -145,7 +147,8 @@ def test_ice_without_burn_off_gets_equal_budgets(estoril, lmp3):
     plan = olap.stint(estoril, lmp3, laps=3, energy=3 * 0.92 * e0, fuel_density=0.0,
                       compare=False)
     assert plan.success
-    assert [x.budget for x in plan.laps] == pytest.approx([plan.laps[0].budget] * 3, rel=1e-5)
+    assert [x.budget for x in plan.laps] == pytest.approx([plan.laps[0].budget] * 3,
+                                                          rel=2 * BUDGET_TOL)  # (as above)
     assert all(x.credit == 0 for x in plan.laps)
 
 

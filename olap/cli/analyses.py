@@ -356,8 +356,8 @@ def cmd_gradients(args) -> int:
     print(f"{problem.name}: {g.lap.label}, lap "
           f"{format_time(g.time)}, store energy {g.energy / 3.6e6:.3f} kWh "
           f"(solve {g.lap.solve_time:.2f} s, sensitivities {g.wall_time:.2f} s)")
-    print(f"E and dE/dp: the OCP's energy row, the loss chain without the tyres' losses; the "
-          f"lap's own store energy (olap.energy) is {energy(g.lap).store / 3.6e6:.3f} kWh")
+    print(f"E and dE/dp: the lap's store energy through the tyres' losses and the loss chain "
+          f"(olap.energy: {energy(g.lap).store / 3.6e6:.3f} kWh)")
     print(g.table())
     if args.plot:
         from ..plots import write_tornado

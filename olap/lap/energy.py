@@ -59,8 +59,10 @@ import numpy as np
 
 from ..model import VehicleModel
 from ..vehicle import G
-from ..vehicle.chain import slip_from_force
-from ..vehicle.tyre import LATERAL_SHAPE, LONGITUDINAL_SHAPE
+from ..vehicle.operating_point import chain_at
+from ..vehicle.tyre_losses import cornering_drag as tyre_cornering_drag
+from ..vehicle.tyre_losses import driven_rows, grip_rows, lateral_shapes
+from ..vehicle.tyre_losses import slip_power as tyre_slip_power
 
 KWH = 3.6e6  # J per kWh
 TERMS = ("inertia", "aero", "rolling", "grade")  # every lap's; a dynamic car's adds "tyre"
@@ -208,86 +210,53 @@ def wheel_grips(lap, vehicle, vm):
     """(mu_x Fz, mu_y Fz) per wheel and segment [N], shape (4, n_seg), wheels fr, fl, rr, rl,
     for a lap that has its loads per wheel (a two-track or dynamic car's ``fz_<pos>_N``
     channels); else shape (1, n_seg), the whole car's grip at its normal load at the segment's
-    speed (the point mass: its one tyre carries the car, eq. 3-4)."""
+    speed (the point mass: its one tyre carries the car, eq. 3-4). ``olap.vehicle.tyre_losses
+    .grip_rows``."""
     ch = getattr(lap, "channels", None) or {}
     if not all(f"fz_{p}_N" in ch for p in WHEELS):
-        fz = np.asarray(vehicle.normal_load(vm), float)
-        return (np.asarray(vehicle.tyre.mu_x(fz) * fz, float)[None],
-                np.asarray(vehicle.tyre.mu_y(fz) * fz, float)[None])
-    fz = np.maximum(np.stack([segment_mean(ch[f"fz_{p}_N"]) for p in WHEELS]), 0.0)
-    front = getattr(vehicle, "tyre_front", None) or vehicle.tyre
-    rear = getattr(vehicle, "tyre_rear", None) or vehicle.tyre
-    # Tyre.mu_* take the car's total load (4 equal tyres): a wheel's load is 4 fz of a car
-    out = []
-    for axle, tyre in ((slice(0, 2), front), (slice(2, 4), rear)):
-        f = fz[axle]
-        out.append((tyre.mu_x(4.0 * f) * f, tyre.mu_y(4.0 * f) * f))
-    return (np.concatenate([out[0][0], out[1][0]]), np.concatenate([out[0][1], out[1][1]]))
-
-
-def driven_mask(vehicle, rows=4):
-    """Which rows of ``wheel_grips`` (fr, fl, rr, rl) drive: a two-track or dynamic car's
-    ``driven`` axle; the point mass's one row (its drive force uses the whole car's grip,
-    eq. 3)."""
-    if rows == 1:
-        return np.array([True])
-    driven = getattr(vehicle, "driven", "all")
-    return np.array({"rear": (0, 0, 1, 1), "front": (1, 1, 0, 0)}.get(driven, (1, 1, 1, 1)),
-                    bool)
-
-
-def lateral_shapes(vehicle):
-    """(front, rear) lateral Magic Formula shapes (B, C, E): a dynamic car's own
-    (``mf_front``, ``mf_rear``), else ``LATERAL_SHAPE``."""
-    out = []
-    for axle in ("mf_front", "mf_rear"):
-        mf = getattr(vehicle, axle, None)
-        out.append(LATERAL_SHAPE if mf is None else (mf.b, mf.c, mf.e))
-    return tuple(out)
+        loads = [np.asarray(vehicle.normal_load(vm), float)]
+    else:
+        loads = [segment_mean(ch[f"fz_{p}_N"]) for p in WHEELS]
+    gx, gy = grip_rows(vehicle, loads)
+    return (np.stack([np.asarray(g, float) + 0.0 * vm for g in gx]),
+            np.stack([np.asarray(g, float) + 0.0 * vm for g in gy]))
 
 
 def cornering_drag(fy, grip_y, shapes):
-    """Cornering drag [N] of a lateral force ``fy`` [N] (>= 0) shared by the wheels in
-    proportion to their lateral grip ``grip_y`` (rows of ``wheel_grips``) [N]: sum_i F_y,i
-    alpha_i, alpha_i the slip angle of the wheel's axle shape (front, rear; one row: the
-    front's) at F_y,i / (mu_y F_z)_i = fy / sum grip (every wheel at the same usage)."""
-    total = grip_y.sum(axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        usage = np.where(total > 0, fy / total, 0.0)
-    if len(grip_y) == 1 or shapes[0] == shapes[1]:
-        return fy * slip_from_force(usage, shapes[0]) * (total > 0)
-    front = grip_y[:2].sum(axis=0)
-    return usage * (front * slip_from_force(usage, shapes[0])
-                    + (total - front) * slip_from_force(usage, shapes[1]))
+    """Cornering drag [N] of a lateral force ``fy`` [N] shared by the wheels in proportion to
+    their lateral grip ``grip_y`` (rows of ``wheel_grips``) [N]:
+    ``olap.vehicle.tyre_losses.cornering_drag``."""
+    return np.asarray(tyre_cornering_drag(fy, list(grip_y), shapes), float)
 
 
 def tyre_losses(lap, vehicle, work, length, grips, drive_force=None, cornering=True):
-    """(cornering drag work, hub force [N]) per segment of a lap whose wheel work per segment
-    is ``work`` [J] (module docstring); ``grips``: ``wheel_grips``. ``drive_force``: a dynamic
-    car's own drive force per segment (its OCP carries the drag: none is added);
-    ``cornering`` False: no drag."""
+    """(cornering drag work, hub force [N], braking work [J]) per segment of a lap whose wheel
+    work per segment is ``work`` [J] (module docstring); ``grips``: ``wheel_grips``.
+    ``drive_force``: a dynamic car's own drive force per segment (its OCP carries the drag:
+    none is added); ``cornering`` False: no drag. With the drag D the wheels deliver
+    max(F + D, 0) L and brake max(-(F + D), 0) L: the drag does part of the braking."""
+    brake = np.maximum(-work, 0.0)
     if drive_force is not None:
-        return np.zeros_like(work), np.asarray(drive_force, float)
+        return np.zeros_like(work), np.asarray(drive_force, float), brake
     ay = getattr(lap, "ay", None)
     if ay is None or not cornering:
-        return np.zeros_like(work), np.maximum(work, 0.0) / np.maximum(length, 1e-300)
+        return (np.zeros_like(work), np.maximum(work, 0.0) / np.maximum(length, 1e-300),
+                brake)
     fy = vehicle.mass * np.abs(segment_mean(ay))
     drag = cornering_drag(fy, grips[1], lateral_shapes(vehicle))
     with_drag = np.maximum(work + drag * length, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         force = np.where(length > 0, with_drag / length, 0.0)
-    return with_drag - np.maximum(work, 0.0), force
+    return (with_drag - np.maximum(work, 0.0), force,
+            np.maximum(-(work + drag * length), 0.0))
 
 
 def slip_power(vehicle, force, speed, grips):
     """Slip power [W] of the driven tyres delivering ``force`` [N] (>= 0) at ``speed`` per
-    segment: F_x v kappa, kappa of ``LONGITUDINAL_SHAPE`` at F_x / (mu_x F_z) of the driven
-    wheels (``slip_from_force``; ``grips``: ``wheel_grips``)."""
+    segment (``olap.vehicle.tyre_losses.slip_power``; ``grips``: ``wheel_grips``)."""
     grip_x = grips[0]
-    grip = grip_x[driven_mask(vehicle, len(grip_x))].sum(axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(grip > 0, force / grip, 0.0)
-    return force * speed * slip_from_force(np.clip(ratio, 0.0, 1.0), LONGITUDINAL_SHAPE)
+    grip = grip_x[np.array(driven_rows(vehicle, len(grip_x)))].sum(axis=0)
+    return tyre_slip_power(force, speed, grip)
 
 
 def needs_operating_point(chain) -> bool:
@@ -295,24 +264,6 @@ def needs_operating_point(chain) -> bool:
     Willans line, a driveline efficiency per gear): else the operating point is not computed."""
     return (chain.engine is not None and getattr(chain.engine, "model", "") != "constant") or \
         isinstance(chain.driveline.efficiency, tuple)
-
-
-def segment_operating_point(lap, vehicle, speed):
-    """(gear, rpm) per segment at its mean speed ``speed`` (= the mean of its nodes'): the
-    powertrain's ``operating_point``, taken from the lap's own node gears and rpm where both
-    nodes are in the same gear (the rpm is linear in speed there: the mean of the nodes' is
-    exact) when the lap is of this very car, else computed."""
-    g, r = getattr(lap, "gear", None), getattr(lap, "rpm", None)
-    pt = vehicle.powertrain
-    if getattr(lap, "vehicle", None) is not vehicle or g is None or r is None or \
-            len(g) != len(lap.v) or pt.kind != "ice":
-        return pt.operating_point(speed)
-    g, r = np.asarray(g), np.asarray(r, float)
-    gear, rpm = g[:-1].copy(), 0.5 * (r[:-1] + r[1:])
-    other = g[:-1] != g[1:]
-    if np.any(other):
-        gear[other], rpm[other] = pt.operating_point(speed[other])
-    return gear, rpm
 
 
 def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
@@ -328,8 +279,9 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
         speed = per_time(length)
         if with_tyres:
             grips = wheel_grips(lap, vehicle, segment_mean(np.asarray(lap.v, float)))
-            corner, force = tyre_losses(lap, vehicle, work, length, grips, drive_force,
-                                        cornering=with_tyres != "slip")
+            corner, force, braked = tyre_losses(lap, vehicle, work, length, grips,
+                                                drive_force, cornering=with_tyres != "slip")
+            brake = brake if drive_force is not None else braked  # (the drag brakes too)
             p_corner = per_time(corner)
             p_slip = slip_power(vehicle, force, speed, grips)
         else:
@@ -339,8 +291,8 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
     pt = vehicle.powertrain
     chain = pt.chain
     gear = rpm = None
-    if needs_operating_point(chain):
-        gear, rpm = segment_operating_point(lap, vehicle, speed)
+    if needs_operating_point(chain):  # the smooth operating point, the OCP row's too
+        chain, rpm = chain_at(pt, speed)
     out = {"drive": p_drive, "hub": p_hub, "brake": p_brake, "cornering drag": p_corner,
            "tyre slip": p_slip}
     cap = chain.motoring_cap(rpm, gear)

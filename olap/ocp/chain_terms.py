@@ -48,31 +48,12 @@ import numpy as np
 
 from ..util.numeric import is_symbolic
 from ..vehicle.chain import RPM, Driveline
-
-# m/s: the window of the operating point's smoothing (``smoothed``). The engine speed in the
-# gear with the most power is a sawtooth in v (on the LMP3 it climbs to 6800 rpm and drops by
-# 13-25 % at each upshift, ~10 m/s apart); a spline through it makes the fuel per metre of a
-# Willans engine rise and fall with speed and IPOPT wander: LMP3 at Estoril, 5 m, 90 %
-# budget, overrun "idle": 101 iterations on the exact sawtooth (ramped at the shifts), 23 on
-# a constant engine speed. Averaged over 6 m/s (twice) the teeth go and the trend stays.
-SHIFT_SMOOTH = 6.0
-SPEED_GRID = 601  # points of the splines over 0 ... 1.2 max_speed (0.15 m/s on the LMP3)
-
+from ..vehicle.operating_point import has_friction, is_table, smooth_chain
+from ..vehicle.tyre_losses import hub_tyre_terms, slip_power
 
 def mean_speed(v0, v1):
     """The segment's mean speed in time [m/s]: v is linear in t under constant acceleration."""
     return 0.5 * (v0 + v1)
-
-
-def has_friction(engine) -> bool:
-    """Whether ``engine`` burns a friction power of its own while it fires (a Willans line:
-    ``friction_power``), by what it can do (the stage's kind is the chain's business)."""
-    return hasattr(engine, "friction_power")
-
-
-def is_table(engine) -> bool:
-    """Whether ``engine`` is an efficiency table over speed and torque (``brake_efficiency``)."""
-    return hasattr(engine, "brake_efficiency")
 
 
 def fuel_cut(engine) -> bool:
@@ -96,58 +77,6 @@ def braking_power_cap(powertrain, vm):
     chain, rpm_of, eta_of = ocp_chain(powertrain)
     eta = chain.driveline.eta() if eta_of is None else eta_of(vm)
     return chain.engine.friction_power(rpm_of(vm)) / eta
-
-
-def smoothed(v, values, width=SHIFT_SMOOTH):
-    """``values`` at the evenly spaced speeds ``v`` [m/s] averaged twice over a window
-    ``width`` m/s wide (a triangular kernel 2 width wide; held at the ends): the steps at gear
-    changes and the sawtooth between them become a smooth trend for a spline."""
-    step = v[1] - v[0]
-    k = max(int(round(width / step)) | 1, 1)
-    out = np.asarray(values, float)
-    for _ in range(2):
-        padded = np.pad(out, k // 2, mode="edge")
-        out = np.convolve(padded, np.ones(k) / k, mode="valid")
-    return out
-
-
-@lru_cache(maxsize=32)
-def speed_spline(shape, quantity):
-    """A CasADi cubic B-spline over v [m/s] of ``quantity`` ("rpm": the engine speed [rpm];
-    "eta": the driveline's efficiency in the engaged gear) of the ICE of ``shape``
-    (``ice_shape``), averaged over SHIFT_SMOOTH (``smoothed``); held beyond max_speed. Cached
-    per shape."""
-    import casadi
-
-    from ..vehicle.powertrain import ICE
-
-    fields, eff = dict(shape), shape_efficiency(shape)
-    ice = ICE(**dict(fields, driveline_efficiency=1.0))
-    vmax = ice.max_speed
-    grid = np.linspace(0.0, 1.2 * vmax, SPEED_GRID)
-    gear, rpm = ice.operating_point(np.minimum(grid, vmax * (1 - 1e-12)))
-    values = rpm if quantity == "rpm" else Driveline(eff).eta(gear)
-    return casadi.interpolant(f"chain_{quantity}", "bspline", [grid], smoothed(grid, values))
-
-
-def ice_shape(powertrain) -> tuple:
-    """The fields of an ICE that decide its operating point (hashable, for ``speed_spline``)."""
-    return tuple((k, getattr(powertrain, k)) for k in
-                 ("rpm", "torque", "gear_ratios", "final_drive", "wheel_radius", "rpm_limit",
-                  "driveline_efficiency"))
-
-
-def shape_efficiency(shape):
-    """The driveline efficiency of an ``ice_shape`` (one number or one per gear)."""
-    return dict(shape)["driveline_efficiency"]
-
-
-def spline_at(spline, v):
-    """A CasADi spline at ``v`` (CasADi, or numpy: an array back)."""
-    if is_symbolic(v):
-        return spline(v)
-    v = np.asarray(v, float)
-    return np.asarray(spline(v.ravel())).reshape(v.shape)
 
 
 @dataclass(frozen=True)
@@ -202,24 +131,17 @@ def spline_at2(spline, x, y):
 
 
 def ocp_chain(powertrain, cap_regen=True):
-    """(chain, rpm of v or None): the powertrain's ``chain`` as the OCP evaluates it: a
-    per-gear driveline efficiency as its smooth function of v, an engine map table as its
-    ``SmoothMap``; and the smooth engine speed of v (``speed_spline``) where the engine needs
-    it (a Willans engine, a map). ``cap_regen=False``: no cap on the recovered power (the
-    NLP's own row bounds it, fr vm <= regen_power; a second cap would be a kink where that row
-    is active)."""
-    chain = powertrain.chain
+    """(chain, rpm of v or None, driveline efficiency of v or None): the powertrain's chain
+    at its smooth operating point (``olap.vehicle.operating_point.smooth_chain``, the energy
+    functional's too), an engine map table as its ``SmoothMap``. ``cap_regen=False``: no cap
+    on the recovered power (the NLP's own row bounds it, fr vm <= regen_power; a second cap
+    would be a kink where that row is active)."""
+    chain, rpm, eta = smooth_chain(powertrain)
     if not cap_regen:
         chain = replace(chain, regen_power=math.inf)
-    engine = chain.engine
-    needs_rpm = has_friction(engine) or is_table(engine)
-    shape = ice_shape(powertrain) if powertrain.kind == "ice" else None
-    if is_table(engine):
-        chain = replace(chain, engine=SmoothMap(engine))
-    rpm = (lambda v: spline_at(speed_spline(shape, "rpm"), v)) if needs_rpm else None
-    per_gear = isinstance(chain.driveline.efficiency, tuple)
-    return chain, rpm, (lambda v: spline_at(speed_spline(shape, "eta"), v)) if per_gear \
-        else None
+    if is_table(chain.engine):
+        chain = replace(chain, engine=SmoothMap(chain.engine))
+    return chain, rpm, eta
 
 
 def segment_store_energy(powertrain, fd, fr, v0, v1, dt, cap_regen=True):
@@ -239,27 +161,78 @@ def segment_store_energy(powertrain, fd, fr, v0, v1, dt, cap_regen=True):
     return store * dt
 
 
+def hub_drive(vehicle, fd, fb, vm, ay, fh=None):
+    """(drive [N], cornering drag [N] or None) of a segment for its energy: the force whose
+    work at mean speed ``vm`` [m/s] the hubs deliver, the hub force h plus its tyres' slip
+    h kappa(h / driven grip) (slip power / vm), and the cornering drag D the car's dynamics
+    leave to the energy (``olap.vehicle.tyre_losses.hub_tyre_terms`` at ``vm``, the segment's
+    mean lateral acceleration ``ay`` [m/s^2] and its net force fd - fb). h: ``fh`` (the NLP's
+    epigraph variable, ``layout.HUB``) if given; else max(fd - fb + D, 0) (olap.lap.energy's
+    hub force), or a dynamic car's own ``fd`` (its dynamics carry D). numpy or CasADi."""
+    drag, grip_x = hub_tyre_terms(vehicle, vm, ay, fd - fb)
+    if fh is None:
+        fh = fd if drag is None else (
+            _fmax0(fd - fb + drag))
+    return fh + slip_power(fh, 1.0, grip_x), drag
+
+
+def _fmax0(x):
+    if is_symbolic(x):
+        import casadi
+
+        return casadi.fmax(x, 0.0)
+    return np.maximum(x, 0.0)
+
+
 def lap_store_energy(lap, vehicle=None) -> float:
-    """The store energy [J] of an OCP ``lap`` as its energy row counts it
-    (``segment_store_energy`` on its force channels fd_N and regen_N, or without regen_N, a
-    minimum-time lap, its net force fd - fb with the braking within ``braking_power_cap``, as
-    ``net_wheel_forces`` takes it, over its segments' times), for ``vehicle`` (default: the
-    lap's own). The tyres' losses are not in it (``olap.lap.energy`` adds them)."""
+    """The store energy [J] of an OCP ``lap`` as its energy row counts it, for ``vehicle``
+    (default: the lap's own): ``segment_store_energy`` of its hub force with the tyres' slip
+    (``hub_drive``) over its segments' times. A lap with the NLP's braking share (regen_N):
+    its force channels fd_N, fb_N, regen_N, the hub force as the row's epigraph has it,
+    max(fd - fbm + D, 0) (``layout.HUB``); a minimum-time lap: its net force as
+    ``net_wheel_forces`` and olap.lap.energy take it (``net_hub_forces``)."""
     vehicle = vehicle or lap.vehicle
     v, dt = np.asarray(lap.v, float), np.diff(lap.t)
     fd = np.asarray(lap.channels["fd_N"], float)[:-1]
     vm = np.maximum(mean_speed(v[:-1], v[1:]), 1e-3)
+    fb = np.asarray(lap.channels.get("fb_N", 0.0 * lap.v), float)[:-1]
+    ay = np.asarray(lap.ay, float)
+    am = 0.5 * (ay[:-1] + ay[1:])
     if "regen_N" in lap.channels:
         fr = np.asarray(lap.channels["regen_N"], float)[:-1]
-    else:  # a minimum-time lap: its net force (drive and brake together are degenerate there,
-        # as ``net_wheel_forces`` takes it), its braking within the powertrain's cap
-        fb = np.asarray(lap.channels.get("fb_N", 0.0 * lap.v), float)[:-1]
-        fd, fb = np.maximum(fd - fb, 0.0), np.maximum(fb - fd, 0.0)
-        fr = np.minimum(fb, braking_power_cap(vehicle.powertrain, vm) / vm) \
-            if takes_braking(vehicle.powertrain) else 0.0 * fd
-    return float(np.sum(segment_store_energy(vehicle.powertrain, fd, fr, v[:-1], v[1:], dt,
+        drag, _ = hub_tyre_terms(vehicle, vm, am, fd - fb)
+        fh = None if drag is None else np.maximum(fd - fb + fr + drag, 0.0)
+        drive, _ = hub_drive(vehicle, fd, fb, vm, am, fh)
+    else:  # a minimum-time lap: its net force (drive and brake together are degenerate there)
+        drive, fr = net_hub_forces(vehicle, fd - fb, vm, am)
+    return float(np.sum(segment_store_energy(vehicle.powertrain, drive, fr, v[:-1], v[1:], dt,
                                              cap_regen=False)))
 
 
-__all__ = ["SHIFT_SMOOTH", "SmoothMap", "braking_power_cap", "fuel_cut", "lap_store_energy",
-           "mean_speed", "ocp_chain", "segment_store_energy", "speed_spline", "takes_braking"]
+def net_hub_forces(vehicle, force, vm, ay):
+    """(drive [N], taken braking [N]) of a segment of net wheel force ``force`` = fd - fb [N]
+    as olap.lap.energy counts it: with the cornering drag D a quasi-static car's dynamics leave
+    to the energy, the wheels deliver max(F + D, 0) (plus the tyres' slip, ``hub_drive``) and
+    brake max(-(F + D), 0), of which the powertrain takes what ``braking_power_cap`` allows
+    (``takes_braking``), else 0. numpy or CasADi (non-smooth at F + D = 0: for a lap's energy
+    and its sensitivities, never a row)."""
+    drag, _ = hub_tyre_terms(vehicle, vm, ay, force)
+    net = force if drag is None else force + drag
+    drive, _ = hub_drive(vehicle, _fmax0(net), _fmax0(-net), vm, ay, _fmax0(net))
+    taken = 0.0 * net
+    if takes_braking(vehicle.powertrain):
+        cap = braking_power_cap(vehicle.powertrain, vm) / vm
+        taken = _fmin(_fmax0(-net), cap)
+    return drive, taken
+
+
+def _fmin(a, b):
+    if is_symbolic(a) or is_symbolic(b):
+        import casadi
+
+        return casadi.fmin(a, b)
+    return np.minimum(a, b)
+
+
+__all__ = ["SmoothMap", "braking_power_cap", "fuel_cut", "hub_drive", "lap_store_energy", "net_hub_forces",
+           "mean_speed", "ocp_chain", "segment_store_energy", "takes_braking"]

@@ -103,8 +103,8 @@ class LapOCP:
         made IPOPT slower: ``warm_start_point``); any other lap is interpolated
         (``initial_guess``). ``budget_of``: what energy_budget bounds, "lap" the lap's store
         energy as ``olap.lap.energy`` counts it (``_meet_budget``), "row" the NLP's energy row
-        itself (the chain at the smooth operating point, without the tyres' losses: the limit
-        the sensitivities hold)."""
+        itself (the same tyres' losses and chain, at the segments' mean states: the limit the
+        sensitivities hold)."""
         if budget_of not in ("lap", "row"):
             raise SolverError(f"budget_of = {budget_of!r}: allowed: 'lap', 'row'")
 
@@ -140,17 +140,16 @@ class LapOCP:
         return lap
 
     def _meet_budget(self, vehicle, lap: Lap, budget: float, limit, ipopt, warm, t0) -> Lap:
-        """The lap whose store energy as ``olap.lap.energy`` counts it (the chain at the exact
-        operating point, the tyres' slip and cornering drag) meets ``budget`` [J]: the NLP's
-        row counts the chain on its smooth operating point and without the tyres' losses, so
-        the row's limit is moved by what the two differ on the solved lap and the NLP solved
-        again from its own solution (secant steps on the row's limit, ``BUDGET_ROUNDS`` at
-        most, until the lap's energy is within BUDGET_TOL below the budget, never above; the
-        difference, 1-3 % of an LMP3's store and up to 20 % of a Formula Student car's on an
-        autocross, changes smoothly with the lap; a step
-        starts from the row's energy on the lap, which is its limit where it binds). A lap
-        within its budget by the row's slack stays as it is. The lap's iterations are those
-        of every round; its info has the rounds and the row's last limit."""
+        """The lap whose store energy as ``olap.lap.energy`` counts it meets ``budget`` [J]:
+        the row counts the same tyres' losses and chain (``row_limit_guess``), but at the
+        segments' mean states where the lap's energy takes a two-track car's wheel loads at its
+        nodes, and a solved lap sits within IPOPT's tolerance of its row; where the lap's
+        energy is outside [B (1 - BUDGET_TOL), B] the row's limit is moved by what they differ
+        and the NLP solved again from its own solution (secant steps on the row's limit,
+        ``BUDGET_ROUNDS`` at most, never above the budget; a step starts from the limit where
+        the row binds, else from the row's energy). A lap within its budget by the row's slack
+        stays as it is. The lap's iterations are those of every round; its info has the
+        rounds and the row's last limit."""
         from dataclasses import replace
 
         from ..lap.energy import energy
@@ -165,12 +164,13 @@ class LapOCP:
             if e_post <= budget and (not binding or e_post >= budget * (1.0 - BUDGET_TOL)):
                 break
             miss = e_post - budget * (1.0 - 0.5 * BUDGET_TOL)  # aim inside [1 - tol, 1]
-            slope = 1.0  # d(lap energy) / d(row energy): 1 when the two differ by a constant
-            if last is not None and row != last[0]:
-                slope = (e_post - last[1]) / (row - last[0])
+            slope = 1.0  # d(lap energy) / d(row limit): 1 when the two differ by a constant
+            base = limit if binding else row  # (a binding row sits within IPOPT's tol of it)
+            if last is not None and base != last[0]:
+                slope = (e_post - last[1]) / (base - last[0])
                 slope = slope if 0.2 < slope < 5.0 else 1.0
-            last = (row, e_post)
-            limit, rounds = row - miss / slope, rounds + 1
+            last = (base, e_post)
+            limit, rounds = base - miss / slope, rounds + 1
             lbx, ubx = self.bounds(vehicle, limit)
             p = self.nlp.parameters(vehicle)
             x0 = np.clip(lap.solution.x, lbx, ubx)
@@ -188,7 +188,7 @@ class LapOCP:
         if "dT_dE" in info and lap.success:  # d(lap time)/d(budget): the row's multiplier
             info["dT_dE_row"] = info["dT_dE"]  # over d(lap energy)/d(row energy), the secant's
             e_post, row = energy(lap, vehicle).store, lap_store_energy(lap, vehicle)
-            # the losses the row leaves out in proportion to it (the secant of the rounds is
+            # what the lap's energy and the row differ on, in proportion (the secant of the rounds is
             # too short a step to measure the slope at IPOPT's tolerance)
             slope = e_post / row if row > 0 else 1.0
             info["dT_dE"] = info["dT_dE_row"] / slope
@@ -197,17 +197,16 @@ class LapOCP:
 
 def row_limit_guess(warm: Lap, vehicle, budget: float) -> float:
     """The energy row's first limit for a ``budget`` [J] of store energy as
-    ``olap.lap.energy`` counts it: the budget scaled by what the row counts of it on the warm
-    start (an OCP lap of this car: its row energy over its energy), else the budget itself.
-    ``LapOCP._meet_budget`` corrects what is left."""
-    from ..lap.energy import energy
-    from .chain_terms import lap_store_energy
-
-    if warm.method != "ocp" or warm.vehicle != vehicle or "fd_N" not in warm.channels:
-        return budget
-    e_warm = energy(warm, vehicle).store
-    ratio = lap_store_energy(warm, vehicle) / e_warm if e_warm > 0 else 1.0
-    return budget * ratio if 0.5 < ratio < 1.5 else budget
+    ``olap.lap.energy`` counts it: the row counts what the lap's energy counts (the hub force
+    with the cornering drag, the tyres' slip, the chain at the smooth operating point,
+    ``olap.vehicle.operating_point``), so the budget itself, aimed inside the window
+    [B (1 - BUDGET_TOL), B]: a solved lap's energy sits 0.3-1 x 1e-5 below its row's limit
+    (IPOPT's tolerance; the regeneration's credit, the friction brakes' cost; the row's hub
+    force where a car brakes in a corner) on the LMP3 and the electric prototype, Spa 2 m and
+    Estoril 5 m, so the limit is B (1 - tol / 4). What is left (a two-track or dynamic car's
+    wheel loads, which the row takes at the segment's mean state and the lap at its nodes)
+    ``LapOCP._meet_budget`` corrects."""
+    return budget * (1.0 - 0.25 * BUDGET_TOL)
 
 
 BUDGET_ROUNDS = 6  # re-solves at most (secant steps) moving the row until the lap meets a budget
@@ -270,7 +269,7 @@ def variable_bounds(nlp, track, vehicle, limit=None):
         scale = lay.scale(name, mg)
         lbx[lay[name]], ubx[lay[name]] = np.divide(lo, scale), np.divide(hi, scale)
     lbx[lay["v"]] = np.maximum(lbx[lay["v"]], floor / V_SCALE)
-    for name in ("fd", "fb", "fbm", "fr"):  # drive and braking forces (BRAKE_SHARES)
+    for name in ("fd", "fb", "fbm", "fr", "fh"):  # forces (BRAKE_SHARES, HUB) >= 0
         if name in lay:
             lbx[lay[name]] = 0.0
     if nlp.line == "free":
@@ -405,12 +404,27 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
         x[lay["ay"]] = ay / G
     else:
         ay = v[:M] ** 2 * track.kappa[:M]
+    if "fh" in lay:  # the hub force (layout.HUB): its value at the guess's forces
+        x[lay["fh"]] = hub_force_guess(vehicle, drive, brake, v, ay, lay) / mg
     grips = own_qss_grips(lap, vehicle, v[:M], ay)
     for name, value in vehicle.ocp_node_guess(lap, v[:M], ay, grips).items():
         x[lay[name]] = value / lay.scale(name, mg)
     if nlp.planning is not None:
-        x[lay["q"]] = running_sum_guess(nlp, track, vehicle, x, v, drive)
+        x[lay["q"]] = running_sum_guess(nlp, track, vehicle, x, v, drive, brake, ay)
     return x
+
+
+def hub_force_guess(vehicle, drive, brake, v, ay, lay) -> np.ndarray:
+    """The hub force max(fd - fb + D, 0) [N] per segment of a guess (``layout.HUB``): drive
+    and braking forces per segment, node speeds ``v`` (M + closing) and node ``ay`` (M)."""
+    from .chain_terms import hub_drive
+
+    nseg = lay.nseg
+    ay_n = np.concatenate([ay, ay[:1]]) if lay.closed else ay
+    vm = 0.5 * (v[:-1] + v[1:])[:nseg]
+    am = 0.5 * (ay_n[:-1] + ay_n[1:])[:nseg]
+    _, drag = hub_drive(vehicle, drive, brake, vm, am)
+    return np.maximum(drive - brake + (0.0 if drag is None else drag), 0.0)  # fd fb = 0
 
 
 def own_qss_grips(lap, vehicle, v, ay):
@@ -424,12 +438,12 @@ def own_qss_grips(lap, vehicle, v, ay):
     return node_grips(vehicle, v, ay)
 
 
-def running_sum_guess(nlp, track, vehicle, x, v, drive) -> np.ndarray:
+def running_sum_guess(nlp, track, vehicle, x, v, drive, brake, ay) -> np.ndarray:
     """The running sum q of a guess: the cumulative store energy of its drive (and regen)
     forces through the car's loss chain (``olap.ocp.chain_terms.segment_store_energy``, the
     energy row's function, on the track's own segments), or its time, per segment at its own
     length (ds / ds_ref), / nseg."""
-    from .chain_terms import mean_speed, segment_store_energy
+    from .chain_terms import hub_drive, mean_speed, segment_store_energy
 
     lay = nlp.layout
     nseg, mg = lay.nseg, vehicle.mass * G
@@ -438,6 +452,10 @@ def running_sum_guess(nlp, track, vehicle, x, v, drive) -> np.ndarray:
     if nlp.planning == "budget":
         fr = x[lay["fr"]] * mg if nlp.regen else 0.0 * drive
         dt = ds / np.maximum(mean_speed(v0, v1), 1e-3)
+        ay_n = np.concatenate([ay, ay[:1]]) if lay.closed else ay
+        fh = x[lay["fh"]] * mg if "fh" in lay else None
+        drive, _ = hub_drive(vehicle, drive, brake, mean_speed(v0, v1),
+                             0.5 * (ay_n[:-1] + ay_n[1:])[:nseg], fh)
         term = segment_store_energy(vehicle.powertrain, drive, fr, v0, v1, dt,
                                     cap_regen=False) / (mg * track.ds)
     else:

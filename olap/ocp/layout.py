@@ -27,6 +27,12 @@ SCALES = {"v": V_SCALE, "n": 1.0, "xi": 1.0, "ay": G}  # any other variable: a f
 # row's slack and multiplier cost IPOPT iterations: Spa 2 m, electric prototype, the Pareto
 # front's four budgets in two chains 124 -> 113 iterations, the same laps)
 BRAKE_SHARES = ("fbm", "fr")
+# a planning NLP of a car whose dynamics leave the tyres' cornering drag D to the energy (a
+# quasi-static car: ``cornering_drag_in_dynamics`` False): the hub force fh >= 0,
+# fh >= fd - fb + D [N], whose work the energy row counts (an epigraph: where the row binds or
+# is minimised fh = max(F + D, 0), the hub force of olap.lap.energy; a max() in the row
+# instead made IPOPT degenerate). Its tyres' slip is a smooth function of fh in the row.
+HUB = ("fh",)
 DATA = ("kappa0", "kappa1", "grade", "ds", "nseg", "ds_ref")  # a segment's data d, in order
 
 
@@ -117,6 +123,8 @@ class Layout:
             tuple(vehicle.ocp_node_variables(line))
         net = planning is None and line == "fixed" and bool(vehicle.ocp_net_force)
         forces = () if net else ("fd", "fbm" if regen else "fb")
+        if planning is not None and not net and not vehicle.cornering_drag_in_dynamics:
+            forces = forces + HUB  # the hub force the energy row counts (``HUB``)
         control = forces + tuple(vehicle.ocp_segment_variables(line)) + ("fr",) * bool(regen)
         return cls(node=node, control=control, planning=planning is not None, nseg=int(nseg),
                    closed=bool(closed), own_scales=tuple(vehicle.ocp_scales(line).items()),

@@ -24,10 +24,15 @@ import casadi as ca
 import numpy as np
 
 from ..vehicle import G
-from .chain_terms import braking_power_cap, segment_store_energy, takes_braking
-from .layout import BRAKE_SHARES, DATA, V_SCALE, Local, Vars
+from .chain_terms import braking_power_cap, hub_drive, net_hub_forces, segment_store_energy
+from .layout import BRAKE_SHARES, DATA, HUB, V_SCALE, Local, Vars
 
 REGEN_INCENTIVE = 1e-4  # objective credit per unit of scaled regen force (see ``objective``)
+# objective cost per unit of scaled friction-brake force where the hub force is an epigraph
+# (``layout.HUB``): its row sees the drive and the friction brakes only as fd - fbm, so
+# driving and braking at once by the same amount would cost nothing; this makes it cost
+# (fd fb = 0 at the optimum, as the min-time laps have it), as REGEN_INCENTIVE does for fr
+BRAKE_COST = 1e-4
 
 
 class Rows:
@@ -86,6 +91,7 @@ class SegmentState:
     mg: object
     own: Vars = field(default_factory=lambda: Vars({}))
     net_force: object = None  # a net-force layout's F [N] (``Layout.net``), else None
+    fh: object = None  # the hub force [N] of a planning NLP (``layout.HUB``), else None
 
     @property
     def net(self) -> bool:
@@ -163,7 +169,7 @@ def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
     data = Vars({n: d[k] for k, n in enumerate(DATA)})
     mg = car.mass * G
     own = [n for n in layout.node if n not in ("v", "n", "xi", "ay")]  # the car's
-    own_u = [n for n in layout.control if n not in ("fd", "fb") + BRAKE_SHARES]
+    own_u = [n for n in layout.control if n not in ("fd", "fb") + BRAKE_SHARES + HUB]
 
     def node(z, kappa):
         v = V_SCALE * z.v
@@ -186,7 +192,7 @@ def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
     st = SegmentState(node0=node0, node1=node1, fd=fd, fb=fb,
                       fr=mg * loc.u.fr if regen else 0.0, sigma=sigma, wbar=wbar,
                       vbar=ca.sqrt(wbar), ds=data.ds, ds_ref=data.ds_ref, nseg=data.nseg,
-                      grade=data.grade, mg=mg,
+                      grade=data.grade, mg=mg, fh=mg * loc.u.fh if "fh" in loc.u else None,
                       own=Vars({n: layout.scale(n, mg) * loc.u[n] for n in own_u}))
     if layout.net:  # the force the dynamics ask (eq. 1), no variable
         st = replace(st, net_force=net_force_of(car, st.accel, st.wbar, st.grade))
@@ -223,32 +229,49 @@ def store_energy_term(car, st: SegmentState, drive, regen):
                                 cap_regen=False) / (st.mg * st.ds_ref)
 
 
+def segment_hub_drive(car, st: SegmentState, fd, fb, fh=None):
+    """(drive [N], cornering drag [N] or None) of the segment for its energy row:
+    ``olap.ocp.chain_terms.hub_drive`` at its mean speed and mean lateral acceleration."""
+    vm = 0.5 * (st.node0.v + st.node1.v)
+    ay = 0.5 * (st.node0.ay + st.node1.ay)
+    return hub_drive(car, fd, fb, vm, ay, fh)
+
+
+def hub_rows(rows: Rows, st: SegmentState, drag):
+    """The hub force's epigraph (``layout.HUB``): fh >= fd - fbm + D (and fh >= 0 by its
+    bound), D the cornering drag the car's dynamics leave to the energy, fbm = fb - fr the
+    friction brakes' share (``BRAKE_SHARES``): the powertrain's own braking share fr is not
+    netted against the drive, or driving and regenerating (or motoring an engine) at once
+    would earn the row fr twice; where fd fb = 0, as at an optimum, fh = max(F + D, 0) while
+    driving."""
+    if st.fh is not None:
+        rows.add((st.fh - (st.fd - st.fb + st.fr) - drag) / st.mg, 0.0, math.inf)
+
+
 def net_wheel_forces(car, st: SegmentState):
-    """(traction, regen) [N] of the segment's net wheel force F = fd - fb (= M a + kd wbar + c
-    by the dynamics): olap.lap.energy's definition, traction = max(F, 0) and, where the
-    powertrain takes a share of the braking (``takes_braking``: an electric car, a fuel-cut
-    engine), regen = min(max(-F, 0), P_cap / vm), vm = (v0 + v1) / 2 (the braking power capped
-    at ``braking_power_cap``); else 0. Non-smooth at F = 0: for the sensitivities of a lap's
-    energy, never a row (the NLP's force variables bound it from above, fd >= max(F, 0),
-    fr <= min(fb, P_cap / vm), with equality where fd fb = 0 and fr is at its cap, as at every
-    optimum where an energy row binds)."""
-    force = st.force
-    regen = 0.0
-    if takes_braking(car.powertrain):
-        vm = 0.5 * (st.node0.v + st.node1.v)
-        regen = ca.fmin(ca.fmax(-force, 0), braking_power_cap(car.powertrain, vm) / vm)
-    return ca.fmax(force, 0), regen
+    """(drive, regen) [N] of the segment's net wheel force F = fd - fb (= M a + kd wbar + c by
+    the dynamics) as olap.lap.energy counts it (``olap.ocp.chain_terms.net_hub_forces``: the
+    hub force max(F + D, 0) with the tyres' slip, D the cornering drag a quasi-static car's
+    dynamics leave to the energy, and the powertrain's share of max(-(F + D), 0) within
+    ``braking_power_cap``). Non-smooth at F + D = 0: for the sensitivities of a lap's energy,
+    never a row (the NLP's force variables bound it from above: ``hub_rows``)."""
+    vm = 0.5 * (st.node0.v + st.node1.v)
+    ay = 0.5 * (st.node0.ay + st.node1.ay)
+    return net_hub_forces(car, st.force, vm, ay)
 
 
 def objective(loc: Local, time, energy, planning, reg, line, own=0.0):
     """The segment's objective term: its time (its store energy with
     ``planning="min_energy"``); with regeneration a tiny credit REGEN_INCENTIVE fr / (m g) (fr
-    would be free where the budget is slack); on a free line the control-rate regularisation
+    would be free where the budget is slack); with a hub force (``layout.HUB``) a tiny cost
+    BRAKE_COST of the friction brakes' force; on a free line the control-rate regularisation
     reg (ay1 - ay0)^2 / g^2 (stops trapezoidal ringing); the car's own terms ``own``
     (``vehicle.ocp_objective_terms``, e.g. a steering-rate regularisation)."""
     obj = (energy if planning == "min_energy" else time) + own
     if "fr" in loc.u:
         obj -= REGEN_INCENTIVE * loc.u.fr
+    if "fh" in loc.u:
+        obj += BRAKE_COST * (loc.u.fbm if "fbm" in loc.u else loc.u.fb)
     if line == "free" and reg > 0:
         obj += reg * (loc.z1.ay - loc.z0.ay) ** 2
     return obj
@@ -307,12 +330,15 @@ def segment(vehicle, layout, line, reg, planning=None) -> Segment:
     y, d, p, loc, car = segment_variables(layout, vehicle)
     st = segment_state(layout, car, loc, d, line, regen)
     time = lap_time_term(st)
-    energy = None if layout.net else store_energy_term(car, st, st.fd, st.fr)
+    drive, drag = (None, None) if layout.net else segment_hub_drive(car, st, st.fd, st.fb,
+                                                                     st.fh)
+    energy = None if layout.net else store_energy_term(car, st, drive, st.fr)
     obj = objective(loc, time, energy, planning, reg, line,
                     vehicle.ocp_objective_terms(car, st, line))
     rows = Rows()
     dynamics(rows, vehicle, car, st, line)
     path_constraints(rows, vehicle, car, st, line, regen)
+    hub_rows(rows, st, drag)
     if planning is not None:
         planning_rows(rows, loc, st, energy if planning == "budget" else time)
     channels = dict(vehicle.ocp_channels(car, st, line))

@@ -197,6 +197,15 @@ class VehicleBase:
         """The next simpler model of this car, for model comparisons (None: none)."""
         return None
 
+    # ------------------------------------------------------------------ tyre losses
+    # a quasi-static car's dynamics have no cornering drag: the energy adds it
+    # (``olap.vehicle.tyre_losses``), the OCP's energy row alike
+    cornering_drag_in_dynamics = False
+
+    def tyre_loss_loads(self, v, ay, fx) -> list:
+        """[the whole car's normal load at v] [N]: one tyre carries the car (eq. 3-4)."""
+        return [self.normal_load(v)]
+
     # ------------------------------------------------------------------ OCP defaults
     def serves(self, key) -> bool:
         """Whether an NLP built for this car's structure solves a car of structure ``key``:

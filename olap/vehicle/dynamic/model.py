@@ -157,6 +157,7 @@ class DynamicVehicle(DynamicRows, TwoTrackVehicle):
     mf_rear: MagicFormula = field(default_factory=MagicFormula)
     steering: Steering = field(default_factory=Steering)
     model = "dynamic"
+    cornering_drag_in_dynamics = True  # its lateral forces' component along the path (rows.py)
 
     @property
     def yaw_inertia(self):

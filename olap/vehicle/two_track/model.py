@@ -243,6 +243,13 @@ class TwoTrackVehicle(EnvelopeRows, VehicleBase):
         return (ch.front_weight_fraction * wgt + kf * fl - dz,
                 (1 - ch.front_weight_fraction) * wgt + (1 - kf) * fl + dz)
 
+    def tyre_loss_loads(self, v, ay, fx=0.0) -> list:
+        """The four wheels' normal loads [N] (fr, fl, rr, rl, as ``wheel_loads``), numpy or
+        CasADi, for the tyres' losses (``olap.vehicle.tyre_losses``)."""
+        zf, zr = self.axle_loads(v, fx)
+        df, dr = self.lateral_transfer(ay)
+        return [0.5 * zf + df, 0.5 * zf - df, 0.5 * zr + dr, 0.5 * zr - dr]
+
     def lateral_transfer(self, ay):
         """(front, rear) lateral load transfer per axle [N]: m ay h lambda / track."""
         ch = self.chassis
