@@ -19,11 +19,14 @@ import numpy as np
 
 from ...util.numeric import is_number, is_symbolic
 from ...errors import VehicleError, check_keys
+from ..base import G
+from ..pacejka_simple import MODEL as PACEJKA_SIMPLE, PacejkaSimple, tyres_of
 from ..parse import check_numbers, number
 from ..two_track.model import Chassis, TwoTrackVehicle, table_fields
 from .rows import DynamicRows
 
 SHAPE_KEYS = ("b", "c", "e")
+TYRE_MODELS = ("reduced_pacejka", PACEJKA_SIMPLE)  # [vehicle.tyre] model (the first: default)
 
 
 def _ops(*xs):
@@ -156,7 +159,21 @@ class DynamicVehicle(DynamicRows, TwoTrackVehicle):
     mf_front: MagicFormula = field(default_factory=MagicFormula)
     mf_rear: MagicFormula = field(default_factory=MagicFormula)
     steering: Steering = field(default_factory=Steering)
+    # [vehicle.tyre] model = "pacejka_simple": each axle's combined-slip tyre (its wheels then
+    # have a longitudinal slip each, docs/dynamic.md); None: the Magic Formula and the ellipse
+    slip_front: PacejkaSimple | None = None
+    slip_rear: PacejkaSimple | None = None
+    # [vehicle.brakes] max_force: the brakes' largest total force [N] (their torque over the
+    # wheel radius); None: the tyres alone limit braking
+    brake_max_force: float | None = None
     model = "dynamic"
+
+    def __post_init__(self):
+        super().__post_init__()
+        f = self.brake_max_force
+        if is_number(f) and not (math.isfinite(f) and f > 0):
+            raise VehicleError(f"vehicle.brakes.max_force = {f!r}: must be a finite number > 0 "
+                               f"(N, the brakes' largest total force)")
 
     @property
     def yaw_inertia(self):
@@ -182,13 +199,22 @@ class DynamicVehicle(DynamicRows, TwoTrackVehicle):
             raise VehicleError("[vehicle.chassis]: missing key 'yaw_inertia' (the dynamic car's "
                                "yaw moment of inertia, kg m^2)")
         yaw = number(chassis.pop("yaw_inertia"), "vehicle.chassis.yaw_inertia")
+        brake_max = _brake_max_force(d)
+        slip = _slip_tyres(d)
         shapes = _shapes(d.get("tyre", {}))
         base = TwoTrackVehicle(**table_fields(d))
         chassis = DynamicChassis(**{f.name: getattr(base.chassis, f.name)
                                     for f in fields(Chassis)}, yaw_inertia=yaw)
         shared = {f.name: getattr(base, f.name) for f in fields(TwoTrackVehicle)}
+        if slip is not None:  # the pure lateral curve at the static load, for the warm start
+            share = chassis.front_weight_fraction
+            loads = (0.5 * base.mass * G * share, 0.5 * base.mass * G * (1.0 - share))
+            shapes = tuple(MagicFormula(b=float(t.pure_lateral_b(fz)), c=t.qy, e=0.0)
+                           for t, fz in zip(slip, loads))
+        slip = slip or (None, None)
         return cls(**dict(shared, chassis=chassis), mf_front=shapes[0], mf_rear=shapes[1],
-                   steering=steering)
+                   steering=steering, slip_front=slip[0], slip_rear=slip[1],
+                   brake_max_force=brake_max)
 
     # ------------------------------------------------------------------ the quasi-static twin
     @cached_property
@@ -220,7 +246,44 @@ class DynamicVehicle(DynamicRows, TwoTrackVehicle):
             return f"vehicle.tyre.{head.removeprefix('mf_')}.{tail}"
         if head == "steering":
             return f"vehicle.steering.{tail}"
+        if head in ("slip_front", "slip_rear") and dot:
+            return f"vehicle.tyre.{head.removeprefix('slip_')}.{tail}"
+        if head == "brake_max_force":
+            return "vehicle.brakes.max_force"
         return super().file_key(name)
+
+
+def _brake_max_force(d):
+    """[vehicle.brakes] max_force [N] taken out of the table (the two-track parser reads the
+    rest), or None."""
+    br = d.get("brakes")
+    if not isinstance(br, dict) or "max_force" not in br:
+        return None
+    br = dict(br)
+    val = number(br.pop("max_force"), "vehicle.brakes.max_force")
+    d["brakes"] = br
+    return val
+
+
+def _slip_tyres(d):
+    """(front, rear) ``PacejkaSimple`` tyres when [vehicle.tyre] model = "pacejka_simple",
+    the table then replaced in ``d`` by their reduced-Pacejka twins (the same peak friction,
+    ``PacejkaSimple.reduced``) for the two-track parser; None for the default model."""
+    t = d.get("tyre")
+    if not isinstance(t, dict) or "model" not in t:
+        return None
+    kind = t["model"]
+    if kind not in TYRE_MODELS:
+        raise VehicleError(f"vehicle.tyre.model = {kind!r}: allowed: "
+                           f"{', '.join(repr(x) for x in TYRE_MODELS)}")
+    if kind != PACEJKA_SIMPLE:
+        d["tyre"] = {k: v for k, v in t.items() if k != "model"}
+        return None
+    out = tyres_of(t)
+    keep = ("frr", "fz0", "pdx1", "pdx2", "pdy1", "pdy2")
+    d["tyre"] = {axle: {k: getattr(tyre.reduced(), k) for k in keep}
+                 for axle, tyre in zip(("front", "rear"), out)}
+    return out
 
 
 def _shapes(t):

@@ -19,7 +19,7 @@ import numpy as np
 
 from .. import powertrain as _powertrain
 from ..base import G
-from ..two_track.wheels import cap_y, mu_x
+from ..two_track.wheels import cap_y, mu_x, mu_y
 
 BETA_MAX = 0.5  # rad: bound on the sideslip (a race car's stays below ~0.15)
 YAW_RATE_MAX = 4.0  # rad/s: bound on the yaw rate
@@ -29,6 +29,14 @@ OVERLAP_REG = 0.1  # objective weight of driving and braking at once, fd fb / (m
 AY_REG = 0.1  # objective weight of the lateral acceleration's change, ((ay1 - ay0) / g)^2
 DYNAMIC_PARAMS = ("chassis.yaw_inertia", "mf_front.b", "mf_front.c", "mf_front.e", "mf_rear.b",
                   "mf_rear.c", "mf_rear.e", "steering.max_rate")
+WHEEL_NAMES = ("fl", "fr", "rl", "rr")
+KAPPA = tuple(f"kappa_{w}" for w in WHEEL_NAMES)  # a combined-slip tyre's wheel slip ratios
+KAPPA_SCALE = 0.1
+# the simple Pacejka tyre's figures that are NLP parameters (its mu_min decides the graph's
+# shape, its frr is the reduced twin's: tyre_front.frr)
+SLIP_PARAMS = ("reference_load_1", "reference_load_2", "mu_x_max_1", "mu_x_max_2", "mu_y_max_1",
+               "mu_y_max_2", "kappa_max_1", "kappa_max_2", "lambda_max_1", "lambda_max_2", "qx",
+               "qy")
 
 
 class DynamicRows:
@@ -47,9 +55,14 @@ class DynamicRows:
         constants, the driven wheels, the differential, the brakes (ideal or a fixed balance),
         whether the aero balance follows the weight, and whether a wheel can lift before its
         axle slides (its load rows)."""
-        return ("dynamic", _powertrain.structure_key(self.powertrain), self.driven,
-                self.differential, self._ideal_brakes, self.front_downforce_fraction is None,
-                self.quasi_static.slides_before_lift)
+        key = ("dynamic", _powertrain.structure_key(self.powertrain), self.driven,
+               self.differential, self._ideal_brakes, self.front_downforce_fraction is None,
+               self.quasi_static.slides_before_lift)
+        if self._combined:  # the slip tyres' own rows, and their floors' shapes
+            key += (("pacejka_simple", self.slip_front.mu_min, self.slip_rear.mu_min),)
+        if self.brake_max_force is not None:
+            key += ("brake_max_force",)
+        return key
 
     def serves(self, key) -> bool:
         """Whether an NLP built for this car's structure solves a car of structure ``key``:
@@ -64,7 +77,12 @@ class DynamicRows:
         names = tuple(super().parameter_names())
         if not self._ideal_brakes and "brake_front_fraction" not in names:
             names += ("brake_front_fraction",)
-        return names + DYNAMIC_PARAMS
+        names += DYNAMIC_PARAMS
+        if self._combined:
+            names += tuple(f"slip_{axle}.{k}" for axle in ("front", "rear") for k in SLIP_PARAMS)
+        if self.brake_max_force is not None:
+            names += ("brake_max_force",)
+        return names
 
     def default_gradient_parameters(self) -> tuple:
         """The two-track car's defaults and the yaw inertia."""
@@ -73,6 +91,12 @@ class DynamicRows:
     @property
     def _ideal_brakes(self) -> bool:
         return isinstance(self.brake_front_fraction, str)
+
+    @property
+    def _combined(self) -> bool:
+        """Whether the tyres are the combined-slip simple Pacejka tyres (``slip_front``,
+        ``slip_rear``): each wheel then has its own longitudinal slip ratio."""
+        return self.slip_front is not None
 
     # ------------------------------------------------------------------ variables
     def ocp_node_variables(self, line) -> tuple:
@@ -87,11 +111,12 @@ class DynamicRows:
         out = ("kb",) * self._ideal_brakes
         if self.differential != "open":
             out += tuple(f"dd_{axle}" for axle in self._driven_axles)
-        return out
+        return out + KAPPA * self._combined
 
     def ocp_scales(self, line) -> dict:
-        """beta, delta in units of 0.1 rad, r in rad/s, kb as it is (dd: a force, m g)."""
-        return dict(SCALES)
+        """beta, delta in units of 0.1 rad, r in rad/s, kb as it is, the slip ratios kappa
+        in units of 0.1 (dd: a force, m g)."""
+        return dict(SCALES, **{k: KAPPA_SCALE for k in KAPPA})
 
     @property
     def _driven_axles(self) -> tuple:
@@ -137,6 +162,8 @@ class DynamicRows:
         cd, sd = ca.cos(delta), ca.sin(delta)
         out = {"vm": vm, "beta": beta, "r": r, "delta": delta, "ay": ay, "a": a,
                "fz": fz, "fx": fx, "alpha": [], "s": [], "fy": [], "capx": []}
+        if self._combined:  # the tyres' own longitudinal forces, at the wheels' slip ratios
+            out.update(driveline=fx, fx=[], kappa=[u[k] for k in KAPPA], rho=[])
         fxb = fyb = mz = 0.0
         for k in range(4):
             front = k < 2
@@ -144,8 +171,12 @@ class DynamicRows:
             mf = car.mf_front if front else car.mf_rear
             steer = delta if front else 0.0
             alpha = steer - ca.atan((vm * sb + r * xs[k]) / (vm * cb - r * ys[k]))
-            s = mf.shape(alpha)
-            fy = cap_y(tyre, fz[k]) * s
+            if self._combined:
+                fy = self._slip_wheel(car, k, fz[k], alpha, out)
+                s = fy / (mu_y(tyre, fz[k]) * fz[k])
+            else:
+                s = mf.shape(alpha)
+                fy = cap_y(tyre, fz[k]) * s
             cs, ss = (cd, sd) if front else (1.0, 0.0)
             gx = fx[k] * cs - fy * ss  # the wheel's force in the body frame
             gy = fx[k] * ss + fy * cs
@@ -158,12 +189,30 @@ class DynamicRows:
         out.update(fxb=fxb, fyb=fyb, mz=mz, ft=fxb * cb + fyb * sb, fn=-fxb * sb + fyb * cb)
         return out
 
+    def _slip_wheel(self, car, k, fz, alpha, out):
+        """Wheel k's simple-Pacejka forces at its load fz [N], slip angle alpha [rad] and slip
+        ratio kappa (``olap.vehicle.pacejka_simple``): its longitudinal force appended to
+        out["fx"] (it replaces the driveline's, which a row equates to it), its combined slip
+        to out["rho"]; returns its lateral force [N]."""
+        tyre = car.slip_front if k < 2 else car.slip_rear
+        kappa = out["kappa"][k]
+        fxt, fy = tyre.forces(fz, kappa, alpha)
+        out["fx"].append(fxt)
+        out["rho"].append(tyre.normalised(fz, kappa, alpha)[2])
+        return fy
+
     def _wheel_longitudinal(self, car, fd, fb, u):
         """The four wheels' longitudinal forces [N] (drive > 0) from the segment's drive and
         brake forces: the drive split equally between the driven axles and, by the
         differential, between their wheels (open: equally; otherwise by the control dd, left
         minus right); the brakes by the balance (fixed, or the control kb with ideal brakes),
         equally between an axle's wheels (one brake pressure per axle)."""
+        drive, brake = self._wheel_drive_brake(car, fd, fb, u)
+        return tuple(d - b for d, b in zip(drive, brake))
+
+    def _wheel_drive_brake(self, car, fd, fb, u):
+        """(drive, brake): the four wheels' drive and braking forces [N], both >= 0, of
+        ``_wheel_longitudinal``."""
         axles = self._driven_axles
         share = fd / len(axles)
         drive = {"front": (0.0, 0.0), "rear": (0.0, 0.0)}
@@ -172,8 +221,7 @@ class DynamicRows:
             drive[axle] = (0.5 * (share + dd), 0.5 * (share - dd))
         kb = u["kb"] if self._ideal_brakes else car.brake_front_fraction
         bf, br = 0.5 * kb * fb, 0.5 * (1.0 - kb) * fb
-        return (drive["front"][0] - bf, drive["front"][1] - bf,
-                drive["rear"][0] - br, drive["rear"][1] - br)
+        return drive["front"] + drive["rear"], (bf, bf, br, br)
 
     # ------------------------------------------------------------------ rows
     def ocp_tangential_force(self, car, seg, line):
@@ -208,18 +256,43 @@ class DynamicRows:
         rows = [((car.mass * mid["ay"] - mid["fn"]) / mg, 0.0, 0.0),
                 ((car.yaw_inertia * (n1.r - n0.r) / dt - mid["mz"]) / (mg * L), 0.0, 0.0),
                 (n1.beta - n0.beta - dt * (mid["ay"] / mid["vm"] - mid["r"]), 0.0, 0.0)]
-        for k in range(4):
-            rows.append(((mid["fx"][k] ** 2 - mid["capx"][k] ** 2 * (1.0 - mid["s"][k] ** 2))
-                         / (mg * mg), -math.inf, 0.0))
-        for k in range(4):  # the rising branch: |phi(alpha)| <= phi at the peak
-            mf = car.mf_front if k < 2 else car.mf_rear
-            rows.append((mf.argument(mid["alpha"][k]) / mf.peak_argument, -1.0, 1.0))
+        if self._combined:
+            rows += self._slip_rows(car, seg, mid, mg)
+        else:
+            for k in range(4):
+                rows.append(((mid["fx"][k] ** 2 - mid["capx"][k] ** 2 * (1.0 - mid["s"][k] ** 2))
+                             / (mg * mg), -math.inf, 0.0))
+            for k in range(4):  # the rising branch: |phi(alpha)| <= phi at the peak
+                mf = car.mf_front if k < 2 else car.mf_rear
+                rows.append((mf.argument(mid["alpha"][k]) / mf.peak_argument, -1.0, 1.0))
         if not self.quasi_static.slides_before_lift:
             rows += [(-mid["fz"][k] / mg, -math.inf, 0.0) for k in range(4)]
         rate = car.steering.max_rate * dt
         rows += [(n1.delta - n0.delta - rate, -math.inf, 0.0),
                  (n0.delta - n1.delta - rate, -math.inf, 0.0)]
         rows += self._differential_rows(car, seg, mg)
+        if self.brake_max_force is not None:
+            rows.append(((seg.fb - car.brake_max_force) / mg, -math.inf, 0.0))
+        return rows
+
+    def _slip_rows(self, car, seg, mid, mg) -> list:
+        """A combined-slip car's wheel rows: each wheel's tyre force equals what the driveline
+        and the brakes give it, (Fx + brake) (1 + kappa) = drive (the drive's power T omega
+        with omega R = v (1 + kappa): the driveline's force fd, whose power fd v the
+        powertrain's rows bound, is the tyre's force times 1 + kappa; a brake torque is the
+        tyre's force), and each wheel's combined slip on the rising branch, rho <= rho* of the
+        larger of its Q (beyond it both forces fall)."""
+        import casadi as ca
+
+        drive, brake = self._wheel_drive_brake(car, seg.fd, seg.fb, seg.own)
+        rows = []
+        for k in range(4):
+            fxt, kappa = mid["fx"][k], mid["kappa"][k]
+            rows.append((((fxt + brake[k]) * (1.0 + kappa) - drive[k]) / mg, 0.0, 0.0))
+        for k in range(4):
+            tyre = car.slip_front if k < 2 else car.slip_rear
+            peak = ca.fmax(tyre.peak_rho(tyre.qx), tyre.peak_rho(tyre.qy))
+            rows.append((mid["rho"][k] / peak, -math.inf, 1.0))
         return rows
 
     def _differential_rows(self, car, seg, mg) -> list:
@@ -268,9 +341,11 @@ class DynamicRows:
                "tyre_drag_N": seg.fd - seg.fb - mid["ft"],
                "alpha_front_rad": 0.5 * (mid["alpha"][0] + mid["alpha"][1]),
                "alpha_rear_rad": 0.5 * (mid["alpha"][2] + mid["alpha"][3])}
-        for k, pos in enumerate(("fl", "fr", "rl", "rr")):
+        for k, pos in enumerate(WHEEL_NAMES):
             capx = mid["capx"][k]
             out[f"usage_{pos}"] = (mid["fx"][k] / capx) ** 2 + mid["s"][k] ** 2
+            if self._combined:
+                out[f"kappa_{pos}"] = mid["kappa"][k]
         return out
 
     # ------------------------------------------------------------------ bounds and guess
@@ -285,6 +360,8 @@ class DynamicRows:
             out["ay"] = (-self.quasi_static.ay_bound, self.quasi_static.ay_bound)
         if self._ideal_brakes:
             out["kb"] = (0.0, 1.0)
+        if self._combined:  # (the rising-branch rows bound them tighter)
+            out.update({k: (-0.5, 0.5) for k in KAPPA})
         return out
 
     def ocp_node_guess(self, lap, v, ay, grips=None) -> dict:
@@ -314,6 +391,8 @@ class DynamicRows:
                "delta": np.clip(delta, -self.steering.max_angle, self.steering.max_angle)}
         if self._ideal_brakes:
             out["kb"] = ch.front_weight_fraction
+        if self._combined:
+            out.update({k: 0.0 for k in KAPPA})
         return out
 
     def ocp_failure_hint(self, track, line):
