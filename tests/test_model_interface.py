@@ -17,7 +17,11 @@ from olap.vehicle import MODELS, load_vehicle, model_class
 
 from conftest import ROOT
 
-SAMPLES = {p.stem: p for p in sorted((ROOT / "problems" / "vehicles").glob("*.toml"))}
+# a car that cannot drive the FS autocross this suite runs on is no sample: the F1 car's 3.4 m
+# wheelbase and 20 deg of lock turn no tighter than ~9 m, the autocross's hairpins are tighter
+NOT_SAMPLES = ("f1_limebeer2014",)
+SAMPLES = {p.stem: p for p in sorted((ROOT / "problems" / "vehicles").glob("*.toml"))
+           if p.stem not in NOT_SAMPLES}
 
 
 def _sample_of(model: str):
