@@ -91,6 +91,14 @@ def test_coarse_lap_on_catalunya_near_fastest_lap():
     assert lap.brake.max() <= load_vehicle(CAR).brake_max_force * (1 + 1e-6)
     for k in KAPPA:
         assert abs(lap.channels[k]).max() <= 0.11 * 0.76
+    # its energy: the drive's own slip (slip_drag_N) is the "tyre slip", not a modelled one,
+    # and with the cornering drag it makes the OCP's tyre term; the store is the traction
+    # (drive efficiency 1): to float rounding
+    e = olap.energy(lap)
+    assert e.losses["tyre slip"] > 0
+    assert e.losses["tyre slip"] + e.losses["cornering drag"] == \
+        pytest.approx(e.traction_split["tyre"], rel=1e-12)
+    assert e.store == pytest.approx(e.traction, rel=1e-9)
 
 
 def test_problem_file_names_the_shared_track():

@@ -396,12 +396,19 @@ def energy(lap, vehicle: VehicleModel | None = None, tyre_losses: bool | str = T
     traction = float(drive.sum())
     braking = float(brake.sum())
     n_split = {k: float(terms[k].sum()) for k in terms}
-    pw = chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force, tyre_losses)
+    own_slip = (getattr(lap, "channels", None) or {}).get("slip_drag_N") if drag is not None \
+        else None  # a lap whose tyres' slip ratios are its own (the OCP's): no modelled slip
+    pw = chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force,
+                      tyre_losses if own_slip is None else False)
     losses = {k: float(np.sum(pw[k] * dt)) for k in LOSSES}
     wheel = traction
     if drag is not None:  # the dynamic car's own cornering drag is its traction's tyre term
         losses["cornering drag"] = t_split["tyre"]
         wheel = traction - t_split["tyre"]
+    if own_slip is not None:  # of which its drive's own slip
+        slip = float(np.sum(np.asarray(own_slip, float)[:-1] * length))
+        losses["tyre slip"] = slip
+        losses["cornering drag"] = t_split["tyre"] - slip
     chain = vehicle.powertrain.chain
     store = float(np.sum(pw["store"] * dt))
     litres = chain.fuel.litres(store) if chain.fuel is not None else None

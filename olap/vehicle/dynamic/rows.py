@@ -335,7 +335,9 @@ class DynamicRows:
         beta_rad, yaw rate r_radps, steer angle delta_rad, the tyres' cornering drag
         tyre_drag_N = fd - fb - F_t [N] (the work the energy functional adds as its "tyre"
         term), the front and rear slip angles (mean of an axle's wheels) and each wheel's
-        friction usage."""
+        friction usage; with combined-slip tyres each wheel's slip ratio kappa_fl ... and
+        slip_drag_N [N], the part of tyre_drag_N the driven wheels' slip takes (the energy's
+        "tyre slip")."""
         mid = self._midpoint(car, seg, line)
         out = {"beta_rad": mid["beta"], "r_radps": mid["r"], "delta_rad": mid["delta"],
                "tyre_drag_N": seg.fd - seg.fb - mid["ft"],
@@ -346,6 +348,9 @@ class DynamicRows:
             out[f"usage_{pos}"] = (mid["fx"][k] / capx) ** 2 + mid["s"][k] ** 2
             if self._combined:
                 out[f"kappa_{pos}"] = mid["kappa"][k]
+        if self._combined:  # the drive's slip: drive - (Fx + brake) = drive kappa / (1 + kappa)
+            drive, _ = self._wheel_drive_brake(car, seg.fd, seg.fb, seg.own)
+            out["slip_drag_N"] = sum(d * kap / (1.0 + kap) for d, kap in zip(drive, mid["kappa"]))
         return out
 
     # ------------------------------------------------------------------ bounds and guess
