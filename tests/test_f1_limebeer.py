@@ -3,7 +3,6 @@ fastest-lap's figures, the simple Pacejka tyre and the brake cap are dynamic-tie
 errors naming their keys, and a coarse optimal lap on fastest-lap's flat Catalunya lands near
 fastest-lap's own (77.791 s, bench/bench_f1.py; skipped when ../shared is missing)."""
 import math
-from pathlib import Path
 
 import pytest
 
@@ -101,7 +100,11 @@ def test_coarse_lap_on_catalunya_near_fastest_lap():
     assert e.store == pytest.approx(e.traction, rel=1e-9)
 
 
-def test_problem_file_names_the_shared_track():
-    text = (ROOT / "problems" / "f1_catalunya.toml").read_text()
-    assert 'file = "../../shared/tracks/fastest-lap/catalunya.xml"' in text
-    assert Path(ROOT / "problems" / "vehicles" / "f1_limebeer2014.toml").is_file()
+def test_problem_file_reads_the_shared_track():
+    shared_file("tracks/fastest-lap/catalunya.xml")
+    from olap.problem import Problem
+
+    prob = Problem.from_toml(ROOT / "problems" / "f1_catalunya.toml")
+    assert prob.vehicle.slip_front is not None
+    assert prob.track.s[-1] == pytest.approx(4634.15, abs=0.01)  # the file's track_length
+    assert not prob.track.is_3d
