@@ -92,6 +92,11 @@ class VehicleModel(Protocol):
     lateral forces' component along the path); else the energy adds it
     (``olap.vehicle.tyre_losses``)."""
 
+    tyre_slip_in_dynamics: bool
+    """Whether the car's own dynamics carry its tyres' longitudinal slip (a combined-slip
+    tyre's slip ratios: its drive force already pays for the slip's power); else the energy
+    adds it (``olap.vehicle.tyre_losses``)."""
+
     def tyre_loss_loads(self, v, ay, fx) -> list:
         """The normal loads [N] of the tyres the tyre losses are shared by, at speed v,
         lateral acceleration ay and net longitudinal force fx (numpy or CasADi): one (the

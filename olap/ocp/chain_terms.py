@@ -173,6 +173,8 @@ def hub_drive(vehicle, fd, fb, vm, ay, fh=None):
     if fh is None:
         fh = fd if drag is None else (
             _fmax0(fd - fb + drag))
+    if grip_x is None:  # the car's dynamics carry its tyres' slip
+        return fh, drag
     return fh + slip_power(fh, 1.0, grip_x), drag
 
 

@@ -201,6 +201,7 @@ class VehicleBase:
     # a quasi-static car's dynamics have no cornering drag: the energy adds it
     # (``olap.vehicle.tyre_losses``), the OCP's energy row alike
     cornering_drag_in_dynamics = False
+    tyre_slip_in_dynamics = False  # its tyres' slip neither: the energy adds it alike
 
     def tyre_loss_loads(self, v, ay, fx) -> list:
         """[the whole car's normal load at v] [N]: one tyre carries the car (eq. 3-4)."""

@@ -121,12 +121,13 @@ def hub_tyre_terms(vehicle, v, ay, fx) -> tuple:
     [m/s], lateral acceleration ``ay`` [m/s^2] and net longitudinal tyre force ``fx`` [N]
     (its load transfer), its tyres at the loads ``vehicle.tyre_loss_loads``; numpy or CasADi.
     A car whose dynamics carry the cornering drag (``cornering_drag_in_dynamics``) has none
-    here (None)."""
+    here (None), one whose dynamics carry its tyres' slip (``tyre_slip_in_dynamics``) no grip
+    (None: no slip to add)."""
     gx, gy = grip_rows(vehicle, vehicle.tyre_loss_loads(v, ay, fx))
     driven = [g for g, d in zip(gx, driven_rows(vehicle, len(gx))) if d]
     drag = None if vehicle.cornering_drag_in_dynamics else \
         cornering_drag(vehicle.mass * ay, gy, lateral_shapes(vehicle))
-    return drag, sum(driven)
+    return drag, None if vehicle.tyre_slip_in_dynamics else sum(driven)
 
 
 __all__ = ["EDGE", "cornering_drag", "driven_rows", "grip_rows", "hub_tyre_terms",

@@ -177,6 +177,12 @@ class DynamicVehicle(DynamicRows, TwoTrackVehicle):
                                f"(N, the brakes' largest total force)")
 
     @property
+    def tyre_slip_in_dynamics(self) -> bool:
+        """A combined-slip tyre's wheels have slip ratios of their own (``slip_front``): the
+        OCP's drive force pays for their slip; else the energy adds it."""
+        return self.slip_front is not None
+
+    @property
     def yaw_inertia(self):
         """The yaw moment of inertia about the CoG [kg m^2] (``chassis.yaw_inertia``)."""
         return self.chassis.yaw_inertia
