@@ -743,8 +743,9 @@ def sweep(track, vehicle, params: dict, *, method: str = "qss", design_kind: str
     for name, val in (("chunks", chunks), ("chunk_size", chunk_size)):
         if val is not None and (isinstance(val, bool) or not isinstance(val, int) or val < 1):
             raise ProblemError(f"sweep {name} = {val!r}: must be a positive integer")
-    variants = design(params, design_kind, base_values(vehicle, params)
-                      if design_kind == "oat" else None)
+    own = base_values(vehicle, params)
+    vehicle.with_params(own)  # a parameter the car cannot vary is an error before any variant
+    variants = design(params, design_kind, own if design_kind == "oat" else None)
     names = [n.removeprefix("vehicle.") for n in params]
     job = SweepJob(track, vehicle, method, line or "fixed", dict(ipopt or {}),
                    float(regularisation), bool(retry), energy_budget)

@@ -284,3 +284,28 @@ def test_fit_fuel_per_lap_fits_one_chain_figure_labelled_as_a_fit(tmp_path, caps
                  "--param", "mass", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a figure of this car's loss chain; allowed:" in err[0]
+
+
+def test_a_number_the_chain_replaces_cannot_be_varied(tmp_path):
+    # the LMP3's engine is its Willans map and its fuel its gasoline: its engine_efficiency
+    # and fuel_energy_density would change nothing, so with_params (every sweep, fit and
+    # gradient goes through it) refuses them naming what replaces them; the map's own
+    # figures vary, and the NLP's parameters leave them out
+    from olap.errors import VehicleError
+
+    car = olap.load_vehicle(ROOT / "problems" / "vehicles" / "lmp3.toml")
+    for name, why in (("powertrain.engine_efficiency", "engine_map"),
+                      ("powertrain.fuel_energy_density", "vehicle.powertrain.fuel")):
+        with pytest.raises(VehicleError, match=why):
+            car.with_params({name: 0.5})
+        assert name not in car.parameter_names()
+    assert car.with_params({"powertrain.engine_map.indicated_efficiency": 0.4}) \
+        .powertrain.engine_map.indicated_efficiency == 0.4
+    plain = olap.load_vehicle(ROOT / "problems" / "vehicles" / "electric_prototype.toml")
+    assert plain.with_params({"powertrain.drive_efficiency": 0.8}).powertrain \
+        .drive_efficiency == 0.8
+    out = tmp_path / "s.csv"
+    with pytest.raises(VehicleError, match="has no effect"):
+        olap.sweep(olap.Track.from_toml(ROOT / "tracks" / "estoril.toml", ds=20.0), car,
+                   {"vehicle.powertrain.engine_efficiency": [0.25, 0.35]}, out=out)
+    assert not out.exists()

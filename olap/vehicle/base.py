@@ -127,10 +127,16 @@ class VehicleBase:
 
     def with_params(self, values: dict):
         """A copy with dotted parameters replaced (numbers, or CasADi symbols for the OCP)."""
+        from .powertrain import superseded
+
+        gone = superseded(self.powertrain)
         named = {}
         for name, val in values.items():
             name = name.removeprefix("vehicle.")
             self.get(name)  # validates the name
+            field_ = name.removeprefix("powertrain.")
+            if name.startswith("powertrain.") and field_ in gone:
+                raise VehicleError(f"vehicle.{name}: has no effect on this car: {gone[field_]}")
             named[name] = val
         return _replaced(self, named)
 

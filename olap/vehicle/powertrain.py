@@ -364,8 +364,27 @@ POWER_PARAMETER = {"power": "powertrain.max_power", "electric": "powertrain.max_
 
 
 def parameter_names(powertrain) -> tuple:
-    """The powertrain's NLP parameters as dotted vehicle parameters (``powertrain.max_power``)."""
-    return tuple(f"powertrain.{n}" for n in OCP_PARAMETERS[powertrain.kind])
+    """The powertrain's NLP parameters as dotted vehicle parameters (``powertrain.max_power``),
+    but those a stage of its chain replaces (``superseded``)."""
+    gone = superseded(powertrain)
+    return tuple(f"powertrain.{n}" for n in OCP_PARAMETERS[powertrain.kind] if n not in gone)
+
+
+def superseded(powertrain) -> dict:
+    """{field: why} of the powertrain's numbers that a stage of its own chain replaces, so that
+    changing them would change nothing (``VehicleBase.with_params`` refuses them): an ICE's
+    ``engine_efficiency`` where it has an ``engine_map``, its ``fuel_energy_density`` where it
+    has a ``fuel`` (which sets it)."""
+    out = {}
+    if powertrain.kind == "ice":
+        if powertrain.engine_map is not None:
+            out["engine_efficiency"] = ("its engine is its [vehicle.powertrain.engine_map]: vary "
+                                        "that map's own figures (e.g. powertrain.engine_map."
+                                        "indicated_efficiency of a Willans line)")
+        if powertrain.fuel is not None:
+            out["fuel_energy_density"] = ("its fuel is its [vehicle.powertrain.fuel], whose "
+                                          "heating value and density set it")
+    return out
 
 
 def structure_key(powertrain) -> tuple:
