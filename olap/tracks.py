@@ -88,6 +88,11 @@ class Entry:
     aliases: tuple = ()
     allow_crossing: bool | None = None
     note: str = ""
+    # a banked oval from a flat centre line: the turns' banking [deg] from a published figure
+    # (``note`` cites it), and the curvatures [1/m] below which a point has none of it and
+    # from which it has all of it (``banking_profile``); None: the file's own road
+    banking_deg: float | None = None
+    banking_curvature: tuple | None = None
 
     @property
     def key(self) -> str:
@@ -101,11 +106,15 @@ class Entry:
 
     @property
     def road_3d(self) -> bool:
-        """A 3D road (a fastest-lap circuit: banking, slope, crests; ``olap.track.road``)."""
-        return self.path.endswith(".xml")
+        """A 3D road (a fastest-lap circuit: banking, slope, crests; a banked oval;
+        ``olap.track.road``)."""
+        return self.path.endswith(".xml") or self.banking_deg is not None
 
     @property
     def kind(self) -> str:
+        if self.banking_deg is not None:
+            return (f"centre line with track widths, its turns banked {self.banking_deg:g} deg "
+                    f"(a 3D road)")
         if self.road_3d:
             return "3D road (banking, slope, crests) with track widths"
         return (f"outline, no widths (width {DEFAULT_WIDTH:g} m unless given)" if self.outline
@@ -137,7 +146,10 @@ def _catalogue() -> tuple:
     for t in data["track"]:
         e = Entry(name=t["name"], title=t["title"], source=sources[t["source"]], path=t["path"],
                   sha256=t["sha256"], aliases=tuple(t.get("aliases", ())),
-                  allow_crossing=t.get("allow_crossing"), note=t.get("note", ""))
+                  allow_crossing=t.get("allow_crossing"), note=t.get("note", ""),
+                  banking_deg=t.get("banking_deg"),
+                  banking_curvature=tuple(t["banking_curvature"]) if "banking_curvature" in t
+                  else None)
         entries[e.name] = e
         for alias in (e.name, *e.aliases):
             lookup[alias.lower()] = e.name
@@ -384,4 +396,41 @@ def get(name: str, ds: float | None = None, **options):
     if "width" in kw and not e.outline:
         raise CatalogueError(f"track '{e.name}': width = {kw['width']!r}: this track has its "
                              f"own widths; allowed: width for outlines only")
-    return Track.from_file(path(e.name), ds=DEFAULT_DS if ds is None else ds, **kw)
+    ds = DEFAULT_DS if ds is None else ds
+    if e.banking_deg is not None:
+        return banked_track(e, path(e.name), ds, kw)
+    return Track.from_file(path(e.name), ds=ds, **kw)
+
+
+def banking_profile(kappa, banking_deg: float, curvatures: tuple):
+    """The banking [rad] of an oval at points of curvature ``kappa`` [1/m]: none where
+    |kappa| <= curvatures[0] (a straight, its centre line's wiggles), ``banking_deg`` where
+    |kappa| >= curvatures[1] (a turn), in proportion between (the spiral transitions:
+    superelevation follows curvature, as in road design), the outer edge up
+    (``olap.track.road``'s sign: phi < 0 in a left-hand turn, kappa > 0)."""
+    import numpy as np
+
+    lo, hi = curvatures
+    share = np.clip((np.abs(kappa) - lo) / (hi - lo), 0.0, 1.0)
+    return -np.sign(kappa) * np.radians(banking_deg) * share
+
+
+def banked_track(e: "Entry", file, ds: float, kw: dict):
+    """The catalogue's banked oval ``e``: its file's centre line and widths (a racetrack-
+    database CSV) with the banking of ``banking_profile`` at each of its points, from the
+    curvature of its flat track at the point (``Track.from_csv``'s own smoothing): a 3D road."""
+    import numpy as np
+
+    from .track import Track
+    from .track.readers import read_csv
+
+    flat = Track.from_file(file, ds=min(ds, 2.0), **kw)
+    cols = read_csv(Path(file))
+    x, y = cols["x_m"], cols["y_m"]
+    near = np.argmin((x[:, None] - flat.x[None, :]) ** 2 + (y[:, None] - flat.y[None, :]) ** 2,
+                     axis=1)
+    bank = banking_profile(flat.kappa[near], e.banking_deg, e.banking_curvature)
+    opts = {k: v for k, v in kw.items() if k in ("smoothing", "closed", "start_speed",
+                                                  "allow_crossing")}
+    return Track.from_points(x, y, cols["w_tr_left_m"], cols["w_tr_right_m"], cols.get("z_m"),
+                             ds=ds, name=e.name, source=str(file), banking=bank, **opts)

@@ -143,13 +143,13 @@ def mirror(tmp_path, monkeypatch):
 # ---------------------------------------------------------------------------- the registry
 def test_registry_is_complete_and_unambiguous():
     names = tracks.names()
-    assert len(tracks.names("racetrack-database")) == 25
+    assert len(tracks.names("racetrack-database")) == 26  # 25 circuits + IMS's banked oval
     assert tracks.names("global-racetrajectory-optimization") == [
         "berlin_2018", "handling_track", "modena_2019", "rounded_rectangle"]
     assert len(tracks.names("f1-circuits")) == 40
     assert len(tracks.names("fastest-lap")) == 10
     assert all(tracks.entry(n).road_3d for n in tracks.names("fastest-lap"))
-    assert len(names) == 79
+    assert len(names) == 80
     spelled = [a.lower() for n in names for a in (n, *tracks.entry(n).aliases)]
     assert len(spelled) == len(set(spelled))  # no name or alias means two tracks
     for n in names:
@@ -159,6 +159,35 @@ def test_registry_is_complete_and_unambiguous():
         assert e.url().startswith(tracks.DEFAULT_URL + "/") or os.environ.get(tracks.URL_ENV)
     for src in tracks.sources().values():
         assert src.licence in ("LGPL-3.0-only", "MIT")
+
+
+def test_the_banked_oval_is_ims_with_its_published_banking(tmp_path, monkeypatch):
+    # IMSBanked: IMS.csv's centre line with the speedway's 9 deg 12' in its four turns, flat
+    # straights: a 3D road, marked so; its banking at the turns' apexes (|kappa| >= 1/286 m)
+    # is the published figure to round-off, none where the line is straight; a car laps it
+    # faster than the flat IMS (banking's g sin(phi) helps the tyres in every turn)
+    if not SHARED.is_dir():
+        pytest.skip("../shared/tracks is absent")
+    root = build_mirror(tmp_path / "mirror", ["IMS"])
+    monkeypatch.setenv(tracks.DIR_ENV, str(tmp_path / "data"))
+    with serve(root) as (_, url):
+        monkeypatch.setenv(tracks.URL_ENV, url)
+        e = tracks.entry("ims3d")
+        assert e.name == "IMSBanked" and e.road_3d and "9 deg 12'" in e.note
+        banked, flat = tracks.get("IMSBanked", ds=10.0), tracks.get("IMS", ds=10.0)
+    assert banked.is_3d and not flat.is_3d and banked.length == pytest.approx(flat.length)
+    phi = np.degrees(banked.banking)
+    turn, straight = np.abs(flat.kappa) >= 0.0035, np.abs(flat.kappa) <= 0.001
+    assert turn.sum() > 0.2 * len(phi) and straight.sum() > 0.2 * len(phi)
+    # (the track's spline through its points' banking, and a node's curvature against its
+    # nearest point's at a transition's ends: 0.08 and 0.13 deg at most measured, 0.2 allowed;
+    # a sign error, a missing turn or a degree taken as a radian is far outside it)
+    assert phi[turn] == pytest.approx(-9.2, abs=0.2)  # left turns: the right edge up
+    assert np.abs(phi[straight]).max() < 0.2
+    import olap
+
+    car = olap.load_vehicle(ROOT / "problems" / "vehicles" / "lmp3.toml")
+    assert olap.solve_qss(banked, car).time < olap.solve_qss(flat, car).time - 1.0
 
 
 def test_registry_is_package_data_of_the_wheel():
