@@ -224,5 +224,6 @@ def test_cli_sweep_and_gradients(tmp_path, capsys):
                  "--param", "mass", "--param", "aero.cda", "--plot", str(png)]) == 0
     text = capsys.readouterr().out
     assert "aero.cda" in text and png.stat().st_size > 5000
-    # what E is, and the lap's own energy beside it (the row leaves the tyres' losses out)
-    assert "E and dE/dp: the OCP's energy row" in text and "the lap's own store energy" in text
+    # what E is: the lap's store energy, through the tyres' losses and the chain
+    assert "E and dE/dp: the lap's store energy through the tyres' losses and the loss chain" \
+        in text and "(olap.energy: " in text
