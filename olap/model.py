@@ -35,6 +35,9 @@ class VehicleModel(Protocol):
     # its tangential force is fd - fb and its rows bound seg.drive and seg.brake from above:
     # a fixed-line minimum-time NLP carries only the net force (olap.ocp.layout.Layout.net)
     ocp_net_force: bool
+    # its OCP rows read the road frame's node terms (gz, ay_tyre: olap.ocp.road_frame), so the
+    # OCP drives it on a 3D road; False: the OCP refuses a 3D road for it
+    road_frame: bool
 
     @property
     def mass_long(self) -> float:
@@ -62,8 +65,9 @@ class VehicleModel(Protocol):
         """The parameters ``olap.gradients`` reports by default."""
 
     # ------------------------------------------------------------------ limits (numpy or CasADi)
-    def normal_load(self, v):
-        """Total normal load, weight and downforce (eq. 8a, 10b) [N]."""
+    def normal_load(self, v, gz=9.81):
+        """Total normal load, weight and downforce (eq. 8a, 10b) [N]; m gz + downforce at the
+        apparent vertical acceleration gz [m/s^2] of a 3D road (default: g)."""
 
     def resistance_coeffs(self, grade=0.0):
         """(kd, c): the resistance kd v^2 + c (drag, rolling, grade; eq. 1) [N s^2/m^2, N]."""
@@ -148,15 +152,17 @@ class VehicleModel(Protocol):
     def ocp_node_bounds(self, line: str, kappa, start=None) -> dict:
         """Bounds of the node variables: {name: (lower, upper)} arrays, speed bounds included."""
 
-    def ocp_node_guess(self, lap, v, ay, grips=None) -> dict:
+    def ocp_node_guess(self, lap, v, ay, grips=None, gz=9.81) -> dict:
         """The node variables of a warm start from ``lap`` at node speeds v and lateral
-        accelerations ay; ``grips``: (drive, brake) [N], the grips of the QSS tables the lap
-        drove on when it is the car's own QSS lap (``olap.qss.tables.node_grips``), else
-        None."""
+        accelerations ay (on a 3D road the tyres', ``ay_tyre``) at apparent vertical
+        accelerations gz [m/s^2] (a 3D road's; default g); ``grips``: (drive, brake) [N], the
+        grips of the QSS tables the lap drove on when it is the car's own QSS lap
+        (``olap.qss.tables.node_grips``), else None."""
 
     # ------------------------------------------------------------------ outputs
-    def lap_channels(self, v, ay, fx) -> dict:
-        """Per-node diagnostics for a lap's CSV (friction usage, wheel loads, ...)."""
+    def lap_channels(self, v, ay, fx, gz=9.81) -> dict:
+        """Per-node diagnostics for a lap's CSV (friction usage, wheel loads, ...); on a 3D
+        road ay is the tyres' lateral acceleration and gz the apparent vertical one [m/s^2]."""
 
     def simpler_model(self):
         """The next simpler model of the same car (for model comparisons), or None."""

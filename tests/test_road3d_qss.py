@@ -182,18 +182,20 @@ def test_banking_beyond_friction_at_standstill():
         solve_qss(_banked_circle(-44.0), car)
 
 
-def test_ocp_refuses_a_3d_road():
-    """The OCP does not drive a 3D road's banking yet: its lap is one SolverError, never a flat
-    road's lap on a banked track."""
+def test_ocp_refuses_a_3d_road_for_a_car_without_road_frame_rows():
+    """A lap of a solver that does not drive a 3D road is one SolverError, never a flat road's
+    lap on a banked track; the OCP refuses a car whose rows do not read the road frame
+    (``road_frame`` false) before it builds anything."""
     from olap.lap import make_lap
+    from olap.ocp import solve_ocp
 
     tr = _banked_circle(-10.0)
-    with pytest.raises(SolverError, match="3D road .* not yet supported by the ocp solver"):
-        make_lap(tr, _car(), np.full(len(tr.s), 30.0), method="ocp")
-    from olap.ocp import solve_ocp  # and the OCP says so before it builds anything
-
+    with pytest.raises(SolverError, match="3D road .* not yet supported by the replay solver"):
+        make_lap(tr, _car(), np.full(len(tr.s), 30.0), method="replay")
+    car = _car()
+    object.__setattr__(car, "road_frame", False)  # a car whose rows ignore the road frame
     with pytest.raises(SolverError, match="3D road .* not yet supported by the OCP"):
-        solve_ocp(tr, _car())
+        solve_ocp(tr, car)
 
 
 def test_catalunya_3d_compiled_and_python_kernels_agree():

@@ -247,7 +247,34 @@ def segment_path_lengths(track, n=None, xi=None) -> np.ndarray:
     return ds * 0.5 * (sigma[:-1] + sigma[1:])
 
 
-ROAD_3D_METHODS = frozenset({"qss"})  # the solvers whose laps drive a 3D road's banking
+ROAD_3D_METHODS = frozenset({"qss", "ocp"})  # the solvers whose laps drive a 3D road's banking
+
+
+def road_frame_terms(track, v, n=None, xi=None, ay=None) -> dict:
+    """The road frame of a lap on a 3D ``track`` at its node speeds v [m/s] (a free line's
+    offsets n [m], heading errors xi [rad] and lateral accelerations ay [m/s^2]; None: the
+    centre line, ay = v^2 kappa), ``olap.track.road.path_terms``: per node gz, the apparent
+    vertical acceleration, and ay_tyre, the tyres' lateral acceleration (ay plus gravity's
+    component across the path) [m/s^2]; grade, the path's slope per node [rad] (the track's
+    on the centre line, asin(gx_path / g) on a free line) and seg_grade, per segment (the QSS's
+    and the fixed-line OCP's ``segment_grade`` on the centre line, the mean of the nodes' on
+    a free line: ``olap.ocp.road_frame``'s)."""
+    from ..track.road import node_road, path_terms
+    from ..vehicle import G
+
+    road = node_road(track, G)
+    w = np.asarray(v, float) ** 2
+    if n is None:
+        ay = w * track.kappa if ay is None else np.asarray(ay, float)
+        gz, gy = road["gz"] + w * road["kappa_n"], road["gy"]
+        grade, seg = track.grade, segment_grade(track)
+    else:
+        xi = np.asarray(xi, float)
+        gz, gy, gx = path_terms(road, track.kappa, w, np.asarray(n, float), np.cos(xi),
+                                np.sin(xi))
+        grade = np.arcsin(np.clip(gx / G, -1.0, 1.0))
+        seg = 0.5 * (grade[:-1] + grade[1:])
+    return {"gz": gz, "ay_tyre": np.asarray(ay, float) + gy, "grade": grade, "seg_grade": seg}
 
 
 def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", success=True,
@@ -265,12 +292,15 @@ def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", succe
 
     A 3D road (``track.is_3d``: banking, crests) is driven only by the solvers of
     ``ROAD_3D_METHODS``; a lap of another on it is a SolverError (its banking was ignored).
+    On it the lap's load, friction usage, path grade and wheel force are those of the road
+    frame (``road_frame_terms``).
     """
     if getattr(track, "is_3d", False) and method not in ROAD_3D_METHODS:
         raise SolverError(f"{track.name}: a 3D road (banking, crests) is not yet supported by "
                           f"the {method} solver; allowed: the QSS (olap.solve_qss), or a flat "
                           f"track")
     v = np.asarray(v, dtype=float)
+    road = road_frame_terms(track, v, n, xi, ay) if getattr(track, "is_3d", False) else None
     seg_len = segment_path_lengths(track, n, xi)
     n = np.zeros_like(v) if n is None else np.asarray(n, float)
     v2 = v * v
@@ -278,7 +308,8 @@ def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", succe
         dt = 2.0 * seg_len / (v[:-1] + v[1:])
     t = np.concatenate([[0.0], np.cumsum(dt)])
     a = (v2[1:] - v2[:-1]) / (2.0 * seg_len)
-    kd, c = vehicle.resistance_coeffs(segment_grade(track))
+    kd, c = vehicle.resistance_coeffs(segment_grade(track) if road is None
+                                      else road["seg_grade"])
     force = vehicle.mass_long * a + kd * 0.5 * (v2[:-1] + v2[1:]) + c
     if tyre_drag is not None:
         force = force + np.asarray(tyre_drag, float)
@@ -303,12 +334,17 @@ def make_lap(track, vehicle, v, *, n=None, xi=None, ay=None, method="qss", succe
     if track.closed:
         f_node[0] = f_node[-1] = 0.5 * (force[0] + force[-1])
     with np.errstate(divide="ignore", invalid="ignore"):
-        diag = vehicle.lap_channels(v, np.asarray(ay, float), f_node)
+        if road is None:
+            diag = vehicle.lap_channels(v, np.asarray(ay, float), f_node)
+        else:  # at the road's load, the tyres' lateral force with banking's gravity
+            diag = vehicle.lap_channels(v, road["ay_tyre"], f_node, gz=road["gz"])
     channels = {**{k: np.asarray(a, float) for k, a in diag.items()}, **(channels or {})}
     return Lap(s=track.s.copy(), v=v, t=t, ax=nodes(a), ay=np.asarray(ay, float), n=n, x=x, y=y,
                gear=gear, rpm=rpm,
-               fz=vehicle.normal_load(v), drive=drive, brake=brake, power=drive * v,
-               grade=track.grade.copy(), kappa=track.kappa.copy(), closed=track.closed,
+               fz=vehicle.normal_load(v) if road is None else vehicle.normal_load(v, road["gz"]),
+               drive=drive, brake=brake, power=drive * v,
+               grade=(track.grade if road is None else road["grade"]).copy(),
+               kappa=track.kappa.copy(), closed=track.closed,
                method=method, success=ok, status=status, message=message,
                iterations=iterations, solve_time=solve_time, track=track, vehicle=vehicle,
                channels=dict(channels or {}), info=info, solution=solution)

@@ -19,7 +19,7 @@ import time as _time
 import numpy as np
 
 from ..errors import SolverError, TrackError
-from ..lap import Lap, make_lap
+from ..lap import Lap, make_lap, road_frame_terms
 from ..model import VehicleModel
 from ..vehicle import G
 from . import ipopt
@@ -63,10 +63,12 @@ class LapOCP:
 
     def __init__(self, track, vehicle, line: str = "fixed", regularisation: float = 1e-3,
                  planning: str | None = None, threads: int = MAP_THREADS, speed_cap=None):
-        if getattr(track, "is_3d", False):  # before the build, not after a solve
+        if getattr(track, "is_3d", False) and not vehicle.road_frame:  # before the build
             raise SolverError(f"{track.name}: a 3D road (banking, crests) is not yet supported "
-                              f"by the OCP; allowed: the QSS (olap.solve_qss), or the track "
-                              f"flat (Track.from_xml(..., flatten=True), [track] flatten = true)")
+                              f"by the OCP for the {vehicle.model} model; allowed: a car whose "
+                              f"rows read the road frame (model = 'point_mass'), the QSS, or "
+                              f"the track flat (Track.from_xml(..., flatten=True), [track] "
+                              f"flatten = true)")
         if line not in ("fixed", "free"):
             raise SolverError(f"line = {line!r}: allowed: 'fixed', 'free'")
         if planning not in PLANNING:
@@ -306,11 +308,18 @@ def speed_cap_bounds(lay, cap, lbx, ubx):
 
 def sprint_start(track, vehicle, floor):
     """A sprint's start (v0 [m/s], its lateral force fy0 = m v0^2 kappa0 [N]) with v0 the
-    start speed, at least ``floor``; None on a closed lap."""
+    start speed, at least ``floor``; None on a closed lap. On a 3D road (v0, fy0, gz0): the
+    tyres' lateral force with banking's gravity and the apparent vertical acceleration gz0
+    [m/s^2] on the centre line (``olap.lap.road_frame_terms``)."""
     if track.closed:
         return None
     v0 = max(track.start_speed or 0.0, floor)
-    return v0, vehicle.mass * v0 * v0 * track.kappa[0]
+    if not getattr(track, "is_3d", False):
+        return v0, vehicle.mass * v0 * v0 * track.kappa[0]
+    from ..lap import road_frame_terms
+
+    road = road_frame_terms(track, np.full(len(track.s), v0))
+    return v0, vehicle.mass * road["ay_tyre"][0], road["gz"][0]
 
 
 def boundary_conditions(lay, start, lbx, ubx):
@@ -406,7 +415,15 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
     else:
         ay = v[:M] ** 2 * track.kappa[:M]
     grips = own_qss_grips(lap, vehicle, v[:M], ay)
-    for name, value in vehicle.ocp_node_guess(lap, v[:M], ay, grips).items():
+    if getattr(track, "is_3d", False):  # the tyres' lateral acceleration and the road's load
+        line = (np.interp(s, lap.s, lap.n), np.interp(s, lap.s, xi), np.interp(s, lap.s, lap.ay)) \
+            if nlp.line == "free" else (None, None, None)
+        road = road_frame_terms(track, v, *line)
+        guess = vehicle.ocp_node_guess(lap, v[:M], road["ay_tyre"][:M], grips,
+                                       gz=road["gz"][:M])
+    else:
+        guess = vehicle.ocp_node_guess(lap, v[:M], ay, grips)
+    for name, value in guess.items():
         x[lay[name]] = value / lay.scale(name, mg)
     if nlp.planning is not None:
         x[lay["q"]] = running_sum_guess(nlp, track, vehicle, x, v, drive)

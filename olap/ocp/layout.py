@@ -198,10 +198,24 @@ class Layout:
                      q_prev=y[2 * nz + nu] if self.planning else None)
 
 
+def data_names(road: bool = False) -> tuple:
+    """The names of a segment's data d, in order: ``DATA``, and on a 3D road (``road``) the
+    road-frame terms of its nodes (``olap.ocp.road_frame.ROAD_DATA``)."""
+    from .road_frame import ROAD_DATA
+
+    return DATA + ROAD_DATA if road else DATA
+
+
 def segment_data(track) -> np.ndarray:
-    """(len(DATA), nseg) data of the segments: their nodes' curvatures kappa0, kappa1 [1/m],
-    grade [rad], length ds [m], the number of segments nseg, and the nominal step ds_ref =
-    track.ds [m] (length / nseg, the unit of the time and energy terms)."""
+    """(len(data_names), nseg) data of the segments: their nodes' curvatures kappa0, kappa1
+    [1/m], grade [rad], length ds [m], the number of segments nseg, and the nominal step ds_ref
+    = track.ds [m] (length / nseg, the unit of the time and energy terms); on a 3D road
+    (``track.is_3d``) then its nodes' road-frame terms (``olap.ocp.road_frame.road_data``)."""
     nseg = track.n_segments
-    return np.vstack([track.kappa[:nseg], track.kappa[1:nseg + 1], segment_grade(track),
+    data = np.vstack([track.kappa[:nseg], track.kappa[1:nseg + 1], segment_grade(track),
                       np.diff(track.s), np.full(nseg, float(nseg)), np.full(nseg, track.ds)])
+    if not getattr(track, "is_3d", False):
+        return data
+    from .road_frame import road_data
+
+    return np.vstack([data, road_data(track, nseg)])

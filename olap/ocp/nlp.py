@@ -90,9 +90,12 @@ class OCPSolution:
 
 def track_fingerprint(track) -> tuple:
     """What the NLP takes of a track: closed or not, the nominal step, and a hash of the
-    arc lengths, curvatures and grades (a track loaded twice from one file has one)."""
+    arc lengths, curvatures and grades, and of a 3D road's banking, normal curvature and
+    torsion (a track loaded twice from one file has one)."""
     h = hashlib.blake2b(digest_size=16)
-    for a in (track.s, track.kappa, track.grade):
+    road = (track.banking, track.kappa_n, track.torsion) if getattr(track, "is_3d", False) \
+        else ()
+    for a in (track.s, track.kappa, track.grade) + road:
         h.update(np.ascontiguousarray(a, dtype=float).tobytes())
     return (bool(track.closed), float(track.ds), h.hexdigest())
 
@@ -136,7 +139,8 @@ def build(key: NLPKey) -> NLP:
     track, vehicle = key.track, key.vehicle
     regen = takes_braking(vehicle.powertrain) and key.planning is not None
     layout = Layout.of(vehicle, key.line, key.planning, regen, track.n_segments, track.closed)
-    seg = segment(vehicle, layout, key.line, key.regularisation, key.planning)
+    seg = segment(vehicle, layout, key.line, key.regularisation, key.planning,
+                  road=bool(getattr(track, "is_3d", False)))
     data = ca.DM(segment_data(track))
     asm = assemble(seg, layout.local, data, layout.nx, key.threads, key.native)
     defaults = dict(ipopt.LINE_IPOPT[key.line])

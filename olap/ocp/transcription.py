@@ -25,7 +25,8 @@ import numpy as np
 
 from ..vehicle import G
 from .chain_terms import braking_power_cap, segment_store_energy, takes_braking
-from .layout import BRAKE_SHARES, DATA, V_SCALE, Local, Vars
+from . import road_frame
+from .layout import BRAKE_SHARES, V_SCALE, Local, Vars, data_names
 
 REGEN_INCENTIVE = 1e-4  # objective credit per unit of scaled regen force (see ``objective``)
 
@@ -143,24 +144,28 @@ class Segment:
 
 
 # ---------------------------------------------------------------------- 1. decision variables
-def segment_variables(layout, vehicle):
+def segment_variables(layout, vehicle, road=False):
     """(y, d, p, local, car): the SX symbols of a segment's local variables (``layout.unpack``
-    names them), its data (``DATA``) and the vehicle parameters (``vehicle.parameter_names()``),
-    and ``vehicle`` with those symbols for its parameters."""
+    names them), its data (``DATA``; on a 3D road, ``road``, also ``ROAD_DATA``) and the
+    vehicle parameters (``vehicle.parameter_names()``), and ``vehicle`` with those symbols for
+    its parameters."""
     y = ca.SX.sym("y", layout.ny)
-    d = ca.SX.sym("d", len(DATA))
+    d = ca.SX.sym("d", len(data_names(road)))
     names = vehicle.parameter_names()
     p = ca.SX.sym("p", len(names))
     car = vehicle.with_params({n: p[k] for k, n in enumerate(names)})
     return y, d, p, layout.unpack(y), car
 
 
-def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
+def segment_state(layout, car, loc, d, line, regen, road=False) -> SegmentState:
     """The physical quantities of a segment from its scaled variables: v = V_SCALE z.v, the
     car's own variables = scale z.<name> (``Layout.scale``: forces m g z); a free line's ay =
     g z.ay and sigma = (1 - n kappa) / cos(xi) per node, the fixed line's ay = v^2 kappa and
-    sigma = 1."""
-    data = Vars({n: d[k] for k, n in enumerate(DATA)})
+    sigma = 1. Each node's road frame: its apparent vertical acceleration gz and the lateral
+    acceleration its tyres hold ay_tyre [m/s^2], G and ay on a flat road, the road-frame
+    terms of a 3D one (``road``: ``olap.ocp.road_frame.node_terms``, where a free line's
+    segment grade is its path's, ``road_frame.segment_grade``)."""
+    data = Vars({n: d[k] for k, n in enumerate(data_names(road))})
     mg = car.mass * G
     own = [n for n in layout.node if n not in ("v", "n", "xi", "ay")]  # the car's
     own_u = [n for n in layout.control if n not in ("fd", "fb") + BRAKE_SHARES]
@@ -173,10 +178,18 @@ def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
         else:
             out.update(ay=v * v * kappa)
         out["w"] = v * v
+        out.update(gz=G, ay_tyre=out["ay"])  # a flat road's (the numbers of before the 3D road)
         out.update({n: layout.scale(n, mg) * z[n] for n in own})
-        return Vars(out)
+        return out
 
     node0, node1 = node(loc.z0, data.kappa0), node(loc.z1, data.kappa1)
+    grade = data.grade
+    if road:
+        node0.update(road_frame.node_terms(data, 0, node0, line))
+        node1.update(road_frame.node_terms(data, 1, node1, line))
+    node0, node1 = Vars(node0), Vars(node1)
+    if road and line == "free":
+        grade = road_frame.segment_grade(node0, node1)
     sigma = 0.5 * (node0.sigma + node1.sigma) if line == "free" else 1.0
     wbar = 0.5 * (node0.w + node1.w)
     fd = fb = None
@@ -186,7 +199,7 @@ def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
     st = SegmentState(node0=node0, node1=node1, fd=fd, fb=fb,
                       fr=mg * loc.u.fr if regen else 0.0, sigma=sigma, wbar=wbar,
                       vbar=ca.sqrt(wbar), ds=data.ds, ds_ref=data.ds_ref, nseg=data.nseg,
-                      grade=data.grade, mg=mg,
+                      grade=grade, mg=mg,
                       own=Vars({n: layout.scale(n, mg) * loc.u[n] for n in own_u}))
     if layout.net:  # the force the dynamics ask (eq. 1), no variable
         st = replace(st, net_force=net_force_of(car, st.accel, st.wbar, st.grade))
@@ -298,14 +311,15 @@ def planning_rows(rows: Rows, loc: Local, st: SegmentState, term):
 
 
 # ---------------------------------------------------------------------- the segment
-def segment(vehicle, layout, line, reg, planning=None) -> Segment:
+def segment(vehicle, layout, line, reg, planning=None, road=False) -> Segment:
     """One segment of the transcription (sections 1-4). ``vehicle``: the template car (its
     numbers that are not NLP parameters, and what decides its rows); ``planning``: None
     (minimum time), "budget" (minimum time, q counts the store energy) or "min_energy"
-    (minimum store energy, q counts the time). The planning row comes last."""
+    (minimum store energy, q counts the time); ``road``: a 3D road's segment (its data has
+    ``ROAD_DATA``: ``olap.ocp.road_frame``). The planning row comes last."""
     regen = "fr" in layout.control
-    y, d, p, loc, car = segment_variables(layout, vehicle)
-    st = segment_state(layout, car, loc, d, line, regen)
+    y, d, p, loc, car = segment_variables(layout, vehicle, road)
+    st = segment_state(layout, car, loc, d, line, regen, road)
     time = lap_time_term(st)
     energy = None if layout.net else store_energy_term(car, st, st.fd, st.fr)
     obj = objective(loc, time, energy, planning, reg, line,

@@ -86,6 +86,9 @@ class VehicleBase:
     # its tangential force is fd - fb and its rows bound them from above: a fixed-line
     # minimum-time NLP carries its net force alone (``olap.ocp.layout.Layout.net``)
     ocp_net_force = True
+    # its OCP rows read the road frame's node terms gz and ay_tyre (``olap.ocp.road_frame``):
+    # it drives a 3D road in the OCP; a model whose rows do not is refused one there
+    road_frame = False
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -151,9 +154,10 @@ class VehicleBase:
         """F_L = 1/2 rho cla v^2 [N] (eq. 6b)."""
         return 0.5 * self.aero.rho * self.aero.cla * v * v
 
-    def normal_load(self, v):
-        """Fz = m g + F_L [N] (eq. 8a, 10b): the car's total normal load."""
-        return self.mass * G + self.downforce(v)
+    def normal_load(self, v, gz=G):
+        """Fz = m g + F_L [N] (eq. 8a, 10b): the car's total normal load; on a 3D road m gz +
+        F_L, gz the apparent vertical acceleration [m/s^2] (``olap.track.road``)."""
+        return self.mass * gz + self.downforce(v)
 
     def resistance(self, v, grade=0.0):
         """Drag + rolling resistance + grade force [N] opposing motion at speed v (eq. 1): kd v^2

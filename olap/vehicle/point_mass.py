@@ -53,6 +53,7 @@ class Vehicle(VehicleBase):
     tyre: Tyre = field(default_factory=Tyre)
     powertrain: object = field(default_factory=PowerLimited)
     model = "point_mass"
+    road_frame = True  # its rows read the road frame's gz and ay_tyre (a 3D road in the OCP)
 
     def __post_init__(self):
         check_numbers(self, "vehicle", MASS_RULES)
@@ -120,26 +121,30 @@ class Vehicle(VehicleBase):
         return cls(name=name, aero=aero, tyre=tyre, powertrain=powertrain, **scalars)
 
     # ------------------------------------------------------------------ limits
-    def tyre_limits(self, v):
-        """(Fx_max, Fy_max) = (mu_x Fz, mu_y Fz) [N] at speed v [m/s] (eq. 3, 4)."""
-        fz = self.normal_load(v)
+    def tyre_limits(self, v, gz=G):
+        """(Fx_max, Fy_max) = (mu_x Fz, mu_y Fz) [N] at speed v [m/s] (eq. 3, 4), the load Fz
+        at apparent vertical acceleration gz [m/s^2] (``normal_load``; g on a flat road)."""
+        fz = self.normal_load(v, gz)
         return self.tyre.mu_x(fz) * fz, self.tyre.mu_y(fz) * fz
 
-    def friction_usage(self, v, fx, fy):
-        """(fx/Fx_max)^2 + (fy/Fy_max)^2: the friction ellipse of eq. 13, <= 1 is feasible."""
-        fxm, fym = self.tyre_limits(v)
+    def friction_usage(self, v, fx, fy, gz=G):
+        """(fx/Fx_max)^2 + (fy/Fy_max)^2: the friction ellipse of eq. 13, <= 1 is feasible
+        (at the load of apparent vertical acceleration gz [m/s^2])."""
+        fxm, fym = self.tyre_limits(v, gz)
         return (fx / fxm) ** 2 + (fy / fym) ** 2
 
-    def lap_channels(self, v, ay, fx) -> dict:
+    def lap_channels(self, v, ay, fx, gz=G) -> dict:
         """Per-node diagnostics for a lap's CSV at speed v [m/s], lateral acceleration ay
-        [m/s^2] and tyre force fx [N] (drive > 0): the friction-ellipse usage of eq. 13
-        (<= 1 inside the ellipse, to the discretisation: fx is the mean of the constant forces
-        of the two segments that meet at the node)."""
-        return {"usage": self.friction_usage(v, fx, self.mass * np.asarray(ay))}
+        [m/s^2] (on a 3D road the tyres', with banking's gravity) and tyre force fx [N]
+        (drive > 0) at apparent vertical acceleration gz [m/s^2]: the friction-ellipse usage of
+        eq. 13 (<= 1 inside the ellipse, to the discretisation: fx is the mean of the constant
+        forces of the two segments that meet at the node)."""
+        return {"usage": self.friction_usage(v, fx, self.mass * np.asarray(ay), gz)}
 
-    def longitudinal_limit(self, v, fy):
-        """Tyre force left for driving or braking with a lateral force fy [N] (eq. 13), numpy."""
-        fxm, fym = self.tyre_limits(v)
+    def longitudinal_limit(self, v, fy, gz=G):
+        """Tyre force left for driving or braking with a lateral force fy [N] (eq. 13), numpy,
+        at apparent vertical acceleration gz [m/s^2]."""
+        fxm, fym = self.tyre_limits(v, gz)
         r = np.minimum(np.abs(fy) / fym, 1.0)
         return fxm * np.sqrt(1.0 - r * r)
 
@@ -239,26 +244,32 @@ class Vehicle(VehicleBase):
         |F| <= (a0 + a1) / 2, two rows. ``car``: this car with CasADi symbols for its NLP
         parameters; ``seg`` (``olap.ocp.transcription.SegmentState``): its nodes node0,
         node1 (v [m/s], w = v^2, ay [m/s^2], kappa [1/m] and grips [N]) and its drive and
-        brake force fd, fb [N] (``seg.drive``, ``seg.brake``: F and -F with the net force)."""
+        brake force fd, fb [N] (``seg.drive``, ``seg.brake``: F and -F with the net force).
+        On a 3D road the ellipse is at the node's road-frame load m gz + downforce with the
+        tyres' lateral force m ay_tyre (banking's gravity: ``olap.ocp.road_frame``; g and ay
+        on a flat road)."""
         node0, node1 = seg.node0, seg.node1
         mg = car.mass * G
         grip = 0.5 * (node0.a + node1.a)
         forces = (seg.drive, seg.brake) if seg.net else (seg.fd + seg.fb,)
-        return [(car.friction_usage(node1.v, node1.a, car.mass * node1.ay), -math.inf, 1.0)] + \
+        usage = car.friction_usage(node1.v, node1.a, car.mass * node1.ay_tyre, node1.gz)
+        return [(usage, -math.inf, 1.0)] + \
             [((f - grip) / mg, -math.inf, 0.0) for f in forces]
 
     def ocp_node_bounds(self, line, kappa, start=None) -> dict:
         """Bounds (lower, upper) of the node variables over the nodes of curvature ``kappa``
         [1/m], in SI units: v [m/s] up to the speed cap, the grip a [N] >= 0. ``start``:
-        (v0 [m/s], fy0 [N]), a sprint's first node, where no segment's ellipse row bounds the
-        grip: a0 <= Fx_max sqrt(1 - (fy0 / Fy_max)^2) there (eq. 13)."""
+        (v0 [m/s], fy0 [N][, gz0 m/s^2 on a 3D road]), a sprint's first node, where no
+        segment's ellipse row bounds the grip: a0 <= Fx_max sqrt(1 - (fy0 / Fy_max)^2) there
+        (eq. 13)."""
         hi = np.full(len(kappa), np.inf)
         if start is not None:
             hi[0] = float(self.longitudinal_limit(*start))
         return {"v": (0.0, self.speed_cap), "a": (0.0, hi)}
 
-    def ocp_node_guess(self, lap, v, ay, grips=None) -> dict:
+    def ocp_node_guess(self, lap, v, ay, grips=None, gz=G) -> dict:
         """The node variables [N] of a warm start at its node speeds v [m/s] and lateral
-        accelerations ay [m/s^2]: the exact grip a = longitudinal_limit(v, m ay) (eq. 13),
-        whatever lap it comes from (a QSS lap's table ``grips`` are not used)."""
-        return {"a": self.longitudinal_limit(v, self.mass * ay)}
+        accelerations ay [m/s^2] (on a 3D road the tyres', ``ay_tyre``) at apparent vertical
+        accelerations gz [m/s^2]: the exact grip a = longitudinal_limit(v, m ay, gz) (eq.
+        13), whatever lap it comes from (a QSS lap's table ``grips`` are not used)."""
+        return {"a": self.longitudinal_limit(v, self.mass * ay, gz)}
