@@ -1,13 +1,18 @@
 #!/usr/bin/env python3
-"""The 3D road in the QSS (olap.qss.road): fastest-lap's 3D circuits (../shared/tracks/fastest-lap)
-against the same centre lines flattened (``Track.from_xml(flatten=True)``: elevation and banking
-ignored), a point-mass car on the centre line. Prints per circuit: the lap times 3D and flat and
-their difference [s, %], and the QSS cost of each (the best wall time of repeated solves with the
-compiled kernel, tables and kernel warmed: the machine is shared, so the median carries other
-processes' load) with the ratio 3D / flat.
+"""The 3D road's cost: fastest-lap's 3D circuits (../shared/tracks/fastest-lap) against the same
+centre lines flattened (``Track.from_xml(flatten=True)``: elevation and banking ignored), per car
+model (point mass, two-track, dynamic) and line.
 
-Usage:  python bench/bench_3d.py [--tracks catalunya_3d mugello_3d] [--car lmp3] [--ds 2]
-        [--repeat 20]
+Prints per circuit, car and line: the lap times 3D and flat [s], the OCP's build time [s] (the
+NLP, once per problem shape), its IPOPT iterations and its solve time (the best wall time of
+``--repeat`` solves from the same warm start, the car's default one computed once: the machine
+is shared, so the median carries other processes' load), the ratio 3D / flat of the solve time
+and of the time per iteration; and the QSS's cost (the best of ``--repeat`` compiled solves,
+tables and kernel warmed; the first call of a two-track car on a 3D road also tabulates its
+g-g-g-v tables, cached on disk).
+
+Usage:  python bench/bench_3d.py [--tracks catalunya_3d mugello_3d] [--cars lmp3 lmp3_two_track
+        lmp3_dynamic] [--lines fixed free] [--ds 4] [--repeat 3]
 """
 from __future__ import annotations
 
@@ -20,32 +25,45 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from olap import Track, load_vehicle, solve_qss  # noqa: E402
+from olap.ocp import LapOCP  # noqa: E402
+from olap.ocp.lap_ocp import default_warm_start  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "tracks" / "fastest-lap"
 
 
-def cost(track, car, repeat):
-    """Best wall time [s] of ``repeat`` QSS solves (compiled kernel, after one warm-up)."""
-    solve_qss(track, car, use_numba=True)
-    times = []
+def best(fn, repeat):
+    """(best wall time [s], last result) of ``repeat`` calls of fn()."""
+    times, out = [], None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        solve_qss(track, car, use_numba=True)
+        out = fn()
         times.append(time.perf_counter() - t0)
-    return min(times)
+    return min(times), out
+
+
+def ocp_cost(track, car, line, repeat):
+    """(lap time [s], build [s], iterations, best solve [s], success) of the OCP of ``car`` on
+    ``track`` and ``line`` from its default warm start (computed once, not timed)."""
+    warm = default_warm_start(track, car, line)
+    t0 = time.perf_counter()
+    ocp = LapOCP(track, car, line=line)
+    build = time.perf_counter() - t0
+    wall, lap = best(lambda: ocp.solve(car, warm_start=warm), repeat)
+    return lap.time, build, lap.iterations, wall, lap.success
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tracks", nargs="+", default=["catalunya_3d"])
-    ap.add_argument("--car", default="lmp3")
-    ap.add_argument("--ds", type=float, default=2.0)
-    ap.add_argument("--repeat", type=int, default=20)
+    ap.add_argument("--cars", nargs="+", default=["lmp3", "lmp3_two_track", "lmp3_dynamic"])
+    ap.add_argument("--lines", nargs="+", default=["fixed", "free"])
+    ap.add_argument("--ds", type=float, default=4.0)
+    ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
-    car = load_vehicle(ROOT / "problems" / "vehicles" / f"{args.car}.toml")
-    print(f"car {args.car}, ds {args.ds:g} m, QSS on the centre line")
-    print(f"{'track':<28}{'3D [s]':>9}{'flat [s]':>10}{'3D-flat':>9}{'[%]':>7}"
-          f"{'QSS 3D [ms]':>13}{'flat [ms]':>11}{'ratio':>7}")
+    print(f"ds {args.ds:g} m; OCP solve: best of {args.repeat} from the default warm start")
+    print(f"{'track':<14}{'car':<16}{'line':<6}{'3D [s]':>9}{'flat [s]':>9}{'build 3D':>9}"
+          f"{'flat':>6}{'it 3D':>6}{'flat':>5}{'solve 3D':>9}{'flat':>6}{'ratio':>6}"
+          f"{'/it':>6}")
     for name in args.tracks:
         path = SHARED / f"{name}.xml"
         if not path.is_file():
@@ -53,10 +71,22 @@ def main():
             continue
         road = Track.from_xml(path, ds=args.ds)
         flat = Track.from_xml(path, ds=args.ds, flatten=True)
-        t3, t2 = solve_qss(road, car).time, solve_qss(flat, car).time
-        c3, c2 = cost(road, car, args.repeat), cost(flat, car, args.repeat)
-        print(f"{name:<28}{t3:9.3f}{t2:10.3f}{t3 - t2:9.3f}{100 * (t3 - t2) / t2:7.2f}"
-              f"{1e3 * c3:13.2f}{1e3 * c2:11.2f}{c3 / c2:7.2f}")
+        for car_name in args.cars:
+            car = load_vehicle(ROOT / "problems" / "vehicles" / f"{car_name}.toml")
+            for line in args.lines:
+                r3 = ocp_cost(road, car, line, args.repeat)
+                r2 = ocp_cost(flat, car, line, args.repeat)
+                ok = "" if r3[4] and r2[4] else "  (not converged)"
+                print(f"{name:<14}{car_name:<16}{line:<6}{r3[0]:9.3f}{r2[0]:9.3f}{r3[1]:9.2f}"
+                      f"{r2[1]:6.2f}{r3[2]:6d}{r2[2]:5d}{r3[3]:9.2f}{r2[3]:6.2f}"
+                      f"{r3[3] / r2[3]:6.2f}{(r3[3] / r3[2]) / (r2[3] / r2[2]):6.2f}{ok}",
+                      flush=True)
+            solve_qss(road, car, use_numba=True)  # tables and kernel warmed
+            solve_qss(flat, car, use_numba=True)
+            q3, lap3 = best(lambda: solve_qss(road, car, use_numba=True), 5 * args.repeat)
+            q2, lap2 = best(lambda: solve_qss(flat, car, use_numba=True), 5 * args.repeat)
+            print(f"{name:<14}{car_name:<16}{'qss':<6}{lap3.time:9.3f}{lap2.time:9.3f}"
+                  f"{'':>41}{1e3 * q3:7.1f}ms{1e3 * q2:5.1f}ms {q3 / q2:5.2f}", flush=True)
 
 
 if __name__ == "__main__":

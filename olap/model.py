@@ -149,8 +149,9 @@ class VehicleModel(Protocol):
         quasi-static twin), that car's optimal lap on the same line from its own default
         warm start, or that default itself if the solve fails."""
 
-    def ocp_node_bounds(self, line: str, kappa, start=None) -> dict:
-        """Bounds of the node variables: {name: (lower, upper)} arrays, speed bounds included."""
+    def ocp_node_bounds(self, line: str, kappa, start=None, road=None) -> dict:
+        """Bounds of the node variables: {name: (lower, upper)} arrays, speed bounds included;
+        ``road``: a 3D road's node terms (``olap.track.road.node_road``), else None."""
 
     def ocp_node_guess(self, lap, v, ay, grips=None, gz=9.81) -> dict:
         """The node variables of a warm start from ``lap`` at node speeds v and lateral

@@ -38,14 +38,14 @@ def _banked_circle(bank_deg, R=100.0, ds=2.0, normal_curvature=0.0, width=10.0):
     return Track.from_segments([arc], ds=ds, width=width)
 
 
-def banked_speed2(R, a, k=0.0):
+def banked_speed2(R, a, k=0.0, m=M):
     """v^2 of the banked curve of horizontal radius R [m], banked by a [rad] toward its
-    centre, flat friction MU, downforce k v^2: the root of the balance along and across the
+    centre, mass m [kg], flat friction MU, downforce k v^2: the root of the balance along and across the
     road, m v^2 / R (cos a - MU sin a) - MU k v^2 = m g (sin a + MU cos a) (the textbook
     v^2 = g R (sin a + mu cos a) / (cos a - mu sin a) at k = 0), by brentq."""
     def f(w):
-        return M * w / R * (math.cos(a) - MU * math.sin(a)) - MU * k * w \
-            - M * G * (math.sin(a) + MU * math.cos(a))
+        return m * w / R * (math.cos(a) - MU * math.sin(a)) - MU * k * w \
+            - m * G * (math.sin(a) + MU * math.cos(a))
 
     return brentq(f, 0.0, 1e5, xtol=1e-14, rtol=1e-15)
 

@@ -162,15 +162,17 @@ def test_flat_3d_road_is_the_flat_lap():
     np.testing.assert_allclose(solve_qss(road, car).v, solve_qss(circle, car).v, rtol=1e-6)
 
 
-def test_other_models_refuse_a_3d_road():
-    """The two-track and dynamic cars have no 3D grip yet: one clear VehicleError, never the
-    flat road's grip."""
-    from conftest import ROOT
-    from olap.vehicle import load_vehicle
+def test_a_model_without_a_3d_grip_refuses_a_3d_road():
+    """A model with no 3D grip (``VehicleBase.qss_road_grip``, the default) is one clear
+    VehicleError on a 3D road, never the flat road's grip."""
+    import types
+
+    from olap.vehicle.base import VehicleBase
 
     tr = _banked_circle(-10.0)
-    car = load_vehicle(ROOT / "problems" / "vehicles" / "formula_student_two_track.toml")
-    with pytest.raises(VehicleError, match="3D road .* not yet supported for the two_track"):
+    car = _car()
+    object.__setattr__(car, "qss_road_grip", types.MethodType(VehicleBase.qss_road_grip, car))
+    with pytest.raises(VehicleError, match="3D road .* not yet supported for the point_mass"):
         solve_qss(tr, car)
 
 

@@ -267,8 +267,13 @@ def variable_bounds(nlp, track, vehicle, limit=None):
     floor = V_FLOOR if nlp.line == "free" else 0.0
     start = sprint_start(track, vehicle, floor)
     mg = vehicle.mass * G
-    for name, (lo, hi) in vehicle.ocp_node_bounds(nlp.line, track.kappa[:lay.M],
-                                                  start).items():
+    road = {}  # a 3D road's node terms for the car's bounds (olap.track.road.node_road)
+    if getattr(track, "is_3d", False):
+        from ..track.road import node_road
+
+        road = dict(road=node_road(track, G))
+    for name, (lo, hi) in vehicle.ocp_node_bounds(nlp.line, track.kappa[:lay.M], start,
+                                                  **road).items():
         scale = lay.scale(name, mg)
         lbx[lay[name]], ubx[lay[name]] = np.divide(lo, scale), np.divide(hi, scale)
     lbx[lay["v"]] = np.maximum(lbx[lay["v"]], floor / V_SCALE)

@@ -67,7 +67,8 @@ class SegmentState:
     car's own segment controls (``own``, SI units), sigma (the mean of its nodes' sigma; 1 on
     the fixed line), wbar (mean v^2), vbar = sqrt(wbar), its tangential
     acceleration accel = (w1 - w0) / (2 ds sigma) [m/s^2], its time dt = 2 ds sigma / (v0 +
-    v1) [s], its data ds, ds_ref, nseg, grade, and mg [N] of the car.
+    v1) [s], its data ds, ds_ref, nseg, grade, and mg [N] of the car; ``road``: whether it
+    is a 3D road's (its nodes' gz and ay_tyre then the road frame's, ``olap.ocp.road_frame``).
 
     In a net-force layout (``Layout.net``) fd and fb are None and ``force`` is the net force
     the dynamics ask; the rows bound ``drive`` (F there, fd else) and ``brake`` (-F, fb)."""
@@ -87,6 +88,7 @@ class SegmentState:
     mg: object
     own: Vars = field(default_factory=lambda: Vars({}))
     net_force: object = None  # a net-force layout's F [N] (``Layout.net``), else None
+    road: bool = False  # a 3D road's segment: its nodes' gz, ay_tyre are the road frame's
 
     @property
     def net(self) -> bool:
@@ -200,7 +202,8 @@ def segment_state(layout, car, loc, d, line, regen, road=False) -> SegmentState:
                       fr=mg * loc.u.fr if regen else 0.0, sigma=sigma, wbar=wbar,
                       vbar=ca.sqrt(wbar), ds=data.ds, ds_ref=data.ds_ref, nseg=data.nseg,
                       grade=grade, mg=mg,
-                      own=Vars({n: layout.scale(n, mg) * loc.u[n] for n in own_u}))
+                      own=Vars({n: layout.scale(n, mg) * loc.u[n] for n in own_u}),
+                      road=bool(road))
     if layout.net:  # the force the dynamics ask (eq. 1), no variable
         st = replace(st, net_force=net_force_of(car, st.accel, st.wbar, st.grade))
     return st

@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import os
 import time as _time
-from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
@@ -57,7 +56,7 @@ from ..lap import Lap, make_lap, segment_grade
 from ..model import VehicleModel
 from . import kernel
 from ..errors import SolverError
-from .road import road_apex_speeds, road_grip, road_usage
+from .road import road_apex_speeds, road_envelope_apex, road_envelope_grip, road_grip
 from .tables import TABLE_DV, apex_speeds, vehicle_tables
 
 MAX_LAPS = 200  # passes of a closed lap that no corner limits, until its profile is periodic
@@ -105,7 +104,7 @@ PYTHON_BUDGET = 0.5  # s of pure-Python kernel time per process before the compi
 # every later process loads the kernel from numba's cache.
 COLD_PYTHON_BUDGET = 5.0  # s of pure-Python kernel time before compiling the kernel
 PY_NODE_TIME = {"ellipse": 16e-6, "envelope": 35e-6,  # s per node, both passes (Spa, 1 m)
-                "road_ellipse": 20e-6}
+                "road_ellipse": 20e-6, "road_envelope": 70e-6}
 
 
 class _Tier:
@@ -189,9 +188,7 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
     cap = vehicle.speed_cap
     model, grip, FD = vehicle_tables(vehicle, cap)
     if track.is_3d:  # the grip at each node's own load (olap.qss.road); kernel key: the index
-        model, grip, vapex = _road(track, vehicle, cap)
-        full, grip = grip, grip[:4] + (grip[4][:M], grip[5][:M])
-        vapex = np.ascontiguousarray(vapex[:M])
+        model, grip, vapex = _road(track, vehicle, cap, M)
         kappa = np.arange(M, dtype=float)
     else:
         vapex = np.ascontiguousarray(apex_speeds(vehicle, kappa, model, grip, cap),
@@ -227,25 +224,25 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
     channels = {"v_apex_mps": np.concatenate([vapex, vapex[:1]]) if closed else vapex}
     lap = make_lap(track, vehicle, v, method="qss", success=success, status=status,
                    message=message, solve_time=_time.perf_counter() - t0, channels=channels)
-    if track.is_3d:  # the normal load and friction usage at the road's load
-        seg = (lap.drive - lap.brake)[:-1]  # each segment's constant force [N]
-        f_node = np.concatenate([seg[:1], 0.5 * (seg[:-1] + seg[1:]), seg[-1:]])
-        if closed:
-            f_node[0] = f_node[-1] = 0.5 * (seg[0] + seg[-1])
-        lap.channels["usage"] = road_usage(full, lap.v, f_node)
-        lap = replace(lap, fz=full[4][:, 0] + full[4][:, 1] * lap.v ** 2)
-    return lap
+    return lap  # (on a 3D road its load and usage at the road frame's: olap.lap.make_lap)
 
 
-def _road(track, vehicle, cap):
-    """(model, grip, apex speeds) of ``vehicle`` at every node of the 3D road ``track``
-    (``olap.qss.road``); the car's ``qss_road_grip`` raises where its model has none."""
+def _road(track, vehicle, cap, nodes):
+    """(model, grip, apex speeds) of ``vehicle`` at the first ``nodes`` nodes of the 3D road
+    ``track`` (``olap.qss.road``: a point mass's "road_ellipse", a two-track car's
+    "road_envelope" g-g-g-v tables); the car's ``qss_road_grip`` raises where its model has
+    none."""
     kind, car = vehicle.qss_road_grip()
-    if kind != "road_ellipse":
+    if kind == "road_ellipse":
+        grip = road_grip(car, track, nodes)
+        vapex = road_apex_speeds(track, grip, cap)
+    elif kind == "road_envelope":
+        grip = road_envelope_grip(car, track, nodes, cap)
+        vapex = road_envelope_apex(track, grip, cap)
+    else:
         raise SolverError(f"{type(vehicle).__name__}.qss_road_grip(): kind {kind!r}; allowed: "
-                          f"'road_ellipse'")
-    grip = road_grip(car, track, len(track.s))
-    return kind, grip, np.ascontiguousarray(road_apex_speeds(track, grip, cap))
+                          f"'road_ellipse', 'road_envelope'")
+    return kind, grip, np.ascontiguousarray(vapex)
 
 
 def _first_limit(track, vehicle, vapex):

@@ -123,6 +123,14 @@ def table_grip_d(w, kappa, dv, dt, AY, X):
     value to the last bit. Within a table cell the lookup is smooth: bilinear in (v, t),
     v = sqrt(w), t = 1 - sqrt(1 - s), s = w |kappa| / ay_limit(v); the QSS kernel's Newton steps
     use the derivative (0 at w = 0 and beyond the lateral limit)."""
+    akappa = abs(kappa)
+    return table_grip_at(w, w * akappa, akappa, dv, dt, AY, X)
+
+
+def table_grip_at(w, ay, day, dv, dt, AY, X):
+    """``table_grip_d`` at a lateral acceleration ay >= 0 [m/s^2] given with its derivative
+    day = d ay / d w [1/m] (``table_grip_d``: ay = w |kappa|, day = |kappa|; a 3D road's
+    ``_grip_road_envelope``: the tyres' |w kappa + g cos theta sin phi|)."""
     v = math.sqrt(w)
     x = v / dv
     k = int(x)
@@ -135,8 +143,6 @@ def table_grip_d(w, kappa, dv, dt, AY, X):
     else:
         f = x - k
     aylim = AY[k] * (1.0 - f) + AY[k + 1] * f
-    akappa = abs(kappa)
-    ay = w * akappa
     if ay >= aylim:
         return 0.0, 0.0
     sq = math.sqrt(1.0 - ay / aylim)
@@ -153,21 +159,76 @@ def table_grip_d(w, kappa, dv, dt, AY, X):
         return val, 0.0
     dvdw = 0.5 / v
     dlim = (AY[k + 1] - AY[k]) * dfdv * dvdw  # d ay_limit / d w
-    dsdw = (akappa - ay / aylim * dlim) / aylim
+    dsdw = (day - ay / aylim * dlim) / aylim
     dval_dy = (X[k, j + 1] - X[k, j]) * (1.0 - f) + (X[k + 1, j + 1] - X[k + 1, j]) * f
     return val, (hi - lo) * dfdv * dvdw + dval_dy * 0.5 / sq * dsdw / dt
+
+
+def _grip_road_envelope(w, key, m, grip, forward):
+    """A two-track car's envelope on a 3D road (``olap.qss.road``, its g-g-g-v tables): grip
+    = (dv, dt, GZ, AY, XD, XB, NODE), the envelope tabulated at the apparent vertical
+    accelerations GZ (nz,) [m/s^2] (AY (nz, nv) its lateral limit in the tyres' lateral
+    acceleration, XD, XB (nz, nv, nt)), NODE (nodes, 4) = (gz, kappa_n, kappa, gy) of each
+    node: at node ``int(key)`` the car's gz = gz + w kappa_n and its tyres' lateral
+    acceleration ay = |w kappa + gy|. The lateral limit L is linear in gz between the two
+    levels around it (beyond the end levels, their line continued); each level is looked up
+    at the same fraction s = ay / L of its own limit and the grips are linear in gz: near the
+    lateral limit every level's grip vanishes with s -> 1 (the same ay at both levels would
+    let the chord of a level past its limit and one short of it overstate the grip). None
+    where gz <= 0 or s >= 1. Returns (force [N], d force / d w)."""
+    i = int(key)
+    dv, GZ, AY, NODE = grip[0], grip[2], grip[3], grip[6]
+    X = grip[4] if forward else grip[5]
+    kn = NODE[i, 1]
+    gz = NODE[i, 0] + w * kn
+    if gz <= 0.0:
+        return 0.0, 0.0
+    ay = w * NODE[i, 2] + NODE[i, 3]
+    day = NODE[i, 2]
+    if ay < 0.0:
+        ay = -ay
+        day = -day
+    hz = GZ[1] - GZ[0]
+    y = (gz - GZ[0]) / hz
+    k = int(math.floor(y))
+    if k < 0:
+        k = 0
+    if k > GZ.shape[0] - 2:
+        k = GZ.shape[0] - 2
+    lam = y - k
+    v = math.sqrt(w)
+    dvdw = 0.5 / v if v > 0.0 else 0.0
+    a0, s0 = _table(AY[k], v, dv)
+    a1, s1 = _table(AY[k + 1], v, dv)
+    lim = a0 * (1.0 - lam) + a1 * lam
+    if lim <= 0.0 or ay >= lim:
+        return 0.0, 0.0
+    dlim = (s0 * (1.0 - lam) + s1 * lam) * dvdw + (a1 - a0) * kn / hz
+    frac = ay / lim
+    dfrac = (day - frac * dlim) / lim
+    g0, d0 = table_grip_at(w, frac * a0, dfrac * a0 + frac * s0 * dvdw, dv, grip[1], AY[k],
+                           X[k])
+    g1, d1 = table_grip_at(w, frac * a1, dfrac * a1 + frac * s1 * dvdw, dv, grip[1],
+                           AY[k + 1], X[k + 1])
+    val = g0 * (1.0 - lam) + g1 * lam
+    if val <= 0.0:
+        return 0.0, 0.0
+    return val, d0 * (1.0 - lam) + d1 * lam + (g1 - g0) * kn / hz
 
 
 def _node_grip(w, kappa, m, grip, forward):
     """The grip a node leaves, (force [N], d force / d w): ``_grip_ellipse`` of ellipse tables
     (dv, FX, FY), ``_grip_envelope`` of envelope tables (dv, dt, AY, XD, XB), ``_grip_road``
-    of a 3D road's per-node grip (six entries). Compiled, numba
+    of a 3D road's per-node grip (six entries), ``_grip_road_envelope`` of a two-track car's
+    g-g-g-v tables on a 3D road (seven). Compiled, numba
     compiles it once per type of the tables, and its dead branch is pruned (``len`` of a
     tuple argument is a constant to numba): no branch per node there."""
     if len(grip) == 3:
         return _grip_ellipse(w, kappa, m, grip, forward)
     if len(grip) == 6:
         return _grip_road(w, kappa, m, grip, forward)
+    if len(grip) == 7:
+        return _grip_road_envelope(w, kappa, m, grip, forward)
     return _grip_envelope(w, kappa, m, grip, forward)
 
 
@@ -402,10 +463,11 @@ def _seam_closed(v0, arrival, L, kd, me, m):
 
 # what numba inlines into its callers (the segment equation and the grip lookups: 3x faster a
 # step than called functions), and what it compiles as functions of their own
-INLINE = ("_table", "_grip_ellipse", "table_grip_d", "_grip_envelope", "_grip_road", "_rhs")
+INLINE = ("_table", "_grip_ellipse", "table_grip_at", "table_grip_d", "_grip_envelope",
+          "_grip_road", "_grip_road_envelope", "_rhs")
 COMPILED = ("_step", "_seam_closed", "_pass", "_repeat", "passes")
 GRIPS = {"ellipse": "_grip_ellipse", "envelope": "_grip_envelope",
-         "road_ellipse": "_grip_road"}  # each model's lookup
+         "road_ellipse": "_grip_road", "road_envelope": "_grip_road_envelope"}  # the lookups
 
 
 def compiled_passes(model: str):

@@ -66,16 +66,7 @@ def road_apex_speeds(track, grip, cap: float) -> np.ndarray:
     naming the node where the car cannot stand (the margin < 0 at v = 0)."""
     cx0, cx1, cy0, cy1, load, lat = grip
     n = load.shape[0]
-    stand = lateral_margin(grip, np.zeros(n))
-    bad = np.nonzero(stand < 0)[0]
-    if len(bad):
-        i = int(bad[0])
-        theta, phi, _ = track.road_arrays()
-        raise SolverError(f"{track.name}: at s = {track.s[i]:.0f} m the car slides off the "
-                          f"road at standstill: banking {np.degrees(phi[i]):.1f} deg and "
-                          f"slope {np.degrees(theta[i]):.1f} deg need more lateral grip than "
-                          f"its tyres have; allowed: banking within the friction angle "
-                          f"(tan|phi| < mu)")
+    _standing(track, lateral_margin(grip, np.zeros(n)))
     A, B, P, Q = load[:, 0], load[:, 1], lat[:, 0], lat[:, 1]
     wcap = cap * cap
     apex = np.where(B < 0, -A / np.where(B < 0, B, -1.0), np.inf)
@@ -112,3 +103,121 @@ def road_usage(grip, v, fx):
     fz = load[:, 0] + load[:, 1] * w
     fy = lat[:, 0] * w + lat[:, 1]
     return (fx / (cx0 * fz + cx1 * fz * fz)) ** 2 + (fy / (cy0 * fz + cy1 * fz * fz)) ** 2
+
+
+# ---------------------------------------------------------------------- the two-track car
+GZ_STEP = 0.1 * G  # m/s^2: the g-g-g-v tables' step in the apparent vertical acceleration
+GZ_RANGE = (0.3 * G, 2.5 * G)  # the levels tabulated at most (beyond: the end levels' line)
+SPEED_MARGIN = 1.25  # the speeds a node's levels cover, x its load-proportional apex speed
+
+
+def envelope_levels(car, track, nodes: int, cap: float) -> np.ndarray:
+    """The apparent vertical accelerations gz [m/s^2] at which a two-track ``car``'s envelope
+    is tabulated for ``track``: multiples of GZ_STEP covering every node's g cos theta cos phi +
+    v^2 kappa_n at the speeds it can reach, within GZ_RANGE (at least two levels). A node's
+    speeds are bounded by SPEED_MARGIN x its apex speed were the car's lateral limit
+    proportional to its load (``car.lateral_limit(v)`` gz / g, the first crossing on a grid
+    of the speeds up to ``cap``), plus 5 m/s: the tables need not reach loads no lap sees
+    (beyond the end levels the grip follows their line)."""
+    theta, phi, kn = (np.asarray(a[:nodes], dtype=float) for a in track.road_arrays())
+    kappa = np.asarray(track.kappa[:nodes], float)
+    gz0, gy = G * np.cos(theta) * np.cos(phi), G * np.cos(theta) * np.sin(phi)
+    v = np.linspace(0.0, cap, 201)
+    lim = np.asarray(car.lateral_limit(v), float)
+    w = v[:, None] ** 2
+    gz = gz0 + w * kn
+    over = np.abs(w * kappa + gy) > lim[:, None] * np.maximum(gz, 0.0) / G
+    first = np.where(over.any(axis=0), np.argmax(over, axis=0), len(v) - 1)
+    vmax = np.minimum(SPEED_MARGIN * v[first] + 5.0, cap)
+    reach = v[:, None] <= vmax
+    lo = float(np.min(np.where(reach, gz, np.inf)))
+    hi = float(np.max(np.where(reach, gz, -np.inf)))
+    lo, hi = max(lo, GZ_RANGE[0]), min(hi, GZ_RANGE[1])
+    k0 = int(np.floor(lo / GZ_STEP))
+    k1 = max(int(np.ceil(hi / GZ_STEP)), k0 + 1)
+    return GZ_STEP * np.arange(k0, k1 + 1)
+
+
+def road_envelope_grip(car, track, nodes: int, cap: float) -> tuple:
+    """The kernel's "road_envelope" grip of a two-track ``car`` (a ``RoadEnvelopeGrip``) on
+    the first ``nodes`` nodes of ``track``, its g-g-g-v tables: (dv, dt, GZ, AY, XD, XB,
+    NODE). At each level gz of ``envelope_levels`` the envelope of ``car.at_load(gz)`` (the
+    car of mass m gz / g: its weight m gz, every other force the same; its lateral limit, in
+    units of its own mass, turned into the tyres' lateral acceleration of this car, times
+    gz / g), from the QSS's tables (``olap.qss.tables.kernel_tables``, cached per level);
+    NODE (nodes, 4) = (g cos theta cos phi, kappa_n, kappa_g, g cos theta sin phi) per node
+    (``olap.qss.kernel._grip_road_envelope``)."""
+    from .tables import kernel_tables
+
+    levels = envelope_levels(car, track, nodes, cap)
+    tabs = [kernel_tables(car.at_load(float(gz)), float(cap)) for gz in levels]
+    dv, dt = tabs[0][0], tabs[0][1]
+    AY = np.stack([t[2] * (gz / G) for t, gz in zip(tabs, levels)])
+    XD, XB = (np.ascontiguousarray(np.stack([t[k] for t in tabs])) for k in (3, 4))
+    theta, phi, kn = (np.asarray(a[:nodes], dtype=float) for a in track.road_arrays())
+    node = np.column_stack([G * np.cos(theta) * np.cos(phi), kn,
+                            np.asarray(track.kappa[:nodes], float),
+                            G * np.cos(theta) * np.sin(phi)])
+    return (float(dv), float(dt), np.ascontiguousarray(levels), np.ascontiguousarray(AY), XD,
+            XB, np.ascontiguousarray(node))
+
+
+def envelope_lateral_margin(grip, w, rows=slice(None)):
+    """The lateral limit at the node's gz (the levels' limits linear in gz, as the kernel's
+    grip) minus the tyres' |w kappa + gy| [m/s^2] at speed^2 w, per node of ``rows``; -inf where
+    gz <= 0."""
+    dv, _, GZ, AY, _, _, node = grip
+    node = node[rows]
+    gz = node[:, 0] + w * node[:, 1]
+    y = (gz - GZ[0]) / (GZ[1] - GZ[0])
+    k = np.clip(np.floor(y).astype(int), 0, len(GZ) - 2)
+    lam = y - k
+    x = np.sqrt(w) / dv
+    j = np.minimum(x.astype(int), AY.shape[1] - 2)
+    f = np.minimum(x - j, 1.0)
+
+    def at(level):
+        return AY[level, j] * (1.0 - f) + AY[level, j + 1] * f
+
+    lim = at(k) * (1.0 - lam) + at(k + 1) * lam
+    margin = lim - np.abs(w * node[:, 2] + node[:, 3])
+    return np.where(gz > 0, margin, -np.inf)
+
+
+def road_envelope_apex(track, grip, cap: float) -> np.ndarray:
+    """Apex speeds [m/s] of a "road_envelope" grip's nodes: the largest v <= cap up to which
+    ``envelope_lateral_margin`` stays >= 0 (from standstill: the first crossing on the
+    tables' speed grid, then 60 bisections in its cell, ~1e-18 of the cell). SolverError
+    naming the node where the car cannot stand (as ``road_apex_speeds``)."""
+    n = grip[6].shape[0]
+    _standing(track, envelope_lateral_margin(grip, np.zeros(n)))
+    dv = grip[0]
+    grid = np.append(np.arange(0.0, cap, dv), cap)
+    first = np.full(n, len(grid))
+    for idx in range(len(grid) - 1, -1, -1):  # the first grid speed beyond the limit
+        bad = envelope_lateral_margin(grip, np.full(n, grid[idx] ** 2)) < 0
+        first = np.where(bad, idx, first)
+    out = np.full(n, float(cap))
+    cut = first < len(grid)
+    lo, hi = grid[np.maximum(first[cut] - 1, 0)], grid[np.minimum(first[cut], len(grid) - 1)]
+    rows = np.nonzero(cut)[0]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        ok = envelope_lateral_margin(grip, mid * mid, rows) >= 0
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    out[cut] = lo
+    return out
+
+
+def _standing(track, stand):
+    """SolverError naming the first node where the lateral margin ``stand`` at v = 0 is < 0:
+    the car slides off the road at standstill (banking beyond its friction angle)."""
+    bad = np.nonzero(stand < 0)[0]
+    if len(bad):
+        i = int(bad[0])
+        theta, phi, _ = track.road_arrays()
+        raise SolverError(f"{track.name}: at s = {track.s[i]:.0f} m the car slides off the "
+                          f"road at standstill: banking {np.degrees(phi[i]):.1f} deg and "
+                          f"slope {np.degrees(theta[i]):.1f} deg need more lateral grip than "
+                          f"its tyres have; allowed: banking within the friction angle "
+                          f"(tan|phi| < mu)")

@@ -148,7 +148,8 @@ class VehicleBase:
         without one raises a VehicleError naming it (banking and crests are never ignored)."""
         raise VehicleError(f"{self.name}: a 3D road (banking, crests) is not yet supported for "
                            f"the {getattr(self, 'model', type(self).__name__)} model; allowed: "
-                           f"a point-mass car (model = 'point_mass'), or a flat track")
+                           f"a model with a 3D grip (point_mass, two_track, dynamic), or a "
+                           f"flat track")
 
     def downforce(self, v):
         """F_L = 1/2 rho cla v^2 [N] (eq. 6b)."""

@@ -256,15 +256,16 @@ class Vehicle(VehicleBase):
         return [(usage, -math.inf, 1.0)] + \
             [((f - grip) / mg, -math.inf, 0.0) for f in forces]
 
-    def ocp_node_bounds(self, line, kappa, start=None) -> dict:
+    def ocp_node_bounds(self, line, kappa, start=None, road=None) -> dict:
         """Bounds (lower, upper) of the node variables over the nodes of curvature ``kappa``
         [1/m], in SI units: v [m/s] up to the speed cap, the grip a [N] >= 0. ``start``:
         (v0 [m/s], fy0 [N][, gz0 m/s^2 on a 3D road]), a sprint's first node, where no
         segment's ellipse row bounds the grip: a0 <= Fx_max sqrt(1 - (fy0 / Fy_max)^2) there
-        (eq. 13)."""
+        (eq. 13). ``road`` (a 3D road's node terms): its ellipse rows hold the speeds, no
+        bound needed."""
         hi = np.full(len(kappa), np.inf)
         if start is not None:
-            hi[0] = float(self.longitudinal_limit(*start))
+            hi[0] = float(self.longitudinal_limit(*start))  # (v0, fy0[, gz0])
         return {"v": (0.0, self.speed_cap), "a": (0.0, hi)}
 
     def ocp_node_guess(self, lap, v, ay, grips=None, gz=G) -> dict:

@@ -210,6 +210,11 @@ class DynamicVehicle(DynamicRows, TwoTrackVehicle):
         quasi-steady-state lap has no transients to drive)."""
         return self.quasi_static.qss_grip()
 
+    def qss_road_grip(self) -> tuple:
+        """The QSS's grip on a 3D road: the quasi-static twin's (its envelope at each node's
+        load, ``TwoTrackVehicle.qss_road_grip``)."""
+        return self.quasi_static.qss_road_grip()
+
     def file_key(self, name: str) -> str:
         """The dotted TOML path of parameter ``name`` in a dynamic vehicle file: the two-track
         car's (chassis.yaw_inertia is [vehicle.chassis] yaw_inertia), mf_front.X / mf_rear.X

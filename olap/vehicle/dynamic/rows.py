@@ -121,12 +121,16 @@ class DynamicRows:
         r = 0.5 * (n0.r + n1.r)
         delta = 0.5 * (n0.delta + n1.delta)
         ay = 0.5 * (n0.ay + n1.ay)
+        # the road frame (olap.ocp.road_frame): the tyres' lateral acceleration with banking's
+        # gravity and the apparent vertical acceleration; ay and G on a flat road
+        ay_tyre = 0.5 * (n0.ay_tyre + n1.ay_tyre)
+        gz = 0.5 * (n0.gz + n1.gz)
         a = seg.accel
         cb, sb = ca.cos(beta), ca.sin(beta)
-        ax_b = a * cb - ay * sb
-        ay_b = a * sb + ay * cb
+        ax_b = a * cb - ay_tyre * sb
+        ay_b = a * sb + ay_tyre * cb
         kd, c = car.resistance_coeffs(seg.grade)
-        zf, zr = car.axle_loads(vm, car.mass_long * ax_b + kd * seg.wbar + c)
+        zf, zr = car.axle_loads(vm, car.mass_long * ax_b + kd * seg.wbar + c, gz)
         df, dr = car.lateral_transfer(ay_b)
         ch = car.chassis
         fz = (0.5 * zf - df, 0.5 * zf + df, 0.5 * zr - dr, 0.5 * zr + dr)
@@ -135,7 +139,8 @@ class DynamicRows:
               -0.5 * ch.track_rear)
         fx = self._wheel_longitudinal(car, seg.fd, seg.fb, u)
         cd, sd = ca.cos(delta), ca.sin(delta)
-        out = {"vm": vm, "beta": beta, "r": r, "delta": delta, "ay": ay, "a": a,
+        out = {"vm": vm, "beta": beta, "r": r, "delta": delta, "ay": ay, "ay_tyre": ay_tyre,
+               "a": a,
                "fz": fz, "fx": fx, "alpha": [], "s": [], "fy": [], "capx": []}
         fxb = fyb = mz = 0.0
         for k in range(4):
@@ -186,7 +191,10 @@ class DynamicRows:
     def ocp_path_rows(self, car, seg, line) -> list:
         """Rows (expression, lower, upper) of one segment, at its midpoint (``_midpoint``):
 
-        * normal balance: (m ay - F_n) / (m g) = 0, F_n the tyres' force normal to the path;
+        * normal balance: (m ay_tyre - F_n) / (m g) = 0, F_n the tyres' force normal to the
+          path (ay_tyre = ay on a flat road; on a 3D road with gravity's component across the
+          path, and the wheel loads at the midpoint's apparent vertical acceleration gz:
+          ``olap.ocp.road_frame``);
         * yaw: (I_z (r1 - r0) / dt - M_z) / (m g L) = 0, dt = ds sigma / vm;
         * sideslip: beta1 - beta0 - dt (ay / vm - r) = 0 (the course turns at ay / v, the body
           at r);
@@ -205,7 +213,7 @@ class DynamicRows:
         L = ch.wheelbase
         n0, n1 = seg.node0, seg.node1
         dt = seg.dt  # ds sigma / vm
-        rows = [((car.mass * mid["ay"] - mid["fn"]) / mg, 0.0, 0.0),
+        rows = [((car.mass * mid["ay_tyre"] - mid["fn"]) / mg, 0.0, 0.0),
                 ((car.yaw_inertia * (n1.r - n0.r) / dt - mid["mz"]) / (mg * L), 0.0, 0.0),
                 (n1.beta - n0.beta - dt * (mid["ay"] / mid["vm"] - mid["r"]), 0.0, 0.0)]
         for k in range(4):
@@ -274,10 +282,11 @@ class DynamicRows:
         return out
 
     # ------------------------------------------------------------------ bounds and guess
-    def ocp_node_bounds(self, line, kappa, start=None) -> dict:
+    def ocp_node_bounds(self, line, kappa, start=None, road=None) -> dict:
         """Bounds (lower, upper), SI units: v up to the speed cap; a free line's |ay| <= the
         quasi-static car's ``ay_bound``; |beta| <= BETA_MAX, |r| <= YAW_RATE_MAX, |delta| <=
-        steering.max_angle; kb in [0, 1]; dd free (its rows bound a limited-slip one)."""
+        steering.max_angle; kb in [0, 1]; dd free (its rows bound a limited-slip one); the
+        same on a 3D road (``road``)."""
         out = {"v": (0.0, self.speed_cap), "beta": (-BETA_MAX, BETA_MAX),
                "r": (-YAW_RATE_MAX, YAW_RATE_MAX),
                "delta": (-self.steering.max_angle, self.steering.max_angle)}
@@ -287,21 +296,25 @@ class DynamicRows:
             out["kb"] = (0.0, 1.0)
         return out
 
-    def ocp_node_guess(self, lap, v, ay, grips=None) -> dict:
+    def ocp_node_guess(self, lap, v, ay, grips=None, gz=G) -> dict:
         """The warm start's states from a lap's speeds v [m/s] and lateral accelerations ay
         [m/s^2] at the nodes: the steady-state yaw rate r = ay / v; each axle's lateral force
         from the yaw balance (m ay b / L front, m ay a / L rear) and its slip angle from the
         Magic Formula inverted on its rising branch at the wheels' loads; then beta = b r / v -
         alpha_rear and delta = alpha_front + beta + a r / v (the bicycle's kinematics). kb: the
         static front weight share. ``grips`` (of a QSS lap's tables) are not the dynamic car's
-        variables: unused."""
+        variables: unused. On a 3D road ay is the tyres' lateral acceleration and the loads
+        those of the apparent vertical acceleration gz [m/s^2] per node."""
         v = np.maximum(np.asarray(v, float), 1.0)
         ay = np.asarray(ay, float)
         ch = self.chassis
         lim = self.quasi_static.lateral_limit(v)
+        if gz is not G:  # at each node's load (the car of mass m gz / g: ``at_load``)
+            lim = self.quasi_static.at_load(np.asarray(gz, float)).lateral_limit(v) * \
+                np.asarray(gz, float) / G
         ay = np.clip(ay, -lim, lim)
         r = ay / v
-        zf, zr = self.axle_loads(v, 0.0)
+        zf, zr = self.axle_loads(v, 0.0, gz)
         df, dr = self.lateral_transfer(ay)
         dfront = cap_y(self.tyre_front, 0.5 * zf - df) + cap_y(self.tyre_front, 0.5 * zf + df)
         drear = cap_y(self.tyre_rear, 0.5 * zr - dr) + cap_y(self.tyre_rear, 0.5 * zr + dr)

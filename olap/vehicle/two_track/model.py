@@ -232,14 +232,15 @@ class TwoTrackVehicle(EnvelopeRows, VehicleBase):
         return kd, self.mass * G * (frr_w * cos + sin)
 
     # ------------------------------------------------------------------ loads and forces
-    def axle_loads(self, v, fx):
+    def axle_loads(self, v, fx, gz=G):
         """(front, rear) axle normal loads [N] at speed v with total tyre longitudinal force
-        fx [N] (drive > 0): weight, downforce and the longitudinal load transfer fx h / L."""
+        fx [N] (drive > 0): weight, downforce and the longitudinal load transfer fx h / L; the
+        weight m gz at an apparent vertical acceleration gz [m/s^2] (a 3D road's; g)."""
         ch = self.chassis
         fl = self.downforce(v)
         kf = self.aero_front_fraction
         dz = fx * ch.cog_height / ch.wheelbase
-        wgt = self.mass * G
+        wgt = self.mass * gz
         return (ch.front_weight_fraction * wgt + kf * fl - dz,
                 (1 - ch.front_weight_fraction) * wgt + (1 - kf) * fl + dz)
 
@@ -520,12 +521,18 @@ class TwoTrackVehicle(EnvelopeRows, VehicleBase):
         return {"fx": fxw, "fy": fy, "fz": fz, "usage": usage, "x": x, "y": y,
                 "yaw_moment": yaw, "r_front": rf, "r_rear": rr, "feasible": ok}
 
-    def lap_channels(self, v, ay, fx) -> dict:
+    def lap_channels(self, v, ay, fx, gz=G) -> dict:
         """Per-node diagnostics for a lap's CSV: each wheel's normal load [N] and friction
         usage (fx/(mu_x fz))^2 + (fy/(mu_y fz))^2 (<= 1 inside its ellipse) from
         ``wheel_forces``, wheels by position: front right, front left, rear right, rear left
-        (y < 0 is right; the outer wheels in a left turn, ay > 0, are the right ones)."""
-        w = self.wheel_forces(v, ay, fx)
+        (y < 0 is right; the outer wheels in a left turn, ay > 0, are the right ones). On a 3D
+        road at the nodes' apparent vertical accelerations gz [m/s^2], ay the tyres' lateral
+        acceleration (``at_load``)."""
+        if gz is G:
+            w = self.wheel_forces(v, ay, fx)
+        else:
+            gz = np.asarray(gz, dtype=float)
+            w = self.at_load(gz).wheel_forces(v, np.asarray(ay, dtype=float) * G / gz, fx)
         out = {}
         for k, pos in enumerate(("fr", "fl", "rr", "rl")):
             out[f"fz_{pos}_N"] = w["fz"][k]
@@ -557,7 +564,10 @@ class TwoTrackVehicle(EnvelopeRows, VehicleBase):
             with np.errstate(divide="ignore", invalid="ignore"):
                 root = np.where(disc >= 0, 2.0 * C / (B + np.sqrt(np.maximum(disc, 0.0))),
                                 np.inf)
-                lift = 0.5 * z / k if k > 0 else np.inf
+                if np.ndim(k):  # a car at per-node loads (``at_load``): its mass an array
+                    lift = np.where(k > 0, 0.5 * z / np.where(k > 0, k, 1.0), np.inf)
+                else:
+                    lift = 0.5 * z / k if k > 0 else np.inf
             out = np.minimum(out, np.minimum(root, lift))
         return out
 
@@ -600,6 +610,32 @@ class TwoTrackVehicle(EnvelopeRows, VehicleBase):
         self), the exact envelope: ``lateral_limit(v)`` and ``force_capacity(v, ay, sign)``,
         computed by the code of ``envelope_code``."""
         return "envelope", self
+
+    def qss_road_grip(self) -> tuple:
+        """The grip the QSS drives on over a 3D road: ("road_envelope", self), the envelope at
+        each node's apparent vertical acceleration (``at_load``; the g-g-g-v tables of
+        ``olap.qss.road.road_envelope_grip``)."""
+        return "road_envelope", self
+
+    road_frame = True  # its OCP rows read the road frame's gz and ay_tyre (``at_load``)
+
+    def at_load(self, gz):
+        """This car at apparent vertical acceleration gz [m/s^2] (a 3D road: the normal load
+        of its mass m gz, ``olap.track.road``): the car of mass m gz / g on a flat road. Every
+        load and force of the envelope is a force (the weight m g, the lateral force m ay,
+        the longitudinal fx, the downforce), so the car at gz with its tyres' lateral force
+        m ay is this one at lateral acceleration ay g / gz: its envelope in newtons is this
+        car's at gz. gz a number, a numpy array (one car per node) or a CasADi expression; the
+        copy is not checked again (a vehicle file's checks hold for the car at g) and holds
+        none of this car's cached figures."""
+        import copy
+
+        car = copy.copy(self)
+        for key in [k for k in car.__dict__
+                    if isinstance(getattr(type(car), k, None), cached_property)]:
+            del car.__dict__[key]
+        object.__setattr__(car, "mass", self.mass * gz / G)
+        return car
 
     envelope_code = SOLVE_MODULES  # the modules whose code computes the envelope (cache keys)
 

@@ -150,43 +150,95 @@ class EnvelopeRows:
         limit); a free line's ay changes sign: both wheels get their rows (the kink where the
         inner wheel changes side stays out of the expressions). Load rows only for a car that
         could lift a wheel before sliding; beyond the lateral limit the rows' formulas turn
-        over (spurious feasible points at absurd ay): ``ocp_node_bounds`` keeps ay off them."""
+        over (spurious feasible points at absurd ay): ``ocp_node_bounds`` keeps ay off them.
+
+        On a 3D road (``seg.road``) the envelope is the car's at the node's apparent vertical
+        acceleration gz with its tyres' lateral acceleration ay_tyre (``at_load``: the car of
+        mass m gz / g at ay_tyre g / gz, ``olap.ocp.road_frame``); ay_tyre changes sign with
+        the speed on a banked bend, so every node has its rear lateral row and its inner
+        wheel's |d| smoothed (no exact |ay| from the curvature's sign)."""
         import casadi as ca
 
         node0, node1 = seg.node0, seg.node1
         mg = car.mass * G
         fixed = line == "fixed"
-        ay_abs = node1.w * ca.fabs(node1.kappa) if fixed else None
+        road = seg.road
+        ay_abs = node1.w * ca.fabs(node1.kappa) if fixed and not road else None
         split = tuple(node1.get(f"split_{axle}", 0.0) for axle in ("front", "rear"))
-        env = car.envelope_rows(node1.v, node1.ay, node1.a, node1.ab, node1.get("abf"),
-                                fixed and self.inner_wheel_limits, not self.slides_before_lift,
-                                ay_abs, lateral_row=not fixed, split=split)
+        at, ay = (car.at_load(node1.gz), node1.ay_tyre * G / node1.gz) if road else \
+            (car, node1.ay)
+        env = at.envelope_rows(node1.v, ay, node1.a, node1.ab, node1.get("abf"),
+                               fixed and self.inner_wheel_limits, not self.slides_before_lift,
+                               ay_abs, lateral_row=not fixed or road, split=split)
         return [(row, -math.inf, 0.0) for row in env] + [
             ((seg.drive - 0.5 * (node0.a + node1.a)) / mg, -math.inf, 0.0),
             ((seg.brake - 0.5 * (node0.ab + node1.ab)) / mg, -math.inf, 0.0)]
 
-    def ocp_node_bounds(self, line, kappa, start=None) -> dict:
+    def ocp_node_bounds(self, line, kappa, start=None, road=None) -> dict:
         """Bounds (lower, upper) of the node variables over the nodes of curvature ``kappa``
         [1/m], in SI units: the grips [N] >= 0; on the fixed line v [m/s] up to each node's
         pure-lateral limit ``apex_speed(kappa)`` (the envelope's rear lateral row, which also
         keeps the loads physical), on a free line up to the speed cap with |ay| <= ``ay_bound``
-        [m/s^2] (far from the rows' spurious region). ``start``: (v0 [m/s], fy0 [N]), a
-        sprint's first node, where no segment's rows bound the grips: a0 <= drive_limit,
-        ab0 and abf0 <= brake_limit there (exact)."""
+        [m/s^2] (far from the rows' spurious region). ``start``: (v0 [m/s], fy0 [N][, gz0
+        [m/s^2] on a 3D road]), a sprint's first node, where no segment's rows bound the
+        grips: a0 <= drive_limit, ab0 and abf0 <= brake_limit there (exact, ``at_load``).
+        ``road``: a 3D road's node terms (``olap.track.road.node_road``): the fixed line's
+        speeds up to the lateral limit at each node's load (``road_apex_speeds``)."""
         n = len(kappa)
-        out = {"v": (0.0, self.apex_speed(kappa) if line == "fixed" else self.speed_cap)}
+        if line != "fixed":
+            vmax = self.speed_cap
+        elif road is None:
+            vmax = self.apex_speed(kappa)
+        else:
+            vmax = self.road_apex_speeds(kappa, road)
+        out = {"v": (0.0, vmax)}
         if line == "free":
             out["ay"] = (-self.ay_bound, self.ay_bound)
         a_hi, ab_hi = np.full(n, np.inf), np.full(n, np.inf)
         if start is not None:
-            a_hi[0] = float(self.drive_limit(*start))
-            ab_hi[0] = float(self.brake_limit(*start))
+            v0, fy0, *gz0 = start
+            at = self.at_load(gz0[0]) if gz0 else self  # (the same lateral force fy0 [N])
+            a_hi[0] = float(at.drive_limit(v0, fy0))
+            ab_hi[0] = float(at.brake_limit(v0, fy0))
         out.update(a=(0.0, a_hi), ab=(0.0, ab_hi))
         if "abf" in self.ocp_node_variables(line):
             out["abf"] = (0.0, ab_hi)  # no segment ends at a sprint's start: abf <= ab there
         return out
 
-    def ocp_node_guess(self, lap, v, ay, grips=None) -> dict:
+    def road_apex_speeds(self, kappa, road) -> np.ndarray:
+        """The fixed line's apex speeds [m/s] on a 3D road: per node the largest v <= the
+        speed cap up to which the tyres' |v^2 kappa + gy| stays within the lateral limit of
+        the car at the node's load gz = gz_static + v^2 kappa_n (``at_load``;
+        ``lateral_limit`` in its own mass's units, times gz / g), ``road`` the nodes' terms
+        (``olap.track.road.node_road``): the first crossing on 257 speeds, then 50 bisections
+        in its step (~1e-13 of it). 0 where the car cannot stand (the QSS says where)."""
+        kappa = np.asarray(kappa, dtype=float)
+        n = len(kappa)
+        gz0, kn, gy = (np.asarray(road[k][:n], dtype=float) for k in ("gz", "kappa_n", "gy"))
+
+        def fits(v):
+            gz = gz0 + v * v * kn
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lim = self.at_load(np.maximum(gz, 1e-9)).lateral_limit(v) * gz / G
+            return (gz > 0) & (np.abs(v * v * kappa + gy) <= lim)
+
+        cap = float(self.speed_cap)
+        grid = np.linspace(0.0, cap, 257)
+        first = np.full(n, len(grid))
+        for k in range(len(grid) - 1, -1, -1):
+            first = np.where(fits(np.full(n, grid[k])), first, k)
+        out = np.full(n, cap)
+        cut = first < len(grid)
+        lo = grid[np.maximum(first - 1, 0)]
+        hi = grid[np.minimum(first, len(grid) - 1)]
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            ok = fits(mid)
+            lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+        out[cut] = np.where(first[cut] > 0, lo[cut], 0.0)
+        return out
+
+    def ocp_node_guess(self, lap, v, ay, grips=None, gz=G) -> dict:
         """The node variables [N] of a warm start at its node speeds v [m/s] and lateral
         accelerations ay [m/s^2]. From the car's own QSS lap ``grips``, the grips of the tables
         it drove on (``olap.qss.tables.node_grips``, |ay| held within their lateral limit):
@@ -194,7 +246,16 @@ class EnvelopeRows:
         limit, where the exact grips are zero (a guess with those took Estoril's fixed line 24
         IPOPT iterations instead of 20). Otherwise (``grips`` None) the exact grips at |ay|
         within the lateral limit. With ideal brakes abf = ``brake_split(v, m ay, ab)``; with a
-        differential that is not open its split at the grip a (``drive_split``)."""
+        differential that is not open its split at the grip a (``drive_split``). On a 3D road
+        (``gz`` [m/s^2] per node, ``ay`` the tyres' lateral acceleration) the exact grips of
+        the car at each node's load (``at_load``; the table grips are the flat road's: not
+        used)."""
+        if gz is not G:
+            at = self.at_load(np.asarray(gz, dtype=float))
+            lim = at.lateral_limit(v) * np.asarray(gz, dtype=float) / G
+            fy = self.mass * np.clip(ay, -lim, lim)
+            out = at.ocp_node_guess(lap, v, fy / at.mass)
+            return out
         if grips is not None:
             a, ab = grips
         else:
