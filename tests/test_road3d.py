@@ -206,3 +206,31 @@ def test_xml_flatten(tmp_path):
     assert flat.resampled(1.0).kappa[0] == pytest.approx(0.01, rel=1e-12)
     with pytest.raises(TrackError, match="flatten = 'yes': must be true or false"):
         Track.from_xml(path, flatten="yes")
+
+
+@pytest.mark.parametrize("change, message", [
+    ((30, 4, 80.0), "column z_m: the slope at point"),
+    ((30, 2, 150.0), "inner edge folds over itself"),
+    ((30, 3, -7.0), "line 32, column w_tr_left_m: track width <= 0"),
+])
+def test_csv_bad_3d_input(tmp_path, change, message):
+    """A banked CSV's bad 3D input is one line naming the column or where the ribbon folds: an
+    elevation step that makes the slope steeper than 45 deg, a width wider than the bend's
+    radius on its inner side (the edges cross), a width <= 0."""
+    ang = np.linspace(0.0, 2 * math.pi, 120, endpoint=False)
+    rows = [[100 * math.cos(a), -100 * math.sin(a), 6.0, 6.0, 0.0, 10.0] for a in ang]
+    k, col, value = change
+    rows[k][col] = value
+    path = tmp_path / "bad.csv"
+    path.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m,z_m,banking_deg\n"
+                    + "\n".join(",".join(repr(v) for v in row) for row in rows))
+    with pytest.raises(TrackError) as exc:
+        Track.from_file(path, ds=2.0)
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_segment_table_slope_beyond_45_deg():
+    """A 3D segment table's slope steeper than 45 deg (dz / length) is one line naming it."""
+    with pytest.raises(TrackError, match=r"the slope \(dz / length\) at point 1 .* 56.3 deg"):
+        Track.from_segments([{"type": "straight", "length": 100.0, "dz": 150.0,
+                              "banking": 5.0}], closed=False)

@@ -27,6 +27,8 @@ weight on the fastest-lap circuits (frr 0.015, |phi| < 10 deg, |kappa_n| v^2 < 0
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from ..errors import SolverError
@@ -147,19 +149,27 @@ def road_envelope_grip(car, track, nodes: int, cap: float) -> tuple:
     gz / g), from the QSS's tables (``olap.qss.tables.kernel_tables``, cached per level);
     NODE (nodes, 4) = (g cos theta cos phi, kappa_n, kappa_g, g cos theta sin phi) per node
     (``olap.qss.kernel._grip_road_envelope``)."""
-    from .tables import kernel_tables
-
     levels = envelope_levels(car, track, nodes, cap)
-    tabs = [kernel_tables(car.at_load(float(gz)), float(cap)) for gz in levels]
-    dv, dt = tabs[0][0], tabs[0][1]
-    AY = np.stack([t[2] * (gz / G) for t, gz in zip(tabs, levels)])
-    XD, XB = (np.ascontiguousarray(np.stack([t[k] for t in tabs])) for k in (3, 4))
+    dv, dt, AY, XD, XB = level_tables(car, tuple(float(gz) for gz in levels), float(cap))
     theta, phi, kn = (np.asarray(a[:nodes], dtype=float) for a in track.road_arrays())
     node = np.column_stack([G * np.cos(theta) * np.cos(phi), kn,
                             np.asarray(track.kappa[:nodes], float),
                             G * np.cos(theta) * np.sin(phi)])
     return (float(dv), float(dt), np.ascontiguousarray(levels), np.ascontiguousarray(AY), XD,
             XB, np.ascontiguousarray(node))
+
+
+@lru_cache(maxsize=8)
+def level_tables(car, levels: tuple, cap: float) -> tuple:
+    """(dv, dt, AY, XD, XB) of a two-track ``car``'s envelope at the apparent vertical
+    accelerations ``levels`` [m/s^2] (``road_envelope_grip``), stacked, once per car, levels
+    and speed range in the process (each level's tables on disk: ``kernel_tables``)."""
+    from .tables import kernel_tables
+
+    tabs = [kernel_tables(car.at_load(gz), cap) for gz in levels]
+    AY = np.stack([t[2] * (gz / G) for t, gz in zip(tabs, levels)])
+    XD, XB = (np.ascontiguousarray(np.stack([t[k] for t in tabs])) for k in (3, 4))
+    return tabs[0][0], tabs[0][1], np.ascontiguousarray(AY), XD, XB
 
 
 def envelope_lateral_margin(grip, w, rows=slice(None)):

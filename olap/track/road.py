@@ -248,7 +248,7 @@ def points_road(where, s, un, u, bank, closed, speed, kappa, grade, w_left, w_ri
     periodic when closed), the horizontal curvature ``kappa`` = dpsi/ds and the slope
     ``grade`` (its rate by central differences on the uniform nodes). s of a point track is
     the centre line's horizontal arc length; each rate is turned into one per metre of road by
-    the factor cos(theta) (d/ds_road = cos theta d/ds). Errors: banking beyond +-45 deg, edges
+    the factor cos(theta) (d/ds_road = cos theta d/ds). Errors (naming the column): banking or slope beyond +-45 deg, edges
     that cross."""
     from scipy.interpolate import splev, splrep
 
@@ -264,7 +264,8 @@ def points_road(where, s, un, u, bank, closed, speed, kappa, grade, w_left, w_ri
     else:
         dtheta = np.gradient(grade, s)
     kg, kn, tau = ribbon_curvatures(kappa * cos, grade, dtheta * cos, phi, dphi)
-    check_angles(where, s, {"banking": phi, "slope": grade})
+    check_angles(where, s, {"column banking_deg: banking": phi,
+                            "column z_m: the slope": grade})
     check_edges(where, s, kg, w_left, w_right)
     return {"kappa": kg, "banking": phi, "kappa_n": kn, "torsion": tau}
 
@@ -281,11 +282,11 @@ def segments_road(where, s, road, kappa, grade, width) -> dict:
     horizontal curvature 1 / radius) and slope ``grade``; its ``normal_curvature`` c is the
     rate of its slope the loads see, theta' = c (a crest or dip of radius 1 / |c| on an
     unbanked road: kappa_n = c; the elevation still follows ``dz``, so give a short crest
-    dz = 0 at its top). Errors: banking beyond +-45 deg, edges that cross."""
+    dz = 0 at its top). Errors: banking or slope beyond +-45 deg, edges that cross."""
     if not np.any(road):
         return {}
     phi = np.radians(road[:, 0])
-    check_angles(where, s, {"banking": phi})
+    check_angles(where, s, {"banking": phi, "the slope (dz / length)": grade})
     kg, kn, tau = ribbon_curvatures(kappa, grade, road[:, 1], phi, 0.0)
     check_edges(where, s, kg, width, width)
     return {"kappa": kg, "banking": phi, "kappa_n": kn, "torsion": tau}

@@ -155,8 +155,10 @@ class EnvelopeRows:
         On a 3D road (``seg.road``) the envelope is the car's at the node's apparent vertical
         acceleration gz with its tyres' lateral acceleration ay_tyre (``at_load``: the car of
         mass m gz / g at ay_tyre g / gz, ``olap.ocp.road_frame``); ay_tyre changes sign with
-        the speed on a banked bend, so every node has its rear lateral row and its inner
-        wheel's |d| smoothed (no exact |ay| from the curvature's sign)."""
+        the speed on a banked bend, so the inner wheel's |d| is smoothed (no exact |ay| from
+        the curvature's sign); the fixed line's speeds are bounded at the lateral limit of each
+        node's load (``ocp_node_bounds``), in place of the rear lateral row as on a flat
+        road."""
         import casadi as ca
 
         node0, node1 = seg.node0, seg.node1
@@ -169,7 +171,7 @@ class EnvelopeRows:
             (car, node1.ay)
         env = at.envelope_rows(node1.v, ay, node1.a, node1.ab, node1.get("abf"),
                                fixed and self.inner_wheel_limits, not self.slides_before_lift,
-                               ay_abs, lateral_row=not fixed or road, split=split)
+                               ay_abs, lateral_row=not fixed, split=split)
         return [(row, -math.inf, 0.0) for row in env] + [
             ((seg.drive - 0.5 * (node0.a + node1.a)) / mg, -math.inf, 0.0),
             ((seg.brake - 0.5 * (node0.ab + node1.ab)) / mg, -math.inf, 0.0)]
