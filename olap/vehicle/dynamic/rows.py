@@ -123,8 +123,9 @@ class DynamicRows:
         ay = 0.5 * (n0.ay + n1.ay)
         # the road frame (olap.ocp.road_frame): the tyres' lateral acceleration with banking's
         # gravity and the apparent vertical acceleration; ay and G on a flat road
-        ay_tyre = 0.5 * (n0.ay_tyre + n1.ay_tyre)
-        gz = 0.5 * (n0.gz + n1.gz)
+        ay_tyre, gz = ay, G
+        if seg.road:
+            ay_tyre, gz = 0.5 * (n0.ay_tyre + n1.ay_tyre), 0.5 * (n0.gz + n1.gz)
         a = seg.accel
         cb, sb = ca.cos(beta), ca.sin(beta)
         ax_b = a * cb - ay_tyre * sb
