@@ -99,7 +99,8 @@ class VehicleModel(Protocol):
     def qss_road_grip(self) -> tuple:
         """(kind, source): the grip the QSS drives on over a 3D road (``olap.track.road``:
         banking, slope and normal curvature change the load and the lateral balance):
-        ("road_ellipse", a ``RoadEllipseGrip``), tabulated per node by ``olap.qss.road``.
+        ("road_ellipse", a ``RoadEllipseGrip``), tabulated per node by ``olap.qss.road``, or
+        ("road_envelope", a ``RoadEnvelopeGrip``), its g-g-g-v tables.
         A model that cannot drive a 3D road yet raises a VehicleError saying so (never a flat
         road's grip in its place)."""
 
@@ -189,6 +190,20 @@ class RoadEllipseGrip(Protocol):
         cx0 Fz + cx1 Fz^2, Fy_max = cy0 Fz + cy1 Fz^2 [N] at total normal load Fz [N]."""
 
 
+class RoadEnvelopeGrip(Protocol):
+    """A "road_envelope" grip (``qss_road_grip``): an ``EnvelopeGrip`` that gives itself at an
+    apparent vertical acceleration gz (``olap.qss.road.road_envelope_grip`` tabulates it at
+    levels of gz)."""
+
+    def lateral_limit(self, v):
+        """The pure-lateral acceleration limit ay_max(v) [m/s^2] at g (numpy)."""
+
+    def at_load(self, gz):
+        """The car at apparent vertical acceleration gz [m/s^2], as an ``EnvelopeGrip`` whose
+        forces [N] are this car's there and whose accelerations are in units of its own mass
+        (``olap.vehicle.two_track.TwoTrackVehicle.at_load``)."""
+
+
 class EnvelopeGrip(Protocol):
     """An "envelope" grip (``qss_grip``): a car's exact drive and braking force capacities over
     (v, ay). A frozen dataclass (its fields key the tables' caches)."""
@@ -219,4 +234,5 @@ def missing_members(obj) -> list:
     return [name for name in MEMBERS if not hasattr(obj, name)]
 
 
-__all__ = ["EllipseGrip", "EnvelopeGrip", "RoadEllipseGrip", "MEMBERS", "VehicleModel", "missing_members"]
+__all__ = ["EllipseGrip", "EnvelopeGrip", "RoadEllipseGrip", "RoadEnvelopeGrip", "MEMBERS",
+           "VehicleModel", "missing_members"]
