@@ -234,3 +234,73 @@ def test_segment_table_slope_beyond_45_deg():
     with pytest.raises(TrackError, match=r"the slope \(dz / length\) at point 1 .* 56.3 deg"):
         Track.from_segments([{"type": "straight", "length": 100.0, "dz": 150.0,
                               "banking": 5.0}], closed=False)
+
+
+def test_path_terms_against_the_ribbon_itself():
+    """olap.track.road.path_terms (a free line's normal curvature, lateral gravity and slope on
+    a banked, twisted road) against the ribbon built here from its angles: the centre line
+    c(s) = integral of t (scipy quad, 1e-13), the path P(s) = c(s) + n(s) l(s) with n(s)
+    linear (a heading error), its curvature vector d^2P/dsigma^2 by central differences (h =
+    1e-3 m: O(h^2) ~ 1e-9 1/m), the surface normal from P_s x l. Normal curvature: to 5e-4 of
+    itself (the terms left out are O((n tau)^2) = 2e-4 here, n tau = 0.014; measured 3e-4;
+    without the second fundamental form's n tau (n kappa_g' + n tau kappa_n) / sig and M's
+    1 / sig, 6e-3); lateral gravity (g times the z of the path's left unit vector) and slope
+    (g dz/dsigma) to 2e-4 g."""
+    from scipy.integrate import quad
+
+    from olap.track.road import path_terms
+
+    s0, n0, dn = 5.0, 3.0, 0.08  # the path crosses the road: xi ~ 4.6 deg
+    ang = {"psi": (0.3, 0.012, 2e-4), "theta": (0.06, 0.003, -1e-4),
+           "phi": (-0.12, 0.004, 3e-4)}  # value, rate, half second derivative at s0
+
+    def angles(s):
+        return [a + b * (s - s0) + c * (s - s0) ** 2 for a, b, c in ang.values()]
+
+    def frame(s):
+        return _rot(*angles(s))
+
+    def centre(s):
+        return np.array([quad(lambda u: frame(u)[k, 0], s0, s, epsabs=1e-13, epsrel=1e-13)[0]
+                         for k in range(3)])
+
+    def path(s):
+        return centre(s) + (n0 + dn * (s - s0)) * frame(s)[:, 1]
+
+    h = 1e-3
+    p_m, p_0, p_p = path(s0 - h), path(s0), path(s0 + h)
+    d1 = (p_p - p_m) / (2 * h)
+    d2 = (p_p - 2 * p_0 + p_m) / (h * h)
+    speed = np.linalg.norm(d1)
+    e_t = d1 / speed
+    curv = (d2 - (d2 @ e_t) * e_t) / speed ** 2  # d^2P / dsigma^2
+    l_hat = frame(s0)[:, 1]
+    p_s = d1 - dn * l_hat  # dP/ds at fixed n
+    nu = np.cross(p_s, l_hat)
+    nu /= np.linalg.norm(nu)
+    e_left = np.cross(nu, e_t)
+    # the road's terms at s0 (ribbon_curvatures; torsion's rate from the angles' own)
+    psi, theta, phi = angles(s0)
+    rates = {k: b for k, (a, b, c) in ang.items()}
+    kg, kn, tau = ribbon_curvatures(rates["psi"], theta, rates["theta"], phi, rates["phi"])
+    dtau = 2 * ang["phi"][2] + 2 * ang["psi"][2] * math.sin(theta) + \
+        rates["psi"] * math.cos(theta) * rates["theta"]
+    g = 9.81
+    h2 = 1e-4  # the in-plane curvature's rate by central differences of the formula
+    dkappa = (ribbon_curvatures(rates["psi"] + 2 * ang["psi"][2] * h2, theta + rates["theta"] * h2,
+                                rates["theta"] + 2 * ang["theta"][2] * h2, phi + rates["phi"] * h2,
+                                rates["phi"])[0] -
+              ribbon_curvatures(rates["psi"] - 2 * ang["psi"][2] * h2, theta - rates["theta"] * h2,
+                                rates["theta"] - 2 * ang["theta"][2] * h2, phi - rates["phi"] * h2,
+                                rates["phi"])[0]) / (2 * h2)
+    road = {"gx": g * math.sin(theta), "gy": g * math.cos(theta) * math.sin(phi),
+            "gz": g * math.cos(theta) * math.cos(phi), "kappa_n": kn, "torsion": tau,
+            "dtorsion": dtau, "dkappa": dkappa}
+    sin_xi = dn / speed
+    cos_xi = math.sqrt(1.0 - sin_xi ** 2)
+    gz_app, gy_path, gx_path = path_terms(road, kg, 1.0, n0, cos_xi, sin_xi)
+    gz_rest = path_terms(road, kg, 0.0, n0, cos_xi, sin_xi)[0]  # gravity's part alone
+    assert abs((gz_app - gz_rest) - curv @ nu) < 5e-4 * abs(curv @ nu)
+    assert gy_path == pytest.approx(g * e_left[2], abs=2e-4 * g)
+    assert gx_path == pytest.approx(g * e_t[2], abs=2e-4 * g)
+    assert gz_rest == pytest.approx(g * nu[2], abs=2e-4 * g)

@@ -293,28 +293,35 @@ def segments_road(where, s, road, kappa, grade, width) -> dict:
 
 
 # ---------------------------------------------------------------------- the car on the ribbon
-ROAD_NODE = ("gx", "gy", "gz", "kappa_n", "torsion", "dtorsion")  # ``node_road``'s arrays
+ROAD_NODE = ("gx", "gy", "gz", "kappa_n", "torsion", "dtorsion", "dkappa")  # ``node_road``'s
 
 
 def node_road(track, g: float) -> dict:
     """The road-frame terms at every node of a 3D ``track`` (numpy, one value per point of
     ``track.s``), gravity g [m/s^2] resolved in the road frame (module docstring): gx =
     g sin theta (along t), gy = g cos theta sin phi (along l), gz = g cos theta cos phi (along
-    n) [m/s^2]; kappa_n, torsion tau [1/m] and the torsion's rate dtorsion [1/m^2] (central
-    differences, periodic on a closed track). Zeros of the 3D terms on a flat road."""
+    n) [m/s^2]; kappa_n, torsion tau [1/m], the torsion's rate dtorsion and the in-plane
+    curvature's dkappa [1/m^2] (central differences, periodic on a closed track). Zeros of the
+    3D terms on a flat road."""
     theta, phi, kn = (np.asarray(a, float) for a in track.road_arrays())
     tau = np.zeros_like(track.s) if track.torsion is None else np.asarray(track.torsion, float)
-    if track.closed and len(tau) > 3:
-        h = np.diff(track.s)
-        t = tau[:-1]
-        hm, hp = np.roll(h, 1), h  # the step before and after each node, periodic
-        dtau = np.append((np.roll(t, -1) - np.roll(t, 1)) / (hm + hp), 0.0)
-        dtau[-1] = dtau[0]
-    else:
-        dtau = np.gradient(tau, track.s)
     return {"gx": g * np.sin(theta), "gy": g * np.cos(theta) * np.sin(phi),
             "gz": g * np.cos(theta) * np.cos(phi), "kappa_n": kn, "torsion": tau,
-            "dtorsion": dtau}
+            "dtorsion": node_rate(track, tau), "dkappa": node_rate(track, track.kappa)}
+
+
+def node_rate(track, a) -> np.ndarray:
+    """d a / ds at the nodes of ``track`` [per m]: central differences on its (possibly
+    non-uniform) steps, periodic on a closed track (the last node is the first), one-sided at
+    an open track's ends."""
+    a = np.asarray(a, float)
+    if not (track.closed and len(a) > 3):
+        return np.gradient(a, track.s)
+    h = np.diff(track.s)
+    t = a[:-1]
+    out = np.append((np.roll(t, -1) - np.roll(t, 1)) / (np.roll(h, 1) + h), 0.0)
+    out[-1] = out[0]
+    return out
 
 
 def path_terms(road, kappa, w, n, cos_xi, sin_xi) -> tuple:
@@ -325,27 +332,32 @@ def path_terms(road, kappa, w, n, cos_xi, sin_xi) -> tuple:
 
     The car's point is r = c(s) + n l(s) on the ribbon; the road frame turns at (tau, -kappa_n,
     kappa_g) (module docstring), so dr/ds = (1 - n kappa_g) t + n tau n_hat and the surface's
-    second fundamental form is L = (1 - n kappa_g) kappa_n + n tau', M = tau, N = 0 (to first
-    order in n tau; Perantoni & Limebeer 2015, Lovato & Massaro 2022). At ds/dt = v cos xi /
-    sig, dn/dt = v sin xi, sig = 1 - n kappa_g:
+    second fundamental form is L = sig kappa_n + n tau' + n tau (n kappa_g' + n tau kappa_n) /
+    sig, M = tau / sig, N = 0 (sig = 1 - n kappa_g; to first order in n tau in the surface's normal
+    and metric; Perantoni & Limebeer 2015, Lovato & Massaro 2022; checked against the ribbon
+    built from its angles in tests/test_road3d.py). At ds/dt = v cos xi / sig, dn/dt =
+    v sin xi:
 
     * apparent vertical acceleration (the normal load per unit mass, without downforce)
-      gz_app = gz + w (L cos^2 xi / sig^2 + 2 tau cos xi sin xi / sig);
-    * gravity's component across the path that the tyres hold, gy_path = gy cos xi - gx sin xi
-      (the tyres' lateral force is m (ay + gy_path), ay the path's lateral acceleration);
-    * gravity's component along the path, gx_path = gx cos xi + gy sin xi + gz n tau cos xi /
-      sig (the path's slope: sin of it is gx_path / g; the rise of a line that keeps its offset
-      on a twisted ribbon, n tau, included).
+      gz_app = gz - gx e + w (L cos^2 xi + 2 tau cos xi sin xi) / sig^2, e = n tau / sig the
+      tilt of the surface's normal at the offset (about l, toward t);
+    * gravity's component across the path that the tyres hold, gy_path = gy cos xi - (gx +
+      gz e) sin xi (the tyres' lateral force is m (ay + gy_path), ay the path's lateral
+      acceleration);
+    * gravity's component along the path, gx_path = gx cos xi + gy sin xi + gz e cos xi (the
+      path's slope: sin of it is gx_path / g; e cos xi the rise of a line that keeps its
+      offset on a twisted ribbon).
 
-    Gravity is resolved in the centre line's frame at s (as fastest-lap's car does): the tilt
-    of the surface's normal at the offset, n tau / sig, changes the normal load by a second-
-    order term (< 1e-3 g on the catalogue's 3D tracks), left out. On the centre line (n = 0,
+    gx, gy, gz are gravity in the centre line's frame at s; the terms of second order in
+    n tau are left out (2e-4 of the normal curvature at n tau = 0.014: tests/test_road3d.py).
+    On the centre line (n = 0,
     xi = 0): gz + w kappa_n, gy, gx (``olap.qss.road``'s)."""
     sig = 1.0 - n * kappa
-    kn, tau, dtau = road["kappa_n"], road["torsion"], road["dtorsion"]
-    curv = (sig * kn + n * dtau) * cos_xi * cos_xi / (sig * sig) + \
-        2.0 * tau * cos_xi * sin_xi / sig
-    gz_app = road["gz"] + w * curv
-    gy_path = road["gy"] * cos_xi - road["gx"] * sin_xi
-    gx_path = road["gx"] * cos_xi + road["gy"] * sin_xi + road["gz"] * n * tau * cos_xi / sig
+    kn, tau = road["kappa_n"], road["torsion"]
+    second = sig * kn + n * road["dtorsion"] + n * tau * n * (road["dkappa"] + tau * kn) / sig
+    curv = (second * cos_xi * cos_xi + 2.0 * tau * cos_xi * sin_xi) / (sig * sig)
+    tilt = n * tau / sig  # the surface's normal and the path's tangent tilt by it about l
+    gz_app = road["gz"] - road["gx"] * tilt + w * curv
+    gy_path = road["gy"] * cos_xi - (road["gx"] + road["gz"] * tilt) * sin_xi
+    gx_path = road["gx"] * cos_xi + road["gy"] * sin_xi + road["gz"] * tilt * cos_xi
     return gz_app, gy_path, gx_path
