@@ -106,6 +106,11 @@ class VehicleModel(Protocol):
     def serves(self, key) -> bool:
         """Whether an NLP built for this car's structure solves a car of structure ``key``."""
 
+    def powertrain_states(self):
+        """The powertrain's declared states (``olap.vehicle.powertrain_states.PowertrainStates``:
+        the battery's state of charge, the temperatures, their bounds and dynamics), or None:
+        a car without them, whose laps carry none."""
+
     def ocp_node_variables(self, line: str) -> tuple:
         """The car's own variables at each node (grips), by name, beyond v (and n, xi, ay)."""
 

@@ -278,6 +278,10 @@ def variable_bounds(nlp, track, vehicle, limit=None):
     boundary_conditions(lay, start, lbx, ubx)
     if nlp.planning is not None:
         planning_bounds(nlp, track, vehicle, limit, lbx, ubx)
+    if lay.states:  # the SOC window, the temperature limits, the start values
+        from .powertrain_states import state_bounds
+
+        state_bounds(lay, vehicle.powertrain_states(), lbx, ubx)
     return lbx, ubx
 
 
@@ -410,6 +414,10 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
         x[lay[name]] = value / lay.scale(name, mg)
     if nlp.planning is not None:
         x[lay["q"]] = running_sum_guess(nlp, track, vehicle, x, v, drive)
+    if lay.states:  # the lap's states integrated forward
+        from .powertrain_states import state_guess
+
+        state_guess(x, lay, track, vehicle, lap)
     return x
 
 
@@ -488,6 +496,10 @@ def to_lap(track, vehicle, solution, ok, status, stats, messages, warm, wall, in
         kw = dict(n=nodes(x[lay["n"]]), xi=nodes(x[lay["xi"]]), ay=nodes(x[lay["ay"]] * G))
         channels["xi_rad"] = kw["xi"]
     channels.update({k: segs(a) for k, a in segment_channels(nlp, solution).items()})
+    if lay.states:  # the powertrain states at the points
+        from .powertrain_states import state_channels
+
+        channels.update(state_channels(lay, vehicle.powertrain_states(), x))
     if "tyre_drag_N" in channels:
         kw["tyre_drag"] = channels["tyre_drag_N"][:-1]
     msg = _message(status, messages, ok, warm)
@@ -535,7 +547,8 @@ def _unless_slower_than_qss(lap, nlp, track, vehicle, warm, status) -> Lap:
     """The QSS lap is a feasible point of this NLP (on either line): a "converged" minimum-time
     lap slower than the QSS lap it started from by more than SLOWER_TOL is a false
     convergence, never a result (status "slower_than_qss")."""
-    if lap.success and nlp.planning is None and warm.method == "qss" and warm.success \
+    if lap.success and nlp.planning is None and not nlp.layout.states \
+            and warm.method == "qss" and warm.success \
             and vehicle.qss_feasible_in_ocp \
             and warm.track is track and warm.vehicle == vehicle \
             and lap.time > warm.time * (1 + SLOWER_TOL):

@@ -10,7 +10,7 @@ vector is y = (z0, z1, u, [q_prev]).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -67,6 +67,7 @@ class Local:
     z1: Vars
     u: Vars
     q_prev: object = None
+    x_prev: Vars = field(default_factory=lambda: Vars({}))  # the powertrain states at the segment's start (``Layout.states``)
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,10 @@ class Layout:
     # M, two-track 611 -> 622 M), and it keeps fd and fb, as planning does (the store energy
     # takes the drive force, fd >= max(F, 0)).
     net: bool = False
+    # the powertrain's states (``vehicle.powertrain_states()``: SOC, temperatures), carried
+    # like the running sum q: each segment holds its end value, x ends with their values at
+    # the first node ("<name>_init"), so a closed lap's states are not periodic
+    states: tuple = ()
 
     @classmethod
     def of(cls, vehicle, line, planning, regen, nseg, closed) -> "Layout":
@@ -115,12 +120,16 @@ class Layout:
         minimum-time problem of a car with ``ocp_net_force``: no force variables, ``net``)."""
         node = ("v",) + (FREE_LINE if line == "free" else ()) + \
             tuple(vehicle.ocp_node_variables(line))
-        net = planning is None and line == "fixed" and bool(vehicle.ocp_net_force)
+        group = vehicle.powertrain_states()
+        states = () if group is None else tuple(group.names)
+        net = planning is None and line == "fixed" and bool(vehicle.ocp_net_force) and \
+            not states  # the states take the drive force fd
         forces = () if net else ("fd", "fbm" if regen else "fb")
         control = forces + tuple(vehicle.ocp_segment_variables(line)) + ("fr",) * bool(regen)
+        scales = tuple(vehicle.ocp_scales(line).items()) + \
+            tuple((k, group.scale(k)) for k in states)
         return cls(node=node, control=control, planning=planning is not None, nseg=int(nseg),
-                   closed=bool(closed), own_scales=tuple(vehicle.ocp_scales(line).items()),
-                   net=net)
+                   closed=bool(closed), own_scales=scales, net=net, states=states)
 
     def scale(self, name, mg):
         """The scale of variable ``name`` (x holds value / scale): SCALES, the car's own
@@ -132,8 +141,9 @@ class Layout:
     # ------------------------------------------------------------------ sizes
     @property
     def segment(self) -> tuple:
-        """A segment's own variables in x, in order: its controls, then q with planning."""
-        return self.control + ("q",) * self.planning
+        """A segment's own variables in x, in order: its controls, q with planning, then the
+        powertrain states at its end."""
+        return self.control + ("q",) * self.planning + self.states
 
     @property
     def nz(self) -> int:
@@ -150,25 +160,30 @@ class Layout:
 
     @property
     def nx(self) -> int:
-        return (self.nz + self.nu) * self.nseg + (0 if self.closed else self.nz) + self.planning
+        return (self.nz + self.nu) * self.nseg + (0 if self.closed else self.nz) + \
+            self.planning + len(self.states)
 
     @property
     def ny(self) -> int:
-        """Size of a segment's local vector y = (z0, z1, u, [q_prev])."""
-        return 2 * self.nz + self.nu + self.planning
+        """Size of a segment's local vector y = (z0, z1, u, [q_prev], [the states' previous
+        values])."""
+        return 2 * self.nz + self.nu + self.planning + len(self.states)
 
     # ------------------------------------------------------------------ where in x
     @cached_property
     def index(self) -> dict:
         """name -> index array into x: node variables over the M nodes, segment variables over
-        the segments, "q_init" the one variable before the first segment's q."""
+        the segments, "q_init" the one variable before the first segment's q, "<state>_init"
+        each powertrain state's at the first node (x's last variables)."""
         block = self.nz + self.nu
         node0 = np.arange(self.M) * block
         seg0 = np.arange(self.nseg) * block + self.nz
         out = {name: node0 + k for k, name in enumerate(self.node)}
         out.update({name: seg0 + j for j, name in enumerate(self.segment)})
         if self.planning:
-            out["q_init"] = np.array([self.nx - 1])
+            out["q_init"] = np.array([self.nx - 1 - len(self.states)])
+        for k, name in enumerate(self.states):
+            out[f"{name}_init"] = np.array([self.nx - len(self.states) + k])
         return out
 
     def __getitem__(self, name) -> np.ndarray:
@@ -187,15 +202,25 @@ class Layout:
                 start[:, None] + self.nz + np.arange(self.nu)]
         if self.planning:
             cols.append(np.concatenate([self.index["q_init"], self.index["q"][:-1]])[:, None])
+        for name in self.states:
+            cols.append(np.concatenate([self.index[f"{name}_init"],
+                                        self.index[name][:-1]])[:, None])
         return np.concatenate(cols, axis=1)
+
+    def state_nodes(self, x, name) -> np.ndarray:
+        """The powertrain state ``name`` at every point of the lap (nseg + 1): its first
+        node's value, then each segment's end value, in the state's units."""
+        return np.concatenate([x[self.index[f"{name}_init"]], x[self.index[name]]])
 
     def unpack(self, y) -> Local:
         """The local vector y of a segment (an SX symbol of size ny) by name."""
         nz, nu = self.nz, self.nu
+        base = 2 * nz + nu + self.planning
         return Local(z0=Vars({n: y[k] for k, n in enumerate(self.node)}),
                      z1=Vars({n: y[nz + k] for k, n in enumerate(self.node)}),
                      u=Vars({n: y[2 * nz + j] for j, n in enumerate(self.segment)}),
-                     q_prev=y[2 * nz + nu] if self.planning else None)
+                     q_prev=y[2 * nz + nu] if self.planning else None,
+                     x_prev=Vars({n: y[base + k] for k, n in enumerate(self.states)}))
 
 
 def segment_data(track) -> np.ndarray:

@@ -134,7 +134,10 @@ def build(key: NLPKey) -> NLP:
 
     t0 = _time.perf_counter()
     track, vehicle = key.track, key.vehicle
-    regen = takes_braking(vehicle.powertrain) and key.planning is not None
+    # the braking share the powertrain takes: with planning, or with powertrain states (the
+    # battery charges by it)
+    regen = takes_braking(vehicle.powertrain) and (
+        key.planning is not None or vehicle.powertrain_states() is not None)
     layout = Layout.of(vehicle, key.line, key.planning, regen, track.n_segments, track.closed)
     seg = segment(vehicle, layout, key.line, key.regularisation, key.planning)
     data = ca.DM(segment_data(track))

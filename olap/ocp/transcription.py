@@ -313,9 +313,13 @@ def segment(vehicle, layout, line, reg, planning=None) -> Segment:
     rows = Rows()
     dynamics(rows, vehicle, car, st, line)
     path_constraints(rows, vehicle, car, st, line, regen)
+    channels = dict(vehicle.ocp_channels(car, st, line))
+    if layout.states:  # the powertrain's states (olap.ocp.powertrain_states)
+        from .powertrain_states import state_rows
+
+        channels.update(state_rows(rows, vehicle.powertrain_states(), car, st, loc))
     if planning is not None:
         planning_rows(rows, loc, st, energy if planning == "budget" else time)
-    channels = dict(vehicle.ocp_channels(car, st, line))
     if st.net:  # the lap's drive and braking force channels from its net force
         channels.update(fd_N=ca.fmax(st.force, 0.0), fb_N=ca.fmax(-st.force, 0.0))
     return Segment(y=y, d=d, p=p, obj=obj, g=rows.g, bounds=rows.bounds, car=car, state=st,

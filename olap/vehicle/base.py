@@ -197,6 +197,10 @@ class VehicleBase:
         """The next simpler model of this car, for model comparisons (None: none)."""
         return None
 
+    def powertrain_states(self):
+        """The powertrain's states (its ``states``: SOC, temperatures), or None."""
+        return self.powertrain.states
+
     # ------------------------------------------------------------------ OCP defaults
     def serves(self, key) -> bool:
         """Whether an NLP built for this car's structure solves a car of structure ``key``:

@@ -343,6 +343,19 @@ class ElectricMachine:
         p = power / (self.machines * KW)
         return (self._input_kw(p) - p) * self.machines * KW
 
+    def heat_split(self, power):
+        """(machines' loss, inverters' loss) [W] at the mechanical power |power| converted
+        (>= 0) as ``loss_power`` counts it, standing losses included: the machines' is their
+        fit's a p^2 + b p + c - p per machine [kW], the inverters' the rest (the inverter fit
+        on the machine's input); an ``efficiency`` machine's loss is all the machines'."""
+        if self.loss is None:
+            eta = self.efficiency
+            return power / eta - power, 0.0 * power
+        p = power / (self.machines * KW)
+        a, b, c = self.loss
+        machine = (a * p * p + b * p + c - p) * self.machines * KW
+        return machine, self.loss_power(power) - machine
+
     @property
     def standing_loss(self) -> float:
         """The loss at no power [W] (the fits' c, through the inverter's too)."""
@@ -487,6 +500,22 @@ class LossChain:
             return taken, 0.0 * taken, 0.0 * taken
         mech = taken * self.driveline.eta(gear)
         return taken, mech, self.machine.power_regen(mech)
+
+    def electric_flows(self, p_hub, p_brake=0.0, gear=None) -> dict:
+        """An electric chain's powers [W] for the thermal and battery states: ``terminal`` (at
+        the battery's terminals, > 0 discharging: the machines' electric input on the drive
+        side minus what regeneration delivers), ``machine`` and ``inverter`` (the heat of all
+        machines and of all inverters, drive and regeneration, standing losses counted once as
+        in ``loss_powers``: ``ElectricMachine.heat_split``). CasADi or numpy."""
+        p_in, conv = self._drive_side(p_hub, None, gear, None)
+        _, mech, back = self._regen_side(p_brake, gear)
+        m_drive, i_drive = self.machine.heat_split(p_in)
+        m_regen, i_regen = self.machine.heat_split(mech)
+        m_zero, i_zero = self.machine.heat_split(0.0 * mech)
+        if self.machine.loss is None:  # a generator of efficiency eta_r loses (1 - eta_r) P
+            m_regen, m_zero = mech - back, 0.0 * mech
+        return {"terminal": conv - back, "machine": m_drive + m_regen - m_zero,
+                "inverter": i_drive + i_regen - i_zero}
 
     def regenerated(self, p_brake, gear=None):
         """The electric power [W] regeneration delivers to the battery's terminals (the braking

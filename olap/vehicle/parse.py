@@ -12,7 +12,7 @@ from ..util.numeric import is_number
 from .powertrain import POWERTRAINS
 from .stages import with_stages
 
-STAGES = ("engine_map", "fuel", "machine", "battery")  # sub-tables: olap.vehicle.stages
+STAGES = ("engine_map", "fuel", "machine", "battery", "thermal")  # sub-tables: olap.vehicle.stages
 
 
 def check_numbers(obj, where: str, rules) -> None:

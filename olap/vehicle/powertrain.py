@@ -49,6 +49,7 @@ class PowerLimited:
     max_power: float = 310000.0
     drive_efficiency: float = 1.0
     kind = "power"
+    states = None  # no powertrain states (``Electric.states``)
 
     def __post_init__(self):
         _positive(self, "max_power")
@@ -103,6 +104,9 @@ class Electric:
     machine: ElectricMachine | None = None  # None: drive_efficiency, regen_efficiency
     battery: object | None = None  # olap.vehicle.chain.Battery; None: no battery loss
     driveline_efficiency: float = 1.0  # the reduction's, with a machine of its own
+    # the battery's state of charge and the temperatures as states
+    # (olap.vehicle.powertrain_states.PowertrainStates); None: none, the lap as before
+    states: object | None = None
     kind = "electric"
 
     def __post_init__(self):
@@ -181,6 +185,7 @@ class ICE:
     fuel: Fuel | None = None  # None: fuel_energy_density kWh/L at gasoline's density; given,
     #                           it sets fuel_energy_density to its own
     kind = "ice"
+    states = None  # no powertrain states (``Electric.states``)
 
     def __post_init__(self):
         w = "vehicle.powertrain"
@@ -385,7 +390,7 @@ def without_stages(powertrain):
     set its fuel_energy_density)."""
     from dataclasses import replace
 
-    keys = {"ice": ("engine_map", "fuel"), "electric": ("machine", "battery")}
+    keys = {"ice": ("engine_map", "fuel"), "electric": ("machine", "battery", "states")}
     out = {k: None for k in keys.get(powertrain.kind, ())}
     if powertrain.kind == "ice" and powertrain.fuel is not None:  # its density was the fuel's
         out["fuel_energy_density"] = ICE.fuel_energy_density  # the paper's 9.6111 kWh/L

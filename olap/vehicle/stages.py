@@ -30,8 +30,9 @@ import numpy as np
 
 from ..errors import VehicleError, check_keys
 from .chain import (RPM, Battery, ElectricMachine, EngineMap, Fuel, WillansEngine)
+from .states_file import STATE_KEYS, parse_states
 
-STAGE_KEYS = {"ice": ("engine_map", "fuel"), "electric": ("machine", "battery")}
+STAGE_KEYS = {"ice": ("engine_map", "fuel"), "electric": ("machine", "battery", "thermal")}
 W = "vehicle.powertrain"
 BAR = 1.0e5  # Pa
 HEYWOOD_FMEP_BAR = (0.97, 0.15, 0.05)  # Heywood 1988 eq. 13.15, bar, n in 1000 rpm
@@ -182,7 +183,8 @@ def parse_battery(val) -> Battery:
     """The battery of ``[vehicle.powertrain.battery]``."""
     where = f"{W}.battery"
     t = _table(val, "battery")
-    check_keys(t, ("voltage", "resistance", "capacity_kwh"), f"[{where}]", VehicleError)
+    check_keys(t, ("voltage", "resistance", "capacity_kwh") + STATE_KEYS, f"[{where}]",
+               VehicleError)
     for key in ("voltage", "resistance"):
         if key not in t:
             raise VehicleError(f"[{where}]: missing key '{key}' (voltage [V, open circuit], "
@@ -228,4 +230,10 @@ def with_stages(powertrain, stages: dict, given: set):
             out["machine"] = parse_machine(stages["machine"])
         if "battery" in stages:
             out["battery"] = parse_battery(stages["battery"])
+        if "battery" in stages or "thermal" in stages:  # the states (olap.vehicle.states_file)
+            machine = out.get("machine", powertrain.machine)
+            states = parse_states(stages, machine.machines if machine else 1,
+                                  out.get("battery"))
+            if states is not None:
+                out["states"] = states
     return replace(powertrain, **out) if out else powertrain

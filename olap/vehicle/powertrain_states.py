@@ -1,0 +1,167 @@
+"""The powertrain's states as one declared group: the battery's state of charge
+(``olap.vehicle.battery_state``) and the temperatures of the thermal network
+(``olap.vehicle.thermal``), with their bounds, scales, start values and their dynamics.
+
+The inputs per segment are the electric chain's powers (``LossChain.electric_flows``, W):
+the battery's terminal power and the heat of the machines and of the inverters. The states
+x = (SOC, T_machine, T_inverter, T_battery, T_coolant_<loop>, ...) follow dx/dt = f(x, u):
+
+    dSOC/dt = -I(P_t, SOC, T_battery) / Q,      C dT/dt = Q_loss - hA (T - T_sink), ...
+
+over a segment of time dt by the implicit midpoint rule (A-stable, second order, exact for a
+constant current's linear SOC):
+
+    x1 - x0 = dt f((x0 + x1) / 2, u)                                        (``step``)
+
+which the OCP takes as equality rows (``segment_function``: one CasADi Function per group,
+built once) and a lap's post-processing solves forward, segment by segment (``integrate``).
+SI units: SOC [-], T [K], power [W], time [s].
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ..errors import SolverError, VehicleError
+
+INPUTS = ("terminal", "machine", "inverter")  # W: LossChain.electric_flows' keys
+OUTPUTS = ("current", "voltage", "battery_heat")  # A, V, W at the segment's midpoint
+T_SCALE = 100.0  # K: the NLP holds T / T_SCALE
+STEP_TOL = 1e-12  # the forward integration's fixed point, on the scaled states
+STEP_ITER = 60
+
+
+@dataclass(frozen=True)
+class PowertrainStates:
+    """The group (module docstring): ``battery`` (a ``BatteryState``, or None: no SOC) and
+    ``thermal`` (a ``Thermal``, or None: no temperatures)."""
+
+    battery: object | None = None
+    thermal: object | None = None
+
+    def __post_init__(self):
+        if self.battery is None and self.thermal is None:
+            raise VehicleError("vehicle.powertrain: powertrain states need a battery with a "
+                               "state of charge or a [vehicle.powertrain.thermal] table")
+        if self.thermal is not None and self.thermal.mass("battery") is not None \
+                and self.battery is None:
+            raise VehicleError("[vehicle.powertrain.thermal.battery] heats by the battery's "
+                               "current: give [vehicle.powertrain.battery] its soc_start (a "
+                               "state of charge)")
+
+    @property
+    def names(self) -> tuple:
+        """The state names, in order: "soc" (with a battery), then the temperatures."""
+        return ("soc",) * (self.battery is not None) + \
+            (self.thermal.states if self.thermal is not None else ())
+
+    def scale(self, name) -> float:
+        """The NLP's scale of state ``name``: 1 for SOC, T_SCALE for a temperature."""
+        return 1.0 if name == "soc" else T_SCALE
+
+    def bounds(self) -> dict:
+        """{name: (lo, hi)} at every node: the SOC window, each temperature's limit."""
+        out = {}
+        if self.battery is not None:
+            out["soc"] = (self.battery.soc_min, self.battery.soc_max)
+        if self.thermal is not None:
+            out.update({k: (-math.inf, hi) for k, (_, hi) in self.thermal.limits().items()})
+        return out
+
+    def start(self) -> dict:
+        """{name: value at the lap's first node}: soc_start, the start temperatures."""
+        out = {}
+        if self.battery is not None:
+            out["soc"] = self.battery.soc_start
+        if self.thermal is not None:
+            out.update({k: lo for k, (lo, _) in self.thermal.limits().items()})
+        return out
+
+    def battery_temperature(self, x: dict):
+        """T of the cells [K]: their state, else the battery's ``t_ref``."""
+        if self.thermal is not None and "T_battery" in x:
+            return x["T_battery"]
+        return self.battery.t_ref
+
+    def rates(self, x: dict, u: dict):
+        """({name: dx/dt}, {output: value}) at states ``x`` and inputs ``u`` (INPUTS, W)."""
+        out, rate = {}, {}
+        heat = {"machine": u["machine"], "inverter": u["inverter"], "battery": 0.0}
+        if self.battery is not None:
+            b, tb = self.battery, self.battery_temperature(x)
+            current = b.current(u["terminal"], x["soc"], tb)
+            rate["soc"] = b.soc_rate(current)
+            heat["battery"] = b.heat(current, tb)
+            out = {"current": current, "voltage": b.terminal_voltage(current, x["soc"], tb),
+                   "battery_heat": heat["battery"]}
+        if self.thermal is not None:
+            rate.update(self.thermal.rates(x, heat))
+        return rate, out
+
+    def step(self, x0: dict, x1: dict, u: dict, dt):
+        """(residuals, outputs) of the implicit midpoint step (module docstring): {name:
+        (x1 - x0 - dt f(xm, u)) / scale}, xm = (x0 + x1) / 2, and the outputs at xm."""
+        xm = {k: 0.5 * (x0[k] + x1[k]) for k in self.names}
+        rate, out = self.rates(xm, u)
+        res = {k: (x1[k] - x0[k] - dt * rate[k]) / self.scale(k) for k in self.names}
+        return res, out
+
+    def integrate(self, u: dict, dt, x_start: dict | None = None):
+        """The states forward over segments of times ``dt`` (n,) [s] with inputs ``u``
+        {INPUTS: (n,) arrays, W} from ``x_start`` (default ``start()``): ({name: (n + 1,)
+        node values}, {output: (n,) segment values}), each step the implicit midpoint rule
+        (``step``) solved by its fixed point (contracting for dt below twice the fastest time
+        constant; a segment where it does not converge is a SolverError naming it)."""
+        dt = np.asarray(dt, float)
+        n = len(dt)
+        x = dict(x_start or self.start())
+        nodes = {k: np.empty(n + 1) for k in self.names}
+        outs = {k: np.zeros(n) for k in (OUTPUTS if self.battery is not None else ())}
+        for k in self.names:
+            nodes[k][0] = x[k]
+        for i in range(n):
+            ui = {k: float(u[k][i]) for k in INPUTS}
+            x1 = dict(x)
+            for _ in range(STEP_ITER):
+                xm = {k: 0.5 * (x[k] + x1[k]) for k in self.names}
+                rate, out = self.rates(xm, ui)
+                new = {k: x[k] + dt[i] * float(rate[k]) for k in self.names}
+                err = max(abs(new[k] - x1[k]) / self.scale(k) for k in self.names)
+                x1 = new
+                if err <= STEP_TOL:
+                    break
+            else:
+                raise SolverError(f"powertrain states: segment {i} ({dt[i]:.3g} s) does not "
+                                  f"converge; a finer mesh (a smaller ds)")
+            for k in out:
+                outs[k][i] = float(out[k])
+            x = x1
+            for k in self.names:
+                nodes[k][i + 1] = x[k]
+        return nodes, outs
+
+
+@lru_cache(maxsize=16)
+def segment_function(states: PowertrainStates):
+    """The CasADi Function of one segment's step, built once per group: (x0, x1 [the states
+    scaled, ``scale``], u [INPUTS, W], dt [s]) -> (residuals, outputs [OUTPUTS, with a
+    battery])."""
+    import casadi as ca
+
+    n = len(states.names)
+    x0, x1 = ca.SX.sym("x0", n), ca.SX.sym("x1", n)
+    u, dt = ca.SX.sym("u", len(INPUTS)), ca.SX.sym("dt")
+
+    def named(z):
+        return {k: z[i] * states.scale(k) for i, k in enumerate(states.names)}
+
+    res, out = states.step(named(x0), named(x1), {k: u[i] for i, k in enumerate(INPUTS)}, dt)
+    outs = [out[k] for k in OUTPUTS if k in out] or [ca.SX(0)]
+    return ca.Function("powertrain_states", [x0, x1, u, dt],
+                       [ca.vertcat(*(res[k] for k in states.names)), ca.vertcat(*outs)])
+
+
+__all__ = ["INPUTS", "OUTPUTS", "PowertrainStates", "T_SCALE", "segment_function"]
