@@ -13,7 +13,7 @@ from ..util.fileio import write_text_atomic
 from .common import (ALIGN_ARG, LINE_ARG, command, header_line, json_ready, lap_arg, load_problem,
                      warn_unused_tuning)
 from .tables import (balance_table, comparison_table, label_parts, lap_summary, lap_table,
-                     reference_note, sections_table)
+                     reference_note, sections_table, states_table)
 
 
 def add_solve(sub):
@@ -133,6 +133,9 @@ def cmd_solve(args) -> int:
         print(reference_note(recs))
     print()
     print(balance_table(laps, problem))
+    if states_table(laps):  # a car with powertrain states (SOC, temperatures)
+        print()
+        print(states_table(laps))
     print()
     print(sections_table(laps))
     if len(laps) == 2:

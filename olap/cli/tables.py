@@ -8,6 +8,7 @@ import numpy as np
 
 from ..lap import format_time
 from ..lap.energy import energy
+from ..lap.states import state_summary
 
 
 def lap_summary(lap, problem, vehicle=None) -> dict:
@@ -54,6 +55,11 @@ def lap_summary(lap, problem, vehicle=None) -> dict:
     }
     if not tr.closed:
         rec["start_speed_kmh"] = (tr.start_speed or 0.0) * 3.6
+    states = state_summary(lap)
+    if states:  # a car with powertrain states: the final SOC, the peak temperatures
+        rec["powertrain_states"] = {what: {"value": value, "limit": limit, "unit": unit,
+                                           "held": held}
+                                    for what, value, limit, unit, held in states}
     ref = getattr(problem, "reference", None)
     if ref is not None:  # the real lap's figures, and this lap's (simulated - real)
         rec["reference"] = ref.figures()
@@ -266,4 +272,25 @@ def balance_table(laps, problem) -> str:
     for k in keep:
         cells = "".join(f"{f'{t[k][1]:.3f} ({t[k][2]:.1f} %)':>30}" for t in tables)
         lines.append(f"{tables[0][k][0]:<18}" + cells)
+    return "\n".join(lines)
+
+
+def states_table(laps) -> str:
+    """The powertrain states of each lap whose car has them (``olap.lap.states.state_summary``):
+    the final SOC against its window, each temperature's peak against its limit; "" when no
+    lap has states."""
+    lines = []
+    for lap in laps:
+        rows = state_summary(lap)
+        if not rows:
+            continue
+        lines.append(f"powertrain states, {lap.label}:")
+        lines.append(f"  {'':<26}{'value':>9}  {'limit':>13}")
+        for what, value, limit, unit, held in rows:
+            if unit == "-":
+                lim = f"[{limit[0]:.3f}, {limit[1]:.3f}]"
+                val = f"{value:.4f}"
+            else:
+                lim, val = f"<= {limit:.1f} {unit}", f"{value:.1f}"
+            lines.append(f"  {what:<26}{val:>9}  {lim:>13}  {'held' if held else 'EXCEEDED'}")
     return "\n".join(lines)

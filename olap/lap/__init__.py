@@ -163,8 +163,12 @@ class Lap:
 
     def csv_columns(self) -> tuple:
         """(names, arrays) of the lap CSV's columns, in order: ``COLUMNS`` (``v_kmh`` from v),
-        then the car's ``channels`` and the loss chain's power channels (``chain_channels``)."""
-        channels = {**self.channels, **chain_channels(self)}
+        then the car's ``channels``, the loss chain's power channels (``chain_channels``) and,
+        for a car with powertrain states, its SOC and temperatures (its own, or integrated
+        forward: ``olap.lap.states.state_channels``)."""
+        from .states import state_channels
+
+        channels = {**self.channels, **chain_channels(self), **state_channels(self)}
         names = [name for name, _ in self.COLUMNS] + list(channels)
         cols = [self.v * 3.6 if attr is None else getattr(self, attr)
                 for _, attr in self.COLUMNS] + [np.asarray(a) for a in channels.values()]

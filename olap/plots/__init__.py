@@ -26,6 +26,7 @@ from .analyses import pareto_figure, tornado_figure, write_pareto, write_tornado
 from .energy import TERM_NAMES, energy_balance, energy_split
 from .gg import gg_compare, gg_diagram, gg_envelope, gg_speeds, ggv_grid, ggv_surface
 from .laps import accel_traces, aero_traces, speed_profile, time_delta, track_map, write_figures
+from .states import states_figure
 from .stint import stint_figure, write_stint
 from .style import (DPI, KMH, METHOD_COLORS, OTHER_COLORS, PALETTE, PREFERRED, SPEED_CMAP,
                     draws_data, lap_colors, lap_label, method_color, method_key)
@@ -37,4 +38,4 @@ __all__ = ["speed_profile", "track_map", "gg_diagram", "gg_compare", "gg_envelop
            "lap_label", "lap_colors", "method_key", "method_color", "METHOD_COLORS",
            "stint_figure", "write_stint", "fit_figure", "write_fit_figure", "tornado_figure",
            "write_tornado", "pareto_figure", "write_pareto", "DPI", "KMH", "OTHER_COLORS",
-           "PALETTE", "PREFERRED", "SPEED_CMAP", "TERM_NAMES", "draws_data"]
+           "PALETTE", "PREFERRED", "SPEED_CMAP", "TERM_NAMES", "draws_data", "states_figure"]

@@ -276,8 +276,9 @@ def _same(a, b) -> bool:
 def write_figures(laps, problem, out, gg_speed=None, labels=None) -> list:
     """Write the standard figures of ``laps`` (simulated for ``problem``) into the folder
     ``out``: speed.png, accel.png, map.png (the last lap, i.e. the OCP when there are two),
-    gg.png, energy.png (each lap's own car: ``lap.vehicle``, else ``problem.vehicle``), and
-    with two or more laps delta.png (second minus first).
+    gg.png, energy.png (each lap's own car: ``lap.vehicle``, else ``problem.vehicle``), with
+    two or more laps delta.png (second minus first), and for a car with powertrain states
+    states.png (``olap.plots.states``).
 
     gg.png: the envelopes at ``gg_speed`` [m/s] (a number or several; default ``gg_speeds``:
     four spanning the lap's speed range) under the last lap's points coloured by speed; when
@@ -331,4 +332,9 @@ def write_figures(laps, problem, out, gg_speed=None, labels=None) -> list:
     if len(laps) >= 2:
         if all(np.all(np.isfinite(np.asarray(lap.t, float))) for lap in laps[:2]):
             written.append(style.save(time_delta(laps[0], laps[1], labels[:2]), out / "delta.png"))
+    from .states import states_figure
+
+    states = states_figure([lap for lap, _ in sims], [lab for _, lab in sims])
+    if states is not None:  # a car with powertrain states: SOC, temperatures, current, heat
+        written.append(style.save(states, out / "states.png"))
     return written
