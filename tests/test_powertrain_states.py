@@ -217,3 +217,49 @@ def test_mintime_car_file():
     assert limits["T_inverter"] == pytest.approx(100.0)
     assert st.thermal.mass("battery").heat_capacity == pytest.approx(824.0 * 176 * 3)
     assert st.thermal.mass("machine").count == 2
+
+
+# ---------------------------------------------------------------------- a carried stint
+def stint_car():
+    """A big pack and a heavy machine cooled to the air: its steady state under racing
+    (~20 kW of loss over 120 W/K, ~200 degC) is above its 150 degC limit, its time constant
+    (1.8e5 / 120 = 1500 s) long beside a lap (~100 s): a cold start stays far below the limit
+    for three laps, a start at 145 degC reaches it."""
+    d = tomllib.loads(PROTO.read_text())["vehicle"]
+    d["powertrain"]["battery"] = dict(voltage=800.0, resistance=0.05, capacity_kwh=40.0,
+                                      soc_start=0.9)
+    d["powertrain"]["thermal"] = dict(ambient_c=30.0, machine=dict(
+        heat_capacity=1.8e5, conductance=120.0, t_max_c=150.0))
+    return load_vehicle(d)
+
+
+def test_hot_stint_derates_where_cold_does_not():
+    """Three laps, each OCP from where the last ended: from cold every lap is the same (no
+    limit binds: its times within IPOPT's tolerance, 1e-3 s) and the machine warms up; from
+    hot the machine's limit binds, it is held at every node of every lap (1e-5 K, the bound
+    relaxation) and the later laps are slower (derated: > 0.5 s)."""
+    from olap.planning.carried import carried_stint
+
+    track = olap.Track.from_file(ROOT / "tracks" / "estoril.toml", ds=10.0)
+    car = stint_car()
+    cold = carried_stint(track, car, laps=3, line="fixed")
+    hot = carried_stint(track, car, laps=3, line="fixed", start={"T_machine": CELSIUS + 145})
+    assert np.ptp(cold.times) < 1e-3
+    assert all(not row[4] for row in cold.rows)
+    ends = [row[3]["T_machine"] for row in cold.rows]
+    assert ends[0] < ends[1] < ends[2] < CELSIUS + 100
+    for a, b in zip(cold.rows[:-1], cold.rows[1:]):  # each lap starts where the last ended
+        assert b[2]["T_machine"] == pytest.approx(a[3]["T_machine"], abs=1e-9)
+        assert b[2]["soc"] == pytest.approx(a[3]["soc"], abs=1e-12)
+    assert all("T_machine" in row[4] for row in hot.rows)
+    for lap in hot.laps:
+        assert np.all(lap.channels["T_machine_degC"] <= 150.0 + 1e-5)
+    assert np.all(hot.times[1:] > cold.times[1:] + 0.5)
+    assert "machine max" in hot.table()
+
+
+def test_start_beyond_a_limit_is_an_error():
+    with pytest.raises(VehicleError, match="T_machine .* within"):
+        stint_car().with_state_start({"T_machine": CELSIUS + 160})
+    with pytest.raises(VehicleError, match="allowed: soc, T_machine"):
+        stint_car().with_state_start({"T_inverter": CELSIUS + 40})

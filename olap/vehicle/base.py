@@ -201,6 +201,15 @@ class VehicleBase:
         """The powertrain's states (its ``states``: SOC, temperatures), or None."""
         return self.powertrain.states
 
+    def with_state_start(self, values: dict):
+        """This car with its powertrain states starting at ``values`` {name: SI value}
+        (``PowertrainStates.with_start``; the same NLP structure)."""
+        states = self.powertrain_states()
+        if states is None:
+            raise VehicleError(f"{self.name}: no powertrain states to start from {values!r}")
+        pt = dataclasses.replace(self.powertrain, states=states.with_start(values))
+        return dataclasses.replace(self, powertrain=pt)
+
     # ------------------------------------------------------------------ OCP defaults
     def serves(self, key) -> bool:
         """Whether an NLP built for this car's structure solves a car of structure ``key``:

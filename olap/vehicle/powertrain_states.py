@@ -20,7 +20,7 @@ SI units: SOC [-], T [K], power [W], time [s].
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -41,6 +41,10 @@ class PowertrainStates:
 
     battery: object | None = None
     thermal: object | None = None
+    # {name: value} replacing the file's start values (``with_start``: a lap of a stint
+    # starting where the last ended); not part of the NLP's structure (no compare, no hash):
+    # the OCP takes the start values as bounds
+    start_values: tuple = field(default=(), compare=False, hash=False)
 
     def __post_init__(self):
         if self.battery is None and self.thermal is None:
@@ -72,13 +76,31 @@ class PowertrainStates:
         return out
 
     def start(self) -> dict:
-        """{name: value at the lap's first node}: soc_start, the start temperatures."""
+        """{name: value at the lap's first node}: soc_start, the start temperatures (or the
+        values of ``with_start``)."""
         out = {}
         if self.battery is not None:
             out["soc"] = self.battery.soc_start
         if self.thermal is not None:
             out.update({k: lo for k, (lo, _) in self.thermal.limits().items()})
+        out.update(dict(self.start_values))
         return out
+
+    def with_start(self, values: dict, tol: float = 1e-6) -> "PowertrainStates":
+        """The group starting at ``values`` {name: SI value} (the others as they were), each
+        within its bounds (a value beyond one by at most ``tol`` of its scale, a solved lap's
+        end at IPOPT's bound relaxation, is clipped onto it; further is a VehicleError)."""
+        bounds, out = self.bounds(), dict(self.start_values)
+        for name, val in values.items():
+            if name not in bounds:
+                raise VehicleError(f"powertrain state {name!r}: allowed: {', '.join(self.names)}")
+            lo, hi = bounds[name]
+            slack = tol * self.scale(name)
+            if not lo - slack <= val <= hi + slack:
+                raise VehicleError(f"powertrain state {name} = {val:g} at the start: must be "
+                                   f"within [{lo:g}, {hi:g}] (SI: K for a temperature)")
+            out[name] = float(min(max(val, lo), hi))
+        return replace(self, start_values=tuple(sorted(out.items())))
 
     def battery_temperature(self, x: dict):
         """T of the cells [K]: their state, else the battery's ``t_ref``."""

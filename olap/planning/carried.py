@@ -1,0 +1,93 @@
+"""A stint whose laps carry the powertrain's states: each lap's minimum-time OCP starts where
+the last one ended (its SOC and temperatures, ``VehicleModel.with_state_start``), so that a
+hot car derates lap after lap where its limits bind (issue 33). Every lap is its own OCP on
+the one built NLP (the start values are bounds, not structure), warm-started from the lap
+before; no lap looks ahead (a lap spends what its own limits allow).
+
+``carried_stint(track, vehicle, laps=10, start={...})`` returns a ``CarriedStint``: the laps,
+and per lap its time, its start and end states and whether a limit bound it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SolverError
+from ..lap.states import node_channel, node_value
+
+BOUND_TOL = 1e-4  # a state within this of its bound (in its scale's units) binds it
+
+
+@dataclass(frozen=True)
+class CarriedStint:
+    """The laps of a carried stint and, per lap, ``rows``: (lap number, time [s], {state:
+    start SI}, {state: end SI}, [the states whose limit bound at some node])."""
+
+    laps: tuple
+    rows: tuple
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.array([r[1] for r in self.rows])
+
+    def table(self) -> str:
+        """A text table: lap, time, the final SOC, each temperature's peak (degC), binding."""
+        states = self.laps[0].vehicle.powertrain_states()
+        names = states.names
+        head = "lap  time (s)  " + "  ".join(f"{_short(k):>10}" for k in names) + "  binding"
+        lines = [head, "-" * len(head)]
+        for lap, (k, t, _, end, binding) in zip(self.laps, self.rows):
+            vals = []
+            for name in names:
+                ch = np.asarray(lap.channels[node_channel(name)], float)
+                vals.append(f"{ch[-1]:10.4f}" if name == "soc" else f"{ch.max():10.1f}")
+            lines.append(f"{k:>3}  {t:8.3f}  " + "  ".join(vals) + "  " +
+                         (", ".join(_short(b) for b in binding) or "-"))
+        return "\n".join(lines)
+
+
+def _short(name):
+    return "SOC end" if name == "soc" else f"{name[2:]} max"
+
+
+def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict | None = None,
+                  ipopt: dict | None = None) -> CarriedStint:
+    """``laps`` minimum-time laps of ``vehicle`` (a car with powertrain states) on ``track``
+    and ``line``, the first from ``start`` {state: SI value} (default the car's own start
+    values), each next one from where the last ended (module docstring). A lap that fails is
+    a SolverError naming it (the stint cannot go on from it)."""
+    from ..ocp import LapOCP
+    from ..ocp.lap_ocp import default_warm_start
+
+    states = vehicle.powertrain_states()
+    if states is None:
+        raise SolverError(f"{vehicle.name}: a carried stint needs powertrain states (a "
+                          f"battery with soc_start, a [vehicle.powertrain.thermal] table)")
+    if not (isinstance(laps, int) and laps >= 1):
+        raise SolverError(f"laps = {laps!r}: must be an integer >= 1")
+    car = vehicle.with_state_start(start) if start else vehicle
+    ocp = LapOCP(track, car, line=line)
+    warm = default_warm_start(track, car, line)
+    out, rows = [], []
+    bounds = states.bounds()
+    for k in range(1, laps + 1):
+        lap = ocp.solve(car, warm_start=warm, ipopt=ipopt)
+        if not lap.success:
+            raise SolverError(f"carried stint, lap {k}: {lap.status}: {lap.message}")
+        end = {n: float(np.asarray(lap.channels[node_channel(n)])[-1]) for n in states.names}
+        end = {n: (v if n == "soc" else v + 273.15) for n, v in end.items()}
+        binding = []
+        for n in states.names:
+            ch = np.asarray(lap.channels[node_channel(n)], float)
+            lo, hi = (node_value(n, b) for b in bounds[n])
+            tol = BOUND_TOL * (1.0 if n == "soc" else 100.0)
+            if np.any(ch >= hi - tol) or np.any(ch <= lo + tol):
+                binding.append(n)
+        rows.append((k, lap.time, car.powertrain_states().start(), end, binding))
+        out.append(lap)
+        car, warm = car.with_state_start(end), lap
+    return CarriedStint(laps=tuple(out), rows=tuple(rows))
+
+
+__all__ = ["CarriedStint", "carried_stint"]
