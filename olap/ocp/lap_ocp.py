@@ -546,7 +546,8 @@ def _message(status, messages, ok, warm) -> str:
 def _unless_slower_than_qss(lap, nlp, track, vehicle, warm, status) -> Lap:
     """The QSS lap is a feasible point of this NLP (on either line): a "converged" minimum-time
     lap slower than the QSS lap it started from by more than SLOWER_TOL is a false
-    convergence, never a result (status "slower_than_qss")."""
+    convergence, never a result (status "slower_than_qss"). Not with powertrain states: the
+    QSS lap may break their limits, and the optimum is slower where it derates."""
     if lap.success and nlp.planning is None and not nlp.layout.states \
             and warm.method == "qss" and warm.success \
             and vehicle.qss_feasible_in_ocp \
