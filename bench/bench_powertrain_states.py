@@ -33,10 +33,22 @@ def main(laps=10):
         print(f"  {what:<24} {value:9.4f} {unit:<5} limit {limit}  {'held' if held else 'NO'}")
     for name, extra in (("cold", {}), ("hot", HOT)):
         t0 = time.perf_counter()
-        st = carried_stint(track, car, laps=laps, line="free",
-                           start={"soc": SOC_START, **extra})
-        print(f"\n{laps}-lap stint, {name} start ({time.perf_counter() - t0:.0f} s wall):")
-        print(st.table())
+
+        def show(row):
+            print(f"  lap {row[0]}: {row[1]:.3f} s, end "
+                  + ", ".join(f"{k} {v - (0 if k == 'soc' else C):.4g}" for k, v in row[3].items())
+                  + f", binding: {', '.join(row[4]) or '-'}", flush=True)
+
+        print(f"\n{laps}-lap stint, {name} start:", flush=True)
+        try:
+            st = carried_stint(track, car, laps=laps, line="free",
+                               start={"soc": SOC_START, **extra}, progress=show)
+        except olap.SolverError as err:
+            print(f"  stopped: {err}")
+            st = err.partial
+        print(f"({time.perf_counter() - t0:.0f} s wall)")
+        if st.laps:
+            print(st.table())
 
 
 if __name__ == "__main__":

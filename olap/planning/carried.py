@@ -52,11 +52,13 @@ def _short(name):
 
 
 def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict | None = None,
-                  ipopt: dict | None = None) -> CarriedStint:
+                  ipopt: dict | None = None, progress=None) -> CarriedStint:
     """``laps`` minimum-time laps of ``vehicle`` (a car with powertrain states) on ``track``
     and ``line``, the first from ``start`` {state: SI value} (default the car's own start
     values), each next one from where the last ended (module docstring). A lap that fails is
-    a SolverError naming it (the stint cannot go on from it)."""
+    a SolverError naming it and the limits it starts at (the stint cannot go on from it;
+    the error's ``partial`` is the stint of the laps before it). ``progress``: called with
+    each lap's row as it is solved."""
     from ..ocp import LapOCP
     from ..ocp.lap_ocp import default_warm_start
 
@@ -74,7 +76,13 @@ def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict 
     for k in range(1, laps + 1):
         lap = ocp.solve(car, warm_start=warm, ipopt=ipopt)
         if not lap.success:
-            raise SolverError(f"carried stint, lap {k}: {lap.status}: {lap.message}")
+            near = [n for n, (lo, hi) in bounds.items()
+                    if not lo + BOUND_TOL * states.scale(n) < car.powertrain_states().start()[n]
+                    < hi - BOUND_TOL * states.scale(n)]
+            err = SolverError(f"carried stint, lap {k}: {lap.status}: {lap.message}; it "
+                              f"starts at the limit of {', '.join(near) or 'no state'}")
+            err.partial = CarriedStint(laps=tuple(out), rows=tuple(rows))  # the laps before
+            raise err
         end = {n: float(np.asarray(lap.channels[node_channel(n)])[-1]) for n in states.names}
         end = {n: (v if n == "soc" else v + 273.15) for n, v in end.items()}
         binding = []
@@ -86,6 +94,8 @@ def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict 
                 binding.append(n)
         rows.append((k, lap.time, car.powertrain_states().start(), end, binding))
         out.append(lap)
+        if progress is not None:
+            progress(rows[-1])
         car, warm = car.with_state_start(end), lap
     return CarriedStint(laps=tuple(out), rows=tuple(rows))
 
