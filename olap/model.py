@@ -111,9 +111,10 @@ class VehicleModel(Protocol):
         the battery's state of charge, the temperatures, their bounds and dynamics), or None:
         a car without them, whose laps carry none."""
 
-    def with_state_start(self, values: dict):
+    def with_state_start(self, values: dict, end: dict | None = None):
         """This car with its powertrain states starting at ``values`` {name: SI value} (a
-        stint's lap starting where the last ended): the same NLP structure."""
+        stint's lap starting where the last ended) and, with ``end``, at most those values
+        at the lap's last node: the same NLP structure."""
 
     def ocp_node_variables(self, line: str) -> tuple:
         """The car's own variables at each node (grips), by name, beyond v (and n, xi, ay)."""

@@ -263,3 +263,17 @@ def test_start_beyond_a_limit_is_an_error():
         stint_car().with_state_start({"T_machine": CELSIUS + 160})
     with pytest.raises(VehicleError, match="allowed: soc, T_machine"):
         stint_car().with_state_start({"T_inverter": CELSIUS + 40})
+
+
+def test_end_limit_holds_at_the_last_node(estoril):
+    """``with_state_start(..., end=)``: an upper bound at the lap's last node only (a carried
+    stint's loop reserve), on the same NLP; the lap's coolant ends at it (bound relaxation:
+    1e-5 K) where it ends ~4.7 K higher without (42.7 degC, the lap of the first test)."""
+    car = load_vehicle(proto_table())
+    limited = car.with_state_start({}, end={"T_coolant_drive": CELSIUS + 38.0})
+    assert limited.structure_key() == car.structure_key()
+    lap = olap.solve_ocp(estoril, limited, line="fixed")
+    assert lap.success, lap.message
+    t = lap.channels["T_coolant_drive_degC"]
+    assert t[-1] <= 38.0 + 1e-5 and t[-1] > 38.0 - 1e-4  # it binds there
+    assert t[0] == pytest.approx(30.0)

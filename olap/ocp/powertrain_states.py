@@ -58,13 +58,17 @@ def state_rows(rows, states, car, st, loc) -> dict:
 
 def state_bounds(lay, states, lbx, ubx) -> None:
     """The SOC window and the temperature limits at every node, the first node fixed at the
-    start values (in place, scaled)."""
+    start values, the last within the group's ``end_limits`` (in place, scaled)."""
     start = states.start()
     for name, (lo, hi) in states.bounds().items():
         sc = states.scale(name)
         lbx[lay[name]], ubx[lay[name]] = lo / sc, hi / sc
         init = lay[f"{name}_init"]
         lbx[init] = ubx[init] = start[name] / sc
+    for name, hi in states.end_limits:  # a reserve at the lap's last node
+        last = lay[name][-1]
+        ubx[last] = min(ubx[last], hi / states.scale(name))
+        lbx[last] = min(lbx[last], ubx[last])
 
 
 def state_guess(x, lay, track, vehicle, lap) -> None:

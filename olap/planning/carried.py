@@ -17,12 +17,19 @@ from ..errors import SolverError
 from ..lap.states import node_channel, node_value
 
 BOUND_TOL = 1e-4  # a state within this of its bound (in its scale's units) binds it
+# K: a lap's end leaves each coolant loop this far below its limit. A lap that ends with its
+# loop at the limit leaves the next one nothing: the fast masses on the loop (inverters,
+# C / hA ~ 4 s) hold heat that reaches it within seconds whatever the car does (mintime's car
+# at Berlin, free line: a lap ending with its loop at 89.3 degC, its inverters 3 K above it,
+# makes the next lap infeasible from both warm starts; with 3 K the stint goes on)
+LOOP_RESERVE = 3.0
 
 
 @dataclass(frozen=True)
 class CarriedStint:
     """The laps of a carried stint and, per lap, ``rows``: (lap number, time [s], {state:
-    start SI}, {state: end SI}, [the states whose limit bound at some node])."""
+    start SI}, {state: end SI}, [the states whose limit bound at some node, and "<state>
+    (reserve)" where a loop's end reserve bound])."""
 
     laps: tuple
     rows: tuple
@@ -48,17 +55,21 @@ class CarriedStint:
 
 
 def _short(name):
+    if name.endswith(" (reserve)"):
+        return f"{name[2:-10]} end"
     return "SOC end" if name == "soc" else f"{name[2:]} max"
 
 
 def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict | None = None,
-                  ipopt: dict | None = None, progress=None) -> CarriedStint:
+                  ipopt: dict | None = None, progress=None,
+                  loop_reserve: float = LOOP_RESERVE) -> CarriedStint:
     """``laps`` minimum-time laps of ``vehicle`` (a car with powertrain states) on ``track``
     and ``line``, the first from ``start`` {state: SI value} (default the car's own start
     values), each next one from where the last ended (module docstring). A lap that fails is
     a SolverError naming it and the limits it starts at (the stint cannot go on from it;
     the error's ``partial`` is the stint of the laps before it). ``progress``: called with
-    each lap's row as it is solved."""
+    each lap's row as it is solved. ``loop_reserve`` [K]: every lap ends with each coolant
+    loop at least this far below its limit (``LOOP_RESERVE``; 0: none)."""
     from ..ocp import LapOCP
     from ..ocp.lap_ocp import default_warm_start
 
@@ -68,13 +79,19 @@ def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict 
                           f"battery with soc_start, a [vehicle.powertrain.thermal] table)")
     if not (isinstance(laps, int) and laps >= 1):
         raise SolverError(f"laps = {laps!r}: must be an integer >= 1")
-    car = vehicle.with_state_start(start) if start else vehicle
+    ends = None
+    if states.thermal is not None and loop_reserve > 0:
+        ends = {loop.state: loop.t_max - loop_reserve for loop in states.thermal.loops}
+    car = vehicle.with_state_start(start or {}, end=ends)
     ocp = LapOCP(track, car, line=line)
     warm = default_warm_start(track, car, line)
     out, rows = [], []
     bounds = states.bounds()
     for k in range(1, laps + 1):
         lap = ocp.solve(car, warm_start=warm, ipopt=ipopt)
+        if not lap.success and k > 1:  # from the car's own default start (a dynamic car's
+            # quasi-static twin's lap from the same states) instead of the last lap's
+            lap = ocp.solve(car, warm_start=default_warm_start(track, car, line), ipopt=ipopt)
         if not lap.success:
             near = [n for n, (lo, hi) in bounds.items()
                     if not lo + BOUND_TOL * states.scale(n) < car.powertrain_states().start()[n]
@@ -92,11 +109,13 @@ def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict 
             tol = BOUND_TOL * (1.0 if n == "soc" else 100.0)
             if np.any(ch >= hi - tol) or np.any(ch <= lo + tol):
                 binding.append(n)
+            elif ends and n in ends and ch[-1] >= node_value(n, ends[n]) - tol:
+                binding.append(f"{n} (reserve)")  # its end held below the limit
         rows.append((k, lap.time, car.powertrain_states().start(), end, binding))
         out.append(lap)
         if progress is not None:
             progress(rows[-1])
-        car, warm = car.with_state_start(end), lap
+        car, warm = car.with_state_start(end, end=ends), lap
     return CarriedStint(laps=tuple(out), rows=tuple(rows))
 
 

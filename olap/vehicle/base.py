@@ -201,13 +201,14 @@ class VehicleBase:
         """The powertrain's states (its ``states``: SOC, temperatures), or None."""
         return self.powertrain.states
 
-    def with_state_start(self, values: dict):
-        """This car with its powertrain states starting at ``values`` {name: SI value}
+    def with_state_start(self, values: dict, end: dict | None = None):
+        """This car with its powertrain states starting at ``values`` {name: SI value} and,
+        with ``end``, at most those values at the lap's last node
         (``PowertrainStates.with_start``; the same NLP structure)."""
         states = self.powertrain_states()
         if states is None:
             raise VehicleError(f"{self.name}: no powertrain states to start from {values!r}")
-        pt = dataclasses.replace(self.powertrain, states=states.with_start(values))
+        pt = dataclasses.replace(self.powertrain, states=states.with_start(values, end=end))
         return dataclasses.replace(self, powertrain=pt)
 
     # ------------------------------------------------------------------ OCP defaults

@@ -45,6 +45,9 @@ class PowertrainStates:
     # starting where the last ended); not part of the NLP's structure (no compare, no hash):
     # the OCP takes the start values as bounds
     start_values: tuple = field(default=(), compare=False, hash=False)
+    # {name: upper bound at the lap's last node} (``with_start``'s ``end``: a reserve a
+    # stint's lap leaves for the next), likewise no part of the structure
+    end_limits: tuple = field(default=(), compare=False, hash=False)
 
     def __post_init__(self):
         if self.battery is None and self.thermal is None:
@@ -86,10 +89,11 @@ class PowertrainStates:
         out.update(dict(self.start_values))
         return out
 
-    def with_start(self, values: dict, tol: float = 1e-6) -> "PowertrainStates":
+    def with_start(self, values: dict, tol: float = 1e-6, end: dict | None = None):
         """The group starting at ``values`` {name: SI value} (the others as they were), each
         within its bounds (a value beyond one by at most ``tol`` of its scale, a solved lap's
-        end at IPOPT's bound relaxation, is clipped onto it; further is a VehicleError)."""
+        end at IPOPT's bound relaxation, is clipped onto it; further is a VehicleError);
+        ``end``: {name: upper bound [SI] at the lap's last node} (None: as it was)."""
         bounds, out = self.bounds(), dict(self.start_values)
         for name, val in values.items():
             if name not in bounds:
@@ -100,7 +104,9 @@ class PowertrainStates:
                 raise VehicleError(f"powertrain state {name} = {val:g} at the start: must be "
                                    f"within [{lo:g}, {hi:g}] (SI: K for a temperature)")
             out[name] = float(min(max(val, lo), hi))
-        return replace(self, start_values=tuple(sorted(out.items())))
+        ends = self.end_limits if end is None else tuple(sorted(
+            (k, float(v)) for k, v in end.items() if k in bounds))
+        return replace(self, start_values=tuple(sorted(out.items())), end_limits=ends)
 
     def battery_temperature(self, x: dict):
         """T of the cells [K]: their state, else the battery's ``t_ref``."""
