@@ -27,6 +27,12 @@ SCALES = {"v": V_SCALE, "n": 1.0, "xi": 1.0, "ay": G}  # any other variable: a f
 # row's slack and multiplier cost IPOPT iterations: Spa 2 m, electric prototype, the Pareto
 # front's four budgets in two chains 124 -> 113 iterations, the same laps)
 BRAKE_SHARES = ("fbm", "fr")
+# a planning NLP of a car whose dynamics leave the tyres' cornering drag D to the energy (a
+# quasi-static car: ``cornering_drag_in_dynamics`` False): the hub force fh >= 0,
+# fh >= fd - fb + D [N], whose work the energy row counts (an epigraph: where the row binds or
+# is minimised fh = max(F + D, 0), the hub force of olap.lap.energy; a max() in the row
+# instead made IPOPT degenerate). Its tyres' slip is a smooth function of fh in the row.
+HUB = ("fh",)
 DATA = ("kappa0", "kappa1", "grade", "ds", "nseg", "ds_ref")  # a segment's data d, in order
 
 
@@ -125,6 +131,8 @@ class Layout:
         net = planning is None and line == "fixed" and bool(vehicle.ocp_net_force) and \
             not states  # the states take the drive force fd
         forces = () if net else ("fd", "fbm" if regen else "fb")
+        if planning is not None and not net and not vehicle.cornering_drag_in_dynamics:
+            forces = forces + HUB  # the hub force the energy row counts (``HUB``)
         control = forces + tuple(vehicle.ocp_segment_variables(line)) + ("fr",) * bool(regen)
         scales = tuple(vehicle.ocp_scales(line).items()) + \
             tuple((k, group.scale(k)) for k in states)

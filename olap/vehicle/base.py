@@ -211,6 +211,16 @@ class VehicleBase:
         pt = dataclasses.replace(self.powertrain, states=states.with_start(values, end=end))
         return dataclasses.replace(self, powertrain=pt)
 
+    # ------------------------------------------------------------------ tyre losses
+    # a quasi-static car's dynamics have no cornering drag: the energy adds it
+    # (``olap.vehicle.tyre_losses``), the OCP's energy row alike
+    cornering_drag_in_dynamics = False
+    tyre_slip_in_dynamics = False  # its tyres' slip neither: the energy adds it alike
+
+    def tyre_loss_loads(self, v, ay, fx) -> list:
+        """[the whole car's normal load at v] [N]: one tyre carries the car (eq. 3-4)."""
+        return [self.normal_load(v)]
+
     # ------------------------------------------------------------------ OCP defaults
     def serves(self, key) -> bool:
         """Whether an NLP built for this car's structure solves a car of structure ``key``:
