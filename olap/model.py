@@ -35,6 +35,9 @@ class VehicleModel(Protocol):
     # its tangential force is fd - fb and its rows bound seg.drive and seg.brake from above:
     # a fixed-line minimum-time NLP carries only the net force (olap.ocp.layout.Layout.net)
     ocp_net_force: bool
+    # its OCP rows read the road frame's node terms (gz, ay_tyre: olap.ocp.road_frame), so the
+    # OCP drives it on a 3D road; False: the OCP refuses a 3D road for it
+    road_frame: bool
 
     @property
     def mass_long(self) -> float:
@@ -62,8 +65,9 @@ class VehicleModel(Protocol):
         """The parameters ``olap.gradients`` reports by default."""
 
     # ------------------------------------------------------------------ limits (numpy or CasADi)
-    def normal_load(self, v):
-        """Total normal load, weight and downforce (eq. 8a, 10b) [N]."""
+    def normal_load(self, v, gz=9.81):
+        """Total normal load, weight and downforce (eq. 8a, 10b) [N]; m gz + downforce at the
+        apparent vertical acceleration gz [m/s^2] of a 3D road (default: g)."""
 
     def resistance_coeffs(self, grade=0.0):
         """(kd, c): the resistance kd v^2 + c (drag, rolling, grade; eq. 1) [N s^2/m^2, N]."""
@@ -111,7 +115,8 @@ class VehicleModel(Protocol):
     def qss_road_grip(self) -> tuple:
         """(kind, source): the grip the QSS drives on over a 3D road (``olap.track.road``:
         banking, slope and normal curvature change the load and the lateral balance):
-        ("road_ellipse", a ``RoadEllipseGrip``), tabulated per node by ``olap.qss.road``.
+        ("road_ellipse", a ``RoadEllipseGrip``), tabulated per node by ``olap.qss.road``, or
+        ("road_envelope", a ``RoadEnvelopeGrip``), its g-g-g-v tables.
         A model that cannot drive a 3D road yet raises a VehicleError saying so (never a flat
         road's grip in its place)."""
 
@@ -121,6 +126,16 @@ class VehicleModel(Protocol):
 
     def serves(self, key) -> bool:
         """Whether an NLP built for this car's structure solves a car of structure ``key``."""
+
+    def powertrain_states(self):
+        """The powertrain's declared states (``olap.vehicle.powertrain_states.PowertrainStates``:
+        the battery's state of charge, the temperatures, their bounds and dynamics), or None:
+        a car without them, whose laps carry none."""
+
+    def with_state_start(self, values: dict, end: dict | None = None):
+        """This car with its powertrain states starting at ``values`` {name: SI value} (a
+        stint's lap starting where the last ended) and, with ``end``, at most those values
+        at the lap's last node: the same NLP structure."""
 
     def ocp_node_variables(self, line: str) -> tuple:
         """The car's own variables at each node (grips), by name, beyond v (and n, xi, ay)."""
@@ -161,18 +176,21 @@ class VehicleModel(Protocol):
         quasi-static twin), that car's optimal lap on the same line from its own default
         warm start, or that default itself if the solve fails."""
 
-    def ocp_node_bounds(self, line: str, kappa, start=None) -> dict:
-        """Bounds of the node variables: {name: (lower, upper)} arrays, speed bounds included."""
+    def ocp_node_bounds(self, line: str, kappa, start=None, road=None) -> dict:
+        """Bounds of the node variables: {name: (lower, upper)} arrays, speed bounds included;
+        ``road``: a 3D road's node terms (``olap.track.road.node_road``), else None."""
 
-    def ocp_node_guess(self, lap, v, ay, grips=None) -> dict:
+    def ocp_node_guess(self, lap, v, ay, grips=None, gz=9.81) -> dict:
         """The node variables of a warm start from ``lap`` at node speeds v and lateral
-        accelerations ay; ``grips``: (drive, brake) [N], the grips of the QSS tables the lap
-        drove on when it is the car's own QSS lap (``olap.qss.tables.node_grips``), else
-        None."""
+        accelerations ay (on a 3D road the tyres', ``ay_tyre``) at apparent vertical
+        accelerations gz [m/s^2] (a 3D road's; default g); ``grips``: (drive, brake) [N], the
+        grips of the QSS tables the lap drove on when it is the car's own QSS lap
+        (``olap.qss.tables.node_grips``), else None."""
 
     # ------------------------------------------------------------------ outputs
-    def lap_channels(self, v, ay, fx) -> dict:
-        """Per-node diagnostics for a lap's CSV (friction usage, wheel loads, ...)."""
+    def lap_channels(self, v, ay, fx, gz=9.81) -> dict:
+        """Per-node diagnostics for a lap's CSV (friction usage, wheel loads, ...); on a 3D
+        road ay is the tyres' lateral acceleration and gz the apparent vertical one [m/s^2]."""
 
     def simpler_model(self):
         """The next simpler model of the same car (for model comparisons), or None."""
@@ -196,6 +214,20 @@ class RoadEllipseGrip(Protocol):
     def road_grip_coeffs(self) -> tuple:
         """(k, cx0, cx1, cy0, cy1): the downforce k v^2 [N] (k [N s^2/m^2]) and Fx_max =
         cx0 Fz + cx1 Fz^2, Fy_max = cy0 Fz + cy1 Fz^2 [N] at total normal load Fz [N]."""
+
+
+class RoadEnvelopeGrip(Protocol):
+    """A "road_envelope" grip (``qss_road_grip``): an ``EnvelopeGrip`` that gives itself at an
+    apparent vertical acceleration gz (``olap.qss.road.road_envelope_grip`` tabulates it at
+    levels of gz)."""
+
+    def lateral_limit(self, v):
+        """The pure-lateral acceleration limit ay_max(v) [m/s^2] at g (numpy)."""
+
+    def at_load(self, gz):
+        """The car at apparent vertical acceleration gz [m/s^2], as an ``EnvelopeGrip`` whose
+        forces [N] are this car's there and whose accelerations are in units of its own mass
+        (``olap.vehicle.two_track.TwoTrackVehicle.at_load``)."""
 
 
 class EnvelopeGrip(Protocol):
@@ -228,4 +260,5 @@ def missing_members(obj) -> list:
     return [name for name in MEMBERS if not hasattr(obj, name)]
 
 
-__all__ = ["EllipseGrip", "EnvelopeGrip", "RoadEllipseGrip", "MEMBERS", "VehicleModel", "missing_members"]
+__all__ = ["EllipseGrip", "EnvelopeGrip", "RoadEllipseGrip", "RoadEnvelopeGrip", "MEMBERS",
+           "VehicleModel", "missing_members"]

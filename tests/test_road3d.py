@@ -206,3 +206,101 @@ def test_xml_flatten(tmp_path):
     assert flat.resampled(1.0).kappa[0] == pytest.approx(0.01, rel=1e-12)
     with pytest.raises(TrackError, match="flatten = 'yes': must be true or false"):
         Track.from_xml(path, flatten="yes")
+
+
+@pytest.mark.parametrize("change, message", [
+    ((30, 4, 80.0), "column z_m: the slope at point"),
+    ((30, 2, 150.0), "inner edge folds over itself"),
+    ((30, 3, -7.0), "line 32, column w_tr_left_m: track width <= 0"),
+])
+def test_csv_bad_3d_input(tmp_path, change, message):
+    """A banked CSV's bad 3D input is one line naming the column or where the ribbon folds: an
+    elevation step that makes the slope steeper than 45 deg, a width wider than the bend's
+    radius on its inner side (the edges cross), a width <= 0."""
+    ang = np.linspace(0.0, 2 * math.pi, 120, endpoint=False)
+    rows = [[100 * math.cos(a), -100 * math.sin(a), 6.0, 6.0, 0.0, 10.0] for a in ang]
+    k, col, value = change
+    rows[k][col] = value
+    path = tmp_path / "bad.csv"
+    path.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m,z_m,banking_deg\n"
+                    + "\n".join(",".join(repr(v) for v in row) for row in rows))
+    with pytest.raises(TrackError) as exc:
+        Track.from_file(path, ds=2.0)
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_segment_table_slope_beyond_45_deg():
+    """A 3D segment table's slope steeper than 45 deg (dz / length) is one line naming it."""
+    with pytest.raises(TrackError, match=r"the slope \(dz / length\) at point 1 .* 56.3 deg"):
+        Track.from_segments([{"type": "straight", "length": 100.0, "dz": 150.0,
+                              "banking": 5.0}], closed=False)
+
+
+def test_path_terms_against_the_ribbon_itself():
+    """olap.track.road.path_terms (a free line's normal curvature, lateral gravity and slope on
+    a banked, twisted road) against the ribbon built here from its angles: the centre line
+    c(s) = integral of t (scipy quad, 1e-13), the path P(s) = c(s) + n(s) l(s) with n(s)
+    linear (a heading error), its curvature vector d^2P/dsigma^2 by central differences (h =
+    1e-3 m: O(h^2) ~ 1e-9 1/m), the surface normal from P_s x l. Normal curvature: to 5e-4 of
+    itself (the terms left out are O((n tau)^2) = 2e-4 here, n tau = 0.014; measured 3e-4;
+    without the second fundamental form's n tau (n kappa_g' + n tau kappa_n) / sig and M's
+    1 / sig, 6e-3); lateral gravity (g times the z of the path's left unit vector) and slope
+    (g dz/dsigma) to 2e-4 g."""
+    from scipy.integrate import quad
+
+    from olap.track.road import path_terms
+
+    s0, n0, dn = 5.0, 3.0, 0.08  # the path crosses the road: xi ~ 4.6 deg
+    ang = {"psi": (0.3, 0.012, 2e-4), "theta": (0.06, 0.003, -1e-4),
+           "phi": (-0.12, 0.004, 3e-4)}  # value, rate, half second derivative at s0
+
+    def angles(s):
+        return [a + b * (s - s0) + c * (s - s0) ** 2 for a, b, c in ang.values()]
+
+    def frame(s):
+        return _rot(*angles(s))
+
+    def centre(s):
+        return np.array([quad(lambda u: frame(u)[k, 0], s0, s, epsabs=1e-13, epsrel=1e-13)[0]
+                         for k in range(3)])
+
+    def path(s):
+        return centre(s) + (n0 + dn * (s - s0)) * frame(s)[:, 1]
+
+    h = 1e-3
+    p_m, p_0, p_p = path(s0 - h), path(s0), path(s0 + h)
+    d1 = (p_p - p_m) / (2 * h)
+    d2 = (p_p - 2 * p_0 + p_m) / (h * h)
+    speed = np.linalg.norm(d1)
+    e_t = d1 / speed
+    curv = (d2 - (d2 @ e_t) * e_t) / speed ** 2  # d^2P / dsigma^2
+    l_hat = frame(s0)[:, 1]
+    p_s = d1 - dn * l_hat  # dP/ds at fixed n
+    nu = np.cross(p_s, l_hat)
+    nu /= np.linalg.norm(nu)
+    e_left = np.cross(nu, e_t)
+    # the road's terms at s0 (ribbon_curvatures; torsion's rate from the angles' own)
+    psi, theta, phi = angles(s0)
+    rates = {k: b for k, (a, b, c) in ang.items()}
+    kg, kn, tau = ribbon_curvatures(rates["psi"], theta, rates["theta"], phi, rates["phi"])
+    dtau = 2 * ang["phi"][2] + 2 * ang["psi"][2] * math.sin(theta) + \
+        rates["psi"] * math.cos(theta) * rates["theta"]
+    g = 9.81
+    h2 = 1e-4  # the in-plane curvature's rate by central differences of the formula
+    dkappa = (ribbon_curvatures(rates["psi"] + 2 * ang["psi"][2] * h2, theta + rates["theta"] * h2,
+                                rates["theta"] + 2 * ang["theta"][2] * h2, phi + rates["phi"] * h2,
+                                rates["phi"])[0] -
+              ribbon_curvatures(rates["psi"] - 2 * ang["psi"][2] * h2, theta - rates["theta"] * h2,
+                                rates["theta"] - 2 * ang["theta"][2] * h2, phi - rates["phi"] * h2,
+                                rates["phi"])[0]) / (2 * h2)
+    road = {"gx": g * math.sin(theta), "gy": g * math.cos(theta) * math.sin(phi),
+            "gz": g * math.cos(theta) * math.cos(phi), "kappa_n": kn, "torsion": tau,
+            "dtorsion": dtau, "dkappa": dkappa}
+    sin_xi = dn / speed
+    cos_xi = math.sqrt(1.0 - sin_xi ** 2)
+    gz_app, gy_path, gx_path = path_terms(road, kg, 1.0, n0, cos_xi, sin_xi)
+    gz_rest = path_terms(road, kg, 0.0, n0, cos_xi, sin_xi)[0]  # gravity's part alone
+    assert abs((gz_app - gz_rest) - curv @ nu) < 5e-4 * abs(curv @ nu)
+    assert gy_path == pytest.approx(g * e_left[2], abs=2e-4 * g)
+    assert gx_path == pytest.approx(g * e_t[2], abs=2e-4 * g)
+    assert gz_rest == pytest.approx(g * nu[2], abs=2e-4 * g)

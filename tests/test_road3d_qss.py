@@ -162,15 +162,17 @@ def test_flat_3d_road_is_the_flat_lap():
     np.testing.assert_allclose(solve_qss(road, car).v, solve_qss(circle, car).v, rtol=1e-6)
 
 
-def test_other_models_refuse_a_3d_road():
-    """The two-track and dynamic cars have no 3D grip yet: one clear VehicleError, never the
-    flat road's grip."""
-    from conftest import ROOT
-    from olap.vehicle import load_vehicle
+def test_a_model_without_a_3d_grip_refuses_a_3d_road():
+    """A model with no 3D grip (``VehicleBase.qss_road_grip``, the default) is one clear
+    VehicleError on a 3D road, never the flat road's grip."""
+    import types
+
+    from olap.vehicle.base import VehicleBase
 
     tr = _banked_circle(-10.0)
-    car = load_vehicle(ROOT / "problems" / "vehicles" / "formula_student_two_track.toml")
-    with pytest.raises(VehicleError, match="3D road .* not yet supported for the two_track"):
+    car = _car()
+    object.__setattr__(car, "qss_road_grip", types.MethodType(VehicleBase.qss_road_grip, car))
+    with pytest.raises(VehicleError, match="3D road .* not yet supported for the point_mass"):
         solve_qss(tr, car)
 
 
@@ -182,18 +184,20 @@ def test_banking_beyond_friction_at_standstill():
         solve_qss(_banked_circle(-44.0), car)
 
 
-def test_ocp_refuses_a_3d_road():
-    """The OCP does not drive a 3D road's banking yet: its lap is one SolverError, never a flat
-    road's lap on a banked track."""
+def test_ocp_refuses_a_3d_road_for_a_car_without_road_frame_rows():
+    """A lap of a solver that does not drive a 3D road is one SolverError, never a flat road's
+    lap on a banked track; the OCP refuses a car whose rows do not read the road frame
+    (``road_frame`` false) before it builds anything."""
     from olap.lap import make_lap
+    from olap.ocp import solve_ocp
 
     tr = _banked_circle(-10.0)
-    with pytest.raises(SolverError, match="3D road .* not yet supported by the ocp solver"):
-        make_lap(tr, _car(), np.full(len(tr.s), 30.0), method="ocp")
-    from olap.ocp import solve_ocp  # and the OCP says so before it builds anything
-
+    with pytest.raises(SolverError, match="3D road .* not yet supported by the replay solver"):
+        make_lap(tr, _car(), np.full(len(tr.s), 30.0), method="replay")
+    car = _car()
+    object.__setattr__(car, "road_frame", False)  # a car whose rows ignore the road frame
     with pytest.raises(SolverError, match="3D road .* not yet supported by the OCP"):
-        solve_ocp(tr, _car())
+        solve_ocp(tr, car)
 
 
 def test_catalunya_3d_compiled_and_python_kernels_agree():

@@ -24,8 +24,9 @@ import casadi as ca
 import numpy as np
 
 from ..vehicle import G
+from . import road_frame
 from .chain_terms import braking_power_cap, hub_drive, net_hub_forces, segment_store_energy
-from .layout import BRAKE_SHARES, DATA, HUB, V_SCALE, Local, Vars
+from .layout import BRAKE_SHARES, HUB, V_SCALE, Local, Vars, data_names
 
 REGEN_INCENTIVE = 1e-4  # objective credit per unit of scaled regen force (see ``objective``)
 # objective cost per unit of scaled friction-brake force where the hub force is an epigraph
@@ -71,7 +72,8 @@ class SegmentState:
     car's own segment controls (``own``, SI units), sigma (the mean of its nodes' sigma; 1 on
     the fixed line), wbar (mean v^2), vbar = sqrt(wbar), its tangential
     acceleration accel = (w1 - w0) / (2 ds sigma) [m/s^2], its time dt = 2 ds sigma / (v0 +
-    v1) [s], its data ds, ds_ref, nseg, grade, and mg [N] of the car.
+    v1) [s], its data ds, ds_ref, nseg, grade, and mg [N] of the car; ``road``: whether it
+    is a 3D road's (its nodes' gz and ay_tyre then the road frame's, ``olap.ocp.road_frame``).
 
     In a net-force layout (``Layout.net``) fd and fb are None and ``force`` is the net force
     the dynamics ask; the rows bound ``drive`` (F there, fd else) and ``brake`` (-F, fb)."""
@@ -92,6 +94,7 @@ class SegmentState:
     own: Vars = field(default_factory=lambda: Vars({}))
     net_force: object = None  # a net-force layout's F [N] (``Layout.net``), else None
     fh: object = None  # the hub force [N] of a planning NLP (``layout.HUB``), else None
+    road: bool = False  # a 3D road's segment: its nodes' gz, ay_tyre are the road frame's
 
     @property
     def net(self) -> bool:
@@ -149,24 +152,28 @@ class Segment:
 
 
 # ---------------------------------------------------------------------- 1. decision variables
-def segment_variables(layout, vehicle):
+def segment_variables(layout, vehicle, road=False):
     """(y, d, p, local, car): the SX symbols of a segment's local variables (``layout.unpack``
-    names them), its data (``DATA``) and the vehicle parameters (``vehicle.parameter_names()``),
-    and ``vehicle`` with those symbols for its parameters."""
+    names them), its data (``DATA``; on a 3D road, ``road``, also ``ROAD_DATA``) and the
+    vehicle parameters (``vehicle.parameter_names()``), and ``vehicle`` with those symbols for
+    its parameters."""
     y = ca.SX.sym("y", layout.ny)
-    d = ca.SX.sym("d", len(DATA))
+    d = ca.SX.sym("d", len(data_names(road)))
     names = vehicle.parameter_names()
     p = ca.SX.sym("p", len(names))
     car = vehicle.with_params({n: p[k] for k, n in enumerate(names)})
     return y, d, p, layout.unpack(y), car
 
 
-def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
+def segment_state(layout, car, loc, d, line, regen, road=False) -> SegmentState:
     """The physical quantities of a segment from its scaled variables: v = V_SCALE z.v, the
     car's own variables = scale z.<name> (``Layout.scale``: forces m g z); a free line's ay =
     g z.ay and sigma = (1 - n kappa) / cos(xi) per node, the fixed line's ay = v^2 kappa and
-    sigma = 1."""
-    data = Vars({n: d[k] for k, n in enumerate(DATA)})
+    sigma = 1. Each node's road frame: its apparent vertical acceleration gz and the lateral
+    acceleration its tyres hold ay_tyre [m/s^2], G and ay on a flat road, the road-frame
+    terms of a 3D one (``road``: ``olap.ocp.road_frame.node_terms``, where a free line's
+    segment grade is its path's, ``road_frame.segment_grade``)."""
+    data = Vars({n: d[k] for k, n in enumerate(data_names(road))})
     mg = car.mass * G
     own = [n for n in layout.node if n not in ("v", "n", "xi", "ay")]  # the car's
     own_u = [n for n in layout.control if n not in ("fd", "fb") + BRAKE_SHARES + HUB]
@@ -179,10 +186,18 @@ def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
         else:
             out.update(ay=v * v * kappa)
         out["w"] = v * v
+        out.update(gz=G, ay_tyre=out["ay"])  # a flat road's (the numbers of before the 3D road)
         out.update({n: layout.scale(n, mg) * z[n] for n in own})
-        return Vars(out)
+        return out
 
     node0, node1 = node(loc.z0, data.kappa0), node(loc.z1, data.kappa1)
+    grade = data.grade
+    if road:
+        node0.update(road_frame.node_terms(data, 0, node0, line))
+        node1.update(road_frame.node_terms(data, 1, node1, line))
+    node0, node1 = Vars(node0), Vars(node1)
+    if road and line == "free":
+        grade = road_frame.segment_grade(node0, node1)
     sigma = 0.5 * (node0.sigma + node1.sigma) if line == "free" else 1.0
     wbar = 0.5 * (node0.w + node1.w)
     fd = fb = None
@@ -192,8 +207,9 @@ def segment_state(layout, car, loc, d, line, regen) -> SegmentState:
     st = SegmentState(node0=node0, node1=node1, fd=fd, fb=fb,
                       fr=mg * loc.u.fr if regen else 0.0, sigma=sigma, wbar=wbar,
                       vbar=ca.sqrt(wbar), ds=data.ds, ds_ref=data.ds_ref, nseg=data.nseg,
-                      grade=data.grade, mg=mg, fh=mg * loc.u.fh if "fh" in loc.u else None,
-                      own=Vars({n: layout.scale(n, mg) * loc.u[n] for n in own_u}))
+                      grade=grade, mg=mg, fh=mg * loc.u.fh if "fh" in loc.u else None,
+                      own=Vars({n: layout.scale(n, mg) * loc.u[n] for n in own_u}),
+                      road=bool(road))
     if layout.net:  # the force the dynamics ask (eq. 1), no variable
         st = replace(st, net_force=net_force_of(car, st.accel, st.wbar, st.grade))
     return st
@@ -233,7 +249,7 @@ def segment_hub_drive(car, st: SegmentState, fd, fb, fh=None):
     """(drive [N], cornering drag [N] or None) of the segment for its energy row:
     ``olap.ocp.chain_terms.hub_drive`` at its mean speed and mean lateral acceleration."""
     vm = 0.5 * (st.node0.v + st.node1.v)
-    ay = 0.5 * (st.node0.ay + st.node1.ay)
+    ay = 0.5 * (st.node0.ay_tyre + st.node1.ay_tyre)  # the tyres' (a 3D road's banking)
     return hub_drive(car, fd, fb, vm, ay, fh)
 
 
@@ -256,7 +272,7 @@ def net_wheel_forces(car, st: SegmentState):
     ``braking_power_cap``). Non-smooth at F + D = 0: for the sensitivities of a lap's energy,
     never a row (the NLP's force variables bound it from above: ``hub_rows``)."""
     vm = 0.5 * (st.node0.v + st.node1.v)
-    ay = 0.5 * (st.node0.ay + st.node1.ay)
+    ay = 0.5 * (st.node0.ay_tyre + st.node1.ay_tyre)
     return net_hub_forces(car, st.force, vm, ay)
 
 
@@ -321,14 +337,15 @@ def planning_rows(rows: Rows, loc: Local, st: SegmentState, term):
 
 
 # ---------------------------------------------------------------------- the segment
-def segment(vehicle, layout, line, reg, planning=None) -> Segment:
+def segment(vehicle, layout, line, reg, planning=None, road=False) -> Segment:
     """One segment of the transcription (sections 1-4). ``vehicle``: the template car (its
     numbers that are not NLP parameters, and what decides its rows); ``planning``: None
     (minimum time), "budget" (minimum time, q counts the store energy) or "min_energy"
-    (minimum store energy, q counts the time). The planning row comes last."""
+    (minimum store energy, q counts the time); ``road``: a 3D road's segment (its data has
+    ``ROAD_DATA``: ``olap.ocp.road_frame``). The planning row comes last."""
     regen = "fr" in layout.control
-    y, d, p, loc, car = segment_variables(layout, vehicle)
-    st = segment_state(layout, car, loc, d, line, regen)
+    y, d, p, loc, car = segment_variables(layout, vehicle, road)
+    st = segment_state(layout, car, loc, d, line, regen, road)
     time = lap_time_term(st)
     drive, drag = (None, None) if layout.net else segment_hub_drive(car, st, st.fd, st.fb,
                                                                      st.fh)
@@ -339,9 +356,13 @@ def segment(vehicle, layout, line, reg, planning=None) -> Segment:
     dynamics(rows, vehicle, car, st, line)
     path_constraints(rows, vehicle, car, st, line, regen)
     hub_rows(rows, st, drag)
+    channels = dict(vehicle.ocp_channels(car, st, line))
+    if layout.states:  # the powertrain's states (olap.ocp.powertrain_states)
+        from .powertrain_states import state_rows
+
+        channels.update(state_rows(rows, vehicle.powertrain_states(), car, st, loc))
     if planning is not None:
         planning_rows(rows, loc, st, energy if planning == "budget" else time)
-    channels = dict(vehicle.ocp_channels(car, st, line))
     if st.net:  # the lap's drive and braking force channels from its net force
         channels.update(fd_N=ca.fmax(st.force, 0.0), fb_N=ca.fmax(-st.force, 0.0))
     return Segment(y=y, d=d, p=p, obj=obj, g=rows.g, bounds=rows.bounds, car=car, state=st,

@@ -1,0 +1,122 @@
+"""A stint whose laps carry the powertrain's states: each lap's minimum-time OCP starts where
+the last one ended (its SOC and temperatures, ``VehicleModel.with_state_start``), so that a
+hot car derates lap after lap where its limits bind (issue 33). Every lap is its own OCP on
+the one built NLP (the start values are bounds, not structure), warm-started from the lap
+before; no lap looks ahead (a lap spends what its own limits allow).
+
+``carried_stint(track, vehicle, laps=10, start={...})`` returns a ``CarriedStint``: the laps,
+and per lap its time, its start and end states and whether a limit bound it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SolverError
+from ..lap.states import node_channel, node_value
+
+BOUND_TOL = 1e-4  # a state within this of its bound (in its scale's units) binds it
+# K: a lap's end leaves each coolant loop this far below its limit. A lap that ends with its
+# loop at the limit leaves the next one nothing: the fast masses on the loop (inverters,
+# C / hA ~ 4 s) hold heat that reaches it within seconds whatever the car does (mintime's car
+# at Berlin, free line: a lap ending with its loop at 89.3 degC, its inverters 3 K above it,
+# makes the next lap infeasible from both warm starts; with 3 K the stint goes on)
+LOOP_RESERVE = 3.0
+
+
+@dataclass(frozen=True)
+class CarriedStint:
+    """The laps of a carried stint and, per lap, ``rows``: (lap number, time [s], {state:
+    start SI}, {state: end SI}, [the states whose limit bound at some node, and "<state>
+    (reserve)" where a loop's end reserve bound])."""
+
+    laps: tuple
+    rows: tuple
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.array([r[1] for r in self.rows])
+
+    def table(self) -> str:
+        """A text table: lap, time, the final SOC, each temperature's peak (degC), binding."""
+        states = self.laps[0].vehicle.powertrain_states()
+        names = states.names
+        head = "lap  time (s)  " + "  ".join(f"{_short(k):>10}" for k in names) + "  binding"
+        lines = [head, "-" * len(head)]
+        for lap, (k, t, _, end, binding) in zip(self.laps, self.rows):
+            vals = []
+            for name in names:
+                ch = np.asarray(lap.channels[node_channel(name)], float)
+                vals.append(f"{ch[-1]:10.4f}" if name == "soc" else f"{ch.max():10.1f}")
+            lines.append(f"{k:>3}  {t:8.3f}  " + "  ".join(vals) + "  " +
+                         (", ".join(_short(b) for b in binding) or "-"))
+        return "\n".join(lines)
+
+
+def _short(name):
+    if name.endswith(" (reserve)"):
+        return f"{name[2:-10]} end"
+    return "SOC end" if name == "soc" else f"{name[2:]} max"
+
+
+def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict | None = None,
+                  ipopt: dict | None = None, progress=None,
+                  loop_reserve: float = LOOP_RESERVE) -> CarriedStint:
+    """``laps`` minimum-time laps of ``vehicle`` (a car with powertrain states) on ``track``
+    and ``line``, the first from ``start`` {state: SI value} (default the car's own start
+    values), each next one from where the last ended (module docstring). A lap that fails is
+    a SolverError naming it and the limits it starts at (the stint cannot go on from it;
+    the error's ``partial`` is the stint of the laps before it). ``progress``: called with
+    each lap's row as it is solved. ``loop_reserve`` [K]: every lap ends with each coolant
+    loop at least this far below its limit (``LOOP_RESERVE``; 0: none)."""
+    from ..ocp import LapOCP
+    from ..ocp.lap_ocp import default_warm_start
+
+    states = vehicle.powertrain_states()
+    if states is None:
+        raise SolverError(f"{vehicle.name}: a carried stint needs powertrain states (a "
+                          f"battery with soc_start, a [vehicle.powertrain.thermal] table)")
+    if not (isinstance(laps, int) and laps >= 1):
+        raise SolverError(f"laps = {laps!r}: must be an integer >= 1")
+    ends = None
+    if states.thermal is not None and loop_reserve > 0:
+        ends = {loop.state: loop.t_max - loop_reserve for loop in states.thermal.loops}
+    car = vehicle.with_state_start(start or {}, end=ends)
+    ocp = LapOCP(track, car, line=line)
+    warm = default_warm_start(track, car, line)
+    out, rows = [], []
+    bounds = states.bounds()
+    for k in range(1, laps + 1):
+        lap = ocp.solve(car, warm_start=warm, ipopt=ipopt)
+        if not lap.success and k > 1:  # from the car's own default start (a dynamic car's
+            # quasi-static twin's lap from the same states) instead of the last lap's
+            lap = ocp.solve(car, warm_start=default_warm_start(track, car, line), ipopt=ipopt)
+        if not lap.success:
+            near = [n for n, (lo, hi) in bounds.items()
+                    if not lo + BOUND_TOL * states.scale(n) < car.powertrain_states().start()[n]
+                    < hi - BOUND_TOL * states.scale(n)]
+            err = SolverError(f"carried stint, lap {k}: {lap.status}: {lap.message}; it "
+                              f"starts at the limit of {', '.join(near) or 'no state'}")
+            err.partial = CarriedStint(laps=tuple(out), rows=tuple(rows))  # the laps before
+            raise err
+        end = {n: float(np.asarray(lap.channels[node_channel(n)])[-1]) for n in states.names}
+        end = {n: (v if n == "soc" else v + 273.15) for n, v in end.items()}
+        binding = []
+        for n in states.names:
+            ch = np.asarray(lap.channels[node_channel(n)], float)
+            lo, hi = (node_value(n, b) for b in bounds[n])
+            tol = BOUND_TOL * (1.0 if n == "soc" else 100.0)
+            if np.any(ch >= hi - tol) or np.any(ch <= lo + tol):
+                binding.append(n)
+            elif ends and n in ends and ch[-1] >= node_value(n, ends[n]) - tol:
+                binding.append(f"{n} (reserve)")  # its end held below the limit
+        rows.append((k, lap.time, car.powertrain_states().start(), end, binding))
+        out.append(lap)
+        if progress is not None:
+            progress(rows[-1])
+        car, warm = car.with_state_start(end, end=ends), lap
+    return CarriedStint(laps=tuple(out), rows=tuple(rows))
+
+
+__all__ = ["CarriedStint", "carried_stint"]
