@@ -65,8 +65,8 @@ class LapOCP:
                  planning: str | None = None, threads: int = MAP_THREADS, speed_cap=None):
         if getattr(track, "is_3d", False) and not vehicle.road_frame:  # before the build
             raise SolverError(f"{track.name}: a 3D road (banking, crests) is not yet supported "
-                              f"by the OCP for the {vehicle.model} model; allowed: a car whose "
-                              f"rows read the road frame (model = 'point_mass'), the QSS, or "
+                              f"by the OCP for {vehicle.name!r}; allowed: a car whose rows "
+                              f"read the road frame (every shipped model's), the QSS, or "
                               f"the track flat (Track.from_xml(..., flatten=True), [track] "
                               f"flatten = true)")
         if line not in ("fixed", "free"):
