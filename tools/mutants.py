@@ -105,7 +105,8 @@ def run_tests(copy: Path, tests, first_failure=True):
     """pytest on ``tests`` in the copy, importing olap from it: (exit code, output)."""
     env = dict(os.environ, PYTHONPATH=str(copy) + os.pathsep + os.environ.get("PYTHONPATH", ""),
                PYTHONDONTWRITEBYTECODE="1")
-    cmd = [sys.executable, "-m", "pytest", "-q", "-rf", "-p", "no:randomly",
+    # one process (-n 0): under pytest-xdist a -x stop is an interruption (exit 2), not a failure
+    cmd = [sys.executable, "-m", "pytest", "-q", "-rf", "-n", "0", "-p", "no:randomly",
            "-p", "no:cacheprovider", *(["-x"] if first_failure else []), *tests]
     proc = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, text=True)
     return proc.returncode, proc.stdout + proc.stderr
