@@ -20,28 +20,40 @@ from ..vehicle.battery_state import CELSIUS
 
 SEGMENT_CHANNELS = {"current": "battery_current_A", "voltage": "battery_voltage_V",
                     "battery_heat": "battery_heat_W", "machine": "machine_heat_W",
-                    "inverter": "inverter_heat_W", "terminal": "terminal_power_W"}
+                    "inverter": "inverter_heat_W", "terminal": "terminal_power_W",
+                    "deploy": "deploy_power_W", "harvest": "harvest_power_W"}
+
+
+def is_counter(name: str) -> bool:
+    """Whether state ``name`` is a hybrid rule's energy counter ("E_deploy", "E_harvest")."""
+    return name.startswith("E_")
 
 
 def node_channel(name: str) -> str:
-    """The lap channel of state ``name``: "soc", or "T_<...>_degC"."""
-    return name if name == "soc" else f"{name}_degC"
+    """The lap channel of state ``name``: "soc", "E_<...>_J" or "T_<...>_degC"."""
+    return name if name == "soc" else f"{name}_J" if is_counter(name) else f"{name}_degC"
 
 
 def node_value(name: str, values):
     """A state's values [SI] in its channel's unit (a temperature in degC)."""
     values = np.asarray(values, float)
-    return values if name == "soc" else values - CELSIUS
+    return values if name == "soc" or is_counter(name) else values - CELSIUS
 
 
 def lap_inputs(lap, vehicle) -> tuple:
     """({INPUTS: (nseg,) W}, dt (nseg,) [s]) of a lap: the electric chain's powers
-    (``LossChain.electric_flows``) at the hub and braking powers of ``olap.lap.energy``."""
+    (``LossChain.electric_flows`` of the powertrain's ``electric_chain``) at the hub and
+    braking powers of ``olap.lap.energy``, the hub power's electric share the powertrain's
+    (``electric_hub_power``: all of it, or a hybrid's machine's) at the segments' mean
+    speeds."""
     from .energy import energy
 
-    pw = energy(lap, vehicle).powers
-    flows = vehicle.powertrain.chain.electric_flows(pw["hub"], pw["brake"])
+    pw, pt = energy(lap, vehicle).powers, vehicle.powertrain
     dt = np.diff(np.asarray(lap.t, float))
+    v = np.asarray(lap.v, float)
+    vm = (0.5 * (v[:-1] + v[1:]))[:len(dt)]
+    hub = pt.electric_hub_power(np.asarray(pw["hub"], float) + 0.0 * dt, vm)
+    flows = pt.electric_chain.electric_flows(hub, pw["brake"])
     return {k: np.asarray(v, float) + 0.0 * dt for k, v in flows.items()}, dt
 
 
@@ -92,7 +104,10 @@ def state_summary(lap) -> list:
     rows = []
     for name, (lo, hi) in states.bounds().items():
         values = np.asarray(ch[node_channel(name)], float)
-        if name == "soc":
+        if is_counter(name):
+            rows.append((f"{name[2:]} energy", float(values[-1]), hi, "J",
+                         bool(values.max() <= hi * (1 + 1e-6))))
+        elif name == "soc":
             rows.append(("final SOC", float(values[-1]), (lo, hi), "-",
                          bool(np.all(values >= lo - 1e-6) and np.all(values <= hi + 1e-6))))
         else:

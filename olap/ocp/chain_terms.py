@@ -65,14 +65,14 @@ def fuel_cut(engine) -> bool:
 def takes_braking(powertrain) -> bool:
     """Whether the powertrain takes a share of the braking force (the NLP's BRAKE_SHARES): an
     electric car's regeneration, a fuel-cut Willans engine's motoring (module docstring)."""
-    return powertrain.kind == "electric" or fuel_cut(powertrain.chain.engine)
+    return powertrain.kind in ("electric", "hybrid") or fuel_cut(powertrain.chain.engine)
 
 
 def braking_power_cap(powertrain, vm):
     """The braking power [W] at the wheels the powertrain takes at mean speed ``vm`` [m/s]:
     an electric car's ``regen_power``; a fuel-cut Willans engine's friction through the
     driveline, P_f(rpm(vm)) / eta_d (CasADi or numpy)."""
-    if powertrain.kind == "electric":
+    if powertrain.kind in ("electric", "hybrid"):  # a hybrid's machine harvests
         return powertrain.regen_power
     chain, rpm_of, eta_of = ocp_chain(powertrain)
     eta = chain.driveline.eta() if eta_of is None else eta_of(vm)

@@ -276,7 +276,8 @@ def variable_bounds(nlp, track, vehicle, limit=None):
         scale = lay.scale(name, mg)
         lbx[lay[name]], ubx[lay[name]] = np.divide(lo, scale), np.divide(hi, scale)
     lbx[lay["v"]] = np.maximum(lbx[lay["v"]], floor / V_SCALE)
-    for name in ("fd", "fb", "fbm", "fr", "fh"):  # forces (BRAKE_SHARES, HUB) >= 0
+    # forces (BRAKE_SHARES, HUB, the powertrain's own: a hybrid's fe) >= 0
+    for name in ("fd", "fb", "fbm", "fr", "fh") + tuple(vehicle.powertrain.controls):
         if name in lay:
             lbx[lay[name]] = 0.0
     if nlp.line == "free":
@@ -414,6 +415,9 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
         x[lay["fbm"]] = (brake - regen) / mg
     elif "fb" in lay:
         x[lay["fb"]] = brake / mg
+    if "fe" in lay:  # a hybrid's machine share: deploy first (``electric_hub_power``)
+        vm = np.maximum(0.5 * (v[:-1] + v[1:])[:nseg], 1.0)
+        x[lay["fe"]] = vehicle.powertrain.electric_hub_power(drive * vm, vm) / (vm * mg)
     ay = np.interp(s, lap.s, lap.ay)[:M]
     if nlp.line == "free":
         xi = lap.channels.get("xi_rad", np.zeros_like(lap.s))

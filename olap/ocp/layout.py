@@ -133,7 +133,8 @@ class Layout:
         forces = () if net else ("fd", "fbm" if regen else "fb")
         if planning is not None and not net and not vehicle.cornering_drag_in_dynamics:
             forces = forces + HUB  # the hub force the energy row counts (``HUB``)
-        control = forces + tuple(vehicle.ocp_segment_variables(line)) + ("fr",) * bool(regen)
+        control = forces + tuple(vehicle.ocp_segment_variables(line)) + \
+            tuple(vehicle.powertrain.controls) + ("fr",) * bool(regen)  # (a hybrid's "fe")
         scales = tuple(vehicle.ocp_scales(line).items()) + \
             tuple((k, group.scale(k)) for k in states)
         return cls(node=node, control=control, planning=planning is not None, nseg=int(nseg),

@@ -31,9 +31,10 @@ from .chain_terms import mean_speed
 def segment_inputs(car, st) -> dict:
     """{INPUTS: W} of a segment (module docstring): the chain without a cap on the
     recovered power (the NLP's row fr vm <= regen_power caps it, as the energy row's)."""
-    chain = replace(car.powertrain.chain, regen_power=math.inf)
+    pt = car.powertrain
+    chain = replace(pt.electric_chain, regen_power=math.inf)
     vm = mean_speed(st.node0.v, st.node1.v)
-    return chain.electric_flows(st.fd * vm, st.fr * vm)
+    return chain.electric_flows(pt.electric_drive(st) * vm, st.fr * vm)
 
 
 def state_rows(rows, states, car, st, loc) -> dict:
@@ -65,6 +66,9 @@ def state_bounds(lay, states, lbx, ubx) -> None:
         lbx[lay[name]], ubx[lay[name]] = lo / sc, hi / sc
         init = lay[f"{name}_init"]
         lbx[init] = ubx[init] = start[name] / sc
+        end = states.end_value(name, start[name])  # a rule's end (a hybrid's net SOC)
+        if end is not None:
+            lbx[lay[name][-1]] = ubx[lay[name][-1]] = end / sc
     for name, hi in states.end_limits:  # a reserve at the lap's last node
         last = lay[name][-1]
         ubx[last] = min(ubx[last], hi / states.scale(name))

@@ -25,7 +25,8 @@ import numpy as np
 
 from ..vehicle import G
 from . import road_frame
-from .chain_terms import braking_power_cap, hub_drive, net_hub_forces, segment_store_energy
+from .chain_terms import (braking_power_cap, hub_drive, mean_speed, net_hub_forces,
+                          segment_store_energy)
 from .layout import BRAKE_SHARES, HUB, V_SCALE, Local, Vars, data_names
 
 REGEN_INCENTIVE = 1e-4  # objective credit per unit of scaled regen force (see ``objective``)
@@ -313,20 +314,25 @@ def dynamics(rows: Rows, vehicle, car, st: SegmentState, line):
 
 
 # ---------------------------------------------------------------------- 4. path constraints
-def path_constraints(rows: Rows, vehicle, car, st: SegmentState, line, regen):
+def path_constraints(rows: Rows, vehicle, car, st: SegmentState, line, regen) -> dict:
     """The car's own rows (``vehicle.ocp_path_rows``: its grip at the end node and the
     trapezoidal grip over the segment), the powertrain envelope at the segment's mean speed
     vbar (eq. 5, 8b: ``drive_constraints(vbar, fd) <= 0``) and with a braking share fr
     (regeneration, a fuel-cut engine's motoring) fr (v0 + v1) / 2 <= ``braking_power_cap``
     (regen_power; a motored engine's friction at the wheels); fr <= fb holds by the bounds of
-    the braking force's shares, fb = fbm + fr: ``layout.BRAKE_SHARES``."""
+    the braking force's shares, fb = fbm + fr: ``layout.BRAKE_SHARES``; the powertrain's own
+    rows (``split_rows``: a hybrid's split of fd between its engine and its machine, its
+    caps). Returns the powertrain's channels ({name: expression})."""
     rows.extend(vehicle.ocp_path_rows(car, st, line))
     for row in car.drive_constraints(st.vbar, st.drive):
         rows.add(row, -math.inf, 0.0)
+    split, channels = car.powertrain.split_rows(st, mean_speed(st.node0.v, st.node1.v))
+    rows.extend(split)  # a hybrid's split of fd (``olap.vehicle.hybrid``), else none
     if regen:  # the powertrain's share of the braking force, within its power
         vm = 0.5 * (st.node0.v + st.node1.v)
         rows.add((st.fr * 0.5 * (st.node0.v + st.node1.v) -
                   braking_power_cap(car.powertrain, vm)) / (st.mg * V_SCALE), -math.inf, 0.0)
+    return channels
 
 
 def planning_rows(rows: Rows, loc: Local, st: SegmentState, term):
@@ -354,9 +360,9 @@ def segment(vehicle, layout, line, reg, planning=None, road=False) -> Segment:
                     vehicle.ocp_objective_terms(car, st, line))
     rows = Rows()
     dynamics(rows, vehicle, car, st, line)
-    path_constraints(rows, vehicle, car, st, line, regen)
+    split_channels = path_constraints(rows, vehicle, car, st, line, regen)
     hub_rows(rows, st, drag)
-    channels = dict(vehicle.ocp_channels(car, st, line))
+    channels = dict(vehicle.ocp_channels(car, st, line), **split_channels)
     if layout.states:  # the powertrain's states (olap.ocp.powertrain_states)
         from .powertrain_states import state_rows
 

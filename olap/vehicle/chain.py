@@ -506,7 +506,9 @@ class LossChain:
         the battery's terminals, > 0 discharging: the machines' electric input on the drive
         side minus what regeneration delivers), ``machine`` and ``inverter`` (the heat of all
         machines and of all inverters, drive and regeneration, standing losses counted once as
-        in ``loss_powers``: ``ElectricMachine.heat_split``). CasADi or numpy."""
+        in ``loss_powers``: ``ElectricMachine.heat_split``), ``deploy`` (the machines'
+        electric input driving) and ``harvest`` (their electric output regenerating: a
+        hybrid's rules count these per lap). CasADi or numpy."""
         p_in, conv = self._drive_side(p_hub, None, gear, None)
         _, mech, back = self._regen_side(p_brake, gear)
         m_drive, i_drive = self.machine.heat_split(p_in)
@@ -515,7 +517,7 @@ class LossChain:
         if self.machine.loss is None:  # a generator of efficiency eta_r loses (1 - eta_r) P
             m_regen, m_zero = mech - back, 0.0 * mech
         return {"terminal": conv - back, "machine": m_drive + m_regen - m_zero,
-                "inverter": i_drive + i_regen - i_zero}
+                "inverter": i_drive + i_regen - i_zero, "deploy": conv, "harvest": back}
 
     def regenerated(self, p_brake, gear=None):
         """The electric power [W] regeneration delivers to the battery's terminals (the braking

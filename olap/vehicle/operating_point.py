@@ -106,7 +106,7 @@ def smooth_chain(powertrain):
     chain = powertrain.chain
     engine = chain.engine
     needs_rpm = has_friction(engine) or is_table(engine)
-    shape = ice_shape(powertrain) if powertrain.kind == "ice" else None
+    shape = ice_shape(powertrain) if powertrain.kind in ("ice", "hybrid") else None
     rpm = (lambda v: spline_at(speed_spline(shape, "rpm"), v)) if needs_rpm else None
     per_gear = isinstance(chain.driveline.efficiency, tuple)
     return chain, rpm, (lambda v: spline_at(speed_spline(shape, "eta"), v)) if per_gear \

@@ -9,10 +9,13 @@ from dataclasses import fields
 
 from ..errors import VehicleError, check_keys
 from ..util.numeric import is_number
-from .powertrain import POWERTRAINS
+from .hybrid import Hybrid
+from .powertrain import POWERTRAINS as BASIC_POWERTRAINS
+
+POWERTRAINS = {**BASIC_POWERTRAINS, "hybrid": Hybrid}  # olap.vehicle.hybrid: ICE + machine
 from .stages import with_stages
 
-STAGES = ("engine_map", "fuel", "machine", "battery", "thermal")  # sub-tables: olap.vehicle.stages
+STAGES = ("engine_map", "fuel", "machine", "battery", "thermal", "hybrid")  # sub-tables: olap.vehicle.stages
 
 
 def check_numbers(obj, where: str, rules) -> None:
@@ -71,8 +74,8 @@ def parse_powertrain(pt, extra_keys=()):
             vals[k] = tuple(number(x, f"vehicle.powertrain.{k}[{i}]") for i, x in enumerate(val))
         else:
             vals[k] = number(val, f"vehicle.powertrain.{k}")
-    if kind == "ice":
+    if kind in ("ice", "hybrid"):
         for k in ("rpm", "torque", "gear_ratios"):
             if k not in vals:
-                raise VehicleError(f"[vehicle.powertrain] (type = 'ice'): missing key '{k}'")
+                raise VehicleError(f"[vehicle.powertrain] (type = '{kind}'): missing key '{k}'")
     return with_stages(pt_cls(**vals), stages, set(vals))

@@ -50,6 +50,11 @@ class PowerLimited:
     drive_efficiency: float = 1.0
     kind = "power"
     states = None  # no powertrain states (``Electric.states``)
+    controls = ()  # no OCP controls of its own (``olap.vehicle.hybrid.Hybrid.controls``)
+
+    def split_rows(self, st, vm) -> tuple:
+        """(rows, channels) of its own in an OCP segment: none (``Hybrid.split_rows``)."""
+        return [], {}
 
     def __post_init__(self):
         _positive(self, "max_power")
@@ -108,6 +113,8 @@ class Electric:
     # (olap.vehicle.powertrain_states.PowertrainStates); None: none, the lap as before
     states: object | None = None
     kind = "electric"
+    controls = ()
+    split_rows = PowerLimited.split_rows
 
     def __post_init__(self):
         for key in ("max_power", "max_torque", "gear_ratio", "wheel_radius"):
@@ -150,6 +157,19 @@ class Electric:
         return self.drive_efficiency
 
     @property
+    def electric_chain(self) -> LossChain:
+        """The chain the battery's states see: the whole ``chain``."""
+        return self.chain
+
+    def electric_hub_power(self, p_hub, v):
+        """The machine's share [W] of the hub power ``p_hub``: all of it."""
+        return p_hub
+
+    def electric_drive(self, st):
+        """The machine's drive force [N] of an OCP segment ``st``: its fd."""
+        return st.fd
+
+    @property
     def chain(self) -> LossChain:
         """The reduction, the machine (``machine``, else one with ``drive_efficiency`` battery
         to wheel and ``regen_efficiency`` back) and the ``battery``."""
@@ -186,6 +206,8 @@ class ICE:
     #                           it sets fuel_energy_density to its own
     kind = "ice"
     states = None  # no powertrain states (``Electric.states``)
+    controls = ()
+    split_rows = PowerLimited.split_rows
 
     def __post_init__(self):
         w = "vehicle.powertrain"
@@ -363,9 +385,10 @@ OCP_PARAMETERS = {
     "electric": ("max_power", "max_torque", "drive_efficiency", "regen_power",
                  "regen_efficiency"),
     "ice": ("torque_factor", "engine_efficiency"),
+    "hybrid": ("torque_factor", "engine_efficiency"),  # olap.vehicle.hybrid
 }
 POWER_PARAMETER = {"power": "powertrain.max_power", "electric": "powertrain.max_power",
-                   "ice": "powertrain.torque_factor"}  # "power" in gradients and sweeps
+                   "ice": "powertrain.torque_factor", "hybrid": "powertrain.torque_factor"}  # "power" in gradients and sweeps
 
 
 def parameter_names(powertrain) -> tuple:
@@ -381,7 +404,7 @@ def superseded(powertrain) -> dict:
     ``engine_efficiency`` where it has an ``engine_map``, its ``fuel_energy_density`` where it
     has a ``fuel`` (which sets it)."""
     out = {}
-    if powertrain.kind == "ice":
+    if powertrain.kind in ("ice", "hybrid"):
         if powertrain.engine_map is not None:
             out["engine_efficiency"] = ("its engine is its [vehicle.powertrain.engine_map]: vary "
                                         "that map's own figures (e.g. powertrain.engine_map."

@@ -27,7 +27,9 @@ import numpy as np
 
 from ..errors import SolverError, VehicleError
 
-INPUTS = ("terminal", "machine", "inverter")  # W: LossChain.electric_flows' keys
+# W: LossChain.electric_flows' keys (the machine's electric input driving, "deploy", and its
+# output harvesting, "harvest": the inputs of a hybrid's per-lap energy counters)
+INPUTS = ("terminal", "machine", "inverter", "deploy", "harvest")
 OUTPUTS = ("current", "voltage", "battery_heat")  # A, V, W at the segment's midpoint
 T_SCALE = 100.0  # K: the NLP holds T / T_SCALE
 STEP_TOL = 1e-12  # the forward integration's fixed point, on the scaled states
@@ -48,6 +50,12 @@ class PowertrainStates:
     # {name: upper bound at the lap's last node} (``with_start``'s ``end``: a reserve a
     # stint's lap leaves for the next), likewise no part of the structure
     end_limits: tuple = field(default=(), compare=False, hash=False)
+    # energy counters of a hybrid's rules per lap: ((name, input, cap [J]), ...): the state
+    # E = int u[input] dt [J] from 0 at the lap's start, within [0, cap] at every node
+    counters: tuple = ()
+    # the net SOC change a lap must end with (SOC_end = SOC_start + soc_net: the last node's
+    # bounds), or None: free
+    soc_net: float | None = None
 
     def __post_init__(self):
         if self.battery is None and self.thermal is None:
@@ -63,11 +71,14 @@ class PowertrainStates:
     def names(self) -> tuple:
         """The state names, in order: "soc" (with a battery), then the temperatures."""
         return ("soc",) * (self.battery is not None) + \
-            (self.thermal.states if self.thermal is not None else ())
+            (self.thermal.states if self.thermal is not None else ()) + \
+            tuple(name for name, _, _ in self.counters)
 
     def scale(self, name) -> float:
-        """The NLP's scale of state ``name``: 1 for SOC, T_SCALE for a temperature."""
-        return 1.0 if name == "soc" else T_SCALE
+        """The NLP's scale of state ``name``: 1 for SOC, T_SCALE for a temperature, a
+        counter's cap [J]."""
+        caps = {name: cap for name, _, cap in self.counters}
+        return 1.0 if name == "soc" else caps[name] if name in caps else T_SCALE
 
     def bounds(self) -> dict:
         """{name: (lo, hi)} at every node: the SOC window, each temperature's limit."""
@@ -76,6 +87,7 @@ class PowertrainStates:
             out["soc"] = (self.battery.soc_min, self.battery.soc_max)
         if self.thermal is not None:
             out.update({k: (-math.inf, hi) for k, (_, hi) in self.thermal.limits().items()})
+        out.update({name: (0.0, cap) for name, _, cap in self.counters})
         return out
 
     def start(self) -> dict:
@@ -87,7 +99,12 @@ class PowertrainStates:
         if self.thermal is not None:
             out.update({k: lo for k, (lo, _) in self.thermal.limits().items()})
         out.update(dict(self.start_values))
+        out.update({name: 0.0 for name, _, _ in self.counters})  # per lap: from 0
         return out
+
+    def end_value(self, name, start):
+        """The value ``name`` must end a lap at, or None: SOC = start + ``soc_net``."""
+        return start + self.soc_net if name == "soc" and self.soc_net is not None else None
 
     def with_start(self, values: dict, tol: float = 1e-6, end: dict | None = None):
         """The group starting at ``values`` {name: SI value} (the others as they were), each
@@ -95,7 +112,10 @@ class PowertrainStates:
         end at IPOPT's bound relaxation, is clipped onto it; further is a VehicleError);
         ``end``: {name: upper bound [SI] at the lap's last node} (None: as it was)."""
         bounds, out = self.bounds(), dict(self.start_values)
+        counted = {name for name, _, _ in self.counters}
         for name, val in values.items():
+            if name in counted:  # a rule's counter starts every lap at 0
+                continue
             if name not in bounds:
                 raise VehicleError(f"powertrain state {name!r}: allowed: {', '.join(self.names)}")
             lo, hi = bounds[name]
@@ -127,6 +147,7 @@ class PowertrainStates:
                    "battery_heat": heat["battery"]}
         if self.thermal is not None:
             rate.update(self.thermal.rates(x, heat))
+        rate.update({name: u[inp] for name, inp, _ in self.counters})
         return rate, out
 
     def step(self, x0: dict, x1: dict, u: dict, dt):

@@ -32,7 +32,8 @@ from ..errors import VehicleError, check_keys
 from .chain import (RPM, Battery, ElectricMachine, EngineMap, Fuel, WillansEngine)
 from .states_file import STATE_KEYS, parse_states
 
-STAGE_KEYS = {"ice": ("engine_map", "fuel"), "electric": ("machine", "battery", "thermal")}
+STAGE_KEYS = {"ice": ("engine_map", "fuel"), "electric": ("machine", "battery", "thermal"),
+              "hybrid": ("engine_map", "fuel", "machine", "battery", "thermal", "hybrid")}
 W = "vehicle.powertrain"
 BAR = 1.0e5  # Pa
 HEYWOOD_FMEP_BAR = (0.97, 0.15, 0.05)  # Heywood 1988 eq. 13.15, bar, n in 1000 rpm
@@ -217,6 +218,8 @@ def with_stages(powertrain, stages: dict, given: set):
             raise VehicleError(f"[{W}.{key}]: not a stage of a type = '{kind}' powertrain "
                                f"(allowed: {', '.join(allowed) or 'none'})")
     conflicts(kind, given, stages)
+    if kind == "hybrid":
+        return hybrid_stages(powertrain, stages)
     out = {}
     if kind == "ice":
         fuel = parse_fuel(stages["fuel"]) if "fuel" in stages else None
@@ -237,3 +240,42 @@ def with_stages(powertrain, stages: dict, given: set):
             if states is not None:
                 out["states"] = states
     return replace(powertrain, **out) if out else powertrain
+
+
+def hybrid_stages(powertrain, stages: dict):
+    """A hybrid's stages (``olap.vehicle.hybrid``): the ICE's engine map and fuel, the
+    machine (required), the battery with its SOC state (required), the thermal states, and
+    the rules of ``[vehicle.powertrain.hybrid]`` (their energy counters as states), checked
+    for a lap that can meet them (``check_feasible``)."""
+    from dataclasses import replace
+
+    from .hybrid import COUNTERS, check_feasible, parse_rules
+
+    for key in ("machine", "battery"):
+        if key not in stages:
+            raise VehicleError(f"[{W}] (type = 'hybrid'): missing [{W}.{key}] (the electric "
+                               f"machine's loss model, the battery with soc_start)")
+    out = {"rules": parse_rules(stages.get("hybrid", {}))}
+    fuel = parse_fuel(stages["fuel"]) if "fuel" in stages else None
+    if fuel is not None:
+        out["fuel"] = fuel
+    if "engine_map" in stages:
+        out["engine_map"] = parse_engine_map(stages["engine_map"], powertrain,
+                                             fuel or powertrain.chain.fuel)
+        if "rpm" in stages["engine_map"] and np.isfinite(out["rules"].fuel_flow_max):
+            raise VehicleError(f"[{W}.hybrid].fuel_flow_max_kg_h needs a Willans engine_map "
+                               f"(model = 'willans') or none: a table's fuel flow has no "
+                               f"smooth form in the OCP")
+    out["machine"] = parse_machine(stages["machine"])
+    out["battery"] = parse_battery(stages["battery"])
+    states = parse_states(stages, out["machine"].machines, out["battery"])
+    if states is None or states.battery is None:
+        raise VehicleError(f"[{W}.battery] (type = 'hybrid'): give soc_start (the SOC is a "
+                           f"state: the rules hold it per lap)")
+    rules = out["rules"]
+    counters = tuple((name, inp, rules.energy_cap(rule)) for name, inp, rule in COUNTERS
+                     if np.isfinite(rules.energy_cap(rule)))
+    out["states"] = replace(states, counters=counters, soc_net=rules.soc_net_per_lap)
+    pt = replace(powertrain, **out)
+    check_feasible(pt)
+    return pt
