@@ -44,15 +44,17 @@ def lap_inputs(lap, vehicle) -> tuple:
     """({INPUTS: (nseg,) W}, dt (nseg,) [s]) of a lap: the electric chain's powers
     (``LossChain.electric_flows`` of the powertrain's ``electric_chain``) at the hub and
     braking powers of ``olap.lap.energy``, the hub power's electric share the powertrain's
-    (``electric_hub_power``: all of it, or a hybrid's machine's) at the segments' mean
-    speeds."""
+    (``electric_hub_power``: all of it, or a hybrid's machine's; a hybrid's OCP lap its own
+    ``deploy_N``) at the segments' mean speeds."""
     from .energy import energy
 
     pw, pt = energy(lap, vehicle).powers, vehicle.powertrain
     dt = np.diff(np.asarray(lap.t, float))
     v = np.asarray(lap.v, float)
     vm = (0.5 * (v[:-1] + v[1:]))[:len(dt)]
-    hub = pt.electric_hub_power(np.asarray(pw["hub"], float) + 0.0 * dt, vm)
+    share = lap.channels.get("deploy_N")  # a hybrid's OCP lap: its machine's force
+    hub = pt.electric_hub_power(np.asarray(pw["hub"], float) + 0.0 * dt, vm) if share is None \
+        else np.asarray(share, float)[:len(dt)] * vm
     flows = pt.electric_chain.electric_flows(hub, pw["brake"])
     return {k: np.asarray(v, float) + 0.0 * dt for k, v in flows.items()}, dt
 

@@ -46,7 +46,8 @@ def state_rows(rows, states, car, st, loc) -> dict:
     x0 = ca.vertcat(*(loc.x_prev[k] for k in names))
     x1 = ca.vertcat(*(loc.u[k] for k in names))
     u = segment_inputs(car, st)
-    res, out = segment_function(states)(x0, x1, ca.vertcat(*(u[k] for k in INPUTS)), st.dt)
+    res, out = segment_function(states)(x0, x1, ca.vertcat(*(u[k] for k in states.inputs)),
+                                        st.dt)
     for i in range(len(names)):
         rows.add(res[i] * st.nseg, 0.0, 0.0)
     channels = {SEGMENT_CHANNELS[k]: u[k] for k in INPUTS}

@@ -432,8 +432,9 @@ def without_stages(powertrain):
     set its fuel_energy_density)."""
     from dataclasses import replace
 
-    keys = {"ice": ("engine_map", "fuel"), "electric": ("machine", "battery", "states")}
+    keys = {"ice": ("engine_map", "fuel"), "electric": ("machine", "battery", "states"),
+            "hybrid": ("engine_map", "fuel")}  # (a hybrid keeps its machine: its SOC rules)
     out = {k: None for k in keys.get(powertrain.kind, ())}
-    if powertrain.kind == "ice" and powertrain.fuel is not None:  # its density was the fuel's
+    if powertrain.kind in ("ice", "hybrid") and powertrain.fuel is not None:  # its density was the fuel's
         out["fuel_energy_density"] = ICE.fuel_energy_density  # the paper's 9.6111 kWh/L
     return replace(powertrain, **out)

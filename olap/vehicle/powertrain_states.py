@@ -74,6 +74,12 @@ class PowertrainStates:
             (self.thermal.states if self.thermal is not None else ()) + \
             tuple(name for name, _, _ in self.counters)
 
+    @property
+    def inputs(self) -> tuple:
+        """The inputs the group's step takes (INPUTS' keys): the chain's terminal power and
+        heat, then each counter's input."""
+        return INPUTS[:3] + tuple(inp for _, inp, _ in self.counters)
+
     def scale(self, name) -> float:
         """The NLP's scale of state ``name``: 1 for SOC, T_SCALE for a temperature, a
         counter's cap [J]."""
@@ -172,7 +178,7 @@ class PowertrainStates:
         for k in self.names:
             nodes[k][0] = x[k]
         for i in range(n):
-            ui = {k: float(u[k][i]) for k in INPUTS}
+            ui = {k: float(u[k][i]) if k in u else 0.0 for k in INPUTS}  # (none: 0 W)
             x1 = dict(x)
             for _ in range(STEP_ITER):
                 xm = {k: 0.5 * (x[k] + x1[k]) for k in self.names}
@@ -196,18 +202,19 @@ class PowertrainStates:
 @lru_cache(maxsize=16)
 def segment_function(states: PowertrainStates):
     """The CasADi Function of one segment's step, built once per group: (x0, x1 [the states
-    scaled, ``scale``], u [INPUTS, W], dt [s]) -> (residuals, outputs [OUTPUTS, with a
+    scaled, ``scale``], u [the group's ``inputs``, W], dt [s]) -> (residuals, outputs [OUTPUTS, with a
     battery])."""
     import casadi as ca
 
     n = len(states.names)
     x0, x1 = ca.SX.sym("x0", n), ca.SX.sym("x1", n)
-    u, dt = ca.SX.sym("u", len(INPUTS)), ca.SX.sym("dt")
+    u, dt = ca.SX.sym("u", len(states.inputs)), ca.SX.sym("dt")
 
     def named(z):
         return {k: z[i] * states.scale(k) for i, k in enumerate(states.names)}
 
-    res, out = states.step(named(x0), named(x1), {k: u[i] for i, k in enumerate(INPUTS)}, dt)
+    res, out = states.step(named(x0), named(x1), {k: u[i] for i, k in enumerate(states.inputs)},
+                           dt)
     outs = [out[k] for k in OUTPUTS if k in out] or [ca.SX(0)]
     return ca.Function("powertrain_states", [x0, x1, u, dt],
                        [ca.vertcat(*(res[k] for k in states.names)), ca.vertcat(*outs)])

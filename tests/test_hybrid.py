@@ -1,0 +1,150 @@
+"""The hybrid powertrain (issue 33, deliverable 3: olap.vehicle.hybrid): an ICE and an
+electric machine whose split the OCP chooses at every segment under deploy and harvest
+rules, the battery's SOC a state. Closed forms and bounds: a charge-sustaining lap ends at
+its start SOC, every cap holds at every segment, a rule no lap can meet is an error naming
+it, and the optimal deployment beats a flat one of the same energy."""
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import olap
+from olap.errors import VehicleError
+from olap.vehicle import load_vehicle
+
+ROOT = Path(__file__).resolve().parents[1]
+LMDH = ROOT / "problems" / "vehicles" / "lmdh_hybrid.toml"
+# IPOPT's tolerances on the scaled rows (tol 1e-8 ... constr_viol_tol 1e-8 of O(1) rows) and its
+# bound relaxation (bound_relax_factor 1e-8 of a bound): a cap holds to 1e-6 of itself
+REL = 1e-6
+
+
+def table():
+    return tomllib.loads(LMDH.read_text())["vehicle"]
+
+
+def car_of(d):
+    return load_vehicle(d)
+
+
+@pytest.fixture(scope="module")
+def estoril():
+    return olap.Track.from_file(ROOT / "tracks" / "estoril.toml", ds=5.0)
+
+
+@pytest.fixture(scope="module")
+def lap(estoril):
+    return olap.solve_ocp(estoril, load_vehicle(LMDH), line="fixed")
+
+
+def seg(ch, name, n):
+    return np.asarray(ch[name], float)[:n]
+
+
+# ---------------------------------------------------------------------- the file
+@pytest.mark.parametrize("key, value, says", [
+    ("deploy_power_max_kw", -5.0, "deploy_power_max_kw = -5.0: must be a finite number > 0"),
+    ("harvest_energy_per_lap_mj", "a lot", "harvest_energy_per_lap_mj = 'a lot'"),
+    ("fuel_flow_max_kg_h", 0.0, "fuel_flow_max_kg_h = 0.0: must be a finite number > 0"),
+    ("soc_net_per_lap", 1.5, "soc_net_per_lap = 1.5: must be a number in [-1, 1]"),
+    ("deploy_per_lap", 1.0, "unknown key 'deploy_per_lap'"),
+])
+def test_bad_rule_names_its_key(key, value, says):
+    d = table()
+    d["powertrain"]["hybrid"][key] = value
+    with pytest.raises(VehicleError) as err:
+        car_of(d)
+    assert says in str(err.value)
+
+
+def test_hybrid_needs_machine_and_soc():
+    d = table()
+    del d["powertrain"]["machine"]
+    with pytest.raises(VehicleError, match=r"missing \[vehicle.powertrain.machine\]"):
+        car_of(d)
+    d = table()
+    del d["powertrain"]["battery"]["soc_start"]
+    with pytest.raises(VehicleError, match="soc_start"):
+        car_of(d)
+
+
+def test_rule_no_lap_can_meet_is_an_error_naming_it():
+    """A net SOC gain of 0.3 of the 1.35 kWh pack needs at least Q V_min dSOC = 0.3 x 1.35
+    x 3.6 MJ = 1.458 MJ into the cells (the chemical energy int V I dt >= Q V_min dSOC), but
+    0.5 MJ of harvest a lap is allowed: refused before any solve, naming both rules."""
+    d = table()
+    d["powertrain"]["hybrid"].update(soc_net_per_lap=0.3, harvest_energy_per_lap_mj=0.5)
+    with pytest.raises(VehicleError) as err:
+        car_of(d)
+    msg = str(err.value)
+    assert "soc_net_per_lap = 0.3" in msg and "harvest_energy_per_lap_mj" in msg
+    assert "1.46 MJ" in msg and "0.5 MJ" in msg
+    # a target outside the SOC window [0.2, 0.9] from 0.55
+    d = table()
+    d["powertrain"]["hybrid"]["soc_net_per_lap"] = -0.4
+    with pytest.raises(VehicleError, match=r"soc_net_per_lap = -0.4: the lap would end at SOC 0.15"):
+        car_of(d)
+
+
+# ---------------------------------------------------------------------- the OCP
+def test_charge_sustaining_lap_ends_at_its_start_soc(lap):
+    """soc_net_per_lap = 0: the last node's SOC is fixed at the first's (a bound: IPOPT
+    makes a fixed variable a parameter, so to round-off; 1e-9 allows its bound relaxation)."""
+    assert lap.success, lap.message
+    soc = np.asarray(lap.channels["soc"], float)
+    assert abs(soc[-1] - soc[0]) < 1e-9
+    assert soc.min() >= 0.2 - 1e-8 and soc.max() <= 0.9 + 1e-8
+    # the machine did work: it deployed and harvested (else the test would be empty)
+    e = np.asarray(lap.channels["E_deploy_J"], float)
+    assert e[-1] > 0.5e6
+
+
+def test_caps_hold_at_every_segment(lap):
+    """Every rule of the file at every segment (REL: IPOPT's tolerances): the deploy power
+    fe v / eta_e <= 50 kW, the machine's force, the harvest fr v <= 200 kW, the system's
+    fd v <= 500 kW, the ICE's share >= 0 and within its envelope, the deploy energy a lap
+    <= 0.9 MJ (at every node: the counter is monotone)."""
+    pt = lap.vehicle.powertrain
+    n = len(lap.v) - 1
+    v = np.asarray(lap.v, float)
+    vm = 0.5 * (v[:-1] + v[1:])
+    ch = lap.channels
+    fe, f_ice, fr = seg(ch, "deploy_N", n), seg(ch, "ice_N", n), seg(ch, "regen_N", n)
+    fd = seg(ch, "fd_N", n)
+    assert fe.min() >= -REL * pt.electric_max_force
+    assert f_ice.min() >= -REL * 1e4
+    np.testing.assert_allclose(fe + f_ice, fd, atol=1e-6 * fd.max())
+    assert np.all(fe * vm / pt.electric_driveline_efficiency <= 50e3 * (1 + REL))
+    assert np.all(fe <= pt.electric_max_force * (1 + REL))
+    assert np.all(fr * vm <= 200e3 * (1 + REL))
+    assert np.all(fd * vm <= 500e3 * (1 + REL))
+    e = np.asarray(ch["E_deploy_J"], float)
+    assert np.all(e <= 0.9e6 * (1 + REL)) and np.all(np.diff(e) >= -1e-3)
+    assert e[-1] > 0.9e6 * (1 - 1e-4)  # the allowance binds: all of it is spent
+    # the deploy power reaches its cap somewhere (the cap is a rule, not a bystander)
+    assert (fe * vm / pt.electric_driveline_efficiency).max() > 50e3 * (1 - 1e-3)
+
+
+def test_optimal_deployment_beats_a_flat_one(estoril, lap):
+    """The same energy deployed flat: a deploy cap P_flat = E / t_on (E the optimal lap's
+    deploy energy at the machine's electric side x eta, t_on the time it drives) spreads it
+    evenly over the time on power. The flat car's feasible set is within the optimal car's
+    (a lower cap), so its lap cannot be faster; the optimum places the energy where it buys
+    most time (measured: the note quotes the margin)."""
+    d = table()
+    n = len(lap.v) - 1
+    dt = np.diff(np.asarray(lap.t, float))
+    fd = seg(lap.channels, "fd_N", n)
+    t_on = float(dt[fd > 1.0].sum())
+    e_opt = float(np.asarray(lap.channels["E_deploy_J"])[-1])
+    p_flat = e_opt * 0.93 / t_on  # W at the shaft (the machine's efficiency 0.93)
+    d["powertrain"]["hybrid"]["deploy_power_max_kw"] = p_flat / 1e3
+    flat = olap.solve_ocp(estoril, car_of(d), line="fixed")
+    assert flat.success, flat.message
+    e_flat = float(np.asarray(flat.channels["E_deploy_J"])[-1])
+    assert e_flat <= e_opt * (1 + REL)
+    margin = flat.time - lap.time
+    assert margin > 0.05, (flat.time, lap.time, p_flat)
