@@ -128,23 +128,31 @@ def test_caps_hold_at_every_segment(lap):
     assert (fe * vm / pt.electric_driveline_efficiency).max() > 50e3 * (1 - 1e-3)
 
 
-def test_optimal_deployment_beats_a_flat_one(estoril, lap):
-    """The same energy deployed flat: a deploy cap P_flat = E / t_on (E the optimal lap's
-    deploy energy at the machine's electric side x eta, t_on the time it drives) spreads it
-    evenly over the time on power. The flat car's feasible set is within the optimal car's
-    (a lower cap), so its lap cannot be faster; the optimum places the energy where it buys
-    most time (measured: the note quotes the margin)."""
+def test_optimal_deployment_beats_a_flat_one(estoril):
+    """The same deploy energy spread flat: a deploy cap P_flat, first E eta / t_on (E the
+    optimal lap's deploy energy, t_on its time on power), scaled until the flat lap spends E
+    to 1 % (with no net-SOC rule, so that both may spend all 0.9 MJ). A lower cap is a
+    smaller feasible set, so the flat lap cannot be faster; the optimum places the energy
+    where it buys most time. Measured (bench/bench_hybrid.py --soc-free): 0.33 s a lap, of
+    the 0.745 s the whole 0.9 MJ buys over no deployment; 1 % of the energy short is worth
+    ~0.01 s of it, so the margin asserted is 0.2 s."""
     d = table()
-    n = len(lap.v) - 1
-    dt = np.diff(np.asarray(lap.t, float))
-    fd = seg(lap.channels, "fd_N", n)
-    t_on = float(dt[fd > 1.0].sum())
-    e_opt = float(np.asarray(lap.channels["E_deploy_J"])[-1])
-    p_flat = e_opt * 0.93 / t_on  # W at the shaft (the machine's efficiency 0.93)
-    d["powertrain"]["hybrid"]["deploy_power_max_kw"] = p_flat / 1e3
-    flat = olap.solve_ocp(estoril, car_of(d), line="fixed")
-    assert flat.success, flat.message
-    e_flat = float(np.asarray(flat.channels["E_deploy_J"])[-1])
-    assert e_flat <= e_opt * (1 + REL)
-    margin = flat.time - lap.time
-    assert margin > 0.05, (flat.time, lap.time, p_flat)
+    d["powertrain"]["hybrid"]["soc_net_per_lap"] = "free"
+    opt = olap.solve_ocp(estoril, car_of(d), line="fixed")
+    assert opt.success, opt.message
+    n = len(opt.v) - 1
+    dt = np.diff(np.asarray(opt.t, float))
+    t_on = float(dt[seg(opt.channels, "fd_N", n) > 1.0].sum())
+    e_opt = float(np.asarray(opt.channels["E_deploy_J"])[-1])
+    assert e_opt == pytest.approx(0.9e6, rel=1e-4)
+    p_flat = e_opt * d["powertrain"]["machine"]["efficiency"] / t_on
+    for _ in range(4):
+        d["powertrain"]["hybrid"]["deploy_power_max_kw"] = p_flat / 1e3
+        flat = olap.solve_ocp(estoril, car_of(d), line="fixed", warm_start=opt)
+        assert flat.success, flat.message
+        e_flat = float(np.asarray(flat.channels["E_deploy_J"])[-1])
+        if abs(e_flat / e_opt - 1) < 0.01:
+            break
+        p_flat *= (e_opt / e_flat) ** 2  # (the energy spent grows slower than the cap)
+    assert abs(e_flat / e_opt - 1) < 0.01, (e_flat, p_flat)
+    assert flat.time - opt.time > 0.2, (flat.time, opt.time, p_flat)
