@@ -156,3 +156,29 @@ def test_optimal_deployment_beats_a_flat_one(estoril):
         p_flat *= (e_opt / e_flat) ** 2  # (the energy spent grows slower than the cap)
     assert abs(e_flat / e_opt - 1) < 0.01, (e_flat, p_flat)
     assert flat.time - opt.time > 0.2, (flat.time, opt.time, p_flat)
+
+
+def test_five_lap_stint_keeps_soc_within_its_window(estoril, lap):
+    """A 5-lap stint from SOC 0.3 with no net-SOC rule (olap.planning.carried: each lap
+    from where the last ended): each lap spends its 0.9 MJ allowance while the pack lasts,
+    the window's floor 0.2 binds (lap 3 measured) and from there the laps are
+    charge-sustaining, as slow as the charge-sustaining lap of the file (the same rule, now
+    by the window: to IPOPT's tolerance, 1e-3 s); every node of every lap within the
+    window (1e-8: the bound relaxation)."""
+    from olap.planning.carried import carried_stint
+
+    d = table()
+    d["powertrain"]["hybrid"]["soc_net_per_lap"] = "free"
+    d["powertrain"]["battery"]["soc_start"] = 0.3
+    st = carried_stint(estoril, car_of(d), laps=5, line="fixed")
+    assert len(st.laps) == 5
+    for x in st.laps:
+        soc = np.asarray(x.channels["soc"], float)
+        assert soc.min() >= 0.2 - 1e-8 and soc.max() <= 0.9 + 1e-8
+        assert np.asarray(x.channels["E_deploy_J"], float).max() <= 0.9e6 * (1 + REL)
+    for a, b in zip(st.laps, st.laps[1:]):  # the next lap starts where the last ended
+        assert np.asarray(b.channels["soc"])[0] == pytest.approx(
+            np.asarray(a.channels["soc"])[-1], abs=1e-6)
+    assert "soc" in st.rows[-1][4]  # the window's floor binds at the end
+    assert st.times[-1] == pytest.approx(lap.time, abs=1e-3)
+    assert st.times[0] < st.times[-1]

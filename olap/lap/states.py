@@ -119,5 +119,6 @@ def state_summary(lap) -> list:
     return rows
 
 
-__all__ = ["SEGMENT_CHANNELS", "channels_of", "integrate_lap", "lap_inputs", "node_channel",
+__all__ = ["SEGMENT_CHANNELS", "channels_of", "integrate_lap", "is_counter", "lap_inputs",
+           "node_channel",
            "state_channels", "state_summary"]

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SolverError
-from ..lap.states import node_channel, node_value
+from ..lap.states import is_counter, node_channel, node_value
 
 BOUND_TOL = 1e-4  # a state within this of its bound (in its scale's units) binds it
 # K: a lap's end leaves each coolant loop this far below its limit. A lap that ends with its
@@ -101,13 +101,16 @@ def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict 
             err.partial = CarriedStint(laps=tuple(out), rows=tuple(rows))  # the laps before
             raise err
         end = {n: float(np.asarray(lap.channels[node_channel(n)])[-1]) for n in states.names}
-        end = {n: (v if n == "soc" else v + 273.15) for n, v in end.items()}
+        end = {n: (v if n == "soc" or is_counter(n) else v + 273.15) for n, v in end.items()}
         binding = []
         for n in states.names:
             ch = np.asarray(lap.channels[node_channel(n)], float)
             lo, hi = (node_value(n, b) for b in bounds[n])
-            tol = BOUND_TOL * (1.0 if n == "soc" else 100.0)
-            if np.any(ch >= hi - tol) or np.any(ch <= lo + tol):
+            tol = BOUND_TOL * states.scale(n)
+            if is_counter(n):  # a hybrid's energy a lap, from 0: binding at its cap
+                if ch.max() >= hi - tol:
+                    binding.append(n)
+            elif np.any(ch >= hi - tol) or np.any(ch <= lo + tol):
                 binding.append(n)
             elif ends and n in ends and ch[-1] >= node_value(n, ends[n]) - tol:
                 binding.append(f"{n} (reserve)")  # its end held below the limit
