@@ -52,16 +52,22 @@ def main():
     t_on = float(dt[np.asarray(opt.channels["fd_N"], float)[:n] > 1.0].sum())
     e_opt = float(np.asarray(opt.channels["E_deploy_J"])[-1])
     eta = d["powertrain"]["machine"]["efficiency"]
-    p_flat = e_opt * eta / t_on  # the energy evenly over the time on power, then the cap
-    for _ in range(8):           # scaled until the flat lap spends the same energy (0.5 %)
+    # flat: the same energy spread evenly over the time on power, P_flat = E eta / t_on at the
+    # shaft (the allowance E kept); where the engine is below full load the machine's share
+    # changes no time, so the OCP may leave part of P_flat unused there: the lap is the one of
+    # P_flat deployed wherever on power, whose energy P_flat t_on' / eta it quotes
+    # (then once more over the flat lap's own time on power)
+    t_on_flat = t_on
+    for _ in range(2):
+        p_flat = e_opt * eta / t_on_flat
         d["powertrain"]["hybrid"]["deploy_power_max_kw"] = p_flat / 1e3
         t0 = time.perf_counter()
         flat = olap.solve_ocp(track, load_vehicle(d), line=a.line, warm_start=opt)
-        e_flat = float(np.asarray(flat.channels["E_deploy_J"])[-1])
         row(f"flat ({p_flat / 1e3:.2f} kW cap)", flat, time.perf_counter() - t0)
-        if abs(e_flat / e_opt - 1) < 0.005:
-            break
-        p_flat *= (e_opt / e_flat) ** 2  # (the energy grows slower than the cap)
+        dtf = np.diff(np.asarray(flat.t, float))
+        t_on_flat = float(dtf[np.asarray(flat.channels["fd_N"], float)[:n] > 1.0].sum())
+        print(f"  at its cap wherever on power ({t_on_flat:.2f} s): "
+              f"{p_flat * t_on_flat / eta / 1e6:.4f} MJ")
     d["powertrain"]["hybrid"]["deploy_energy_per_lap_mj"] = 1e-9
     d["powertrain"]["hybrid"]["soc_net_per_lap"] = "free"
     t0 = time.perf_counter()

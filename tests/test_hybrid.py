@@ -128,34 +128,33 @@ def test_caps_hold_at_every_segment(lap):
     assert (fe * vm / pt.electric_driveline_efficiency).max() > 50e3 * (1 - 1e-3)
 
 
-def test_optimal_deployment_beats_a_flat_one(estoril):
-    """The same deploy energy spread flat: a deploy cap P_flat, first E eta / t_on (E the
-    optimal lap's deploy energy, t_on its time on power), scaled until the flat lap spends E
-    to 1 % (with no net-SOC rule, so that both may spend all 0.9 MJ). A lower cap is a
-    smaller feasible set, so the flat lap cannot be faster; the optimum places the energy
-    where it buys most time. Measured (bench/bench_hybrid.py --soc-free): 0.33 s a lap, of
-    the 0.745 s the whole 0.9 MJ buys over no deployment; 1 % of the energy short is worth
-    ~0.01 s of it, so the margin asserted is 0.2 s."""
+def test_optimal_deployment_beats_a_flat_one(estoril, lap):
+    """The same deploy energy spread flat: a deploy cap P_flat = E eta / t_on at the shaft
+    (E the optimal lap's deploy energy, 0.9 MJ, t_on its time on power, eta the machine's),
+    the allowance E kept (then once more with the flat lap's own t_on). A lower cap is a smaller feasible set, so the flat lap cannot be
+    faster. Where the engine is below full load the machine's share changes no time (the OCP
+    may leave part of P_flat unused there), so the flat lap is the lap of P_flat deployed
+    wherever on power, whose energy P_flat t_on' / eta is E to 1 % (t_on' its own time on
+    power: it is given no less energy than the optimum). Measured (bench/bench_hybrid.py):
+    97.670 s against 97.187 s, 0.48 s a lap of the 0.73 s the whole 0.9 MJ buys over no
+    deployment; asserted 0.3 s."""
     d = table()
-    d["powertrain"]["hybrid"]["soc_net_per_lap"] = "free"
-    opt = olap.solve_ocp(estoril, car_of(d), line="fixed")
-    assert opt.success, opt.message
-    n = len(opt.v) - 1
-    dt = np.diff(np.asarray(opt.t, float))
-    t_on = float(dt[seg(opt.channels, "fd_N", n) > 1.0].sum())
-    e_opt = float(np.asarray(opt.channels["E_deploy_J"])[-1])
-    assert e_opt == pytest.approx(0.9e6, rel=1e-4)
-    p_flat = e_opt * d["powertrain"]["machine"]["efficiency"] / t_on
-    for _ in range(4):
+    n = len(lap.v) - 1
+    eta = d["powertrain"]["machine"]["efficiency"]
+
+    def time_on_power(x):
+        return float(np.diff(np.asarray(x.t, float))[seg(x.channels, "fd_N", n) > 1.0].sum())
+
+    e_opt = float(np.asarray(lap.channels["E_deploy_J"])[-1])
+    flat = lap
+    for _ in range(2):  # over the optimum's time on power, then over the flat lap's own
+        p_flat = e_opt * eta / time_on_power(flat)
         d["powertrain"]["hybrid"]["deploy_power_max_kw"] = p_flat / 1e3
-        flat = olap.solve_ocp(estoril, car_of(d), line="fixed", warm_start=opt)
+        flat = olap.solve_ocp(estoril, car_of(d), line="fixed", warm_start=lap)
         assert flat.success, flat.message
-        e_flat = float(np.asarray(flat.channels["E_deploy_J"])[-1])
-        if abs(e_flat / e_opt - 1) < 0.01:
-            break
-        p_flat *= (e_opt / e_flat) ** 2  # (the energy spent grows slower than the cap)
-    assert abs(e_flat / e_opt - 1) < 0.01, (e_flat, p_flat)
-    assert flat.time - opt.time > 0.2, (flat.time, opt.time, p_flat)
+    assert p_flat * time_on_power(flat) / eta >= e_opt * (1 - 0.01)
+    assert float(np.asarray(flat.channels["E_deploy_J"])[-1]) <= e_opt * (1 + REL)
+    assert flat.time - lap.time > 0.3, (flat.time, lap.time, p_flat)
 
 
 def test_five_lap_stint_keeps_soc_within_its_window(estoril, lap):
