@@ -181,3 +181,26 @@ def test_five_lap_stint_keeps_soc_within_its_window(estoril, lap):
     assert "soc" in st.rows[-1][4]  # the window's floor binds at the end
     assert st.times[-1] == pytest.approx(lap.time, abs=1e-3)
     assert st.times[0] < st.times[-1]
+
+
+def test_fuel_flow_and_harvest_energy_rules_hold(estoril, lap):
+    """The fuel-flow limit (the engine's chain's fuel power at the segment's mean speed over
+    the heating value, the row's own expression) at every segment, and the harvest allowance
+    a lap, each set where it binds: 100 kg/h (the unlimited lap's peak is 118 kg/h) and
+    0.5 MJ (it harvests 0.91 MJ), with no net-SOC rule: 98.902 s against 97.187 s (a
+    smaller feasible set cannot be faster)."""
+    pt = lap.vehicle.powertrain
+    n = len(lap.v) - 1
+    v = np.asarray(lap.v, float)
+    free_flow = pt.fuel_flow(seg(lap.channels, "ice_N", n), v[:-1], v[1:]) * 3600.0
+    assert free_flow.max() > 110.0
+    d = table()
+    d["powertrain"]["hybrid"].update(fuel_flow_max_kg_h=100.0, harvest_energy_per_lap_mj=0.5,
+                                     soc_net_per_lap="free")
+    capped = olap.solve_ocp(estoril, car_of(d), line="fixed", warm_start=lap)
+    assert capped.success, capped.message
+    flow = seg(capped.channels, "fuel_flow_kg_h", n)
+    assert flow.max() <= 100.0 * (1 + REL) and flow.max() > 100.0 * (1 - 1e-3)
+    e = np.asarray(capped.channels["E_harvest_J"], float)
+    assert e.max() <= 0.5e6 * (1 + REL) and e[-1] > 0.5e6 * (1 - 1e-3)
+    assert capped.time > lap.time
