@@ -204,3 +204,14 @@ def test_fuel_flow_and_harvest_energy_rules_hold(estoril, lap):
     e = np.asarray(capped.channels["E_harvest_J"], float)
     assert e.max() <= 0.5e6 * (1 + REL) and e[-1] > 0.5e6 * (1 - 1e-3)
     assert capped.time > lap.time
+
+
+def test_a_failed_solve_names_the_rules(estoril):
+    """A rule set that passes the checks before the solve may still admit no lap (or only a
+    very slow one: 1 kW of harvest and a net SOC gain of 0.05 leave a 4:35 lap that IPOPT
+    does not finish in 500 iterations): the failed lap's message names every rule set."""
+    hint = load_vehicle(LMDH).ocp_failure_hint(estoril, "fixed")
+    for said in ("deploy_power_max_kw = 50", "harvest_power_max_kw = 200",
+                 "system_power_max_kw = 500", "deploy_energy_per_lap_mj = 0.9",
+                 "soc_net_per_lap = 0", "[vehicle.powertrain.hybrid]"):
+        assert said in hint

@@ -262,8 +262,9 @@ class VehicleBase:
 
     def ocp_failure_hint(self, track, line):
         """Why an OCP of this car on ``track`` may have failed, when the car can tell (a line
-        beyond its limits), for the lap's message; else None."""
-        return None
+        beyond its limits, a hybrid's rules: its powertrain's ``failure_hint``), for the lap's
+        message; else None."""
+        return self.powertrain.failure_hint()
 
     def ocp_warm_start_from(self, line) -> tuple:
         """Which lap an OCP of this car starts from by default, for the OCP to solve

@@ -205,6 +205,18 @@ class Hybrid(ICE):
             channels["fuel_flow_kg_h"] = flow * 3600.0
         return rows, channels
 
+    def failure_hint(self):
+        """The rules of ``[vehicle.powertrain.hybrid]`` that are set, for a failed OCP's
+        message: they may admit no lap (or only a very slow one) beyond what
+        ``check_feasible`` can tell before the solve."""
+        r = self.rules
+        said = [f"{key} = {getattr(r, name) / unit:g}" for key, (name, unit, _) in
+                RULE_UNITS.items() if math.isfinite(getattr(r, name))]
+        if r.soc_net_per_lap is not None:
+            said.append(f"soc_net_per_lap = {r.soc_net_per_lap:g}")
+        return (f"the hybrid's rules may admit no lap here: {', '.join(said)} "
+                f"([{W}]); relax one (e.g. soc_net_per_lap = \"free\")") if said else None
+
     def fuel_flow(self, f_ice, v0, v1):
         """The engine's fuel mass flow [kg/s] driving ``f_ice`` [N] at the segment's mean
         speed: its chain's fuel power at the smooth operating point (``chain_at``, the energy

@@ -56,6 +56,11 @@ class PowerLimited:
         """(rows, channels) of its own in an OCP segment: none (``Hybrid.split_rows``)."""
         return [], {}
 
+    def failure_hint(self):
+        """Why an OCP may have failed by the powertrain's rules (``Hybrid.failure_hint``):
+        None."""
+        return None
+
     def __post_init__(self):
         _positive(self, "max_power")
         _fraction(self, "drive_efficiency")
@@ -115,6 +120,7 @@ class Electric:
     kind = "electric"
     controls = ()
     split_rows = PowerLimited.split_rows
+    failure_hint = PowerLimited.failure_hint
 
     def __post_init__(self):
         for key in ("max_power", "max_torque", "gear_ratio", "wheel_radius"):
@@ -208,6 +214,7 @@ class ICE:
     states = None  # no powertrain states (``Electric.states``)
     controls = ()
     split_rows = PowerLimited.split_rows
+    failure_hint = PowerLimited.failure_hint
 
     def __post_init__(self):
         w = "vehicle.powertrain"
