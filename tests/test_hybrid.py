@@ -215,3 +215,11 @@ def test_a_failed_solve_names_the_rules(estoril):
                  "system_power_max_kw = 500", "deploy_energy_per_lap_mj = 0.9",
                  "soc_net_per_lap = 0", "[vehicle.powertrain.hybrid]"):
         assert said in hint
+
+
+def test_energy_budget_of_a_hybrid_is_refused(estoril):
+    """The planning row counts the whole drive as fuel (the machine's share is not in the
+    balance yet): a budget would not mean what it says, so it is an error naming the rules
+    to use instead."""
+    with pytest.raises(olap.OlapError, match="deploy_energy_per_lap_mj"):
+        olap.solve_ocp(estoril, load_vehicle(LMDH), line="fixed", energy_budget=20e6)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 from ..lap.energy import KWH, energy
-from ..errors import InfeasibleError
+from ..errors import InfeasibleError, OlapError
 from ..lap import Lap
 from .lap_ocp import MAP_THREADS, LapOCP
 
@@ -16,7 +16,15 @@ MIN_ENERGY_TIME_FACTOR = 1.5  # lap-time cap of the minimum-energy problem, x th
 
 
 def planner(track, vehicle, line, regularisation, planning="budget", threads=None) -> LapOCP:
-    """The planning OCP of ``planning`` ("budget" or "min_energy") on ``threads`` threads."""
+    """The planning OCP of ``planning`` ("budget" or "min_energy") on ``threads`` threads. A
+    hybrid's is refused: its energy row counts the whole drive through the engine's chain (the
+    machine's share is not yet separated from the fuel), so a budget would not mean what it
+    says; its rules are its budget."""
+    if vehicle.powertrain.kind == "hybrid":
+        raise OlapError(f"{vehicle.name}: an energy budget or a minimum-energy lap of a hybrid "
+                        f"is not built (its store would count the machine's drive as fuel); "
+                        f"give its rules instead: [vehicle.powertrain.hybrid] "
+                        f"deploy_energy_per_lap_mj, fuel_flow_max_kg_h, soc_net_per_lap")
     return LapOCP(track, vehicle, line=line, regularisation=regularisation, planning=planning,
                   threads=threads or MAP_THREADS)
 
