@@ -17,8 +17,8 @@ from olap.vehicle import load_vehicle
 
 ROOT = Path(__file__).resolve().parents[1]
 LMDH = ROOT / "problems" / "vehicles" / "lmdh_hybrid.toml"
-# IPOPT's tolerances on the scaled rows (tol 1e-8 ... constr_viol_tol 1e-8 of O(1) rows) and its
-# bound relaxation (bound_relax_factor 1e-8 of a bound): a cap holds to 1e-6 of itself
+# IPOPT's tol 1e-6 on the scaled NLP's error (olap.ocp.ipopt; the rows are O(1): a cap over
+# itself) and its bound relaxation 1e-8 of a bound: a cap holds to 1e-6 of itself
 REL = 1e-6
 
 
