@@ -223,3 +223,21 @@ def test_energy_budget_of_a_hybrid_is_refused(estoril):
     to use instead."""
     with pytest.raises(olap.OlapError, match="deploy_energy_per_lap_mj"):
         olap.solve_ocp(estoril, load_vehicle(LMDH), line="fixed", energy_budget=20e6)
+
+
+def test_the_fuel_counts_only_the_engines_share_of_the_drive(lap):
+    # the machine's hub work (fe v per segment, from the battery) is no fuel: the balance reads
+    # store (fuel) = wheel work + losses - engine braking - electric drive, closed to round-off;
+    # the electric drive is the deployed energy at the hub, below the 0.9 MJ taken at the
+    # machine's electric side (its losses, its reduction); counted as fuel instead, the lap
+    # would burn that much more through the engine's chain (its indicated efficiency ~0.3)
+    from olap.lap.energy import KWH, energy
+
+    e = energy(lap)
+    b = e.balance()
+    assert abs(b.residual) < 1e-6 * e.store
+    rows = dict(b.rows)
+    assert rows["electric drive"] == pytest.approx(-e.electric)
+    deployed = lap.channels["E_deploy_J"][-1]
+    assert 0.7 * deployed < e.electric < deployed
+    assert 0.1 < e.electric / KWH < 0.3

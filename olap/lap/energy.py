@@ -114,6 +114,7 @@ class Energy:
     recovered: float = 0.0
     wheel: float | None = None
     powers: dict = field(default_factory=dict, repr=False)
+    electric: float = 0.0  # a hybrid's hub work from its electric machine [J] (not fuel)
 
     @property
     def traction_kwh(self):
@@ -144,6 +145,8 @@ class Energy:
         if self.recovered:  # a motored fuel-cut engine's braking, or regeneration
             label = "engine braking" if self.store_kind == "fuel" else "regenerated"
             rows = rows + ((label, -self.recovered),)
+        if self.electric:  # a hybrid: what its machine drove, from the battery, not the tank
+            rows = rows + (("electric drive", -self.electric),)
         return Balance(rows=rows, store=self.store)
 
 
@@ -288,13 +291,15 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
             p_corner = p_slip = np.zeros_like(dt)
         p_drive, p_brake = per_time(drive), per_time(brake)
     p_hub = p_drive + p_corner + p_slip
+    p_elec = electric_hub_power(lap, speed, p_hub)
+    p_hub = p_hub - p_elec  # (a hybrid: its engine's share of the hub power)
     pt = vehicle.powertrain
     chain = pt.chain
     gear = rpm = None
     if needs_operating_point(chain):  # the smooth operating point, the OCP row's too
         chain, rpm = chain_at(pt, speed)
     out = {"drive": p_drive, "hub": p_hub, "brake": p_brake, "cornering drag": p_corner,
-           "tyre slip": p_slip}
+           "tyre slip": p_slip, "electric drive": p_elec}
     cap = chain.motoring_cap(rpm, gear)
     if cap is not None:  # a fuel-cut Willans engine, motored on overrun (the OCP's row too)
         return out | motored_engine_powers(chain, p_hub, p_brake, cap, rpm, gear)
@@ -303,6 +308,18 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
     out["regenerated"] = np.asarray(chain.regenerated(p_brake, gear), float) + 0.0 * p_hub
     out["store"] = np.asarray(chain.store_power(p_hub, p_brake, rpm, gear), float)
     return out
+
+
+def electric_hub_power(lap, speed, p_hub):
+    """The hub power [W] per segment a hybrid's electric machine delivers (its lap's channel
+    ``deploy_N``, the OCP's control fe, at the segment's mean speed), at most the hub power;
+    0 for any other lap: the engine's chain gets the rest (the battery's side is the lap's
+    states, ``olap.lap.states``)."""
+    ch = getattr(lap, "channels", None) or {}
+    if "deploy_N" not in ch:
+        return 0.0 * p_hub
+    fe = np.maximum(np.asarray(ch["deploy_N"], float)[:-1], 0.0)
+    return np.minimum(fe * speed, np.maximum(p_hub, 0.0))
 
 
 def motored_engine_powers(chain, p_hub, p_brake, cap, rpm, gear) -> dict:
@@ -369,4 +386,5 @@ def energy(lap, vehicle: VehicleModel | None = None, tyre_losses: bool | str = T
                   regen=float(np.sum(pw["regenerated"] * dt)), store=store,
                   traction_split=t_split, net_split=n_split, store_kind=kind,
                   fuel_litres=litres, losses=losses,
-                  recovered=float(np.sum(pw["recovered"] * dt)), wheel=wheel, powers=pw)
+                  recovered=float(np.sum(pw["recovered"] * dt)), wheel=wheel, powers=pw,
+                  electric=float(np.sum(pw["electric drive"] * dt)))
