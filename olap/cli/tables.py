@@ -290,6 +290,8 @@ def states_table(laps) -> str:
             if unit == "-":
                 lim = f"[{limit[0]:.3f}, {limit[1]:.3f}]"
                 val = f"{value:.4f}"
+            elif unit == "J":  # a hybrid's energy per lap, in MJ at the edge (its file's unit)
+                lim, val = f"<= {limit / 1e6:.3f} MJ", f"{value / 1e6:.3f}"
             else:
                 lim, val = f"<= {limit:.1f} {unit}", f"{value:.1f}"
             lines.append(f"  {what:<26}{val:>9}  {lim:>13}  {'held' if held else 'EXCEEDED'}")
