@@ -222,12 +222,7 @@ def with_stages(powertrain, stages: dict, given: set):
         return hybrid_stages(powertrain, stages)
     out = {}
     if kind == "ice":
-        fuel = parse_fuel(stages["fuel"]) if "fuel" in stages else None
-        if fuel is not None:
-            out["fuel"] = fuel
-        if "engine_map" in stages:
-            out["engine_map"] = parse_engine_map(stages["engine_map"], powertrain,
-                                                 fuel or powertrain.chain.fuel)
+        out.update(engine_stages(powertrain, stages))
     elif kind == "electric":
         if "machine" in stages:
             out["machine"] = parse_machine(stages["machine"])
@@ -240,6 +235,20 @@ def with_stages(powertrain, stages: dict, given: set):
             if states is not None:
                 out["states"] = states
     return replace(powertrain, **out) if out else powertrain
+
+
+def engine_stages(powertrain, stages: dict) -> dict:
+    """{"fuel", "engine_map"}: the combustion engine's stages of ``stages`` where given (an
+    ICE's or a hybrid's), the map read with the fuel it burns (the file's, else the
+    powertrain's own)."""
+    out = {}
+    fuel = parse_fuel(stages["fuel"]) if "fuel" in stages else None
+    if fuel is not None:
+        out["fuel"] = fuel
+    if "engine_map" in stages:
+        out["engine_map"] = parse_engine_map(stages["engine_map"], powertrain,
+                                             fuel or powertrain.chain.fuel)
+    return out
 
 
 def hybrid_stages(powertrain, stages: dict):
@@ -256,12 +265,8 @@ def hybrid_stages(powertrain, stages: dict):
             raise VehicleError(f"[{W}] (type = 'hybrid'): missing [{W}.{key}] (the electric "
                                f"machine's loss model, the battery with soc_start)")
     out = {"rules": parse_rules(stages.get("hybrid", {}))}
-    fuel = parse_fuel(stages["fuel"]) if "fuel" in stages else None
-    if fuel is not None:
-        out["fuel"] = fuel
+    out.update(engine_stages(powertrain, stages))
     if "engine_map" in stages:
-        out["engine_map"] = parse_engine_map(stages["engine_map"], powertrain,
-                                             fuel or powertrain.chain.fuel)
         if "rpm" in stages["engine_map"] and np.isfinite(out["rules"].fuel_flow_max):
             raise VehicleError(f"[{W}.hybrid].fuel_flow_max_kg_h needs a Willans engine_map "
                                f"(model = 'willans') or none: a table's fuel flow has no "
