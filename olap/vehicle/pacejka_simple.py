@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import VehicleError, check_keys
 from ..util.numeric import is_number, is_symbolic
-from .parse import number
+from .parse import axle_tables
 from .tyre import Tyre
 
 MODEL = "pacejka_simple"  # [vehicle.tyre] model = "pacejka_simple"
@@ -197,19 +197,5 @@ def tyres_of(t: dict) -> tuple:
     t = {k: v for k, v in t.items() if k != "model"}
     check_keys(t, KEYS + ("front", "rear"), f"[vehicle.tyre] (model = '{MODEL}')",
                VehicleError)
-    base = {k: number(v, f"vehicle.tyre.{k}") for k, v in t.items() if k in KEYS}
-    PacejkaSimple(**base)  # a bad shared value is named as vehicle.tyre.<key>
-    out = []
-    for axle in ("front", "rear"):
-        over = t.get(axle, {})
-        if not isinstance(over, dict):
-            raise VehicleError(f"vehicle.tyre.{axle} must be a table")
-        check_keys(over, KEYS, f"[vehicle.tyre.{axle}] (model = '{MODEL}')", VehicleError)
-        vals = dict(base, **{k: number(v, f"vehicle.tyre.{axle}.{k}") for k, v in over.items()})
-        try:
-            out.append(PacejkaSimple(**vals))
-        except VehicleError as exc:
-            raise VehicleError(str(exc).replace("vehicle.tyre.", f"vehicle.tyre.{axle}.", 1)
-                               ) from None
-    return tuple(out)
+    return axle_tables(t, KEYS, PacejkaSimple, f" (model = '{MODEL}')")
 

@@ -79,3 +79,25 @@ def parse_powertrain(pt, extra_keys=()):
             if k not in vals:
                 raise VehicleError(f"[vehicle.powertrain] (type = '{kind}'): missing key '{k}'")
     return with_stages(pt_cls(**vals), stages, set(vals))
+
+
+def axle_tables(t: dict, keys, make, where: str) -> tuple:
+    """(front, rear) of ``make(**values)`` from a [vehicle.tyre]-like table ``t``: its shared
+    ``keys`` overridden per axle in its front / rear tables, every key checked (``where``
+    names the table in errors), a bad shared value named as vehicle.tyre.<key>, a bad
+    override as vehicle.tyre.<axle>.<key>."""
+    base = {k: number(v, f"vehicle.tyre.{k}") for k, v in t.items() if k in keys}
+    make(**base)  # a bad shared value is named as vehicle.tyre.<key>
+    out = []
+    for axle in ("front", "rear"):
+        over = t.get(axle, {})
+        if not isinstance(over, dict):
+            raise VehicleError(f"vehicle.tyre.{axle} must be a table")
+        check_keys(over, list(keys), f"[vehicle.tyre.{axle}]{where}", VehicleError)
+        vals = dict(base, **{k: number(v, f"vehicle.tyre.{axle}.{k}") for k, v in over.items()})
+        try:
+            out.append(make(**vals))
+        except VehicleError as exc:  # then an override is bad: name it so
+            raise VehicleError(str(exc).replace("vehicle.tyre.", f"vehicle.tyre.{axle}.", 1)
+                               ) from None
+    return tuple(out)

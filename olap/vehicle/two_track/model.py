@@ -14,7 +14,7 @@ from ...util.numeric import is_number, is_symbolic
 from ...errors import VehicleError, check_keys
 from ..aero import Aero
 from ..base import MASS_RULES, G, VehicleBase
-from ..parse import check_numbers, number, parse_powertrain, sub_table
+from ..parse import axle_tables, check_numbers, number, parse_powertrain, sub_table
 from ..point_mass import Vehicle
 from ..powertrain import PowerLimited
 from ..tyre import N_TYRES, Tyre
@@ -739,19 +739,5 @@ def _tyres(t):
         raise VehicleError("vehicle.tyre must be a table")
     names = [f.name for f in fields(Tyre)]
     check_keys(t, names + ["front", "rear"], "[vehicle.tyre]", VehicleError)
-    base = {k: number(v, f"vehicle.tyre.{k}") for k, v in t.items() if k in names}
-    Tyre(**base)  # a bad shared value is named as vehicle.tyre.<key>
-    out = []
-    for axle in ("front", "rear"):
-        over = t.get(axle, {})
-        if not isinstance(over, dict):
-            raise VehicleError(f"vehicle.tyre.{axle} must be a table")
-        check_keys(over, names, f"[vehicle.tyre.{axle}]", VehicleError)
-        vals = dict(base, **{k: number(v, f"vehicle.tyre.{axle}.{k}") for k, v in over.items()})
-        try:
-            out.append(Tyre(**vals))
-        except VehicleError as exc:  # then an override is bad: name it so
-            raise VehicleError(str(exc).replace("vehicle.tyre.", f"vehicle.tyre.{axle}.")
-                               ) from None
-    return tuple(out)
+    return axle_tables(t, names, Tyre, "")
 
