@@ -241,3 +241,57 @@ def test_the_fuel_counts_only_the_engines_share_of_the_drive(lap):
     deployed = lap.channels["E_deploy_J"][-1]
     assert 0.7 * deployed < e.electric < deployed
     assert 0.1 < e.electric / KWH < 0.3
+
+
+# ---------------------------------------------------------------------- the QSS's deployment
+def test_qss_lap_deploys_within_every_rule(estoril):
+    """The QSS lap's rule-based deployment (olap.qss.deployment) of the charge-sustaining
+    file: every rule holds on the lap's own states (the chain and battery the OCP's rows
+    hold), the lap ends at its start SOC, and its deployment pays: the lap is faster than
+    the one without any and slower than the optimum's split (a lower bound of the rule
+    set's laps: the OCP, 97.187 s) only by what the fixed line's QSS and OCP differ plus
+    the strategy's loss (measured 97.581 s against 97.920 s without deployment)."""
+    from olap.lap.states import state_summary
+
+    car = load_vehicle(LMDH)
+    qss = olap.solve_qss(estoril, car)
+    assert qss.success and "rule-based deployment" in qss.message, qss.message
+    assert all(held for *_, held in state_summary(qss)), state_summary(qss)
+    soc = np.asarray(qss.channels["soc"], float)
+    # Brent's root on the harvest fraction to 1e-6 of it: ~1e-7 of SOC at this pack's size
+    assert abs(soc[-1] - soc[0]) < 1e-6
+    d = table()
+    d["powertrain"]["hybrid"]["deploy_power_max_kw"] = 1e-6  # (no deployment: a 1 mW cap)
+    none = olap.solve_qss(estoril, car_of(d))
+    assert qss.time < none.time - 0.2, (qss.time, none.time)
+    fe = np.asarray(qss.channels["deploy_N"], float)
+    assert fe.min() >= 0.0 and fe.max() > 0.0
+
+
+def test_qss_deploy_energy_cap_binds_where_the_pack_allows(estoril):
+    """No net-SOC rule and a full pack: the deploy energy allowance binds, the lap deploys it
+    to the power search's resolution (1 W of flat power over ~80 s on power through the
+    machine: ~1e-4 of 0.9 MJ) and never more; a 0.5 MJ allowance is slower."""
+    def lap_of(mj):
+        d = table()
+        d["powertrain"]["hybrid"].update(soc_net_per_lap="free", deploy_energy_per_lap_mj=mj)
+        d["powertrain"]["battery"]["soc_start"] = 0.9
+        return olap.solve_qss(estoril, car_of(d))
+
+    full, half = lap_of(0.9), lap_of(0.5)
+    for lap, mj in ((full, 0.9), (half, 0.5)):
+        e = float(np.asarray(lap.channels["E_deploy_J"], float)[-1])
+        assert lap.success and mj * 1e6 * (1 - 1e-3) < e <= mj * 1e6 * (1 + 1e-9), (e, mj)
+    assert half.time > full.time
+
+
+def test_qss_lap_that_no_deployment_saves_is_refused(estoril):
+    """A net SOC gain of 0.05 a lap (0.24 MJ into the cells) with 2 kW of harvest: the
+    checks before a solve cannot tell (the harvest energy is not capped), the QSS can: its
+    lap without any deployment still ends below the target, so it is unsuccessful with
+    status "rules" and a message naming the rule."""
+    d = table()
+    d["powertrain"]["hybrid"].update(soc_net_per_lap=0.05, harvest_power_max_kw=2.0)
+    lap = olap.solve_qss(estoril, car_of(d))
+    assert not lap.success and lap.status == "rules"
+    assert "soc_net_per_lap" in lap.message and "below its target 0.6000" in lap.message

@@ -55,7 +55,11 @@ def lap_inputs(lap, vehicle) -> tuple:
     share = lap.channels.get("deploy_N")  # a hybrid's OCP lap: its machine's force
     hub = pt.electric_hub_power(np.asarray(pw["hub"], float) + 0.0 * dt, vm) if share is None \
         else np.asarray(share, float)[:len(dt)] * vm
-    flows = pt.electric_chain.electric_flows(hub, pw["brake"])
+    brake = np.asarray(pw["brake"], float) + 0.0 * dt
+    if "regen_N" in lap.channels:  # the braking share the lap's strategy harvests (a QSS lap's
+        # deployment, ``olap.qss.deployment``; an OCP lap's own fr)
+        brake = np.minimum(brake, np.asarray(lap.channels["regen_N"], float)[:len(dt)] * vm)
+    flows = pt.electric_chain.electric_flows(hub, brake)
     return {k: np.asarray(v, float) + 0.0 * dt for k, v in flows.items()}, dt
 
 

@@ -57,7 +57,7 @@ from ..model import VehicleModel
 from . import kernel
 from ..errors import SolverError
 from .road import road_apex_speeds, road_envelope_apex, road_envelope_grip, road_grip
-from .tables import TABLE_DV, apex_speeds, vehicle_tables
+from .tables import TABLE_DV, apex_speeds, drive_table, vehicle_tables
 
 MAX_LAPS = 200  # passes of a closed lap that no corner limits, until its profile is periodic
 
@@ -181,12 +181,24 @@ def solve_qss(track, vehicle: VehicleModel, *, use_numba: bool | None = None) ->
     ~1e-12), None (default) chooses: Python for a process's first laps, until they have cost
     about what loading the compiled kernel does (``PYTHON_BUDGET``), then compiled.
     """
+    from .deployment import rule_based_lap
+
+    return rule_based_lap(track, vehicle,
+                          lambda powertrain: _passes_lap(track, vehicle, powertrain, use_numba))
+
+
+def _passes_lap(track, vehicle, powertrain, use_numba) -> Lap:
+    """The QSS lap of ``vehicle`` with the drive envelope of ``powertrain`` (its own, or a
+    variant of it: a hybrid's deployment, ``olap.qss.deployment``; the grip tables are the
+    car's either way)."""
     t0 = _time.perf_counter()
     closed = track.closed
     M = track.n_segments if closed else track.n_segments + 1
     kappa = np.ascontiguousarray(track.kappa[:M], dtype=float)
     cap = vehicle.speed_cap
     model, grip, FD = vehicle_tables(vehicle, cap)
+    if powertrain is not vehicle.powertrain:
+        FD = drive_table(powertrain, cap)
     if track.is_3d:  # the grip at each node's own load (olap.qss.road); kernel key: the index
         model, grip, vapex = _road(track, vehicle, cap, M)
         kappa = np.arange(M, dtype=float)

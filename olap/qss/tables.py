@@ -99,6 +99,13 @@ def vehicle_tables(vehicle: VehicleModel, vmax: float, dv: float = TABLE_DV):
         return _vehicle_tables(vehicle, vmax, dv)
 
 
+def drive_table(powertrain, vmax: float, dv: float = TABLE_DV) -> np.ndarray:
+    """The powertrain's envelope FD [N] on the kernel's speed grid 0..vmax (+ 2 dv, held
+    beyond vmax), tabulated from below (``olap.util.numeric.table_from_below``)."""
+    grid = np.arange(0.0, vmax + 2 * dv, dv)
+    return table_from_below(powertrain.drive_force(np.minimum(grid, vmax)), skip_first=True)
+
+
 def _vehicle_tables(vehicle: VehicleModel, vmax: float, dv: float = TABLE_DV):
     """The vehicle's limits for the kernel, on a uniform speed grid 0..vmax: (model, grip, FD),
     grip as the kernel's ``_grip_ellipse`` / ``_grip_envelope`` read it (``ellipse_tables``,
@@ -108,8 +115,7 @@ def _vehicle_tables(vehicle: VehicleModel, vmax: float, dv: float = TABLE_DV):
     kernel's grip and drive force never exceed the vehicle's own and a QSS lap meets them (the
     OCP's rows) to round-off: a chord of Fy_max above it by ~1e-7 would leave ~sqrt(2e-7)
     Fx_max of grip at the pure lateral limit."""
-    grid = np.arange(0.0, vmax + 2 * dv, dv)
-    fd = table_from_below(vehicle.drive_force(np.minimum(grid, vmax)), skip_first=True)
+    fd = drive_table(vehicle.powertrain, vmax, dv)
     kind, car = vehicle.qss_grip()
     if kind == "ellipse":
         return kind, ellipse_tables(car, float(vmax), float(dv)), fd

@@ -30,7 +30,7 @@ SI inside: N, W, J, kg/s; the file's units are in the keys' names (kW, MJ, kg/h)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -121,6 +121,7 @@ class Hybrid(ICE):
     rules: HybridRules = HybridRules()
     kind = "hybrid"
     controls = ("fe",)  # the OCP's electric drive force [N] (``split_rows``)
+    qss_deploys = True  # a QSS lap chooses its deployment under the rules (``olap.qss.deployment``)
 
     def __post_init__(self):
         super().__post_init__()
@@ -173,6 +174,22 @@ class Hybrid(ICE):
     def electric_drive(self, st):
         """The machine's drive force [N] of an OCP segment ``st``: its control "fe"."""
         return st.own["fe"]
+
+    # ------------------------------------------------------------------ a QSS lap's strategy
+    def with_deploy_power(self, power: float) -> "Hybrid":
+        """This powertrain with its deploy power cap [W] at ``power`` (>= 0): a QSS lap's flat
+        deployment (``olap.qss.deployment``); its envelope then adds the machine's force up
+        to that power."""
+        return replace(self, rules=replace(self.rules, deploy_power_max=max(float(power), 0.0)))
+
+    def qss_split(self, v, drive):
+        """The machine's share [N] of the drive force ``drive`` [N] at the wheels at speeds
+        ``v`` [m/s] (numpy) on a QSS lap: it boosts, taking what the engine's envelope cannot
+        deliver (drive - F_ice(v)), up to its own force at its deploy cap (``electric_force``);
+        0 where the engine alone delivers the drive."""
+        v = np.asarray(v, float)
+        boost = np.asarray(drive, float) - ICE.drive_force(self, v)
+        return np.clip(boost, 0.0, self.electric_force(v))
 
     # ------------------------------------------------------------------ the envelope
     def drive_force(self, v):

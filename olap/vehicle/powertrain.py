@@ -51,6 +51,7 @@ class PowerLimited:
     kind = "power"
     states = None  # no powertrain states (``Electric.states``)
     controls = ()  # no OCP controls of its own (``olap.vehicle.hybrid.Hybrid.controls``)
+    qss_deploys = False  # no deployment for a QSS lap to choose (``olap.qss.deployment``)
 
     def split_rows(self, st, vm) -> tuple:
         """(rows, channels) of its own in an OCP segment: none (``Hybrid.split_rows``)."""
@@ -119,6 +120,7 @@ class Electric:
     states: object | None = None
     kind = "electric"
     controls = ()
+    qss_deploys = False
     split_rows = PowerLimited.split_rows
     failure_hint = PowerLimited.failure_hint
 
@@ -213,6 +215,7 @@ class ICE:
     kind = "ice"
     states = None  # no powertrain states (``Electric.states``)
     controls = ()
+    qss_deploys = False
     split_rows = PowerLimited.split_rows
     failure_hint = PowerLimited.failure_hint
 
