@@ -33,13 +33,15 @@ def constant(car):
 def _today(lap, car):
     """Today's store (before the chain): traction / tank_to_wheel - regen_efficiency x the
     braking energy at a power capped by regen_power (eq. 14-15), from the Energy's own
-    traction and the lap's braking powers."""
+    traction and the lap's braking powers; a hybrid's traction less its machine's hub work
+    (``Energy.electric``: its QSS lap's deployment, olap.qss.deployment), the engine's
+    share."""
     e = energy(lap, car, tyre_losses=False)
     regen_work = 0.0
     if car.powertrain.kind == "electric":
         p = e.powers["brake"]
         regen_work = float(np.sum(np.minimum(p, car.powertrain.regen_power) * np.diff(lap.t)))
-    return e, float(store_energy(car.powertrain, e.traction, regen_work))
+    return e, float(store_energy(car.powertrain, e.traction - e.electric, regen_work))
 
 
 @pytest.fixture(scope="module", params=PROBLEMS, ids=lambda p: p.rsplit("/", 1)[-1])
@@ -70,8 +72,8 @@ def test_constant_efficiencies_reproduce_the_papers_store_on_every_problem(qss):
     if car.powertrain.kind == "ice":
         assert e.fuel_litres == pytest.approx(today / KWH / car.powertrain.fuel_energy_density,
                                               rel=1e-12)
-    assert sum(e.losses.values()) + e.traction - e.recovered == pytest.approx(e.store,
-                                                                              rel=1e-12)
+    assert sum(e.losses.values()) + e.traction - e.recovered - e.electric == \
+        pytest.approx(e.store, rel=1e-12)
 
 
 def test_the_balance_closes_on_every_problem(qss):
@@ -82,7 +84,8 @@ def test_the_balance_closes_on_every_problem(qss):
     assert abs(b.residual) <= 1e-3 * abs(e.store)
     assert abs(b.residual) <= 1e-9 * abs(e.store)
     assert b.rows[0] == ("wheel work", e.traction)
-    assert all(v >= 0 for k, v in b.rows if k not in ("regenerated", "engine braking"))
+    assert all(v >= 0 for k, v in b.rows
+               if k not in ("regenerated", "engine braking", "electric drive"))
     tab = b.table()
     assert tab[-1][0] == "store" and tab[-1][1] == pytest.approx(e.store_kwh, rel=1e-12)
 

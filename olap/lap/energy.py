@@ -293,6 +293,8 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
     p_hub = p_drive + p_corner + p_slip
     p_elec = electric_hub_power(lap, speed, p_hub)
     p_hub = p_hub - p_elec  # (a hybrid: its engine's share of the hub power)
+    p_chain = p_brake - electric_brake_power(lap, speed, p_brake)  # (a hybrid: the braking
+    # its machine does not harvest is what motors its engine)
     pt = vehicle.powertrain
     chain = pt.chain
     gear = rpm = None
@@ -302,11 +304,11 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
            "tyre slip": p_slip, "electric drive": p_elec}
     cap = chain.motoring_cap(rpm, gear)
     if cap is not None:  # a fuel-cut Willans engine, motored on overrun (the OCP's row too)
-        return out | motored_engine_powers(chain, p_hub, p_brake, cap, rpm, gear)
-    out.update(chain.loss_powers(p_hub, p_brake, rpm, gear))
-    out["recovered"] = np.asarray(chain.recovered(p_brake), float) + 0.0 * p_hub
-    out["regenerated"] = np.asarray(chain.regenerated(p_brake, gear), float) + 0.0 * p_hub
-    out["store"] = np.asarray(chain.store_power(p_hub, p_brake, rpm, gear), float)
+        return out | motored_engine_powers(chain, p_hub, p_chain, cap, rpm, gear)
+    out.update(chain.loss_powers(p_hub, p_chain, rpm, gear))
+    out["recovered"] = np.asarray(chain.recovered(p_chain), float) + 0.0 * p_hub
+    out["regenerated"] = np.asarray(chain.regenerated(p_chain, gear), float) + 0.0 * p_hub
+    out["store"] = np.asarray(chain.store_power(p_hub, p_chain, rpm, gear), float)
     return out
 
 
@@ -320,6 +322,17 @@ def electric_hub_power(lap, speed, p_hub):
         return 0.0 * p_hub
     fe = np.maximum(np.asarray(ch["deploy_N"], float)[:-1], 0.0)
     return np.minimum(fe * speed, np.maximum(p_hub, 0.0))
+
+
+def electric_brake_power(lap, speed, p_brake):
+    """The braking power [W] per segment a hybrid's machine harvests (its lap's ``regen_N``
+    beside its split ``deploy_N``: the OCP's fr, a QSS lap's deployment strategy), at most
+    the braking power; 0 for any other lap (an electric car's chain regenerates itself)."""
+    ch = getattr(lap, "channels", None) or {}
+    if "deploy_N" not in ch or "regen_N" not in ch:
+        return 0.0 * p_brake
+    fr = np.maximum(np.asarray(ch["regen_N"], float)[:-1], 0.0)
+    return np.minimum(fr * speed, np.maximum(p_brake, 0.0))
 
 
 def motored_engine_powers(chain, p_hub, p_brake, cap, rpm, gear) -> dict:
