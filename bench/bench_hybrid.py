@@ -1,7 +1,9 @@
 """The hybrid's figures (docs/powertrain_states.md, "Hybrid powertrain"): the LMDh-like car
 (problems/vehicles/lmdh_hybrid.toml) at Estoril, the optimal deployment against a flat one of
 the same energy (a deploy cap E / t_on: the energy spread evenly over the time on power), on
-the centre line and the free line. `python bench/bench_hybrid.py [--line fixed|free]`."""
+the centre line and the free line, and the QSS lap's rule-based deployment (olap.qss.deployment:
+a flat deploy power and a harvest fraction, the largest the rules allow). `python
+bench/bench_hybrid.py [--line fixed|free]`."""
 from __future__ import annotations
 
 import argparse
@@ -44,6 +46,9 @@ def main():
     if a.soc_free:
         d["powertrain"]["hybrid"]["soc_net_per_lap"] = "free"
     car = load_vehicle(d)
+    t0 = time.perf_counter()
+    qss = olap.solve_qss(track, car)  # the rule-based deployment (olap.qss.deployment)
+    row("QSS, rule-based (centre line)", qss, time.perf_counter() - t0)
     t0 = time.perf_counter()
     opt = olap.solve_ocp(track, car, line=a.line)
     row("optimal", opt, time.perf_counter() - t0)
