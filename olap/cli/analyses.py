@@ -83,7 +83,8 @@ def add_gradients(sub):
 def add_stint(sub):
     """The parser of ``olap stint``: a stint's or a race's per-lap energy plan."""
     st = command(sub, "stint", "plan a stint or a race: per-lap energy budgets from one "
-                  "allowance (OCP); writes stint.csv, stint.png and each lap's CSV", cmd_stint)
+                  "allowance (OCP), or a car's powertrain states (SOC, temperatures) carried "
+                  "from lap to lap; writes stint.csv, stint.png and each lap's CSV", cmd_stint)
     st.add_argument("--laps", type=int, default=None, help="laps of the stint (default: "
                     "[stint] laps)")
     allowance = st.add_mutually_exclusive_group()
@@ -103,6 +104,10 @@ def add_stint(sub):
     st.add_argument("--speed-cap", action="append", default=[], metavar="LAPS=KMH[@FROM-TO]",
                     help="laps under a speed cap, over FROM-TO metres of the lap (pit lane), "
                     "e.g. 1,20=60@0-350 (repeat)")
+    st.add_argument("--start", action="append", default=[], metavar="STATE=VALUE,...",
+                    help="a car with powertrain states: the stint's start states over the "
+                    "car's own, e.g. soc=0.9,T_machine=60 (SOC a fraction, temperatures in "
+                    "degC; over [stint.start]; repeat)")
     st.add_argument("--line", **LINE_ARG)
     st.add_argument("--no-compare", action="store_true",
                     help="skip the 'equal energy per lap' and 'flat out until empty' baselines")
@@ -299,8 +304,10 @@ def cmd_sweep(args) -> int:
 def cmd_stint(args) -> int:
     """``olap stint PROBLEM [--laps N] [--energy KWH | --fuel L] ...``: plan, print the lap
     table and the totals against the baselines, write ``--out``/stint.csv, stint.png and
-    lap_NN.csv. An unconverged lap is an error (exit 2) and writes nothing; Ctrl-C stops at
-    once (exit 130) and writes nothing."""
+    lap_NN.csv. A car with powertrain states carries them from lap to lap (``--start``; no
+    allowance, no baselines). An unconverged lap is an error (exit 2) and writes nothing,
+    after the table of the laps before it; Ctrl-C stops at once (exit 130) and writes
+    nothing."""
     from ..planning.stint import make_spec, settings_from, strategy_label
     from ..plots import write_stint
 

@@ -12,8 +12,10 @@ from .style import finish, new_figure
 
 def stint_figure(result):
     """Per-lap energy (the plan's budget and use, the baselines' use) with the plan's marginal
-    value, and the lap times of the plan and the baselines; capped laps shaded. A matplotlib
-    Figure."""
+    value, and the lap times of the plan and the baselines; capped laps shaded (a carried
+    stint's: ``states_figure``). A matplotlib Figure."""
+    if result.limits:
+        return states_figure(result)
     from ..lap.energy import KWH as kwh
     from ..planning.stint import strategy_label
 
@@ -62,6 +64,67 @@ def stint_figure(result):
     ax2.grid(True, alpha=0.3)
     ax2.legend(fontsize=8)
     ax2.set_xticks(n if len(n) <= 25 else n[::max(1, len(n) // 20)])
+    return finish(fig)
+
+
+def states_figure(result):
+    """A carried stint (a car with powertrain states): the lap times, then the SOC and the
+    temperatures along the whole stint (x: laps, lap k from k - 1 to k by distance) with the
+    SOC window and each temperature's limit (dashed, its colour), the laps' boundaries
+    dotted. A matplotlib Figure."""
+    from ..lap.states import node_channel
+
+    C = 273.15
+    names = [n for n, _, _ in result.limits]
+    temps = [(n, hi) for n, _, hi in result.limits if n.startswith("T_")]
+    rows = 1 + ("soc" in names) + bool(temps)
+    fig = new_figure((10, 2.6 + 2.4 * rows))
+    axes = list(np.atleast_1d(fig.subplots(rows, 1, sharex=True)))
+    ax_t = axes.pop(0)
+    n = np.array([x.number for x in result.laps])
+    ax_t.plot(n - 0.5, [x.time for x in result.laps], "o-", color="tab:blue", ms=4)
+    for x in result.laps:
+        if x.binding:
+            ax_t.annotate(", ".join(b.replace("T_", "").replace(" (reserve)", " end")
+                                    for b in x.binding), (x.number - 0.5, x.time),
+                          textcoords="offset points", xytext=(0, 6), ha="center", fontsize=6,
+                          rotation=20)
+    ax_t.set_ylabel("lap time [s]")
+    start = ", ".join(f"{k} {v:g}" if k == "soc" else f"{k} {v - C:g} °C"
+                      for k, v in result.spec.start) or "the car's own start"
+    ax_t.set_title(f"Carried stint: {len(n)} laps ({result.vehicle_name}, {result.track_name});"
+                   f" start {start}", fontsize=10)
+    along = []
+    for x in result.laps:
+        s = np.asarray(x.lap.s, float)
+        along.append(x.number - 1 + (s - s[0]) / max(s[-1] - s[0], 1e-9))
+    if "soc" in names:
+        ax = axes.pop(0)
+        lo, hi = next((lo, hi) for k, lo, hi in result.limits if k == "soc")
+        for i, x in enumerate(result.laps):
+            ax.plot(along[i], x.lap.channels["soc"], color="tab:green", lw=1.2,
+                    label="SOC" if i == 0 else None)
+        for b in (lo, hi):
+            ax.axhline(b, color="tab:green", ls="--", lw=0.8)
+        ax.set_ylabel("state of charge [-]\n(window dashed)")
+        ax.legend(loc="upper right", fontsize=8)
+    if temps:
+        ax = axes.pop(0)
+        for j, (name, hi) in enumerate(temps):
+            c = f"C{j}"
+            for i, x in enumerate(result.laps):
+                ax.plot(along[i], x.lap.channels[node_channel(name)], color=c, lw=1.0,
+                        label=name[2:] if i == 0 else None)
+            ax.axhline(hi - C, color=c, ls="--", lw=0.8)
+        ax.set_ylabel("temperature [°C]\n(limits dashed)")
+        ax.legend(loc="lower right", fontsize=7, ncol=min(3, len(temps)))
+    for ax in fig.axes:
+        for k in n[:-1]:
+            ax.axvline(k, color="0.8", lw=0.6, ls=":")
+        ax.grid(True, alpha=0.3)
+    fig.axes[-1].set_xlabel("lap (lap k from k - 1 to k along its distance)")
+    fig.axes[-1].set_xlim(0, len(n))
+    fig.axes[-1].set_xticks(np.arange(0, len(n) + 1, max(1, len(n) // 20)))
     return finish(fig)
 
 

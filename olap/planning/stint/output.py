@@ -5,8 +5,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ...lap.energy import KWH
-from .settings import StintSpec
+import numpy as np
+
+from ...lap.energy import KWH, lap_segments
+from ...vehicle import G
+from .settings import CELSIUS, StintSpec
+
+COAST_FORCE = 0.005  # x m g: a segment with drive and brake force both below this coasts (IPOPT
+#                      leaves forces at their zero bound at ~1e-8 m g; 0.5 % of the weight is
+#                      ~50 N on a 1000 kg car, a tenth of its rolling resistance)
 
 
 @dataclass(frozen=True)
@@ -31,6 +38,13 @@ class StintLap:
     coast: float
     regen: float
     lap: object
+    # a carried stint's lap (a car with powertrain states): {state: SI} at its start and its
+    # end, {state: (min, max) SI over its nodes}, and the limits that bound ("<loop>
+    # (reserve)": a coolant loop's end reserve)
+    states_start: dict | None = None
+    states_end: dict | None = None
+    peaks: dict | None = None
+    binding: tuple = ()
 
     @property
     def success(self) -> bool:
@@ -78,7 +92,9 @@ class Stint:
     the common multiplier ``nu`` [s/J] (0 when the allowance does not bind), the fixed-point
     ``history`` (the largest mass change per iteration [kg], one tuple per planning round), the
     spread of the exact marginal values (relative, ``_Planner.marginal_spread``), the number of
-    OCP solves and the wall time [s]."""
+    OCP solves and the wall time [s]; a carried stint's (a car with powertrain states:
+    ``olap.planning.stint.states``) has no baselines, no allowance and its states'
+    ``limits``."""
 
     plan: Strategy
     baselines: dict
@@ -93,6 +109,8 @@ class Stint:
     vehicle_name: str = ""
     store: str = "store"
     fuel_burn: bool = False
+    # a carried stint (a car with powertrain states): ((state, lo, hi) SI, ...), its limits
+    limits: tuple = ()
 
     @property
     def success(self) -> bool:
@@ -120,7 +138,9 @@ class Stint:
 
     # ------------------------------------------------------------------ text
     def table(self) -> str:
-        """The lap-by-lap table."""
+        """The lap-by-lap table (a carried stint's: ``states_table``)."""
+        if self.limits:
+            return self.states_table()
         fuel = self.store == "fuel"
         head = (f"{'lap':>4} {'kind':<9}{'mass kg':>9}{'grip %':>8}{'budget kWh':>11}"
                 f"{'used kWh':>10}" + (f"{'fuel L':>8}" if fuel else "") +
@@ -138,6 +158,26 @@ class Stint:
                     (f"{x.credit * KWH:>7.3f}" if self.fuel_burn else "") +
                     f"{x.coast:>8.0f}{x.regen / KWH:>10.4f}  {x.status}")
             lines.append(line)
+        return "\n".join(lines)
+
+    def states_table(self) -> str:
+        """A carried stint's table: lap, time, store energy, SOC at the start and the end,
+        each temperature's peak (degC, its limit in the header), the limits that bound."""
+        soc = [n for n, _, _ in self.limits if n == "soc"]
+        temps = [(n, hi) for n, _, hi in self.limits if n.startswith("T_")]
+        head = f"{'lap':>4}{'time s':>9}{'used kWh':>10}" + \
+            ("".join(f"{h:>10}" for h in ("SOC start", "SOC end")) if soc else "") + \
+            "".join(f"{_label(n) + ' ' + format(hi - CELSIUS, 'g'):>{_width(n, hi)}}"
+                    for n, hi in temps) + "  binding"
+        lines = ["peak temperatures in degC, each column named with its limit"] if temps \
+            else []
+        lines.append(head)
+        for x in self.laps:
+            line = f"{x.number:>4}{x.time:>9.3f}{x.energy / KWH:>10.4f}"
+            if soc:
+                line += f"{x.states_start['soc']:>10.4f}{x.states_end['soc']:>10.4f}"
+            line += "".join(f"{x.peaks[n][1] - CELSIUS:>{_width(n, hi)}.1f}" for n, hi in temps)
+            lines.append(line + "  " + (", ".join(_short(b) for b in x.binding) or "-"))
         return "\n".join(lines)
 
     def to_dataframe(self, strategy: str = "plan"):
@@ -176,7 +216,23 @@ class Stint:
              "vehicle": self.vehicle_name}, index="lap")
 
     def totals(self) -> str:
-        """Totals of the plan against the baselines."""
+        """Totals of the plan against the baselines (a carried stint: its total, its start
+        and what binds)."""
+        if self.limits:
+            n = len(self.laps)
+            bound = sorted({_short(b) for x in self.laps for b in x.binding})
+            start = ", ".join(f"{k} {v:g}" if k == "soc" else f"{k} {v - CELSIUS:g} degC"
+                              for k, v in self.spec.start) or "the car's own"
+            text = (f"{n} laps carrying the powertrain states in {self.total_time:.3f} s, "
+                    f"{self.total_energy / KWH:.3f} kWh ({self.store}); start: {start}; no "
+                    f"allowance: each lap the fastest its limits allow")
+            slow = [x for x in self.laps if x.time > self.laps[0].time + 1e-2]
+            text += f"\nbinding: {', '.join(bound)}" if bound else "\nno limit binds"
+            if slow:
+                text += (f"; derated from lap {slow[0].number} (up to "
+                         f"{max(x.time for x in slow) - self.laps[0].time:.3f} s slower than "
+                         f"lap 1)")
+            return text + ("" if self.success else f"\n{self.status}: {self.message}")
         fuel = self.store == "fuel"
         lines = [f"{'strategy':<22}{'total time s':>14}{'vs plan s':>11}{'energy kWh':>12}"
                  + (f"{'fuel L':>9}" if fuel else "") + "  status"]
@@ -203,11 +259,14 @@ class Stint:
         return self.laps[0].lap.vehicle.powertrain.fuel_energy_density
 
     def csv_text(self) -> str:
-        """stint.csv: one row per lap of the plan, SI units and kWh / litres / s per kWh."""
+        """stint.csv: one row per lap of the plan, SI units and kWh / litres / s per kWh; a
+        carried stint's also each state's start, end, peak and limit (``_state_columns``)."""
         cols = ["lap", "kind", "mass_kg", "grip_factor", "budget_kWh", "energy_kWh",
                 "fuel_litres", "lap_time_s", "s_per_kWh", "mass_credit_s_per_kWh",
                 "coast_m", "regen_kWh", "equal_lap_time_s", "equal_energy_kWh",
                 "flat_out_lap_time_s", "flat_out_energy_kWh", "success", "status"]
+        extra = _state_columns(self.limits)
+        cols[-2:-2] = [c for c, _ in extra]
         rows = [",".join(cols)]
         base = {n: {x.number: x for x in st.laps} for n, st in self.baselines.items()}
 
@@ -225,8 +284,57 @@ class Stint:
                 num(x.credit * KWH), num(x.coast, ".1f"), num(x.regen / KWH),
                 num(eq.time if eq else None, ".4f"), num(eq.energy / KWH if eq else None),
                 num(fo.time if fo else None, ".4f"), num(fo.energy / KWH if fo else None),
-                str(bool(x.success)).lower(), x.status]))
+                *[get(x) for _, get in extra], str(bool(x.success)).lower(), x.status]))
         return "\n".join(rows) + "\n"
+
+
+def _state_columns(limits) -> list:
+    """[(column, lap -> text)] of a carried stint's states in stint.csv: soc_start, soc_end,
+    soc_min, soc_window_min, soc_window_max; per temperature T_<x>_start_degC, _end_degC,
+    _peak_degC, _limit_degC; per hybrid counter E_<x>_end_J, _cap_J; then binding (the
+    limits that bound, ";" between)."""
+    cols = []
+
+    def add(name, fn, fmt=".6f"):
+        cols.append((name, lambda x: format(fn(x), fmt)))
+
+    for n, lo, hi in limits:
+        if n == "soc":
+            add("soc_start", lambda x: x.states_start["soc"])
+            add("soc_end", lambda x: x.states_end["soc"])
+            add("soc_min", lambda x: x.peaks["soc"][0])
+            add("soc_window_min", lambda x, v=lo: v)
+            add("soc_window_max", lambda x, v=hi: v)
+        elif n.startswith("E_"):
+            add(f"{n}_end_J", lambda x, n=n: x.states_end[n], ".1f")
+            add(f"{n}_cap_J", lambda x, v=hi: v, ".1f")
+        else:
+            add(f"{n}_start_degC", lambda x, n=n: x.states_start[n] - CELSIUS, ".3f")
+            add(f"{n}_end_degC", lambda x, n=n: x.states_end[n] - CELSIUS, ".3f")
+            add(f"{n}_peak_degC", lambda x, n=n: x.peaks[n][1] - CELSIUS, ".3f")
+            add(f"{n}_limit_degC", lambda x, v=hi: v - CELSIUS, ".3f")
+    if limits:
+        cols.append(("binding", lambda x: ";".join(x.binding)))
+    return cols
+
+
+def _label(name) -> str:
+    """A temperature state's short name in a table: "T_coolant_drive" -> "coolant_drive"."""
+    return name[2:] if name.startswith("T_") else name
+
+
+def _width(name, hi) -> int:
+    return max(9, len(_label(name) + " " + format(hi - CELSIUS, "g")) + 2)
+
+
+def _short(name) -> str:
+    """A binding limit in a table: "T_machine" -> "machine max", "soc" -> "SOC window",
+    "T_coolant_drive (reserve)" -> "coolant_drive end", "E_deploy" -> "deploy cap"."""
+    if name.endswith(" (reserve)"):
+        return f"{_label(name[:-10])} end"
+    if name == "soc":
+        return "SOC window"
+    return f"{name[2:]} cap" if name.startswith("E_") else f"{_label(name)} max"
 
 
 def strategy_label(name) -> str:
@@ -235,3 +343,12 @@ def strategy_label(name) -> str:
         name, name)
 
 
+def coast_distance(lap) -> float:
+    """Lift-and-coast distance [m]: the length of the segments where the drive and the brake
+    force are both below COAST_FORCE x m g (an OCP lap's force variables fd_N, fb_N; a QSS
+    lap's drive and brake)."""
+    fd = np.asarray(lap.channels.get("fd_N", lap.drive), float)[:-1]
+    fb = np.asarray(lap.channels.get("fb_N", lap.brake), float)[:-1]
+    length = lap_segments(lap)[2]
+    thr = COAST_FORCE * lap.vehicle.mass * G
+    return float(np.sum(length[(fd < thr) & (fb < thr)]))

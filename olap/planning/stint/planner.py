@@ -75,16 +75,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ...errors import InfeasibleError, ProblemError, SolverError
-from ...lap.energy import KWH, energy, lap_segments
+from ...lap.energy import KWH, energy
 from ...ocp import LapOCP
 from ...ocp.budget import MIN_ENERGY_TIME_FACTOR
-from ...vehicle import G
-from .output import Stint, StintLap, Strategy
-from .settings import StintSpec, make_spec
+from .output import Stint, StintLap, Strategy, coast_distance
+from .settings import GRIP_PARAMETERS, StintSpec, make_spec
 
-COAST_FORCE = 0.005  # x m g: a segment with drive and brake force both below this coasts (IPOPT
-#                      leaves forces at their zero bound at ~1e-8 m g; 0.5 % of the weight is
-#                      ~50 N on a 1000 kg car, a tenth of its rolling resistance)
 DEFAULT_ANCHORS = 3  # car states with a Pareto curve of their own (first, middle, last free lap)
 SAMPLE_STEP = 0.02  # spacing of a curve's budgets, as fractions of the flat-out lap's energy
 SAMPLE_OFFSETS = (2, 1, 0, -1, -2)  # budgets at f0 + SAMPLE_STEP x these (f0 the equal share)
@@ -100,7 +96,6 @@ EXPECTED_SAVING = 0.25  # below 1 - 2 x this of the flat-out energy, the minimum
 NONBINDING_MARGIN = 0.01  # an allowance above (1 + this) x the flat-out stint's energy needs
 #                          no curves (every lap flat out; the exact laps' energy is within it)
 ENERGY_TOL = 1e-3  # a stint may exceed its allowance by this fraction (IPOPT's tolerances)
-GRIP_PARAMETERS = ("lambda_mux", "lambda_muy")  # the grip scale factors grip decay acts on
 
 
 # ============================================================================ the model
@@ -567,23 +562,13 @@ def _checked(name, laps, A) -> Strategy:
                     message=f"{len(laps)} laps, {total / KWH:.4f} of {A / KWH:.4f} kWh")
 
 
-def coast_distance(lap) -> float:
-    """Lift-and-coast distance [m]: the length of the segments where the drive and the brake
-    force are both below COAST_FORCE x m g (an OCP lap's force variables fd_N, fb_N; a QSS
-    lap's drive and brake)."""
-    fd = np.asarray(lap.channels.get("fd_N", lap.drive), float)[:-1]
-    fb = np.asarray(lap.channels.get("fb_N", lap.brake), float)[:-1]
-    length = lap_segments(lap)[2]
-    thr = COAST_FORCE * lap.vehicle.mass * G
-    return float(np.sum(length[(fd < thr) & (fb < thr)]))
-
-
 # ============================================================================ the API
 def stint(track, vehicle, *, laps: int, energy: float | None = None,
           fuel_litres: float | None = None, fuel_density: float | None = None, grip_decay=0.0,
           capped=(), line: str | None = None, regularisation: float | None = None,
           ipopt: dict | None = None, retry: bool | None = None,
-          anchors: int = DEFAULT_ANCHORS, compare: bool = True, progress=None) -> Stint:
+          anchors: int = DEFAULT_ANCHORS, compare: bool = True, progress=None,
+          start: dict | None = None, loop_reserve: float | None = None) -> Stint:
     """Plan a stint of ``vehicle`` on ``track``: ``stint(track, vehicle, laps=N, energy=J |
     fuel_litres=L, ...)`` (``olap.problem.Problem.stint``: with a problem file's [stint]
     settings and its [solver] line, IPOPT options, regularisation and retry).
@@ -598,12 +583,29 @@ def stint(track, vehicle, *, laps: int, energy: float | None = None,
     until empty" strategies; ``line`` ("fixed", the default, or "free"), ``regularisation``
     (1e-3), ``ipopt`` and ``retry`` (True): the OCP's. ``progress(text)`` is told each step.
 
+    A car with powertrain states (``vehicle.powertrain_states()``: SOC, temperatures, a
+    hybrid's counters) carries them from lap to lap instead (``olap.planning.stint.states``):
+    each lap the minimum-time lap from where the last ended, ``start`` {state: SI, K for a
+    temperature} over the car's own start values, each lap ending with its coolant loops
+    ``loop_reserve`` [K] below their limit (default ``olap.planning.carried.LOOP_RESERVE``);
+    an allowance or a capped lap on such a car is refused (a ``ProblemError`` saying why),
+    no baselines are solved. A lap that fails gives a plan with ``success=False``, the laps
+    before it and a message naming the lap and the limit it starts nearest to.
+
     An allowance below what the laps need raises ``InfeasibleError``; a lap that does not
     converge gives a plan with ``success=False`` and the lap's IPOPT status. Ctrl-C stops at
     once (``KeyboardInterrupt``).
     """
     spec = make_spec(vehicle, laps=laps, energy=energy, fuel_litres=fuel_litres,
-                     fuel_density=fuel_density, grip_decay=grip_decay, capped=capped)
+                     fuel_density=fuel_density, grip_decay=grip_decay, capped=capped,
+                     start=start, loop_reserve=loop_reserve)
+    if spec.allowance is None:  # a car with powertrain states: its laps carry them
+        from .states import carried_plan
+
+        return carried_plan(track, vehicle, spec, line=line or "fixed",
+                            regularisation=1e-3 if regularisation is None else regularisation,
+                            ipopt=ipopt, retry=True if retry is None else retry,
+                            progress=progress)
     if not (isinstance(anchors, int) and not isinstance(anchors, bool) and anchors >= 1):
         raise ProblemError(f"anchors = {anchors!r}: must be a whole number >= 1")
     return plan(track, vehicle, spec, line=line or "fixed",

@@ -12,7 +12,9 @@ from ...lap.energy import KWH
 
 DEFAULT_FUEL_DENSITY = 0.745  # kg/L: petrol (EN 228: 720-775 kg/m3 at 15 C), if not given
 STINT_KEYS = ("laps", "energy_kwh", "fuel_litres", "fuel_density", "grip_decay", "capped",
-              "anchors")  # the keys of a problem file's [stint] table
+              "anchors", "start", "loop_reserve_k")  # the keys of a problem file's [stint] table
+GRIP_PARAMETERS = ("lambda_mux", "lambda_muy")  # the grip scale factors grip decay acts on
+CELSIUS = 273.15  # K at 0 degC: a start temperature is degC at the edge (file, command line)
 
 
 @dataclass(frozen=True)
@@ -60,14 +62,20 @@ class CappedLap:
 
 @dataclass(frozen=True)
 class StintSpec:
-    """A stint: ``laps``, the allowance [J of store energy], the fuel density [kg/L] (ICE),
-    the grip decay per lap (a fraction of lambda_mu) and the capped laps."""
+    """A stint: ``laps``, the allowance [J of store energy; None: a car with powertrain
+    states, whose laps carry them], the fuel density [kg/L] (ICE), the grip decay per lap (a
+    fraction of lambda_mu), the capped laps, and a carried stint's start states and loop
+    reserve."""
 
     laps: int
-    allowance: float
+    allowance: float | None
     fuel_density: float = DEFAULT_FUEL_DENSITY
     grip_decay: float = 0.0
     capped: tuple = ()
+    # a car with powertrain states (a carried stint, allowance None): ((state, start [SI]),
+    # ...) over the car's own start values, and the coolant loops' end reserve [K]
+    start: tuple = ()
+    loop_reserve: float | None = None
 
     def capped_by_lap(self) -> dict:
         """{0-based lap index: CappedLap}."""
@@ -213,10 +221,20 @@ def allowance_of(vehicle, energy_j=None, fuel_litres=None, where="") -> float:
 
 
 def make_spec(vehicle, *, laps, energy=None, fuel_litres=None, fuel_density=None,
-              grip_decay=0.0, capped=()) -> StintSpec:
-    """A checked ``StintSpec`` (see ``stint`` for the arguments)."""
+              grip_decay=0.0, capped=(), start=None, loop_reserve=None) -> StintSpec:
+    """A checked ``StintSpec`` (see ``stint`` for the arguments): a car with powertrain
+    states gets a carried stint's (``carried_spec``)."""
     if isinstance(laps, bool) or not isinstance(laps, int) or laps < 1:
         raise ProblemError(f"laps = {laps!r}: must be a whole number of laps >= 1")
+    if vehicle.powertrain_states() is not None:
+        return carried_spec(vehicle, laps=laps, energy=energy, fuel_litres=fuel_litres,
+                            fuel_density=fuel_density, grip_decay=grip_decay, capped=capped,
+                            start=start, loop_reserve=loop_reserve)
+    for key, value in (("start", start), ("loop_reserve", loop_reserve)):
+        if value:
+            raise ProblemError(f"{key} = {value!r}: {vehicle.name} has no powertrain states to "
+                               f"carry (a battery with soc_start, a [vehicle.powertrain."
+                               f"thermal] table); allowed: none")
     allowance = allowance_of(vehicle, energy, fuel_litres)
     if fuel_density is None:
         fuel_density = DEFAULT_FUEL_DENSITY
@@ -259,6 +277,102 @@ def make_spec(vehicle, *, laps, energy=None, fuel_litres=None, fuel_density=None
 
 
 
+def carried_spec(vehicle, *, laps, energy=None, fuel_litres=None, fuel_density=None,
+                 grip_decay=0.0, capped=(), start=None, loop_reserve=None) -> StintSpec:
+    """The ``StintSpec`` of a car with powertrain states: its laps carry them (each lap's
+    minimum-time OCP from where the last ended, ``olap.planning.carried``), from ``start``
+    {state: SI} over the car's own start values (``check_start``), each lap ending with its
+    coolant loops ``loop_reserve`` [K] below their limit (None: ``LOOP_RESERVE``). An
+    allowance or a capped lap is refused, with why and what works."""
+    names = ", ".join(vehicle.powertrain_states().names)
+    if energy is not None or fuel_litres is not None:
+        raise ProblemError(
+            f"an energy allowance (--energy/--fuel, [stint] energy_kwh/fuel_litres) on "
+            f"{vehicle.name}, a car with powertrain states ({names}), is not planned: the "
+            f"planner's per-lap budgets come from energy curves of the car's mass and grip, "
+            f"and here a lap's curve depends on the states the laps before leave; what works: "
+            f"the stint without an allowance (each lap the fastest its limits allow, the "
+            f"states carried from lap to lap: the SOC window is the battery's allowance)")
+    if capped:
+        raise ProblemError(f"capped laps (--fixed-time/--speed-cap, [[stint.capped]]) on "
+                           f"{vehicle.name}, a car with powertrain states ({names}), are not "
+                           f"built: its laps are minimum-time laps carrying the states; what "
+                           f"works: the stint without capped laps")
+    if fuel_density is not None:
+        raise ProblemError(f"fuel_density = {fuel_density!r}: {vehicle.name}'s carried stint "
+                           f"burns no fuel off (a car with powertrain states keeps its mass); "
+                           f"allowed: none")
+    if loop_reserve is not None and (isinstance(loop_reserve, bool) or not isinstance(
+            loop_reserve, (int, float)) or not (math.isfinite(loop_reserve)
+                                                and loop_reserve >= 0)):
+        raise ProblemError(f"loop_reserve = {loop_reserve!r}: must be a number >= 0 (K below "
+                           f"each coolant loop's limit at a lap's end)")
+    start = dict(start or {})
+    check_start(vehicle, start)
+    return StintSpec(laps=laps, allowance=None, fuel_density=0.0,
+                     grip_decay=parse_grip_decay(grip_decay), capped=(),
+                     start=tuple(sorted((k, float(v)) for k, v in start.items())),
+                     loop_reserve=None if loop_reserve is None else float(loop_reserve))
+
+
+def parse_start(text, where="--start") -> dict:
+    """{state: value at the edge} of ``soc=0.9,T_machine=60`` (SOC a fraction, a
+    temperature in degC)."""
+    out = {}
+    for part in str(text).split(","):
+        name, eq, value = part.partition("=")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise ProblemError(f"{where} {text!r}: expected STATE=VALUE[,STATE=VALUE...] (e.g. "
+                               f"soc=0.9,T_machine=60: SOC a fraction, temperatures in degC)") \
+                from None
+        if not eq or not name.strip():
+            raise ProblemError(f"{where} {text!r}: expected STATE=VALUE (e.g. soc=0.9)")
+    return out
+
+
+def start_from_edge(values, where) -> dict:
+    """{state: SI} of start values at the edge {state: SOC [-] or degC}: a temperature
+    (T_...) in K inside."""
+    if not isinstance(values, dict):
+        raise ProblemError(f"{where}: must be a table of states (e.g. [stint.start] soc = 0.9, "
+                           f"T_machine = 60: SOC a fraction, temperatures in degC)")
+    out = {}
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value):
+            raise ProblemError(f"{where} {name} = {value!r}: must be a number (SOC a fraction, "
+                               f"a temperature in degC)")
+        out[name] = value + CELSIUS if str(name).startswith("T_") else float(value)
+    return out
+
+
+def check_start(vehicle, start: dict, where="start"):
+    """Raise ``ProblemError`` unless ``start`` {state: SI} names states of ``vehicle`` (not
+    a hybrid's counters, which start every lap at 0), each within its bounds: the SOC window,
+    at most a temperature's limit (in degC and K)."""
+    states = vehicle.powertrain_states()
+    if states is None:
+        raise ProblemError(f"{where}: {vehicle.name} has no powertrain states to start from (a "
+                           f"battery with soc_start, a [vehicle.powertrain.thermal] table)")
+    allowed = [n for n in states.names if not n.startswith("E_")]
+    bounds = states.bounds()
+    for name, value in start.items():
+        if name not in allowed:
+            what = "a hybrid rule's counter, from 0 every lap" if name in states.names else \
+                "not a state of " + vehicle.name
+            raise ProblemError(f"{where}: {name!r} is {what}; allowed: {', '.join(allowed)}")
+        lo, hi = bounds[name]
+        if name == "soc" and not lo <= value <= hi:
+            raise ProblemError(f"{where}: soc = {value:g} is outside its window [{lo:g}, "
+                               f"{hi:g}] (soc_min, soc_max)")
+        if name != "soc" and not 0 < value <= hi:
+            raise ProblemError(f"{where}: {name} = {value - CELSIUS:g} degC ({value:g} K) is "
+                               + ("above its limit" if value > hi else "not above 0 K; limit")
+                               + f" {hi - CELSIUS:g} degC (its t_max_c); allowed: at most that")
+
+
 def table_allowance(table, where) -> dict:
     """The allowance of a [stint] table: {"energy": J} or {"fuel_litres": L}, or {} (none)."""
     if "energy_kwh" in table and "fuel_litres" in table:
@@ -281,6 +395,18 @@ def table_capped(table, laps, where) -> tuple:
                  for i, d in enumerate(capped))
 
 
+def table_states(table, where) -> dict:
+    """A carried stint's settings of a [stint] table: ``start`` {state: SI} of its
+    [stint.start] (SOC a fraction, temperatures in degC) and ``loop_reserve`` of its
+    loop_reserve_k."""
+    kw = {}
+    if "start" in table:
+        kw["start"] = start_from_edge(table["start"], f"{where}: [stint.start]")
+    if "loop_reserve_k" in table:
+        kw["loop_reserve"] = table["loop_reserve_k"]
+    return kw
+
+
 def table_settings(table, where, **given) -> dict:
     """``stint`` keyword arguments of a problem file's [stint] table (``where``: its file, for
     messages) with the ``given`` ones over them: an allowance given (``energy`` or
@@ -295,6 +421,7 @@ def table_settings(table, where, **given) -> dict:
     for key in ("fuel_density", "anchors"):
         if key in table:
             kw[key] = table[key]
+    kw.update(table_states(table, where))
     if "grip_decay" in table and "grip_decay" not in given:
         kw["grip_decay"] = parse_grip_decay(table["grip_decay"], f"{where}: [stint] grip_decay")
     if "capped" not in given:
@@ -321,7 +448,7 @@ def settings_from(args, table, vehicle, where) -> dict:
         kw["fuel_litres"] = args.fuel
     else:
         kw.update(table_allowance(table, where))
-        if not kw.keys() & {"energy", "fuel_litres"}:
+        if not kw.keys() & {"energy", "fuel_litres"} and vehicle.powertrain_states() is None:
             raise ProblemError(f"{where}: the allowance: --energy KWH or --fuel LITRES, or "
                                f"[stint] energy_kwh / fuel_litres")
     if args.fuel_density is not None:
@@ -338,4 +465,12 @@ def settings_from(args, table, vehicle, where) -> dict:
     kw["capped"] = items
     if "anchors" in table:
         kw["anchors"] = table["anchors"]
+    kw.update(table_states(table, where))
+    given = {}
+    for text in getattr(args, "start", None) or ():
+        given.update(parse_start(text))
+    if given:  # the command line's over the file's, state by state
+        kw["start"] = {**kw.get("start", {}), **start_from_edge(given, "--start")}
+    if kw.get("start") and vehicle.powertrain_states() is not None:
+        check_start(vehicle, kw["start"], "--start" if given else f"{where}: [stint.start]")
     return kw

@@ -1,0 +1,118 @@
+"""The stint of a car with powertrain states (SOC, temperatures, a hybrid's per-lap counters):
+its laps carry them, each lap's minimum-time OCP starting where the last one ended
+(``olap.planning.carried``: one built NLP, the start values bounds; a hybrid's counters reset
+to 0 every lap; each lap ends with its coolant loops a reserve below their limit), so that a
+hot car derates lap after lap where a limit binds (issue 33, docs/stint.md).
+
+``carried_plan`` is ``olap.stint``'s path for such a car: the result is a ``Stint`` like any
+plan's, whose laps also hold their start and end states, each state's peak against its
+limit and the limits that bound (``StintLap.states_start``, ``states_end``, ``peaks``,
+``binding``). No allowance is planned (``settings.carried_spec`` says why); the grip decay
+applies as on any stint. SI inside (K, J), degC and kWh at the edges.
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+
+import numpy as np
+
+from ...errors import ProblemError, SolverError
+from ...lap.energy import energy
+from ...lap.states import node_channel
+from ..carried import LOOP_RESERVE, carried_stint
+from .output import Stint, StintLap, Strategy, coast_distance
+from .settings import CELSIUS, GRIP_PARAMETERS, StintSpec
+
+
+def grip_params(vehicle, decay):
+    """``params(k)`` of a carried stint: every grip factor of ``vehicle`` (GRIP_PARAMETERS)
+    times (1 - decay)^k, or None without decay."""
+    if decay <= 0:
+        return None
+    names = [n for n in vehicle.parameter_names() if n.rsplit(".", 1)[-1] in GRIP_PARAMETERS]
+    if not names:
+        raise ProblemError(f"grip_decay: {vehicle.name} has no grip factors "
+                           f"({', '.join(GRIP_PARAMETERS)}) to decay")
+    base = {n: float(vehicle.get(n)) for n in names}
+    return lambda k: {n: v * (1.0 - decay) ** k for n, v in base.items()}
+
+
+def carried_plan(track, vehicle, spec: StintSpec, *, line="fixed", regularisation=1e-3,
+                 ipopt=None, retry=True, progress=None) -> Stint:
+    """The ``spec.laps`` laps of ``vehicle`` carrying its powertrain states from
+    ``spec.start`` (module docstring). A lap that fails ends the plan there: ``success``
+    False, status "lap_failed", the laps before it, and the message naming the lap and the
+    limit its start is nearest to. ``progress(text)``: told each lap as it is solved."""
+    t0 = _time.perf_counter()
+    states = vehicle.powertrain_states()
+    say = progress or (lambda text: None)
+    reserve = LOOP_RESERVE if spec.loop_reserve is None else spec.loop_reserve
+    start = dict(spec.start)
+    shown = ", ".join(f"{k} {_edge(k, v)}" for k, v in start.items()) or "the car's own"
+    say(f"carrying {', '.join(states.names)} from lap to lap; start: {shown}"
+        + (f"; every lap ends with its coolant loops {reserve:g} K below their limit"
+           if states.thermal is not None and states.thermal.loops and reserve > 0 else ""))
+
+    def told(row):
+        k, t, _, end, binding = row
+        say(f"  lap {k}: {t:.3f} s, end " + ", ".join(
+            f"{n} {_edge(n, v)}" for n, v in end.items() if not n.startswith("E_"))
+            + f"; binding: {', '.join(binding) or '-'}")
+
+    status, message, failed = "ok", "", None
+    try:
+        st = carried_stint(track, vehicle, laps=spec.laps, line=line, start=start,
+                           ipopt=ipopt, progress=told, loop_reserve=reserve, retry=retry,
+                           regularisation=regularisation,
+                           params=grip_params(vehicle, spec.grip_decay))
+    except SolverError as err:
+        if not hasattr(err, "partial"):
+            raise
+        st, failed = err.partial, err
+        status, message = "lap_failed", str(err)
+    laps = tuple(_stint_lap(lap, row, states, spec.grip_decay)
+                 for lap, row in zip(st.laps, st.rows))
+    if failed is None:
+        total = sum(x.time for x in laps)
+        message = f"{len(laps)} laps carrying the states, {total:.3f} s"
+    plan = Strategy(name="plan", laps=laps, allowance=math.nan, success=failed is None,
+                    status=status, message=message)
+    kind = {"ice": "fuel", "electric": "battery"}.get(vehicle.powertrain.kind, "store")
+    return Stint(plan=plan, baselines={}, spec=spec, nu=0.0, binding=False, history=(),
+                 marginal_spread=math.nan,
+                 solves=len(laps) + (failed is not None),
+                 wall_time=_time.perf_counter() - t0, track_name=track.name,
+                 vehicle_name=vehicle.name, store=kind, fuel_burn=False,
+                 limits=tuple((n, float(lo), float(hi)) for n, (lo, hi)
+                              in states.bounds().items()))
+
+
+def _stint_lap(lap, row, states, decay) -> StintLap:
+    k, t, start, end, binding = row
+    car = lap.vehicle
+    e = energy(lap, car)
+    peaks = {}
+    for n in states.names:
+        ch = np.asarray(lap.channels[node_channel(n)], float)
+        lo = float(ch.min())
+        hi = float(ch.max())
+        peaks[n] = (lo, hi) if n == "soc" else \
+            (hi, hi) if n.startswith("E_") else (lo + CELSIUS, hi + CELSIUS)
+    return StintLap(number=k, kind="free", mass=float(car.mass), grip=(1.0 - decay) ** (k - 1),
+                    budget=None, energy=e.store, fuel_litres=e.fuel_litres, time=t,
+                    marginal=None, credit=0.0, coast=coast_distance(lap), regen=e.regen,
+                    lap=lap, states_start=dict(start), states_end=dict(end), peaks=peaks,
+                    binding=tuple(binding))
+
+
+def _edge(name, value) -> str:
+    """A state's value at the edge: SOC as it is, a temperature in degC, a counter in MJ."""
+    if name == "soc":
+        return f"{value:.4f}"
+    if name.startswith("E_"):
+        return f"{value / 1e6:.3f} MJ"
+    return f"{value - CELSIUS:.1f} degC"
+
+
+__all__ = ["carried_plan", "grip_params"]
