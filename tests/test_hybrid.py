@@ -158,29 +158,35 @@ def test_optimal_deployment_beats_a_flat_one(estoril, lap):
 
 
 def test_five_lap_stint_keeps_soc_within_its_window(estoril, lap):
-    """A 5-lap stint from SOC 0.3 with no net-SOC rule (olap.planning.carried: each lap
-    from where the last ended): each lap spends its 0.9 MJ allowance while the pack lasts,
-    the window's floor 0.2 binds (lap 3 measured) and from there the laps are
-    charge-sustaining, as slow as the charge-sustaining lap of the file (the same rule, now
-    by the window: to IPOPT's tolerance, 1e-3 s); every node of every lap within the
-    window (1e-8: the bound relaxation)."""
-    from olap.planning.carried import carried_stint
-
+    """A 5-lap stint through olap.stint from SOC 0.3 with no net-SOC rule (a car with
+    powertrain states: each lap from where the last ended, its deploy and harvest counters
+    from 0 every lap): each lap spends its 0.9 MJ allowance while the pack lasts, the
+    window's floor 0.2 binds (lap 3 measured) and from there the laps are charge-sustaining,
+    as slow as the charge-sustaining lap of the file (the same rule, now by the window: to
+    IPOPT's tolerance, 1e-3 s); every node of every lap within the window (1e-8: the bound
+    relaxation), every lap's deploy counter within its cap."""
     d = table()
     d["powertrain"]["hybrid"]["soc_net_per_lap"] = "free"
     d["powertrain"]["battery"]["soc_start"] = 0.3
-    st = carried_stint(estoril, car_of(d), laps=5, line="fixed")
-    assert len(st.laps) == 5
+    st = olap.stint(estoril, car_of(d), laps=5, line="fixed")
+    assert st.success and len(st.laps) == 5
     for x in st.laps:
-        soc = np.asarray(x.channels["soc"], float)
+        soc = np.asarray(x.lap.channels["soc"], float)
         assert soc.min() >= 0.2 - 1e-8 and soc.max() <= 0.9 + 1e-8
-        assert np.asarray(x.channels["E_deploy_J"], float).max() <= 0.9e6 * (1 + REL)
+        assert x.peaks["soc"][0] >= 0.2 - 1e-8
+        e = np.asarray(x.lap.channels["E_deploy_J"], float)
+        assert e[0] == 0.0 and e.max() <= 0.9e6 * (1 + REL)  # reset every lap, within its cap
+        assert x.states_start["E_deploy"] == 0.0
     for a, b in zip(st.laps, st.laps[1:]):  # the next lap starts where the last ended
-        assert np.asarray(b.channels["soc"])[0] == pytest.approx(
-            np.asarray(a.channels["soc"])[-1], abs=1e-6)
-    assert "soc" in st.rows[-1][4]  # the window's floor binds at the end
-    assert st.times[-1] == pytest.approx(lap.time, abs=1e-3)
-    assert st.times[0] < st.times[-1]
+        assert b.states_start["soc"] == pytest.approx(a.states_end["soc"], abs=1e-9)
+        assert np.asarray(b.lap.channels["soc"])[0] == pytest.approx(
+            np.asarray(a.lap.channels["soc"])[-1], abs=1e-6)
+    assert "soc" in st.laps[-1].binding  # the window's floor binds at the end
+    assert st.laps[-1].time == pytest.approx(lap.time, abs=1e-3)
+    assert st.laps[0].time < st.laps[-1].time
+    head = st.csv_text().splitlines()[0].split(",")
+    assert "E_deploy_cap_J" in head and "soc_window_min" in head
+    assert "SOC window" in st.table()
 
 
 def test_fuel_flow_and_harvest_energy_rules_hold(estoril, lap):

@@ -234,28 +234,125 @@ def stint_car():
 
 
 def test_hot_stint_derates_where_cold_does_not():
-    """Three laps, each OCP from where the last ended: from cold every lap is the same (no
-    limit binds: its times within IPOPT's tolerance, 1e-3 s) and the machine warms up; from
-    hot the machine's limit binds, it is held at every node of every lap (1e-5 K, the bound
-    relaxation) and the later laps are slower (derated: > 0.5 s)."""
-    from olap.planning.carried import carried_stint
-
+    """Three laps through olap.stint, each OCP from where the last ended: from cold every lap
+    is the same (no limit binds: its times within IPOPT's tolerance, 1e-3 s) and the machine
+    warms up; from hot the machine's limit binds, it is held at every node of every lap
+    (1e-5 K, the bound relaxation) and the later laps are slower (derated: > 0.5 s)."""
     track = olap.Track.from_file(ROOT / "tracks" / "estoril.toml", ds=10.0)
     car = stint_car()
-    cold = carried_stint(track, car, laps=3, line="fixed")
-    hot = carried_stint(track, car, laps=3, line="fixed", start={"T_machine": CELSIUS + 145})
-    assert np.ptp(cold.times) < 1e-3
-    assert all(not row[4] for row in cold.rows)
-    ends = [row[3]["T_machine"] for row in cold.rows]
+    cold = olap.stint(track, car, laps=3, line="fixed")
+    hot = olap.stint(track, car, laps=3, line="fixed", start={"T_machine": CELSIUS + 145})
+    assert cold.success and hot.success and cold.baselines == {}
+    times = {k: np.array([x.time for x in st.laps]) for k, st in (("cold", cold), ("hot", hot))}
+    assert np.ptp(times["cold"]) < 1e-3
+    assert all(not x.binding for x in cold.laps)
+    ends = [x.states_end["T_machine"] for x in cold.laps]
     assert ends[0] < ends[1] < ends[2] < CELSIUS + 100
-    for a, b in zip(cold.rows[:-1], cold.rows[1:]):  # each lap starts where the last ended
-        assert b[2]["T_machine"] == pytest.approx(a[3]["T_machine"], abs=1e-9)
-        assert b[2]["soc"] == pytest.approx(a[3]["soc"], abs=1e-12)
-    assert all("T_machine" in row[4] for row in hot.rows)
-    for lap in hot.laps:
-        assert np.all(lap.channels["T_machine_degC"] <= 150.0 + 1e-5)
-    assert np.all(hot.times[1:] > cold.times[1:] + 0.5)
-    assert "machine max" in hot.table()
+    for a, b in zip(cold.laps[:-1], cold.laps[1:]):  # each lap starts where the last ended
+        assert b.states_start["T_machine"] == pytest.approx(a.states_end["T_machine"], abs=1e-9)
+        assert b.states_start["soc"] == pytest.approx(a.states_end["soc"], abs=1e-12)
+    assert all("T_machine" in x.binding for x in hot.laps)
+    for x in hot.laps:
+        assert np.all(x.lap.channels["T_machine_degC"] <= 150.0 + 1e-5)
+        assert x.peaks["T_machine"][1] <= CELSIUS + 150.0 + 1e-5
+    assert np.all(times["hot"][1:] > times["cold"][1:] + 0.5)
+    assert "machine max" in hot.table() and "derated from lap 2" in hot.totals()
+    csv = hot.csv_text().splitlines()
+    head = csv[0].split(",")
+    for col in ("soc_start", "soc_end", "T_machine_peak_degC", "T_machine_limit_degC",
+                "binding"):
+        assert col in head
+    row = dict(zip(head, csv[2].split(",")))
+    assert float(row["T_machine_limit_degC"]) == pytest.approx(150.0)
+    assert row["binding"] == "T_machine"
+
+
+@pytest.fixture(scope="module")
+def mintime_stints(tmp_path_factory):
+    """mintime's car with its powertrain on Berlin (problems/mintime_berlin_powertrain.toml),
+    free line, 10 laps from SOC 0.9 through olap.stint: cold (the file's 30 degC) and hot
+    (HOT_START), on one built NLP (the second stint's LapOCP is the first's, by its cache).
+
+    The mesh is 12 m instead of the file's 3 m: the ten laps of both stints take ~45 s of
+    wall on this machine (beside other work) instead of ~320 s. Measured against 3 m
+    (docs/stint.md, `python bench/bench_powertrain_states.py --ds 12`): the lap is 82.990 s
+    against 86.092 s (the coarse mesh cuts the corners: -3.6 %), the hot stint derates from
+    lap 3 at both meshes, the cold one from lap 6 against lap 7. Both stints' laps 1-5 are
+    therefore on either side of the derating, which is what the test needs."""
+    import os
+    import time
+
+    from olap import tracks
+    from olap.problem import Problem
+
+    from conftest import shared_dir
+
+    src = shared_dir() / "tracks"
+    if not src.is_dir():
+        pytest.skip("../shared/tracks not present")
+    cache = tmp_path_factory.getbasetemp() / "olap_catalogue"
+    old = os.environ.get(tracks.DIR_ENV)
+    os.environ[tracks.DIR_ENV] = str(cache)
+    try:
+        if not (cache / "tracks").is_dir():
+            tracks.seed(src)
+        pb = Problem.from_toml(ROOT / "problems" / "mintime_berlin_powertrain.toml", ds=12.0,
+                               overrides=["track.check_mesh=false"])
+    finally:
+        if old is None:
+            os.environ.pop(tracks.DIR_ENV, None)
+        else:
+            os.environ[tracks.DIR_ENV] = old
+    t0 = time.perf_counter()
+    cold = pb.stint(laps=10, start={"soc": 0.9})
+    hot = pb.stint(laps=10, start={"soc": 0.9, **HOT_START})
+    print(f"\nmintime's car, 2 x 10 laps at Berlin, 12 m: {time.perf_counter() - t0:.1f} s wall")
+    return cold, hot
+
+
+# the hot start of bench/bench_powertrain_states.py (degC): the machines and their loop near
+# their working temperatures, the cells warm
+HOT_START = {"T_machine": CELSIUS + 100.0, "T_inverter": CELSIUS + 80.0,
+             "T_coolant_drive": CELSIUS + 80.0, "T_battery": CELSIUS + 45.0,
+             "T_coolant_battery": CELSIUS + 40.0}
+
+
+def test_ten_lap_mintime_stint_derates_hot_where_cold_does_not(mintime_stints):
+    """Issue 33's done-when: a 10-lap stint of mintime's car starting hot shows derating
+    where a cold start does not, every temperature limit held at every node.
+
+    - Laps 1-5: the cold car is at the flat-out pace on every lap (no limit binds; the
+      times within 1e-3 s, IPOPT's tolerance on a ~83 s lap); the hot car is as fast on lap
+      1, then its machine-and-inverter loop reaches the end reserve (87 degC) and laps 3-5
+      are more than 1 s slower than the cold car's (measured 2.5-5.3 s).
+    - Every temperature at every node of every lap of both stints is at most its limit plus
+      1e-5 K: the limits are bounds of the NLP's variables T / 100 K, which IPOPT relaxes by
+      1e-8 of the bound (~4.4e-8 x 100 K = 4.4e-6 K at 170 degC); the SOC within its window
+      to 1e-8 (the same relaxation of a bound of order 1).
+    - Each lap starts where the last ended (the states carried)."""
+    cold, hot = mintime_stints
+    assert cold.success and hot.success, (cold.message, hot.message)
+    assert len(cold.laps) == len(hot.laps) == 10
+    tc = np.array([x.time for x in cold.laps])
+    th = np.array([x.time for x in hot.laps])
+    assert np.ptp(tc[:5]) < 1e-3 and all(not x.binding for x in cold.laps[:5])
+    assert abs(th[0] - tc[0]) < 1e-3
+    assert np.all(th[2:5] > tc[2:5] + 1.0), (th, tc)
+    assert all("T_coolant_drive (reserve)" in x.binding for x in hot.laps[2:5])
+    limits = {n: (lo, hi) for n, lo, hi in hot.limits}
+    for st in (cold, hot):
+        for x in st.laps:
+            for name, (lo, hi) in limits.items():
+                ch = np.asarray(x.lap.channels[name if name == "soc" else f"{name}_degC"],
+                                float)
+                if name == "soc":
+                    assert ch.min() >= lo - 1e-8 and ch.max() <= hi + 1e-8
+                else:
+                    assert ch.max() <= hi - CELSIUS + 1e-5, (st.spec.start, x.number, name)
+        for a, b in zip(st.laps[:-1], st.laps[1:]):
+            for name in limits:
+                assert b.states_start[name] == pytest.approx(a.states_end[name], abs=1e-9)
+    assert "derated from lap 3" in hot.totals()
 
 
 def test_start_beyond_a_limit_is_an_error():

@@ -551,3 +551,118 @@ def test_olap_stint_is_the_function_and_olap_planning_stint_its_module():
     assert callable(olap.stint) and olap.stint is olap.planning.stint.stint
     assert olap.planning.stint.CappedLap is CappedLap
     assert np.isfinite(olap.planning.stint.DEFAULT_FUEL_DENSITY)
+
+
+# ---------------------------------------------------------------------- a car with states
+# mintime's car with its powertrain on Berlin (a car with powertrain states: its stint
+# carries them from lap to lap, olap.planning.stint.states) at 12 m for speed (the lap
+# 82.990 s against 86.092 s at the file's 3 m; docs/stint.md)
+MINTIME = ["stint", str(ROOT / "problems" / "mintime_berlin_powertrain.toml"), "--ds", "12",
+           "--set", "track.check_mesh=false"]
+
+
+def test_cli_carries_the_states_and_writes_their_columns(tmp_path, capsys,
+                                                         catalogue_from_shared):
+    out = tmp_path / "o"
+    rc = main([*MINTIME, "--laps", "2", "--start", "soc=0.9,T_machine=100",
+               "--start", "T_coolant_drive=86", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "carrying soc, T_machine" in text and "coolant_drive 90" in text
+    assert "start: T_coolant_drive 86 degC, T_machine 100 degC, soc 0.9" in text
+    rows = (out / "stint.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    lap1 = dict(zip(head, rows[1].split(",")))
+    lap2 = dict(zip(head, rows[2].split(",")))
+    assert float(lap1["soc_start"]) == pytest.approx(0.9)
+    assert float(lap1["T_machine_start_degC"]) == pytest.approx(100.0)
+    assert float(lap1["T_coolant_drive_start_degC"]) == pytest.approx(86.0)
+    assert float(lap2["soc_start"]) == pytest.approx(float(lap1["soc_end"]), abs=1e-6)
+    assert float(lap2["T_machine_start_degC"]) == pytest.approx(
+        float(lap1["T_machine_end_degC"]), abs=1e-3)
+    assert float(lap1["T_coolant_drive_limit_degC"]) == pytest.approx(90.0)
+    assert float(lap2["T_coolant_drive_peak_degC"]) <= 90.0 + 1e-3
+    assert sorted(p.name for p in out.glob("lap_*.csv")) == ["lap_01.csv", "lap_02.csv"]
+    assert (out / "stint.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--laps", "2", "--energy", "10"], "is not planned: the planner's per-lap budgets"),
+    (["--laps", "2", "--fixed-time", "1=100"], "what works: the stint without capped laps"),
+    (["--laps", "2", "--start", "T_foo=3"],
+     "'T_foo' is not a state of TUM mintime car, powertrain states; allowed: soc, T_machine"),
+    (["--laps", "2", "--start", "T_machine=200"],
+     "T_machine = 200 degC (473.15 K) is above its limit 170 degC"),
+    (["--laps", "2", "--start", "soc=1.5"], "soc = 1.5 is outside its window [0, 1]"),
+    (["--laps", "2", "--start", "soc"], "expected STATE=VALUE"),
+])
+def test_cli_states_bad_input_is_one_line(tmp_path, capsys, catalogue_from_shared, args,
+                                          message):
+    rc = main([*MINTIME, "--out", str(tmp_path / "o"), *args])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert message in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_start_on_a_car_without_states_is_an_error(tmp_path, capsys):
+    rc = main(["stint", str(ROOT / "problems" / "electric_estoril.toml"), "--ds", "10",
+               "--laps", "2", "--energy", "10", "--start", "soc=0.5",
+               "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "has no powertrain states" in err and len(err.strip().splitlines()) == 1
+
+
+def test_stint_table_start_is_degc_and_checked():
+    from olap.planning.stint import table_settings
+    from olap.planning.stint.settings import start_from_edge
+
+    kw = table_settings({"laps": 3, "start": {"soc": 0.8, "T_machine": 60.0},
+                         "loop_reserve_k": 2.0}, "p.toml")
+    assert kw["start"] == {"soc": 0.8, "T_machine": pytest.approx(333.15)}
+    assert kw["loop_reserve"] == 2.0
+    with pytest.raises(ProblemError, match=r"\[stint.start\] T_machine = 'hot'"):
+        start_from_edge({"T_machine": "hot"}, "p.toml: [stint.start]")
+
+
+def _failing_after(n, monkeypatch, interrupt=False):
+    """LapOCP.solve from its (n+1)-th call on: an unconverged lap (or a Ctrl-C)."""
+    calls = []
+    real = LapOCP.solve
+
+    def solve(self, *a, **kw):
+        calls.append(1)
+        lap = real(self, *a, **kw)
+        if len(calls) > n:
+            if interrupt:
+                raise KeyboardInterrupt
+            return dataclasses.replace(lap, success=False, status="Infeasible_Problem_Detected")
+        return lap
+
+    monkeypatch.setattr(LapOCP, "solve", solve)
+
+
+def test_cli_a_failed_lap_names_it_and_writes_nothing(tmp_path, monkeypatch, capsys,
+                                                      catalogue_from_shared):
+    """The warm start's own OCP (the quasi-static twin's lap) and lap 1 converge; lap 2 (and
+    its retry from the car's default warm start) does not: exit 2, one line naming lap 2
+    and the limit its start is nearest to, lap 1 in the table, no file written."""
+    _failing_after(2, monkeypatch)
+    out = tmp_path / "o"
+    rc = main([*MINTIME, "--laps", "3", "--out", str(out)])
+    cap = capsys.readouterr()
+    assert rc == 2
+    assert len(cap.err.strip().splitlines()) == 1, cap.err
+    assert "lap 2 of the stint failed (Infeasible_Problem_Detected)" in cap.err
+    assert "below its limit" in cap.err or "window" in cap.err
+    assert "   1   82.9" in cap.out  # the lap before it, reported
+    assert not out.exists()
+
+
+def test_cli_states_ctrl_c_exits_130_and_writes_nothing(tmp_path, monkeypatch, capsys,
+                                                        catalogue_from_shared):
+    _failing_after(2, monkeypatch, interrupt=True)
+    out = tmp_path / "o"
+    rc = main([*MINTIME, "--laps", "3", "--out", str(out)])
+    assert rc == 130 and "interrupted" in capsys.readouterr().err
+    assert not out.exists()
