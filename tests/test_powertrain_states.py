@@ -303,10 +303,11 @@ def mintime_stints(tmp_path_factory):
             os.environ.pop(tracks.DIR_ENV, None)
         else:
             os.environ[tracks.DIR_ENV] = old
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cold = pb.stint(laps=10, start={"soc": 0.9})
     hot = pb.stint(laps=10, start={"soc": 0.9, **HOT_START})
-    print(f"\nmintime's car, 2 x 10 laps at Berlin, 12 m: {time.perf_counter() - t0:.1f} s wall")
+    print(f"\nmintime's car, 2 x 10 laps at Berlin, 12 m: {time.perf_counter() - t0:.1f} s wall, "
+          f"{time.process_time() - c0:.1f} s CPU")  # measured, never asserted
     return cold, hot
 
 

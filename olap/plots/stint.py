@@ -83,17 +83,20 @@ def states_figure(result):
     ax_t = axes.pop(0)
     n = np.array([x.number for x in result.laps])
     ax_t.plot(n - 0.5, [x.time for x in result.laps], "o-", color="tab:blue", ms=4)
-    for x in result.laps:
-        if x.binding:
+    before = None
+    for x in result.laps:  # what binds, where it changes
+        if x.binding and x.binding != before:
             ax_t.annotate(", ".join(b.replace("T_", "").replace(" (reserve)", " end")
-                                    for b in x.binding), (x.number - 0.5, x.time),
-                          textcoords="offset points", xytext=(0, 6), ha="center", fontsize=6,
-                          rotation=20)
+                                    for b in x.binding) + " binds",
+                          (x.number - 0.5, x.time), textcoords="offset points",
+                          xytext=(4, -12), ha="left", fontsize=7, color="0.3")
+        before = x.binding
+    ax_t.margins(y=0.2)
     ax_t.set_ylabel("lap time [s]")
-    start = ", ".join(f"{k} {v:g}" if k == "soc" else f"{k} {v - C:g} °C"
-                      for k, v in result.spec.start) or "the car's own start"
-    ax_t.set_title(f"Carried stint: {len(n)} laps ({result.vehicle_name}, {result.track_name});"
-                   f" start {start}", fontsize=10)
+    start = ", ".join(f"{k} {v:g}" if k == "soc" else f"{k[2:]} {v - C:g} °C"
+                      for k, v in result.spec.start) or "the car's own"
+    ax_t.set_title(f"Carried stint: {len(n)} laps, {result.vehicle_name}, {result.track_name}"
+                   f"\nstart: {start}", fontsize=9)
     along = []
     for x in result.laps:
         s = np.asarray(x.lap.s, float)
@@ -117,7 +120,7 @@ def states_figure(result):
                         label=name[2:] if i == 0 else None)
             ax.axhline(hi - C, color=c, ls="--", lw=0.8)
         ax.set_ylabel("temperature [°C]\n(limits dashed)")
-        ax.legend(loc="lower right", fontsize=7, ncol=min(3, len(temps)))
+        ax.legend(loc="center right", fontsize=7, ncol=min(2, len(temps)))
     for ax in fig.axes:
         for k in n[:-1]:
             ax.axvline(k, color="0.8", lw=0.6, ls=":")
