@@ -265,6 +265,9 @@ def test_hot_stint_derates_where_cold_does_not():
     row = dict(zip(head, csv[2].split(",")))
     assert float(row["T_machine_limit_degC"]) == pytest.approx(150.0)
     assert row["binding"] == "T_machine"
+    df = hot.to_dataframe()
+    assert df["T_machine_peak_degC"].max() <= 150.0 + 1e-5 and math.isnan(df.attrs["allowance_kWh"])
+    assert list(df["soc_start"])[1:] == pytest.approx(list(df["soc_end"])[:-1])
 
 
 @pytest.fixture(scope="module")

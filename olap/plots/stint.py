@@ -92,6 +92,10 @@ def states_figure(result):
                           xytext=(4, -12), ha="left", fontsize=7, color="0.3")
         before = x.binding
     ax_t.margins(y=0.2)
+    ax_t.ticklabel_format(axis="y", useOffset=False)
+    times = [x.time for x in result.laps]
+    if times and np.ptp(times) < 0.05:  # laps alike: a second's span, not the round-off's
+        ax_t.set_ylim(np.mean(times) - 0.5, np.mean(times) + 0.5)
     ax_t.set_ylabel("lap time [s]")
     start = ", ".join(f"{k} {v:g}" if k == "soc" else f"{k[2:]} {v - C:g} °C"
                       for k, v in result.spec.start) or "the car's own"

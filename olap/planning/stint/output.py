@@ -161,22 +161,31 @@ class Stint:
         return "\n".join(lines)
 
     def states_table(self) -> str:
-        """A carried stint's table: lap, time, store energy, SOC at the start and the end,
-        each temperature's peak (degC, its limit in the header), the limits that bound."""
+        """A carried stint's table: lap, time, store energy (and fuel), SOC at the start and
+        the end, each temperature's peak (degC) and each hybrid counter's end (MJ) under a
+        column named with its limit, the limits that bound."""
         soc = [n for n, _, _ in self.limits if n == "soc"]
-        temps = [(n, hi) for n, _, hi in self.limits if n.startswith("T_")]
-        head = f"{'lap':>4}{'time s':>9}{'used kWh':>10}" + \
-            ("".join(f"{h:>10}" for h in ("SOC start", "SOC end")) if soc else "") + \
-            "".join(f"{_label(n) + ' ' + format(hi - CELSIUS, 'g'):>{_width(n, hi)}}"
-                    for n, hi in temps) + "  binding"
-        lines = ["peak temperatures in degC, each column named with its limit"] if temps \
-            else []
+        temps = [(n, hi - CELSIUS) for n, _, hi in self.limits if n.startswith("T_")]
+        counters = [(n, hi / 1e6) for n, _, hi in self.limits if n.startswith("E_")]
+        fuel = any(x.fuel_litres is not None for x in self.laps)
+        cols = temps + counters
+        head = f"{'lap':>4}{'time s':>9}{'used kWh':>10}" + (f"{'fuel L':>8}" if fuel else "") \
+            + ("".join(f"{h:>10}" for h in ("SOC start", "SOC end")) if soc else "") + \
+            "".join(f"{_label(n) + ' ' + format(v, 'g'):>{_width(n, v)}}" for n, v in cols) \
+            + "  binding"
+        lines = [("peak temperatures in degC" if temps else "") + (", " if temps and counters
+                                                                  else "")
+                 + ("energies a lap in MJ" if counters else "")
+                 + ", each column named with its limit"] if cols else []
         lines.append(head)
         for x in self.laps:
             line = f"{x.number:>4}{x.time:>9.3f}{x.energy / KWH:>10.4f}"
+            if fuel:
+                line += f"{x.fuel_litres:>8.3f}" if x.fuel_litres is not None else f"{'':>8}"
             if soc:
                 line += f"{x.states_start['soc']:>10.4f}{x.states_end['soc']:>10.4f}"
-            line += "".join(f"{x.peaks[n][1] - CELSIUS:>{_width(n, hi)}.1f}" for n, hi in temps)
+            line += "".join(f"{x.peaks[n][1] - CELSIUS:>{_width(n, v)}.1f}" for n, v in temps)
+            line += "".join(f"{x.states_end[n] / 1e6:>{_width(n, v)}.3f}" for n, v in counters)
             lines.append(line + "  " + (", ".join(_short(b) for b in x.binding) or "-"))
         return "\n".join(lines)
 
@@ -184,8 +193,9 @@ class Stint:
         """A strategy's laps as a pandas DataFrame indexed by lap (``olap.frames``): "plan"
         (default) or a baseline ("equal", "flat_out"). Columns: kind, mass_kg, grip_factor,
         budget_kWh (NaN: flat out or capped), energy_kWh, fuel_litres, lap_time_s, s_per_kWh,
-        mass_credit_s_per_kWh, coast_m, regen_kWh, success, status; attrs: the strategy,
-        its totals, the allowance and the common multiplier."""
+        mass_credit_s_per_kWh, coast_m, regen_kWh, success, status (a carried stint's also
+        its states' columns of stint.csv: soc_start, ..., binding); attrs: the strategy, its
+        totals, the allowance (NaN: none) and the common multiplier."""
         from ...errors import ProblemError
         from ...frames import frame
 
@@ -195,6 +205,9 @@ class Stint:
                                f"{', '.join(['plan', *self.baselines])}")
 
         laps = st.laps
+        states = {c: [get(x) if c == "binding" else float(get(x)) for x in laps]
+                  for c, get in _state_columns(self.limits)}
+        allowance = math.nan if self.spec.allowance is None else self.spec.allowance / KWH
         return frame({
             "lap": [x.number for x in laps], "kind": [x.kind for x in laps],
             "mass_kg": [x.mass for x in laps], "grip_factor": [x.grip for x in laps],
@@ -207,11 +220,12 @@ class Stint:
                           for x in laps],
             "mass_credit_s_per_kWh": [x.credit * KWH for x in laps],
             "coast_m": [x.coast for x in laps], "regen_kWh": [x.regen / KWH for x in laps],
+            **states,
             "success": [bool(x.success) for x in laps], "status": [x.status for x in laps]},
             {"strategy": strategy_label(strategy), "success": bool(st.success),
              "status": st.status, "total_time_s": st.total_time,
              "total_energy_kWh": st.total_energy / KWH,
-             "allowance_kWh": self.spec.allowance / KWH, "nu_s_per_kWh": self.nu * KWH,
+             "allowance_kWh": allowance, "nu_s_per_kWh": self.nu * KWH,
              "binding": bool(self.binding), "track": self.track_name,
              "vehicle": self.vehicle_name}, index="lap")
 
@@ -319,12 +333,13 @@ def _state_columns(limits) -> list:
 
 
 def _label(name) -> str:
-    """A temperature state's short name in a table: "T_coolant_drive" -> "coolant_drive"."""
-    return name[2:] if name.startswith("T_") else name
+    """A state's short name in a table: "T_coolant_drive" -> "coolant_drive", "E_deploy" ->
+    "deploy"."""
+    return name[2:] if name.startswith(("T_", "E_")) else name
 
 
-def _width(name, hi) -> int:
-    return max(9, len(_label(name) + " " + format(hi - CELSIUS, "g")) + 2)
+def _width(name, limit) -> int:
+    return max(9, len(_label(name) + " " + format(limit, "g")) + 2)
 
 
 def _short(name) -> str:

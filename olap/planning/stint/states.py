@@ -50,7 +50,11 @@ def carried_plan(track, vehicle, spec: StintSpec, *, line="fixed", regularisatio
     reserve = LOOP_RESERVE if spec.loop_reserve is None else spec.loop_reserve
     start = dict(spec.start)
     shown = ", ".join(f"{k} {_edge(k, v)}" for k, v in start.items()) or "the car's own"
-    say(f"carrying {', '.join(states.names)} from lap to lap; start: {shown}"
+    counters = [n for n in states.names if n.startswith("E_")]
+    carried = [n for n in states.names if n not in counters]
+    say(f"carrying {', '.join(carried)} from lap to lap"
+        + (f" ({', '.join(counters)} from 0 every lap)" if counters else "")
+        + f"; start: {shown}"
         + (f"; every lap ends with its coolant loops {reserve:g} K below their limit"
            if states.thermal is not None and states.thermal.loops and reserve > 0 else ""))
 
@@ -78,7 +82,8 @@ def carried_plan(track, vehicle, spec: StintSpec, *, line="fixed", regularisatio
         message = f"{len(laps)} laps carrying the states, {total:.3f} s"
     plan = Strategy(name="plan", laps=laps, allowance=math.nan, success=failed is None,
                     status=status, message=message)
-    kind = {"ice": "fuel", "electric": "battery"}.get(vehicle.powertrain.kind, "store")
+    kind = {"ice": "fuel", "hybrid": "fuel", "electric": "battery"}.get(
+        vehicle.powertrain.kind, "store")
     return Stint(plan=plan, baselines={}, spec=spec, nu=0.0, binding=False, history=(),
                  marginal_spread=math.nan,
                  solves=len(laps) + (failed is not None),
