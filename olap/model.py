@@ -180,12 +180,14 @@ class VehicleModel(Protocol):
         """Bounds of the node variables: {name: (lower, upper)} arrays, speed bounds included;
         ``road``: a 3D road's node terms (``olap.track.road.node_road``), else None."""
 
-    def ocp_node_guess(self, lap, v, ay, grips=None, gz=9.81) -> dict:
+    def ocp_node_guess(self, lap, v, ay, grips=None, gz=9.81, ay_path=None) -> dict:
         """The node variables of a warm start from ``lap`` at node speeds v and lateral
         accelerations ay (on a 3D road the tyres', ``ay_tyre``) at apparent vertical
         accelerations gz [m/s^2] (a 3D road's; default g); ``grips``: (drive, brake) [N], the
         grips of the QSS tables the lap drove on when it is the car's own QSS lap
-        (``olap.qss.tables.node_grips``), else None."""
+        (``olap.qss.tables.node_grips``), else None; ``ay_path``: on a 3D road the path's
+        own lateral acceleration [m/s^2] (without banking's gravity: what a yaw rate
+        follows), else None (ay is the path's)."""
 
     # ------------------------------------------------------------------ outputs
     def lap_channels(self, v, ay, fx, gz=9.81) -> dict:

@@ -74,6 +74,16 @@ RETRY_IPOPT = {"mu_strategy": "adaptive", "mu_init": 1e-1, "barrier_tol_factor":
 # take other steps), two-track LMP3 1918 -> 1839; every lap within 2.4e-7.
 LINE_IPOPT = {"fixed": {"mu_init": 1e-3, "barrier_tol_factor": 300.0, "bound_push": 1e-4,
                         "bound_frac": 1e-4}, "free": {"first_hessian_perturbation": 1.0}}
+# over those on a 3D road (``track.is_3d``): no least-squares estimate of the rows' first
+# multipliers (IPOPT's constr_mult_init_max 1000: the estimate is used when no multiplier
+# exceeds it), they start at 0. On Catalunya 3D (fastest-lap's catalunya_3d.xml, 5 m, free
+# line) the estimate sent the F1 car's quasi-static twin's first step to multipliers of ~5e11
+# on the heading rows of its long banked right-hander (s ~ 3.05 km), its Hessian to a
+# regularisation of 1e12 and 40 iterations of short steps: 93 iterations and 8.3 s of CPU
+# against 30 and 1.0 s, the same lap (76.970 s); the dynamic car from the twin's lap 63 -> 39
+# iterations (76.628 s both). On the flat twin it costs (31 -> 33, dynamic 56 -> 66): flat
+# roads keep IPOPT's estimate. bench/bench_3d.py measures every model.
+ROAD_IPOPT = {"constr_mult_init_max": 0.0}
 # over those for a planning NLP (an energy budget or a time cap; ``call``): IPOPT's own barrier
 # stop test. From the previous budget's lap the 300 saved nothing (Spa 2 m, electric
 # prototype, the four budgets of the Pareto front: 138 against 139 iterations), and it moves

@@ -434,7 +434,7 @@ def initial_guess(nlp, track, vehicle, lap: Lap, v_max) -> np.ndarray:
             if nlp.line == "free" else (None, None, None)
         road = road_frame_terms(track, v, *line)
         guess = vehicle.ocp_node_guess(lap, v[:M], road["ay_tyre"][:M], grips,
-                                       gz=road["gz"][:M])
+                                       gz=road["gz"][:M], ay_path=ay)
     else:
         guess = vehicle.ocp_node_guess(lap, v[:M], ay, grips)
     for name, value in guess.items():

@@ -147,6 +147,8 @@ def build(key: NLPKey) -> NLP:
     data = ca.DM(segment_data(track))
     asm = assemble(seg, layout.local, data, layout.nx, key.threads, key.native)
     defaults = dict(ipopt.LINE_IPOPT[key.line])
+    if getattr(track, "is_3d", False):  # (a flat road's options as before the 3D road)
+        defaults.update(ipopt.ROAD_IPOPT)
     return NLP(solver=ipopt.solver(asm.problem, asm.derivatives, defaults), problem=asm.problem,
                ipopt_defaults=defaults,
                derivatives=asm.derivatives, lbg=asm.lbg, ubg=asm.ubg, layout=layout,

@@ -268,7 +268,7 @@ class Vehicle(VehicleBase):
             hi[0] = float(self.longitudinal_limit(*start))  # (v0, fy0[, gz0])
         return {"v": (0.0, self.speed_cap), "a": (0.0, hi)}
 
-    def ocp_node_guess(self, lap, v, ay, grips=None, gz=G) -> dict:
+    def ocp_node_guess(self, lap, v, ay, grips=None, gz=G, ay_path=None) -> dict:
         """The node variables [N] of a warm start at its node speeds v [m/s] and lateral
         accelerations ay [m/s^2] (on a 3D road the tyres', ``ay_tyre``) at apparent vertical
         accelerations gz [m/s^2]: the exact grip a = longitudinal_limit(v, m ay, gz) (eq.

@@ -32,6 +32,8 @@ DYNAMIC_PARAMS = ("chassis.yaw_inertia", "mf_front.b", "mf_front.c", "mf_front.e
 WHEEL_NAMES = ("fl", "fr", "rl", "rr")
 KAPPA = tuple(f"kappa_{w}" for w in WHEEL_NAMES)  # a combined-slip tyre's wheel slip ratios
 KAPPA_SCALE = 0.1
+# m/s^2: the warm start's least apparent vertical acceleration (``ocp_node_guess``)
+GZ_GUESS_FLOOR = 0.1 * G
 # the simple Pacejka tyre's figures that are NLP parameters (its mu_min decides the graph's
 # shape, its frr is the reduced twin's: tyre_front.frr)
 SLIP_PARAMS = ("reference_load_1", "reference_load_2", "mu_x_max_1", "mu_x_max_2", "mu_y_max_1",
@@ -379,24 +381,33 @@ class DynamicRows:
             out.update({k: (-0.5, 0.5) for k in KAPPA})
         return out
 
-    def ocp_node_guess(self, lap, v, ay, grips=None, gz=G) -> dict:
+    def ocp_node_guess(self, lap, v, ay, grips=None, gz=G, ay_path=None) -> dict:
         """The warm start's states from a lap's speeds v [m/s] and lateral accelerations ay
         [m/s^2] at the nodes: the steady-state yaw rate r = ay / v; each axle's lateral force
         from the yaw balance (m ay b / L front, m ay a / L rear) and its slip angle from the
         Magic Formula inverted on its rising branch at the wheels' loads; then beta = b r / v -
         alpha_rear and delta = alpha_front + beta + a r / v (the bicycle's kinematics). kb: the
         static front weight share. ``grips`` (of a QSS lap's tables) are not the dynamic car's
-        variables: unused. On a 3D road ay is the tyres' lateral acceleration and the loads
-        those of the apparent vertical acceleration gz [m/s^2] per node."""
+        variables: unused.
+
+        On a 3D road ay is the tyres' lateral acceleration ay_tyre (the axles' forces) and
+        ``ay_path`` the path's own (the course turns at ay_path / v, so r = ay_path / v: the
+        sideslip row's steady state; ay_tyre / v would put it out by dt gy / v per segment),
+        and the loads are those of the apparent vertical acceleration gz [m/s^2] per node,
+        held at GZ_GUESS_FLOOR or more where it is lower: over a crest at speed gz (without
+        the downforce) may reach 0 or below, where the lateral limit of the car at that load
+        (``at_load``, a car of mass m gz / g) is meaningless and the guess's yaw rate, sideslip
+        and steer angle were at their bounds (Catalunya 3D's crest at 3.4 km: 128 IPOPT
+        iterations from there, 56 with the floor; bench/bench_3d.py)."""
         v = np.maximum(np.asarray(v, float), 1.0)
         ay = np.asarray(ay, float)
         ch = self.chassis
         lim = self.quasi_static.lateral_limit(v)
         if gz is not G:  # at each node's load (the car of mass m gz / g: ``at_load``)
-            lim = self.quasi_static.at_load(np.asarray(gz, float)).lateral_limit(v) * \
-                np.asarray(gz, float) / G
+            gz = np.maximum(np.asarray(gz, float), GZ_GUESS_FLOOR)
+            lim = self.quasi_static.at_load(gz).lateral_limit(v) * gz / G
         ay = np.clip(ay, -lim, lim)
-        r = ay / v
+        r = ay / v if ay_path is None else np.asarray(ay_path, float) / v
         zf, zr = self.axle_loads(v, 0.0, gz)
         df, dr = self.lateral_transfer(ay)
         dfront = cap_y(self.tyre_front, 0.5 * zf - df) + cap_y(self.tyre_front, 0.5 * zf + df)

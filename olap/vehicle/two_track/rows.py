@@ -240,7 +240,7 @@ class EnvelopeRows:
         out[cut] = np.where(first[cut] > 0, lo[cut], 0.0)
         return out
 
-    def ocp_node_guess(self, lap, v, ay, grips=None, gz=G) -> dict:
+    def ocp_node_guess(self, lap, v, ay, grips=None, gz=G, ay_path=None) -> dict:
         """The node variables [N] of a warm start at its node speeds v [m/s] and lateral
         accelerations ay [m/s^2]. From the car's own QSS lap ``grips``, the grips of the tables
         it drove on (``olap.qss.tables.node_grips``, |ay| held within their lateral limit):
