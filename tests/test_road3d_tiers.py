@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from olap import solve_ocp, solve_qss
+from olap import Track, solve_ocp, solve_qss
 from olap.vehicle.aero import Aero
 from olap.vehicle.powertrain import Electric, PowerLimited
 from olap.vehicle.tyre import Tyre
@@ -176,3 +176,49 @@ def test_dynamic_banked_skidpad_crest_and_dip_stiff_tyre_limit(dynamic_car, bank
     assert lap.success, lap.message
     err = lap.v / math.sqrt(v2) - 1.0
     assert np.all(err <= 1e-7) and np.all(err >= -1e-3)
+
+
+def test_dynamic_warm_start_over_a_crest_and_on_a_banked_bend():
+    """The dynamic car's warm-start states on a 3D road (``ocp_node_guess``): the yaw rate is
+    the path's, r = ay_path / v exactly (the sideslip row's steady state; the tyres' ay_tyre
+    carries banking's gravity), and where the apparent vertical acceleration gz (without the
+    downforce) is below GZ_GUESS_FLOOR, 0 or negative over a crest at speed, the states are
+    those at the floor: finite and inside their bounds (at the car of mass m gz / g the lateral
+    limit was meaningless there and the states sat at their bounds: Catalunya 3D, 128 IPOPT
+    iterations against 39). Exact: the same arithmetic."""
+    from olap.vehicle import load_vehicle
+    from olap.vehicle.dynamic.rows import BETA_MAX, GZ_GUESS_FLOOR, YAW_RATE_MAX
+
+    car = load_vehicle(ROOT / "problems" / "vehicles" / "f1_limebeer2014.toml")
+    v = np.full(4, 85.0)
+    ay_tyre = np.array([-20.0, -5.0, 5.0, 20.0])
+    ay_path = ay_tyre - np.array([0.9, -0.9, 0.9, 0.0])  # banking's gravity gy taken off
+    gz = np.array([-3.65, 0.0, 0.5, 12.0])
+    out = car.ocp_node_guess(None, v, ay_tyre, None, gz=gz, ay_path=ay_path)
+    np.testing.assert_array_equal(out["r"], ay_path / v)
+    floor = car.ocp_node_guess(None, v, ay_tyre, None, gz=np.maximum(gz, GZ_GUESS_FLOOR),
+                               ay_path=ay_path)
+    for key in ("beta", "r", "delta"):
+        np.testing.assert_array_equal(out[key], floor[key])
+    assert np.all(np.isfinite(out["beta"])) and np.all(np.abs(out["beta"]) < BETA_MAX)
+    assert np.all(np.abs(out["r"]) < YAW_RATE_MAX)
+    assert np.all(np.abs(out["delta"]) < car.steering.max_angle)
+    flat = car.ocp_node_guess(None, v, ay_tyre, None)  # a flat road's guess: r = ay / v
+    np.testing.assert_array_equal(flat["r"], ay_tyre / v)
+
+
+def test_a_3d_road_starts_ipopt_multipliers_at_zero():
+    """A 3D road's NLP is built with ``ROAD_IPOPT`` over its line's options (the rows' first
+    multipliers 0, not IPOPT's least-squares estimate: docs/performance.md, "A 3D road"); a
+    flat road's keeps its line's options alone (its solves as before the 3D road)."""
+    from olap.ocp import LapOCP
+    from olap.ocp.ipopt import LINE_IPOPT, ROAD_IPOPT
+    from olap.vehicle import load_vehicle
+
+    car = load_vehicle(ROOT / "problems" / "vehicles" / "lmp3.toml")
+    road = _banked_circle(8.0, ds=5.0)
+    flat = Track.from_segments([{"type": "arc", "length": 2 * math.pi * 100.0, "radius": 100.0,
+                                 "direction": "left"}], ds=5.0, width=10.0)
+    assert road.is_3d and not flat.is_3d
+    assert LapOCP(road, car).nlp.ipopt_defaults == {**LINE_IPOPT["fixed"], **ROAD_IPOPT}
+    assert LapOCP(flat, car, line="free").nlp.ipopt_defaults == LINE_IPOPT["free"]
