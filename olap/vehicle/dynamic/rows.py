@@ -397,8 +397,9 @@ class DynamicRows:
         held at GZ_GUESS_FLOOR or more where it is lower: over a crest at speed gz (without
         the downforce) may reach 0 or below, where the lateral limit of the car at that load
         (``at_load``, a car of mass m gz / g) is meaningless and the guess's yaw rate, sideslip
-        and steer angle were at their bounds (Catalunya 3D's crest at 3.4 km: 128 IPOPT
-        iterations from there, 56 with the floor; bench/bench_3d.py)."""
+        and steer angle were at their bounds (Catalunya 3D's crest at 3.4 km, the F1 car at
+        90 m/s: 128 IPOPT iterations from there, 63 with the floor and the path's yaw rate, 39
+        with ``olap.ocp.ipopt.ROAD_IPOPT`` too; bench/bench_f1.py, docs/performance.md)."""
         v = np.maximum(np.asarray(v, float), 1.0)
         ay = np.asarray(ay, float)
         ch = self.chassis
