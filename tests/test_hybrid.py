@@ -177,8 +177,10 @@ def test_five_lap_stint_keeps_soc_within_its_window(estoril, lap):
         e = np.asarray(x.lap.channels["E_deploy_J"], float)
         assert e[0] == 0.0 and e.max() <= 0.9e6 * (1 + REL)  # reset every lap, within its cap
         assert x.states_start["E_deploy"] == 0.0
-    for a, b in zip(st.laps, st.laps[1:]):  # the next lap starts where the last ended
-        assert b.states_start["soc"] == pytest.approx(a.states_end["soc"], abs=1e-9)
+    for a, b in zip(st.laps, st.laps[1:]):  # the next lap starts where the last ended,
+        # within the window (a lap may end up to IPOPT's bound relaxation, 1e-8, below its
+        # floor; the next starts on it)
+        assert b.states_start["soc"] == pytest.approx(a.states_end["soc"], abs=1e-8)
         assert np.asarray(b.lap.channels["soc"])[0] == pytest.approx(
             np.asarray(a.lap.channels["soc"])[-1], abs=1e-6)
     assert "soc" in st.laps[-1].binding  # the window's floor binds at the end
