@@ -46,7 +46,7 @@ from .vehicle import Vehicle, load_vehicle, read_vehicle_table, resolve_vehicle_
 
 TRACK_KEYS = {"file", "ds", "smoothing", "closed", "width", "start_speed", "segment", "name",
               "start_x", "start_y", "start_heading", "allow_crossing", "check_mesh", "catalogue",
-              "flatten"}
+              "flatten", "kml"}
 SOLVER_KEYS = {"method", "line", "ipopt", "max_iter", "tol", "print_level",
                "energy_budget_kwh", "energy_budget_l", "regularisation", "retry"}
 BUDGET_KEYS = ("energy_budget_kwh", "energy_budget_l")  # [solver]: one of them, per lap
@@ -567,6 +567,10 @@ def _track_argument(track) -> dict:
     from . import tracks
 
     text = str(track)
+    parts = text.split(",")
+    if isinstance(track, str) and len(parts) == 2 and all(p.lower().endswith(".kml")
+                                                          for p in parts):
+        return {"kml": [str(Path(p).resolve()) for p in parts]}
     if Path(text).exists() or not isinstance(track, str) or "/" in text or os.sep in text \
             or Path(text).suffix.lower() in (".csv", ".geojson", ".json", ".toml", ".xml"):
         return {"file": str(Path(text).resolve())}
@@ -593,7 +597,8 @@ def _catalogue_file(spec, where):
             raise ProblemError(f"{where}: [track] width = {spec['width']!r}: catalogue track "
                                f"'{e.name}' has its own widths; allowed: width with outlines "
                                f"(GeoJSON) only")
-        return tracks.path(e.name, on_download=_said_download), e.load_options()
+        file = tracks.path(e.name, on_download=_said_download)
+        return (tracks.kml_paths(e.name) if e.kml else file), e.load_options()
     except tracks.CatalogueError as exc:
         if where.startswith("--"):  # the command line's --track NAME, not the problem file
             raise ProblemError(f"{where}: {exc}") from None
@@ -612,8 +617,11 @@ def _build_track(spec, base, where, ds, closed):
         defaults = {}
         if "catalogue" in spec:
             file, defaults = _catalogue_file(spec, where)
-            spec = {**spec, "file": str(file)}
+            spec = {**spec, **({"kml": [str(f) for f in file]} if isinstance(file, tuple)
+                               else {"file": str(file)})}
             spec.pop("catalogue")
+        if "kml" in spec:
+            return _kml_track(spec, base, where, ds, closed)
         if "segment" in spec:
             if "file" in spec:
                 raise ProblemError(f"{where}: [track] has both 'file' and 'segment'; use one")
@@ -671,6 +679,23 @@ def _build_track(spec, base, where, ds, closed):
     except TrackError as exc:
         raise TrackError(f"{where}: {exc}" if not str(exc).startswith(where) else str(exc)) \
             from None
+
+
+def _kml_track(spec, base, where, ds, closed):
+    """The track of a [track] kml = [left, right] pair of KML edge files (``Track.from_kml``)."""
+    pair = spec["kml"]
+    if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)):
+        raise ProblemError(f"{where}: [track] kml = {pair!r}: must be two paths, [left, right] "
+                           f"(the road's edges, .kml files)")
+    for other in ("file", "segment", "width"):
+        _refuse(spec, other, where, "a KML pair is the track, with its widths; allowed: ds, "
+                "smoothing, closed, start_speed, name, allow_crossing, flatten")
+    files = [Path(p) if Path(p).is_absolute() else base / p for p in pair]
+    kw = {k: spec[k] for k in ("smoothing", "start_speed", "name", "allow_crossing", "flatten")
+          if k in spec}
+    if closed is not None:
+        kw["closed"] = closed
+    return Track.from_kml(*files, ds=ds, **kw)
 
 
 def _refuse(spec, key, where, why):

@@ -11,6 +11,8 @@ registry shipped in the package (``olap/data/tracks_registry.toml``):
 * ``global-racetrajectory-optimization``: the four example tracks of TUMFTM's
   global_racetrajectory_optimization (LGPL-3.0): ``berlin_2018`` (Formula E Berlin),
   ``modena_2019``, ``handling_track``, ``rounded_rectangle``;
+* ``fastest-lap``: its ten 3D roads (XML) and the circuits it ships only as KML edge pairs
+  (``olap.track.kml``; MIT);
 * ``f1-circuits``: the 40 GeoJSON outlines of bacinger/f1-circuits (MIT; no widths: a constant
   width, 12 m by default), by their id (``pt-1972``) or, for the circuits the first source does
   not have, by a short alias (``Estoril``, ``Monaco``, ...).
@@ -93,6 +95,24 @@ class Entry:
     # from which it has all of it (``banking_profile``); None: the file's own road
     banking_deg: float | None = None
     banking_curvature: tuple | None = None
+    # a pair of KML edges (``olap.track.kml``): ``path`` / ``sha256`` are the left edge's, these
+    # the right edge's; None: one file
+    right_path: str | None = None
+    right_sha256: str | None = None
+
+    @property
+    def kml(self) -> bool:
+        """A pair of KML edge files (left: ``path``, right: ``right_path``)."""
+        return self.right_path is not None
+
+    def files(self) -> list:
+        """(key below the base URL, SHA-256) of each of the track's files (two for a KML
+        pair)."""
+        out = [(self.key, self.sha256)]
+        if self.kml:
+            out.append((f"{self.source.repository}/{self.source.commit}/{self.right_path}",
+                        self.right_sha256))
+        return out
 
     @property
     def key(self) -> str:
@@ -108,10 +128,15 @@ class Entry:
     def road_3d(self) -> bool:
         """A 3D road (a fastest-lap circuit: banking, slope, crests; a banked oval;
         ``olap.track.road``)."""
-        return self.path.endswith(".xml") or self.banking_deg is not None
+        return self.path.endswith(".xml") or self.banking_deg is not None or self.three_d_kml
+
+    three_d_kml: bool = False  # a KML pair with altitudes (a 3D road)
 
     @property
     def kind(self) -> str:
+        if self.kml:
+            return ("left and right edges (KML), " + ("with altitudes (a 3D road)"
+                                                      if self.three_d_kml else "flat"))
         if self.banking_deg is not None:
             return (f"centre line with track widths, its turns banked {self.banking_deg:g} deg "
                     f"(a 3D road)")
@@ -149,7 +174,8 @@ def _catalogue() -> tuple:
                   allow_crossing=t.get("allow_crossing"), note=t.get("note", ""),
                   banking_deg=t.get("banking_deg"),
                   banking_curvature=tuple(t["banking_curvature"]) if "banking_curvature" in t
-                  else None)
+                  else None, right_path=t.get("right_path"),
+                  right_sha256=t.get("right_sha256"), three_d_kml=t.get("three_d", False))
         entries[e.name] = e
         for alias in (e.name, *e.aliases):
             lookup[alias.lower()] = e.name
@@ -228,7 +254,7 @@ def cache_dir() -> Path:
 def is_cached(name: str) -> bool:
     """Whether the track's file is in the cache with the registry's digest."""
     e = entry(name)
-    return _sha256(e.cache_path()) == e.sha256
+    return all(_sha256(cache_dir() / key) == digest for key, digest in e.files())
 
 
 def _sha256(path: Path) -> str | None:
@@ -251,7 +277,20 @@ def path(name: str, *, retries: int = RETRIES, timeout: float = TIMEOUT,
     src = e.source
     _fetch(src.licence_key, src.licence_sha256, retries, timeout, on_download, e,
            f"the licence of {src.repository}")
+    if e.kml:
+        _fetch(e.files()[1][0], e.right_sha256, retries, timeout, on_download, e,
+               f"{e.name} (its right edge)")
     return _fetch(e.key, e.sha256, retries, timeout, on_download, e, e.name)
+
+
+def kml_paths(name: str, **kw) -> tuple:
+    """(left, right): the cached edge files of a KML pair ``name`` (``path``'s downloads and
+    errors; ``kw`` its keywords)."""
+    e = entry(name)
+    if not e.kml:
+        raise CatalogueError(f"track '{e.name}' is one file, not a pair of KML edges")
+    left = path(name, **kw)
+    return left, cache_dir() / e.files()[1][0]
 
 
 def _fetch(key, sha256, retries, timeout, on_download, e, what) -> Path:
@@ -360,12 +399,13 @@ def seed(folder, *, source: str | None = None) -> list:
     wanted = {}
     for name in names(source):
         e = entry(name)
-        wanted.setdefault(e.sha256, []).append(e.key)
+        for key, digest in e.files():
+            wanted.setdefault(digest, []).append(key)
         wanted.setdefault(e.source.licence_sha256, []).append(e.source.licence_key)
     found = {}
     for f in sorted(folder.rglob("*")):
-        if f.is_file() and f.suffix.lower() in (".csv", ".geojson", ".json", ".xml", "", ".md",
-                                                ".txt"):
+        if f.is_file() and f.suffix.lower() in (".csv", ".geojson", ".json", ".xml", ".kml", "",
+                                                ".md", ".txt"):
             digest = _sha256(f)
             if digest in wanted and digest not in found:
                 found[digest] = f
@@ -399,6 +439,8 @@ def get(name: str, ds: float | None = None, **options):
     ds = DEFAULT_DS if ds is None else ds
     if e.banking_deg is not None:
         return banked_track(e, path(e.name), ds, kw)
+    if e.kml:
+        return Track.from_kml(*kml_paths(e.name), ds=ds, name=e.name, **kw)
     return Track.from_file(path(e.name), ds=ds, **kw)
 
 

@@ -147,9 +147,10 @@ def test_registry_is_complete_and_unambiguous():
     assert tracks.names("global-racetrajectory-optimization") == [
         "berlin_2018", "handling_track", "modena_2019", "rounded_rectangle"]
     assert len(tracks.names("f1-circuits")) == 40
-    assert len(tracks.names("fastest-lap")) == 10
-    assert all(tracks.entry(n).road_3d for n in tracks.names("fastest-lap"))
-    assert len(names) == 80
+    xml = [n for n in tracks.names("fastest-lap") if not tracks.entry(n).kml]
+    assert len(xml) == 10 and len(tracks.names("fastest-lap")) == 23  # + 13 KML edge pairs
+    assert all(tracks.entry(n).road_3d for n in xml)
+    assert len(names) == 93
     spelled = [a.lower() for n in names for a in (n, *tracks.entry(n).aliases)]
     assert len(spelled) == len(set(spelled))  # no name or alias means two tracks
     for n in names:
@@ -201,6 +202,8 @@ def test_registry_is_package_data_of_the_wheel():
 def test_registry_digests_are_those_of_the_shared_files():
     for n in tracks.names():
         e = tracks.entry(n)
+        if e.kml:  # not in ../shared: tests/test_kml.py checks them against the mirror
+            continue
         data = shared_file(e.source.key, e.path).read_bytes()
         assert hashlib.sha256(data).hexdigest() == e.sha256, n
         lic = shared_file(e.source.key, e.source.licence_file).read_bytes()

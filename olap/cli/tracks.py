@@ -69,6 +69,8 @@ def cmd_tracks(args) -> int:
         print(f"  licence: {src.licence} (https://github.com/{src.repository}/blob/{src.commit}/"
               f"{src.licence_file}); the data are not part of olap and keep their licence")
         print(f"  file: {e.path}, SHA-256 {e.sha256}")
+        if e.kml:
+            print(f"  right edge: {e.right_path}, SHA-256 {e.right_sha256}")
         print(f"  url: {e.url()}")
         cached = tracks.is_cached(e.name)
         state = "cached" if cached else f"not downloaded yet: `olap tracks get {e.name}`"

@@ -154,7 +154,7 @@ class Track:
     @classmethod
     def from_file(cls, path, ds: float = DEFAULT_DS, **kw) -> "Track":
         """Dispatch on the extension: .csv, .geojson/.json, .toml (segment table), .xml
-        (fastest-lap)."""
+        (fastest-lap); a .kml edge is an error pointing at ``from_kml`` (a pair of files)."""
         path = Path(path)
         ext = path.suffix.lower()
         if ext == ".csv":
@@ -165,9 +165,70 @@ class Track:
             return cls.from_toml(path, ds=ds, **kw)
         if ext == ".xml":
             return cls.from_xml(path, ds=ds, **kw)
+        if ext == ".kml":
+            raise TrackError(f"{path}: a KML file is one edge of the road; allowed: both edges, "
+                             f"Track.from_kml(left, right) (--track left.kml,right.kml, "
+                             f"[track] kml = [left, right])")
         raise TrackError(f"{path}: unknown track file type '{ext}'; allowed: .csv "
                          f"(racetrack-database), .geojson, .toml (segment table), .xml "
-                         f"(fastest-lap)")
+                         f"(fastest-lap), a pair of .kml edges (Track.from_kml)")
+
+    @classmethod
+    def from_kml(cls, left, right, *, ds: float = DEFAULT_DS,
+                 smoothing: float | None = None, step: float | None = None,
+                 road_smoothing: float | None = None, closed: bool | None = None,
+                 start_speed: float | None = None, name: str | None = None,
+                 source: str | None = None, allow_crossing: bool | None = None,
+                 flatten: bool = False) -> "Track":
+        """A track from the road's left and right edges, two KML files of lon,lat[,alt]
+        LineStrings in the driving direction (fastest-lap's ``*_left.kml``, ``*_right.kml``):
+        ``olap.track.kml`` (projection to the tangent plane at the left edge's first point,
+        the pairing of the edges, the centre line as the pairs' midpoints, widths, and for 3D
+        edges the elevation and the banking from the edges' altitudes), then ``from_points``
+        (``smoothing`` [m RMS] of the centre line, default ``KML_SMOOTHING`` = 1 m;
+        ``allow_crossing``). ``step`` [m]: the
+        edges' sampling (default ``KML_STEP``); ``road_smoothing`` [m]: the Gaussian along the
+        road for elevation and banking (default ``KML_ROAD_SMOOTHING``). Closed when both edges'
+        ends meet (``closed=None``), a sprint with ``closed=False``; an open pair is an error
+        unless declared so. ``flatten``: a 3D pair's centre line flat (elevation and banking
+        ignored)."""
+        from .kml import KML_ROAD_SMOOTHING, KML_SMOOTHING, KML_STEP, edge_pairs
+
+        smoothing = KML_SMOOTHING if smoothing is None else smoothing
+
+        left, right = Path(left), Path(right)
+        where = source or f"{left}, {right}"
+        check_ds(ds, where)
+        for key, val in (("step", step), ("road_smoothing", road_smoothing)):
+            if val is not None and (isinstance(val, bool) or not isinstance(val, (int, float))
+                                    or not math.isfinite(val) or val < (0.1 if key == "step"
+                                                                        else 0.0)
+                                    or val > 50.0):
+                raise TrackError(f"{where}: {key} = {val!r}: must be a number in "
+                                 f"[{0.1 if key == 'step' else 0:g}, 50] m")
+        if closed is not None and not isinstance(closed, (bool, np.bool_)):
+            raise TrackError(f"{where}: closed = {closed!r}: must be true or false")
+        if not isinstance(flatten, (bool, np.bool_)):
+            raise TrackError(f"{where}: flatten = {flatten!r}: must be true or false")
+        p = edge_pairs(left, right, step=KML_STEP if step is None else step,
+                       road_smoothing=KML_ROAD_SMOOTHING if road_smoothing is None
+                       else road_smoothing, closed=closed)
+        flat = p["banking"] is None or flatten
+        stem = left.stem
+        for tail in ("_left_3d", "_left", "-left", "_3d"):
+            stem = stem[:-len(tail)] if stem.lower().endswith(tail) else stem
+        from dataclasses import replace
+
+        tr = cls.from_points(p["x"], p["y"], p["w"], p["w"], None if flat else p["z"], ds=ds,
+                             smoothing=smoothing, closed=p["closed"], start_speed=start_speed,
+                             name=name or stem, source=where, allow_crossing=allow_crossing,
+                             banking=None if flat else p["banking"])
+        recipe = dict(left=str(left), right=str(right), smoothing=smoothing, step=step,
+                      road_smoothing=road_smoothing, closed=closed, start_speed=start_speed,
+                      allow_crossing=allow_crossing, flatten=flatten)
+        info = {**tr.info, "kml": {"origin_deg": p["origin"], "edge_gaps_m": p["gap"],
+                                   "three_d": p["banking"] is not None}}
+        return replace(tr, info=info, _recipe=("from_kml", recipe, tr.s))
 
     @classmethod
     def from_xml(cls, path, ds: float = DEFAULT_DS, closed: bool | None = None,
