@@ -344,6 +344,28 @@ def test_catalogue_kml_pairs_are_the_mirrors_files_and_load(tmp_path, monkeypatc
         assert 800.0 < tr.length < 6000.0 and tr.w_left.min() > 0.3
 
 
+# ---------------------------------------------------------------------------- the study
+def test_road_study_of_the_banked_oval():
+    # olap.road_study on the KML oval and its flat twin (the same centre line and s): banking
+    # (up to 10 deg, the outer edge up) lets the tyres corner faster, so the 3D lap is quicker;
+    # the cumulative difference ends at the lap times' difference, the stretches are the
+    # largest |dt| first and sum, back to back, to it
+    import olap
+    from olap.road_study import compare_3d, where_time_goes
+
+    car = olap.load_vehicle(Path(__file__).parents[1] / "problems" / "vehicles" / "lmp3.toml")
+    road = Track.from_kml(LEFT3, RIGHT3, ds=10.0)
+    flat = Track.from_kml(LEFT3, RIGHT3, ds=10.0, flatten=True)
+    c = compare_3d(road, flat, car, print_level=0, count=10)
+    assert c.dt < -0.5 and c.time3 < c.time2
+    assert c.dt_s[-1] == pytest.approx(c.dt, abs=1e-9)
+    assert [abs(r.dt) for r in c.stretches] == sorted((abs(r.dt) for r in c.stretches),
+                                                      reverse=True)
+    assert sum(r.dt for r in c.stretches) == pytest.approx(c.dt, abs=1e-9)  # 5 stretches
+    assert c.row()["3D - 2D [s]"] == round(c.dt, 3)
+    assert len(where_time_goes(road, c.lap3, c.lap2, count=2)) == 2
+
+
 if __name__ == "__main__":
     for fname, text in fixtures().items():
         (DATA / fname).write_text(text)

@@ -29,6 +29,7 @@ def _need_jupyter():
 
 
 SKIP_RUN = "03-without-shared"  # the real-circuit notebook with no track folder
+SKIP_3D = "08-without-shared"  # the 3D roads' notebook with no track folder (its KML part runs)
 FASTF1 = NB_DIR / "07_fastf1_qualifying.ipynb"
 FASTF1_SKIP = "07-without-cache"  # the FastF1 notebook with no FastF1 cache folder
 FASTF1_DEMO = "07-demo"  # ... on its synthetic FastF1 lap (OLAP_FASTF1_DEMO=1)
@@ -65,6 +66,7 @@ def executed(tmp_path_factory):
     jobs = {p.stem: (p, {}) for p in NOTEBOOKS}
     jobs[SKIP_RUN] = (NB_DIR / "03_qss_vs_ocp_real_circuit.ipynb",
                       {"OLAP_SHARED_TRACKS": str(absent)})
+    jobs[SKIP_3D] = (NB_DIR / "08_3d_roads.ipynb", {"OLAP_SHARED_TRACKS": str(absent)})
     jobs[FASTF1_SKIP] = (FASTF1, {"FASTF1_CACHE": str(absent)})
     jobs[FASTF1_DEMO] = (FASTF1, {"FASTF1_CACHE": str(absent), "OLAP_FASTF1_DEMO": "1"})
     return run_notebooks(jobs)
@@ -86,7 +88,7 @@ def test_there_are_notebooks():
     assert names == ["01_quickstart.ipynb", "02_paper_study.ipynb",
                      "03_qss_vs_ocp_real_circuit.ipynb", "04_energy_planning.ipynb",
                      "05_two_track.ipynb", "06_model_complexity.ipynb",
-                     "07_fastf1_qualifying.ipynb"]
+                     "07_fastf1_qualifying.ipynb", "08_3d_roads.ipynb"]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -120,6 +122,17 @@ def test_real_circuit_notebook_skips_without_shared(executed):
     assert "SKIPPED: Monza.csv not found" in text
     assert not any("image/png" in out.get("data", {}) for cell in nb.cells
                    for out in cell.get("outputs", []))
+
+
+def test_3d_roads_notebook_without_shared_draws_the_kml_oval(executed):
+    """Without ../shared the 3D circuits' cells say so; the banked KML oval still runs."""
+    nb, error = executed[SKIP_3D]
+    assert error is None, str(error)
+    text = outputs_text(nb)
+    assert "SKIPPED: fastest-lap/arezzo_3d.xml not found" in text
+    assert "Track('banked_oval'" in text
+    assert sum(1 for cell in nb.cells for out in cell.get("outputs", [])
+               if "image/png" in out.get("data", {})) == 1
 
 
 def test_fastf1_notebook_skips_without_a_cache(executed):

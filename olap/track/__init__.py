@@ -11,6 +11,8 @@ The sources:
 * ``Track.from_xml``: a fastest-lap circuit (``<circuit format="discrete" dimensions="3">``): a
   3D road (``olap.track.road``: banking, slope, the ribbon's curvatures; CSV ``banking_deg``
   columns and segment ``banking`` / ``normal_curvature`` keys make one too);
+* ``Track.from_kml``: the road's left and right edges, two KML files of lon,lat[,alt] lines
+  (fastest-lap's edge pairs; ``olap.track.kml``): a 3D road when they carry altitudes;
 * ``Track.from_gps``: a lap's GPS trace (WGS84 latitude / longitude and the sample times, as a
   data logger records them; ``olap.measured.MeasuredLap.gps_track``), smoothed in time for the
   GPS noise (see ``from_gps``): the line the driver took.
@@ -61,7 +63,7 @@ tracks themselves keep purely geometric guards only where no step can give a mea
 
 The modules: ``geometry`` (``Track``), ``readers`` (CSV and GeoJSON files), ``gps`` (WGS84 and
 the smoothing of a GPS trace), ``shape`` (the geometric checks), ``road`` (the 3D road: its
-frame, curvatures, fastest-lap's files and their checks).
+frame, curvatures, fastest-lap's files and their checks), ``kml`` (KML edge pairs).
 """
 from .geometry import DEFAULT_DS, DEFAULT_SMOOTHING, JOINT_CELL_SCALE, Track
 from .gps import (DEFAULT_GPS_ACCEL_NOISE, DEFAULT_GPS_NOISE, GPS_END_WINDOW, GPS_MIN_POINTS,

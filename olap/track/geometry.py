@@ -101,7 +101,7 @@ class Track:
         if recipe is None or recipe[2] is not self.s:
             raise TrackError(f"{self.source or self.name}: cannot resample this track: its node "
                              f"arrays were not built by a Track constructor; allowed: tracks "
-                             f"from from_csv, from_geojson, from_gps, from_points, "
+                             f"from from_csv, from_geojson, from_kml, from_gps, from_points, "
                              f"from_toml, from_segments, circle, straight")
         ctor, kw, _ = recipe
         tr = getattr(type(self), ctor)(ds=ds, name=self.name, source=self.source, **kw)
