@@ -334,7 +334,9 @@ def _offline(e: Entry, url: str, key: str, reason: str) -> str:
     fill the cache without a network."""
     track_url = e.url()
     what = track_url if key == e.key else f"{track_url} (and its source's licence, {url})"
-    if key != e.key and is_cached(e.name):
+    if e.kml and key == e.files()[1][0]:
+        what = f"{url} (the right edge of {track_url})"
+    elif key != e.key and is_cached(e.name):
         what = f"the licence of {e.source.repository}, {url}, which the data keep beside them"
     return (f"track '{e.name}': cannot download {what} ({reason}); nothing was cached. "
             f"Offline: `olap tracks seed DIR` with a local copy of {e.source.repository} (a "

@@ -344,6 +344,20 @@ def test_catalogue_kml_pairs_are_the_mirrors_files_and_load(tmp_path, monkeypatc
         assert 800.0 < tr.length < 6000.0 and tr.w_left.min() > 0.3
 
 
+def test_catalogue_pair_offline_names_the_missing_edge(tmp_path, monkeypatch):
+    # the left edge and the licence in the cache, the right edge not, no server: the error
+    # names the right edge's URL and leaves nothing behind
+    e = tracks.entry("ZolderKML")
+    monkeypatch.setenv(tracks.DIR_ENV, str(tmp_path / "data"))
+    monkeypatch.setenv(tracks.URL_ENV, "http://127.0.0.1:9")
+    assert e.kml and not e.road_3d and e.right_path.endswith("zolder_right.kml")
+    with pytest.raises(tracks.CatalogueError, match=r"cannot download http://127\.0\.0\.1:9/"
+                       r".*zolder_left\.kml \(and its source's licence"):
+        tracks.path("ZolderKML", retries=0, timeout=2.0)
+    assert not tracks.is_cached("ZolderKML")
+    assert not any(p.is_file() for p in (tmp_path / "data").rglob("*"))
+
+
 # ---------------------------------------------------------------------------- the study
 def test_road_study_of_the_banked_oval():
     # olap.road_study on the KML oval and its flat twin (the same centre line and s): banking

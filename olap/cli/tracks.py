@@ -99,5 +99,7 @@ def cmd_tracks(args) -> int:
         progress.note(f"olap: downloading {what} from {url}")
 
     for name in names:
-        print(f"{name}: {tracks.path(name, on_download=said)}", flush=True)
+        files = tracks.kml_paths(name, on_download=said) if tracks.entry(name).kml else \
+            (tracks.path(name, on_download=said),)
+        print(f"{name}: {', '.join(str(f) for f in files)}", flush=True)
     return 0
