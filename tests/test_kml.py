@@ -281,14 +281,14 @@ def test_one_kml_file_is_an_error_pointing_at_the_pair():
 def test_problem_file_and_track_argument_take_a_kml_pair(tmp_path):
     from olap.problem import Problem, _track_argument
 
+    car = Path(__file__).parents[1] / "problems" / "vehicles" / "lmp3.toml"
     prob = tmp_path / "p.toml"
     prob.write_text(f'[track]\nkml = ["{LEFT3}", "{RIGHT3}"]\nds = 4.0\n'
-                    f'[vehicle]\nfile = "{Path(__file__).parents[1] / "problems" / "vehicles" / "lmp3.toml"}"\n')
+                    f'[vehicle]\nfile = "{car}"\n')
     p = Problem.from_toml(prob)
     assert p.track.is_3d and p.track.length == pytest.approx(PERIMETER, rel=1e-3)
     assert _track_argument(f"{LEFT3},{RIGHT3}") == {"kml": [str(LEFT3), str(RIGHT3)]}
     bad = tmp_path / "b.toml"
-    car = Path(__file__).parents[1] / "problems" / "vehicles" / "lmp3.toml"
     bad.write_text(f'[track]\nkml = ["{LEFT3}"]\n[vehicle]\nfile = "{car}"\n')
     from olap.errors import ProblemError
 

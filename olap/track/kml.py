@@ -22,8 +22,9 @@ The steps (``edge_pairs``):
    ``step`` m; its altitude is linear between the points.
 4. **Pairing**: each sample of the left edge with its nearest point on the right edge's
    samples (a polyline of ``KML_RIGHT_REFINE`` = 8 samples a step, so that its chords' sagitta
-   stays below 0.1 mm where the road bends at 60 m; searched in a window that moves along the right edge with the match,
-   so two passes of a circuit close to each other are never mixed up). For edges that are
+   stays below 0.1 mm where the road bends at 60 m; searched in a window that moves along the
+   right edge with the match, so two passes of a circuit close to each other are never mixed
+   up). For edges that are
    parallel curves (a road of constant or slowly varying width) the segment between a pair is
    their common normal, and its midpoint is on the centre line.
 5. **The road at each pair** L, R (ENU, z up), d = L - R: the centre (L + R) / 2; the
@@ -53,8 +54,9 @@ tolerance of ``olap.track.shape.closure_tolerance`` (the road's width at its end
 point spacings) or within the edge's own longest span between two points (fastest-lap's files
 leave up to 29 m between an edge's last point and its first, straight on along the start's
 direction within 4 deg, where its preprocessor joins them; their longest spans are 27-246 m);
-``closed=None`` then closes the lap, and edges whose ends do not meet are an error naming the gap (``closed=False`` makes a sprint from
-the first pair to the last; ``closed=True`` with such a gap is an error too, as on point data).
+``closed=None`` then closes the lap, and edges whose ends do not meet are an error naming the
+gap (``closed=False`` makes a sprint from the first pair to the last; ``closed=True`` with such
+a gap is an error too, as on point data).
 
 Errors name the file and the element or point: no LineString or coordinates, fewer than
 ``KML_MIN_POINTS`` points, a value that is not a number, a longitude or latitude out of range,
@@ -232,7 +234,7 @@ def _nearest(px, py, qx, qy, closed, lo, hi):
     return int(idx[k]), float(t[k]), float(dist[k])
 
 
-def _pair(where, lx, ly, rx, ry, closed, step):
+def _pair(lx, ly, rx, ry, closed, step):
     """For each left sample the nearest point of the right polyline, as (segment index,
     parameter): the first one searched over the whole edge, the others in a window of
     KML_MAX_HALF_WIDTH / step + a few segments either side of the last match's."""
@@ -302,9 +304,9 @@ def edge_pairs(left, right, *, step: float = KML_STEP,
             raise TrackError(
                 f"{which}: the edge is open: its ends are {g:.0f} m apart, more than the "
                 f"{t:.1f} m a closed circuit may leave (the road's width at its ends, two point "
-                f"spacings, or the edge's longest span between two points); for a sprint from the first point to the last declare it: "
-                f"[track] closed = false (Python: closed=False); for a circuit, give the points "
-                f"that close it")
+                f"spacings, or the edge's longest span between two points); for a sprint from "
+                f"the first point to the last declare it: [track] closed = false (Python: "
+                f"closed=False); for a circuit, give the points that close it")
         closed = True
     closed = bool(closed)
     for e in edges:  # a closed edge that repeats its first point: once is enough
@@ -314,7 +316,7 @@ def edge_pairs(left, right, *, step: float = KML_STEP,
     fine = step / KML_RIGHT_REFINE  # the right edge finer: its chords' sagitta (c^2 / 8 r) is
     # noise in the midpoints, 8 mm at 2 m chords on a 60 m radius, 0.1 mm at 0.25 m
     rx, ry, rz, _ = _edge_curve(*edges[1], closed, fine)
-    seg, par = _pair(left, lx, ly, rx, ry, closed, fine)
+    seg, par = _pair(lx, ly, rx, ry, closed, fine)
     _check_pairs(left, right, lx, ly, rx, ry, seg, par, sl, origin, closed)
     nxt = (seg + 1) % len(rx)
     px, py = rx[seg] + par * (rx[nxt] - rx[seg]), ry[seg] + par * (ry[nxt] - ry[seg])
