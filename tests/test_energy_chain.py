@@ -309,3 +309,78 @@ def test_a_number_the_chain_replaces_cannot_be_varied(tmp_path):
         olap.sweep(olap.Track.from_toml(ROOT / "tracks" / "estoril.toml", ds=20.0), car,
                    {"vehicle.powertrain.engine_efficiency": [0.25, 0.35]}, out=out)
     assert not out.exists()
+
+
+# ---------------------------------------------------------------------- one battery model
+MINTIME_PT = ROOT / "problems" / "mintime_berlin_powertrain.toml"
+# mintime's cell resistance over temperature (r0 [ohm], r1 [ohm/K]) and a V_oc table over SOC:
+# the chain's constant 700 V / 0.125 ohm stage and the state's model then differ
+STATE_MODEL = ("vehicle.powertrain.battery.cell_resistance=[0.0013871, 7.5133e-6]",
+               "vehicle.powertrain.battery.voltage_table={soc = [0.0, 0.5, 1.0], "
+               "voltage = [600.0, 700.0, 760.0]}")
+
+
+def test_battery_stage_of_a_constant_power_discharge_is_the_closed_form():
+    """A constant terminal power P at a constant V_oc and R draws I = (V - sqrt(V^2 - 4 R P))
+    / (2 R): the stage loses R I^2 and the store gives V I, and over t the SOC falls by I t / Q,
+    so the energy drawn is V Q dSOC (round-off: the midpoint step is exact for a linear SOC,
+    its fixed point converged to 1e-12)."""
+    from olap.vehicle.battery_state import BatteryState
+    from olap.vehicle.powertrain_states import PowertrainStates
+
+    v, r, q, p, n = 700.0, 0.125, 58.0 * 3600.0, 150e3, 200
+    states = PowertrainStates(battery=BatteryState(capacity=q, soc_start=0.9, voltage=v,
+                                                   resistance=r))
+    i = (v - math.sqrt(v * v - 4 * r * p)) / (2 * r)
+    dt = np.full(n, 0.5)
+    flows = {"terminal": np.full(n, p), "machine": np.zeros(n), "inverter": np.zeros(n)}
+    loss, chemical = states.battery_stage(flows, dt)
+    np.testing.assert_allclose(loss, r * i * i, rtol=1e-12)
+    np.testing.assert_allclose(chemical, v * i, rtol=1e-12)
+    soc = states.integrate(flows, dt)[0]["soc"]
+    assert float(np.sum(chemical * dt)) == pytest.approx(v * q * (soc[0] - soc[-1]), rel=1e-12)
+
+
+@pytest.mark.parametrize("overrides", [(), STATE_MODEL], ids=["file", "cells R(T), V_oc(SOC)"])
+def test_the_balance_battery_is_the_soc_states_on_mintimes_car(catalogue_from_shared,
+                                                               overrides):
+    """mintime's car at Berlin (10 m: the balance's claim holds at any ds): the balance's
+    battery loss is the SOC state's sum of R I^2 dt over the lap's own state channels, and the
+    store energy is Q times the integral of V_oc over the SOC drawn (the midpoint rule is exact
+    on each linear piece of the table; a segment across a knot errs by O(dSOC^2): 1e-9), with
+    the file's constant battery and with per-cell R(T) and a V_oc table, where the chain's
+    700 V / 0.125 ohm stage alone would differ."""
+    from olap.lap.states import state_channels
+
+    pb = Problem.from_toml(MINTIME_PT, ds=10.0,
+                           overrides=("track.check_mesh=false",) + tuple(overrides))
+    lap = solve_qss(pb.track, pb.vehicle)
+    states = pb.vehicle.powertrain_states()
+    e = energy(lap)
+    ch = state_channels(lap)
+    dt = np.diff(lap.t)
+    heat = float(np.sum(np.asarray(ch["battery_heat_W"])[:-1] * dt))
+    assert e.losses["battery"] == pytest.approx(heat, rel=1e-12)
+    soc = np.asarray(ch["soc"])
+    b = states.battery
+    grid = np.linspace(soc[-1], soc[0], 20001)
+    drawn = b.capacity * np.trapezoid(b.open_circuit(grid), grid)
+    assert e.store == pytest.approx(drawn, rel=1e-9)
+    assert abs(e.balance().residual) <= 1e-9 * e.store
+    chain_loss = float(np.sum(pb.vehicle.powertrain.chain.loss_powers(
+        e.powers["hub"], e.powers["brake"])["battery"] * dt))
+    if overrides:  # the chain's simple stage is another model here: 20 % off
+        assert abs(chain_loss - heat) > 0.1 * heat
+    else:  # the file's constant V_oc and R: the same model
+        assert chain_loss == pytest.approx(heat, rel=1e-9)
+
+
+def test_a_battery_without_states_keeps_its_figures():
+    """Cars without a battery state keep the chain's stage: their store energies bit for bit
+    main's before the states' battery stage (commit 67c6830, QSS at Estoril 5 m)."""
+    tr = olap.Track.from_file(ROOT / "tracks" / "estoril.toml", ds=5.0)
+    for name, store in (("electric_prototype.toml", "18957782.109491296"),
+                        ("lmp3.toml", "67110504.15111698"),
+                        ("mintime_car.toml", "18425457.564975046")):  # its 700 V, 0.125 ohm
+        car = load_vehicle(ROOT / "problems" / "vehicles" / name)
+        assert repr(energy(solve_qss(tr, car), car).store) == store

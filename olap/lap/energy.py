@@ -60,6 +60,7 @@ import numpy as np
 from ..model import VehicleModel
 from ..vehicle import G
 from ..vehicle.operating_point import chain_at
+from ..vehicle.powertrain_states import is_counter, node_channel
 from ..vehicle.tyre_losses import cornering_drag as tyre_cornering_drag
 from ..vehicle.tyre_losses import driven_rows, grip_rows, lateral_shapes
 from ..vehicle.tyre_losses import slip_power as tyre_slip_power
@@ -307,7 +308,38 @@ def chain_powers(lap, vehicle, drive, brake, work, dt, length, drive_force=None,
     out["recovered"] = np.asarray(chain.recovered(p_brake), float) + 0.0 * p_hub
     out["regenerated"] = np.asarray(chain.regenerated(p_brake, gear), float) + 0.0 * p_hub
     out["store"] = np.asarray(chain.store_power(p_hub, p_brake, rpm, gear), float)
+    states = vehicle.powertrain_states()
+    if chain.store == "battery" and states is not None and states.battery is not None:
+        out.update(state_battery_powers(lap, states, chain, p_hub, p_brake, dt))
     return out
+
+
+def lap_state_start(lap, states) -> dict:
+    """{state: SI value} at the lap's first point: its own channels where it has them (an
+    OCP lap's, a stint's lap starting where the last ended), else the car's start values
+    (a hybrid's energy counters start every lap at 0)."""
+    from ..vehicle.battery_state import CELSIUS
+
+    ch = getattr(lap, "channels", None) or {}
+    start = states.start()
+    for name in states.names:
+        key = node_channel(name)
+        if key in ch and not is_counter(name):
+            start[name] = float(ch[key][0]) + (0.0 if name == "soc" else CELSIUS)
+    return start
+
+
+def state_battery_powers(lap, states, chain, p_hub, p_brake, dt) -> dict:
+    """The battery stage of a car with a battery state [W per segment]: its loss and the
+    store's (chemical) power from the state's own model (V_oc(SOC), R(T) of its cells,
+    ``PowertrainStates.battery_stage``) along the balance's terminal power, from the lap's
+    start values (``lap_state_start``), in place of the chain's constant-voltage stage: the
+    balance's battery loss is the state's sum of R I^2 dt, its store Q times the integral of
+    V_oc over the SOC drawn."""
+    flows = chain.electric_flows(p_hub, p_brake)
+    flows = {k: np.asarray(v, float) + 0.0 * dt for k, v in flows.items()}
+    loss, chemical = states.battery_stage(flows, dt, lap_state_start(lap, states))
+    return {"battery": loss, "store": chemical}
 
 
 def electric_hub_power(lap, speed, p_hub):

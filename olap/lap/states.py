@@ -17,21 +17,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..vehicle.battery_state import CELSIUS
+from ..vehicle.powertrain_states import is_counter, node_channel
 
 SEGMENT_CHANNELS = {"current": "battery_current_A", "voltage": "battery_voltage_V",
                     "battery_heat": "battery_heat_W", "machine": "machine_heat_W",
                     "inverter": "inverter_heat_W", "terminal": "terminal_power_W",
                     "deploy": "deploy_power_W", "harvest": "harvest_power_W"}
-
-
-def is_counter(name: str) -> bool:
-    """Whether state ``name`` is a hybrid rule's energy counter ("E_deploy", "E_harvest")."""
-    return name.startswith("E_")
-
-
-def node_channel(name: str) -> str:
-    """The lap channel of state ``name``: "soc", "E_<...>_J" or "T_<...>_degC"."""
-    return name if name == "soc" else f"{name}_J" if is_counter(name) else f"{name}_degC"
 
 
 def node_value(name: str, values):

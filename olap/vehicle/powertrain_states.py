@@ -198,6 +198,26 @@ class PowertrainStates:
                 nodes[k][i + 1] = x[k]
         return nodes, outs
 
+    def battery_stage(self, flows: dict, dt, x_start: dict | None = None) -> tuple:
+        """(R I^2, V_oc I) [W] per segment: the battery's loss and chemical power along the
+        terminal power ``flows["terminal"]`` (and the heat inputs, for the cells' R(T)), the
+        states integrated forward from ``x_start`` (``integrate``: the same model, step and
+        start as the lap's SOC). P_t = V_oc I - R I^2 at each segment's midpoint state, so
+        the chemical power is P_t + R I^2, and its sum times dt is Q times the integral of
+        V_oc over the SOC drawn (V_oc Q dSOC at a constant V_oc)."""
+        heat = self.integrate(flows, dt, x_start)[1]["battery_heat"]
+        return heat, np.asarray(flows["terminal"], float) + heat
+
+
+def is_counter(name: str) -> bool:
+    """Whether state ``name`` is a hybrid rule's energy counter ("E_deploy", "E_harvest")."""
+    return name.startswith("E_")
+
+
+def node_channel(name: str) -> str:
+    """The lap channel of state ``name``: "soc", "E_<...>_J" or "T_<...>_degC"."""
+    return name if name == "soc" else f"{name}_J" if is_counter(name) else f"{name}_degC"
+
 
 @lru_cache(maxsize=16)
 def segment_function(states: PowertrainStates):
@@ -220,4 +240,5 @@ def segment_function(states: PowertrainStates):
                        [ca.vertcat(*(res[k] for k in states.names)), ca.vertcat(*outs)])
 
 
-__all__ = ["INPUTS", "OUTPUTS", "PowertrainStates", "T_SCALE", "segment_function"]
+__all__ = ["INPUTS", "OUTPUTS", "PowertrainStates", "T_SCALE", "is_counter", "node_channel",
+           "segment_function"]
