@@ -35,6 +35,7 @@ from . import progress as _progress
 from .errors import OlapError, ProblemError, SolverError
 from .lap.energy import TERMS, energy
 from .ocp.parameters import check_parameter_names
+from .vehicle.state_figures import parameter_value, with_parameters
 from .util.fileio import write_text_atomic
 
 
@@ -42,7 +43,7 @@ from .util.fileio import write_text_atomic
 # digests of the design and of the problem (so that --resume can tell a file of another sweep).
 KEY_COLUMNS = ("variant", "design_key", "problem_key")
 VARIES = "varies"  # the column of a one-at-a-time design: the parameter its row varies
-TEXT_COLUMNS = ("status", "message", "design_key", "problem_key", VARIES, "label")
+TEXT_COLUMNS = ("status", "message", "design_key", "problem_key", VARIES, "label", "nlp")
 LOST = "lost"  # status of a variant whose worker died on every attempt (resume re-runs it)
 ATTEMPTS = 2  # a variant whose worker dies is run once more (alone), then it is a lost row
 MAX_CHUNK = {"qss": 16, "ocp": 8}  # default variants per task at most (one NLP per OCP chunk)
@@ -245,8 +246,7 @@ def design(params: dict, kind: str = "grid", base: dict | None = None) -> list:
 def base_values(vehicle, params) -> dict:
     """{parameter: the car's own value} of the parameters of a sweep (``vehicle.get``): the
     values an "oat" design holds the others at."""
-    return {n.removeprefix("vehicle."): float(vehicle.get(n.removeprefix("vehicle.")))
-            for n in params}
+    return {n.removeprefix("vehicle."): float(parameter_value(vehicle, n)) for n in params}
 
 
 def _changes(variant) -> dict:
@@ -340,10 +340,12 @@ def _run_chunk(job, variants):
         row = dict(var)
         t0 = _time.perf_counter()
         try:
-            car = job.vehicle.with_params(_changes(var))
+            car = with_parameters(job.vehicle, _changes(var))
             lap = solve_qss(job.track, car)
             if job.method == "ocp" and lap.success:
+                n_built = len(built)
                 lap = _ocp_variant(job, car, lap, built)
+                row["nlp"] = "built" if len(built) > n_built else "shared"
             row.update(_lap_row(lap, car))
         except OlapError as exc:
             row.update(status="error", success=False, message=str(exc))
@@ -390,7 +392,49 @@ def _lap_row(lap, car):
                    wheel_energy_kWh=e.traction_kwh, net_energy_kWh=e.net_kwh,
                    store_energy_kWh=e.store_kwh,
                    **{f"{k}_fraction": v for k, v in e.fractions("traction").items()})
+        row.update(state_figures(lap, car))
     return row
+
+
+AT_LIMIT = 0.05  # K: a temperature this near its limit (or above) counts as derating there
+
+
+def state_columns(vehicle) -> tuple:
+    """The sweep table's columns of a car's powertrain states: ``final_soc``, each
+    temperature's ``peak_<state>_degC`` and ``at_limit_s``; () without states."""
+    st = vehicle.powertrain_states()
+    if st is None:
+        return ()
+    temps = st.thermal.states if st.thermal is not None else ()
+    return ("final_soc",) * (st.battery is not None) + \
+        tuple(f"peak_{k}_degC" for k in temps) + ("at_limit_s",) * bool(temps)
+
+
+def state_figures(lap, car) -> dict:
+    """A lap's figures of its powertrain states (``state_columns``): the SOC at its end, each
+    temperature's peak [degC], and ``at_limit_s``, the time [s] of the segments that end with
+    a temperature within AT_LIMIT of its limit or above it (where the car derates; a lap that
+    is not an OCP's may exceed its limits: it counts there too). Its own channels, else
+    integrated forward (``olap.lap.states``)."""
+    from .lap.states import node_channel, state_channels
+    from .vehicle.battery_state import CELSIUS
+
+    st = car.powertrain_states()
+    if st is None:
+        return {}
+    ch = {**lap.channels, **state_channels(lap, car)}
+    out = {}
+    if st.battery is not None:
+        out["final_soc"] = float(ch["soc"][-1])
+    if st.thermal is not None:
+        dt = np.diff(np.asarray(lap.t, float))
+        near = np.zeros(len(dt), dtype=bool)
+        for name, (_, hi) in st.thermal.limits().items():
+            temp = np.asarray(ch[node_channel(name)], float)
+            out[f"peak_{name}_degC"] = float(temp.max())
+            near |= temp[1:len(dt) + 1] >= hi - CELSIUS - AT_LIMIT
+        out["at_limit_s"] = float(dt[near].sum())
+    return out
 
 
 def _ignore_sigint():
@@ -744,7 +788,7 @@ def sweep(track, vehicle, params: dict, *, method: str = "qss", design_kind: str
         if val is not None and (isinstance(val, bool) or not isinstance(val, int) or val < 1):
             raise ProblemError(f"sweep {name} = {val!r}: must be a positive integer")
     own = base_values(vehicle, params)
-    vehicle.with_params(own)  # a parameter the car cannot vary is an error before any variant
+    with_parameters(vehicle, own)  # a parameter the car cannot vary: an error before any variant
     variants = design(params, design_kind, own if design_kind == "oat" else None)
     names = [n.removeprefix("vehicle.") for n in params]
     job = SweepJob(track, vehicle, method, line or "fixed", dict(ipopt or {}),
@@ -753,7 +797,8 @@ def sweep(track, vehicle, params: dict, *, method: str = "qss", design_kind: str
     cols = tuple(names) + ((VARIES,) if design_kind == "oat" else ()) + \
         ("status", "success", "label", "lap_time_s", "avg_speed_kmh", "top_speed_kmh",
          "min_speed_kmh", "wheel_energy_kWh", "net_energy_kWh", "store_energy_kWh") + \
-        tuple(f"{k}_fraction" for k in TERMS) + ("iterations", "wall_s", "message") + \
+        tuple(f"{k}_fraction" for k in TERMS) + state_columns(vehicle) + \
+        (("nlp",) if method == "ocp" else ()) + ("iterations", "wall_s", "message") + \
         KEY_COLUMNS
     dkey, pkey = _design_key(variants), _problem_key(job)
     rows = [None] * len(variants)

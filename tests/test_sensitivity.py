@@ -227,3 +227,88 @@ def test_cli_sweep_and_gradients(tmp_path, capsys):
     # what E is: the lap's store energy, through the tyres' losses and the chain
     assert "E and dE/dp: the lap's store energy through the tyres' losses and the loss chain" \
         in text and "(olap.energy: " in text
+
+
+# ---------------------------------------------------------------------- the states' figures
+FIGURES = ["powertrain.thermal.machine.t_max_c", "powertrain.thermal.machine.t_start_c",
+           "powertrain.thermal.machine.heat_capacity", "powertrain.thermal.loops.drive.flow",
+           "powertrain.battery.soc_start", "powertrain.battery.soc_min"]
+
+
+@pytest.fixture(scope="module")
+def states_lap():
+    """The electric prototype with a small pack and a machine that would overheat (the
+    powertrain states' tests' car) at Estoril, 10 m: its SOC window and its machine's limit
+    bind."""
+    import olap
+    from olap.vehicle import load_vehicle
+    from test_powertrain_states import proto_table
+
+    track = olap.Track.from_file(ROOT / "tracks" / "estoril.toml", ds=10.0)
+    return olap.solve_ocp(track, load_vehicle(proto_table()), line="fixed")
+
+
+def _central(lap, name, rel=1e-3):
+    """(dT/dθ, h) of re-solved OCPs at θ ± h (h = ``rel`` of the figure, at least ``rel``),
+    solved to 1e-10 from the lap."""
+    import olap
+    from olap.vehicle.state_figures import figure_value, with_figures
+
+    car = lap.vehicle
+    v = figure_value(car, name)
+    h = rel * max(abs(v), 1.0)
+    t = [olap.solve_ocp(lap.track, with_figures(car, {name: v + d}), line="fixed",
+                        warm_start=lap, ipopt={"tol": 1e-10}).time for d in (h, -h)]
+    return (t[0] - t[1]) / (2 * h)
+
+
+def test_state_figure_gradients_match_central_differences(states_lap):
+    """d(lap time)/d(figure) of the powertrain states' figures (limits and start values, bounds
+    of the NLP; a heat capacity and a coolant flow, in its rows), the exact sensitivity of the
+    family of NLPs (olap.ocp.gradients.figure_gradients), against central differences of
+    re-solves (0.1 % steps, 1e-10): within 1e-4 relative (measured: 2e-5 for the flow, 1e-6
+    for the rest; the solve's own tolerance, 1e-6, bounds what the adjoint can give)."""
+    from olap.ocp.gradients import gradients
+
+    assert states_lap.success
+    g = gradients(states_lap, parameters=FIGURES + ["mass"])
+    assert g.dT["powertrain.thermal.machine.t_max_c"] < 0  # the limit binds: more is faster
+    assert g.dT["powertrain.battery.soc_start"] < 0  # the window binds: more charge
+    for name in FIGURES:
+        assert g.dT[name] == pytest.approx(_central(states_lap, name), rel=1e-4, abs=1e-7), name
+    # an NLP parameter beside them is as without them
+    assert g.dT["mass"] == pytest.approx(gradients(states_lap, parameters=["mass"]).dT["mass"],
+                                         rel=1e-9)
+
+
+def test_hybrid_deploy_cap_gradients_match_central_differences():
+    """The LMDh at Estoril (10 m): d(lap time)/d(deploy power cap) and d/d(deploy energy per
+    lap) against re-solves (1e-4 relative: measured 7e-4 of the smaller, ~1e-5 s/kW, see
+    tolerance)."""
+    from olap.ocp.gradients import gradients
+
+    pb = Problem.from_toml(ROOT / "problems" / "lmdh_estoril.toml", ds=10.0,
+                           overrides=["track.check_mesh=false"])
+    import olap
+
+    lap = olap.solve_ocp(pb.track, pb.vehicle, line="fixed")
+    names = ["powertrain.hybrid.deploy_power_max_kw",
+             "powertrain.hybrid.deploy_energy_per_lap_mj"]
+    g = gradients(lap, parameters=names)
+    # the power cap's derivative is small (1.7e-3 s/kW): the solve's tolerance is 1e-6 s of it
+    assert g.dT[names[0]] == pytest.approx(_central(lap, names[0]), rel=2e-3)
+    assert g.dT[names[1]] == pytest.approx(_central(lap, names[1]), rel=1e-4)
+    assert g.dT[names[1]] < 0
+
+
+@pytest.mark.parametrize("name, match", [
+    ("powertrain.battery.cells_series", "integer .* sweep it"),
+    ("powertrain.battery.max_current", "infinite.*sweep it"),
+    ("powertrain.thermal.pump.flow", "allowed: powertrain.battery.soc_start")])
+def test_a_figure_without_a_derivative_is_refused_pointing_to_the_sweep(name, match):
+    from olap.ocp.parameters import resolve_parameters
+    from olap.vehicle import load_vehicle
+
+    car = load_vehicle(ROOT / "problems" / "vehicles" / "mintime_car_powertrain.toml")
+    with pytest.raises(ProblemError, match=match):
+        resolve_parameters(car, [name])

@@ -388,3 +388,139 @@ def test_resume_of_one_at_a_time_runs_only_what_is_missing(fs, tmp_path, monkeyp
                                            "'mass'"):
         fs.sweep(params, design_kind="oat", executor=ThreadPoolExecutor(1), out=out,
               resume=True)
+
+
+# ---------------------------------------------------------------------- powertrain states
+MINTIME_CAR = ROOT / "problems" / "vehicles" / "mintime_car_powertrain.toml"
+
+
+def _close(a, b, path=""):
+    """Dataclasses (or values) ``a`` and ``b`` equal, floats to 1e-12 relative."""
+    import dataclasses
+
+    if dataclasses.is_dataclass(a):
+        assert type(a) is type(b), path
+        for f in dataclasses.fields(a):
+            if f.compare:
+                _close(getattr(a, f.name), getattr(b, f.name), f"{path}.{f.name}")
+    elif isinstance(a, tuple):
+        assert len(a) == len(b), path
+        for k, (x, y) in enumerate(zip(a, b)):
+            _close(x, y, f"{path}[{k}]")
+    elif isinstance(a, float):
+        assert a == pytest.approx(b, rel=1e-12), path
+    else:
+        assert a == b, path
+
+
+@pytest.mark.parametrize("key, value, edit", [
+    ("powertrain.battery.soc_min", 0.1, lambda b, t: b.update(soc_min=0.1)),
+    ("powertrain.battery.max_current", 800.0, lambda b, t: b.update(max_current=800.0)),
+    ("powertrain.battery.voltage", 720.0, lambda b, t: b.update(voltage=720.0)),
+    ("powertrain.battery.resistance", 0.1, lambda b, t: b.update(resistance=0.1)),
+    # the same cells: V_oc ~ Ns, R ~ Ns / Np, Q ~ Np, the cells' heat capacity ~ Ns Np
+    ("powertrain.battery.cells_series", 150, lambda b, t: b.update(
+        cells_series=150, voltage=700.0 * (150 / 176), resistance=0.125 * (150 / 176),
+        capacity_kwh=41.0 * (150 / 176))),
+    ("powertrain.battery.cells_parallel", 4, lambda b, t: b.update(
+        cells_parallel=4, resistance=0.125 / (4 / 3), capacity_kwh=41.0 * (4 / 3))),
+    ("powertrain.thermal.ambient_c", 35.0, lambda b, t: t.update(ambient_c=35.0)),
+    ("powertrain.thermal.machine.t_max_c", 150.0, lambda b, t: t["machine"].update(t_max_c=150.0)),
+    ("powertrain.thermal.inverter.heat_capacity", 5000.0,
+     lambda b, t: t["inverter"].update(heat_capacity=5000.0)),
+    ("powertrain.thermal.battery.heat_capacity", 4e5, lambda b, t: (
+        t["battery"].pop("cell_heat_capacity"), t["battery"].update(heat_capacity=4e5))),
+    ("powertrain.thermal.battery.conductance", 400.0,
+     lambda b, t: t["battery"].update(conductance=400.0)),
+    ("powertrain.thermal.loops.drive.flow", 0.1, lambda b, t: t["loops"]["drive"].update(flow=0.1)),
+    ("powertrain.thermal.loops.battery.radiator_conductance", 300.0,
+     lambda b, t: t["loops"]["battery"].update(radiator_conductance=300.0)),
+    ("powertrain.thermal.loops.drive.t_max_c", 80.0,
+     lambda b, t: t["loops"]["drive"].update(t_max_c=80.0)),
+])
+def test_a_state_figure_is_its_file_key(key, value, edit):
+    """Each powertrain state figure a sweep sets (``olap.vehicle.state_figures``, the file's
+    units) gives the car the vehicle file gives with that key so (the states, the chain's
+    battery stage)."""
+    import tomllib
+
+    from olap.vehicle import load_vehicle
+    from olap.vehicle.state_figures import figure_value, with_figures
+
+    table = tomllib.loads(MINTIME_CAR.read_text())["vehicle"]
+    car = load_vehicle(table)
+    edit(table["powertrain"]["battery"], table["powertrain"]["thermal"])
+    want = load_vehicle(table)
+    got = with_figures(car, {key: value})
+    _close(got.powertrain_states(), want.powertrain_states())
+    _close(got.powertrain.battery, want.powertrain.battery)
+    assert figure_value(got, key) == pytest.approx(value, rel=1e-12)
+    assert got.structure_key() != car.structure_key()  # structure: an NLP of its own
+
+
+def test_start_values_are_bounds_of_the_same_nlp():
+    """A start temperature or SOC is the built NLP's bound (``with_state_start``): the same
+    structure; beyond its limit it is an error naming the state."""
+    from olap.errors import VehicleError
+    from olap.vehicle import load_vehicle
+    from olap.vehicle.state_figures import figure_value, with_figures
+
+    car = load_vehicle(MINTIME_CAR)
+    got = with_figures(car, {"powertrain.thermal.machine.t_start_c": 60.0,
+                             "powertrain.battery.soc_start": 0.8})
+    assert got.structure_key() == car.structure_key()
+    assert got.powertrain_states().start()["T_machine"] == pytest.approx(333.15)
+    assert figure_value(got, "powertrain.battery.soc_start") == 0.8
+    with pytest.raises(VehicleError, match="T_machine"):
+        with_figures(car, {"powertrain.thermal.machine.t_start_c": 180.0})
+
+
+def test_ocp_sweep_over_state_figures_says_which_variant_built_its_nlp():
+    """An OCP sweep over a limit (structure: each value its own NLP, ``nlp`` "built") and a
+    start value (a bound: the NLP "shared"); every row is the car's own solve, with the states'
+    columns: the final SOC, the machine's peak at most its limit (the bound's relaxation,
+    1e-5 K) and the time at it."""
+    from olap.vehicle import load_vehicle
+    from olap.vehicle.state_figures import with_figures
+    from test_powertrain_states import proto_table
+
+    car = load_vehicle(proto_table())
+    problem = Problem(name="estoril", track=olap.Track.from_file(
+        ROOT / "tracks" / "estoril.toml", ds=10.0), vehicle=car)
+    params = {"powertrain.thermal.machine.t_max_c": [150.0, 170.0],
+              "powertrain.battery.soc_start": [0.9, 0.85]}
+    table = problem.sweep(params, method="ocp", executor=ThreadPoolExecutor(1), chunks=1)
+    assert [r["nlp"] for r in table.rows] == ["built", "shared", "built", "shared"]
+    assert {"final_soc", "peak_T_machine_degC", "at_limit_s"} <= set(table.columns)
+    for r in table.rows:
+        assert r["success"], r["message"]
+        limit = r["powertrain.thermal.machine.t_max_c"]
+        assert r["peak_T_machine_degC"] <= limit + 1e-5
+        fresh = olap.solve_ocp(problem.track, with_figures(car, {k: r[k] for k in params}))
+        assert r["lap_time_s"] == pytest.approx(fresh.time, rel=1e-6)
+        assert r["final_soc"] == pytest.approx(fresh.channels["soc"][-1], abs=1e-6)
+    assert table.rows[0]["at_limit_s"] > 1.0  # the machine derates at its 150 degC
+    assert table.rows[0]["lap_time_s"] > table.rows[2]["lap_time_s"]
+
+
+@pytest.mark.parametrize("key, value", [("deploy_power_max_kw", 40.0),
+                                        ("deploy_energy_per_lap_mj", 0.5),
+                                        ("harvest_power_max_kw", 150.0)])
+def test_a_hybrid_rule_is_its_file_key(key, value):
+    """A hybrid's rule in the file's unit (kW, MJ) gives the car its file gives (the rules and
+    the energy counters' caps); a value the file refuses is an error naming the key."""
+    import tomllib
+
+    from olap.errors import VehicleError
+    from olap.vehicle import load_vehicle
+    from olap.vehicle.state_figures import with_figures
+
+    path = ROOT / "problems" / "vehicles" / "lmdh_hybrid.toml"
+    table = tomllib.loads(path.read_text())["vehicle"]
+    car = load_vehicle(table)
+    table["powertrain"]["hybrid"][key] = value
+    got, want = with_figures(car, {f"powertrain.hybrid.{key}": value}), load_vehicle(table)
+    _close(got.powertrain.rules, want.powertrain.rules)
+    _close(got.powertrain_states(), want.powertrain_states())
+    with pytest.raises(VehicleError, match="deploy_power_max_kw .*> 0"):
+        with_figures(car, {"powertrain.hybrid.deploy_power_max_kw": 0.0})

@@ -38,7 +38,9 @@ def add_sweep(sub):
     sw = command(sub, "sweep", "parameter sweep (grid or one-at-a-time) on a process pool or "
                   "a dask cluster; writes sweep.csv", cmd_sweep)
     sw.add_argument("--param", action="append", required=True, metavar="NAME=LO:HI:N",
-                    help="e.g. vehicle.aero.cda=0.6:1.2:7 or tyre.pdy1=1.5,1.6,1.7 (repeat)")
+                    help="e.g. vehicle.aero.cda=0.6:1.2:7 or tyre.pdy1=1.5,1.6,1.7 (repeat); a "
+                    "powertrain state's figure in its file's unit, e.g. "
+                    "powertrain.battery.cells_series=150,176")
     sw.add_argument("--method", choices=("qss", "ocp"), default=None,
                     help="solver (default: [solver] method, else qss; a free line selects the "
                     "ocp)")
@@ -75,7 +77,8 @@ def add_gradients(sub):
                     help="parameter (repeat), dotted (aero.cda) or its last part when that is "
                     "unique (cda); 'power' is the power or torque factor; default: mass, cda, "
                     "cla, frr, pdx1/2, pdy1/2, power (a two-track car: its chassis and tyre "
-                    "figures)")
+                    "figures); a powertrain state's figure by its dotted name, e.g. "
+                    "powertrain.thermal.machine.t_max_c")
     gr.add_argument("--line", **LINE_ARG)
     gr.add_argument("--plot", default=None, metavar="PNG", help="write a tornado plot")
 

@@ -204,8 +204,14 @@ def sweep_table(table, names, kind, base) -> str:
         lines.append("one at a time: * the parameter a row varies, the others at the car's "
                      "own value (" + ", ".join(f"{t} = {base[n]:.6g}"
                                                for n, t in zip(names, tails)) + ")")
+    states = [(k, head, spec) for k, head, spec in (("final_soc", "SOC end", ".4f"),
+                                                     ("at_limit_s", "at limit s", ".2f"))
+              if k in table.columns]  # a car with powertrain states (the file has the peaks)
+    nlp = "nlp" in table.columns  # an OCP sweep: whether a variant built its own NLP
     lines.append("".join(f"{t:>{w}}" for t, w in zip(tails, widths))
-                 + f"{'lap time s':>12}{'top km/h':>10}{'store kWh':>11}  status")
+                 + f"{'lap time s':>12}{'top km/h':>10}{'store kWh':>11}"
+                 + "".join(f"{head:>11}" for _, head, _ in states)
+                 + (f"{'NLP':>8}" if nlp else "") + "  status")
     for r in table.rows:
         def cell(n, w):
             mark = "*" if r.get(VARIES) == n else " "
@@ -217,7 +223,9 @@ def sweep_table(table, names, kind, base) -> str:
 
         lines.append("".join(cell(n, w) for n, w in zip(names, widths))
                      + num("lap_time_s", 12, ".3f") + num("top_speed_kmh", 10, ".1f")
-                     + num("store_energy_kWh", 11, ".3f") + f"  {r['status']}")
+                     + num("store_energy_kWh", 11, ".3f")
+                     + "".join(num(k, 11, spec) for k, _, spec in states)
+                     + (f"{r.get('nlp') or '-':>8}" if nlp else "") + f"  {r['status']}")
     return "\n".join(lines)
 
 

@@ -24,6 +24,7 @@ from .lap_ocp import LapOCP, variable_bounds
 from .layout import V_SCALE
 from .nlp import OCPSolution
 from .parameters import resolve_parameters
+from ..vehicle.state_figures import is_state_figure
 
 ACTIVE_TOL = 1e-6  # a constraint or bound met to this (scaled) slack counts as active
 KKT_REG = 1e-8  # primal-dual regularisation of the KKT matrix (degenerate active sets)
@@ -365,6 +366,9 @@ def lap_gradients(lap, parameters=None) -> Gradients:
     nlp, vehicle, track = sol.nlp, lap.vehicle, lap.track
     names = list(nlp.param_names)
     parameters = resolve_parameters(vehicle, parameters) if parameters else tuple(names)
+    figures = tuple(n for n in parameters if is_state_figure(vehicle, n))
+    if figures:  # the powertrain states' figures: structure, not NLP parameters
+        return _with_figures(lap, parameters, figures, t0)
     idx = [names.index(n) for n in parameters]
     lbx, ubx = _solved_bounds(sol, track, vehicle)
     dbounds = _bound_derivatives(sol, track, vehicle, lbx, ubx)
@@ -383,6 +387,81 @@ def lap_gradients(lap, parameters=None) -> Gradients:
                      time=terms.T, energy=terms.E, lap=lap,
                      wall_time=_time.perf_counter() - t0, one_sided=one_sided,
                      refined=refined)
+
+
+def _with_figures(lap, parameters, figures, t0) -> Gradients:
+    """``lap_gradients`` of NLP parameters and the powertrain states' ``figures`` together
+    (``figure_gradients``), in the order of ``parameters``."""
+    rest = tuple(n for n in parameters if n not in figures)
+    base = lap_gradients(lap, rest) if rest else None
+    dT, dE, values, sol = figure_gradients(lap, figures)
+    if base is not None:
+        dT, dE, values = base.dT | dT, base.dE | dE, base.values | values
+    terms = _segment_terms(sol, mixed=False)
+    return Gradients(parameters=parameters, values={n: values[n] for n in parameters},
+                     dT={n: dT[n] for n in parameters}, dE={n: dE[n] for n in parameters},
+                     time=terms.T, energy=terms.E, lap=lap,
+                     wall_time=_time.perf_counter() - t0,
+                     one_sided=base.one_sided if base else (),
+                     refined=(base.refined if base else False) or sol is not lap.solution)
+
+
+FIGURE_STEP = 1e-4  # the relative step of a figure's partial derivatives (``figure_gradients``)
+
+
+def _at_figure(sol, track, car):
+    """(g, grad_x L, lbx, ubx, T, E) of the NLP of ``car`` (its own build, the same layout) at
+    ``sol``'s primal-dual point: the rows, the Lagrangian's gradient f_x + J^T lam_g, the
+    bounds and the time and energy terms."""
+    nlp = LapOCP(track, car, line=sol.nlp.line, planning=sol.nlp.planning).nlp
+    if nlp.layout.nx != len(sol.x) or len(nlp.lbg) != len(sol.lam_g):
+        raise SolverError("gradients: a powertrain state figure changed the NLP's shape")
+    at = OCPSolution(nlp=nlp, x=sol.x, lam_x=sol.lam_x, lam_g=sol.lam_g, p=sol.p,
+                     limit=sol.limit)
+    g, jac = _evaluate(nlp.derivatives["jac_g"], sol.x, sol.p)
+    J = _sparse_out(nlp, "jac_g", 1, jac)
+    lbx, ubx = variable_bounds(nlp, track, car, sol.limit)
+    terms = _segment_terms(at, mixed=False)
+    return (np.asarray(g).ravel(), _objective_gradient(at) + J.T @ sol.lam_g, lbx, ubx,
+            terms.T, terms.E)
+
+
+def figure_gradients(lap, figures) -> tuple:
+    """({figure: dT/dθ}, {figure: dE/dθ}, {figure: value}, sol) of the powertrain states'
+    ``figures`` (``olap.vehicle.state_figures``, per the file's unit) at the optimum ``lap``.
+    A figure is structure of the NLP (its rows and bounds are built from it), so it enters
+    as the parameter of a family of NLPs in the same variables: the partial derivatives of
+    the rows g_θ, of the Lagrangian's gradient L_xθ, of the bounds and of T and E, each a
+    central difference of that family's NLPs (built for θ ± h, FIGURE_STEP) at the solution's
+    fixed primal-dual point (no re-solve: smooth functions of θ, O(h^2)), then the same
+    adjoint as an NLP parameter's (``_adjoint_derivatives``): dT/dθ = grad_T_B dx_B/dθ -
+    adj . (L_xθ + H_FB dx_B/dθ, g_θ + J_AB dx_B/dθ). A start value or a limit is a bound of
+    the built NLP alone (its rows unchanged: the same NLP)."""
+    from ..vehicle.state_figures import figure_value, with_figures
+
+    sol, vehicle, track = lap.solution, lap.vehicle, lap.track
+    lbx, ubx = _solved_bounds(sol, track, vehicle)
+    sol, H, J, g, active, held = _confirmed(sol, lbx, ubx)
+    terms = _segment_terms(sol, mixed=False)
+    rows, free, fixed, adj = _checked_solve(sol, H, J, g, lbx, ubx, active, held,
+                                            np.column_stack([terms.gradT, terms.gradE]))[:4]
+    dT, dE, values = {}, {}, {}
+    for name in figures:
+        value = values[name] = float(figure_value(vehicle, name))
+        h = FIGURE_STEP * max(abs(value), 1.0)
+        plus, minus = (_at_figure(sol, track, with_figures(vehicle, {name: value + d}))
+                       for d in (h, -h))
+        with np.errstate(invalid="ignore"):  # an infinite bound: inf - inf, no change
+            gp, lxp, dlb, dub, dt_dir, de_dir = ((a - b) / (2 * h) for a, b in zip(plus, minus))
+        dlb, dub = (np.nan_to_num(d, nan=0.0, posinf=0.0, neginf=0.0) for d in (dlb, dub))
+        dxB = _held_bound_derivatives(sol.x, lbx, ubx, (dlb[:, None], dub[:, None]),
+                                      fixed)[:, 0]
+        r = np.concatenate([lxp[free] + H[free][:, fixed] @ dxB,
+                            gp[rows] + J[rows][:, fixed] @ dxB])
+        adjR = adj.T @ r
+        dT[name] = float(dt_dir + terms.gradT[fixed] @ dxB - adjR[0])
+        dE[name] = float(de_dir + terms.gradE[fixed] @ dxB - adjR[1])
+    return dT, dE, values, sol
 
 
 def _settled(sol, lbx, ubx, dbounds, idx):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from ..errors import ProblemError, VehicleError, did_you_mean
 from ..vehicle.powertrain import POWER_PARAMETER
+from ..vehicle.state_figures import INTEGER, figure_names, is_state_figure, parameter_value
 
 POWER_PARAM = POWER_PARAMETER  # "power" in gradients and sweeps: the car's power parameter
 
@@ -15,11 +16,13 @@ def check_parameter_names(vehicle, names) -> None:
     for name in names:
         key = str(name).strip().removeprefix("vehicle.")
         try:
-            value = vehicle.get(key)
-        except VehicleError:
+            value = parameter_value(vehicle, key)
+        except VehicleError as exc:
+            if is_state_figure(vehicle, key):
+                raise ProblemError(str(exc)) from None
             value = None
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            valid = tuple(vehicle.parameter_names())
+            valid = tuple(vehicle.parameter_names()) + figure_names(vehicle)
             raise ProblemError(f"parameter '{name}' is not a numeric vehicle parameter"
                                f"{did_you_mean(key, valid)}; allowed: dotted names of the "
                                f"vehicle's numbers, e.g. {', '.join(valid)}")
@@ -36,7 +39,9 @@ def resolve_parameters(vehicle, names) -> tuple:
         key = str(name).strip().removeprefix("vehicle.")
         if key == "power":
             key = POWER_PARAM[vehicle.powertrain.kind]
-        if key not in valid:
+        if is_state_figure(vehicle, key):
+            check_figure(vehicle, key, name)
+        elif key not in valid:
             tails = [v for v in valid if v.rsplit(".", 1)[-1] == key]
             if len(tails) == 1:
                 key = tails[0]
@@ -53,5 +58,23 @@ def resolve_parameters(vehicle, names) -> tuple:
     return tuple(out)
 
 
+def check_figure(vehicle, key, name) -> None:
+    """A ``ProblemError`` unless ``key`` is a powertrain state figure of the car that has a
+    derivative (``olap.ocp.gradients.figure_gradients``): a cell count is an integer, whose
+    lap times the sweep gives."""
+    if key not in figure_names(vehicle):
+        raise ProblemError(f"parameter '{name}' is not a powertrain state figure of this car"
+                           f"{did_you_mean(key, figure_names(vehicle))}; allowed: "
+                           f"{', '.join(figure_names(vehicle))}")
+    import math
 
-__all__ = ["POWER_PARAM", "check_parameter_names", "resolve_parameters"]
+    if not math.isfinite(parameter_value(vehicle, key)):
+        raise ProblemError(f"parameter '{name}': this car has no such limit (it is infinite), "
+                           f"so no derivative: sweep it instead (olap sweep PROBLEM --param "
+                           f"{key}=v1,v2,...)")
+    if key.endswith(INTEGER):
+        raise ProblemError(f"parameter '{name}' is an integer (cells), with no derivative: "
+                           f"sweep it instead (olap sweep PROBLEM --param {key}=N1,N2,...)")
+
+
+__all__ = ["POWER_PARAM", "check_figure", "check_parameter_names", "resolve_parameters"]
