@@ -47,6 +47,8 @@ import numpy as np
 from .util.fileio import write_text_atomic
 from .errors import OlapError
 from .lap import describe, format_time
+from .report_states import lap_states, of_lap
+from .report_states import section as states_section
 from .vehicle import G  # m/s^2 per g
 KMH = 3.6
 MAX_POINTS = 6000  # nodes per lap drawn at most (a 12 km lap at 2 m)
@@ -97,6 +99,7 @@ class ReportLap:
     energy: object = None
     source: str = ""
     note: str = ""
+    states: object = None  # olap.report_states.LapStates of a car with powertrain states
 
     @property
     def time(self) -> float:
@@ -129,7 +132,7 @@ def from_lap(lap, label: str | None = None, vehicle=None) -> ReportLap:
                      channels={k: np.asarray(a, float) for k, a in ch.items()},
                      success=bool(lap.success), status=lap.status, message=lap.message,
                      iterations=int(lap.iterations), method=method_key(lap, label), energy=e,
-                     source="solve")
+                     source="solve", states=of_lap(lap, car) if lap.success else None)
 
 
 CSV_COLUMNS = {"s_m": "s", "t_s": "t", "v_mps": "v", "x_m": "x", "y_m": "y", "ax_mps2": "ax",
@@ -165,6 +168,9 @@ def read_lap_csv(path, label: str | None = None, vehicle=None) -> ReportLap:
                         f"s_m, t_s, v_mps, x_m, y_m, ... (found: {', '.join(head[:8])})")
     data = {}
     idx = {c: head.index(c) for c in CSV_COLUMNS if c in head}
+    if vehicle is not None:  # a car with powertrain states: their columns too
+        idx.update({c: j for j, c in enumerate(head) if c == "soc" or c in ("ice_N", "deploy_N")
+                    or (c.startswith("T_") and c.endswith("_degC"))})
     body = rows[1:]
     if len(body) < 2:
         raise OlapError(f"{path}: {len(body)} data rows; a lap has at least 2")
@@ -177,7 +183,7 @@ def read_lap_csv(path, label: str | None = None, vehicle=None) -> ReportLap:
             except ValueError:
                 raise OlapError(f"{path}: row {r}, column {col}: {cell!r} is not a number") \
                     from None
-        data[CSV_COLUMNS[col]] = vals
+        data[CSV_COLUMNS.get(col, col)] = vals
     s, t, v = data.pop("s"), data.pop("t"), data.pop("v")
     for name, arr in (("s_m", s), ("t_s", t), ("v_mps", v)):
         bad = np.nonzero(~np.isfinite(arr))[0]
@@ -188,6 +194,7 @@ def read_lap_csv(path, label: str | None = None, vehicle=None) -> ReportLap:
         r = int(np.nonzero(np.diff(s) <= 0)[0][0]) + 3 + off
         raise OlapError(f"{path}: row {r}, column s_m: distance must increase")
     x, y = data.pop("x", None), data.pop("y", None)
+    state_ch = {c: data.pop(c) for c in list(data) if c not in CSV_COLUMNS.values()}
     rec = _summary_record(path)
     if comment is not None and (rec is None or rec.get("label") != comment["label"]):
         rec = comment  # the file's own first line: a summary.json beside it is another run's
@@ -205,7 +212,7 @@ def read_lap_csv(path, label: str | None = None, vehicle=None) -> ReportLap:
                      message=(rec or {}).get("message", ""),
                      iterations=int((rec or {}).get("iterations", 0) or 0),
                      method=(rec or {}).get("key") or method_key(label=label), energy=e,
-                     source=str(path))
+                     source=str(path), states=lap_states(state_ch, vehicle, len(s)))
 
 
 def _csv_comment(lines) -> dict | None:
@@ -532,14 +539,18 @@ def build(laps, *, track=None, vehicle=None, measured=None, labels=None, title=N
     cursors = [ColumnDataSource({"x": [], "y": [], "ax": [], "ay": [], "s": []},
                                 name=f"cursor_{k}") for k in range(len(shown))]
     traces, spans = _traces(shown, cols, sources, colors, track)
+    state_figs, state_spans, state_table = states_section(shown, colors, traces[0].x_range,
+                                                          _thin, WIDTH)
     p_map, selects, on_map = _track_map(shown, cols, sources, cursors, colors, track)
     blocks = _side_blocks(shown, sources, cursors, colors)
-    readout = _readout(shown, sources, cursors, colors, traces, spans, p_map, on_map)
+    readout = _readout(shown, sources, cursors, colors, traces + state_figs,
+                       spans + state_spans, p_map, on_map)
     header, summary = _header(shown, failed, colors, track, title, reference)
     layout = column(header,
                     row(column(row(*selects), p_map),
                         column(summary, row(*blocks) if len(blocks) > 1 else blocks[0])),
-                    readout, *traces)
+                    readout, *traces, *([state_table] if state_table is not None else []),
+                    *state_figs)
     return layout, shown
 
 

@@ -249,3 +249,76 @@ def test_the_readout_is_laid_out_before_the_first_hover(default_run):
     assert div.height >= report.READOUT_ROW_PX * (1 + len(shown))
     # the table the cursor writes has the same columns
     assert report._CURSOR_JS.count("<th>") == 9
+
+
+# ---------------------------------------------------------------------- powertrain states
+def _states_car():
+    from olap.vehicle import load_vehicle
+    from test_powertrain_states import proto_table
+
+    return load_vehicle(proto_table())
+
+
+def _named(layout, name):
+    return [m for m in layout.select({"name": name})]
+
+
+def test_a_car_with_states_gets_the_states_section(tmp_path):
+    """SOC and every temperature against distance with their limits (Spans at the window and
+    at each limit), on the traces' distance axis and cursor (a span each), and the table of the
+    final SOC and the peaks against their limits: a QSS lap of the small-pack car empties it
+    below its window and overheats the machine (EXCEEDED), as olap.lap.states counts it; the
+    same from its lap CSV read with the car. A car without states has no such section."""
+    import olap
+    from bokeh.models import Span
+
+    from olap.lap.states import state_summary
+    from olap.report import build, read_lap_csv
+
+    car = _states_car()
+    track = olap.Track.from_file(ROOT / "tracks" / "estoril.toml", ds=10.0)
+    q = olap.solve_qss(track, car)
+    layout, shown = build([q], track=track)
+    soc, temps = _named(layout, "soc")[0], _named(layout, "temperatures")[0]
+    spans = lambda p: sorted(round(s.location, 6) for s in p.select({"type": Span})  # noqa: E731
+                             if s.dimension == "width")
+    assert spans(soc) == [0.2, 0.95]
+    assert spans(temps) == [50.0, 90.0, 170.0]  # cells, the loop, the machine (degC)
+    assert _named(layout, "span_soc") and _named(layout, "span_temperatures")
+    assert soc.x_range is _named(layout, "speed")[0].x_range
+    table = _named(layout, "states")[0].text
+    rows = state_summary(q)
+    assert [r[0] for r in rows] == ["final SOC", "peak T_machine", "peak T_battery",
+                                    "peak T_coolant_drive"]
+    assert table.count("EXCEEDED") == sum(not r[-1] for r in rows) >= 2
+    assert f"{rows[0][1]:.4f}" in table
+    path = tmp_path / "lap.csv"
+    q.to_csv(path)
+    back = read_lap_csv(path, vehicle=car)
+    assert [r[0] for r in back.states.rows] == [r[0] for r in rows]
+    for (_, a, *_), (_, b, *_) in zip(back.states.rows, rows):
+        assert a == pytest.approx(b, rel=1e-6)  # the CSV's printed digits
+    plain, _ = build([olap.solve_qss(track, olap.load_vehicle(
+        ROOT / "problems" / "vehicles" / "electric_prototype.toml"))], track=track)
+    assert not _named(plain, "soc") and not _named(plain, "states")
+
+
+def test_a_hybrid_report_has_its_power_split():
+    """The LMDh's OCP lap: the engine's and the machine's drive force against distance, and
+    its energies per lap against their caps in the table (held)."""
+    import olap
+    from olap.report import build
+
+    pb = Problem.from_toml(ROOT / "problems" / "lmdh_estoril.toml", ds=10.0,
+                           overrides=["track.check_mesh=false"])
+    lap = olap.solve_ocp(pb.track, pb.vehicle)
+    assert lap.success
+    layout, _ = build([lap], track=pb.track)
+    split = _named(layout, "power_split")[0]
+    fields = {r.glyph.y for r in split.renderers}
+    assert fields == {"ice_N", "deploy_N"}
+    src = _named(layout, "states_0")[0]
+    assert np.nanmax(src.data["deploy_N"]) == pytest.approx(
+        np.max(lap.channels["deploy_N"]) / 1e3, rel=1e-6)
+    table = _named(layout, "states")[0].text
+    assert "deploy energy" in table and "EXCEEDED" not in table

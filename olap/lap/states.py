@@ -93,7 +93,12 @@ def state_summary(lap) -> list:
     states = None if vehicle is None else vehicle.powertrain_states()
     if states is None:
         return []
-    ch = {**lap.channels, **state_channels(lap)}
+    return summary_of({**lap.channels, **state_channels(lap)}, states)
+
+
+def summary_of(ch: dict, states) -> list:
+    """``state_summary``'s rows of a lap's channels ``ch`` (its state channels among them:
+    a lap CSV's columns) for the car's ``states``."""
     rows = []
     for name, (lo, hi) in states.bounds().items():
         values = np.asarray(ch[node_channel(name)], float)
@@ -112,4 +117,4 @@ def state_summary(lap) -> list:
 
 __all__ = ["SEGMENT_CHANNELS", "channels_of", "integrate_lap", "is_counter", "lap_inputs",
            "node_channel",
-           "state_channels", "state_summary"]
+           "state_channels", "state_summary", "summary_of"]
