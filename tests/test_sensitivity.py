@@ -311,4 +311,19 @@ def test_a_figure_without_a_derivative_is_refused_pointing_to_the_sweep(name, ma
 
     car = load_vehicle(ROOT / "problems" / "vehicles" / "mintime_car_powertrain.toml")
     with pytest.raises(ProblemError, match=match):
-        resolve_parameters(car, [name])
+        resolve_parameters(car, [name], figures=True)
+
+
+def test_state_figures_go_by_their_file_keys_and_only_where_taken():
+    """The states' objects by attribute path are refused (their file key keeps them
+    consistent); a fit (no ``figures``) refuses a figure: it is no NLP parameter."""
+    from olap.ocp.parameters import check_parameter_names, resolve_parameters
+    from olap.vehicle import load_vehicle
+
+    car = load_vehicle(ROOT / "problems" / "vehicles" / "mintime_car_powertrain.toml")
+    with pytest.raises(ProblemError, match="file's key .* powertrain.battery.cells_series"):
+        check_parameter_names(car, ["powertrain.states.battery.cells_series"])
+    with pytest.raises(ProblemError, match="not an NLP parameter"):
+        resolve_parameters(car, ["powertrain.thermal.machine.t_max_c"])
+    assert resolve_parameters(car, ["powertrain.thermal.machine.t_max_c", "mass"],
+                              figures=True) == ("powertrain.thermal.machine.t_max_c", "mass")

@@ -365,7 +365,8 @@ def lap_gradients(lap, parameters=None) -> Gradients:
                           "processes has none)")
     nlp, vehicle, track = sol.nlp, lap.vehicle, lap.track
     names = list(nlp.param_names)
-    parameters = resolve_parameters(vehicle, parameters) if parameters else tuple(names)
+    parameters = resolve_parameters(vehicle, parameters, figures=True) if parameters else \
+        tuple(names)
     figures = tuple(n for n in parameters if is_state_figure(vehicle, n))
     if figures:  # the powertrain states' figures: structure, not NLP parameters
         return _with_figures(lap, parameters, figures, t0)
@@ -779,12 +780,12 @@ def gradients(track, vehicle=None, *, parameters=None, line: str | None = None, 
                             "arguments (its track, car, line and solve are its own)")
         lap = track
         names = lap.vehicle.default_gradient_parameters() if parameters is None else parameters
-        return lap_gradients(lap, resolve_parameters(lap.vehicle, names))
+        return lap_gradients(lap, resolve_parameters(lap.vehicle, names, figures=True))
     if vehicle is None:
         raise TypeError("gradients(track, vehicle, ...) or gradients(lap, ...)")
     if parameters is None:
         parameters = vehicle.default_gradient_parameters()
-    parameters = resolve_parameters(vehicle, parameters)  # before the solve, not after
+    parameters = resolve_parameters(vehicle, parameters, figures=True)  # before the solve
     ocp = LapOCP(track, vehicle, line=line or "fixed")
     # the active set is told by slack and multiplier (``_classify``): the OCP's own
     # tolerance serves (GRADIENT_TOL None), one solve as ``solve_ocp`` would do

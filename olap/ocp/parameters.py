@@ -10,11 +10,20 @@ from ..vehicle.state_figures import INTEGER, figure_names, is_state_figure, para
 POWER_PARAM = POWER_PARAMETER  # "power" in gradients and sweeps: the car's power parameter
 
 
+# the states' objects by their attribute paths (``Vehicle.get`` reaches them): their figures
+# go by the file's keys (``olap.vehicle.state_figures``), which keep them consistent
+OBJECT_PATHS = ("powertrain.states.", "powertrain.rules.")
+
+
 def check_parameter_names(vehicle, names) -> None:
     """A ``ProblemError`` for the first name that is not a vehicle parameter (``Vehicle.get``),
     listing the OCP parameters as the valid ones (with did-you-mean)."""
     for name in names:
         key = str(name).strip().removeprefix("vehicle.")
+        if vehicle.powertrain_states() is not None and key.startswith(OBJECT_PATHS):
+            raise ProblemError(f"parameter '{name}': give the vehicle file's key of a "
+                               f"powertrain state figure; allowed: "
+                               f"{', '.join(figure_names(vehicle))}")
         try:
             value = parameter_value(vehicle, key)
         except VehicleError as exc:
@@ -28,10 +37,11 @@ def check_parameter_names(vehicle, names) -> None:
                                f"vehicle's numbers, e.g. {', '.join(valid)}")
 
 
-def resolve_parameters(vehicle, names) -> tuple:
+def resolve_parameters(vehicle, names, figures: bool = False) -> tuple:
     """The OCP parameter names of ``names``: dotted names with or without ``vehicle.``
     (``"vehicle.aero.cda"``, ``"aero.cda"``), the last part of one when it is unique
-    (``"cda"``), or ``"power"`` for the car's power or torque factor. An unknown or ambiguous
+    (``"cda"``), or ``"power"`` for the car's power or torque factor; with ``figures`` also
+    a powertrain state's figure (``olap.vehicle.state_figures``: the gradients take it). An unknown or ambiguous
     name is a ``ProblemError`` listing the valid ones."""
     valid = tuple(vehicle.parameter_names())
     out = []
@@ -40,6 +50,10 @@ def resolve_parameters(vehicle, names) -> tuple:
         if key == "power":
             key = POWER_PARAM[vehicle.powertrain.kind]
         if is_state_figure(vehicle, key):
+            if not figures:
+                raise ProblemError(f"parameter '{name}' is a powertrain state figure: "
+                                   f"structure of the OCP, not an NLP parameter (olap "
+                                   f"gradients and olap sweep take it)")
             check_figure(vehicle, key, name)
         elif key not in valid:
             tails = [v for v in valid if v.rsplit(".", 1)[-1] == key]
@@ -77,4 +91,4 @@ def check_figure(vehicle, key, name) -> None:
                            f"sweep it instead (olap sweep PROBLEM --param {key}=N1,N2,...)")
 
 
-__all__ = ["POWER_PARAM", "check_figure", "check_parameter_names", "resolve_parameters"]
+__all__ = ["OBJECT_PATHS", "POWER_PARAM", "check_figure", "check_parameter_names", "resolve_parameters"]

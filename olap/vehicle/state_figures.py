@@ -16,6 +16,9 @@ another figure gets an NLP of its own, except the start values (``soc_start``, e
   with a ``voltage_table`` or a ``cell_resistance``, which set them); a charge the file gave
   as ``capacity_kwh`` stays that energy (Q = capacity_kwh / V_oc, as the parser has it).
 * ``heat_capacity`` of the battery is the pack's (its ``cell_heat_capacity`` x cells).
+* ``ambient_c``: the air the radiators and the air-cooled masses reject to; the start
+  temperatures stay as they were (a file without ``t_start_c`` starts at its ambient: set
+  those with it).
 
 SI inside: a temperature in degC or a power in kW is converted here, as the file's parser
 converts it (``olap.vehicle.states_file``, ``olap.vehicle.hybrid.RULE_UNITS``).
