@@ -158,29 +158,37 @@ def test_optimal_deployment_beats_a_flat_one(estoril, lap):
 
 
 def test_five_lap_stint_keeps_soc_within_its_window(estoril, lap):
-    """A 5-lap stint from SOC 0.3 with no net-SOC rule (olap.planning.carried: each lap
-    from where the last ended): each lap spends its 0.9 MJ allowance while the pack lasts,
-    the window's floor 0.2 binds (lap 3 measured) and from there the laps are
-    charge-sustaining, as slow as the charge-sustaining lap of the file (the same rule, now
-    by the window: to IPOPT's tolerance, 1e-3 s); every node of every lap within the
-    window (1e-8: the bound relaxation)."""
-    from olap.planning.carried import carried_stint
-
+    """A 5-lap stint through olap.stint from SOC 0.3 with no net-SOC rule (a car with
+    powertrain states: each lap from where the last ended, its deploy and harvest counters
+    from 0 every lap): each lap spends its 0.9 MJ allowance while the pack lasts, the
+    window's floor 0.2 binds (lap 3 measured) and from there the laps are charge-sustaining,
+    as slow as the charge-sustaining lap of the file (the same rule, now by the window: to
+    IPOPT's tolerance, 1e-3 s); every node of every lap within the window (1e-8: the bound
+    relaxation), every lap's deploy counter within its cap."""
     d = table()
     d["powertrain"]["hybrid"]["soc_net_per_lap"] = "free"
     d["powertrain"]["battery"]["soc_start"] = 0.3
-    st = carried_stint(estoril, car_of(d), laps=5, line="fixed")
-    assert len(st.laps) == 5
+    st = olap.stint(estoril, car_of(d), laps=5, line="fixed")
+    assert st.success and len(st.laps) == 5
     for x in st.laps:
-        soc = np.asarray(x.channels["soc"], float)
+        soc = np.asarray(x.lap.channels["soc"], float)
         assert soc.min() >= 0.2 - 1e-8 and soc.max() <= 0.9 + 1e-8
-        assert np.asarray(x.channels["E_deploy_J"], float).max() <= 0.9e6 * (1 + REL)
-    for a, b in zip(st.laps, st.laps[1:]):  # the next lap starts where the last ended
-        assert np.asarray(b.channels["soc"])[0] == pytest.approx(
-            np.asarray(a.channels["soc"])[-1], abs=1e-6)
-    assert "soc" in st.rows[-1][4]  # the window's floor binds at the end
-    assert st.times[-1] == pytest.approx(lap.time, abs=1e-3)
-    assert st.times[0] < st.times[-1]
+        assert x.peaks["soc"][0] >= 0.2 - 1e-8
+        e = np.asarray(x.lap.channels["E_deploy_J"], float)
+        assert e[0] == 0.0 and e.max() <= 0.9e6 * (1 + REL)  # reset every lap, within its cap
+        assert x.states_start["E_deploy"] == 0.0
+    for a, b in zip(st.laps, st.laps[1:]):  # the next lap starts where the last ended,
+        # within the window (a lap may end up to IPOPT's bound relaxation, 1e-8, below its
+        # floor; the next starts on it)
+        assert b.states_start["soc"] == pytest.approx(a.states_end["soc"], abs=1e-8)
+        assert np.asarray(b.lap.channels["soc"])[0] == pytest.approx(
+            np.asarray(a.lap.channels["soc"])[-1], abs=1e-6)
+    assert "soc" in st.laps[-1].binding  # the window's floor binds at the end
+    assert st.laps[-1].time == pytest.approx(lap.time, abs=1e-3)
+    assert st.laps[0].time < st.laps[-1].time
+    head = st.csv_text().splitlines()[0].split(",")
+    assert "E_deploy_cap_J" in head and "soc_window_min" in head
+    assert "SOC window" in st.table()
 
 
 def test_fuel_flow_and_harvest_energy_rules_hold(estoril, lap):
@@ -241,3 +249,57 @@ def test_the_fuel_counts_only_the_engines_share_of_the_drive(lap):
     deployed = lap.channels["E_deploy_J"][-1]
     assert 0.7 * deployed < e.electric < deployed
     assert 0.1 < e.electric / KWH < 0.3
+
+
+# ---------------------------------------------------------------------- the QSS's deployment
+def test_qss_lap_deploys_within_every_rule(estoril):
+    """The QSS lap's rule-based deployment (olap.qss.deployment) of the charge-sustaining
+    file: every rule holds on the lap's own states (the chain and battery the OCP's rows
+    hold), the lap ends at its start SOC, and its deployment pays: the lap is faster than
+    the one without any and slower than the optimum's split (a lower bound of the rule
+    set's laps: the OCP, 97.187 s) only by what the fixed line's QSS and OCP differ plus
+    the strategy's loss (measured 97.581 s against 97.920 s without deployment)."""
+    from olap.lap.states import state_summary
+
+    car = load_vehicle(LMDH)
+    qss = olap.solve_qss(estoril, car)
+    assert qss.success and "rule-based deployment" in qss.message, qss.message
+    assert all(held for *_, held in state_summary(qss)), state_summary(qss)
+    soc = np.asarray(qss.channels["soc"], float)
+    # Brent's root on the harvest fraction to 1e-6 of it: ~1e-7 of SOC at this pack's size
+    assert abs(soc[-1] - soc[0]) < 1e-6
+    d = table()
+    d["powertrain"]["hybrid"]["deploy_power_max_kw"] = 1e-6  # (no deployment: a 1 mW cap)
+    none = olap.solve_qss(estoril, car_of(d))
+    assert qss.time < none.time - 0.2, (qss.time, none.time)
+    fe = np.asarray(qss.channels["deploy_N"], float)
+    assert fe.min() >= 0.0 and fe.max() > 0.0
+
+
+def test_qss_deploy_energy_cap_binds_where_the_pack_allows(estoril):
+    """No net-SOC rule and a full pack: the deploy energy allowance binds, the lap deploys it
+    to the power search's resolution (1 W of flat power over ~80 s on power through the
+    machine: ~1e-4 of 0.9 MJ) and never more; a 0.5 MJ allowance is slower."""
+    def lap_of(mj):
+        d = table()
+        d["powertrain"]["hybrid"].update(soc_net_per_lap="free", deploy_energy_per_lap_mj=mj)
+        d["powertrain"]["battery"]["soc_start"] = 0.9
+        return olap.solve_qss(estoril, car_of(d))
+
+    full, half = lap_of(0.9), lap_of(0.5)
+    for lap, mj in ((full, 0.9), (half, 0.5)):
+        e = float(np.asarray(lap.channels["E_deploy_J"], float)[-1])
+        assert lap.success and mj * 1e6 * (1 - 1e-3) < e <= mj * 1e6 * (1 + 1e-9), (e, mj)
+    assert half.time > full.time
+
+
+def test_qss_lap_that_no_deployment_saves_is_refused(estoril):
+    """A net SOC gain of 0.05 a lap (0.24 MJ into the cells) with 2 kW of harvest: the
+    checks before a solve cannot tell (the harvest energy is not capped), the QSS can: its
+    lap without any deployment still ends below the target, so it is unsuccessful with
+    status "rules" and a message naming the rule."""
+    d = table()
+    d["powertrain"]["hybrid"].update(soc_net_per_lap=0.05, harvest_power_max_kw=2.0)
+    lap = olap.solve_qss(estoril, car_of(d))
+    assert not lap.success and lap.status == "rules"
+    assert "soc_net_per_lap" in lap.message and "below its target 0.6000" in lap.message
