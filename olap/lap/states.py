@@ -17,21 +17,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..vehicle.battery_state import CELSIUS
+from ..vehicle.powertrain_states import is_counter, node_channel
 
 SEGMENT_CHANNELS = {"current": "battery_current_A", "voltage": "battery_voltage_V",
                     "battery_heat": "battery_heat_W", "machine": "machine_heat_W",
                     "inverter": "inverter_heat_W", "terminal": "terminal_power_W",
                     "deploy": "deploy_power_W", "harvest": "harvest_power_W"}
-
-
-def is_counter(name: str) -> bool:
-    """Whether state ``name`` is a hybrid rule's energy counter ("E_deploy", "E_harvest")."""
-    return name.startswith("E_")
-
-
-def node_channel(name: str) -> str:
-    """The lap channel of state ``name``: "soc", "E_<...>_J" or "T_<...>_degC"."""
-    return name if name == "soc" else f"{name}_J" if is_counter(name) else f"{name}_degC"
 
 
 def node_value(name: str, values):
@@ -106,7 +97,12 @@ def state_summary(lap) -> list:
     states = None if vehicle is None else vehicle.powertrain_states()
     if states is None:
         return []
-    ch = {**lap.channels, **state_channels(lap)}
+    return summary_of({**lap.channels, **state_channels(lap)}, states)
+
+
+def summary_of(ch: dict, states) -> list:
+    """``state_summary``'s rows of a lap's channels ``ch`` (its state channels among them:
+    a lap CSV's columns) for the car's ``states``."""
     rows = []
     for name, (lo, hi) in states.bounds().items():
         values = np.asarray(ch[node_channel(name)], float)
@@ -125,4 +121,4 @@ def state_summary(lap) -> list:
 
 __all__ = ["SEGMENT_CHANNELS", "channels_of", "integrate_lap", "is_counter", "lap_inputs",
            "node_channel",
-           "state_channels", "state_summary"]
+           "state_channels", "state_summary", "summary_of"]
