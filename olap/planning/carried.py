@@ -63,7 +63,8 @@ def _short(name):
 def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict | None = None,
                   ipopt: dict | None = None, progress=None,
                   loop_reserve: float = LOOP_RESERVE, retry: bool = True,
-                  regularisation: float = 1e-3, params=None) -> CarriedStint:
+                  regularisation: float = 1e-3, params=None,
+                  deploy_caps=None) -> CarriedStint:
     """``laps`` minimum-time laps of ``vehicle`` (a car with powertrain states) on ``track``
     and ``line``, the first from ``start`` {state: SI value} (default the car's own start
     values), each next one from where the last ended (module docstring). A lap that fails is
@@ -73,7 +74,10 @@ def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict 
     ``loop_reserve`` [K]: every lap ends with each coolant loop at least this far below its
     limit (``LOOP_RESERVE``; 0: none). ``params(k)``: {NLP parameter: value} of lap k's car
     (0-based; a stint's grip decay), or None: the car as given. ``retry``,
-    ``regularisation``: the OCP's. Every lap is solved on one built NLP."""
+    ``regularisation``: the OCP's. ``deploy_caps``: lap k's deploy energy [J] at most
+    ``deploy_caps[k - 1]`` (the E_deploy counter's bound at the last node: a stint's allowance
+    split, ``olap.planning.stint.allowance``), or None: the per-lap cap. Every lap is solved
+    on one built NLP."""
     from ..ocp import LapOCP
     from ..ocp.lap_ocp import default_warm_start
 
@@ -89,7 +93,10 @@ def carried_stint(track, vehicle, *, laps: int, line: str = "free", start: dict 
 
     def car_of(k, values):
         car = vehicle if params is None or not params(k) else vehicle.with_params(params(k))
-        return car.with_state_start(values, end=ends)
+        end = ends
+        if deploy_caps is not None and k < len(deploy_caps):
+            end = dict(ends or {}, E_deploy=float(deploy_caps[k]))
+        return car.with_state_start(values, end=end)
 
     car = car_of(0, start or {})
     ocp = LapOCP(track, car, line=line, regularisation=regularisation)
@@ -127,7 +134,9 @@ def binding_limits(lap, states, ends=None) -> list:
         ch = np.asarray(lap.channels[node_channel(n)], float)
         lo, hi = (node_value(n, b) for b in bounds[n])
         tol = BOUND_TOL * states.scale(n)
-        if is_counter(n):  # a hybrid's energy a lap, from 0: binding at its cap
+        if is_counter(n):  # a hybrid's energy a lap, from 0: binding at its cap (or the
+            # lap's own, a stint allowance's split: its end limit)
+            hi = min(hi, dict(lap.vehicle.powertrain_states().end_limits).get(n, hi))
             if ch.max() >= hi - tol:
                 binding.append(n)
         elif np.any(ch >= hi - tol) or np.any(ch <= lo + tol):

@@ -40,7 +40,7 @@ from .powertrain import ICE
 
 W = "vehicle.powertrain.hybrid"
 RULE_KEYS = ("deploy_power_max_kw", "harvest_power_max_kw", "system_power_max_kw",
-             "deploy_energy_per_lap_mj",
+             "deploy_energy_per_lap_mj", "deploy_energy_per_stint_mj",
              "harvest_energy_per_lap_mj", "fuel_flow_max_kg_h", "soc_net_per_lap")
 COUNTERS = (("E_deploy", "deploy", "deploy_energy_per_lap_mj"),
             ("E_harvest", "harvest", "harvest_energy_per_lap_mj"))  # (state, input, rule)
@@ -56,14 +56,19 @@ class HybridRules:
     harvest_power_max: float = math.inf
     system_power_max: float = math.inf  # the engine's and the machine's together, at the wheels
     deploy_energy_per_lap: float = math.inf
+    # J a stint may deploy in all (``olap.planning.stint.allowance`` splits it over the laps);
+    # one lap alone deploys at most min(deploy_energy_per_lap, this) (``energy_cap``)
+    deploy_energy_per_stint: float = math.inf
     harvest_energy_per_lap: float = math.inf
     fuel_flow_max: float = math.inf
     soc_net_per_lap: float | None = 0.0
 
     def energy_cap(self, rule: str) -> float:
-        """The cap [J] of ``rule`` (a COUNTERS rule key)."""
-        return self.deploy_energy_per_lap if rule.startswith("deploy") else \
-            self.harvest_energy_per_lap
+        """The cap [J] a lap of ``rule`` (a COUNTERS rule key): the deploy energy's is
+        min(deploy_energy_per_lap, deploy_energy_per_stint) (a lap of a stint cannot deploy
+        more than the whole stint may: ``olap solve``'s one lap with only the stint's rule)."""
+        return min(self.deploy_energy_per_lap, self.deploy_energy_per_stint) \
+            if rule.startswith("deploy") else self.harvest_energy_per_lap
 
 
 # file key -> (HybridRules field, SI per file unit, must be > 0)
@@ -71,6 +76,7 @@ RULE_UNITS = {"deploy_power_max_kw": ("deploy_power_max", 1e3, True),
               "harvest_power_max_kw": ("harvest_power_max", 1e3, False),
               "system_power_max_kw": ("system_power_max", 1e3, True),
               "deploy_energy_per_lap_mj": ("deploy_energy_per_lap", 1e6, False),
+              "deploy_energy_per_stint_mj": ("deploy_energy_per_stint", 1e6, False),
               "harvest_energy_per_lap_mj": ("harvest_energy_per_lap", 1e6, False),
               "fuel_flow_max_kg_h": ("fuel_flow_max", 1.0 / 3600.0, True)}
 

@@ -168,9 +168,10 @@ class Stint:
         temps = [(n, hi - CELSIUS) for n, _, hi in self.limits if n.startswith("T_")]
         counters = [(n, hi / 1e6) for n, _, hi in self.limits if n.startswith("E_")]
         fuel = any(x.fuel_litres is not None for x in self.laps)
+        split = any(x.budget is not None for x in self.laps)  # a stint deploy allowance's
         cols = temps + counters
         head = f"{'lap':>4}{'time s':>9}{'used kWh':>10}" + (f"{'fuel L':>8}" if fuel else "") \
-            + ("".join(f"{h:>10}" for h in ("SOC start", "SOC end")) if soc else "") + \
+            + (f"{'cap MJ':>8}{'s/MJ':>7}" if split else "") + ("".join(f"{h:>10}" for h in ("SOC start", "SOC end")) if soc else "") + \
             "".join(f"{_label(n) + ' ' + format(v, 'g'):>{_width(n, v)}}" for n, v in cols) \
             + "  binding"
         lines = [("peak temperatures in degC" if temps else "") + (", " if temps and counters
@@ -182,6 +183,8 @@ class Stint:
             line = f"{x.number:>4}{x.time:>9.3f}{x.energy / KWH:>10.4f}"
             if fuel:
                 line += f"{x.fuel_litres:>8.3f}" if x.fuel_litres is not None else f"{'':>8}"
+            if split:  # the lap's deploy cap and its marginal -dT/dE of it
+                line += f"{x.budget / 1e6:>8.3f}{x.marginal * 1e6 + 0.0:>7.3f}"
             if soc:
                 line += f"{x.states_start['soc']:>10.4f}{x.states_end['soc']:>10.4f}"
             line += "".join(f"{x.peaks[n][1] - CELSIUS:>{_width(n, v)}.1f}" for n, v in temps)
@@ -238,8 +241,9 @@ class Stint:
             start = ", ".join(f"{k} {v:g}" if k == "soc" else f"{k} {v - CELSIUS:g} degC"
                               for k, v in self.spec.start) or "the car's own"
             text = (f"{n} laps carrying the powertrain states in {self.total_time:.3f} s, "
-                    f"{self.total_energy / KWH:.3f} kWh ({self.store}); start: {start}; no "
-                    f"allowance: each lap the fastest its limits allow")
+                    f"{self.total_energy / KWH:.3f} kWh ({self.store}); start: {start}; ")
+            text += (self.message.split("; ", 1)[1] if "; deployed" in self.message else
+                     "no allowance: each lap the fastest its limits allow")
             slow = [x for x in self.laps if x.time > self.laps[0].time + 1e-2]
             text += f"\nbinding: {', '.join(bound)}" if bound else "\nno limit binds"
             if slow:
@@ -321,7 +325,8 @@ def _state_columns(limits) -> list:
             add("soc_window_max", lambda x, v=hi: v)
         elif n.startswith("E_"):
             add(f"{n}_end_J", lambda x, n=n: x.states_end[n], ".1f")
-            add(f"{n}_cap_J", lambda x, v=hi: v, ".1f")
+            add(f"{n}_cap_J", lambda x, v=hi, n=n: x.budget if n == "E_deploy" and x.budget
+                is not None else v, ".1f")  # a stint allowance's split: the lap's own cap
         else:
             add(f"{n}_start_degC", lambda x, n=n: x.states_start[n] - CELSIUS, ".3f")
             add(f"{n}_end_degC", lambda x, n=n: x.states_end[n] - CELSIUS, ".3f")
