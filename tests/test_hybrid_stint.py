@@ -130,3 +130,33 @@ def test_laps_that_differ_move_energy_the_way_the_marginals_say(estoril):
     used = np.array(split.deployed)
     assert used.sum() <= ALLOWANCE * (1 + REL)
     assert np.all(used <= np.array(split.caps) * (1 + REL))
+
+
+def test_an_allowance_the_laps_cannot_reach_does_not_bind(estoril):
+    """3.0 MJ against 3 x 0.9: each lap its per-lap cap, one round, said so."""
+    st = olap.stint(estoril, car(deploy_energy_per_stint_mj=3.0), laps=3, line="fixed")
+    assert [x.budget for x in st.laps] == pytest.approx([0.9e6] * 3)
+    assert "it does not bind" in st.message
+
+
+def test_a_failed_lap_is_an_error_naming_the_rules(estoril, monkeypatch):
+    """A lap no round can solve (here: carried_stint raising as for an infeasible lap) is an
+    InfeasibleError naming the lap and every rule set, never a plan."""
+    from olap.errors import InfeasibleError, SolverError
+    from olap.planning.stint import states
+
+    def failing(*a, **kw):
+        err = SolverError("lap 2 of the stint failed (Infeasible_Problem_Detected); it starts "
+                          "at soc 0.2000, 0.0000 from its window's floor 0.2")
+        err.partial = None
+        raise err
+
+    monkeypatch.setattr(states, "carried_stint", failing)
+    with pytest.raises(InfeasibleError, match="lap 2 .*deploy allowance 1.8 MJ.*"
+                       "deploy_energy_per_stint_mj = 1.8"):
+        olap.stint(estoril, car(), laps=3, line="fixed")
+
+
+def test_a_rule_no_lap_can_meet_is_an_error_before_any_solve():
+    with pytest.raises(VehicleError, match="soc_net_per_lap = 0.3"):
+        car(soc_net_per_lap=0.3, harvest_energy_per_lap_mj=0.5)

@@ -66,6 +66,7 @@ class AllowancePlan:
     allowance: float
     binding: bool  # False: N x the per-lap cap is within the allowance (each lap its cap)
     kept: int = 1  # the round whose laps these are (the fastest)
+    reason: str = ""  # why the rounds stopped
 
     def describe(self) -> str:
         """One line: the total against the allowance, the rounds, the marginals' spread."""
@@ -74,14 +75,13 @@ class AllowancePlan:
             return (f"deployed {total / 1e6:.3f} MJ of the stint's allowance "
                     f"{self.allowance / 1e6:.3f} MJ: it does not bind (laps x the per-lap cap "
                     f"is within it)")
-        how = "converged" if self.converged else f"not converged after {ROUNDS} rounds"
         spread = "-" if not math.isfinite(self.spread) else f"{100 * self.spread:.1f} %"
         held = [i + 1 for i, (c, e) in enumerate(zip(self.caps, self.deployed))
                 if e < c * (1.0 - ACTIVE_TOL)]
         return (f"deployed {total / 1e6:.3f} MJ of the stint's allowance "
-                f"{self.allowance / 1e6:.3f} MJ; {self.rounds} round(s), {how}, round "
-                f"{self.kept} the fastest; marginals' spread {spread} on the laps their cap "
-                f"binds (tolerance {100 * SPREAD_TOL:g} %)"
+                f"{self.allowance / 1e6:.3f} MJ; {self.rounds} round(s), {self.reason}; "
+                f"round {self.kept} the fastest, its marginals' spread {spread} on the laps "
+                f"their cap binds"
                 + (f"; another limit holds lap(s) {', '.join(map(str, held))} below the cap"
                    if held else ""))
 
@@ -131,10 +131,15 @@ def plan_allowance(run, track, laps: int, allowance: float, cap: float) -> Allow
         kkt = spread <= SPREAD_TOL and (freed <= ACTIVE_TOL * allowance or not room.any())
         if best is None or history[-1][1] < best[0].times.sum():
             best = (st, caps, spread, k)
-        done = kkt or (last is not None and gain < GAIN_TOL)  # (a gain of measured secants)
-        if done or k == ROUNDS:
+        small = last is not None and gain < GAIN_TOL  # (a gain of measured secants)
+        if kkt or small or k == ROUNDS:
+            reason = (f"the marginals agree to {100 * SPREAD_TOL:g} %" if kkt else
+                      f"another step would gain {1e3 * max(gain, 0.0):.2f} ms (< "
+                      f"{1e3 * GAIN_TOL:g} ms)" if small else
+                      f"not converged after {ROUNDS} rounds")
             st, caps, spread, kept = best  # the fastest round (round 1: the even split)
-            return _result(st, track, caps, k, done, spread, history, allowance, kept=kept)
+            return _result(st, track, caps, k, kkt or small, spread, history, allowance,
+                           kept=kept, reason=reason)
         last, caps = (caps, g), new
     raise AssertionError("unreachable")
 
@@ -179,13 +184,13 @@ def _step(caps, g, h, upper, allowance):
 
 
 def _result(st, track, caps, rounds, converged, spread, history, allowance, binding=True,
-            kept=1):
+            kept=1, reason=""):
     return AllowancePlan(
         caps=tuple(float(c) for c in caps),
         deployed=tuple(float(np.asarray(x.channels["E_deploy_J"])[-1]) for x in st.laps),
         marginals=tuple(lap_marginal(x, track) for x in st.laps), stint=st, rounds=rounds,
         converged=converged, spread=spread, history=tuple(history), allowance=allowance,
-        binding=binding, kept=kept)
+        binding=binding, kept=kept, reason=reason)
 
 
 __all__ = ["AllowancePlan", "GAIN_TOL", "ROUNDS", "SPREAD_TOL", "lap_marginal",

@@ -589,7 +589,8 @@ def stint(track, vehicle, *, laps: int, energy: float | None = None,
     temperature} over the car's own start values, each lap ending with its coolant loops
     ``loop_reserve`` [K] below their limit (default ``olap.planning.carried.LOOP_RESERVE``);
     an allowance or a capped lap on such a car is refused (a ``ProblemError`` saying why),
-    no baselines are solved. A lap that fails gives a plan with ``success=False``, the laps
+    no baselines are solved; a hybrid's ``deploy_energy_per_stint_mj`` is split over the laps
+    (``olap.planning.stint.allowance``; a lap failing then an ``InfeasibleError``). A lap that fails gives a plan with ``success=False``, the laps
     before it and a message naming the lap and the limit it starts nearest to.
 
     An allowance below what the laps need raises ``InfeasibleError``; a lap that does not
