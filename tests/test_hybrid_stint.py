@@ -160,3 +160,14 @@ def test_a_failed_lap_is_an_error_naming_the_rules(estoril, monkeypatch):
 def test_a_rule_no_lap_can_meet_is_an_error_before_any_solve():
     with pytest.raises(VehicleError, match="soc_net_per_lap = 0.3"):
         car(soc_net_per_lap=0.3, harvest_energy_per_lap_mj=0.5)
+
+
+def test_a_zero_allowance_deploys_nothing(estoril):
+    """deploy_energy_per_stint_mj = 0: the counter's cap 0 (its scale then 1 MJ), the lap
+    deploys nothing to the bound relaxation (1e-8 of 1 MJ) and is slower than the 0.9 MJ
+    lap of the file."""
+    lap = olap.solve_ocp(estoril, car(deploy_energy_per_stint_mj=0.0), line="fixed")
+    full = olap.solve_ocp(estoril, car(deploy_energy_per_stint_mj=0.9), line="fixed")
+    assert lap.success and full.success
+    assert np.asarray(lap.channels["E_deploy_J"]).max() <= 1e-2
+    assert lap.time > full.time

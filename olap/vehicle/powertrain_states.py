@@ -83,7 +83,8 @@ class PowertrainStates:
     def scale(self, name) -> float:
         """The NLP's scale of state ``name``: 1 for SOC, T_SCALE for a temperature, a
         counter's cap [J]."""
-        caps = {name: cap for name, _, cap in self.counters}
+        caps = {name: cap if cap > 0 else 1e6 for name, _, cap in self.counters}  # a 0
+        # cap (no deployment: deploy_energy_per_lap_mj or _per_stint_mj = 0) in MJ
         return 1.0 if name == "soc" else caps[name] if name in caps else T_SCALE
 
     def bounds(self) -> dict:
