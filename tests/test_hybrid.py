@@ -303,3 +303,20 @@ def test_qss_lap_that_no_deployment_saves_is_refused(estoril):
     lap = olap.solve_qss(estoril, car_of(d))
     assert not lap.success and lap.status == "rules"
     assert "soc_net_per_lap" in lap.message and "below its target 0.6000" in lap.message
+
+
+def test_qss_charge_sustaining_lap_harvests_only_what_it_deploys(estoril):
+    """Charge-sustaining with a 0.3 MJ deploy allowance: the allowance binds (the braking
+    could pay for more), so the strategy harvests only a fraction of its cap and the lap ends
+    at its start SOC (Brent's root on the fraction: ~1e-7 of SOC), having harvested less than
+    the whole braking at the cap would give."""
+    d = table()
+    d["powertrain"]["hybrid"]["deploy_energy_per_lap_mj"] = 0.3
+    lap = olap.solve_qss(estoril, car_of(d))
+    assert lap.success, lap.message
+    h = lap.info["deployment"]["harvest_fraction"]
+    assert 0.0 < h < 0.99, h
+    soc = np.asarray(lap.channels["soc"], float)
+    assert abs(soc[-1] - soc[0]) < 1e-6
+    e = float(np.asarray(lap.channels["E_deploy_J"], float)[-1])
+    assert 0.3e6 * (1 - 1e-3) < e <= 0.3e6 * (1 + 1e-9)
