@@ -47,7 +47,7 @@ import numpy as np
 from .util.fileio import write_text_atomic
 from .errors import OlapError
 from .lap import describe, format_time
-from .report_states import lap_states, of_lap
+from .report_states import distance_trace, lap_states, of_lap
 from .report_states import section as states_section
 from .vehicle import G  # m/s^2 per g
 KMH = 3.6
@@ -558,27 +558,18 @@ def _traces(shown, cols, sources, colors, track):
     """(the trace figures over distance, their cursor spans): speed (with the corners'
     numbers), the time delta to the first lap, ax, ay, gear, engine speed, wheel forces and
     cumulative wheel work, each where a lap has it."""
-    from bokeh.models import ColumnDataSource, Range1d, Span
-    from bokeh.plotting import figure
+    from bokeh.models import ColumnDataSource, Range1d
 
     ref = shown[0]
     spans = []
-    tools = "xpan,xwheel_zoom,box_zoom,reset,save"
     traces = []
     x_range = None
 
     def trace(name, ylabel, height=170):
         nonlocal x_range
-        kw = {"x_range": x_range} if x_range is not None else {}
-        p = figure(name=name, width=WIDTH, height=height, tools=tools, active_drag="xpan",
-                   active_scroll="xwheel_zoom", y_axis_label=ylabel, toolbar_location="right",
-                   **kw)
+        p, sp = distance_trace(name, ylabel, height, WIDTH, x_range, toolbar_location="right")
         if x_range is None:
             x_range = p.x_range
-        p.xaxis.axis_label = "distance [m]"
-        sp = Span(location=0, dimension="height", line_color="#444", line_width=1,
-                  line_dash="dashed", visible=False, name=f"span_{name}")
-        p.add_layout(sp)
         spans.append(sp)
         traces.append(p)
         return p

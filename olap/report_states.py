@@ -110,13 +110,30 @@ def table_html(laps, colors) -> str:
     return "".join(out) + "</table>"
 
 
+def distance_trace(name, ylabel, height, width, x_range=None, **kw):
+    """(figure, its cursor span): a trace of the report on the distance axis [m], sharing
+    ``x_range`` when given (Bokeh's figure options ``kw``, e.g. a title); the span, hidden,
+    follows the report's cursor."""
+    from bokeh.models import Span
+    from bokeh.plotting import figure
+
+    if x_range is not None:
+        kw["x_range"] = x_range
+    p = figure(name=name, width=width, height=height, tools="xpan,xwheel_zoom,box_zoom,reset,save",
+               active_drag="xpan", active_scroll="xwheel_zoom", y_axis_label=ylabel, **kw)
+    p.xaxis.axis_label = "distance [m]"
+    sp = Span(location=0, dimension="height", line_color="#444", line_width=1,
+              line_dash="dashed", visible=False, name=f"span_{name}")
+    p.add_layout(sp)
+    return p, sp
+
+
 def section(laps, colors, x_range, thin, width):
     """(figures, their cursor spans, the table's Div) of the laps with states (``laps``:
     ``olap.report.ReportLap`` with ``states``); ([], [], None) when none has. ``thin(n)``: the
     indices drawn of n nodes; ``x_range``: the traces' shared distance range."""
     from bokeh.models import ColumnDataSource, Div, Range1d, Span
     from bokeh.palettes import Category10_10
-    from bokeh.plotting import figure
 
     with_states = [(lap, c) for lap, c in zip(laps, colors) if lap.states is not None]
     if not with_states:
@@ -129,16 +146,9 @@ def section(laps, colors, x_range, thin, width):
             data[key] = (a[idx] * (1e-3 if key in dict(SPLIT) else 1.0)).astype(np.float32)
         sources.append(ColumnDataSource(data, name=f"states_{len(sources)}"))
     figures, spans = [], []
-    tools = "xpan,xwheel_zoom,box_zoom,reset,save"
 
     def trace(name, ylabel, title, height=220):
-        p = figure(name=name, width=width, height=height, tools=tools, active_drag="xpan",
-                   active_scroll="xwheel_zoom", y_axis_label=ylabel, x_range=x_range,
-                   title=title)
-        p.xaxis.axis_label = "distance [m]"
-        sp = Span(location=0, dimension="height", line_color="#444", line_width=1,
-                  line_dash="dashed", visible=False, name=f"span_{name}")
-        p.add_layout(sp)
+        p, sp = distance_trace(name, ylabel, height, width, x_range, title=title)
         spans.append(sp)
         figures.append(p)
         return p

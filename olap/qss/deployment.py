@@ -54,11 +54,11 @@ def rule_based_lap(track, vehicle, passes):
 
     def attempt(power, harvest):
         lap = with_split(passes(pt.with_deploy_power(power)), vehicle, power, harvest)
-        nodes, _ = integrate_lap(lap, vehicle)
-        return lap, nodes
+        nodes, segs = integrate_lap(lap, vehicle)
+        return lap, nodes, segs
 
     def deploy_margin(power, harvest):  # >= 0: the deploy-side rules hold
-        _, x = attempt(power, harvest)
+        _, x, _ = attempt(power, harvest)
         out = [x["soc"].min() - battery.soc_min]
         if math.isfinite(rules.deploy_energy_per_lap):
             out.append(1.0 - x["E_deploy"][-1] / max(rules.deploy_energy_per_lap, 1.0))
@@ -67,7 +67,7 @@ def rule_based_lap(track, vehicle, passes):
         return min(out)
 
     def harvest_margin(power, harvest):  # >= 0: the harvest-side rules hold
-        _, x = attempt(power, harvest)
+        _, x, _ = attempt(power, harvest)
         out = [battery.soc_max - x["soc"].max()]
         if math.isfinite(rules.harvest_energy_per_lap):
             out.append(1.0 - x["E_harvest"][-1] / max(rules.harvest_energy_per_lap, 1.0))
@@ -81,12 +81,11 @@ def rule_based_lap(track, vehicle, passes):
         h = 0.0
     power = largest(lambda p: deploy_margin(p, h), p_max, POWER_XTOL)
     if power is None:
-        lap, x = attempt(0.0, h)
+        lap, x, _ = attempt(0.0, h)
         return refused(lap, x, target, battery)
     h2 = largest(lambda f: harvest_margin(power, f), h, HARVEST_XTOL)
     h = h if h2 is None else h2
-    lap, x = attempt(power, h)
-    x, segs = integrate_lap(lap, vehicle)
+    lap, x, segs = attempt(power, h)
     lap = replace(lap, channels={**lap.channels, **channels_of(x, segs, lap.closed)})
     msg = (f"{lap.message}; rule-based deployment: flat {power / 1e3:.1f} kW (of "
            f"{p_max / 1e3:.1f}), harvest up to {h * pt.regen_power / 1e3:.1f} kW (of "
