@@ -99,8 +99,16 @@ ROAD_IPOPT = {"constr_mult_init_max": 0.0}
 # iterations, Monza 110 -> 93, Budapest 93 -> 79, Norisring 92 -> 77; the LMP3 on Spa 105 ->
 # 91; free line at 5 m, Spa 112 -> 98, Budapest 108 -> 93; the same laps (within 3e-7). Each
 # alone saved less (bound-mult 147 -> 140, with mu_init 1e-2 130).
+# The rows' first multipliers at 0 (constr_mult_init_max 0, as on a 3D road), not IPOPT's
+# least-squares estimate: from a lap that breaks its budget the estimate starts the energy
+# row's running sum at multipliers that make the Hessian indefinite (regularisations of up to
+# 1e2 on the first iterations, Spa 2 m, the LMP3's Willans engine). The four budgets 95 ... 80 %
+# each from the minimum-time lap, fixed line, 2 m: LMP3 Spa 122 -> 107 iterations, Monza
+# 119 -> 95, Budapest 147 -> 102; electric prototype Spa 175 -> 156, Monza 117 -> 99,
+# Budapest 173 -> 135; the same laps (to 1e-4 s shown); the constant chain of before the loss
+# chain gained nothing (91 -> 91).
 PLANNING_IPOPT = {"barrier_tol_factor": 10.0, "mu_init": 1e-2, "alpha_for_y": "bound-mult",
-                  "bound_push": 0.1, "bound_frac": 0.1}
+                  "bound_push": 0.1, "bound_frac": 0.1, "constr_mult_init_max": 0.0}
 
 
 # CasADi's own options of the solver: no gradient of the Lagrangian in p (lam_p, which nothing

@@ -176,7 +176,9 @@ class LapOCP:
             lbx, ubx = self.bounds(vehicle, limit)
             p = self.nlp.parameters(vehicle)
             x0 = np.clip(lap.solution.x, lbx, ubx)
-            sol, stats, ok, status, messages = _attempts(self.nlp, x0, p, lbx, ubx, ipopt, True)
+            sol, stats, ok, status, messages = _attempts(
+                self.nlp, x0, p, lbx, ubx, ipopt, True,
+                warm=dict(lam_x0=lap.solution.lam_x, lam_g0=lap.solution.lam_g))
             solution = OCPSolution(nlp=self.nlp, x=np.asarray(sol["x"]).ravel(),
                                    lam_x=np.asarray(sol["lam_x"]).ravel(),
                                    lam_g=np.asarray(sol["lam_g"]).ravel(), p=p, limit=limit)
@@ -216,15 +218,31 @@ BUDGET_TOL = 2e-5  # relative: a lap meets its budget B with a store energy in [
 # (the energy of a solved lap moves by ~1e-5 with IPOPT's tolerance: tighter chases noise)
 
 
-def _attempts(nlp, x0, p, lbx, ubx, options, retry):
+# a budget round's re-solve (``LapOCP._meet_budget``) from the last round's primal-dual
+# solution: its row's limit moves by ~1e-5 of the budget, so the solution is within IPOPT's
+# tolerance of the new one where a primal start pushed off its bounds (PLANNING_IPOPT's 0.1)
+# solved it again from the start (Spa 2 m, electric prototype, 95 % budget from the minimum-
+# time lap: 35 + 35 -> 35 + 4 iterations; its lap 139.595899 -> 139.595848 s, its energy
+# 1.0e-5 -> 1.5e-6 below the budget, both within BUDGET_TOL)
+ROUND_IPOPT = {"warm_start_init_point": "yes", "mu_init": 1e-6,
+               "warm_start_bound_push": 1e-9, "warm_start_bound_frac": 1e-9,
+               "warm_start_slack_bound_push": 1e-9, "warm_start_slack_bound_frac": 1e-9,
+               "warm_start_mult_bound_push": 1e-9}
+
+
+def _attempts(nlp, x0, p, lbx, ubx, options, retry, warm=None):
     """IPOPT with the given options, then (``retry``) once more with an adaptive barrier
-    (``ipopt.RETRY_IPOPT``) if it did not converge. Returns (sol, stats, ok, status, messages:
-    one line per attempt)."""
+    (``ipopt.RETRY_IPOPT``) if it did not converge. ``warm``: the multipliers (lam_x0, lam_g0)
+    of a solution x0 of a nearby problem, for the first attempt (with ``ROUND_IPOPT``; the
+    retry starts from x0 alone). Returns (sol, stats, ok, status, messages: one line per
+    attempt)."""
     opts = dict(options or {})
-    attempts = [opts] + ([dict(opts, **ipopt.RETRY_IPOPT)] if retry else [])
+    attempts = [dict(opts, **ROUND_IPOPT) if warm else opts] + \
+        ([dict(opts, **ipopt.RETRY_IPOPT)] if retry else [])
     messages = []
     for k, extra in enumerate(attempts):
-        sol, stats = ipopt.call(nlp, x0, p, lbx, ubx, nlp.lbg, nlp.ubg, extra)
+        multipliers = warm if (warm and k == 0) else {}
+        sol, stats = ipopt.call(nlp, x0, p, lbx, ubx, nlp.lbg, nlp.ubg, extra, **multipliers)
         status = stats.get("return_status", "unknown")
         ok = bool(stats.get("success", False))
         messages.append(f"attempt {k + 1}: {status} after {stats.get('iter_count', 0)} it")
