@@ -179,7 +179,7 @@ def test_operating_point_splines_follow_the_gears(cars):
     # over SHIFT_SMOOTH): mid-way between two shifts, where the window sees one gear, the
     # efficiency is that gear's to 1e-6 (an interpolating spline's tail from the next shift)
     # and the engine speed within 1 % of the exact one
-    from olap.vehicle.operating_point import SHIFT_SMOOTH, ice_shape, speed_spline, spline_at
+    from olap.vehicle.operating_point import SHIFT_SMOOTH, ice_shape, speed_at
 
     pt = cars[0].powertrain
     etas = (0.90, 0.91, 0.92, 0.93, 0.94, 0.95)
@@ -188,10 +188,35 @@ def test_operating_point_splines_follow_the_gears(cars):
     gear, rpm = pt.operating_point(v)
     edges = v[np.nonzero(np.diff(gear))[0]]
     far = np.all(np.abs(v[:, None] - edges[None, :]) > SHIFT_SMOOTH + 0.5, axis=1)
-    eta = spline_at(speed_spline(shape, "eta"), v[far])
+    eta = speed_at(shape, "eta", v[far])
     assert eta == pytest.approx(np.asarray(etas)[gear[far] - 1], abs=1e-6)
-    n = spline_at(speed_spline(shape, "rpm"), v)
+    n = speed_at(shape, "rpm", v)
     assert np.abs(n / rpm - 1)[far].max() < 0.01
+
+
+def test_the_energy_functional_and_the_nlp_see_one_operating_point(cars):
+    # olap.lap.energy evaluates the operating point's splines on numbers (scipy's not-a-knot
+    # cubic), the NLP's row on CasADi symbols (CasADi's B-spline through the same points):
+    # the same cubic, to round-off (3e-14 of the engine speed measured; 1e-11 allowed for
+    # other platforms' arithmetic), and both 0 beyond the grid (CasADi's basis vanishes
+    # there; the grid ends at 1.2 x the top speed, which no lap reaches)
+    import casadi as ca
+
+    from olap.vehicle.operating_point import ice_shape, speed_at
+
+    pt = cars[0].powertrain
+    etas = (0.90, 0.91, 0.92, 0.93, 0.94, 0.95)
+    shape = tuple((k, etas if k == "driveline_efficiency" else v) for k, v in ice_shape(pt))
+    v = np.concatenate([[-1.0, -1e-9], np.linspace(0.0, 1.2 * pt.max_speed, 3001),
+                        [1.2 * pt.max_speed * (1 + 1e-9), 1.5 * pt.max_speed]])
+    x = ca.SX.sym("v")
+    for quantity, scale in (("rpm", pt.rpm_limit), ("eta", 1.0)):
+        symbolic = ca.Function("f", [x], [speed_at(shape, quantity, x)])
+        exact = np.asarray(symbolic.map(len(v))(v)).ravel()
+        numeric = speed_at(shape, quantity, v)
+        assert numeric.shape == v.shape
+        assert np.max(np.abs(numeric - exact)) <= 1e-11 * scale, quantity
+        assert numeric[0] == numeric[1] == numeric[-1] == numeric[-2] == 0.0
 
 
 def test_a_map_table_is_a_smooth_spline_through_its_values(cars):

@@ -380,10 +380,17 @@ def test_the_balance_battery_is_the_soc_states_on_mintimes_car(catalogue_from_sh
 
 def test_a_battery_without_states_keeps_its_figures():
     """Cars without a battery state keep the chain's stage: their store energies bit for bit
-    main's before the states' battery stage (commit 67c6830, QSS at Estoril 5 m)."""
+    main's before the states' battery stage (commit 67c6830, QSS at Estoril 5 m). The LMP3's
+    to 1e-15: its engine speed is since evaluated on numbers by scipy's cubic through the same
+    points as CasADi's B-spline (olap.vehicle.operating_point.speed_spline_numeric), equal to
+    round-off (the store 1 unit in the last place apart)."""
     tr = olap.Track.from_file(ROOT / "tracks" / "estoril.toml", ds=5.0)
-    for name, store in (("electric_prototype.toml", "18957782.109491296"),
-                        ("lmp3.toml", "67110504.15111698"),
-                        ("mintime_car.toml", "18425457.564975046")):  # its 700 V, 0.125 ohm
+    for name, store, rel in (("electric_prototype.toml", "18957782.109491296", 0.0),
+                             ("lmp3.toml", "67110504.15111698", 1e-15),
+                             ("mintime_car.toml", "18425457.564975046", 0.0)):  # 700 V, 0.125 ohm
         car = load_vehicle(ROOT / "problems" / "vehicles" / name)
-        assert repr(energy(solve_qss(tr, car), car).store) == store
+        got = energy(solve_qss(tr, car), car).store
+        if rel == 0.0:
+            assert repr(got) == store, name
+        else:
+            assert got == pytest.approx(float(store), rel=rel, abs=0.0), name

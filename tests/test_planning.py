@@ -111,6 +111,31 @@ def test_fuel_budget_for_an_ice_car():
     assert lap.time > free.time
 
 
+def test_a_budget_round_restarts_from_its_own_primal_dual_point():
+    """The two-track car's wheel loads, which its energy row takes at the segments' mean states
+    and the lap's energy at its nodes, put a budgeted lap's energy outside the budget's window
+    after the first solve: LapOCP._meet_budget moves the row's limit by ~1e-5 of the budget
+    and solves again from the last solution's primal-dual point (lap_ocp.ROUND_IPOPT), a few
+    iterations a round (4-6 measured; a re-solve from the primal point alone, pushed off its
+    bounds, took 25-27 again: 52 and 77 in all against 25 and 24 for the row alone)."""
+    from olap.ocp import LapOCP
+
+    pb = Problem.from_toml(ROOT / "problems" / "lmp3_estoril_two_track.toml", ds=5.0)
+    tr, car = pb.track, pb.vehicle
+    free = LapOCP(tr, car).solve(car)
+    budget = 0.9 * energy(free, car).store
+    ocp = LapOCP(tr, car, planning="budget")
+    row = ocp.solve(car, warm_start=free, energy_budget=budget, budget_of="row")
+    lap = ocp.solve(car, warm_start=free, energy_budget=budget)
+    assert row.success and lap.success, (row.message, lap.message)
+    rounds = lap.info["budget_rounds"]
+    assert rounds >= 1  # the case this is about: the lap's energy and the row differ
+    assert budget * (1 - BUDGET_TOL) <= energy(lap, car).store <= budget
+    # the first solve as the row's alone (+-3: its limit is the guess, not the budget), then
+    # at most 10 a round
+    assert lap.iterations <= row.iterations + 3 + 10 * rounds, (lap.iterations, row.iterations)
+
+
 def test_cli_pareto_writes_front(tmp_path):
     from olap.cli import main
 

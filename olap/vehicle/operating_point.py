@@ -59,14 +59,11 @@ def smoothed(v, values, width=SHIFT_SMOOTH):
     return out
 
 
-@lru_cache(maxsize=32)
-def speed_spline(shape, quantity):
-    """A CasADi cubic B-spline over v [m/s] of ``quantity`` ("rpm": the engine speed [rpm];
-    "eta": the driveline's efficiency in the engaged gear) of the ICE of ``shape``
-    (``ice_shape``), averaged over SHIFT_SMOOTH (``smoothed``); held beyond max_speed. Cached
-    per shape."""
-    import casadi
-
+def speed_data(shape, quantity):
+    """(grid [m/s], values): the points ``speed_spline`` interpolates, ``quantity`` ("rpm":
+    the engine speed [rpm]; "eta": the driveline's efficiency in the engaged gear) of the ICE
+    of ``shape`` (``ice_shape``) on SPEED_GRID speeds over 0 ... 1.2 max_speed, averaged over
+    SHIFT_SMOOTH (``smoothed``); held beyond max_speed."""
     from .powertrain import ICE
 
     fields, eff = dict(shape), shape_efficiency(shape)
@@ -75,7 +72,46 @@ def speed_spline(shape, quantity):
     grid = np.linspace(0.0, 1.2 * vmax, SPEED_GRID)
     gear, rpm = ice.operating_point(np.minimum(grid, vmax * (1 - 1e-12)))
     values = rpm if quantity == "rpm" else Driveline(eff).eta(gear)
-    return casadi.interpolant(f"chain_{quantity}", "bspline", [grid], smoothed(grid, values))
+    return grid, smoothed(grid, values)
+
+
+@lru_cache(maxsize=32)
+def speed_spline(shape, quantity):
+    """A CasADi cubic B-spline over v [m/s] through ``speed_data`` (its "not-a-knot"
+    interpolation; 0 outside the grid, where its basis vanishes). Cached per shape."""
+    import casadi
+
+    grid, values = speed_data(shape, quantity)
+    return casadi.interpolant(f"chain_{quantity}", "bspline", [grid], values)
+
+
+@lru_cache(maxsize=32)
+def speed_spline_numeric(shape, quantity):
+    """``speed_spline`` for numpy speeds: the same cubic (the interpolating not-a-knot cubic
+    through the same points, scipy's; equal to CasADi's to 3e-14 of the LMP3's engine speed)
+    as a function of an array, 0 outside the grid as CasADi's. CasADi's numeric call took
+    6.3 ms for a lap's 3500 segments (Spa at 2 m), most of olap.lap.energy's time; this
+    0.2 ms. Cached per shape."""
+    from scipy.interpolate import make_interp_spline
+
+    grid, values = speed_data(shape, quantity)
+    spline = make_interp_spline(grid, values, k=3, bc_type="not-a-knot")
+    spline.extrapolate = False
+
+    def at(v):
+        out = spline(v)
+        return np.where(np.isnan(out), 0.0, out)
+
+    return at
+
+
+def speed_at(shape, quantity, v):
+    """``quantity`` of ``speed_data`` at the speeds ``v`` [m/s]: ``speed_spline`` for CasADi
+    symbols, ``speed_spline_numeric`` for numbers (an array back, v's shape)."""
+    if is_symbolic(v):
+        return speed_spline(shape, quantity)(v)
+    v = np.asarray(v, float)
+    return np.asarray(speed_spline_numeric(shape, quantity)(v.ravel())).reshape(v.shape)
 
 
 def ice_shape(powertrain) -> tuple:
@@ -90,14 +126,6 @@ def shape_efficiency(shape):
     return dict(shape)["driveline_efficiency"]
 
 
-def spline_at(spline, v):
-    """A CasADi spline at ``v`` (CasADi, or numpy: an array back)."""
-    if is_symbolic(v):
-        return spline(v)
-    v = np.asarray(v, float)
-    return np.asarray(spline(v.ravel())).reshape(v.shape)
-
-
 def smooth_chain(powertrain):
     """(chain, rpm of v or None, driveline efficiency of v or None): the powertrain's
     ``chain`` and its smooth operating point: the smooth engine speed of v (``speed_spline``)
@@ -107,10 +135,9 @@ def smooth_chain(powertrain):
     engine = chain.engine
     needs_rpm = has_friction(engine) or is_table(engine)
     shape = ice_shape(powertrain) if powertrain.kind in ("ice", "hybrid") else None
-    rpm = (lambda v: spline_at(speed_spline(shape, "rpm"), v)) if needs_rpm else None
+    rpm = (lambda v: speed_at(shape, "rpm", v)) if needs_rpm else None
     per_gear = isinstance(chain.driveline.efficiency, tuple)
-    return chain, rpm, (lambda v: spline_at(speed_spline(shape, "eta"), v)) if per_gear \
-        else None
+    return chain, rpm, (lambda v: speed_at(shape, "eta", v)) if per_gear else None
 
 
 def chain_at(powertrain, speed):
@@ -124,4 +151,4 @@ def chain_at(powertrain, speed):
 
 
 __all__ = ["SHIFT_SMOOTH", "chain_at", "has_friction", "ice_shape", "is_table", "smooth_chain",
-           "smoothed", "speed_spline", "spline_at"]
+           "smoothed", "speed_at", "speed_data", "speed_spline", "speed_spline_numeric"]
