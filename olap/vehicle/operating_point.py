@@ -88,19 +88,27 @@ def speed_spline(shape, quantity):
 @lru_cache(maxsize=32)
 def speed_spline_numeric(shape, quantity):
     """``speed_spline`` for numpy speeds: the same cubic (the interpolating not-a-knot cubic
-    through the same points, scipy's; equal to CasADi's to 3e-14 of the LMP3's engine speed)
-    as a function of an array, 0 outside the grid as CasADi's. CasADi's numeric call took
-    6.3 ms for a lap's 3500 segments (Spa at 2 m), most of olap.lap.energy's time; this
-    0.2 ms. Cached per shape."""
+    through the same points, scipy's, as one polynomial a grid interval; equal to CasADi's to
+    3e-14 of the LMP3's engine speed) as a function of an array, 0 outside the grid as
+    CasADi's. CasADi's numeric call took 6.3 ms for a lap's 3500 segments (Spa at 2 m), most
+    of olap.lap.energy's time; scipy's spline 0.23 ms (a search of its knots), this 0.05 ms.
+    Cached per shape."""
     from scipy.interpolate import make_interp_spline
 
     grid, values = speed_data(shape, quantity)
+    # the cubic of each grid interval, its Taylor coefficients at the interval's start (a
+    # spline evaluates at a knot on the piece to its right), highest power first, found by
+    # the interval's index: the grid is uniform (no search)
     spline = make_interp_spline(grid, values, k=3, bc_type="not-a-knot")
-    spline.extrapolate = False
+    x0 = grid[:-1]
+    coeffs = np.array([spline(x0, 3) / 6.0, spline(x0, 2) / 2.0, spline(x0, 1), spline(x0)])
+    lo, step, cells = float(grid[0]), float(grid[1] - grid[0]), len(grid) - 1
 
     def at(v):
-        out = spline(v)
-        return np.where(np.isnan(out), 0.0, out)
+        k = np.clip(np.floor((v - lo) / step).astype(np.intp), 0, cells - 1)
+        x = v - grid[k]
+        out = ((coeffs[0, k] * x + coeffs[1, k]) * x + coeffs[2, k]) * x + coeffs[3, k]
+        return np.where((v >= grid[0]) & (v <= grid[-1]), out, 0.0)
 
     return at
 
