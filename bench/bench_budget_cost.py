@@ -8,7 +8,7 @@ rounds and CPU (minimum of ``--repeat``), beside the minimum-time solve.
 CPU is ``process_time``; on a shared 2-core machine it varies by tens of per cent from one run
 to the next, so compare iterations, or instructions: under callgrind with
 ``--toggle-collect='*OptimizeTNLP*' ... --budgets 90 --repeat 1`` the count is IPOPT's calls
-(the minimum-time solve's and the budget's; docs/performance.md, "An energy budget's cost").
+(the minimum-time solve's and the budget's; docs/performance.md, "The loss chain's cost").
 """
 import argparse
 import sys

@@ -1,8 +1,9 @@
 """QSS wall time on Spa (../shared/tracks/Spa.csv) at ds = 5, 2, 1 m, track building excluded:
 min and median of repeated runs of ``solve_qss`` (the kernel's passes, the car's tables, which
 are cached per car, and the lap's post-processing), the compiled kernel's passes alone, the
-pure-Python fallback, and the lap's energy through the car's loss chain (``olap.energy``, min);
-for the point mass and the two-track LMP3.
+pure-Python fallback, the lap's energy through the car's loss chain (``olap.energy``, min), and
+what a sweep's variant costs: a new car (another mass), its QSS lap and its energy (the mean of
+40 variants, the best of 3 sets); for the point mass and the two-track LMP3.
 
     python bench/bench_qss.py [--repeat 50] [--cars lmp3 lmp3_two_track]
     valgrind --tool=callgrind python bench/bench_qss.py --kernel-calls 25 [--cars lmp3]
@@ -63,6 +64,20 @@ def kernel_call(track, car):
     return lambda: kernel(*args)
 
 
+def variant_time(track, car, count=40, sets=3):
+    """The mean wall time [s] of a sweep variant (a new car of another mass, its QSS lap and
+    its energy) over ``count`` variants, the best of ``sets`` sets (each its own masses)."""
+    best = float("inf")
+    for k in range(sets):
+        cars = [car.with_params({"mass": car.mass * (1.0 + 1e-3 * (k * count + j + 1))})
+                for j in range(count)]
+        t0 = time.perf_counter()
+        for c in cars:
+            olap.energy(olap.solve_qss(track, c), c)
+        best = min(best, (time.perf_counter() - t0) / count)
+    return best
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=50)
@@ -81,7 +96,8 @@ def main():
         return
     args.ds = args.ds or [5.0, 2.0, 1.0]
     print(f"{'car':<16}{'ds (m)':>7}{'nodes':>7}{'solve min':>11}{'median':>9}"
-          f"{'kernel min':>12}{'median':>9}{'python':>9}{'energy':>8}{'lap time':>11}   (ms)")
+          f"{'kernel min':>12}{'median':>9}{'python':>9}{'energy':>8}{'variant':>9}"
+          f"{'lap time':>11}   (ms)")
     for name in args.cars:
         car = olap.load_vehicle(ROOT / "problems" / "vehicles" / f"{name}.toml")
         for ds in args.ds:
@@ -93,10 +109,11 @@ def main():
                                max(3, args.repeat // 10))
             lap = olap.solve_qss(tr, car)
             e_min, _ = run_times(lambda: olap.energy(lap, car), args.repeat)
+            t_var = variant_time(tr, car)
             print(f"{name:<16}{ds:>7.1f}{tr.n_segments:>7d}{s_min * 1e3:>11.2f}"
                   f"{s_med * 1e3:>9.2f}{k_min * 1e3:>12.2f}{k_med * 1e3:>9.2f}"
-                  f"{t_py * 1e3:>9.0f}{e_min * 1e3:>8.2f}{olap.format_time(lap.time):>11}",
-                  flush=True)
+                  f"{t_py * 1e3:>9.0f}{e_min * 1e3:>8.2f}{t_var * 1e3:>9.2f}"
+                  f"{olap.format_time(lap.time):>11}", flush=True)
 
 
 if __name__ == "__main__":
