@@ -585,11 +585,18 @@ class _Executors:
             with contextlib.suppress(Exception):
                 if isinstance(pool, ProcessPoolExecutor):
                     procs = list((getattr(pool, "_processes", None) or {}).values())
+                    manager = getattr(pool, "_executor_manager_thread", None)
                     for p in procs:
                         p.terminate()
                     pool.shutdown(wait=False, cancel_futures=True)
                     for p in procs:
                         p.join(timeout=2.0)
+                    # and its manager thread, which closes its wake-up pipe as it ends: else
+                    # the interpreter's exit (concurrent.futures' _python_exit, unlocked in
+                    # CPython 3.11) may write to that pipe as the thread closes it and print
+                    # "Exception ignored in: <module 'threading'>" after "olap: interrupted"
+                    if manager is not None:
+                        manager.join(timeout=2.0)
                 else:
                     pool.shutdown(wait=False)
 
